@@ -1,0 +1,22 @@
+"""surfels: topology-free 3D surface modeling and morphing with oriented particles.
+
+The public API, re-exported flat. See README.md for a tour.
+"""
+
+from .errors import FileFormatError, NotBuiltError, ScriptError, SurfelsError, ValidationError
+from .io import load, save
+from .params import Params
+from .physics.neighbors import neighbor_pairs
+from .physics.potentials import energy, forces
+from .physics.simulation import Simulation
+from .shapes import particle, plane, rest_spacing, sphere, torus
+from .system import R11, ParticleSystem, natural_spacing, radius, rotation_matrix
+
+__version__ = "0.1.0"
+
+__all__ = [
+    "FileFormatError", "NotBuiltError", "ParticleSystem", "Params", "R11", "ScriptError",
+    "Simulation", "SurfelsError", "ValidationError", "energy", "forces", "load",
+    "natural_spacing", "neighbor_pairs", "particle", "plane", "radius", "rest_spacing",
+    "rotation_matrix", "save", "sphere", "torus",
+]

@@ -1,0 +1,156 @@
+"""PLY particle files (DESIGN §6): vertex x y z nx ny nz size as float32.
+
+Binary little-endian by default, ASCII on request; readable by MeshLab, CloudCompare
+and Open3D. Reading tolerates a missing ``size`` (1.0) and missing normals (estimated
+from the neighbors and oriented consistently, see ``estimate_normals``).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import FileFormatError, SurfelsError
+from ..system import ParticleSystem
+from .atomic import atomic_path
+
+
+def save(system: ParticleSystem, path, ascii: bool = False) -> Path:
+    """Write ``system`` to a PLY file atomically.
+
+    Args:
+        system: the particles.
+        path: target file (``.ply``).
+        ascii: write ASCII instead of binary little-endian.
+
+    Returns:
+        The path written.
+    """
+    from plyfile import PlyData, PlyElement
+
+    if not isinstance(system, ParticleSystem):
+        raise SurfelsError(f"save needs a ParticleSystem, got {type(system).__name__}")
+    dtype = [(k, "<f4") for k in ("x", "y", "z", "nx", "ny", "nz", "size")]
+    v = np.empty(system.n, dtype=dtype)
+    for k, col in zip(("x", "y", "z"), system.positions.T):
+        v[k] = col
+    for k, col in zip(("nx", "ny", "nz"), system.normals.T):
+        v[k] = col
+    v["size"] = system.sizes
+    el = PlyElement.describe(v, "vertex")
+    comments = [f"surfels scale {system.scale!r}"] if system.scale != 1.0 else []
+    data = PlyData([el], text=ascii, byte_order="<", comments=comments)
+    with atomic_path(path) as tmp:
+        data.write(str(tmp))
+    return Path(path)
+
+
+def load(path) -> ParticleSystem:
+    """Read a PLY particle file.
+
+    Args:
+        path: a PLY file with a ``vertex`` element holding x, y, z (and optionally
+            nx, ny, nz and size).
+
+    Returns:
+        The ParticleSystem (float64).
+
+    Raises:
+        FileFormatError: missing, unreadable or malformed file.
+    """
+    from plyfile import PlyData
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileFormatError(f"{path}: no such file")
+    try:
+        data = PlyData.read(str(path))
+    except Exception as exc:  # plyfile raises many types on bad input
+        raise FileFormatError(f"{path}: not a readable PLY file ({exc})") from exc
+    if "vertex" not in data:
+        raise FileFormatError(f"{path}: PLY file has no 'vertex' element")
+    v = data["vertex"].data
+    names = v.dtype.names or ()
+    missing = [k for k in ("x", "y", "z") if k not in names]
+    if missing:
+        raise FileFormatError(f"{path}: vertex element lacks {', '.join(missing)}")
+    pos = np.stack([np.asarray(v[k], dtype=np.float64) for k in ("x", "y", "z")], axis=1)
+    if not np.all(np.isfinite(pos)):
+        raise FileFormatError(f"{path}: vertex positions hold NaN or infinite values")
+    sizes = np.asarray(v["size"], dtype=np.float64) if "size" in names else np.ones(len(pos))
+    if not np.all(np.isfinite(sizes)) or np.any(sizes <= 0):
+        raise FileFormatError(f"{path}: sizes must be finite and > 0")
+    if all(k in names for k in ("nx", "ny", "nz")):
+        nrm = np.stack([np.asarray(v[k], dtype=np.float64) for k in ("nx", "ny", "nz")], axis=1)
+        norm = np.linalg.norm(nrm, axis=1)
+        bad = ~np.isfinite(norm) | (norm < 1e-9)
+        if np.any(bad):
+            if bad.all():
+                nrm = estimate_normals(pos)
+            else:
+                nrm[bad] = estimate_normals(pos)[bad]
+    else:
+        nrm = estimate_normals(pos)
+    scale = 1.0
+    for c in data.comments:
+        parts = c.split()
+        if len(parts) == 3 and parts[:2] == ["surfels", "scale"]:
+            try:
+                scale = float(parts[2])
+            except ValueError:
+                pass
+    try:
+        return ParticleSystem(pos, nrm, sizes, scale=scale)
+    except SurfelsError as exc:
+        raise FileFormatError(f"{path}: {exc}") from exc
+
+
+def estimate_normals(positions: np.ndarray, k: int = 12) -> np.ndarray:
+    """Unit normals of a point set, oriented consistently.
+
+    Each normal is the smallest principal axis of its k nearest neighbors. Orientation
+    is propagated over a minimum spanning tree of the k-NN graph weighted by
+    1 - |n_i . n_j| (Hoppe et al. 1992), starting in every connected piece from its point
+    farthest from the piece's centroid, whose normal is turned outward.
+
+    Args:
+        positions: (N, 3) points.
+        k: neighbors per point.
+
+    Returns:
+        (N, 3) unit normals.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import breadth_first_order, connected_components, minimum_spanning_tree
+    from scipy.spatial import cKDTree
+
+    pos = np.asarray(positions, dtype=np.float64)
+    n = len(pos)
+    if n < 3:
+        return np.tile([0.0, 0.0, 1.0], (n, 1))
+    k = min(k, n - 1)
+    _, idx = cKDTree(pos).query(pos, k=k + 1)
+    nb = pos[idx] - pos[idx].mean(axis=1, keepdims=True)
+    cov = np.einsum("nki,nkj->nij", nb, nb)
+    _, vecs = np.linalg.eigh(cov)
+    nrm = vecs[:, :, 0]
+    rows = np.repeat(np.arange(n), k)
+    cols = idx[:, 1:].ravel()
+    w = 1.0 - np.abs(np.einsum("ij,ij->i", nrm[rows], nrm[cols])) + 1e-6
+    graph = coo_matrix((w, (rows, cols)), shape=(n, n)).tocsr()
+    graph = graph.maximum(graph.T)
+    mst = minimum_spanning_tree(graph)
+    mst = mst + mst.T
+    ncomp, labels = connected_components(mst, directed=False)
+    for c in range(ncomp):
+        members = np.flatnonzero(labels == c)
+        centroid = pos[members].mean(axis=0)
+        root = members[np.argmax(np.linalg.norm(pos[members] - centroid, axis=1))]
+        if np.dot(nrm[root], pos[root] - centroid) < 0:
+            nrm[root] = -nrm[root]
+        order, pred = breadth_first_order(mst, root, directed=False)
+        for node in order[1:]:
+            if np.dot(nrm[node], nrm[pred[node]]) < 0:
+                nrm[node] = -nrm[node]
+    return nrm

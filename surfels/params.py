@@ -1,0 +1,120 @@
+"""Params: every physical constant of the particle system (thesis §5.1–5.3).
+
+Lennard-Jones with sizes (EQ 25–31):
+
+    phi_LJ(r) = B (k/r)^n - A (k/r)^m,   k = (s_a + s_b) / 2
+
+We fix the exponents n = 12, m = 6 (the classic pair) and a well depth
+``lj_depth`` = 1, and derive A and B so that the minimum sits at
+r(1,1) = sqrt(3) = 1.73205 for k = 1 (EQ 27: r = (nB / mA)^(1/(n-m))):
+
+    B = depth * m * r11^n / (n - m) = 729,   A = depth * n * r11^m / (n - m) = 54
+
+so phi_LJ(r11 k) = -depth for every pair of sizes.
+
+The orientation potentials (EQ 8–10) use the size-normalised drop-off
+psi(r) = exp(-(r/k)^2 / (2 sigma^2)) (EQ 11, 33).
+
+| field        | default | meaning                                              | thesis      |
+|--------------|---------|------------------------------------------------------|-------------|
+| lj_n, lj_m   | 12, 6   | LJ repulsive / attractive exponents                  | EQ 25       |
+| lj_depth     | 1.0     | LJ well depth; A, B follow (properties lj_a, lj_b)   | EQ 27, 31   |
+| c_lj         | 1.0     | weight of Lennard-Jones                              | EQ 12       |
+| c_p          | 1.0     | weight of co-planarity                               | EQ 8, 12    |
+| c_n          | 0.5     | weight of co-normality                               | EQ 9, 12    |
+| c_c          | 1.0     | weight of co-circularity                             | EQ 10, 12   |
+| sigma        | 1.0     | width of psi                                          | EQ 11       |
+| damping      | 2.0     | beta of the velocity-dependent damping -beta v       | EQ 14       |
+| dt           | 0.05    | integration step delta                               | §5.2        |
+| force_cap    | 50.0    | cap on each pair's force magnitude (no catapults)    | §5.1        |
+| cutoff       | 3.0     | neighbors within cutoff * r(s_a, s_b)                | §5.2        |
+| skin         | 0.5     | neighbor-list skin (length units)                    | §5.5        |
+| heat_radius  | 2.0     | heat spreads to neighbors within this * r(1,1) * s    | §5.2 end    |
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, fields, replace
+
+from .errors import ValidationError
+
+
+@dataclass(frozen=True)
+class Params:
+    """Physical constants; see the module docstring for the table."""
+
+    lj_n: float = 12.0
+    """LJ repulsive exponent n (EQ 25)."""
+    lj_m: float = 6.0
+    """LJ attractive exponent m (EQ 25)."""
+    lj_depth: float = 1.0
+    """LJ well depth: phi_LJ at the natural spacing is -lj_depth (EQ 27, 31)."""
+    c_lj: float = 1.0
+    """Weight c_LJ of the Lennard-Jones potential (EQ 12)."""
+    c_p: float = 1.0
+    """Weight c_P of co-planarity (n_i . r)^2 psi (EQ 8, 12)."""
+    c_n: float = 0.5
+    """Weight c_N of co-normality |n_i - n_j|^2 psi (EQ 9, 12)."""
+    c_c: float = 1.0
+    """Weight c_C of co-circularity ((n_i + n_j) . r)^2 psi (EQ 10, 12)."""
+    sigma: float = 1.0
+    """sigma_r of psi(r) = exp(-r_norm^2 / (2 sigma^2)), r_norm = r / k (EQ 11, 33)."""
+    damping: float = 2.0
+    """beta of the damping term -beta v on positions and normals (EQ 14)."""
+    dt: float = 0.05
+    """Integration step delta of v += a delta, p += v delta (§5.2)."""
+    force_cap: float = 50.0
+    """Largest magnitude of one pair's positional force (§5.1: limit the catapult)."""
+    cutoff: float = 3.0
+    """Neighbors interact within cutoff * r(s_a, s_b) (§5.2: "some constant (e.g. 3.0)")."""
+    skin: float = 0.5
+    """Extra distance stored in the neighbor list; rebuilt when a particle moved skin/2 (§5.5)."""
+    heat_radius: float = 2.0
+    """Heating a particle also heats neighbors within heat_radius * r(s, s) (§5.2 end)."""
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValidationError(f"Params.{f.name} must be a finite number, got {v!r}")
+        for name in ("lj_depth", "sigma", "dt", "force_cap", "cutoff", "lj_m"):
+            if getattr(self, name) <= 0:
+                raise ValidationError(f"Params.{name} must be > 0, got {getattr(self, name)}")
+        for name in ("c_lj", "c_p", "c_n", "c_c", "damping", "skin", "heat_radius"):
+            if getattr(self, name) < 0:
+                raise ValidationError(f"Params.{name} must be >= 0, got {getattr(self, name)}")
+        if self.lj_n <= self.lj_m:
+            raise ValidationError(f"Params.lj_n ({self.lj_n}) must exceed lj_m ({self.lj_m})")
+        if self.dt > 1.0:
+            raise ValidationError(f"Params.dt = {self.dt} is unstable; use a step <= 1")
+        if self.cutoff < 1.2:
+            raise ValidationError(f"Params.cutoff = {self.cutoff} would cut the LJ well; use >= 1.2")
+
+    @property
+    def r11(self) -> float:
+        """Natural spacing of two size-1 particles, sqrt(3) (EQ 27)."""
+        return math.sqrt(3.0)
+
+    @property
+    def lj_b(self) -> float:
+        """B of EQ 25, chosen so the minimum sits at r11 with depth lj_depth."""
+        return self.lj_depth * self.lj_m * self.r11 ** self.lj_n / (self.lj_n - self.lj_m)
+
+    @property
+    def lj_a(self) -> float:
+        """A of EQ 25, chosen so the minimum sits at r11 with depth lj_depth."""
+        return self.lj_depth * self.lj_n * self.r11 ** self.lj_m / (self.lj_n - self.lj_m)
+
+    def replace(self, **changes) -> "Params":
+        """A copy with some fields changed (validated)."""
+        names = {f.name for f in fields(self)}
+        unknown = set(changes) - names
+        if unknown:
+            raise ValidationError(f"unknown Params field(s): {', '.join(sorted(unknown))}; "
+                                  f"known: {', '.join(sorted(names))}")
+        return replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        """Fields as a plain dict."""
+        return asdict(self)

@@ -1,0 +1,206 @@
+"""Simulation: the time loop over a ParticleSystem (thesis §5.2).
+
+Each step: hooks run (they may add external forces or edit the particle set), the
+neighbor list is refreshed if some particle moved more than skin/2, pair forces are
+summed, and the damped symplectic Euler step moves the active particles.
+
+Units: the physics runs in units where the smallest particle has size 1 (thesis §7.0,
+step 3: "we scale all particles such that the smallest particle has size 1.0 ... thus
+the discrete time step ... can remain the same"). A system of size-0.5 particles
+therefore behaves exactly like the same system of size-1 particles scaled by two;
+positions and velocities are stored in the user's units throughout.
+"""
+
+from __future__ import annotations
+
+from typing import Callable
+
+import numpy as np
+
+from ..errors import ValidationError
+from ..params import Params
+from ..system import ParticleSystem
+from .integrate import integrate
+from .neighbors import NeighborList, neighbor_pairs
+from .potentials import ForceWorkspace, coefficients, pair_forces
+
+Hook = Callable[["Simulation"], None]
+
+
+class Simulation:
+    """Advances ``system`` in place.
+
+    Args:
+        system: the particle system (edited in place; also ``sim.system``).
+        params: physical constants (default ``Params()``).
+
+    Attributes:
+        dynamics: when False, pair forces are off and only external forces act.
+        hooks: callables run at the start of every step with the simulation.
+        iteration: steps taken so far.
+        last_energy: pair energy at the last step's force evaluation.
+    """
+
+    def __init__(self, system: ParticleSystem, params: Params | None = None):
+        if not isinstance(system, ParticleSystem):
+            raise ValidationError(f"Simulation needs a ParticleSystem, got {type(system).__name__}")
+        self.system = system
+        self.params = params or Params()
+        self.dynamics = True
+        self.hooks: list[Hook] = []
+        self.iteration = 0
+        self.last_energy = float("nan")
+        self._ext_f: np.ndarray | None = None
+        self._ext_g: np.ndarray | None = None
+        self._nlist: NeighborList | None = None
+        self._ws = ForceWorkspace()
+        self._coef_for: Params | None = None
+        self._coef = None
+
+    # ------------------------------------------------------------ params
+    @property
+    def params(self) -> Params:
+        return self._params
+
+    @params.setter
+    def params(self, value: Params) -> None:
+        if not isinstance(value, Params):
+            raise ValidationError(f"params must be a Params, got {type(value).__name__}")
+        self._params = value
+        self._nlist = None
+
+    @property
+    def neighbor_list(self) -> NeighborList:
+        """The neighbor list in simulation units (rebuilt lazily)."""
+        if self._nlist is None:
+            self._nlist = NeighborList(self.params.cutoff, self.params.skin)
+        return self._nlist
+
+    def _unit(self) -> float:
+        return float(self.system.sizes.min()) if self.system.n else 1.0
+
+    # ---------------------------------------------------------- forcing
+    def add_force(self, f_pos=None, f_normal=None) -> None:
+        """Add external forces (N, 3) for the current step only (user length units)."""
+        n = self.system.n
+        for name, value in (("f_pos", f_pos), ("f_normal", f_normal)):
+            if value is None:
+                continue
+            arr = np.asarray(value, dtype=np.float64)
+            if arr.shape != (n, 3) or not np.all(np.isfinite(arr)):
+                raise ValidationError(f"{name} must be a finite ({n}, 3) array, got {arr.shape}")
+            if name == "f_pos":
+                self._ext_f = arr.copy() if self._ext_f is None else self._ext_f + arr
+            else:
+                self._ext_g = arr.copy() if self._ext_g is None else self._ext_g + arr
+
+    # ------------------------------------------------------- active set
+    def heat(self, mask, spread: float | None = None) -> np.ndarray:
+        """Activate the masked particles and their neighbors within ``spread`` x r(s, s).
+
+        Args:
+            mask: (N,) bool or index array.
+            spread: neighbor radius as a multiple of the natural spacing
+                (default ``params.heat_radius``; 0 heats only the mask).
+
+        Returns:
+            (N,) bool mask of the particles heated by this call.
+        """
+        return heat(self.system, mask, self.params.heat_radius if spread is None else spread)
+
+    def cool(self, mask=None) -> None:
+        """Deactivate the masked particles (all when mask is None)."""
+        s = self.system
+        idx = np.arange(s.n) if mask is None else s._index(mask)
+        s.active[idx] = False
+        s.velocities[idx] = 0.0
+        s.normal_velocities[idx] = 0.0
+
+    # ------------------------------------------------------------- loop
+    def energy(self) -> float:
+        """Pair energy of the current state."""
+        e, _, _ = self._pair_forces()
+        return e
+
+    def kinetic_energy(self) -> float:
+        """Sum of m |v|^2 / 2 over positions and normals (simulation units)."""
+        s = self.system
+        u = self._unit()
+        m = 0.75 * np.pi * (s.sizes / u) ** 2
+        return float(0.5 * np.sum(m * (np.sum((s.velocities / u) ** 2, axis=1)
+                                      + np.sum(s.normal_velocities ** 2, axis=1))))
+
+    def _pair_forces(self):
+        s = self.system
+        u = self._unit()
+        pos = s.positions if u == 1.0 else s.positions / u
+        sz = s.sizes if u == 1.0 else s.sizes / u
+        nl = self.neighbor_list
+        nl.update(pos, sz)
+        if self._coef_for is not self.params:
+            self._coef, self._coef_for = coefficients(self.params), self.params
+        return pair_forces(pos, s.normals, sz, s.oriented, nl.offsets, nl.neighbors,
+                           self._coef, self._ws)
+
+    def step(self, n: int = 1, callback: Callable[[int, int], None] | None = None) -> None:
+        """Take ``n`` steps.
+
+        Args:
+            n: number of steps (>= 0).
+            callback: called as callback(done, n) after each step (progress bars).
+        """
+        if not isinstance(n, (int, np.integer)) or n < 0:
+            raise ValidationError(f"number of steps must be an integer >= 0, got {n!r}")
+        for k in range(int(n)):
+            self._step_once()
+            if callback is not None:
+                callback(k + 1, int(n))
+
+    def _step_once(self) -> None:
+        for hook in list(self.hooks):
+            hook(self)
+        s = self.system
+        if s.n == 0:
+            self.iteration += 1
+            return
+        ext_f, ext_g = self._ext_f, self._ext_g
+        self._ext_f = self._ext_g = None
+        u = self._unit()
+        if self.dynamics:
+            self.last_energy, f, g = self._pair_forces()
+        else:
+            f, g = np.zeros((s.n, 3)), np.zeros((s.n, 3))
+        if ext_f is not None and ext_f.shape == f.shape:
+            f += ext_f * u
+        if ext_g is not None and ext_g.shape == g.shape:
+            g += ext_g
+        p = self.params
+        if u == 1.0:
+            integrate(s.positions, s.normals, s.velocities, s.normal_velocities, s.sizes,
+                      s.active, s.oriented, f, g, p.damping, p.dt)
+        else:
+            pos, vel, sz = s.positions / u, s.velocities / u, s.sizes / u
+            integrate(pos, s.normals, vel, s.normal_velocities, sz, s.active, s.oriented,
+                      f, g, p.damping, p.dt)
+            s.positions[:] = pos * u
+            s.velocities[:] = vel * u
+        self.iteration += 1
+
+
+def heat(system: ParticleSystem, mask, spread: float) -> np.ndarray:
+    """Activate masked particles plus neighbors within ``spread`` x r(s_a, s_b) (§5.2 end).
+
+    Returns:
+        (N,) bool mask of the particles this call heated.
+    """
+    idx = system._index(mask)
+    hot = np.zeros(system.n, dtype=bool)
+    hot[idx] = True
+    if spread > 0 and idx.size:
+        pairs = neighbor_pairs(system.positions, system.sizes, cutoff=spread)
+        a, b = pairs[:, 0], pairs[:, 1]
+        seed = hot.copy()
+        hot[b[seed[a]]] = True
+        hot[a[seed[b]]] = True
+    system.active |= hot
+    return hot

@@ -1,0 +1,138 @@
+"""Primitive particle systems: plane sheet, sphere, torus, single particles (thesis §6.1.1).
+
+Every shape is covered evenly at the rest spacing of a flat sheet, a_eq, so settling
+barely moves it. a_eq is slightly below r(1,1) (0.9906 r(1,1) with the default Params):
+in a sheet, second and third neighbors inside the 3 r cutoff pull a little.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+
+import numpy as np
+
+from .errors import ValidationError
+from .params import Params
+from .system import R11, ParticleSystem
+
+
+@lru_cache(maxsize=32)
+def _rest_spacing(n: float, m: float, cutoff: float) -> float:
+    from scipy.optimize import minimize_scalar
+
+    i, j = np.meshgrid(np.arange(-8, 9), np.arange(-8, 9))
+    d = np.hypot(i + 0.5 * j, j * np.sqrt(3) / 2).ravel()
+    d = d[d > 0]
+    rc = cutoff * R11
+
+    def e(a):
+        r = d * a
+        r = r[r < rc]
+        return np.sum(m * (R11 / r) ** n - n * (R11 / r) ** m)
+
+    return float(minimize_scalar(e, bounds=(0.8 * R11, 1.05 * R11), method="bounded",
+                                 options={"xatol": 1e-10}).x)
+
+
+def rest_spacing(size: float = 1.0, params: Params | None = None) -> float:
+    """Center distance of neighbors in a flat, settled triangular sheet of one size.
+
+    Args:
+        size: particle size.
+        params: LJ exponents and cutoff (default Params()).
+
+    Returns:
+        Spacing in length units (about 0.9906 r(1,1) size for the defaults).
+    """
+    p = params or Params()
+    return _rest_spacing(p.lj_n, p.lj_m, p.cutoff) * size
+
+
+def _check_size(size):
+    if not np.isfinite(size) or size <= 0:
+        raise ValidationError(f"particle size must be finite and > 0, got {size}")
+
+
+def _check_center(center):
+    c = np.asarray(center, dtype=np.float64).reshape(-1)
+    if c.shape != (3,) or not np.all(np.isfinite(c)):
+        raise ValidationError(f"center must be three finite numbers, got {center!r}")
+    return c
+
+
+def plane(nx: int = 10, ny: int = 10, size: float = 1.0, center=(0.0, 0.0, 0.0),
+          params: Params | None = None) -> ParticleSystem:
+    """A flat nx x ny sheet in the z = center_z plane, normals +z (the thesis' default 10x10).
+
+    Rows are offset by half a spacing (a triangular lattice, the sheet's rest state).
+    """
+    if int(nx) != nx or int(ny) != ny or nx < 1 or ny < 1:
+        raise ValidationError(f"plane needs integer nx, ny >= 1, got {nx}, {ny}")
+    _check_size(size)
+    c = _check_center(center)
+    a = rest_spacing(size, params)
+    jj, ii = np.meshgrid(np.arange(int(ny)), np.arange(int(nx)), indexing="ij")
+    x = (ii + 0.5 * (jj % 2)) * a
+    y = jj * a * np.sqrt(3) / 2
+    pos = np.stack([x.ravel(), y.ravel(), np.zeros(x.size)], axis=1)
+    pos -= pos.mean(axis=0)
+    pos += c
+    nrm = np.tile([0.0, 0.0, 1.0], (pos.shape[0], 1))
+    return ParticleSystem(pos, nrm, np.full(pos.shape[0], float(size)))
+
+
+def sphere(radius: float, size: float = 1.0, center=(0.0, 0.0, 0.0),
+           params: Params | None = None) -> ParticleSystem:
+    """A sphere of the given radius, evenly covered (Fibonacci lattice), outward normals."""
+    if not np.isfinite(radius) or radius <= 0:
+        raise ValidationError(f"sphere radius must be finite and > 0, got {radius}")
+    _check_size(size)
+    c = _check_center(center)
+    a = rest_spacing(size, params)
+    n = max(1, int(round(4 * np.pi * radius ** 2 / (np.sqrt(3) / 2 * a * a))))
+    k = np.arange(n) + 0.5
+    z = 1 - 2 * k / n
+    phi = np.pi * (1 + np.sqrt(5)) * k
+    rho = np.sqrt(np.clip(1 - z * z, 0, 1))
+    nrm = np.stack([rho * np.cos(phi), rho * np.sin(phi), z], axis=1)
+    return ParticleSystem(c + radius * nrm, nrm, np.full(n, float(size)))
+
+
+def torus(major: float, minor: float, size: float = 1.0, center=(0.0, 0.0, 0.0),
+          params: Params | None = None) -> ParticleSystem:
+    """A torus about the z axis (tube radius ``minor`` around a circle of radius ``major``).
+
+    Rings around the tube are spaced a * sqrt(3)/2 apart; each ring holds as many
+    particles as fit at spacing a on its circle, every other ring offset by half a slot.
+    """
+    for name, v in (("major", major), ("minor", minor)):
+        if not np.isfinite(v) or v <= 0:
+            raise ValidationError(f"torus {name} radius must be finite and > 0, got {v}")
+    if minor >= major:
+        raise ValidationError(f"torus minor radius ({minor}) must be below the major ({major})")
+    _check_size(size)
+    c = _check_center(center)
+    a = rest_spacing(size, params)
+    # rings around the tube: arc length along v weighted so area per ring is even
+    nv = max(3, int(round(2 * np.pi * minor / (a * np.sqrt(3) / 2))))
+    nv += nv % 2
+    pts, nrms = [], []
+    for q in range(nv):
+        v = 2 * np.pi * q / nv
+        ring = major + minor * np.cos(v)
+        nu = max(3, int(round(2 * np.pi * ring / a)))
+        u = 2 * np.pi * (np.arange(nu) + 0.5 * (q % 2)) / nu
+        nx, ny, nz = np.cos(v) * np.cos(u), np.cos(v) * np.sin(u), np.full(nu, np.sin(v))
+        nrms.append(np.stack([nx, ny, nz], axis=1))
+        pts.append(np.stack([ring * np.cos(u), ring * np.sin(u), np.full(nu, minor * np.sin(v))],
+                            axis=1))
+    pos = np.concatenate(pts) + c
+    nrm = np.concatenate(nrms)
+    return ParticleSystem(pos, nrm, np.full(pos.shape[0], float(size)))
+
+
+def particle(position, normal=(0.0, 0.0, 1.0), size: float = 1.0) -> ParticleSystem:
+    """A system of one particle."""
+    _check_size(size)
+    return ParticleSystem(_check_center(position).reshape(1, 3),
+                          np.asarray(normal, dtype=np.float64).reshape(1, 3), [float(size)])
