@@ -1,0 +1,17 @@
+"""The ``surfels`` command (typer). Each group of subcommands lives in its own module
+here and registers itself on ``app`` when imported below."""
+
+from __future__ import annotations
+
+import typer
+
+app = typer.Typer(
+    name="surfels",
+    help="Topology-free 3D surface modeling and morphing with oriented particles.",
+    no_args_is_help=True,
+    add_completion=False,
+    pretty_exceptions_enable=False,
+)
+
+# subcommand modules: one import line each
+from . import bench  # noqa: E402,F401
