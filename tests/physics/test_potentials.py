@@ -1,0 +1,114 @@
+"""Forces are -grad E (central differences), invariances, Newton's third law."""
+
+import numpy as np
+import pytest
+
+import surfels as sf
+from surfels.params import Params
+
+WEIGHTS = {
+    "lj": dict(c_lj=1.0, c_p=0.0, c_n=0.0, c_c=0.0),
+    "coplanarity": dict(c_lj=0.0, c_p=1.0, c_n=0.0, c_c=0.0),
+    "conormality": dict(c_lj=0.0, c_p=0.0, c_n=1.0, c_c=0.0),
+    "cocircularity": dict(c_lj=0.0, c_p=0.0, c_n=0.0, c_c=1.0),
+    "all": dict(c_lj=1.0, c_p=0.7, c_n=0.3, c_c=1.3),
+}
+
+
+def cluster(seed=0, mixed=True):
+    rng = np.random.default_rng(seed)
+    g = np.stack(np.meshgrid(*[np.arange(3)] * 3, indexing="ij"), -1).reshape(-1, 3) * 2.6
+    pos = g + rng.normal(0, 0.25, g.shape)
+    nrm = rng.normal(size=g.shape)
+    sizes = rng.uniform(1.0, 1.6, len(g)) if mixed else np.ones(len(g))
+    return sf.ParticleSystem(pos, nrm, sizes)
+
+
+def numeric_gradient(system, params, h=1e-6):
+    fd_p = np.zeros_like(system.positions)
+    fd_n = np.zeros_like(system.normals)
+    for arr, out in ((system.positions, fd_p), (system.normals, fd_n)):
+        for i in range(system.n):
+            for a in range(3):
+                old = arr[i, a]
+                arr[i, a] = old + h
+                ep = sf.energy(system, params)
+                arr[i, a] = old - h
+                em = sf.energy(system, params)
+                arr[i, a] = old
+                out[i, a] = -(ep - em) / (2 * h)
+    return fd_p, fd_n
+
+
+@pytest.mark.parametrize("name", list(WEIGHTS))
+def test_forces_match_finite_differences(name):
+    system = cluster(seed=3)
+    params = Params(force_cap=1e12, **WEIGHTS[name])
+    f, g = sf.forces(system, params)
+    fd_p, fd_n = numeric_gradient(system, params)
+    assert np.abs(f).max() > 1e-3
+    assert np.abs(f - fd_p).max() / np.abs(f).max() < 1e-5
+    if name != "lj":
+        assert np.abs(g).max() > 1e-3
+        assert np.abs(g - fd_n).max() / np.abs(g).max() < 1e-5
+    else:
+        assert np.abs(g).max() == 0.0
+
+
+def test_energy_and_forces_invariant_under_rigid_motion():
+    system = cluster(seed=5)
+    params = Params(force_cap=1e12)
+    e0 = sf.energy(system, params)
+    f0, g0 = sf.forces(system, params)
+    rot = sf.rotation_matrix([0.3, -1.0, 0.5], 37.0)
+    moved = system.copy()
+    moved.apply_rotation(rot, center=[1.0, 2.0, 3.0])
+    moved.translate([10.0, -4.0, 2.5])
+    e1 = sf.energy(moved, params)
+    f1, g1 = sf.forces(moved, params)
+    assert e1 == pytest.approx(e0, rel=1e-10)
+    np.testing.assert_allclose(f1, f0 @ rot.T, atol=1e-9 * np.abs(f0).max())
+    np.testing.assert_allclose(g1, g0 @ rot.T, atol=1e-9 * np.abs(g0).max())
+
+
+def test_newtons_third_law():
+    system = cluster(seed=7)
+    for weights in (WEIGHTS["lj"], WEIGHTS["all"]):
+        f, _ = sf.forces(system, Params(**weights))
+        assert np.abs(f.sum(axis=0)).max() < 1e-9 * np.abs(f).max()
+    two = sf.ParticleSystem([[0, 0, 0], [2.0, 0.3, 0.1]], [[0, 0, 1], [0, 1, 0]], [1.0, 2.5])
+    f, _ = sf.forces(two, Params(**WEIGHTS["lj"]))
+    np.testing.assert_allclose(f[0], -f[1])
+    # central force: along the line joining the centers
+    r = two.positions[1] - two.positions[0]
+    assert np.linalg.norm(np.cross(f[0], r)) < 1e-12 * np.linalg.norm(f[0])
+
+
+def test_lj_minimum_at_natural_spacing_for_any_sizes():
+    params = Params(c_p=0, c_n=0, c_c=0)
+    for sa, sb in ((1.0, 1.0), (1.0, 3.0), (0.5, 2.0)):
+        r_nat = sf.natural_spacing(sa, sb)
+        energies = []
+        for d in r_nat * np.array([0.99, 1.0, 1.01]):
+            pair = sf.ParticleSystem([[0, 0, 0], [d, 0, 0]], [[0, 0, 1]] * 2, [sa, sb])
+            energies.append(sf.energy(pair, params))
+        assert energies[1] < energies[0] and energies[1] < energies[2]
+        shift = 3.0 ** -12 - 2 * 3.0 ** -6  # phi_LJ at the cutoff, 3 r(s_a, s_b)
+        assert energies[1] == pytest.approx(-params.lj_depth - shift, rel=1e-9)
+    assert Params().lj_b == pytest.approx(729.0)
+    assert Params().lj_a == pytest.approx(54.0)
+
+
+def test_force_cap_limits_close_pairs():
+    pair = sf.ParticleSystem([[0, 0, 0], [0.3, 0, 0]], [[0, 0, 1]] * 2)
+    f, _ = sf.forces(pair, Params(force_cap=7.5))
+    assert np.linalg.norm(f[0]) == pytest.approx(7.5)
+
+
+def test_unoriented_particles_feel_only_lj():
+    system = cluster(seed=9)
+    system.oriented[:] = False
+    f_all, g_all = sf.forces(system, Params(force_cap=1e12))
+    f_lj, _ = sf.forces(system, Params(force_cap=1e12, **WEIGHTS["lj"]))
+    np.testing.assert_allclose(f_all, f_lj)
+    assert np.abs(g_all).max() == 0.0
