@@ -1,0 +1,282 @@
+"""Volume readers: NIfTI, .npy/.npz, TIFF stacks and raw files (DESIGN §6, thesis §7.0).
+
+Every reader returns a :class:`Volume`: a 3-D float64 array indexed (i, j, k) and the
+4x4 affine that maps voxel indices to world coordinates (millimetres for NIfTI, the
+given voxel spacing otherwise). Sampling works in world coordinates, so voxel spacing
+and orientation are honoured.
+
+Axis order: NIfTI and NumPy arrays are used as stored. A TIFF stack is stored as
+(pages, rows, columns) = (z, y, x); it is transposed so that i = column (x), j = row
+(y), k = page (z).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import FileFormatError, ValidationError
+
+VOLUME_SUFFIXES = (".nii", ".nii.gz", ".npy", ".npz", ".tif", ".tiff", ".raw", ".bin")
+"""File name endings read_volume understands (a folder of TIFF slices also works)."""
+
+
+@dataclass
+class Volume:
+    """A scalar volume on a regular grid.
+
+    Attributes:
+        data: (I, J, K) float64 voxel values, all finite.
+        affine: (4, 4) voxel index -> world coordinates (homogeneous).
+        source: where it came from (a path or "<array>").
+    """
+
+    data: np.ndarray
+    affine: np.ndarray
+    source: str = "<array>"
+
+    def __post_init__(self):
+        self.data = check_volume_array(self.data, self.source)
+        aff = np.asarray(self.affine, dtype=np.float64)
+        if aff.shape != (4, 4) or not np.all(np.isfinite(aff)):
+            raise ValidationError(f"{self.source}: affine must be a finite 4x4 matrix, got "
+                                  f"shape {aff.shape}")
+        if abs(np.linalg.det(aff[:3, :3])) < 1e-12:
+            raise ValidationError(f"{self.source}: affine is singular (a voxel has zero volume)")
+        self.affine = aff
+
+    @property
+    def shape(self) -> tuple[int, int, int]:
+        """(I, J, K) voxel counts."""
+        return tuple(int(x) for x in self.data.shape)
+
+    @property
+    def spacing(self) -> np.ndarray:
+        """(3,) world length of one voxel step along i, j, k."""
+        return np.linalg.norm(self.affine[:3, :3], axis=0)
+
+    def to_world(self, ijk: np.ndarray) -> np.ndarray:
+        """Map (N, 3) voxel coordinates to (N, 3) world coordinates."""
+        return np.asarray(ijk, dtype=np.float64) @ self.affine[:3, :3].T + self.affine[:3, 3]
+
+    def normals_to_world(self, g: np.ndarray) -> np.ndarray:
+        """Map (N, 3) gradient directions in voxel coordinates to unit world normals.
+
+        A gradient transforms with the inverse transpose of the linear part.
+        """
+        w = np.asarray(g, dtype=np.float64) @ np.linalg.inv(self.affine[:3, :3])
+        return w / np.maximum(np.linalg.norm(w, axis=1, keepdims=True), 1e-300)
+
+
+def spacing_affine(spacing=None) -> np.ndarray:
+    """A diagonal affine for a voxel spacing (scalar or 3 numbers; default 1)."""
+    if spacing is None:
+        sp = np.ones(3)
+    else:
+        sp = np.broadcast_to(np.asarray(spacing, dtype=np.float64).reshape(-1), (3,)).copy() \
+            if np.size(spacing) in (1, 3) else None
+        if sp is None:
+            raise ValidationError(f"voxel spacing must be one or three numbers, got {spacing!r}")
+    if not np.all(np.isfinite(sp)) or np.any(sp <= 0):
+        raise ValidationError(f"voxel spacing must be finite and > 0, got {sp.tolist()}")
+    aff = np.eye(4)
+    aff[[0, 1, 2], [0, 1, 2]] = sp
+    return aff
+
+
+def check_volume_array(data, source: str = "<array>", fill_nan: float | None = None) -> np.ndarray:
+    """Validate a volume array: 3-D (trailing singleton axes dropped), numeric, finite.
+
+    Args:
+        data: array-like.
+        source: name used in error messages.
+        fill_nan: replace NaN voxels with this value instead of failing.
+
+    Returns:
+        (I, J, K) float64 C-contiguous array.
+
+    Raises:
+        ValidationError: wrong dimensionality, too small, non-numeric or non-finite values.
+    """
+    try:
+        arr = np.asarray(data)
+    except Exception as exc:  # noqa: BLE001 - anything array-like may fail its own way
+        raise ValidationError(f"{source}: not an array ({exc})") from exc
+    if arr.dtype.kind not in "biuf":
+        raise ValidationError(f"{source}: volume must hold real numbers, got dtype {arr.dtype}")
+    while arr.ndim > 3 and arr.shape[-1] == 1:
+        arr = arr[..., 0]
+    if arr.ndim != 3:
+        raise ValidationError(f"{source}: a volume must be 3-D, got a {arr.ndim}-D array of "
+                              f"shape {arr.shape}" + (" (a single image? stack slices into a "
+                                                      "3-D array)" if arr.ndim == 2 else ""))
+    if min(arr.shape) < 2:
+        raise ValidationError(f"{source}: every axis needs at least 2 voxels, got shape "
+                              f"{arr.shape}")
+    arr = np.ascontiguousarray(arr, dtype=np.float64)
+    if fill_nan is not None:
+        if not np.isfinite(fill_nan):
+            raise ValidationError(f"fill_nan must be finite, got {fill_nan}")
+        arr = np.where(np.isnan(arr), float(fill_nan), arr)
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        first = tuple(int(x) for x in np.argwhere(bad)[0])
+        kind = "NaN" if np.isnan(arr[first]) else "infinite"
+        raise ValidationError(f"{source}: volume holds {int(bad.sum())} non-finite voxel(s) "
+                              f"(first: {kind} at index {first}); clean the data or pass "
+                              f"fill_nan=<value>")
+    return arr
+
+
+def _suffix(path: Path) -> str:
+    name = path.name.lower()
+    return ".nii.gz" if name.endswith(".nii.gz") else path.suffix.lower()
+
+
+def read_volume(path, *, shape=None, dtype=None, spacing=None, key: str | None = None,
+                byte_order: str = "<", offset: int = 0, fill_nan: float | None = None) -> Volume:
+    """Read a scalar volume.
+
+    Args:
+        path: a ``.nii``/``.nii.gz`` (NIfTI, its affine is used), ``.npy``, ``.npz`` (the
+            array named ``key``, else the only one, else ``volume``/``data``), ``.tif``/
+            ``.tiff`` (a multi-page stack), a folder of TIFF slices (sorted by name), or a
+            ``.raw``/``.bin`` file (needs ``shape`` and ``dtype``).
+        shape: (I, J, K) of a raw file (C order).
+        dtype: NumPy dtype of a raw file (e.g. ``"uint8"``, ``"int16"``).
+        spacing: voxel spacing (scalar or 3 numbers) for formats without one; for NIfTI it
+            replaces the header's zooms while keeping the orientation.
+        key: array name inside an ``.npz``.
+        byte_order: ``"<"`` little or ``">"`` big endian, raw files only.
+        offset: bytes to skip at the start of a raw file (a header).
+        fill_nan: replace NaN voxels by this value instead of raising.
+
+    Returns:
+        The Volume.
+
+    Raises:
+        FileFormatError: missing file, unknown or unreadable format.
+        ValidationError: the data is not a finite 3-D volume, or bad arguments.
+    """
+    path = Path(path)
+    src = str(path)
+    if not path.exists():
+        raise FileFormatError(f"{src}: no such file")
+    if path.is_dir():
+        data = _read_tiff_folder(path)
+        return Volume(check_volume_array(data, src, fill_nan), spacing_affine(spacing), src)
+    suf = _suffix(path)
+    if suf in (".nii", ".nii.gz"):
+        data, affine = _read_nifti(path)
+        if spacing is not None:
+            sp = np.diag(spacing_affine(spacing))[:3]
+            affine = affine.copy()
+            affine[:3, :3] = affine[:3, :3] / np.linalg.norm(affine[:3, :3], axis=0) * sp
+        return Volume(check_volume_array(data, src, fill_nan), affine, src)
+    if suf == ".npy":
+        data = _guard(src, "NumPy .npy", lambda: np.load(path, allow_pickle=False))
+    elif suf == ".npz":
+        data = _read_npz(path, key)
+    elif suf in (".tif", ".tiff"):
+        data = _read_tiff(path)
+    elif suf in (".raw", ".bin"):
+        data = _read_raw(path, shape, dtype, byte_order, offset)
+    else:
+        raise FileFormatError(f"{src}: unknown volume format '{suf or path.name}'; "
+                              f"expected one of {', '.join(VOLUME_SUFFIXES)} or a folder of "
+                              f"TIFF slices")
+    return Volume(check_volume_array(data, src, fill_nan), spacing_affine(spacing), src)
+
+
+def _guard(src: str, what: str, fn):
+    try:
+        return fn()
+    except FileFormatError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - readers raise many exception types
+        raise FileFormatError(f"{src}: not a readable {what} file ({type(exc).__name__}: "
+                              f"{exc})") from exc
+
+
+def _read_nifti(path: Path):
+    import nibabel
+
+    def load():
+        img = nibabel.load(str(path))
+        return np.asanyarray(img.dataobj), np.asarray(img.affine, dtype=np.float64)
+
+    return _guard(str(path), "NIfTI", load)
+
+
+def _read_npz(path: Path, key):
+    def load():
+        with np.load(path, allow_pickle=False) as z:
+            names = list(z.files)
+            if key is not None:
+                if key not in names:
+                    raise FileFormatError(f"{path}: no array '{key}' in the .npz (it holds "
+                                          f"{', '.join(names) or 'nothing'})")
+                return z[key]
+            if len(names) == 1:
+                return z[names[0]]
+            for k in ("volume", "data"):
+                if k in names:
+                    return z[k]
+            raise FileFormatError(f"{path}: the .npz holds {len(names)} arrays "
+                                  f"({', '.join(names) or 'none'}); name one with key=")
+
+    return _guard(str(path), "NumPy .npz", load)
+
+
+def _tiff_to_xyz(arr: np.ndarray) -> np.ndarray:
+    if arr.ndim == 3:
+        return np.transpose(arr, (2, 1, 0))
+    return arr  # wrong dimensionality is reported by check_volume_array
+
+
+def _read_tiff(path: Path):
+    import tifffile
+
+    return _tiff_to_xyz(_guard(str(path), "TIFF", lambda: tifffile.imread(str(path))))
+
+
+def _read_tiff_folder(path: Path):
+    import tifffile
+
+    files = sorted(p for p in path.iterdir() if p.suffix.lower() in (".tif", ".tiff"))
+    if not files:
+        raise FileFormatError(f"{path}: folder holds no .tif/.tiff slices")
+    slices = [_guard(str(f), "TIFF", lambda f=f: tifffile.imread(str(f))) for f in files]
+    shapes = {s.shape for s in slices}
+    if len(shapes) != 1 or slices[0].ndim != 2:
+        raise FileFormatError(f"{path}: slices must be 2-D images of one shape, got "
+                              f"{sorted(shapes)}")
+    return _tiff_to_xyz(np.stack(slices))
+
+
+def _read_raw(path: Path, shape, dtype, byte_order, offset):
+    if shape is None or dtype is None:
+        raise ValidationError(f"{path}: a raw volume needs shape=(I, J, K) and dtype=")
+    try:
+        shp = tuple(int(s) for s in shape)
+    except (TypeError, ValueError) as exc:
+        raise ValidationError(f"raw shape must be three integers, got {shape!r}") from exc
+    if len(shp) != 3 or min(shp) < 1:
+        raise ValidationError(f"raw shape must be three positive integers, got {shape!r}")
+    if byte_order not in ("<", ">"):
+        raise ValidationError(f"byte_order must be '<' or '>', got {byte_order!r}")
+    try:
+        dt = np.dtype(dtype).newbyteorder(byte_order)
+    except TypeError as exc:
+        raise ValidationError(f"unknown raw dtype {dtype!r}") from exc
+    if int(offset) < 0:
+        raise ValidationError(f"raw offset must be >= 0, got {offset}")
+    need = int(np.prod(shp)) * dt.itemsize + int(offset)
+    have = path.stat().st_size
+    if have != need:
+        raise FileFormatError(f"{path}: raw file has {have} bytes, shape {shp} of {dt.name} "
+                              f"with offset {offset} needs {need}")
+    data = np.fromfile(path, dtype=dt, offset=int(offset))
+    return data.reshape(shp)
