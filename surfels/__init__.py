@@ -9,14 +9,16 @@ from .params import Params
 from .physics.neighbors import neighbor_pairs
 from .physics.potentials import energy, forces
 from .physics.simulation import Simulation
+from .render import Camera, render_animation, render_frame
 from .shapes import particle, plane, rest_spacing, sphere, torus
 from .system import R11, ParticleSystem, natural_spacing, radius, rotation_matrix
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "FileFormatError", "NotBuiltError", "ParticleSystem", "Params", "R11", "ScriptError",
+    "Camera", "FileFormatError", "NotBuiltError", "ParticleSystem", "Params", "R11", "ScriptError",
     "Simulation", "SurfelsError", "ValidationError", "energy", "forces", "load",
-    "natural_spacing", "neighbor_pairs", "particle", "plane", "radius", "rest_spacing",
+    "natural_spacing", "neighbor_pairs", "particle", "plane", "radius", "render_animation",
+    "render_frame", "rest_spacing",
     "rotation_matrix", "save", "sphere", "torus",
 ]

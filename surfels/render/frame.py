@@ -1,0 +1,421 @@
+"""Render one frame: particle systems as oriented octagonal discs, meshes as triangles.
+
+Shading is ambient + Lambert under one directional light fixed to the camera (up, left
+and behind the eye), two-sided: a surface seen from behind is lit through its flipped
+normal and tinted towards ``back_color`` so that back faces read as back faces.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import ValidationError
+from ..system import ParticleSystem, radius as particle_radius
+from . import raster
+from .camera import Camera
+from .colors import _check_rgb, is_rgb, particle_colors
+
+OCTAGON_APOTHEM = float(np.cos(np.pi / 8))
+"""Center-to-side distance of a regular octagon of circumradius 1."""
+OCTAGON_AREA = float(2.0 * np.sqrt(2.0))
+"""Area of a regular octagon of circumradius 1 (0.9003 of the circle's pi)."""
+
+DEFAULT_LIGHT = (-0.35, 0.45, -1.0)
+"""Direction towards the light in camera space (x right, y up, z forward)."""
+DEFAULT_BACK_COLOR = (0.62, 0.16, 0.2)
+"""Tint of back faces."""
+DEFAULT_MESH_COLOR = (0.78, 0.8, 0.86)
+"""Albedo of meshes."""
+
+
+@dataclass
+class Mesh:
+    """A triangle mesh as plain arrays.
+
+    Attributes:
+        vertices: (V, 3) float64 positions.
+        faces: (F, 3) int64 vertex indices, counter-clockwise seen from the front.
+        normals: (V, 3) float64 unit vertex normals, or None (flat shading).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    normals: np.ndarray | None = None
+
+
+def as_mesh(mesh, smooth: bool = True) -> Mesh:
+    """Read a mesh from a trimesh.Trimesh, anything with ``vertices`` and ``faces``, or a
+    tuple (vertices, faces[, vertex_normals]).
+
+    Args:
+        mesh: the mesh.
+        smooth: take vertex normals (given, or trimesh's) for smooth shading; else flat.
+    """
+    normals = None
+    if isinstance(mesh, Mesh):
+        v, f, normals = mesh.vertices, mesh.faces, mesh.normals
+    elif isinstance(mesh, (tuple, list)):
+        if len(mesh) not in (2, 3):
+            raise ValidationError("a mesh tuple is (vertices, faces) or (vertices, faces, "
+                                  f"normals), got {len(mesh)} items")
+        v, f = mesh[0], mesh[1]
+        normals = mesh[2] if len(mesh) == 3 else None
+    elif hasattr(mesh, "vertices") and hasattr(mesh, "faces"):
+        v, f = mesh.vertices, mesh.faces
+        if smooth:
+            normals = getattr(mesh, "vertex_normals", None)
+            if normals is None:
+                normals = getattr(mesh, "normals", None)
+    else:
+        raise ValidationError(f"cannot draw a {type(mesh).__name__} as a mesh: give a "
+                              "trimesh.Trimesh, (vertices, faces) or (vertices, faces, normals)")
+    v = np.asarray(v, dtype=np.float64)
+    f = np.asarray(f)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise ValidationError(f"mesh vertices must be (V, 3), got {v.shape}")
+    if f.size == 0:
+        f = f.reshape(0, 3)
+    if f.ndim != 2 or f.shape[1] != 3 or not np.issubdtype(f.dtype, np.integer):
+        raise ValidationError(f"mesh faces must be (F, 3) integers, got {f.dtype} {f.shape}")
+    if f.size and (f.min() < 0 or f.max() >= v.shape[0]):
+        raise ValidationError(f"mesh faces index vertices out of range 0..{v.shape[0] - 1}")
+    if not np.all(np.isfinite(v)):
+        raise ValidationError("mesh vertices hold a non-finite value")
+    if normals is not None and smooth:
+        normals = np.asarray(normals, dtype=np.float64)
+        if normals.shape != v.shape or not np.all(np.isfinite(normals)):
+            raise ValidationError(f"mesh normals must be finite (V, 3) = {v.shape}, "
+                                  f"got {normals.shape}")
+    else:
+        normals = None
+    return Mesh(v, f.astype(np.int64), normals)
+
+
+def as_systems(scene) -> list[ParticleSystem]:
+    """None, one ParticleSystem or a sequence of them -> list of ParticleSystem."""
+    if scene is None:
+        return []
+    if isinstance(scene, ParticleSystem):
+        return [scene]
+    try:
+        systems = list(scene)
+    except TypeError:
+        raise ValidationError(f"expected a ParticleSystem or a list of them, got "
+                              f"{type(scene).__name__}") from None
+    for s in systems:
+        if not isinstance(s, ParticleSystem):
+            raise ValidationError(f"expected ParticleSystem items, got {type(s).__name__}")
+    return systems
+
+
+def as_meshes(mesh, smooth: bool = True) -> list[Mesh]:
+    """None, one mesh or a list of meshes -> list of Mesh."""
+    if mesh is None:
+        return []
+    if isinstance(mesh, list):
+        return [as_mesh(m, smooth) for m in mesh]
+    return [as_mesh(mesh, smooth)]
+
+
+def scene_points(systems, meshes, disc_scale: float = 1.0):
+    """Every point that must stay in view (N, 3) and its radius (N,): particle centers
+    with their disc radii, mesh vertices with none."""
+    pts = [s.positions for s in systems] + [m.vertices for m in meshes]
+    rad = [particle_radius(s.sizes) * disc_scale for s in systems]
+    rad += [np.zeros(m.vertices.shape[0]) for m in meshes]
+    if not pts:
+        return np.zeros((0, 3)), np.zeros(0)
+    return np.concatenate(pts), np.concatenate(rad)
+
+
+def parse_size(size) -> tuple[int, int]:
+    """(width, height) from a pair or a 'WxH' string, validated (1..16384 pixels)."""
+    if isinstance(size, str):
+        parts = size.lower().split("x")
+        if len(parts) != 2:
+            raise ValidationError(f"size must read WxH (e.g. 800x600), got {size!r}")
+        try:
+            size = (int(parts[0]), int(parts[1]))
+        except ValueError:
+            raise ValidationError(f"size must read WxH (e.g. 800x600), got {size!r}") from None
+    try:
+        w, h = (int(size[0]), int(size[1]))
+    except (TypeError, ValueError, IndexError):
+        raise ValidationError(f"size must be (width, height), got {size!r}") from None
+    if len(size) != 2 or w != size[0] or h != size[1] or not (1 <= w <= 16384 and
+                                                             1 <= h <= 16384):
+        raise ValidationError(f"size must be two whole numbers of pixels in 1..16384, "
+                              f"got {size!r}")
+    return w, h
+
+
+@dataclass
+class RenderResult:
+    """One rendered frame and the buffers behind it.
+
+    Attributes:
+        image: (H, W, 3) uint8 final image (after supersampling).
+        depth: (H*ss, W*ss) float64 camera-space depth, +inf where empty.
+        kind: (H*ss, W*ss) int8: 0 empty, 1 particle disc, 2 mesh triangle.
+        index: (H*ss, W*ss) int32: index of the disc (particles of all systems in
+            order) or triangle (faces of all meshes in order) seen at each pixel.
+        camera: the camera used (fitted when none was given).
+        supersample: the supersampling factor ss.
+    """
+
+    image: np.ndarray
+    depth: np.ndarray
+    kind: np.ndarray
+    index: np.ndarray
+    camera: Camera
+    supersample: int
+
+
+def _unit(v, name) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64).reshape(-1)
+    if v.shape != (3,) or not np.all(np.isfinite(v)) or np.linalg.norm(v) < 1e-12:
+        raise ValidationError(f"{name} must be a nonzero 3-vector, got {v!r}")
+    return v / np.linalg.norm(v)
+
+
+def _tangents(n: np.ndarray):
+    """Two unit tangents (N, 3) per unit normal: a stable frame for the octagon."""
+    ref = np.zeros_like(n)
+    axis = np.argmin(np.abs(n), axis=1)
+    ref[np.arange(n.shape[0]), axis] = 1.0
+    t1 = np.cross(n, ref)
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    return t1, np.cross(n, t1)
+
+
+def _shade(albedo, nlit, light, ambient, diffuse):
+    lam = np.clip(nlit @ light, 0.0, None)
+    return np.clip(albedo * (ambient + diffuse * lam)[:, None], 0.0, 1.0).astype(np.float32)
+
+
+def _bin(y0, y1, h):
+    n_strips = max(1, -(-h // raster.STRIP_ROWS))
+    return raster.bin_rows(y0, y1, raster.STRIP_ROWS, n_strips)
+
+
+def _draw_discs(buf, cam, systems, colors, W, H, light, ambient, diffuse, back_color,
+                back_mix, disc_scale):
+    color, depth, kind, index = buf
+    pos = np.concatenate([s.positions for s in systems])
+    nrm = np.concatenate([s.normals for s in systems])
+    nrm = nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
+    circ = np.concatenate([particle_radius(s.sizes) for s in systems]) * disc_scale
+    albedo = np.concatenate(colors).astype(np.float64)
+    rot = cam.basis()
+    c = (pos - cam.eye) @ rot.T
+    n = nrm @ rot.T
+    t1w, t2w = _tangents(nrm)
+    t1, t2 = t1w @ rot.T, t2w @ rot.T
+    persp = cam.projection == "perspective"
+    # the side seen is constant over a planar disc: n . (point on it - eye)
+    facing = np.einsum("ij,ij->i", n, c) if persp else n[:, 2]
+    front = facing < 0
+    seen = np.where(front[:, None], n, -n)
+    alb = np.where(front[:, None], albedo, (1 - back_mix) * albedo + back_mix * back_color)
+    rgb = _shade(alb, seen, light, ambient, diffuse)
+    # camera-space bounding box of the disc's circle, projected
+    ext = circ[:, None] * np.sqrt(np.clip(1.0 - n * n, 0.0, 1.0))
+    if persp:
+        f = cam.focal(H)
+        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)],
+                         dtype=np.float64)
+        corners = c[:, None, :] + signs[None] * ext[:, None, :]
+        zc = corners[..., 2]
+        ok = zc.min(axis=1) > cam.near
+        zc = np.where(zc > cam.near, zc, cam.near)
+        u = W / 2.0 + f * corners[..., 0] / zc
+        v = H / 2.0 - f * corners[..., 1] / zc
+        umin, umax, vmin, vmax = u.min(1), u.max(1), v.min(1), v.max(1)
+    else:
+        f = cam.scale(H)
+        ok = np.ones(len(c), bool)
+        u0, v0 = W / 2.0 + f * c[:, 0], H / 2.0 - f * c[:, 1]
+        umin, umax = u0 - f * ext[:, 0], u0 + f * ext[:, 0]
+        vmin, vmax = v0 - f * ext[:, 1], v0 + f * ext[:, 1]
+    box = np.empty((len(c), 4), np.int64)
+    box[:, 0] = np.clip(np.floor(umin - 0.5), 0, W)
+    box[:, 1] = np.clip(np.ceil(umax + 0.5), 0, W)
+    box[:, 2] = np.clip(np.floor(vmin - 0.5), 0, H)
+    box[:, 3] = np.clip(np.ceil(vmax + 0.5), 0, H)
+    box[~ok | (box[:, 1] <= box[:, 0]), 3] = -1
+    offsets, ids = _bin(box[:, 2], box[:, 3], H)
+    raster.raster_discs(color, depth, kind, index, offsets, ids, raster.STRIP_ROWS, box,
+                        np.ascontiguousarray(c), np.ascontiguousarray(n),
+                        np.ascontiguousarray(t1), np.ascontiguousarray(t2),
+                        circ * OCTAGON_APOTHEM, rgb, persp, W / 2.0, H / 2.0, f, cam.near)
+
+
+def _draw_meshes(buf, cam, meshes, W, H, light, ambient, diffuse, back_color, back_mix,
+                 mesh_color, mode, wire_color, wire_width, background):
+    color, depth, kind, index = buf
+    rot = cam.basis()
+    persp = cam.projection == "perspective"
+    tri_v, tri_n, tri_alb = [], [], []
+    colors = [mesh_color] * len(meshes) if is_rgb(mesh_color) else list(mesh_color)
+    if len(colors) != len(meshes):
+        raise ValidationError(f"mesh_color holds {len(colors)} colors for {len(meshes)} meshes")
+    for m, mc in zip(meshes, colors):
+        if m.faces.shape[0] == 0:
+            continue
+        tri_v.append(m.vertices[m.faces])
+        tri_n.append(None if m.normals is None else m.normals[m.faces])
+        rgb = np.asarray(mc, np.float64).reshape(3)
+        tri_alb.append(np.tile(rgb, (m.faces.shape[0], 1)))
+    if not tri_v:
+        return
+    tv = np.concatenate(tri_v)  # (T, 3, 3) world
+    cv = (tv - cam.eye) @ rot.T  # camera space
+    # face normal from the winding, in world space (camera space is left-handed)
+    ng = np.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0]) @ rot.T
+    ng_len = np.linalg.norm(ng, axis=1, keepdims=True)
+    ng = ng / np.where(ng_len > 0, ng_len, 1.0)
+    vn = []
+    for tn, tvk in zip(tri_n, tri_v):
+        k = tvk.shape[0]
+        vn.append(np.repeat(np.zeros((k, 1, 3)), 3, axis=1) if tn is None else tn @ rot.T)
+    vn = np.concatenate(vn)
+    flat = np.concatenate([np.full(t.shape[0], tn is None) for tn, t in zip(tri_n, tri_v)])
+    vn[flat] = ng[flat][:, None, :]
+    facing = np.einsum("ij,ij->i", ng, cv[:, 0]) if persp else ng[:, 2]
+    front = facing < 0
+    vn = np.where(front[:, None, None], vn, -vn)
+    alb = np.concatenate(tri_alb)
+    alb_b = (1 - back_mix) * alb + back_mix * back_color
+    z = cv[..., 2]
+    if persp:
+        f = cam.focal(H)
+        ok = z.min(axis=1) > cam.near
+        zs = np.where(z > cam.near, z, cam.near)
+        sx = W / 2.0 + f * cv[..., 0] / zs
+        sy = H / 2.0 - f * cv[..., 1] / zs
+    else:
+        f = cam.scale(H)
+        ok = z.min(axis=1) > cam.near
+        sx = W / 2.0 + f * cv[..., 0]
+        sy = H / 2.0 - f * cv[..., 1]
+    box = np.empty((len(cv), 4), np.int64)
+    box[:, 0] = np.clip(np.floor(sx.min(1) - 0.5), 0, W)
+    box[:, 1] = np.clip(np.ceil(sx.max(1) + 0.5), 0, W)
+    box[:, 2] = np.clip(np.floor(sy.min(1) - 0.5), 0, H)
+    box[:, 3] = np.clip(np.ceil(sy.max(1) + 0.5), 0, H)
+    box[~ok | (box[:, 1] <= box[:, 0]), 3] = -1
+    offsets, ids = _bin(box[:, 2], box[:, 3], H)
+    raster.raster_triangles(
+        color, depth, kind, index, offsets, ids, raster.STRIP_ROWS, box,
+        np.ascontiguousarray(sx), np.ascontiguousarray(sy), np.ascontiguousarray(z),
+        np.ascontiguousarray(vn), front, alb.astype(np.float32), alb_b.astype(np.float32),
+        light, float(ambient), float(diffuse), mode in ("shaded", "both"),
+        mode in ("wireframe", "both"), np.asarray(wire_color, np.float32),
+        0.5 * float(wire_width), np.asarray(background, np.float32), persp, cam.near)
+
+
+def default_camera(systems, meshes, size, view=None, projection="perspective",
+                   disc_scale: float = 1.0) -> Camera:
+    """A camera at ``view`` = (azimuth, elevation) degrees fitted to the scene."""
+    kw = {} if view is None else {"azimuth": float(view[0]), "elevation": float(view[1])}
+    cam = Camera.from_view(projection=projection, **kw)
+    pts, rad = scene_points(systems, meshes, disc_scale)
+    return cam.fit(pts, rad, aspect=size[0] / size[1])
+
+
+def render_buffers(scene=None, camera: Camera | None = None, size=(800, 600),
+                   color="system", mesh=None, *, particles: bool = True,
+                   mesh_mode: str = "shaded", mesh_color=DEFAULT_MESH_COLOR,
+                   smooth: bool = True, wire_color=(0.08, 0.08, 0.1), wire_width: float = 1.0,
+                   supersample: int = 1, background=(1.0, 1.0, 1.0), light=DEFAULT_LIGHT,
+                   ambient: float = 0.3, diffuse: float = 0.7,
+                   back_color=DEFAULT_BACK_COLOR, back_mix: float = 0.65,
+                   pairs=None, vrange=None, disc_scale: float = 1.0, view=None,
+                   projection: str = "perspective", colors=None) -> RenderResult:
+    """Render a frame and keep its depth and index buffers (see ``render_frame``)."""
+    W, H = parse_size(size)
+    ss = int(supersample)
+    if ss != supersample or not 1 <= ss <= 8:
+        raise ValidationError(f"supersample must be a whole number in 1..8, got {supersample}")
+    if mesh_mode not in ("shaded", "wireframe", "both"):
+        raise ValidationError(f"mesh_mode must be 'shaded', 'wireframe' or 'both', "
+                              f"got {mesh_mode!r}")
+    for name, val in (("ambient", ambient), ("diffuse", diffuse), ("back_mix", back_mix)):
+        if not (np.isfinite(val) and 0 <= val <= 1):
+            raise ValidationError(f"{name} must be in [0, 1], got {val}")
+    if not (np.isfinite(disc_scale) and disc_scale > 0):
+        raise ValidationError(f"disc_scale must be > 0, got {disc_scale}")
+    if not (np.isfinite(wire_width) and wire_width > 0):
+        raise ValidationError(f"wire_width must be > 0 pixels, got {wire_width}")
+    bg = _check_rgb(background, "background")
+    back = _check_rgb(back_color, "back_color").astype(np.float64)
+    wire_rgb = _check_rgb(wire_color, "wire_color")
+    mcols = [mesh_color] if is_rgb(mesh_color) else list(mesh_color)
+    for mc in mcols:
+        _check_rgb(mc, "mesh_color")
+    lvec = _unit(light, "light")
+
+    systems = [s for s in as_systems(scene) if s.n > 0] if particles else []
+    meshes = as_meshes(mesh, smooth)
+    if camera is None:
+        camera = default_camera(as_systems(scene), meshes, (W, H), view, projection,
+                                disc_scale)
+    elif not isinstance(camera, Camera):
+        raise ValidationError(f"camera must be a surfels.Camera, got {type(camera).__name__}")
+
+    w, h = W * ss, H * ss
+    color_buf = np.empty((h, w, 3), np.float32)
+    color_buf[:] = bg
+    depth = np.full((h, w), np.inf)
+    kind = np.zeros((h, w), np.int8)
+    index = np.full((h, w), -1, np.int32)
+    buf = (color_buf, depth, kind, index)
+    if systems:
+        all_systems = as_systems(scene)
+        if colors is None:
+            colors = particle_colors(all_systems, color, pairs, vrange)
+        elif len(colors) != len(all_systems):
+            raise ValidationError(f"colors holds {len(colors)} arrays for "
+                                  f"{len(all_systems)} systems")
+        colors = [c for s, c in zip(all_systems, colors) if s.n > 0]
+        _draw_discs(buf, camera, systems, colors, w, h, lvec, ambient, diffuse, back,
+                    back_mix, disc_scale)
+    if meshes:
+        _draw_meshes(buf, camera, meshes, w, h, lvec, ambient, diffuse, back, back_mix,
+                     mesh_color, mesh_mode, wire_rgb, wire_width * ss, bg)
+    img = color_buf
+    if ss > 1:
+        img = img.reshape(H, ss, W, ss, 3).mean(axis=(1, 3))
+    image = np.clip(np.rint(img * 255.0), 0, 255).astype(np.uint8)
+    return RenderResult(image, depth, kind, index, camera, ss)
+
+
+def render_frame(scene=None, camera: Camera | None = None, size=(800, 600), color="system",
+                 mesh=None, **kw) -> np.ndarray:
+    """Render particle systems and/or meshes offscreen to an RGB image.
+
+    Particles are oriented octagonal discs of their radius (thesis §8.0), hidden
+    surfaces removed with a z-buffer (§10), colored by an attribute (§10).
+
+    Args:
+        scene: a ParticleSystem, a list of them, or None (meshes only).
+        camera: a ``Camera``; None fits a new one (azimuth/elevation ``view``) to the scene.
+        size: (width, height) pixels, or 'WxH'.
+        color: attribute name (system, size, selection, active, pair, curvature, normal),
+            an RGB triple, or per-system arrays; see ``surfels.render.colors``.
+        mesh: a mesh (trimesh.Trimesh, (V, F) or (V, F, N)) or a list of them.
+        **kw: particles (draw the discs, default True), mesh_mode ('shaded',
+            'wireframe', 'both'), mesh_color, smooth (vertex normals), wire_color,
+            wire_width (pixels), supersample (1..8, box-filtered), background,
+            light (camera-space direction to the light), ambient, diffuse, back_color,
+            back_mix (how far back faces lean to back_color), pairs (pair ids per
+            system for color='pair'), vrange (colormap range), disc_scale (octagon
+            circumradius / particle radius), view ((az, el) for the fitted camera),
+            projection ('perspective' or 'orthographic', for the fitted camera).
+
+    Returns:
+        (H, W, 3) uint8 image.
+    """
+    return render_buffers(scene, camera, size, color, mesh, **kw).image
