@@ -1,0 +1,321 @@
+"""Triangulation of an oriented particle system (thesis §8.1), made closed and manifold.
+
+The thesis' algorithm (after Szeliski & Tonnesen's):
+
+1. Candidate triangles are triples of mutual neighbors.
+2. A candidate is kept when its circumscribing sphere -- the smallest sphere through
+   its three corners, centred on the circumcentre in the triangle's plane -- holds no
+   other neighboring particle (Delaunay in 3D).
+3. The degenerate-triangle filter: no side longer than ``3.0 x rad`` and every angle
+   between 25 and 130 degrees.
+4. The corners are stored counter-clockwise about the particles' normals (the three
+   normals lie in one half space), so every edge has a direction.
+5. A second pass fills every three-edge cycle of edges that belong to one triangle each.
+
+Beyond the thesis (its §10 asks for it) the side limit of an edge comes from the radii
+of its two end particles, ``side_factor x (rad_a + rad_b) / 2``, so heterogeneous
+systems triangulate; a candidate's normal must lie within ``max_normal_angle`` of
+its corners' particle normals; and :mod:`surfels.mesh.closing` turns the candidates
+into a manifold, consistently oriented mesh and closes the small holes that remain
+(see there).
+
+Everything runs through the particles' neighbor structure
+(:func:`surfels.physics.neighbors.half_list`) in numba kernels, so the work is O(N).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from ..errors import ValidationError
+from ..physics.neighbors import half_list
+from ..system import R11, ParticleSystem
+from .closing import close_holes, fill_three_cycles, select_manifold
+from .types import Mesh
+
+#: Thesis §8.1: no side longer than 3.0 x rad.
+SIDE_FACTOR = 3.0
+#: Thesis §8.1: all three angles between 25 and 130 degrees.
+MIN_ANGLE = 25.0
+MAX_ANGLE = 130.0
+
+
+def full_adjacency(n: int, offsets: np.ndarray, nbr: np.ndarray):
+    """Symmetric CSR adjacency (each row sorted) from a half list.
+
+    Args:
+        n: number of particles.
+        offsets, nbr: the half list of :func:`half_list` (j > i in row i).
+
+    Returns:
+        (offsets (n+1,), neighbors (2M,)) int64.
+    """
+    i = np.repeat(np.arange(n, dtype=np.int64), np.diff(offsets))
+    src = np.concatenate([i, nbr])
+    dst = np.concatenate([nbr, i])
+    order = np.lexsort((dst, src))
+    src, dst = src[order], dst[order]
+    off = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(src, minlength=n), out=off[1:])
+    return off, np.ascontiguousarray(dst)
+
+
+@njit(cache=True, inline="always")
+def _dist2(pos, a, b):
+    dx = pos[a, 0] - pos[b, 0]
+    dy = pos[a, 1] - pos[b, 1]
+    dz = pos[a, 2] - pos[b, 2]
+    return dx * dx + dy * dy + dz * dz
+
+
+@njit(cache=True)
+def _triangle(i, j, k, pos, nrm, rad, off, adj, side_factor, cos_min, cos_max, cos_normal,
+              out_tri, out_score, slot, write):
+    """Test triple (i, j, k); on success optionally write it at ``slot``. Returns 1/0."""
+    # heterogeneous side limit: side_factor x mean radius of the end particles
+    for (a, b) in ((i, j), (j, k), (k, i)):
+        lim = side_factor * 0.5 * (rad[a] + rad[b])
+        if _dist2(pos, a, b) > lim * lim:
+            return 0
+    ax = pos[j, 0] - pos[i, 0]
+    ay = pos[j, 1] - pos[i, 1]
+    az = pos[j, 2] - pos[i, 2]
+    bx = pos[k, 0] - pos[i, 0]
+    by = pos[k, 1] - pos[i, 1]
+    bz = pos[k, 2] - pos[i, 2]
+    cx = ay * bz - az * by
+    cy = az * bx - ax * bz
+    cz = ax * by - ay * bx
+    c2 = cx * cx + cy * cy + cz * cz
+    if c2 <= 0.0:
+        return 0
+    # angles from the three corner dot products
+    worst = -2.0
+    for (p, q, r) in ((i, j, k), (j, k, i), (k, i, j)):
+        ux = pos[q, 0] - pos[p, 0]
+        uy = pos[q, 1] - pos[p, 1]
+        uz = pos[q, 2] - pos[p, 2]
+        vx = pos[r, 0] - pos[p, 0]
+        vy = pos[r, 1] - pos[p, 1]
+        vz = pos[r, 2] - pos[p, 2]
+        cosang = (ux * vx + uy * vy + uz * vz) / math.sqrt(
+            (ux * ux + uy * uy + uz * uz) * (vx * vx + vy * vy + vz * vz))
+        if cosang > cos_min or cosang < cos_max:
+            return 0
+        if -cosang > worst:
+            worst = -cosang
+    # orientation: counter-clockwise about the corners' normals
+    sx = nrm[i, 0] + nrm[j, 0] + nrm[k, 0]
+    sy = nrm[i, 1] + nrm[j, 1] + nrm[k, 1]
+    sz = nrm[i, 2] + nrm[j, 2] + nrm[k, 2]
+    flip = cx * sx + cy * sy + cz * sz < 0.0
+    inv = 1.0 / math.sqrt(c2)
+    fx, fy, fz = cx * inv, cy * inv, cz * inv
+    if flip:
+        fx, fy, fz = -fx, -fy, -fz
+    for p in (i, j, k):
+        if fx * nrm[p, 0] + fy * nrm[p, 1] + fz * nrm[p, 2] < cos_normal:
+            return 0
+    # circumcentre: i + ((|a|^2 b - |b|^2 a) x (a x b)) / (2 |a x b|^2)
+    a2 = ax * ax + ay * ay + az * az
+    b2 = bx * bx + by * by + bz * bz
+    wx = a2 * bx - b2 * ax
+    wy = a2 * by - b2 * ay
+    wz = a2 * bz - b2 * az
+    ox = (wy * cz - wz * cy) / (2.0 * c2)
+    oy = (wz * cx - wx * cz) / (2.0 * c2)
+    oz = (wx * cy - wy * cx) / (2.0 * c2)
+    mx, my, mz = pos[i, 0] + ox, pos[i, 1] + oy, pos[i, 2] + oz
+    r2 = (ox * ox + oy * oy + oz * oz) * (1.0 - 1e-9)
+    # empty circumsphere: test the neighbors of the largest corner (their list reaches 2R)
+    t = i
+    if rad[j] > rad[t]:
+        t = j
+    if rad[k] > rad[t]:
+        t = k
+    empty = True
+    for s in range(off[t], off[t + 1]):
+        q = adj[s]
+        if q == i or q == j or q == k:
+            continue
+        dx = pos[q, 0] - mx
+        dy = pos[q, 1] - my
+        dz = pos[q, 2] - mz
+        if dx * dx + dy * dy + dz * dz < r2:
+            empty = False
+            break
+    if not empty:
+        return 0
+    if write:
+        out_tri[slot, 0] = i
+        if flip:
+            out_tri[slot, 1] = k
+            out_tri[slot, 2] = j
+        else:
+            out_tri[slot, 1] = j
+            out_tri[slot, 2] = k
+        out_score[slot] = worst
+    return 1
+
+
+@njit(cache=True)
+def _scan_i(i, pos, nrm, rad, soff, sadj, off, adj, side_factor, cos_min, cos_max, cos_normal,
+            out_tri, out_score, base, write):
+    count = 0
+    for a in range(soff[i], soff[i + 1]):
+        j = sadj[a]
+        if j <= i:
+            continue
+        for b in range(a + 1, soff[i + 1]):
+            k = sadj[b]
+            # k must be a side-neighbor of j too (the kernel re-checks the length)
+            found = False
+            for c in range(soff[j], soff[j + 1]):
+                if sadj[c] == k:
+                    found = True
+                    break
+                if sadj[c] > k:
+                    break
+            if not found:
+                continue
+            count += _triangle(i, j, k, pos, nrm, rad, off, adj, side_factor, cos_min, cos_max,
+                               cos_normal, out_tri, out_score, base + count, write)
+    return count
+
+
+@njit(cache=True)
+def _side_graph(pos, rad, off, adj, side_factor):
+    """Sub-adjacency of the pairs closer than side_factor x mean radius."""
+    n = off.shape[0] - 1
+    keep = np.zeros(adj.shape[0], dtype=np.bool_)
+    soff = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        c = 0
+        for s in range(off[i], off[i + 1]):
+            j = adj[s]
+            lim = side_factor * 0.5 * (rad[i] + rad[j])
+            if _dist2(pos, i, j) <= lim * lim:
+                keep[s] = True
+                c += 1
+        soff[i + 1] = soff[i] + c
+    return soff, adj[keep]
+
+
+@njit(cache=True, parallel=True)
+def _candidates(pos, nrm, rad, soff, sadj, off, adj, side_factor, cos_min, cos_max, cos_normal):
+    n = pos.shape[0]
+    dummy_t = np.empty((1, 3), dtype=np.int64)
+    dummy_s = np.empty(1, dtype=np.float64)
+    counts = np.zeros(n + 1, dtype=np.int64)
+    for i in prange(n):
+        counts[i + 1] = _scan_i(np.int64(i), pos, nrm, rad, soff, sadj, off, adj, side_factor, cos_min,
+                                cos_max, cos_normal, dummy_t, dummy_s, 0, False)
+    for i in range(n):
+        counts[i + 1] += counts[i]
+    m = counts[n]
+    tri = np.empty((m, 3), dtype=np.int64)
+    score = np.empty(m, dtype=np.float64)
+    for i in prange(n):
+        _scan_i(np.int64(i), pos, nrm, rad, soff, sadj, off, adj, side_factor, cos_min, cos_max,
+                cos_normal, tri, score, counts[i], True)
+    return tri, score
+
+
+def candidate_triangles(positions: np.ndarray, normals: np.ndarray, sizes: np.ndarray,
+                        side_factor: float = SIDE_FACTOR, min_angle: float = MIN_ANGLE,
+                        max_angle: float = MAX_ANGLE, max_normal_angle: float = 60.0):
+    """The thesis' first pass: every neighbor triple passing the §8.1 tests.
+
+    Args:
+        positions: (N, 3) particle centres.
+        normals: (N, 3) unit particle normals.
+        sizes: (N,) particle sizes (rad = r(1,1) s / 2).
+        side_factor: an edge a-b may be at most side_factor x (rad_a + rad_b) / 2 long.
+        min_angle, max_angle: bounds of every triangle angle, degrees.
+        max_normal_angle: the triangle's normal must lie within this many degrees of
+            each corner's particle normal.
+
+    Returns:
+        (triangles (T, 3) int64, counter-clockwise about the normals; score (T,) the
+        cosine of the largest angle, negated -- lower is better shaped).
+    """
+    pos = np.ascontiguousarray(positions, dtype=np.float64)
+    nrm = np.ascontiguousarray(normals, dtype=np.float64)
+    sz = np.ascontiguousarray(sizes, dtype=np.float64)
+    n = pos.shape[0]
+    rad = R11 * sz / 2.0
+    if n < 3:
+        return np.zeros((0, 3), dtype=np.int64), np.zeros(0)
+    # The circumradius is at most longest side / (2 sin max_angle) <= 3 x rad_max of the
+    # triangle / (2 sin max_angle), so any particle inside the circumsphere is within
+    # 2R of the largest corner t; half_list's cutoff c reaches c (rad_t + rad_q).
+    ratio = float(sz.min() / sz.max())
+    sin_min = min(math.sin(math.radians(60.0)), math.sin(math.radians(max_angle)))
+    reach = side_factor / sin_min
+    cutoff = max(side_factor / 2.0, reach / (1.0 + ratio)) * 1.02
+    offsets, nbr = half_list(pos, sz, cutoff, 0.0)
+    off, adj = full_adjacency(n, offsets, nbr)
+    soff, sadj = _side_graph(pos, rad, off, adj, float(side_factor))
+    return _candidates(pos, nrm, rad, soff, sadj, off, adj, float(side_factor),
+                       math.cos(math.radians(min_angle)), math.cos(math.radians(max_angle)),
+                       math.cos(math.radians(max_normal_angle)))
+
+
+def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
+                min_angle: float = MIN_ANGLE, max_angle: float = MAX_ANGLE,
+                max_normal_angle: float = 60.0, close: bool = True,
+                max_hole_edges: int = 16, keep_unused: bool = False) -> Mesh:
+    """Triangulate an oriented particle system into a mesh (thesis §8.1 + closing).
+
+    The vertices are the particle centres, the vertex normals the particle normals;
+    faces are counter-clockwise about the normals. With ``close`` the result is
+    manifold and consistently oriented, and every hole of up to ``max_hole_edges``
+    boundary edges is filled, so a closed particle surface gives a closed mesh.
+
+    Args:
+        system: the particle system (normals must be oriented consistently; every
+            particle takes part).
+        side_factor: longest allowed edge a-b, as a multiple of (rad_a + rad_b) / 2
+            (thesis: 3.0 x rad).
+        min_angle, max_angle: the degenerate-triangle filter, degrees (25, 130).
+        max_normal_angle: a face's normal lies within this of its corners' normals.
+        close: run the closing passes (manifold selection, hole filling); False gives
+            the thesis' two passes alone (which may leave overlaps and holes).
+        max_hole_edges: the largest boundary loop (in edges) the closing pass fills.
+        keep_unused: keep particles no face uses as (isolated) vertices.
+
+    Returns:
+        A :class:`Mesh`; ``mesh.particle_index`` maps its vertices to the particles.
+    """
+    if not isinstance(system, ParticleSystem):
+        raise ValidationError(f"triangulate needs a ParticleSystem, got {type(system).__name__}")
+    for name, v, lo, hi in (("side_factor", side_factor, 0.5, 20.0),
+                            ("min_angle", min_angle, 0.0, 60.0),
+                            ("max_angle", max_angle, 60.0, 170.0),
+                            ("max_normal_angle", max_normal_angle, 0.0, 180.0)):
+        if not (np.isfinite(v) and lo <= v <= hi):
+            raise ValidationError(f"triangulate: {name} = {v} must lie in [{lo}, {hi}]")
+    if int(max_hole_edges) != max_hole_edges or max_hole_edges < 3:
+        raise ValidationError(f"triangulate: max_hole_edges must be an integer >= 3, "
+                              f"got {max_hole_edges}")
+    pos = system.positions
+    nrm = system.normals
+    tri, score = candidate_triangles(pos, nrm, system.sizes, side_factor, min_angle, max_angle,
+                                     max_normal_angle)
+    info = {"candidates": int(tri.shape[0])}
+    if close:
+        faces = select_manifold(tri, score, pos, nrm)
+        info["selected"] = int(faces.shape[0])
+        n1 = faces.shape[0]
+        faces = fill_three_cycles(faces, pos, nrm)
+        info["three_cycle_fills"] = int(faces.shape[0] - n1)
+        n2 = faces.shape[0]
+        faces = close_holes(faces, pos, nrm, int(max_hole_edges))
+        info["hole_fills"] = int(faces.shape[0] - n2)
+    else:
+        faces = fill_three_cycles(tri, pos, nrm, manifold=False)
+        info["three_cycle_fills"] = int(faces.shape[0] - tri.shape[0])
+    return Mesh.from_particles(pos, faces, nrm, keep_unused=keep_unused, info=info)
