@@ -1,0 +1,684 @@
+"""Session: the application state behind the script language, the CLI and the UI.
+
+A Session holds numbered particle systems (from 1) and the focus, one Simulation per
+system (systems never interact with each other; ``animate`` steps every one), the
+morph mode and macro submode, the interpolation toggles, dynamics on/off, the camera,
+the physics Params, the STOP/GO flag and a history of executed command lines.
+
+Every script command is one Session method call (surfels/script/commands.py maps
+them). ``execute`` runs a parsed command as a transaction: when it fails the session
+is restored exactly as it was before (``snapshot`` / ``restore``); files it already
+wrote stay written (every write is atomic, so they are complete).
+
+Semantics where the thesis is silent (DESIGN §5):
+- Commands that make particles add them to the focused system (system 1 at start),
+  creating it when it does not exist yet; ``FOCUS k`` creates system k empty.
+- ``ROTATE AXIS`` turns the focused system about the axis through the origin (the
+  ``CENTER x y z`` extension names another point on the axis).
+- ``HIGHLIGHT x y z SIZE = r`` selects exactly the focused system's particles whose
+  centers lie within r of the point (the previous selection is replaced).
+- ``PARTICLE x y z s=`` without a normal takes the normal of the nearest particle of
+  the focused system (+z in an empty system).
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from enum import Enum
+from pathlib import Path
+from typing import Any, Callable, TextIO
+
+import numpy as np
+
+from .errors import (FileFormatError, NotBuiltError, ScriptError, SurfelsError,
+                     ValidationError)
+from .params import Params
+from .physics.simulation import Simulation
+from .script.commands import register_command, unregister_command  # noqa: F401 (re-export)
+from .system import ParticleSystem
+
+__all__ = ["Camera", "LOADERS", "MacroSubmode", "MorphMode", "SAVERS", "Session",
+           "SessionSnapshot", "register_command", "register_loader", "register_saver",
+           "run_script"]
+
+
+class MorphMode(str, Enum):
+    """What the morph does (CORRESPOND MOPS_*; thesis Appendix A 4a-4d)."""
+
+    OFF = "MOPS_OFF"
+    MACRO = "MOPS_MACRO"
+    MICRO = "MOPS_MICRO"
+    BOTH = "MOPS_BOTH"
+
+
+class MacroSubmode(str, Enum):
+    """How the macro morph aligns (CORRESPOND PARAMETERS MOPS_MACRO; 4e). EIGEN is 1, RIGID 0."""
+
+    EIGEN = "EIGEN"
+    RIGID = "RIGID"
+
+
+_CAMERA_DEFAULTS = {"position": (0.0, 0.0, 30.0), "target": (0.0, 0.0, 0.0),
+                    "up": (0.0, 1.0, 0.0), "fov": 45.0, "projection": "perspective"}
+
+
+@dataclass
+class Camera:
+    """The viewer's camera in world space (the renderer and the UI read it).
+
+    Attributes:
+        position: (3,) eye point.
+        target: (3,) point looked at.
+        up: (3,) up direction.
+        fov: vertical field of view in degrees (perspective projection).
+        projection: "perspective" or "orthographic".
+    """
+
+    position: tuple[float, float, float] = _CAMERA_DEFAULTS["position"]
+    target: tuple[float, float, float] = _CAMERA_DEFAULTS["target"]
+    up: tuple[float, float, float] = _CAMERA_DEFAULTS["up"]
+    fov: float = _CAMERA_DEFAULTS["fov"]
+    projection: str = _CAMERA_DEFAULTS["projection"]
+
+    def __post_init__(self):
+        for name in ("position", "target", "up"):
+            v = np.asarray(getattr(self, name), dtype=np.float64).reshape(-1)
+            if v.shape != (3,) or not np.all(np.isfinite(v)):
+                raise ValidationError(f"camera {name} must be three finite numbers")
+            setattr(self, name, tuple(float(x) for x in v))
+        if np.allclose(self.position, self.target):
+            raise ValidationError("camera position and target must differ")
+        if not np.any(self.up):
+            raise ValidationError("camera up must not be 0 0 0")
+        if not (0.0 < float(self.fov) < 180.0):
+            raise ValidationError(f"camera fov must be in (0, 180) degrees, got {self.fov}")
+        if self.projection not in ("perspective", "orthographic"):
+            raise ValidationError(f"camera projection must be perspective or orthographic, "
+                                  f"got {self.projection!r}")
+
+    def reset(self) -> None:
+        """Back to the initial camera specification (CAMERA RESET)."""
+        for k, v in _CAMERA_DEFAULTS.items():
+            setattr(self, k, v)
+
+    def copy(self) -> "Camera":
+        """An independent copy."""
+        return Camera(self.position, self.target, self.up, self.fov, self.projection)
+
+
+# --------------------------------------------------------- file formats
+LOADERS: dict[str, Callable[[Path], ParticleSystem]] = {}
+"""Readers by lower-case suffix: ``fn(path) -> ParticleSystem`` (LOAD)."""
+SAVERS: dict[str, Callable[[ParticleSystem, Path], Any]] = {}
+"""Writers by lower-case suffix: ``fn(system, path)``, atomic (SAVE)."""
+_FUTURE_FORMATS = {
+    ".obj": "triangle meshes (thesis 8.1)", ".stl": "triangle meshes (thesis 8.1)",
+    ".off": "triangle meshes (thesis 8.1)", ".nii": "volumes (use VOLUME)",
+    ".gz": "volumes (use VOLUME)", ".npy": "volumes (use VOLUME)", ".tif": "volumes (use VOLUME)",
+    ".tiff": "volumes (use VOLUME)",
+}
+
+
+def register_loader(suffix: str, fn: Callable[[Path], ParticleSystem]) -> None:
+    """LOAD files ending in ``suffix`` (e.g. ``".obj"``) with ``fn(path) -> ParticleSystem``."""
+    LOADERS[_suffix(suffix)] = fn
+
+
+def register_saver(suffix: str, fn: Callable[[ParticleSystem, Path], Any]) -> None:
+    """SAVE files ending in ``suffix`` with ``fn(system, path)`` (it must write atomically)."""
+    SAVERS[_suffix(suffix)] = fn
+
+
+def _suffix(s: str) -> str:
+    s = str(s).lower()
+    return s if s.startswith(".") else "." + s
+
+
+def _ply_load(path: Path) -> ParticleSystem:
+    from .io import load
+
+    return load(path)
+
+
+def _ply_save(system: ParticleSystem, path: Path) -> None:
+    from .io import save
+
+    save(system, path)
+
+
+register_loader(".ply", _ply_load)
+register_saver(".ply", _ply_save)
+
+
+def _format_for(table: dict, path: Path, verb: str):
+    suffix = path.suffix.lower()
+    if suffix in table:
+        return table[suffix]
+    if suffix in _FUTURE_FORMATS:
+        raise NotBuiltError(f"{verb}: {path.name}: {verb} of {_FUTURE_FORMATS[suffix]} "
+                            "is not built yet")
+    known = ", ".join(sorted(table)) or "none"
+    raise ValidationError(f"{path.name}: unknown file type {suffix or '(no suffix)'!r}; "
+                          f"known: {known}")
+
+
+# ------------------------------------------------------------- snapshot
+_SYS_ARRAYS = ParticleSystem._ARRAYS
+_SCALARS = ("focus", "morph_mode", "macro_submode", "morph_target", "grow", "stretch",
+            "dynamics", "params", "paused", "quit_requested", "max_particles")
+
+
+@dataclass
+class SessionSnapshot:
+    """Everything ``Session.restore`` needs to put a session back; compares by value."""
+
+    systems: dict[int, tuple[ParticleSystem, dict[str, np.ndarray], float]]
+    sims: dict[int, tuple[Simulation, int, list, bool]]
+    scalars: dict[str, Any]
+    camera: Camera
+    history: list[str]
+
+    def __eq__(self, other) -> bool:
+        if not isinstance(other, SessionSnapshot):
+            return NotImplemented
+        if self.systems.keys() != other.systems.keys():
+            return False
+        for k, (_, arrays, scale) in self.systems.items():
+            _, o_arrays, o_scale = other.systems[k]
+            if scale != o_scale or any(
+                    arrays[a].shape != o_arrays[a].shape or not np.array_equal(arrays[a], o_arrays[a])
+                    for a in _SYS_ARRAYS):
+                return False
+        sims = {k: v[1:] for k, v in self.sims.items()}
+        o_sims = {k: v[1:] for k, v in other.sims.items()}
+        return (sims == o_sims and self.scalars == other.scalars
+                and self.camera == other.camera and self.history == other.history)
+
+
+class _NullProgress:
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        return False
+
+    def update(self, done: int) -> None:
+        """Report ``done`` of the total steps."""
+
+
+ProgressFactory = Callable[[str, int], Any]
+
+
+# --------------------------------------------------------------- Session
+class Session:
+    """Numbered particle systems, focus, modes, camera and params (DESIGN §5).
+
+    Args:
+        params: physics constants for every system (default ``Params()``).
+        stdout: where PARTICLE NUMBER and other output go (default ``sys.stdout``).
+        progress: ``factory(description, total)`` returning a context manager with
+            ``update(done)``; the CLI passes a rich progress bar. Default: silent.
+
+    Attributes:
+        systems: {number: ParticleSystem}, numbered from 1.
+        focus: number of the focused system.
+        simulations: {number: Simulation}, created on demand.
+        morph_mode: MorphMode (CORRESPOND MOPS_*).
+        macro_submode: MacroSubmode (CORRESPOND PARAMETERS MOPS_MACRO).
+        morph_target: destination system of MORPH, or None (the other system).
+        grow, stretch: interpolation heuristics on/off (INTERPOLATION).
+        dynamics: physics on/off (DYNAMICS).
+        camera: the Camera.
+        paused: the STOP/GO flag a running morph reads.
+        quit_requested: set by QUIT; a running script stops after that command.
+        history: executed top-level command lines, replayable (file names absolute).
+        max_particles: largest system a MAKE_* command may create (guards typos).
+        base_dir: folder relative file names resolve against outside scripts.
+    """
+
+    def __init__(self, params: Params | None = None, stdout: TextIO | None = None,
+                 progress: ProgressFactory | None = None):
+        self.systems: dict[int, ParticleSystem] = {}
+        self.simulations: dict[int, Simulation] = {}
+        self.focus = 1
+        self.morph_mode = MorphMode.OFF
+        self.macro_submode = MacroSubmode.EIGEN
+        self.morph_target: int | None = None
+        self.grow = False
+        self.stretch = False
+        self.dynamics = True
+        self.camera = Camera()
+        self._params = params or Params()
+        self.paused = False
+        self.quit_requested = False
+        self.history: list[str] = []
+        self.max_particles = 5_000_000
+        self.base_dir = Path.cwd()
+        self.stdout = stdout
+        self.progress_factory = progress
+        self._script_stack: list[Path] = []
+        self._depth = 0
+
+    # -------------------------------------------------------------- state
+    @property
+    def params(self) -> Params:
+        """Physics constants of every system."""
+        return self._params
+
+    @params.setter
+    def params(self, value: Params) -> None:
+        if not isinstance(value, Params):
+            raise ValidationError(f"params must be a Params, got {type(value).__name__}")
+        self._params = value
+        for sim in self.simulations.values():
+            sim.params = value
+
+    @property
+    def system(self) -> ParticleSystem:
+        """The focused system (created empty if it does not exist yet)."""
+        return self._ensure(self.focus)
+
+    def _ensure(self, k: int) -> ParticleSystem:
+        if k not in self.systems:
+            self.systems[k] = ParticleSystem.empty()
+        return self.systems[k]
+
+    def simulation(self, k: int | None = None) -> Simulation:
+        """The Simulation of system k (the focused one by default), created on demand."""
+        k = self.focus if k is None else k
+        sys_k = self._ensure(k)
+        sim = self.simulations.get(k)
+        if sim is None or sim.system is not sys_k:
+            sim = Simulation(sys_k, self._params)
+            sim.dynamics = self.dynamics
+            self.simulations[k] = sim
+        return sim
+
+    def echo(self, text: str) -> None:
+        """Print a line of command output (PARTICLE NUMBER)."""
+        print(text, file=self.stdout or sys.stdout, flush=True)
+
+    def progress(self, description: str, total: int):
+        """A progress reporter (context manager with ``update(done)``) for long commands."""
+        if self.progress_factory is None or total <= 0:
+            return _NullProgress()
+        return self.progress_factory(description, total)
+
+    def snapshot(self) -> SessionSnapshot:
+        """A deep copy of the state (systems, simulations' counters, flags, camera, history)."""
+        return SessionSnapshot(
+            systems={k: (s, {a: getattr(s, a).copy() for a in _SYS_ARRAYS}, s.scale)
+                     for k, s in self.systems.items()},
+            sims={k: (sim, sim.iteration, list(sim.hooks), sim.dynamics)
+                  for k, sim in self.simulations.items()},
+            scalars={name: getattr(self, name) for name in _SCALARS},
+            camera=self.camera.copy(), history=list(self.history))
+
+    def restore(self, snap: SessionSnapshot) -> None:
+        """Put the session back to ``snap`` (the same system objects, with their old arrays)."""
+        self.systems = {}
+        for k, (obj, arrays, scale) in snap.systems.items():
+            for a in _SYS_ARRAYS:
+                setattr(obj, a, arrays[a].copy())
+            obj.scale = scale
+            obj.version += 1
+            self.systems[k] = obj
+        self.simulations = {}
+        for k, (sim, iteration, hooks, dyn) in snap.sims.items():
+            sim.system = self.systems[k]
+            sim.iteration = iteration
+            sim.hooks[:] = hooks
+            sim.dynamics = dyn
+            sim.params = snap.scalars["params"]  # also drops the neighbor list
+            self.simulations[k] = sim
+        for name, value in snap.scalars.items():
+            if name == "params":
+                self._params = value
+            else:
+                setattr(self, name, value)
+        self.camera = snap.camera.copy()
+        self.history = list(snap.history)
+
+    # ----------------------------------------------------------- commands
+    def _check_count(self, n: float, what: str) -> None:
+        if n > self.max_particles:
+            raise ValidationError(
+                f"{what} would make about {n:.3g} particles, more than max_particles = "
+                f"{self.max_particles:,}; use larger particles or raise Session.max_particles")
+
+    def _add(self, new: ParticleSystem) -> np.ndarray:
+        target = self.system
+        start = target.n
+        target.extend(new)
+        return np.arange(start, target.n)
+
+    def default_surface(self, size: float = 1.0) -> np.ndarray:
+        """DEFAULT s=: add the thesis' flat 10 x 10 sheet of ``size`` particles at the origin.
+
+        Returns:
+            Indices of the new particles in the focused system.
+        """
+        from .shapes import plane
+
+        return self._add(plane(10, 10, size, params=self._params))
+
+    def make_sphere(self, radius: float, size: float = 1.0, center=(0.0, 0.0, 0.0)) -> np.ndarray:
+        """MAKE_SPHERE: add a sphere of ``radius`` covered by ``size`` particles."""
+        from .shapes import rest_spacing, sphere
+
+        if np.isfinite(radius) and np.isfinite(size) and size > 0:
+            a = rest_spacing(size, self._params)
+            self._check_count(4 * np.pi * radius ** 2 / (np.sqrt(3) / 2 * a * a), "MAKE_SPHERE")
+        return self._add(sphere(radius, size, center, params=self._params))
+
+    def make_torus(self, major: float, minor: float, size: float = 1.0,
+                   center=(0.0, 0.0, 0.0)) -> np.ndarray:
+        """MAKE_TORUS: add a torus about the z axis (tube ``minor`` around circle ``major``)."""
+        from .shapes import rest_spacing, torus
+
+        if all(np.isfinite(v) for v in (major, minor, size)) and size > 0:
+            a = rest_spacing(size, self._params)
+            self._check_count(4 * np.pi ** 2 * abs(major * minor) / (np.sqrt(3) / 2 * a * a),
+                              "MAKE_TORUS")
+        return self._add(torus(major, minor, size, center, params=self._params))
+
+    def add_particle(self, position, normal=None, size: float = 1.0) -> int:
+        """PARTICLE: add one particle; without a normal it copies the nearest particle's.
+
+        Returns:
+            Index of the new particle in the focused system.
+        """
+        from .shapes import particle
+
+        pos = np.asarray(position, dtype=np.float64).reshape(-1)
+        if normal is None:
+            s = self.systems.get(self.focus)
+            if s is not None and s.n and pos.shape == (3,) and np.all(np.isfinite(pos)):
+                nearest = int(np.argmin(np.sum((s.positions - pos) ** 2, axis=1)))
+                normal = s.normals[nearest]
+            else:
+                normal = (0.0, 0.0, 1.0)
+        return int(self._add(particle(pos, normal, size))[0])
+
+    def particle_count(self) -> int:
+        """PARTICLE NUMBER: particles in the focused system (0 if it does not exist)."""
+        s = self.systems.get(self.focus)
+        return 0 if s is None else s.n
+
+    def delete_selected(self) -> int:
+        """PARTICLE DELETE: delete the focused system's highlighted particles.
+
+        Returns:
+            How many were deleted.
+        """
+        s = self.systems.get(self.focus)
+        if s is None or not s.selected.any():
+            return 0
+        n = int(s.selected.sum())
+        s.remove(s.selected)
+        return n
+
+    def focus_system(self, k: int) -> None:
+        """FOCUS k: focus system k, creating it empty if it does not exist."""
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+            raise ValidationError(f"systems are numbered from 1, got {k!r}")
+        self._ensure(int(k))
+        self.focus = int(k)
+
+    def load(self, path) -> np.ndarray:
+        """LOAD: add the particles of a file (PLY, or a registered suffix) to the focused system."""
+        path = self._resolve(path)
+        fn = _format_for(LOADERS, path, "LOAD")
+        if not path.is_file():
+            raise FileFormatError(f"{path}: no such file")
+        return self._add(fn(path))
+
+    def save(self, path) -> Path:
+        """SAVE: write the focused system atomically (PLY, or a registered suffix)."""
+        path = self._resolve(path)
+        fn = _format_for(SAVERS, path, "SAVE")
+        if self.focus not in self.systems:
+            raise ValidationError(f"system {self.focus} does not exist yet: nothing to save "
+                                  "(make particles first, e.g. DEFAULT s=1)")
+        fn(self.systems[self.focus], path)
+        return path
+
+    def animate(self, iterations: int) -> None:
+        """ANIMATE n: take n physics steps on every system (each in its own Simulation)."""
+        if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) \
+                or iterations < 0:
+            raise ValidationError(f"ANIMATE needs a whole number >= 0, got {iterations!r}")
+        keys = [k for k, s in sorted(self.systems.items()) if s.n]
+        total = int(iterations) * len(keys)
+        with self.progress("ANIMATE", total) as bar:
+            for j, k in enumerate(keys):
+                done = j * int(iterations)
+                self.simulation(k).step(int(iterations),
+                                        callback=lambda d, _n, base=done: bar.update(base + d))
+
+    def set_dynamics(self, on: bool) -> None:
+        """DYNAMICS MOPS_ON / MOPS_OFF: turn the particle physics on or off."""
+        self.dynamics = bool(on)
+        for sim in self.simulations.values():
+            sim.dynamics = self.dynamics
+
+    def rotate(self, axis, angle_deg: float, center=None) -> None:
+        """ROTATE AXIS: turn the focused system by ``angle_deg`` about ``axis`` through ``center``.
+
+        Args:
+            axis: (3,) axis direction.
+            angle_deg: degrees, right-handed.
+            center: (3,) point on the axis (default the origin).
+        """
+        from .system import rotation_matrix
+
+        rot = rotation_matrix(axis, angle_deg)
+        c = np.zeros(3) if center is None else np.asarray(center, dtype=np.float64).reshape(3)
+        if not np.all(np.isfinite(c)):
+            raise ValidationError("rotation center must be finite")
+        s = self.systems.get(self.focus)
+        if s is not None and s.n:
+            s.apply_rotation(rot, c)
+
+    def highlight(self, point, radius: float) -> int:
+        """HIGHLIGHT x y z SIZE = r: select the focused system's particles within r of point.
+
+        Returns:
+            How many particles are selected.
+        """
+        p = np.asarray(point, dtype=np.float64).reshape(-1)
+        if p.shape != (3,) or not np.all(np.isfinite(p)):
+            raise ValidationError(f"HIGHLIGHT point must be three finite numbers, got {point!r}")
+        if not np.isfinite(radius) or radius < 0:
+            raise ValidationError(f"HIGHLIGHT size must be finite and >= 0, got {radius}")
+        s = self.systems.get(self.focus)
+        if s is None:
+            return 0
+        s.selected = np.sum((s.positions - p) ** 2, axis=1) <= radius * radius
+        return int(s.selected.sum())
+
+    def select_all(self) -> None:
+        """HIGHLIGHT ALL: select every particle of the focused system."""
+        s = self.systems.get(self.focus)
+        if s is not None:
+            s.selected[:] = True
+
+    def select_none(self) -> None:
+        """HIGHLIGHT NONE: clear the focused system's selection."""
+        s = self.systems.get(self.focus)
+        if s is not None:
+            s.selected[:] = False
+
+    def set_interpolation(self, heuristic: str, on: bool) -> None:
+        """INTERPOLATION GROW|STRETCH MOPS_ON|MOPS_OFF: the gap-filling heuristics (thesis 5.6)."""
+        h = str(heuristic).upper()
+        if h not in ("GROW", "STRETCH"):
+            raise ValidationError(f"interpolation heuristic must be GROW or STRETCH, got {heuristic!r}")
+        setattr(self, h.lower(), bool(on))
+
+    def set_morph_mode(self, mode) -> None:
+        """CORRESPOND MOPS_OFF|MOPS_MACRO|MOPS_MICRO|MOPS_BOTH."""
+        try:
+            self.morph_mode = MorphMode(str(getattr(mode, "value", mode)).upper())
+        except ValueError:
+            raise ValidationError(f"morph mode must be one of "
+                                  f"{', '.join(m.value for m in MorphMode)}, got {mode!r}") from None
+
+    def set_macro_submode(self, submode) -> None:
+        """CORRESPOND PARAMETERS MOPS_MACRO EIGEN|RIGID (1|0)."""
+        value = str(getattr(submode, "value", submode)).upper()
+        value = {"1": "EIGEN", "0": "RIGID"}.get(value, value)
+        try:
+            self.macro_submode = MacroSubmode(value)
+        except ValueError:
+            raise ValidationError(f"macro submode must be EIGEN (1) or RIGID (0), got {submode!r}") from None
+
+    def set_morph_target(self, k: int) -> None:
+        """CORRESPOND TARGET k: system k is the destination of MORPH (it must exist)."""
+        if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 1:
+            raise ValidationError(f"systems are numbered from 1, got {k!r}")
+        if k not in self.systems:
+            raise ValidationError(f"system {k} does not exist; existing: "
+                                  f"{', '.join(map(str, sorted(self.systems))) or 'none'}")
+        self.morph_target = int(k)
+
+    def set_params(self, **changes: float) -> Params:
+        """PHYSICS name = value ...: change physics constants (validated by Params)."""
+        self.params = self._params.replace(**changes)
+        return self._params
+
+    def stop(self) -> None:
+        """STOP: pause a morph in progress (sets ``paused``)."""
+        self.paused = True
+
+    def go(self) -> None:
+        """GO: resume a paused morph."""
+        self.paused = False
+
+    def quit(self) -> None:
+        """QUIT: stop the running script(s) after this command."""
+        self.quit_requested = True
+
+    # ---------------------------------------------------------- execution
+    def _resolve(self, path) -> Path:
+        p = Path(path).expanduser()
+        return p if p.is_absolute() else self.base_dir / p
+
+    def execute(self, command) -> None:
+        """Run one command (a parsed ``Command`` or script text) as a transaction.
+
+        Raises:
+            ScriptError: located FILE:LINE:COL; the session is as it was before. A
+                missing capability raises ``ScriptNotBuiltError`` (both a ScriptError
+                and a NotBuiltError).
+        """
+        from .script.parser import Command, parse
+
+        if not isinstance(command, Command):
+            for cmd in parse(str(command), "<command>", self.base_dir):
+                self.execute(cmd)
+                if self.quit_requested:
+                    break
+            return
+        from .script.commands import handler_for
+
+        try:
+            handler = handler_for(command.name)
+        except NotBuiltError as exc:
+            raise ScriptNotBuiltError(str(exc), command.file, command.line, command.column) from exc
+        snap = self.snapshot()
+        self._depth += 1
+        try:
+            handler(self, command)
+        except ScriptError:
+            self.restore(snap)
+            raise
+        except NotBuiltError as exc:
+            self.restore(snap)
+            raise ScriptNotBuiltError(str(exc), command.file, command.line,
+                                      command.column) from exc
+        except SurfelsError as exc:
+            self.restore(snap)
+            raise command.error(f"{command.name}: {exc}") from exc
+        except OSError as exc:
+            self.restore(snap)
+            what = f"{exc.strerror or exc}" + (f": {exc.filename}" if exc.filename else "")
+            raise command.error(f"{command.name}: {what}") from exc
+        except BaseException:
+            self.restore(snap)
+            raise
+        finally:
+            self._depth -= 1
+        if self._depth == 0 and command.name != "QUIT":
+            self.history.append(command.replayable_text())
+
+    def run_string(self, text: str, file: str = "<string>") -> None:
+        """Parse ``text`` entirely, then run its commands in order (stops at QUIT).
+
+        Relative file names resolve against ``base_dir``.
+        """
+        from .script.parser import parse
+
+        commands = parse(text, file, self.base_dir)
+        if not self._script_stack and self._depth == 0:
+            self.quit_requested = False
+        self._run(commands)
+
+    def run_script(self, path, display: str | None = None, origin=None) -> None:
+        """Run a script file: parse it whole, then execute command by command.
+
+        Relative file names in it resolve against its folder; scripts may include scripts
+        (SCRIPT "f"); a script that includes itself (directly or not) is an error.
+
+        Args:
+            path: the script file (relative to ``base_dir``).
+            display: name shown in errors (default ``path`` as given).
+            origin: the SCRIPT Command that includes this script (errors about the
+                file itself, a cycle or a missing file, are located there).
+
+        Raises:
+            ScriptError: FILE:LINE:COL of the first failing command; commands before it
+                stay done, files they SAVEd are complete.
+        """
+        from .script.parser import parse_file
+
+        shown = display or str(path)
+        real = self._resolve(path).resolve()
+        if real in self._script_stack:
+            chain = [p.name for p in self._script_stack[self._script_stack.index(real):]]
+            msg = f"script cycle: {' -> '.join(chain + [real.name])}"
+            raise origin.error(f"SCRIPT: {msg}") if origin is not None else ScriptError(msg, shown)
+        if origin is not None and not real.is_file():
+            raise origin.error(f"SCRIPT: {shown}: no such script file")
+        commands = parse_file(real, shown)
+        if not self._script_stack and self._depth == 0:
+            self.quit_requested = False
+        self._script_stack.append(real)
+        try:
+            self._run(commands)
+        finally:
+            self._script_stack.pop()
+
+    def _run(self, commands) -> None:
+        for cmd in commands:
+            if self.quit_requested:
+                break
+            self.execute(cmd)
+
+
+class ScriptNotBuiltError(ScriptError, NotBuiltError):
+    """A script command whose capability is not built yet (located like a ScriptError)."""
+
+
+def run_script(path, session: Session | None = None, **kwargs) -> Session:
+    """Run a script file in ``session`` (a new Session by default) and return the session.
+
+    Args:
+        path: the script file.
+        session: the session to run in.
+        **kwargs: passed to ``Session(...)`` when a new one is made (params, stdout, progress).
+    """
+    session = session or Session(**kwargs)
+    session.run_script(path)
+    return session
