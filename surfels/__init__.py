@@ -10,6 +10,7 @@ from .physics.neighbors import neighbor_pairs
 from .physics.potentials import energy, forces
 from .physics.simulation import Simulation
 from .render import Camera, render_animation, render_frame
+from .sampling import (Volume, heterogenize, read_mesh, read_points, read_volume, sample_file, sample_mesh, sample_points, sample_volume)  # noqa: E501
 from .shapes import particle, plane, rest_spacing, sphere, torus
 from .system import R11, ParticleSystem, natural_spacing, radius, rotation_matrix
 
@@ -21,4 +22,6 @@ __all__ = [
     "natural_spacing", "neighbor_pairs", "particle", "plane", "radius", "render_animation",
     "render_frame", "rest_spacing",
     "rotation_matrix", "save", "sphere", "torus",
+    "Volume", "heterogenize", "read_mesh", "read_points", "read_volume", "sample_file",
+    "sample_mesh", "sample_points", "sample_volume",
 ]
