@@ -11,6 +11,7 @@ from .physics.potentials import energy, forces
 from .physics.simulation import Simulation
 from .render import Camera, render_animation, render_frame
 from .sampling import (Volume, heterogenize, read_mesh, read_points, read_volume, sample_file, sample_mesh, sample_points, sample_volume)  # noqa: E501
+from .session import Session, run_script
 from .shapes import particle, plane, rest_spacing, sphere, torus
 from .system import R11, ParticleSystem, natural_spacing, radius, rotation_matrix
 
@@ -24,4 +25,5 @@ __all__ = [
     "rotation_matrix", "save", "sphere", "torus",
     "Volume", "heterogenize", "read_mesh", "read_points", "read_volume", "sample_file",
     "sample_mesh", "sample_points", "sample_volume",
+    "Session", "run_script",
 ]

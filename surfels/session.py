@@ -23,8 +23,9 @@ Semantics where the thesis is silent (DESIGN §5):
 
 from __future__ import annotations
 
+import copy
 import sys
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from enum import Enum
 from pathlib import Path
 from typing import Any, Callable, TextIO
@@ -35,12 +36,13 @@ from .errors import (FileFormatError, NotBuiltError, ScriptError, SurfelsError,
                      ValidationError)
 from .params import Params
 from .physics.simulation import Simulation
+from .render.camera import Camera
 from .script.commands import register_command, unregister_command  # noqa: F401 (re-export)
 from .system import ParticleSystem
 
-__all__ = ["Camera", "LOADERS", "MacroSubmode", "MorphMode", "SAVERS", "Session",
-           "SessionSnapshot", "register_command", "register_loader", "register_saver",
-           "run_script"]
+__all__ = ["LOADERS", "MacroSubmode", "MorphMode", "SAVERS", "Session",
+           "SessionSnapshot", "reader_for", "register_command", "register_loader", "register_saver",
+           "run_script", "writer_for"]
 
 
 class MorphMode(str, Enum):
@@ -57,54 +59,6 @@ class MacroSubmode(str, Enum):
 
     EIGEN = "EIGEN"
     RIGID = "RIGID"
-
-
-_CAMERA_DEFAULTS = {"position": (0.0, 0.0, 30.0), "target": (0.0, 0.0, 0.0),
-                    "up": (0.0, 1.0, 0.0), "fov": 45.0, "projection": "perspective"}
-
-
-@dataclass
-class Camera:
-    """The viewer's camera in world space (the renderer and the UI read it).
-
-    Attributes:
-        position: (3,) eye point.
-        target: (3,) point looked at.
-        up: (3,) up direction.
-        fov: vertical field of view in degrees (perspective projection).
-        projection: "perspective" or "orthographic".
-    """
-
-    position: tuple[float, float, float] = _CAMERA_DEFAULTS["position"]
-    target: tuple[float, float, float] = _CAMERA_DEFAULTS["target"]
-    up: tuple[float, float, float] = _CAMERA_DEFAULTS["up"]
-    fov: float = _CAMERA_DEFAULTS["fov"]
-    projection: str = _CAMERA_DEFAULTS["projection"]
-
-    def __post_init__(self):
-        for name in ("position", "target", "up"):
-            v = np.asarray(getattr(self, name), dtype=np.float64).reshape(-1)
-            if v.shape != (3,) or not np.all(np.isfinite(v)):
-                raise ValidationError(f"camera {name} must be three finite numbers")
-            setattr(self, name, tuple(float(x) for x in v))
-        if np.allclose(self.position, self.target):
-            raise ValidationError("camera position and target must differ")
-        if not np.any(self.up):
-            raise ValidationError("camera up must not be 0 0 0")
-        if not (0.0 < float(self.fov) < 180.0):
-            raise ValidationError(f"camera fov must be in (0, 180) degrees, got {self.fov}")
-        if self.projection not in ("perspective", "orthographic"):
-            raise ValidationError(f"camera projection must be perspective or orthographic, "
-                                  f"got {self.projection!r}")
-
-    def reset(self) -> None:
-        """Back to the initial camera specification (CAMERA RESET)."""
-        for k, v in _CAMERA_DEFAULTS.items():
-            setattr(self, k, v)
-
-    def copy(self) -> "Camera":
-        """An independent copy."""
-        return Camera(self.position, self.target, self.up, self.fov, self.projection)
 
 
 # --------------------------------------------------------- file formats
@@ -151,6 +105,16 @@ register_loader(".ply", _ply_load)
 register_saver(".ply", _ply_save)
 
 
+def reader_for(path) -> Callable[[Path], ParticleSystem]:
+    """The LOADERS entry for ``path``'s suffix (NotBuiltError / ValidationError if none)."""
+    return _format_for(LOADERS, Path(path), "LOAD")
+
+
+def writer_for(path) -> Callable[[ParticleSystem, Path], Any]:
+    """The SAVERS entry for ``path``'s suffix (NotBuiltError / ValidationError if none)."""
+    return _format_for(SAVERS, Path(path), "SAVE")
+
+
 def _format_for(table: dict, path: Path, verb: str):
     suffix = path.suffix.lower()
     if suffix in table:
@@ -193,7 +157,13 @@ class SessionSnapshot:
         sims = {k: v[1:] for k, v in self.sims.items()}
         o_sims = {k: v[1:] for k, v in other.sims.items()}
         return (sims == o_sims and self.scalars == other.scalars
-                and self.camera == other.camera and self.history == other.history)
+                and _camera_state(self.camera) == _camera_state(other.camera)
+                and self.history == other.history)
+
+
+def _camera_state(cam: Camera) -> tuple:
+    return tuple((f.name, tuple(np.ravel(v)) if isinstance(v := getattr(cam, f.name), np.ndarray)
+                  else v) for f in fields(cam) if f.compare)
 
 
 class _NullProgress:
@@ -229,7 +199,7 @@ class Session:
         morph_target: destination system of MORPH, or None (the other system).
         grow, stretch: interpolation heuristics on/off (INTERPOLATION).
         dynamics: physics on/off (DYNAMICS).
-        camera: the Camera.
+        camera: the surfels.render Camera (CAMERA RESET puts it back to its start).
         paused: the STOP/GO flag a running morph reads.
         quit_requested: set by QUIT; a running script stops after that command.
         history: executed top-level command lines, replayable (file names absolute).
@@ -337,7 +307,7 @@ class Session:
                 self._params = value
             else:
                 setattr(self, name, value)
-        self.camera = snap.camera.copy()
+        self.camera.__dict__.update(copy.deepcopy(snap.camera.__dict__))
         self.history = list(snap.history)
 
     # ----------------------------------------------------------- commands
@@ -429,7 +399,7 @@ class Session:
     def load(self, path) -> np.ndarray:
         """LOAD: add the particles of a file (PLY, or a registered suffix) to the focused system."""
         path = self._resolve(path)
-        fn = _format_for(LOADERS, path, "LOAD")
+        fn = reader_for(path)
         if not path.is_file():
             raise FileFormatError(f"{path}: no such file")
         return self._add(fn(path))
@@ -437,7 +407,7 @@ class Session:
     def save(self, path) -> Path:
         """SAVE: write the focused system atomically (PLY, or a registered suffix)."""
         path = self._resolve(path)
-        fn = _format_for(SAVERS, path, "SAVE")
+        fn = writer_for(path)
         if self.focus not in self.systems:
             raise ValidationError(f"system {self.focus} does not exist yet: nothing to save "
                                   "(make particles first, e.g. DEFAULT s=1)")

@@ -16,3 +16,4 @@ app = typer.Typer(
 # subcommand modules: one import line each
 from . import bench  # noqa: E402,F401
 from . import sample  # noqa: E402,F401
+from . import run  # noqa: E402,F401
