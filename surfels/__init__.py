@@ -6,6 +6,7 @@ The public API, re-exported flat. See README.md for a tour.
 from .errors import FileFormatError, NotBuiltError, ScriptError, SurfelsError, ValidationError
 from .io import load, save
 from .params import Params
+from .mesh import Mesh, MeshQuality, mesh_quality, save_mesh, triangulate
 from .physics.neighbors import neighbor_pairs
 from .physics.potentials import energy, forces
 from .physics.simulation import Simulation
@@ -26,4 +27,5 @@ __all__ = [
     "Volume", "heterogenize", "read_mesh", "read_points", "read_volume", "sample_file",
     "sample_mesh", "sample_points", "sample_volume",
     "Session", "run_script",
+    "Mesh", "MeshQuality", "mesh_quality", "save_mesh", "triangulate",
 ]

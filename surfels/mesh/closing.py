@@ -228,8 +228,16 @@ def _accept_fills(cand, he_keys_sorted, n):
     return keep
 
 
+@njit(cache=True)
+def _fills_ok(cand, pos, nrm, cos_normal):
+    ok = np.empty(cand.shape[0], dtype=np.bool_)
+    for t in range(cand.shape[0]):
+        ok[t] = _face_quality(pos, nrm, cand[t, 0], cand[t, 1], cand[t, 2], cos_normal) >= 0.0
+    return ok
+
+
 def fill_three_cycles(faces: np.ndarray, positions: np.ndarray, normals: np.ndarray,
-                      manifold: bool = True) -> np.ndarray:
+                      manifold: bool = True, max_normal_angle: float = 75.0) -> np.ndarray:
     """The thesis' second pass: fill each three-edge cycle of single-triangle edges.
 
     A boundary half-edge a->b is run by its one face; a directed cycle a->b->c->a of
@@ -239,7 +247,10 @@ def fill_three_cycles(faces: np.ndarray, positions: np.ndarray, normals: np.ndar
     Args:
         faces: (F, 3) int64 oriented faces.
         positions, normals: (N, 3) particles (N fixes the vertex count).
-        manifold: when True a boundary edge is used by at most one fill.
+        manifold: when True a boundary edge is used by at most one fill, and a fill
+            whose normal strays more than ``max_normal_angle`` degrees from a corner's
+            particle normal is skipped (the thesis adds every cycle).
+        max_normal_angle: degrees.
 
     Returns:
         (F + added, 3) faces.
@@ -254,6 +265,9 @@ def fill_three_cycles(faces: np.ndarray, positions: np.ndarray, normals: np.ndar
     if cand.shape[0] == 0:
         return faces
     if manifold:
+        cand = cand[_fills_ok(cand, np.ascontiguousarray(positions, dtype=np.float64),
+                              np.ascontiguousarray(normals, dtype=np.float64),
+                              math.cos(math.radians(max_normal_angle)))]
         keys = np.sort(he[:, 0] * np.int64(n) + he[:, 1])
         cand = cand[_accept_fills(cand, keys, np.int64(n))]
     return np.concatenate([faces, cand])

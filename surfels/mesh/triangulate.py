@@ -12,9 +12,12 @@ The thesis' algorithm (after Szeliski & Tonnesen's):
    normals lie in one half space), so every edge has a direction.
 5. A second pass fills every three-edge cycle of edges that belong to one triangle each.
 
-Beyond the thesis (its §10 asks for it) the side limit of an edge comes from the radii
-of its two end particles, ``side_factor x (rad_a + rad_b) / 2``, so heterogeneous
-systems triangulate; a candidate's normal must lie within ``max_normal_angle`` of
+Beyond the thesis (its §10 asks for it) heterogeneous systems triangulate: the side
+limit of an edge comes from the radii of its two end particles, ``side_factor x
+(rad_a + rad_b) / 2``, and the lower angle bound of a corner is scaled by that corner's
+angle in the rest triangle of the three sizes (sides r(a,b), r(b,c), r(c,a)) over 60
+degrees -- a big particle between two small ones rests at a narrow angle -- so equal
+sizes give the thesis' filter exactly. A candidate's normal must lie within ``max_normal_angle`` of
 its corners' particle normals; and :mod:`surfels.mesh.closing` turns the candidates
 into a manifold, consistently oriented mesh and closes the small holes that remain
 (see there).
@@ -71,8 +74,17 @@ def _dist2(pos, a, b):
     return dx * dx + dy * dy + dz * dz
 
 
+@njit(cache=True, inline="always")
+def _natural_angle(ra, rb, rc):
+    """Angle at corner a of the rest triangle of radii (ra, rb, rc): sides r(a,b) etc."""
+    b_ = ra + rc
+    c_ = ra + rb
+    a_ = rb + rc
+    return math.acos(min(1.0, max(-1.0, (b_ * b_ + c_ * c_ - a_ * a_) / (2.0 * b_ * c_))))
+
+
 @njit(cache=True)
-def _triangle(i, j, k, pos, nrm, rad, off, adj, side_factor, cos_min, cos_max, cos_normal,
+def _triangle(i, j, k, pos, nrm, rad, off, adj, side_factor, min_angle, cos_max, cos_normal,
               out_tri, out_score, slot, write):
     """Test triple (i, j, k); on success optionally write it at ``slot``. Returns 1/0."""
     # heterogeneous side limit: side_factor x mean radius of the end particles
@@ -92,8 +104,10 @@ def _triangle(i, j, k, pos, nrm, rad, off, adj, side_factor, cos_min, cos_max, c
     c2 = cx * cx + cy * cy + cz * cz
     if c2 <= 0.0:
         return 0
-    # angles from the three corner dot products
+    # angles from the three corner dot products; the lower bound scales with the
+    # corner's angle in the rest triangle of these sizes (60 degrees when equal)
     worst = -2.0
+    homogeneous = rad[i] == rad[j] and rad[j] == rad[k]
     for (p, q, r) in ((i, j, k), (j, k, i), (k, i, j)):
         ux = pos[q, 0] - pos[p, 0]
         uy = pos[q, 1] - pos[p, 1]
@@ -103,7 +117,10 @@ def _triangle(i, j, k, pos, nrm, rad, off, adj, side_factor, cos_min, cos_max, c
         vz = pos[r, 2] - pos[p, 2]
         cosang = (ux * vx + uy * vy + uz * vz) / math.sqrt(
             (ux * ux + uy * uy + uz * uz) * (vx * vx + vy * vy + vz * vz))
-        if cosang > cos_min or cosang < cos_max:
+        lo = min_angle
+        if not homogeneous:
+            lo = min_angle * min(1.0, _natural_angle(rad[p], rad[q], rad[r]) * (3.0 / math.pi))
+        if cosang > math.cos(lo) or cosang < cos_max:
             return 0
         if -cosang > worst:
             worst = -cosang
@@ -119,36 +136,28 @@ def _triangle(i, j, k, pos, nrm, rad, off, adj, side_factor, cos_min, cos_max, c
     for p in (i, j, k):
         if fx * nrm[p, 0] + fy * nrm[p, 1] + fz * nrm[p, 2] < cos_normal:
             return 0
-    # circumcentre: i + ((|a|^2 b - |b|^2 a) x (a x b)) / (2 |a x b|^2)
+    # circumcentre: i + x, x = al a + be b in the triangle's plane, 2 a.x = |a|^2, 2 b.x = |b|^2
     a2 = ax * ax + ay * ay + az * az
     b2 = bx * bx + by * by + bz * bz
-    wx = a2 * bx - b2 * ax
-    wy = a2 * by - b2 * ay
-    wz = a2 * bz - b2 * az
-    ox = (wy * cz - wz * cy) / (2.0 * c2)
-    oy = (wz * cx - wx * cz) / (2.0 * c2)
-    oz = (wx * cy - wy * cx) / (2.0 * c2)
+    ab = ax * bx + ay * by + az * bz
+    al = (a2 * b2 - b2 * ab) / (2.0 * c2)
+    be = (b2 * a2 - a2 * ab) / (2.0 * c2)
+    ox = al * ax + be * bx
+    oy = al * ay + be * by
+    oz = al * az + be * bz
     mx, my, mz = pos[i, 0] + ox, pos[i, 1] + oy, pos[i, 2] + oz
     r2 = (ox * ox + oy * oy + oz * oz) * (1.0 - 1e-9)
-    # empty circumsphere: test the neighbors of the largest corner (their list reaches 2R)
-    t = i
-    if rad[j] > rad[t]:
-        t = j
-    if rad[k] > rad[t]:
-        t = k
-    empty = True
-    for s in range(off[t], off[t + 1]):
-        q = adj[s]
-        if q == i or q == j or q == k:
-            continue
-        dx = pos[q, 0] - mx
-        dy = pos[q, 1] - my
-        dz = pos[q, 2] - mz
-        if dx * dx + dy * dy + dz * dz < r2:
-            empty = False
-            break
-    if not empty:
-        return 0
+    # empty circumsphere: no neighbor of a corner inside
+    for t in (i, j, k):
+        for s in range(off[t], off[t + 1]):
+            q = adj[s]
+            if q == i or q == j or q == k:
+                continue
+            dx = pos[q, 0] - mx
+            dy = pos[q, 1] - my
+            dz = pos[q, 2] - mz
+            if dx * dx + dy * dy + dz * dz < r2:
+                return 0
     if write:
         out_tri[slot, 0] = i
         if flip:
@@ -162,7 +171,7 @@ def _triangle(i, j, k, pos, nrm, rad, off, adj, side_factor, cos_min, cos_max, c
 
 
 @njit(cache=True)
-def _scan_i(i, pos, nrm, rad, soff, sadj, off, adj, side_factor, cos_min, cos_max, cos_normal,
+def _scan_i(i, pos, nrm, rad, soff, sadj, off, adj, side_factor, min_angle, cos_max, cos_normal,
             out_tri, out_score, base, write):
     count = 0
     for a in range(soff[i], soff[i + 1]):
@@ -181,7 +190,7 @@ def _scan_i(i, pos, nrm, rad, soff, sadj, off, adj, side_factor, cos_min, cos_ma
                     break
             if not found:
                 continue
-            count += _triangle(i, j, k, pos, nrm, rad, off, adj, side_factor, cos_min, cos_max,
+            count += _triangle(i, j, k, pos, nrm, rad, off, adj, side_factor, min_angle, cos_max,
                                cos_normal, out_tri, out_score, base + count, write)
     return count
 
@@ -205,21 +214,21 @@ def _side_graph(pos, rad, off, adj, side_factor):
 
 
 @njit(cache=True, parallel=True)
-def _candidates(pos, nrm, rad, soff, sadj, off, adj, side_factor, cos_min, cos_max, cos_normal):
+def _candidates(pos, nrm, rad, soff, sadj, off, adj, side_factor, min_angle, cos_max, cos_normal):
     n = pos.shape[0]
     dummy_t = np.empty((1, 3), dtype=np.int64)
     dummy_s = np.empty(1, dtype=np.float64)
     counts = np.zeros(n + 1, dtype=np.int64)
     for i in prange(n):
-        counts[i + 1] = _scan_i(np.int64(i), pos, nrm, rad, soff, sadj, off, adj, side_factor, cos_min,
-                                cos_max, cos_normal, dummy_t, dummy_s, 0, False)
+        counts[i + 1] = _scan_i(np.int64(i), pos, nrm, rad, soff, sadj, off, adj, side_factor,
+                                min_angle, cos_max, cos_normal, dummy_t, dummy_s, 0, False)
     for i in range(n):
         counts[i + 1] += counts[i]
     m = counts[n]
     tri = np.empty((m, 3), dtype=np.int64)
     score = np.empty(m, dtype=np.float64)
     for i in prange(n):
-        _scan_i(np.int64(i), pos, nrm, rad, soff, sadj, off, adj, side_factor, cos_min, cos_max,
+        _scan_i(np.int64(i), pos, nrm, rad, soff, sadj, off, adj, side_factor, min_angle, cos_max,
                 cos_normal, tri, score, counts[i], True)
     return tri, score
 
@@ -260,7 +269,7 @@ def candidate_triangles(positions: np.ndarray, normals: np.ndarray, sizes: np.nd
     off, adj = full_adjacency(n, offsets, nbr)
     soff, sadj = _side_graph(pos, rad, off, adj, float(side_factor))
     return _candidates(pos, nrm, rad, soff, sadj, off, adj, float(side_factor),
-                       math.cos(math.radians(min_angle)), math.cos(math.radians(max_angle)),
+                       math.radians(min_angle), math.cos(math.radians(max_angle)),
                        math.cos(math.radians(max_normal_angle)))
 
 

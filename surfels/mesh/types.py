@@ -162,17 +162,13 @@ def save_mesh(mesh: Mesh, path) -> Path:
 
 
 def load_mesh(path) -> Mesh:
-    """Read a triangle mesh (OBJ, PLY, STL, OFF) through trimesh, without merging vertices."""
-    import trimesh
+    """Read a triangle mesh (OBJ, PLY, STL, OFF) as a :class:`Mesh`.
 
-    from ..errors import FileFormatError
+    Reads through :func:`surfels.io.meshes.read_mesh` (trimesh; coincident vertices
+    are merged, so STL files come back connected).
+    """
+    from ..io.meshes import read_mesh
 
-    p = Path(path)
-    if not p.is_file():
-        raise FileFormatError(f"mesh file {p} does not exist")
-    try:
-        tm = trimesh.load(p, force="mesh", process=False)
-    except Exception as exc:  # trimesh raises many kinds
-        raise FileFormatError(f"cannot read mesh {p}: {exc}") from exc
+    tm = read_mesh(path)
     return Mesh(np.asarray(tm.vertices), np.asarray(tm.faces),
                 np.asarray(tm.vertex_normals, dtype=np.float64))
