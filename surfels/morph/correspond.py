@@ -1,0 +1,458 @@
+"""Correspondence (thesis §4.2.1-4.2.3): seed pairs grown into a map between two systems.
+
+A correspondence pair holds a *set* of source particles with a sweep line and a set of
+destination particles with a sweep line. A set's partition (§4.2.2): the union of the
+neighbors of its particles, projected on the plane through the set's mean center with
+the set's mean normal, is split into ``wedges`` angular wedges swept clockwise
+(looking down the normal) from the projected sweep line (figure 3).
+
+Iteration (§4.2.2): the seed list produces children — for each wedge non-empty in both
+partitions a new pair of those two particle sets, whose sweep lines are the parents'
+projected on the children's planes — and they become the next seed list, until nothing
+new appears. Only particles in no pair yet are partitioned, so a particle joins one pair.
+Source particles in a wedge whose destination wedge is empty are orphans (§4.2.3); their
+parent set is recorded, and when nothing new appears the remaining orphans join their
+parent's source set, after which the iteration resumes from those parents.
+
+The iteration runs in one numba kernel over pairs (a FIFO queue gives the wave order of
+the seed list / new list description exactly).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numba import njit
+
+from ..errors import ValidationError
+from ..physics.neighbors import neighbor_pairs
+from ..system import ParticleSystem
+
+
+def full_neighbors(positions: np.ndarray, sizes: np.ndarray, radius_r: float):
+    """Symmetric CSR neighbor list within radius_r x r(s_a, s_b) (from neighbor_pairs).
+
+    Returns:
+        (offsets (N+1,), neighbors (2M,)) int64.
+    """
+    n = positions.shape[0]
+    pairs = neighbor_pairs(positions, sizes, cutoff=radius_r)
+    a = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    b = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    order = np.argsort(a, kind="stable")
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(a, minlength=n), out=offsets[1:])
+    return offsets, np.ascontiguousarray(b[order])
+
+
+# --------------------------------------------------------------------------- kernels
+@njit(cache=True)
+def _set_frame(head, nxt, pos, nrm, k):
+    """Mean center and unit mean normal of the set starting at head[k]."""
+    c = np.zeros(3)
+    nn = np.zeros(3)
+    cnt = 0
+    i = head[k]
+    while i >= 0:
+        for a in range(3):
+            c[a] += pos[i, a]
+            nn[a] += nrm[i, a]
+        cnt += 1
+        i = nxt[i]
+    if cnt > 0:
+        for a in range(3):
+            c[a] /= cnt
+    ln = math.sqrt(nn[0] ** 2 + nn[1] ** 2 + nn[2] ** 2)
+    if ln > 1e-12:
+        for a in range(3):
+            nn[a] /= ln
+    else:
+        nn[2] = 1.0
+    return c, nn, cnt
+
+
+@njit(cache=True)
+def _tangent(v, n):
+    """v projected on the plane normal to n, normalised (a fallback axis if v || n)."""
+    d = v[0] * n[0] + v[1] * n[1] + v[2] * n[2]
+    t = np.empty(3)
+    for a in range(3):
+        t[a] = v[a] - d * n[a]
+    ln = math.sqrt(t[0] ** 2 + t[1] ** 2 + t[2] ** 2)
+    if ln < 1e-9:
+        # any direction perpendicular to n, chosen by a fixed rule
+        ax = 0
+        if abs(n[1]) < abs(n[ax]):
+            ax = 1
+        if abs(n[2]) < abs(n[ax]):
+            ax = 2
+        e = np.zeros(3)
+        e[ax] = 1.0
+        d = n[ax]
+        for a in range(3):
+            t[a] = e[a] - d * n[a]
+        ln = math.sqrt(t[0] ** 2 + t[1] ** 2 + t[2] ** 2)
+    for a in range(3):
+        t[a] /= ln
+    return t
+
+
+@njit(cache=True)
+def _wedge_of(p, c, n, e1, nw):
+    """Wedge index (0..nw-1) of point p about center c, swept clockwise from e1 around n."""
+    # e2 = e1 x n: clockwise when looking down the normal
+    e2x = e1[1] * n[2] - e1[2] * n[1]
+    e2y = e1[2] * n[0] - e1[0] * n[2]
+    e2z = e1[0] * n[1] - e1[1] * n[0]
+    vx, vy, vz = p[0] - c[0], p[1] - c[1], p[2] - c[2]
+    x = vx * e1[0] + vy * e1[1] + vz * e1[2]
+    y = vx * e2x + vy * e2y + vz * e2z
+    ang = math.atan2(y, x)
+    if ang < 0:
+        ang += 2 * math.pi
+    w = int(ang / (2 * math.pi / nw))
+    if w >= nw:
+        w = nw - 1
+    return w
+
+
+@njit(cache=True)
+def _partition(head, nxt, k, pos, nrm, off, nbr, owner, free_only, sweep, nw,
+               stamp, tick, out_idx, out_w):
+    """Partition the neighbors of set k (§4.2.2).
+
+    Neighbors that are members of set k itself are skipped; with free_only, so are
+    particles already in a pair (owner >= 0).
+
+    Returns:
+        count of entries written to out_idx / out_w, the set's center, normal, and the
+        projected sweep line e1.
+    """
+    c, n, _ = _set_frame(head, nxt, pos, nrm, k)
+    e1 = _tangent(sweep, n)
+    cnt = 0
+    i = head[k]
+    while i >= 0:
+        stamp[i] = tick
+        i = nxt[i]
+    i = head[k]
+    while i >= 0:
+        for q in range(off[i], off[i + 1]):
+            j = nbr[q]
+            if stamp[j] == tick:
+                continue
+            stamp[j] = tick
+            if free_only and owner[j] >= 0:
+                continue
+            out_idx[cnt] = j
+            out_w[cnt] = _wedge_of(pos[j], c, n, e1, nw)
+            cnt += 1
+        i = nxt[i]
+    return cnt, c, n, e1
+
+
+@njit(cache=True)
+def _grow_int(a, need):
+    if need <= a.shape[0]:
+        return a
+    b = np.empty(max(need, 2 * a.shape[0]), dtype=a.dtype)
+    b[:a.shape[0]] = a
+    return b
+
+
+@njit(cache=True)
+def _correspond_kernel(sp, sn, soff, snbr, dp, dn, doff, dnbr, seed_s, seed_d,
+                       seed_ss, seed_ds, nw, resolve):
+    ns, nd = sp.shape[0], dp.shape[0]
+    cap = ns + nd + seed_s.shape[0] + 1
+    src_pair = -np.ones(ns, dtype=np.int64)
+    dst_pair = -np.ones(nd, dtype=np.int64)
+    parent = -np.ones(ns, dtype=np.int64)
+    orphan = np.zeros(ns, dtype=np.bool_)
+    s_head = -np.ones(cap, dtype=np.int64)
+    d_head = -np.ones(cap, dtype=np.int64)
+    s_next = -np.ones(ns, dtype=np.int64)
+    d_next = -np.ones(nd, dtype=np.int64)
+    ss = np.zeros((cap, 3))
+    ds = np.zeros((cap, 3))
+    s_stamp = np.zeros(ns, dtype=np.int64)
+    d_stamp = np.zeros(nd, dtype=np.int64)
+    sbuf_i = np.empty(64, dtype=np.int64)
+    sbuf_w = np.empty(64, dtype=np.int64)
+    dbuf_i = np.empty(64, dtype=np.int64)
+    dbuf_w = np.empty(64, dtype=np.int64)
+    queue = np.empty(cap, dtype=np.int64)
+    qh = 0
+    qt = 0
+    npairs = 0
+    tick = 0
+    for q in range(seed_s.shape[0]):
+        i, j = seed_s[q], seed_d[q]
+        if src_pair[i] >= 0 or dst_pair[j] >= 0:
+            continue
+        src_pair[i] = npairs
+        dst_pair[j] = npairs
+        s_head[npairs] = i
+        d_head[npairs] = j
+        ss[npairs] = _tangent(seed_ss[q], sn[i])
+        ds[npairs] = _tangent(seed_ds[q], dn[j])
+        queue = _grow_int(queue, qt + 1)
+        queue[qt] = npairs
+        qt += 1
+        npairs += 1
+    rounds = 0
+    while True:
+        while qh < qt:
+            k = queue[qh]
+            qh += 1
+            # neighbor unions are bounded by (set size) x (neighbors per particle)
+            m = 0
+            i = s_head[k]
+            while i >= 0:
+                m += soff[i + 1] - soff[i]
+                i = s_next[i]
+            sbuf_i = _grow_int(sbuf_i, m)
+            sbuf_w = _grow_int(sbuf_w, m)
+            m = 0
+            i = d_head[k]
+            while i >= 0:
+                m += doff[i + 1] - doff[i]
+                i = d_next[i]
+            dbuf_i = _grow_int(dbuf_i, m)
+            dbuf_w = _grow_int(dbuf_w, m)
+            tick += 1
+            cs, _, _, _ = _partition(s_head, s_next, k, sp, sn, soff, snbr, src_pair, True,
+                                     ss[k], nw, s_stamp, tick, sbuf_i, sbuf_w)
+            cd, _, _, _ = _partition(d_head, d_next, k, dp, dn, doff, dnbr, dst_pair, True,
+                                     ds[k], nw, d_stamp, tick, dbuf_i, dbuf_w)
+            for w in range(nw):
+                has_s = False
+                has_d = False
+                for q in range(cs):
+                    if sbuf_w[q] == w:
+                        has_s = True
+                        break
+                for q in range(cd):
+                    if dbuf_w[q] == w:
+                        has_d = True
+                        break
+                if has_s and has_d:
+                    p = npairs
+                    npairs += 1
+                    for q in range(cs):
+                        if sbuf_w[q] == w:
+                            i = sbuf_i[q]
+                            src_pair[i] = p
+                            parent[i] = -1
+                            s_next[i] = s_head[p]
+                            s_head[p] = i
+                    for q in range(cd):
+                        if dbuf_w[q] == w:
+                            j = dbuf_i[q]
+                            dst_pair[j] = p
+                            d_next[j] = d_head[p]
+                            d_head[p] = j
+                    _, n_s, _ = _set_frame(s_head, s_next, sp, sn, p)
+                    _, n_d, _ = _set_frame(d_head, d_next, dp, dn, p)
+                    ss[p] = _tangent(ss[k], n_s)
+                    ds[p] = _tangent(ds[k], n_d)
+                    queue = _grow_int(queue, qt + 1)
+                    queue[qt] = p
+                    qt += 1
+                elif has_s:
+                    for q in range(cs):
+                        if sbuf_w[q] == w and parent[sbuf_i[q]] < 0:
+                            parent[sbuf_i[q]] = k
+        if not resolve:
+            break
+        # orphan resolution (§4.2.3): join the parent set, then resume from the parents
+        touched = 0
+        for i in range(ns):
+            if src_pair[i] < 0 and parent[i] >= 0:
+                k = parent[i]
+                src_pair[i] = k
+                orphan[i] = True
+                s_next[i] = s_head[k]
+                s_head[k] = i
+                touched += 1
+        if touched == 0:
+            break
+        rounds += 1
+        seen = np.zeros(npairs, dtype=np.bool_)
+        for i in range(ns):
+            if orphan[i] and parent[i] >= 0 and not seen[parent[i]]:
+                seen[parent[i]] = True
+                queue = _grow_int(queue, qt + 1)
+                queue[qt] = parent[i]
+                qt += 1
+                parent[i] = -1
+            elif orphan[i]:
+                parent[i] = -1
+    return src_pair, dst_pair, orphan, ss[:npairs].copy(), ds[:npairs].copy(), npairs, rounds
+
+
+# --------------------------------------------------------------------------- API
+@dataclass
+class Correspondence:
+    """A map between a source and a destination system (§4.2).
+
+    Attributes:
+        src_pair: (Ns,) int64 pair of each source particle, -1 for none.
+        dst_pair: (Nd,) int64 pair of each destination particle, -1 for unmatched.
+        orphan: (Ns,) bool, source particles that joined their pair as resolved orphans.
+        src_sweep, dst_sweep: (P, 3) unit sweep lines of each pair.
+        rounds: orphan-resolution rounds it took.
+    """
+
+    src_pair: np.ndarray
+    dst_pair: np.ndarray
+    orphan: np.ndarray
+    src_sweep: np.ndarray
+    dst_sweep: np.ndarray
+    rounds: int = 0
+    seeds: list = field(default_factory=list)
+
+    @property
+    def n_pairs(self) -> int:
+        return int(self.src_sweep.shape[0])
+
+    def pairs(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """(source indices, destination indices) of every pair (a Python list; for tests)."""
+        so = np.argsort(self.src_pair, kind="stable")
+        do = np.argsort(self.dst_pair, kind="stable")
+        sb = np.searchsorted(self.src_pair[so], np.arange(self.n_pairs + 1))
+        db = np.searchsorted(self.dst_pair[do], np.arange(self.n_pairs + 1))
+        return [(so[sb[k]:sb[k + 1]], do[db[k]:db[k + 1]]) for k in range(self.n_pairs)]
+
+    def summary(self) -> str:
+        return (f"{self.n_pairs} pairs, {int((self.src_pair < 0).sum())} source unpaired, "
+                f"{int(self.orphan.sum())} orphans resolved in {self.rounds} rounds, "
+                f"{int((self.dst_pair < 0).sum())} destination unmatched")
+
+
+@dataclass
+class Seed:
+    """A seed pair (§4.2.1): a source particle, a destination particle, and their sweep lines
+    (any vectors; they are projected on each particle's plane)."""
+
+    source: int
+    destination: int
+    source_sweep: tuple = (1.0, 0.0, 0.0)
+    destination_sweep: tuple | None = None
+
+
+def correspond(source: ParticleSystem, destination: ParticleSystem, seeds,
+               wedges: int = 6, neighbor_r: float = 1.4, resolve_orphans: bool = True,
+               source_positions: np.ndarray | None = None) -> Correspondence:
+    """Grow seed pairs into a correspondence (§4.2.2-4.2.3).
+
+    Args:
+        source, destination: the two systems (in a common frame: apply the macro
+            alignment first, or pass ``source_positions`` already aligned).
+        seeds: a list of ``Seed`` or tuples (i, j[, source_sweep[, destination_sweep]]),
+            0-based indices; the destination sweep defaults to the source's.
+        wedges: wedges per partition (6, §4.2.1).
+        neighbor_r: neighbors within neighbor_r x r(s_a, s_b).
+        resolve_orphans: join remaining orphans to their parent set and resume (§4.2.3).
+        source_positions: (Ns, 3) positions to use instead of source.positions.
+
+    Returns:
+        Correspondence.
+    """
+    if not isinstance(source, ParticleSystem) or not isinstance(destination, ParticleSystem):
+        raise ValidationError("correspond needs two ParticleSystems")
+    if source.n == 0 or destination.n == 0:
+        raise ValidationError("cannot correspond an empty system")
+    if int(wedges) != wedges or wedges < 2:
+        raise ValidationError(f"wedges must be an integer >= 2, got {wedges}")
+    seeds = [s if isinstance(s, Seed) else Seed(*s) for s in seeds]
+    if not seeds:
+        raise ValidationError("correspondence needs at least one seed pair (or use auto_seeds)")
+    for s in seeds:
+        if int(s.source) != s.source or not 0 <= s.source < source.n:
+            raise ValidationError(f"seed source particle {s.source} out of range 0..{source.n - 1}")
+        if int(s.destination) != s.destination or not 0 <= s.destination < destination.n:
+            raise ValidationError(
+                f"seed destination particle {s.destination} out of range 0..{destination.n - 1}")
+    sp = source.positions if source_positions is None else np.ascontiguousarray(source_positions, dtype=np.float64)
+    sso, ssn = full_neighbors(sp, source.sizes, neighbor_r)
+    dso, dsn = full_neighbors(destination.positions, destination.sizes, neighbor_r)
+    seed_s = np.array([int(s.source) for s in seeds], dtype=np.int64)
+    seed_d = np.array([int(s.destination) for s in seeds], dtype=np.int64)
+    seed_ss = np.array([np.asarray(s.source_sweep, dtype=np.float64).reshape(3) for s in seeds])
+    seed_ds = np.array([np.asarray(s.source_sweep if s.destination_sweep is None else s.destination_sweep,
+                                   dtype=np.float64).reshape(3) for s in seeds])
+    if not (np.all(np.isfinite(seed_ss)) and np.all(np.isfinite(seed_ds))):
+        raise ValidationError("seed sweep lines must be finite")
+    sn = np.ascontiguousarray(source.normals)
+    src_pair, dst_pair, orphan, ss, ds, _, rounds = _correspond_kernel(
+        np.ascontiguousarray(sp), sn, sso, ssn, destination.positions, destination.normals,
+        dso, dsn, seed_s, seed_d, seed_ss, seed_ds, int(wedges), bool(resolve_orphans))
+    return Correspondence(src_pair, dst_pair, orphan, ss, ds, rounds, seeds)
+
+
+def components(positions: np.ndarray, sizes=None, link_r: float = 1.5) -> np.ndarray:
+    """Connected-component label (N,) of particles linked within link_r x r(s_a, s_b)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    n = positions.shape[0]
+    if n == 0:
+        return np.zeros(0, dtype=np.int64)
+    pairs = neighbor_pairs(positions, sizes, cutoff=link_r)
+    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(g, directed=False)
+    return labels.astype(np.int64)
+
+
+def auto_seeds(source: ParticleSystem, destination: ParticleSystem,
+               source_positions: np.ndarray | None = None, link_r: float = 1.5) -> list[Seed]:
+    """Seeds chosen without user input, for systems already macro-aligned.
+
+    When both systems are one piece: the destination particle farthest along the
+    destination's largest principal axis, paired with the source particle nearest to it.
+    When a system has several pieces: one seed per piece of that system, at the piece's
+    particle farthest from the system's centroid (its outer pole), paired with the
+    nearest particle of the other system. Sweep lines run along the destination's
+    second principal axis in both systems.
+
+    Returns:
+        list of Seed (one pair per particle at most).
+    """
+    from scipy.spatial import cKDTree
+
+    from .macro import principal_axes
+
+    sp = source.positions if source_positions is None else source_positions
+    dp = destination.positions
+    _, axes, _ = principal_axes(dp)
+    sweep = tuple(axes[:, 1])
+    ls, ld = components(sp, source.sizes, link_r), components(dp, destination.sizes, link_r)
+    ts, td = cKDTree(sp), cKDTree(dp)
+    pairs: list[tuple[int, int]] = []
+    if ld.max() > 0:
+        c = dp.mean(axis=0)
+        for lab in range(ld.max() + 1):
+            idx = np.flatnonzero(ld == lab)
+            j = int(idx[np.argmax(np.linalg.norm(dp[idx] - c, axis=1))])
+            pairs.append((int(ts.query(dp[j])[1]), j))
+    if ls.max() > 0:
+        c = sp.mean(axis=0)
+        for lab in range(ls.max() + 1):
+            idx = np.flatnonzero(ls == lab)
+            i = int(idx[np.argmax(np.linalg.norm(sp[idx] - c, axis=1))])
+            pairs.append((i, int(td.query(sp[i])[1])))
+    if not pairs:
+        c = dp.mean(axis=0)
+        j = int(np.argmax((dp - c) @ axes[:, 0]))
+        pairs.append((int(ts.query(dp[j])[1]), j))
+    seeds, used_s, used_d = [], set(), set()
+    for i, j in pairs:
+        if i in used_s or j in used_d:
+            continue
+        used_s.add(i)
+        used_d.add(j)
+        seeds.append(Seed(i, j, sweep, sweep))
+    return seeds

@@ -1,0 +1,429 @@
+"""Interpolation (thesis §4.2.4-4.2.6): morph forces, particle birth and death.
+
+Morph forces (EQ 2-4): for every pair, dc = (destination set center - source set
+center), dn = (destination mean normal - source mean normal), ds = (destination sweep -
+source sweep), scaled by eps. EQ 3 moves every source particle of the set by eps dc per
+iteration; we realise it as an external force F = (beta / dt) eps dc, whose steady drift
+under the damped integrator is exactly eps dc per step, so the ordinary physics step
+(pair forces + integration) runs on top and surface properties show during the morph.
+Normals alike (EQ 4); sweep lines are pair state, s <- |s + eps ds| (EQ 2).
+
+Birth (§4.2.5): a pair whose source partition has an empty wedge i while its destination
+wedge i holds a destination particle in no pair grows a source particle: the source sweep
+line rotated into the middle of wedge i, scaled by the natural spacing, from the set's
+center gives P; S = source particles within 2.2 rad of P; the new particle sits at the
+mean of S with the mean normal of S, moved sigma x rad along it (sigma of EQ 5), refused
+when sigma > 0.7 or when a particle is already closer than the clearance. It forms a new
+pair with that destination particle.
+
+Death (§4.2.6): an orphaned or unmatched source particle with 3 or more particles within
+0.4 rad is removed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..physics.neighbors import neighbor_pairs
+from ..system import R11
+from .correspond import _set_frame, _tangent, _wedge_of
+
+
+def set_means(labels: np.ndarray, values: np.ndarray, n_sets: int):
+    """Per-set counts (P,) and means (P, D) of rows of ``values`` grouped by ``labels`` (-1 skipped)."""
+    ok = labels >= 0
+    lab = labels[ok]
+    cnt = np.bincount(lab, minlength=n_sets).astype(np.float64)
+    vals = values[ok]
+    if vals.ndim == 1:
+        s = np.bincount(lab, weights=vals, minlength=n_sets)
+        return cnt, s / np.maximum(cnt, 1)
+    s = np.stack([np.bincount(lab, weights=vals[:, a], minlength=n_sets) for a in range(vals.shape[1])],
+                 axis=1)
+    return cnt, s / np.maximum(cnt, 1)[:, None]
+
+
+def _unit_rows(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v, axis=1, keepdims=True)
+    return np.where(n > 1e-12, v / np.maximum(n, 1e-12), v)
+
+
+def morph_forces(positions, normals, sizes, pair_of, dst_center, dst_normal, eps,
+                 gain, max_step):
+    """Vectorised EQ 2-4 forces for one iteration.
+
+    Args:
+        positions, normals: (N, 3) source state.
+        sizes: (N,) source sizes.
+        pair_of: (N,) pair of each source particle (-1: none, no force).
+        dst_center, dst_normal: (P, 3) destination set means (normals unit).
+        eps: the morph coefficient.
+        gain: force per unit of per-iteration displacement (beta / dt).
+        max_step: (N,) largest morph displacement per iteration.
+
+    Returns:
+        f_pos (N, 3), f_normal (N, 3), residual (P,) |dc| per pair (nan for empty sets),
+        src_center (P, 3), src_normal (P, 3).
+    """
+    n_sets = dst_center.shape[0]
+    cnt, src_c = set_means(pair_of, positions, n_sets)
+    _, src_n = set_means(pair_of, normals, n_sets)
+    src_n = _unit_rows(src_n)
+    dc = dst_center - src_c
+    dn = dst_normal - src_n
+    resid = np.linalg.norm(dc, axis=1)
+    resid[cnt == 0] = np.nan
+    f = np.zeros_like(positions)
+    g = np.zeros_like(normals)
+    ok = pair_of >= 0
+    k = pair_of[ok]
+    step = eps * dc[k]
+    ln = np.linalg.norm(step, axis=1)
+    cap = max_step[ok]
+    over = ln > cap
+    step[over] *= (cap[over] / ln[over])[:, None]
+    f[ok] = gain * step
+    g[ok] = gain * eps * dn[k]
+    return f, g, resid, src_c, src_n
+
+
+def close_counts(positions, sizes, offsets, neighbors, radius_r: float = 1.45) -> np.ndarray:
+    """(N,) number of neighbors within radius_r x r(s_a, s_b), from a half CSR list."""
+    n = positions.shape[0]
+    i = np.repeat(np.arange(n), np.diff(offsets))
+    j = neighbors
+    d2 = np.sum((positions[i] - positions[j]) ** 2, axis=1)
+    lim = (radius_r * R11 * 0.5 * (sizes[i] + sizes[j])) ** 2
+    ok = d2 < lim
+    return np.bincount(i[ok], minlength=n) + np.bincount(j[ok], minlength=n)
+
+
+def update_sweeps(src_sweep, dst_sweep, src_normal, eps):
+    """EQ 2: s <- |s + eps (s_dst - s)|, kept in the plane of the source set."""
+    s = src_sweep + eps * (dst_sweep - src_sweep)
+    s -= np.sum(s * src_normal, axis=1, keepdims=True) * src_normal
+    return _unit_rows(s)
+
+
+@njit(cache=True)
+def _birth_kernel(sp, sn, ssz, s_head, s_next, soff, snbr, woff, wnbr,
+                  dp, dn, dsz, d_head, d_next, doff, dnbr, dst_pair,
+                  src_sweep, may_grow, nw, search_rad, sigma_max, clearance_r, link_r, max_births):
+    """One birth pass over the pairs (§4.2.5). Returns arrays of births.
+
+    soff/snbr: source neighbors for partitions; woff/wnbr: wider source neighbors for
+    the S search and the clearance test.
+    """
+    npairs = s_head.shape[0]
+    ns = sp.shape[0]
+    nd = dp.shape[0]
+    out_pos = np.zeros((max_births, 3))
+    out_nrm = np.zeros((max_births, 3))
+    out_size = np.zeros(max_births)
+    out_parent = np.zeros(max_births, dtype=np.int64)
+    out_dst = np.zeros(max_births, dtype=np.int64)
+    nb = 0
+    s_stamp = np.zeros(ns, dtype=np.int64)
+    d_stamp = np.zeros(nd, dtype=np.int64)
+    claimed = np.zeros(nd, dtype=np.bool_)
+    sbuf_i = np.empty(256, dtype=np.int64)
+    sbuf_w = np.empty(256, dtype=np.int64)
+    dbuf_i = np.empty(256, dtype=np.int64)
+    dbuf_w = np.empty(256, dtype=np.int64)
+    cand = np.empty(1024, dtype=np.int64)
+    tick = 0
+    for k in range(npairs):
+        if nb >= max_births:
+            break
+        if s_head[k] < 0 or d_head[k] < 0 or not may_grow[k]:
+            continue
+        # is there an unmatched destination particle next to this pair's set?
+        any_free = False
+        j = d_head[k]
+        while j >= 0 and not any_free:
+            for q in range(doff[j], doff[j + 1]):
+                if dst_pair[dnbr[q]] < 0 and not claimed[dnbr[q]]:
+                    any_free = True
+                    break
+            j = d_next[j]
+        if not any_free:
+            continue
+        m = 0
+        i = s_head[k]
+        while i >= 0:
+            m += soff[i + 1] - soff[i]
+            i = s_next[i]
+        if m > sbuf_i.shape[0]:
+            sbuf_i = np.empty(2 * m, dtype=np.int64)
+            sbuf_w = np.empty(2 * m, dtype=np.int64)
+        m = 0
+        j = d_head[k]
+        while j >= 0:
+            m += doff[j + 1] - doff[j]
+            j = d_next[j]
+        if m > dbuf_i.shape[0]:
+            dbuf_i = np.empty(2 * m, dtype=np.int64)
+            dbuf_w = np.empty(2 * m, dtype=np.int64)
+        tick += 1
+        # source partition over all neighbors; destination partition over all neighbors
+        cs, c, n, e1 = _partition_all(s_head, s_next, k, sp, sn, soff, snbr, src_sweep[k], nw,
+                                      s_stamp, tick, sbuf_i, sbuf_w)
+        cd, cdc, ndc, e1d = _partition_all(d_head, d_next, k, dp, dn, doff, dnbr,
+                                           _tangent(src_sweep[k], _set_frame(d_head, d_next, dp, dn, k)[1]),
+                                           nw, d_stamp, tick, dbuf_i, dbuf_w)
+        # mean size of the parent set
+        sz = 0.0
+        cnt = 0
+        i = s_head[k]
+        while i >= 0:
+            sz += ssz[i]
+            cnt += 1
+            i = s_next[i]
+        sz /= cnt
+        for w in range(nw):
+            empty = True
+            for q in range(cs):
+                if sbuf_w[q] == w:
+                    empty = False
+                    break
+            if not empty:
+                continue
+            jf = -1
+            for q in range(cd):
+                if dbuf_w[q] == w and dst_pair[dbuf_i[q]] < 0 and not claimed[dbuf_i[q]]:
+                    jf = dbuf_i[q]
+                    break
+            if jf < 0:
+                continue
+            new_size = dsz[jf]
+            # rotate e1 clockwise about n into the middle of wedge w
+            ang = (w + 0.5) * 2 * math.pi / nw
+            e2 = np.empty(3)
+            e2[0] = e1[1] * n[2] - e1[2] * n[1]
+            e2[1] = e1[2] * n[0] - e1[0] * n[2]
+            e2[2] = e1[0] * n[1] - e1[1] * n[0]
+            spacing = 1.7320508075688772 * (new_size + sz) / 2
+            p = np.empty(3)
+            for a in range(3):
+                p[a] = c[a] + spacing * (math.cos(ang) * e1[a] + math.sin(ang) * e2[a])
+            rad = 1.7320508075688772 * new_size / 2
+            r_s = search_rad * rad
+            # S: source particles within r_s of P, among the set and its wide neighbors
+            tick += 1
+            nS = 0
+            mean = np.zeros(3)
+            mn = np.zeros(3)
+            i = s_head[k]
+            while i >= 0:
+                for q in range(woff[i] - 1, woff[i + 1]):
+                    jj = i if q < woff[i] else wnbr[q]
+                    if s_stamp[jj] == tick:
+                        continue
+                    s_stamp[jj] = tick
+                    d2 = (sp[jj, 0] - p[0]) ** 2 + (sp[jj, 1] - p[1]) ** 2 + (sp[jj, 2] - p[2]) ** 2
+                    if d2 < r_s * r_s:
+                        if nS >= cand.shape[0]:
+                            cand = np.concatenate((cand, np.empty(cand.shape[0], dtype=np.int64)))
+                        cand[nS] = jj
+                        nS += 1
+                        for a in range(3):
+                            mean[a] += sp[jj, a]
+                            mn[a] += sn[jj, a]
+                i = s_next[i]
+            if nS == 0:
+                continue
+            ln = math.sqrt(mn[0] ** 2 + mn[1] ** 2 + mn[2] ** 2)
+            if ln < 1e-9:
+                continue
+            for a in range(3):
+                mean[a] /= nS
+                mn[a] /= ln
+            var = 0.0
+            for q in range(nS):
+                jj = cand[q]
+                for a in range(3):
+                    var += (mn[a] - sn[jj, a]) ** 2
+            sigma = math.sqrt(var / nS)
+            if sigma > sigma_max:
+                continue
+            # beyond the thesis: in a wide tear the mean of S lies far from every particle;
+            # then the newborn takes P itself, one spacing from its parent, so it stays linked
+            dmin2 = 1e300
+            i = s_head[k]
+            while i >= 0:
+                d2 = (sp[i, 0] - mean[0]) ** 2 + (sp[i, 1] - mean[1]) ** 2 + (sp[i, 2] - mean[2]) ** 2
+                if d2 < dmin2:
+                    dmin2 = d2
+                i = s_next[i]
+            if dmin2 > (link_r * spacing) ** 2:
+                for a in range(3):
+                    mean[a] = p[a]
+            for a in range(3):
+                mean[a] += sigma * rad * mn[a]
+            # clearance: no source particle (or earlier birth) too close
+            clear = clearance_r * 1.7320508075688772 * new_size
+            ok = True
+            tick += 1
+            i = s_head[k]
+            while i >= 0 and ok:
+                for q in range(woff[i] - 1, woff[i + 1]):
+                    jj = i if q < woff[i] else wnbr[q]
+                    d2 = (sp[jj, 0] - mean[0]) ** 2 + (sp[jj, 1] - mean[1]) ** 2 + (sp[jj, 2] - mean[2]) ** 2
+                    if d2 < clear * clear:
+                        ok = False
+                        break
+                i = s_next[i]
+            for b in range(nb):
+                d2 = (out_pos[b, 0] - mean[0]) ** 2 + (out_pos[b, 1] - mean[1]) ** 2 + (out_pos[b, 2] - mean[2]) ** 2
+                if d2 < clear * clear:
+                    ok = False
+                    break
+            if not ok:
+                continue
+            out_pos[nb] = mean
+            out_nrm[nb] = mn
+            out_size[nb] = new_size
+            out_parent[nb] = k
+            out_dst[nb] = jf
+            claimed[jf] = True
+            nb += 1
+            break  # one birth per pair per pass
+    return out_pos[:nb], out_nrm[:nb], out_size[:nb], out_parent[:nb], out_dst[:nb]
+
+
+@njit(cache=True)
+def _partition_all(head, nxt, k, pos, nrm, off, nbr, sweep, nw, stamp, tick, out_idx, out_w):
+    c, n, _ = _set_frame(head, nxt, pos, nrm, k)
+    e1 = _tangent(sweep, n)
+    cnt = 0
+    i = head[k]
+    while i >= 0:
+        stamp[i] = tick
+        i = nxt[i]
+    i = head[k]
+    while i >= 0:
+        for q in range(off[i], off[i + 1]):
+            j = nbr[q]
+            if stamp[j] == tick:
+                continue
+            stamp[j] = tick
+            out_idx[cnt] = j
+            out_w[cnt] = _wedge_of(pos[j], c, n, e1, nw)
+            cnt += 1
+        i = nxt[i]
+    return cnt, c, n, e1
+
+
+def linked_sets(labels: np.ndarray, n_sets: int):
+    """Linked-list form (head (P,), next (N,)) of the sets given by labels (-1 skipped)."""
+    head = -np.ones(n_sets, dtype=np.int64)
+    nxt = -np.ones(labels.shape[0], dtype=np.int64)
+    idx = np.flatnonzero(labels >= 0)
+    if idx.size:
+        lab = labels[idx]
+        order = np.argsort(lab, kind="stable")
+        idx, lab = idx[order], lab[order]
+        same = lab[1:] == lab[:-1]
+        nxt[idx[:-1][same]] = idx[1:][same]
+        first = np.ones(idx.size, dtype=bool)
+        first[1:] = ~same
+        head[lab[first]] = idx[first]
+    return head, nxt
+
+
+@njit(cache=True)
+def _death_kernel(n, pairs, candidate, count_min):
+    """Greedy removal of tightly surrounded candidates (§4.2.6).
+
+    pairs: (M, 2) close pairs sorted by their first index. Removing a particle lowers
+    its neighbors' counts before the next candidate is judged, so a tight cluster of
+    candidates is thinned, not wiped out.
+    """
+    cnt = np.zeros(n, dtype=np.int64)
+    for q in range(pairs.shape[0]):
+        cnt[pairs[q, 0]] += 1
+        cnt[pairs[q, 1]] += 1
+    dead = np.zeros(n, dtype=np.bool_)
+    for i in range(n):
+        if candidate[i] and cnt[i] >= count_min:
+            dead[i] = True
+            for q in range(pairs.shape[0]):
+                a, b = pairs[q, 0], pairs[q, 1]
+                if a == i:
+                    cnt[b] -= 1
+                elif b == i:
+                    cnt[a] -= 1
+    return dead
+
+
+def deaths(positions, sizes, candidate, beta: float = 0.4, count_min: int = 3) -> np.ndarray:
+    """(N,) bool mask of particles to remove (§4.2.6).
+
+    Args:
+        positions, sizes: source state.
+        candidate: (N,) orphaned or unmatched particles.
+        beta: close means within beta x rad (= beta / 2 x r(s_a, s_b) for equal sizes).
+        count_min: how many close particles make one tightly surrounded (3).
+    """
+    n = positions.shape[0]
+    if not candidate.any() or beta <= 0:
+        return np.zeros(n, dtype=bool)
+    close = neighbor_pairs(positions, sizes, cutoff=beta / 2.0)
+    return _death_kernel(n, close, candidate, int(count_min))
+
+
+def pick_per_set(labels: np.ndarray, score: np.ndarray, eligible: np.ndarray) -> np.ndarray:
+    """Index of the highest-scoring eligible element of every set (vectorised).
+
+    Args:
+        labels: (N,) set of each element.
+        score: (N,) score (higher wins; ties go to the lower index).
+        eligible: (N,) bool.
+
+    Returns:
+        (K,) indices, one per set that has an eligible element.
+    """
+    idx = np.flatnonzero(eligible)
+    if idx.size == 0:
+        return idx
+    order = np.lexsort((idx, -score[idx], labels[idx]))
+    idx = idx[order]
+    lab = labels[idx]
+    first = np.ones(idx.size, dtype=bool)
+    first[1:] = lab[1:] != lab[:-1]
+    return idx[first]
+
+
+def births(src_pos, src_nrm, src_size, pair_of, n_pairs, dst, dst_pair, src_sweep, params,
+           may_grow=None, max_births: int | None = None):
+    """One birth pass (§4.2.5).
+
+    Args:
+        may_grow: (P,) bool, pairs allowed to grow (default all).
+
+    Returns:
+        (positions (B, 3), normals (B, 3), sizes (B,), parent pair (B,), destination
+        particle (B,)) of the particles to create.
+    """
+    from .correspond import full_neighbors
+
+    s_head, s_next = linked_sets(pair_of, n_pairs)
+    d_head, d_next = linked_sets(dst_pair, n_pairs)
+    soff, snbr = full_neighbors(src_pos, src_size, params.neighbor_r)
+    woff, wnbr = full_neighbors(src_pos, src_size, 2.6)
+    doff, dnbr = dst.neighbor_csr
+    if max_births is None:
+        max_births = max(1, int((dst_pair < 0).sum()))
+    if may_grow is None:
+        may_grow = np.ones(n_pairs, dtype=np.bool_)
+    return _birth_kernel(src_pos, src_nrm, src_size, s_head, s_next, soff, snbr, woff, wnbr,
+                         dst.positions, dst.normals, dst.sizes, d_head, d_next, doff, dnbr,
+                         dst_pair, src_sweep, may_grow, int(params.wedges), float(params.birth_search_rad),
+                         float(params.birth_sigma_max), float(params.birth_clearance_r), float(params.birth_link_r),
+                         int(max_births))
+
+
+__all__ = ["morph_forces", "update_sweeps", "births", "deaths", "set_means", "linked_sets", "R11"]

@@ -1,0 +1,459 @@
+"""Morph: macro + micro morph per frame, convergence, frame output (thesis §4.0-4.3).
+
+The micro morph runs in the destination's frame: the source is first mapped by the
+macro transform (§4.1), the correspondence is computed there (§4.2.1-4.2.3), and every
+iteration adds the morph forces and runs the ordinary physics step (§4.2.4). Frame i is
+shown after fraction i / macro_frames of the macro transform (§4.0: "the i-th step model
+in the micro morph in the i-th position of the macro transformation"), so the object
+turns and moves incrementally while it changes shape.
+
+Beyond the thesis: an eps schedule (eps grows by eps_growth when the mean residual has
+not fallen for a window) breaks the force deadlock of §4.3 / figure 6; automatic seeds
+(correspond.auto_seeds) need no user input; sizes interpolate towards the destination
+set's sizes (heterogeneous morphs, thesis §10).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..errors import ValidationError
+from ..params import Params
+from ..physics.simulation import Simulation
+from ..system import R11, ParticleSystem
+from ..physics.neighbors import neighbor_pairs
+from .correspond import Correspondence, Seed, auto_seeds, components, correspond, full_neighbors
+from .macro import MacroTransform, eigen_align, rigid_align
+from .micro import births, close_counts, deaths, morph_forces, set_means, update_sweeps
+from .params import MorphParams
+
+
+@dataclass
+class MorphRecord:
+    """Per-iteration history of a morph (for figures and tests); lists of equal length."""
+
+    iteration: list = field(default_factory=list)
+    eps: list = field(default_factory=list)
+    residual_mean: list = field(default_factory=list)
+    residual_max: list = field(default_factory=list)
+    residual_q: list = field(default_factory=list)
+    count: list = field(default_factory=list)
+    births: list = field(default_factory=list)
+    deaths: list = field(default_factory=list)
+    max_move: list = field(default_factory=list)
+
+    def as_arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.asarray(v) for k, v in self.__dict__.items()}
+
+
+@dataclass
+class MorphResult:
+    """Outcome of ``Morph.run``.
+
+    Attributes:
+        final: the last frame (display frame = destination frame).
+        iterations: iterations run.
+        converged: whether the convergence criterion was met before max_iterations.
+        frames: paths of the written frames (empty when none were written).
+        record: per-iteration history.
+        frame_components: component count of every written / sampled frame.
+        seconds: wall time of the run.
+    """
+
+    final: ParticleSystem
+    iterations: int
+    converged: bool
+    frames: list
+    record: MorphRecord
+    frame_components: list
+    seconds: float
+
+    def summary(self) -> str:
+        r = self.record
+        return (f"{'converged' if self.converged else 'stopped'} after {self.iterations} iterations "
+                f"in {self.seconds:.1f} s: {self.final.n} particles, "
+                f"{int(np.sum(r.births))} born, {int(np.sum(r.deaths))} removed, "
+                f"residual {r.residual_mean[-1] / R11 if r.residual_mean else float('nan'):.3f} r(1,1), "
+                f"eps {r.eps[-1] if r.eps else float('nan'):.3g}")
+
+
+class _Destination:
+    def __init__(self, system: ParticleSystem, neighbor_r: float):
+        self.positions = np.ascontiguousarray(system.positions)
+        self.normals = np.ascontiguousarray(system.normals)
+        self.sizes = np.ascontiguousarray(system.sizes)
+        self.n = system.n
+        self.neighbor_csr = full_neighbors(self.positions, self.sizes, neighbor_r)
+
+
+class Morph:
+    """Morph ``source`` into ``destination`` (thesis §4).
+
+    Args:
+        source, destination: the two particle systems (not modified).
+        params: MorphParams (thesis defaults); keyword overrides may be passed too.
+        physics: the particle physics Params for the morphing system.
+        seeds: seed pairs (``Seed`` or (i, j[, source_sweep[, destination_sweep]]),
+            0-based). None picks them automatically after macro alignment.
+        macro_particles: (i, j) chosen particles for RIGID macro alignment.
+        **overrides: MorphParams fields, e.g. ``epsilon=0.05``.
+
+    Attributes:
+        system: the morphing source in the destination's frame (``Simulation.system``).
+        simulation: the Simulation that runs it.
+        macro: the MacroTransform.
+        correspondence: the Correspondence computed at construction.
+        record: MorphRecord of every iteration so far.
+        eps: the current morph coefficient (the schedule raises it).
+    """
+
+    def __init__(self, source: ParticleSystem, destination: ParticleSystem,
+                 params: MorphParams | None = None, physics: Params | None = None,
+                 seeds=None, macro_particles: tuple[int, int] | None = None, **overrides):
+        if not isinstance(source, ParticleSystem) or not isinstance(destination, ParticleSystem):
+            raise ValidationError("Morph needs a source and a destination ParticleSystem")
+        if source.n == 0 or destination.n == 0:
+            raise ValidationError(f"cannot morph: source has {source.n} particles and destination "
+                                  f"{destination.n}; both need at least one")
+        self.params = (params or MorphParams()).replace(**overrides) if overrides else (params or MorphParams())
+        p = self.params
+        self.destination = destination.copy()
+        self._dst = _Destination(self.destination, p.neighbor_r)
+        # ---- macro (§4.1)
+        if p.macro == "eigen":
+            self.macro = eigen_align(source, destination)
+        elif p.macro == "rigid":
+            if macro_particles is None:
+                raise ValidationError("RIGID macro alignment needs macro_particles=(i, j)")
+            self.macro = rigid_align(source, destination, *macro_particles)
+        else:
+            self.macro = MacroTransform.identity(source.centroid)
+            self.macro.dst_centroid = self.macro.src_centroid.copy()
+        sys_ = source.copy()
+        sys_.positions = self.macro.apply(sys_.positions)
+        rot = self.macro.rotation
+        sys_.normals = sys_.normals @ rot.T
+        sys_.velocities = sys_.velocities @ rot.T
+        sys_.normal_velocities = sys_.normal_velocities @ rot.T
+        sys_.active[:] = True
+        self.system = sys_
+        # ---- correspondence (§4.2.1-4.2.3)
+        if seeds is None:
+            seeds = auto_seeds(sys_, self.destination)
+        self.correspondence: Correspondence = correspond(
+            sys_, self.destination, seeds, wedges=p.wedges, neighbor_r=p.neighbor_r)
+        c = self.correspondence
+        self.pair_of = c.src_pair.copy()
+        self.orphan = c.orphan.copy()
+        self.dst_pair = c.dst_pair.copy()
+        self.src_sweep = c.src_sweep.copy()
+        self.dst_sweep = c.dst_sweep.copy()
+        self._refresh_destination_sets()
+        # ---- physics
+        self.simulation = Simulation(sys_, physics)
+        self.simulation.hooks.append(self._hook)
+        self.eps = float(p.epsilon)
+        self.record = MorphRecord()
+        self._births = 0
+        self._deaths = 0
+        self._last_pos: np.ndarray | None = None
+        self._window_ref = np.inf
+        self._last_birth_iter = -10 ** 9
+        self._last_death_iter = -10 ** 9
+        self._last_thesis_birth = 0
+        self._resid = np.zeros(0)
+
+    # ------------------------------------------------------------------ state
+    @property
+    def n_pairs(self) -> int:
+        return int(self.src_sweep.shape[0])
+
+    @property
+    def iteration(self) -> int:
+        return self.simulation.iteration
+
+    def _refresh_destination_sets(self) -> None:
+        n = self.n_pairs
+        _, self.dst_center = set_means(self.dst_pair, self._dst.positions, n)
+        self.dst_count, nrm = set_means(self.dst_pair, self._dst.normals, n)
+        ln = np.linalg.norm(nrm, axis=1, keepdims=True)
+        self.dst_normal = np.where(ln > 1e-12, nrm / np.maximum(ln, 1e-12), nrm)
+        _, self.dst_size = set_means(self.dst_pair, self._dst.sizes, n)
+        self._hetero = bool(np.ptp(np.concatenate([self.system.sizes, self._dst.sizes])) > 1e-9)
+
+    @property
+    def macro_fraction(self) -> float:
+        mf = self.params.macro_frames
+        return 1.0 if mf == 0 else min(1.0, self.iteration / mf)
+
+    def frame(self) -> ParticleSystem:
+        """The current frame as shown: micro state placed at the current macro fraction."""
+        s = self.system.copy()
+        f = self.macro_fraction
+        s.positions = self.macro.display(s.positions, f)
+        s.normals = self.macro.display_vectors(s.normals, f)
+        s.velocities = self.macro.display_vectors(s.velocities, f)
+        s.normal_velocities = self.macro.display_vectors(s.normal_velocities, f)
+        return s
+
+    @property
+    def unmatched_destination(self) -> int:
+        return int((self.dst_pair < 0).sum())
+
+    # ------------------------------------------------------------------ events
+    def _add_particles(self, pos, nrm, sz, parent, dst_j) -> int:
+        """Append source particles, each in a new pair with destination particle dst_j."""
+        if len(pos) == 0:
+            return 0
+        s = self.system
+        s.add(pos, nrm, sz)
+        new_pairs = self.n_pairs + np.arange(len(pos))
+        self.pair_of = np.concatenate([self.pair_of, new_pairs])
+        self.orphan = np.concatenate([self.orphan, np.zeros(len(pos), bool)])
+        self.dst_pair[dst_j] = new_pairs
+        self.src_sweep = np.concatenate([self.src_sweep, self.src_sweep[parent]])
+        self.dst_sweep = np.concatenate([self.dst_sweep, self.dst_sweep[parent]])
+        if self._last_pos is not None:
+            self._last_pos = np.concatenate([self._last_pos, pos])
+        self._resid = np.concatenate([self._resid, np.full(len(pos), np.inf)])
+        return len(pos)
+
+    def _remove_particles(self, dead: np.ndarray) -> int:
+        if not dead.any():
+            return 0
+        self.system.remove(dead)
+        keep = ~dead
+        self.pair_of = self.pair_of[keep]
+        self.orphan = self.orphan[keep]
+        if self._last_pos is not None:
+            self._last_pos = self._last_pos[keep]
+        return int(dead.sum())
+
+    def _events(self, sim: Simulation) -> tuple[int, int]:
+        from scipy.spatial import cKDTree
+
+        from .micro import pick_per_set
+
+        p = self.params
+        s = sim.system
+        born = died = 0
+        # death (§4.2.6): orphaned or unmatched and tightly surrounded
+        cand = self.orphan | (self.pair_of < 0)
+        died += self._remove_particles(deaths(s.positions, s.sizes, cand, p.death_beta, p.death_count))
+        resid = self._resid if self._resid.shape[0] == self.n_pairs else np.full(self.n_pairs, np.inf)
+        arrived = np.nan_to_num(resid, nan=np.inf) < p.arrive_r * R11
+        # balance (beyond the thesis): arrived sets take the size of their destination set
+        if p.balance and arrived.any():
+            cnt_s, src_c = set_means(self.pair_of, s.positions, self.n_pairs)
+            over = arrived & (cnt_s > self.dst_count)
+            if over.any():
+                lab = np.where(self.pair_of >= 0, self.pair_of, 0)
+                elig = (self.pair_of >= 0) & over[lab]
+                if elig.any():
+                    close = neighbor_pairs(s.positions, s.sizes, cutoff=1.0)
+                    crowd = np.bincount(close.ravel(), minlength=s.n).astype(np.float64)
+                    pick = pick_per_set(lab, crowd + 1000.0 * self.orphan, elig)
+                    dead = np.zeros(s.n, dtype=bool)
+                    dead[pick] = True
+                    died += self._remove_particles(dead)
+            cnt_s, src_c = set_means(self.pair_of, s.positions, self.n_pairs)
+            under = arrived & (cnt_s > 0) & (self.dst_count > cnt_s)
+            if under.any():
+                dlab = np.where(self.dst_pair >= 0, self.dst_pair, 0)
+                elig = (self.dst_pair >= 0) & under[dlab]
+                dist = np.linalg.norm(self._dst.positions - src_c[dlab], axis=1)
+                pick = pick_per_set(dlab, dist, elig)
+                if pick.size:
+                    near = cKDTree(s.positions).query(self._dst.positions[pick])[0]
+                    ok = near > p.balance_clearance_r * R11 * self._dst.sizes[pick]
+                    pick = pick[ok]
+                    born += self._add_particles(self._dst.positions[pick], self._dst.normals[pick],
+                                                self._dst.sizes[pick], self.dst_pair[pick], pick)
+        # birth (§4.2.5)
+        if p.birth and (self.dst_pair < 0).any():
+            r_ok = np.nan_to_num(resid, nan=np.inf)
+            may_grow = (r_ok < p.birth_parent_r * R11) if p.birth_parent_r > 0 else np.ones(self.n_pairs, bool)
+            pos, nrm, sz, parent, dj = births(s.positions, s.normals, s.sizes, self.pair_of,
+                                              self.n_pairs, self._dst, self.dst_pair,
+                                              self.src_sweep, p, may_grow=may_grow)
+            n_b = self._add_particles(pos, nrm, sz, parent, dj)
+            born += n_b
+            if n_b:
+                self._last_thesis_birth = sim.iteration
+        # adoption (beyond the thesis): unmatched destination particles join an arrived set
+        if (p.adopt_after and (self.dst_pair < 0).any()
+                and sim.iteration - self._last_thesis_birth >= p.adopt_after):
+            off, nbr = self._dst.neighbor_csr
+            a = np.repeat(np.arange(self._dst.n), np.diff(off))
+            arrived = np.concatenate([arrived, np.zeros(self.n_pairs - arrived.size, bool)])
+            ok = (self.dst_pair[a] < 0) & (self.dst_pair[nbr] >= 0)
+            ok[ok] &= arrived[self.dst_pair[nbr[ok]]]
+            if ok.any():
+                a, b = a[ok], nbr[ok]
+                first = np.unique(a, return_index=True)[1]
+                self.dst_pair[a[first]] = self.dst_pair[b[first]]
+        if born or died or True:
+            self._refresh_destination_sets()
+        return born, died
+
+    def _hook(self, sim: Simulation) -> None:
+        p = self.params
+        s = sim.system
+        born = died = 0
+        if sim.iteration % p.event_every == 0 and sim.iteration > 0:
+            born, died = self._events(sim)
+            if born:
+                self._last_birth_iter = sim.iteration
+            if died:
+                self._last_death_iter = sim.iteration
+        prm = sim.params
+        gain = prm.damping / prm.dt
+        u = float(s.sizes.min())
+        max_step = p.max_step_r * R11 * s.sizes
+        f, g, resid, _, src_n = morph_forces(s.positions, s.normals, s.sizes, self.pair_of,
+                                            self.dst_center, self.dst_normal, self.eps,
+                                            gain, max_step)
+        if p.cohesion_count > 0 and s.n > 1:
+            nl = sim.neighbor_list
+            nl.update(s.positions / u if u != 1.0 else s.positions, s.sizes / u if u != 1.0 else s.sizes)
+            if nl.offsets.shape[0] == s.n + 1:
+                k = close_counts(s.positions / u, s.sizes / u, nl.offsets, nl.neighbors)
+                w = np.minimum(1.0, k / float(p.cohesion_count))
+                f *= w[:, None]
+        # add_force takes user length units and scales by the unit length
+        sim.add_force(f / (u * u), g)
+        self.src_sweep = update_sweeps(self.src_sweep, self.dst_sweep, src_n, self.eps)
+        if self._hetero:
+            ok = self.pair_of >= 0
+            target = self.dst_size[self.pair_of[ok]]
+            s.sizes[ok] += p.size_rate * (target - s.sizes[ok])
+        self._resid = resid
+        # record
+        r = self.record
+        move = 0.0
+        if self._last_pos is not None and self._last_pos.shape == s.positions.shape:
+            move = float(np.sqrt(np.max(np.sum((s.positions - self._last_pos) ** 2, axis=1))))
+        self._last_pos = s.positions.copy()
+        valid = resid[np.isfinite(resid)]
+        r.iteration.append(sim.iteration)
+        r.eps.append(self.eps)
+        r.residual_mean.append(float(valid.mean()) if valid.size else 0.0)
+        r.residual_max.append(float(valid.max()) if valid.size else 0.0)
+        r.residual_q.append(float(np.quantile(valid, 0.98)) if valid.size else 0.0)
+        r.count.append(s.n)
+        r.births.append(born)
+        r.deaths.append(died)
+        r.max_move.append(move)
+        # eps schedule (beyond §4.3): raise eps when the residual stopped falling
+        w = p.stall_window
+        if sim.iteration >= p.macro_frames and len(r.residual_mean) > w and sim.iteration % w == 0:
+            now = r.residual_mean[-1]
+            before = r.residual_mean[-1 - w]
+            if now > p.stall_ratio * before and not self._converged_now():
+                self.eps = min(p.eps_max, self.eps * p.eps_growth)
+
+    def _converged_now(self) -> bool:
+        p = self.params
+        r = self.record
+        if not r.residual_mean or self.iteration < p.macro_frames + p.min_iterations:
+            return False
+        if (r.residual_mean[-1] > p.tolerance_r * R11 or r.residual_q[-1] > p.tolerance_max_r * R11
+                or (self.dst_pair < 0).any()):
+            return False
+        quiet = 4 * p.event_every
+        if self.iteration - self._last_birth_iter < quiet or self.iteration - self._last_death_iter < quiet:
+            return False
+        return True
+
+    @property
+    def converged(self) -> bool:
+        """Mean and max pair residual under tolerance, macro done, no recent births/deaths."""
+        return self._converged_now()
+
+    # ------------------------------------------------------------------ running
+    def step(self, n: int = 1) -> None:
+        """Run n morph iterations."""
+        self.simulation.step(n)
+
+    def run(self, max_iterations: int | None = None, every: int = 0, out_dir=None,
+            base: str = "frame", callback: Callable[[int, "Morph"], None] | None = None,
+            components_every: int = 0) -> MorphResult:
+        """Run to convergence (or max_iterations), writing a frame every ``every`` iterations.
+
+        Args:
+            max_iterations: hard stop (default params.max_iterations).
+            every: write (or sample) a frame every this many iterations; 0 writes none
+                but the final one when out_dir is given.
+            out_dir: folder for ``{base}_NNNN.ply`` frames (frame 0 is the start) and
+                ``final.ply`` (also the last numbered frame). None writes nothing.
+            base: file name stem of the frames.
+            callback: callback(iteration, morph) after each iteration (progress bars).
+            components_every: count components every this many iterations (0: at frames).
+
+        Returns:
+            MorphResult.
+        """
+        from ..io import save
+
+        max_it = self.params.max_iterations if max_iterations is None else int(max_iterations)
+        if max_it < 0:
+            raise ValidationError(f"max_iterations must be >= 0, got {max_it}")
+        if every < 0:
+            raise ValidationError(f"every must be >= 0, got {every}")
+        out = None
+        if out_dir is not None:
+            out = Path(out_dir)
+            out.mkdir(parents=True, exist_ok=True)
+        frames: list[Path] = []
+        comps: list[int] = []
+        t0 = time.perf_counter()
+
+        def emit(final: bool = False):
+            fr = self.frame()
+            comps.append(int(components(fr.positions, fr.sizes).max() + 1) if fr.n else 0)
+            if out is not None:
+                path = out / f"{base}_{len(frames):04d}.ply"
+                save(fr, path)
+                frames.append(path)
+                if final:
+                    save(fr, out / "final.ply")
+            return fr
+
+        if every > 0:
+            emit()
+        converged = False
+        start = self.iteration
+        while self.iteration - start < max_it:
+            self.simulation.step(1)
+            k = self.iteration - start
+            if callback is not None:
+                callback(k, self)
+            if self._converged_now():
+                converged = True
+                break
+            if every > 0 and k % every == 0:
+                emit()
+            elif components_every and k % components_every == 0:
+                fr = self.frame()
+                comps.append(int(components(fr.positions, fr.sizes).max() + 1))
+        final = emit(final=True) if (out is not None or every > 0) else self.frame()
+        if not (out is not None or every > 0):
+            comps.append(int(components(final.positions, final.sizes).max() + 1))
+        return MorphResult(final, self.iteration - start, converged, frames, self.record, comps,
+                           time.perf_counter() - t0)
+
+
+def morph(source: ParticleSystem, destination: ParticleSystem, max_iterations: int | None = None,
+          every: int = 0, out_dir=None, base: str = "frame", params: MorphParams | None = None,
+          physics: Params | None = None, seeds=None, macro_particles=None, callback=None,
+          **overrides) -> MorphResult:
+    """Morph ``source`` into ``destination`` and return the result (see ``Morph.run``)."""
+    m = Morph(source, destination, params=params, physics=physics, seeds=seeds,
+              macro_particles=macro_particles, **overrides)
+    return m.run(max_iterations=max_iterations, every=every, out_dir=out_dir, base=base,
+                 callback=callback)

@@ -1,0 +1,137 @@
+"""MorphParams: every constant of the morph (thesis §4.1-4.3) with the thesis' value."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+from ..errors import ValidationError
+
+MACRO_MODES = ("eigen", "rigid", "none")
+
+
+@dataclass(frozen=True)
+class MorphParams:
+    """Constants of the morph; defaults are the thesis' values where it gives one.
+
+    Distances named ``*_rad`` are multiples of a particle's radius rad = r(1,1) s / 2;
+    distances named ``*_r`` are multiples of the natural spacing r(s, s) = r(1,1) s.
+    """
+
+    epsilon: float = 0.03
+    """eps of §4.2.4 step (4), EQ 2-4: the fraction of the remaining center / normal /
+    sweep-line difference a correspondence pair moves per iteration (overdamped limit)."""
+    wedges: int = 6
+    """Wedges of a partition (§4.2.1, figure 3: "we used 6")."""
+    neighbor_r: float = 1.4
+    """Neighbors of a set for partitions: within neighbor_r x r(s_a, s_b) (the first ring
+    of a settled sheet; §4.2.2 says "neighbors" without a radius)."""
+    macro: str = "eigen"
+    """Macro alignment (§4.1): 'eigen' (§4.1.2), 'rigid' (§4.1.1) or 'none'."""
+    macro_frames: int = 100
+    """Iterations over which the macro transform is applied incrementally (§4.1.1)."""
+    birth: bool = True
+    """Grow particles during the morph (§4.2.5; script INTERPOLATION GROW)."""
+    birth_search_rad: float = 2.2
+    """S = particles within 2.2 x rad of the placement point P (§4.2.5)."""
+    birth_sigma_max: float = 0.7
+    """Refuse a birth where the normals' deviation sigma (EQ 5) exceeds 0.7 (§4.2.5 fn. 1)."""
+    birth_parent_r: float = 1.0
+    """Beyond the thesis: a set grows only once it is within birth_parent_r x r(1,1) of its
+    place (residual |dc|), so a newborn, whose target lies one spacing beyond its parent's,
+    does not run ahead of the surface and tear off; 0 turns the gate off."""
+    birth_link_r: float = 1.2
+    """Beyond the thesis: when the mean of S lies farther than birth_link_r x the natural
+    spacing from every particle of the parent set (a wide tear), the newborn takes P."""
+    birth_clearance_r: float = 0.7
+    """Refuse a birth within birth_clearance_r x r(1,1) s of a particle ("the surrounding
+    space of the source wedge i is sufficiently empty", §4.2.5)."""
+    death_beta: float = 0.4
+    """Death: an orphaned or unmatched particle with death_count or more particles within
+    death_beta x rad is removed (§4.2.6: beta = 0.4)."""
+    death_count: int = 3
+    """How many close particles make a particle "tightly surrounded" (§4.2.6: three)."""
+    balance: bool = True
+    """Beyond the thesis: once a pair has arrived (residual < arrive_r), its source set is
+    brought to the size of its destination set, one particle per check: a set with more
+    source particles loses one (an orphan first, else the most crowded), a set with more
+    destination particles grows one at its farthest destination member's place. So the
+    final count matches the destination's (the thesis' sets keep their counts, §4.3)."""
+    arrive_r: float = 0.5
+    """A pair has arrived when its residual |dc| < arrive_r x r(1,1)."""
+    adopt_after: int = 100
+    """Beyond the thesis: when no §4.2.5 birth happened for this many iterations, an
+    unmatched destination particle next to an arrived pair joins that pair's destination
+    set (balance then grows its source particle), so no hole stays; 0 turns it off."""
+    balance_clearance_r: float = 0.35
+    """A balance birth is refused within balance_clearance_r x r(1,1) s of a particle."""
+    event_every: int = 5
+    """Births and deaths are checked every this many iterations."""
+    size_rate: float = 0.03
+    """Fraction of the size difference to the destination set closed per iteration
+    (heterogeneous morphs, thesis §10)."""
+    max_step_r: float = 0.25
+    """Cap of the morph force: it alone moves a particle at most max_step_r x r(1,1) s per
+    iteration (the acceptance bound is one r(1,1))."""
+    cohesion_count: int = 2
+    """Beyond the thesis: a particle with k < cohesion_count neighbors within 1.45 x r(s_a,
+    s_b) feels k / cohesion_count of its morph force, so the surface's own attraction pulls
+    a particle that ran ahead back instead of letting it tear off as a lone component; 0
+    turns it off."""
+    eps_growth: float = 1.5
+    """eps schedule (beyond §4.3): eps *= eps_growth when progress stalls."""
+    eps_max: float = 0.3
+    """Largest eps the schedule reaches."""
+    stall_window: int = 60
+    """Iterations over which progress is judged."""
+    stall_ratio: float = 0.97
+    """Progress stalls when the residual fell to more than stall_ratio of its value one
+    window ago."""
+    tolerance_r: float = 0.05
+    """Converged when the mean pair residual |dc| < tolerance_r x r(1,1) ..."""
+    tolerance_max_r: float = 0.5
+    """... and its 98th percentile < tolerance_max_r x r(1,1) (a few particles may sit one
+    spacing off, swapped with a neighbor), with every destination particle matched and no
+    birth or death in the last 4 checks."""
+    min_iterations: int = 0
+    """Do not stop before this many iterations (beyond macro_frames)."""
+    max_iterations: int = 5000
+    """Hard stop."""
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if f.name == "macro":
+                if v not in MACRO_MODES:
+                    raise ValidationError(f"MorphParams.macro must be one of {MACRO_MODES}, got {v!r}")
+                continue
+            if isinstance(v, bool) and f.name in ("birth", "balance"):
+                continue
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+                raise ValidationError(f"MorphParams.{f.name} must be a finite number, got {v!r}")
+            if v < 0:
+                raise ValidationError(f"MorphParams.{f.name} must be >= 0, got {v}")
+        if not 0 < self.epsilon <= 1:
+            raise ValidationError(f"epsilon must be in (0, 1], got {self.epsilon}")
+        if self.eps_max < self.epsilon:
+            raise ValidationError(f"eps_max ({self.eps_max}) must be >= epsilon ({self.epsilon})")
+        if int(self.wedges) != self.wedges or self.wedges < 2:
+            raise ValidationError(f"wedges must be an integer >= 2, got {self.wedges}")
+        for name in ("macro_frames", "event_every", "stall_window", "max_iterations",
+                     "death_count", "min_iterations"):
+            if int(getattr(self, name)) != getattr(self, name):
+                raise ValidationError(f"MorphParams.{name} must be an integer")
+        if self.event_every < 1 or self.stall_window < 1:
+            raise ValidationError("event_every and stall_window must be >= 1")
+        if self.neighbor_r <= 1.0:
+            raise ValidationError(f"neighbor_r must exceed 1 (the natural spacing), got {self.neighbor_r}")
+        if self.eps_growth < 1:
+            raise ValidationError("eps_growth must be >= 1")
+
+    def replace(self, **changes) -> "MorphParams":
+        """A copy with some fields changed (validated)."""
+        names = {f.name for f in fields(self)}
+        bad = sorted(set(changes) - names)
+        if bad:
+            raise ValidationError(f"unknown MorphParams field(s) {bad}; known: {sorted(names)}")
+        return replace(self, **changes)
