@@ -180,21 +180,6 @@ def _unit(v, name) -> np.ndarray:
     return v / np.linalg.norm(v)
 
 
-def _tangents(n: np.ndarray):
-    """Two unit tangents (N, 3) per unit normal: a stable frame for the octagon."""
-    ref = np.zeros_like(n)
-    axis = np.argmin(np.abs(n), axis=1)
-    ref[np.arange(n.shape[0]), axis] = 1.0
-    t1 = np.cross(n, ref)
-    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
-    return t1, np.cross(n, t1)
-
-
-def _shade(albedo, nlit, light, ambient, diffuse):
-    lam = np.clip(nlit @ light, 0.0, None)
-    return np.clip(albedo * (ambient + diffuse * lam)[:, None], 0.0, 1.0).astype(np.float32)
-
-
 def _bin(y0, y1, h):
     n_strips = max(1, -(-h // raster.STRIP_ROWS))
     return raster.bin_rows(y0, y1, raster.STRIP_ROWS, n_strips)
@@ -205,51 +190,17 @@ def _draw_discs(buf, cam, systems, colors, W, H, light, ambient, diffuse, back_c
     color, depth, kind, index = buf
     pos = np.concatenate([s.positions for s in systems])
     nrm = np.concatenate([s.normals for s in systems])
-    nrm = nrm / np.linalg.norm(nrm, axis=1, keepdims=True)
     circ = np.concatenate([particle_radius(s.sizes) for s in systems]) * disc_scale
     albedo = np.concatenate(colors).astype(np.float64)
-    rot = cam.basis()
-    c = (pos - cam.eye) @ rot.T
-    n = nrm @ rot.T
-    t1w, t2w = _tangents(nrm)
-    t1, t2 = t1w @ rot.T, t2w @ rot.T
     persp = cam.projection == "perspective"
-    # the side seen is constant over a planar disc: n . (point on it - eye)
-    facing = np.einsum("ij,ij->i", n, c) if persp else n[:, 2]
-    front = facing < 0
-    seen = np.where(front[:, None], n, -n)
-    alb = np.where(front[:, None], albedo, (1 - back_mix) * albedo + back_mix * back_color)
-    rgb = _shade(alb, seen, light, ambient, diffuse)
-    # camera-space bounding box of the disc's circle, projected
-    ext = circ[:, None] * np.sqrt(np.clip(1.0 - n * n, 0.0, 1.0))
-    if persp:
-        f = cam.focal(H)
-        signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)],
-                         dtype=np.float64)
-        corners = c[:, None, :] + signs[None] * ext[:, None, :]
-        zc = corners[..., 2]
-        ok = zc.min(axis=1) > cam.near
-        zc = np.where(zc > cam.near, zc, cam.near)
-        u = W / 2.0 + f * corners[..., 0] / zc
-        v = H / 2.0 - f * corners[..., 1] / zc
-        umin, umax, vmin, vmax = u.min(1), u.max(1), v.min(1), v.max(1)
-    else:
-        f = cam.scale(H)
-        ok = np.ones(len(c), bool)
-        u0, v0 = W / 2.0 + f * c[:, 0], H / 2.0 - f * c[:, 1]
-        umin, umax = u0 - f * ext[:, 0], u0 + f * ext[:, 0]
-        vmin, vmax = v0 - f * ext[:, 1], v0 + f * ext[:, 1]
-    box = np.empty((len(c), 4), np.int64)
-    box[:, 0] = np.clip(np.floor(umin - 0.5), 0, W)
-    box[:, 1] = np.clip(np.ceil(umax + 0.5), 0, W)
-    box[:, 2] = np.clip(np.floor(vmin - 0.5), 0, H)
-    box[:, 3] = np.clip(np.ceil(vmax + 0.5), 0, H)
-    box[~ok | (box[:, 1] <= box[:, 0]), 3] = -1
+    f = cam.focal(H) if persp else cam.scale(H)
+    c, n, t1, t2, apothem, rgb, box = raster.disc_setup(
+        np.ascontiguousarray(pos, np.float64), np.ascontiguousarray(nrm, np.float64), circ,
+        albedo, cam.basis(), cam.eye, persp, W, H, f, cam.near, light, float(ambient),
+        float(diffuse), back_color, float(back_mix))
     offsets, ids = _bin(box[:, 2], box[:, 3], H)
     raster.raster_discs(color, depth, kind, index, offsets, ids, raster.STRIP_ROWS, box,
-                        np.ascontiguousarray(c), np.ascontiguousarray(n),
-                        np.ascontiguousarray(t1), np.ascontiguousarray(t2),
-                        circ * OCTAGON_APOTHEM, rgb, persp, W / 2.0, H / 2.0, f, cam.near)
+                        c, n, t1, t2, apothem, rgb, persp, W / 2.0, H / 2.0, f, cam.near)
 
 
 def _draw_meshes(buf, cam, meshes, W, H, light, ambient, diffuse, back_color, back_mix,
@@ -301,10 +252,11 @@ def _draw_meshes(buf, cam, meshes, W, H, light, ambient, diffuse, back_color, ba
         sx = W / 2.0 + f * cv[..., 0]
         sy = H / 2.0 - f * cv[..., 1]
     box = np.empty((len(cv), 4), np.int64)
-    box[:, 0] = np.clip(np.floor(sx.min(1) - 0.5), 0, W)
-    box[:, 1] = np.clip(np.ceil(sx.max(1) + 0.5), 0, W)
-    box[:, 2] = np.clip(np.floor(sy.min(1) - 0.5), 0, H)
-    box[:, 3] = np.clip(np.ceil(sy.max(1) + 0.5), 0, H)
+    # pixels whose centers (p + 0.5) fall in the triangle's screen box
+    box[:, 0] = np.clip(np.ceil(sx.min(1) - 0.5), 0, W)
+    box[:, 1] = np.clip(np.floor(sx.max(1) - 0.5) + 1, 0, W)
+    box[:, 2] = np.clip(np.ceil(sy.min(1) - 0.5), 0, H)
+    box[:, 3] = np.clip(np.floor(sy.max(1) - 0.5) + 1, 0, H)
     box[~ok | (box[:, 1] <= box[:, 0]), 3] = -1
     offsets, ids = _bin(box[:, 2], box[:, 3], H)
     raster.raster_triangles(
@@ -385,10 +337,7 @@ def render_buffers(scene=None, camera: Camera | None = None, size=(800, 600),
     if meshes:
         _draw_meshes(buf, camera, meshes, w, h, lvec, ambient, diffuse, back, back_mix,
                      mesh_color, mesh_mode, wire_rgb, wire_width * ss, bg)
-    img = color_buf
-    if ss > 1:
-        img = img.reshape(H, ss, W, ss, 3).mean(axis=(1, 3))
-    image = np.clip(np.rint(img * 255.0), 0, 255).astype(np.uint8)
+    image = raster.resolve(color_buf, ss)
     return RenderResult(image, depth, kind, index, camera, ss)
 
 

@@ -65,6 +65,160 @@ def bin_rows(y0, y1, strip_rows, n_strips):
 
 
 @njit(parallel=True, cache=True)
+def disc_setup(pos, nrm, circ, albedo, rot, eye, perspective, w, h, f, near, light,
+               ambient, diffuse, back_color, back_mix):
+    """Per-disc camera-space geometry, shaded color and pixel box, in one pass.
+
+    Args:
+        pos: (N, 3) world centers.
+        nrm: (N, 3) world normals (any length > 0).
+        circ: (N,) octagon circumradius, world units.
+        albedo: (N, 3) front color in [0, 1].
+        rot: (3, 3) world -> camera rotation (rows right, up, forward).
+        eye: (3,) eye position.
+        perspective: projection flag.
+        w, h: image size in pixels.
+        f: focal length (perspective) or pixels per unit (orthographic).
+        near: nearest depth drawn; discs reaching in front of it are dropped.
+        light: (3,) camera-space unit direction towards the light.
+        ambient, diffuse: shading weights.
+        back_color: (3,) tint of back faces; back_mix: how far they lean to it.
+
+    Returns:
+        centers, normals, t1, t2 (N, 3) camera space; apothem (N,); rgb (N, 3)
+        float32 shaded color of the side the camera sees; box (N, 4) int64 pixel box
+        x0, x1, y0, y1 half-open (y1 = -1 when the disc is culled).
+    """
+    n = pos.shape[0]
+    centers = np.empty((n, 3))
+    normals = np.empty((n, 3))
+    t1 = np.empty((n, 3))
+    t2 = np.empty((n, 3))
+    apothem = np.empty(n)
+    rgb = np.empty((n, 3), np.float32)
+    box = np.empty((n, 4), np.int64)
+    cosp8 = np.cos(np.pi / 8.0)
+    for i in prange(n):
+        ln = np.sqrt(nrm[i, 0] ** 2 + nrm[i, 1] ** 2 + nrm[i, 2] ** 2)
+        wn0, wn1, wn2 = nrm[i, 0] / ln, nrm[i, 1] / ln, nrm[i, 2] / ln
+        # tangent: cross(n, axis of n's smallest component), world space (stable)
+        a0, a1, a2 = abs(wn0), abs(wn1), abs(wn2)
+        if a0 <= a1 and a0 <= a2:
+            u0, u1, u2 = 0.0, wn2, -wn1
+        elif a1 <= a2:
+            u0, u1, u2 = -wn2, 0.0, wn0
+        else:
+            u0, u1, u2 = wn1, -wn0, 0.0
+        lu = np.sqrt(u0 * u0 + u1 * u1 + u2 * u2)
+        u0, u1, u2 = u0 / lu, u1 / lu, u2 / lu
+        v0 = wn1 * u2 - wn2 * u1
+        v1 = wn2 * u0 - wn0 * u2
+        v2 = wn0 * u1 - wn1 * u0
+        d0, d1, d2 = pos[i, 0] - eye[0], pos[i, 1] - eye[1], pos[i, 2] - eye[2]
+        for r in range(3):
+            centers[i, r] = rot[r, 0] * d0 + rot[r, 1] * d1 + rot[r, 2] * d2
+            normals[i, r] = rot[r, 0] * wn0 + rot[r, 1] * wn1 + rot[r, 2] * wn2
+            t1[i, r] = rot[r, 0] * u0 + rot[r, 1] * u1 + rot[r, 2] * u2
+            t2[i, r] = rot[r, 0] * v0 + rot[r, 1] * v1 + rot[r, 2] * v2
+        apothem[i] = circ[i] * cosp8
+        # the side seen is constant over a planar disc
+        if perspective:
+            facing = (normals[i, 0] * centers[i, 0] + normals[i, 1] * centers[i, 1]
+                      + normals[i, 2] * centers[i, 2])
+        else:
+            facing = normals[i, 2]
+        sgn = -1.0 if facing < 0.0 else 1.0  # -1: front
+        lam = -sgn * (normals[i, 0] * light[0] + normals[i, 1] * light[1]
+                      + normals[i, 2] * light[2])
+        shade = ambient + diffuse * max(lam, 0.0)
+        for c in range(3):
+            alb = albedo[i, c]
+            if sgn > 0.0:
+                alb = (1.0 - back_mix) * alb + back_mix * back_color[c]
+            rgb[i, c] = min(1.0, alb * shade)
+        # conservative box: the camera-space AABB of the circle, projected
+        ex = circ[i] * np.sqrt(max(0.0, 1.0 - normals[i, 0] ** 2))
+        ey = circ[i] * np.sqrt(max(0.0, 1.0 - normals[i, 1] ** 2))
+        ez = circ[i] * np.sqrt(max(0.0, 1.0 - normals[i, 2] ** 2))
+        cx, cy, cz = centers[i, 0], centers[i, 1], centers[i, 2]
+        if perspective:
+            if cz - ez <= near:
+                box[i, 0], box[i, 1], box[i, 2], box[i, 3] = 0, 0, 0, -1
+                continue
+            zlo, zhi = cz - ez, cz + ez
+            xl, xh = cx - ex, cx + ex
+            yl, yh = cy - ey, cy + ey
+            umin = min(xl / zlo, xl / zhi)
+            umax = max(xh / zlo, xh / zhi)
+            vmin = min(yl / zlo, yl / zhi)
+            vmax = max(yh / zlo, yh / zhi)
+            # screen x = w/2 + f x/z, row = h/2 - f y/z
+            sx0, sx1 = w / 2.0 + f * umin, w / 2.0 + f * umax
+            sy0, sy1 = h / 2.0 - f * vmax, h / 2.0 - f * vmin
+        else:
+            sx0, sx1 = w / 2.0 + f * (cx - ex), w / 2.0 + f * (cx + ex)
+            sy0, sy1 = h / 2.0 - f * (cy + ey), h / 2.0 - f * (cy - ey)
+        # pixels whose centers (p + 0.5) fall in [s0, s1]
+        box[i, 0] = min(max(int(np.ceil(sx0 - 0.5)), 0), w)
+        box[i, 1] = min(max(int(np.floor(sx1 - 0.5)) + 1, 0), w)
+        box[i, 2] = min(max(int(np.ceil(sy0 - 0.5)), 0), h)
+        box[i, 3] = min(max(int(np.floor(sy1 - 0.5)) + 1, 0), h)
+        if box[i, 1] <= box[i, 0]:
+            box[i, 3] = -1
+    return centers, normals, t1, t2, apothem, rgb, box
+
+
+@njit(cache=True, inline="always")
+def _disc_strip(color, depth, kind, index, ids, k0, k1, r0, r1, box, centers, normals,
+                t1, t2, apothem, rgb, perspective, cx, cy, f, near):
+    for k in range(k0, k1):
+        i = ids[k]
+        ya = max(box[i, 2], r0)
+        yb = min(box[i, 3], r1)
+        xa, xb = box[i, 0], box[i, 1]
+        nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
+        c0, c1, c2 = centers[i, 0], centers[i, 1], centers[i, 2]
+        ax, ay, az = t1[i, 0], t1[i, 1], t1[i, 2]
+        bx, by, bz = t2[i, 0], t2[i, 1], t2[i, 2]
+        a = apothem[i]
+        a2 = a * _SQRT2
+        cr, cg, cb = rgb[i, 0], rgb[i, 1], rgb[i, 2]
+        nc = nx * c0 + ny * c1 + nz * c2
+        inv_f = 1.0 / f
+        for py in range(ya, yb):
+            sy = -(py + 0.5 - cy) * inv_f
+            for px in range(xa, xb):
+                sx = (px + 0.5 - cx) * inv_f
+                # ray o + t d with d_z = 1: t is the camera-space depth
+                if perspective:
+                    den = nx * sx + ny * sy + nz
+                    if abs(den) < 1e-12:
+                        continue
+                    t = nc / den
+                    qx = t * sx - c0
+                    qy = t * sy - c1
+                else:
+                    if abs(nz) < 1e-12:
+                        continue
+                    t = (nc - nx * sx - ny * sy) / nz
+                    qx = sx - c0
+                    qy = sy - c1
+                if t < near or t >= depth[py, px]:
+                    continue
+                qz = t - c2
+                u = abs(qx * ax + qy * ay + qz * az)
+                v = abs(qx * bx + qy * by + qz * bz)
+                if u > a or v > a or u + v > a2:
+                    continue
+                depth[py, px] = t
+                color[py, px, 0] = cr
+                color[py, px, 1] = cg
+                color[py, px, 2] = cb
+                kind[py, px] = 1
+                index[py, px] = i
+
+
+@njit(parallel=True, cache=True)
 def raster_discs(color, depth, kind, index, offsets, ids, strip_rows, box,
                  centers, normals, t1, t2, apothem, rgb, perspective, cx, cy, f, near):
     """Draw octagonal discs into the buffers with a depth test.
@@ -91,45 +245,9 @@ def raster_discs(color, depth, kind, index, offsets, ids, strip_rows, box,
     n_strips = offsets.shape[0] - 1
     for s in prange(n_strips):
         r0 = s * strip_rows
-        r1 = min(h, r0 + strip_rows)
-        for k in range(offsets[s], offsets[s + 1]):
-            i = ids[k]
-            ya = max(box[i, 2], r0)
-            yb = min(box[i, 3], r1)
-            nx, ny, nz = normals[i, 0], normals[i, 1], normals[i, 2]
-            c0, c1, c2 = centers[i, 0], centers[i, 1], centers[i, 2]
-            a = apothem[i]
-            a2 = a * _SQRT2
-            for py in range(ya, yb):
-                sy = -(py + 0.5 - cy) / f
-                for px in range(box[i, 0], box[i, 1]):
-                    sx = (px + 0.5 - cx) / f
-                    if perspective:
-                        ox, oy = 0.0, 0.0
-                        dx, dy = sx, sy
-                    else:
-                        ox, oy = sx, sy
-                        dx, dy = 0.0, 0.0
-                    den = nx * dx + ny * dy + nz
-                    if abs(den) < 1e-12:
-                        continue
-                    t = (nx * (c0 - ox) + ny * (c1 - oy) + nz * c2) / den
-                    if t < near or t >= depth[py, px]:
-                        continue
-                    qx = ox + t * dx - c0
-                    qy = oy + t * dy - c1
-                    qz = t - c2
-                    u = qx * t1[i, 0] + qy * t1[i, 1] + qz * t1[i, 2]
-                    v = qx * t2[i, 0] + qy * t2[i, 1] + qz * t2[i, 2]
-                    au, av = abs(u), abs(v)
-                    if au > a or av > a or au + av > a2:
-                        continue
-                    depth[py, px] = t
-                    color[py, px, 0] = rgb[i, 0]
-                    color[py, px, 1] = rgb[i, 1]
-                    color[py, px, 2] = rgb[i, 2]
-                    kind[py, px] = 1
-                    index[py, px] = i
+        _disc_strip(color, depth, kind, index, ids, offsets[s], offsets[s + 1], r0,
+                    min(h, r0 + strip_rows), box, centers, normals, t1, t2, apothem, rgb,
+                    perspective, cx, cy, f, near)
 
 
 @njit(parallel=True, cache=True)
@@ -222,3 +340,22 @@ def raster_triangles(color, depth, kind, index, offsets, ids, strip_rows, box,
                     for c in range(3):
                         alb = albedo_front[i, c] if front[i] else albedo_back[i, c]
                         color[py, px, c] = min(1.0, alb * shade)
+
+
+@njit(parallel=True, cache=True)
+def resolve(color, ss):
+    """Box-filter an (H*ss, W*ss, 3) float color buffer down to (H, W, 3) uint8."""
+    h = color.shape[0] // ss
+    w = color.shape[1] // ss
+    out = np.empty((h, w, 3), np.uint8)
+    inv = 255.0 / (ss * ss)
+    for y in prange(h):
+        for x in range(w):
+            for c in range(3):
+                acc = 0.0
+                for dy in range(ss):
+                    for dx in range(ss):
+                        acc += color[y * ss + dy, x * ss + dx, c]
+                v = acc * inv + 0.5
+                out[y, x, c] = 255 if v >= 255.0 else (0 if v <= 0.0 else np.uint8(v))
+    return out
