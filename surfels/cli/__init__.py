@@ -17,3 +17,4 @@ app = typer.Typer(
 from . import bench  # noqa: E402,F401
 from . import sample  # noqa: E402,F401
 from . import run  # noqa: E402,F401
+from . import mesh  # noqa: E402,F401

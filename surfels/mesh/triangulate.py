@@ -279,7 +279,8 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
                 max_hole_edges: int = 16, keep_unused: bool = False) -> Mesh:
     """Triangulate an oriented particle system into a mesh (thesis §8.1 + closing).
 
-    The vertices are the particle centres, the vertex normals the particle normals;
+    The vertices are the particle centres (model units; ``mesh.scale`` is the system's
+    scale, applied when the mesh is saved), the vertex normals the particle normals;
     faces are counter-clockwise about the normals. With ``close`` the result is
     manifold and consistently oriented, and every hole of up to ``max_hole_edges``
     boundary edges is filled, so a closed particle surface gives a closed mesh.
@@ -327,4 +328,5 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
     else:
         faces = fill_three_cycles(tri, pos, nrm, manifold=False)
         info["three_cycle_fills"] = int(faces.shape[0] - tri.shape[0])
-    return Mesh.from_particles(pos, faces, nrm, keep_unused=keep_unused, info=info)
+    return Mesh.from_particles(pos, faces, nrm, keep_unused=keep_unused, info=info,
+                               scale=system.scale)

@@ -22,6 +22,8 @@ class Mesh:
         faces: (F, 3) int64 vertex indices, counter-clockwise seen from outside.
         vertex_normals: (V, 3) float64 unit normals (from the particles).
         particle_index: (V,) int64 index of the particle each vertex came from, or -1.
+        scale: length of one model unit in the source data's units (from the particle
+            system); :func:`save_mesh` writes vertices x scale.
         info: free-form facts about how the mesh was made (e.g. triangulate's face
             counts per pass).
     """
@@ -30,6 +32,7 @@ class Mesh:
     faces: np.ndarray
     vertex_normals: np.ndarray | None = None
     particle_index: np.ndarray | None = field(default=None)
+    scale: float = 1.0
     info: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self):
@@ -64,23 +67,27 @@ class Mesh:
             pid = np.asarray(self.particle_index, dtype=np.int64)
             if pid.shape != (v.shape[0],):
                 raise ValidationError(f"Mesh particle_index must have shape ({v.shape[0]},)")
+        if not (np.isfinite(self.scale) and self.scale > 0):
+            raise ValidationError(f"Mesh scale must be finite and > 0, got {self.scale}")
+        self.scale = float(self.scale)
         self.vertices, self.faces, self.vertex_normals, self.particle_index = v, f, nrm, pid
 
     @classmethod
     def from_particles(cls, positions: np.ndarray, faces: np.ndarray, normals: np.ndarray,
-                       keep_unused: bool = False, info: dict | None = None) -> "Mesh":
+                       keep_unused: bool = False, info: dict | None = None,
+                       scale: float = 1.0) -> "Mesh":
         """Mesh over particle centres; drops particles no face uses unless keep_unused."""
         faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
         n = positions.shape[0]
         if keep_unused:
             return cls(positions.copy(), faces, normals.copy(), np.arange(n, dtype=np.int64),
-                       dict(info or {}))
+                       scale, dict(info or {}))
         used = np.zeros(n, dtype=bool)
         used[faces.ravel()] = True
         idx = np.flatnonzero(used)
         remap = np.full(n, -1, dtype=np.int64)
         remap[idx] = np.arange(idx.size)
-        return cls(positions[idx], remap[faces], normals[idx], idx.astype(np.int64),
+        return cls(positions[idx], remap[faces], normals[idx], idx.astype(np.int64), scale,
                    dict(info or {}))
 
     @property
@@ -105,19 +112,23 @@ class Mesh:
 
         return mesh_quality(self)
 
-    def to_trimesh(self):
-        """A ``trimesh.Trimesh`` view (no processing: vertices and faces kept as they are)."""
+    def to_trimesh(self, world: bool = False):
+        """A ``trimesh.Trimesh`` (no processing: vertices and faces kept as they are).
+
+        Args:
+            world: multiply the vertices by ``scale`` (source data units).
+        """
         import trimesh
 
         kw = {}
         if self.vertex_normals is not None:
             kw["vertex_normals"] = self.vertex_normals
-        return trimesh.Trimesh(vertices=self.vertices, faces=self.faces, process=False,
-                               validate=False, **kw)
+        v = self.vertices * self.scale if world else self.vertices
+        return trimesh.Trimesh(vertices=v, faces=self.faces, process=False, validate=False, **kw)
 
-    def save(self, path) -> Path:
+    def save(self, path, world: bool = True) -> Path:
         """Write to ``path``; the extension picks the format (see :func:`save_mesh`)."""
-        return save_mesh(self, path)
+        return save_mesh(self, path, world=world)
 
 
 def mesh_format(path) -> str:
@@ -129,7 +140,7 @@ def mesh_format(path) -> str:
     return MESH_FORMATS[ext]
 
 
-def save_mesh(mesh: Mesh, path) -> Path:
+def save_mesh(mesh: Mesh, path, world: bool = True) -> Path:
     """Write a mesh atomically; the extension chooses OBJ, PLY (binary), STL (binary) or OFF.
 
     OBJ and PLY carry the vertex normals; STL and OFF hold only geometry.
@@ -137,6 +148,8 @@ def save_mesh(mesh: Mesh, path) -> Path:
     Args:
         mesh: the mesh.
         path: target file; its folder must exist.
+        world: write vertices x ``mesh.scale`` (the source data's units, as the
+            particle system's scale records them); False writes model units.
 
     Returns:
         The path written.
@@ -146,7 +159,7 @@ def save_mesh(mesh: Mesh, path) -> Path:
     if not isinstance(mesh, Mesh):
         raise ValidationError(f"save_mesh needs a Mesh, got {type(mesh).__name__}")
     ftype = mesh_format(path)
-    tm = mesh.to_trimesh()
+    tm = mesh.to_trimesh(world=world)
     kw = {}
     if ftype == "obj":
         kw = {"include_normals": mesh.vertex_normals is not None, "include_texture": False}
