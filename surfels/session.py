@@ -621,7 +621,12 @@ class Session:
             raise origin.error(f"SCRIPT: {msg}") if origin is not None else ScriptError(msg, shown)
         if origin is not None and not real.is_file():
             raise origin.error(f"SCRIPT: {shown}: no such script file")
-        commands = parse_file(real, shown)
+        try:
+            commands = parse_file(real, shown)
+        except ScriptError as exc:
+            if origin is None or exc.line is not None:
+                raise
+            raise origin.error(f"SCRIPT: {exc}") from None
         if not self._script_stack and self._depth == 0:
             self.quit_requested = False
         self._script_stack.append(real)
