@@ -220,7 +220,7 @@ class Camera:
             ref = np.array([-1.0, 0.0, 0.0]) if abs(u[0]) < 0.9 else np.array([0.0, 0.0, 1.0])
         b = ref - (ref @ u) * u  # azimuth 0 direction
         b /= np.linalg.norm(b)
-        a = np.cross(b, u)  # azimuth 90 direction (+x when up = z)
+        a = np.cross(u, b)  # azimuth 90 direction (+x when up = z)
         return a, b, u
 
     @property
