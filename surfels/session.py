@@ -116,6 +116,9 @@ def writer_for(path) -> Callable[[ParticleSystem, Path], Any]:
 
 
 def _format_for(table: dict, path: Path, verb: str):
+    from .script.commands import load_registrars
+
+    load_registrars()
     suffix = path.suffix.lower()
     if suffix in table:
         return table[suffix]
@@ -318,7 +321,17 @@ class Session:
                 f"{self.max_particles:,}; use larger particles or raise Session.max_particles")
 
     def _add(self, new: ParticleSystem) -> np.ndarray:
+        """Append ``new`` to the focused system; an empty system takes ``new``'s scale,
+        otherwise ``new`` is converted to the system's model units (world = model x scale)."""
         target = self.system
+        if target.n == 0:
+            target.scale = new.scale
+        elif new.scale != target.scale:
+            factor = new.scale / target.scale
+            new = new.copy()
+            new.positions *= factor
+            new.velocities *= factor
+            new.sizes = new.sizes * factor
         start = target.n
         target.extend(new)
         return np.arange(start, target.n)

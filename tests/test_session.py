@@ -13,6 +13,21 @@ from surfels.script import commands
 from surfels.session import MacroSubmode, MorphMode, Session, register_command, register_saver
 
 
+@pytest.fixture(autouse=True)
+def _only_own_commands(monkeypatch):
+    """Only the script language's own commands and PLY files (see tests/script/conftest.py)."""
+    from surfels import session as session_module
+    from surfels.script import commands as cmds
+
+    monkeypatch.setattr(cmds, "REGISTRARS", [])
+    monkeypatch.setattr(cmds, "COMMANDS", {k: v for k, v in cmds.COMMANDS.items()
+                                           if v.__module__ == cmds.__name__})
+    monkeypatch.setattr(session_module, "LOADERS", {".ply": session_module.LOADERS[".ply"]})
+    monkeypatch.setattr(session_module, "SAVERS", {".ply": session_module.SAVERS[".ply"]})
+    monkeypatch.setattr(cmds, "PLUGINS", {n: f"surfels._not_built_{i}:handler"
+                                          for i, n in enumerate(cmds.PLUGINS)})
+
+
 @pytest.fixture
 def s(tmp_path):
     sess = Session(stdout=io.StringIO())
@@ -270,3 +285,35 @@ def test_quit_stops_nested_and_outer_scripts(tmp_path):
 def test_particle_number_prints(s):
     s.run_string("PARTICLE NUMBER\nDEFAULT s=1\nPARTICLE NUMBER\nFOCUS 2\nPARTICLE NUMBER")
     assert s.stdout.getvalue().split() == ["0", "100", "0"]
+
+
+def test_load_keeps_the_file_scale(s, tmp_path):
+    src = surfels.sphere(2.0, 1.0)
+    src.scale = 0.25
+    surfels.save(src, tmp_path / "scaled.ply")
+    s.execute('LOAD "scaled.ply"\nSAVE "again.ply"')
+    assert s.system.scale == 0.25 and surfels.load(tmp_path / "again.ply").scale == 0.25
+    s.execute("PARTICLE 1 0 0 s=1")  # world units -> model units of the system
+    assert s.system.sizes[-1] == pytest.approx(4.0)
+    assert np.allclose(s.system.positions[-1], [4.0, 0, 0])
+
+
+def test_registrars_are_called_once_and_missing_ones_skipped(s, monkeypatch, tmp_path):
+    mod = tmp_path / "registrar_for_surfels.py"
+    mod.write_text(
+        "CALLS = []\n"
+        "def register():\n"
+        "    from surfels.script.commands import register_command\n"
+        "    from surfels.session import register_loader\n"
+        "    import surfels\n"
+        "    CALLS.append(1)\n"
+        "    register_command('GREET', lambda session, cmd: session.echo('hi'))\n"
+        "    register_loader('.pts', lambda path: surfels.particle((0, 0, 0)))\n")
+    (tmp_path / "a.pts").write_text("x\n")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    monkeypatch.setattr(commands, "REGISTRARS", ["surfels._nope:register", "registrar_for_surfels:missing",
+                                                 "registrar_for_surfels:register"])
+    s.execute('GREET\nLOAD "a.pts"\nGREET')
+    import registrar_for_surfels
+    assert registrar_for_surfels.CALLS == [1]
+    assert s.stdout.getvalue() == "hi\nhi\n" and s.system.n == 1

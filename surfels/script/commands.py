@@ -31,6 +31,14 @@ HOW TO PLUG IN A COMMAND (other modules: morph, volume, mesh, render, tools, ui)
    and ``SAVERS``; add yours with ``surfels.session.register_loader(".obj", fn)`` /
    ``register_saver(".obj", fn)``.
 
+4. Registration functions that do several of the above (new words, loaders, savers)
+   go in ``REGISTRARS`` ("module:function"); each is called once, the first time the
+   interpreter needs to know its commands or file types. A missing module or function
+   is skipped (not built yet).
+
+Long commands report progress through ``session.progress(description, total)``: a
+context manager whose ``update(done)`` moves the CLI's rich bar (silent otherwise).
+
 Argument table of the built-in commands (``command.name``: ``command.args``):
 
     ANIMATE                 iterations: int >= 0
@@ -230,6 +238,12 @@ PLUGINS: dict[str, str] = {
 }
 """Lazily imported handlers of the commands other modules build."""
 
+REGISTRARS: list[str] = [
+    "surfels.sampling:register_script_commands",   # MESH; LOAD .obj/.stl/.off/.xyz
+]
+"""Functions called once (lazily) to register commands, loaders and savers."""
+_called: set[str] = set()
+
 CAPABILITIES: dict[str, str] = {
     "COMPUTE CORRESPONDENCE": "the micro correspondence of the morph (thesis 4.2.1-4.2.3)",
     "CORRESPOND SEED": "seed pairs of the morph correspondence (thesis 4.2.1)",
@@ -276,8 +290,33 @@ def unregister_command(name: str) -> None:
     HELP.pop(key, None)
 
 
+def _import(target: str):
+    """The object named by "module:attr", or None when the module or attr does not exist."""
+    module_name, _, attr = target.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as exc:
+        missing = exc.name or ""
+        if module_name == missing or module_name.startswith(missing + "."):
+            return None
+        raise
+    return getattr(module, attr, None)
+
+
+def load_registrars() -> None:
+    """Call every REGISTRARS function not called yet (each once)."""
+    for target in list(REGISTRARS):
+        if target in _called:
+            continue
+        _called.add(target)
+        fn = _import(target)
+        if fn is not None:
+            fn()
+
+
 def extension_words() -> set[str]:
     """Single words that parse with the generic extension syntax."""
+    load_registrars()
     return {k for k in (*COMMANDS, *PLUGINS) if " " not in k}
 
 
@@ -287,21 +326,13 @@ def handler_for(name: str) -> Handler:
     Raises:
         NotBuiltError: the capability behind ``name`` does not exist yet.
     """
+    load_registrars()
     if name in COMMANDS:
         return COMMANDS[name]
     target = PLUGINS.get(name)
-    what = CAPABILITIES.get(name, name)
     if target is None:
         raise NotBuiltError(f"{name}: no handler is registered for this command")
-    module_name, _, attr = target.partition(":")
-    try:
-        module = importlib.import_module(module_name)
-    except ModuleNotFoundError as exc:
-        missing = exc.name or ""
-        if module_name == missing or module_name.startswith(missing + "."):
-            raise NotBuiltError(f"{name}: {what} is not built yet") from None
-        raise
-    fn = getattr(module, attr, None)
+    fn = _import(target)
     if fn is None:
-        raise NotBuiltError(f"{name}: {what} is not built yet ({target} does not exist)")
+        raise NotBuiltError(f"{name}: {CAPABILITIES.get(name, name)} is not built yet")
     return fn

@@ -17,6 +17,21 @@ from surfels.cli import app
 runner = CliRunner()
 
 
+@pytest.fixture(autouse=True)
+def _only_own_commands(monkeypatch):
+    """Only the script language's own commands and PLY files (see tests/script/conftest.py)."""
+    from surfels import session as session_module
+    from surfels.script import commands as cmds
+
+    monkeypatch.setattr(cmds, "REGISTRARS", [])
+    monkeypatch.setattr(cmds, "COMMANDS", {k: v for k, v in cmds.COMMANDS.items()
+                                           if v.__module__ == cmds.__name__})
+    monkeypatch.setattr(session_module, "LOADERS", {".ply": session_module.LOADERS[".ply"]})
+    monkeypatch.setattr(session_module, "SAVERS", {".ply": session_module.SAVERS[".ply"]})
+    monkeypatch.setattr(cmds, "PLUGINS", {n: f"surfels._not_built_{i}:handler"
+                                          for i, n in enumerate(cmds.PLUGINS)})
+
+
 def _invoke(args, cwd):
     old = os.getcwd()
     os.chdir(cwd)
@@ -76,13 +91,7 @@ def test_missing_script_and_not_built(tmp_path):
     r = _invoke(["run", "nope.surf"], tmp_path)
     assert r.exit_code == 1 and "nope.surf: no such script file" in _stderr(r)
     (tmp_path / "m.surf").write_text("DEFAULT s=1\nCOMPUTE CORRESPONDENCE\n")
-    from surfels.script import commands
-    saved = commands.PLUGINS["COMPUTE CORRESPONDENCE"]
-    commands.PLUGINS["COMPUTE CORRESPONDENCE"] = "surfels._not_there:x"
-    try:
-        r = _invoke(["run", "m.surf"], tmp_path)
-    finally:
-        commands.PLUGINS["COMPUTE CORRESPONDENCE"] = saved
+    r = _invoke(["run", "m.surf"], tmp_path)
     assert r.exit_code == 1 and "m.surf:2:1: COMPUTE CORRESPONDENCE:" in _stderr(r)
     assert "not built yet" in _stderr(r)
 
