@@ -18,3 +18,4 @@ from . import bench  # noqa: E402,F401
 from . import sample  # noqa: E402,F401
 from . import run  # noqa: E402,F401
 from . import mesh  # noqa: E402,F401
+from . import render  # noqa: E402,F401

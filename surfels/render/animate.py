@@ -22,7 +22,7 @@ from .camera import Camera
 from .colors import attribute_values, colorize, scalar_range
 from .frame import Mesh, as_mesh, default_camera, parse_size, render_buffers, scene_points
 
-MESH_SUFFIXES = (".obj", ".stl", ".off", ".glb", ".gltf")
+MESH_SUFFIXES = (".obj", ".stl", ".off")
 """File suffixes always read as meshes (a .ply is a mesh only if it has faces)."""
 FORMATS = (".png", ".gif", ".mp4")
 """Output formats of ``render_animation``."""
@@ -84,13 +84,9 @@ def load_scene_file(path) -> ParticleSystem | Mesh:
     if suffix == ".ply" and not _ply_has_faces(p):
         return load(p)
     if suffix in MESH_SUFFIXES or suffix == ".ply":
-        import trimesh
+        from ..io.meshes import read_mesh
 
-        try:
-            m = trimesh.load(p, force="mesh", process=False)
-        except Exception as exc:
-            raise FileFormatError(f"{p}: trimesh cannot read it as a mesh ({exc})") from exc
-        return as_mesh(m)
+        return as_mesh(read_mesh(p))
     raise FileFormatError(f"{p}: unknown file type {suffix!r}; give PLY particle files or "
                           f"meshes ({', '.join(('.ply',) + MESH_SUFFIXES)})")
 
