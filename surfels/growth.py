@@ -1,0 +1,466 @@
+"""Automatic particle creation: the growing and stretching heuristics (thesis §5.6).
+
+Growing (§5.6.1): around each highlighted particle a, N = circumference(a) / diameter(g)
+slots are placed every 360/N degrees in a's tangent plane at distance
+rad(a) + rad(g) = r(s_a, s_g); a growth particle g is created in every slot that overlaps
+no existing particle (nor one created earlier in the same pass). The growth size is
+uniform (then only highlighted particles at least as large as g grow), or equal to each
+parent's size.
+
+Stretching (§5.6.2): among the active particles, two neighbors a, b whose gap d lies in
+(lower, upper) x r(s_a, s_b) (1.8 and 2.5) and whose normals differ by less than 82 degrees
+get a new particle at their midpoint, with the mean normal and the mean size, unless a
+particle already lies within clearance x r (0.8) of the midpoint or among the
+particles created in the same pass. The neighbor pairs and the clearance check both go
+through the spatial hash (``neighbor_pairs``), so a pass is O(N).
+
+Both are pure functions over a ParticleSystem that append particles in place and return
+the new indices; ``Interpolation`` is the Simulation hook that runs them while animating
+(the thesis' INTERPOLATION GROW / STRETCH MOPS_ON).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Callable
+
+import numpy as np
+from numba import njit
+
+from .errors import ValidationError
+from .physics.neighbors import neighbor_pairs
+from .system import ParticleSystem, natural_spacing
+
+STRETCH_LOWER = 1.8
+"""Stretch when the gap exceeds this x r(s_a, s_b) (§5.6.2, dist_lower)."""
+STRETCH_UPPER = 2.5
+"""... and is below this x r(s_a, s_b) (§5.6.2, dist_upper)."""
+STRETCH_MAX_ANGLE = 82.0
+"""Largest angle between the two normals, degrees (§5.6.2, the "critical" angle)."""
+STRETCH_CLEARANCE = 0.8
+"""No particle may lie within this x r of the new particle (§5.6.2)."""
+GROW_CLEARANCE = 0.9
+"""A growth slot is taken when an existing particle lies within this x r(s_g, s_c)."""
+
+PairFilter = Callable[[np.ndarray], np.ndarray]
+"""Maps (M, 2) index pairs to an (M,) bool mask of pairs that must not be bridged."""
+
+
+# ----------------------------------------------------------------- conflicts
+@njit(cache=True)
+def _greedy_accept(n_old, k, pi, pj, order):
+    """Accept candidates in ``order``; reject those near an existing particle or an accepted one.
+
+    Args:
+        n_old: number of existing particles (indices < n_old in the pair list).
+        k: number of candidates (indices n_old .. n_old + k - 1).
+        pi, pj: (M,) pair lists over the concatenated set, pi < pj.
+        order: (k,) candidate priority order.
+
+    Returns:
+        (k,) bool accepted.
+    """
+    blocked = np.zeros(k, dtype=np.bool_)
+    m = pi.shape[0]
+    # candidate-candidate adjacency in CSR
+    deg = np.zeros(k + 1, dtype=np.int64)
+    for t in range(m):
+        a, b = pi[t], pj[t]
+        if b < n_old:
+            continue
+        if a < n_old:
+            blocked[b - n_old] = True
+        else:
+            deg[a - n_old + 1] += 1
+            deg[b - n_old + 1] += 1
+    for c in range(k):
+        deg[c + 1] += deg[c]
+    adj = np.empty(deg[k], dtype=np.int64)
+    fill = deg[:-1].copy()
+    for t in range(m):
+        a, b = pi[t], pj[t]
+        if a >= n_old:
+            ca, cb = a - n_old, b - n_old
+            adj[fill[ca]] = cb
+            fill[ca] += 1
+            adj[fill[cb]] = ca
+            fill[cb] += 1
+    accepted = np.zeros(k, dtype=np.bool_)
+    for q in range(k):
+        c = order[q]
+        if blocked[c]:
+            continue
+        accepted[c] = True
+        for t in range(deg[c], deg[c + 1]):
+            blocked[adj[t]] = True
+    return accepted
+
+
+def free_slots(system: ParticleSystem, points: np.ndarray, sizes: np.ndarray,
+               clearance: float, order: np.ndarray | None = None) -> np.ndarray:
+    """Which candidate particles can be created without crowding anything.
+
+    A candidate c is accepted when no existing particle e lies within
+    clearance x r(s_c, s_e), and no candidate accepted before it (in ``order``) lies
+    within clearance x r of it. One spatial-hash pass over particles and candidates.
+
+    Args:
+        system: the existing particles.
+        points: (K, 3) candidate centers.
+        sizes: (K,) candidate sizes.
+        clearance: multiple of the natural spacing.
+        order: (K,) priority (default 0..K-1).
+
+    Returns:
+        (K,) bool mask of accepted candidates.
+    """
+    k = points.shape[0]
+    if k == 0:
+        return np.zeros(0, dtype=bool)
+    allpos = np.concatenate([system.positions, points])
+    allsz = np.concatenate([system.sizes, sizes])
+    pairs = neighbor_pairs(allpos, allsz, cutoff=clearance)
+    order = np.arange(k, dtype=np.int64) if order is None else np.asarray(order, dtype=np.int64)
+    return _greedy_accept(system.n, k, np.ascontiguousarray(pairs[:, 0]),
+                          np.ascontiguousarray(pairs[:, 1]), order)
+
+
+# ------------------------------------------------------------------- stretch
+def stretch_candidates(system: ParticleSystem, lower: float = STRETCH_LOWER,
+                       upper: float = STRETCH_UPPER, max_angle: float = STRETCH_MAX_ANGLE,
+                       exclude: PairFilter | None = None) -> np.ndarray:
+    """Pairs of neighbors, one of them active at least, with a stretch-sized opening.
+
+    A pair of a hot particle and a cool one counts: a clamped edge is driven
+    kinematically, so it is cool, yet the gap opening behind it must be filled.
+
+    Returns:
+        (M, 2) int64 pairs (global indices) with lower r < d < upper r and the angle
+        between their normals below ``max_angle``, excluded pairs removed.
+    """
+    if not system.active.any():
+        return np.zeros((0, 2), dtype=np.int64)
+    pairs = neighbor_pairs(system.positions, system.sizes, cutoff=upper)
+    a, b = pairs[:, 0], pairs[:, 1]
+    hot = system.active[a] | system.active[b]
+    pairs, a, b = pairs[hot], a[hot], b[hot]
+    d = np.linalg.norm(system.positions[b] - system.positions[a], axis=1)
+    r = natural_spacing(system.sizes[a], system.sizes[b])
+    cos = np.einsum("ij,ij->i", system.normals[a], system.normals[b])
+    keep = (d > lower * r) & (cos > math.cos(math.radians(max_angle)))
+    pairs = pairs[keep]
+    if exclude is not None and pairs.shape[0]:
+        pairs = pairs[~np.asarray(exclude(pairs), dtype=bool)]
+    return pairs
+
+
+def stretch(system: ParticleSystem, lower: float = STRETCH_LOWER, upper: float = STRETCH_UPPER,
+            max_angle: float = STRETCH_MAX_ANGLE, clearance: float = STRETCH_CLEARANCE,
+            exclude: PairFilter | None = None) -> np.ndarray:
+    """One stretching pass (§5.6.2): fill openings between active neighbors, in place.
+
+    Args:
+        system: edited in place (new particles appended, active and oriented, velocity
+            the mean of their two parents').
+        lower, upper: the opening must lie in (lower, upper) x r(s_a, s_b).
+        max_angle: the parents' normals must differ by less than this (degrees).
+        clearance: no particle within clearance x r of the new one, old or new.
+        exclude: optional filter of pairs that must not be bridged (a knife cut).
+
+    Returns:
+        (K,) indices of the created particles.
+    """
+    _check_stretch(lower, upper, max_angle, clearance)
+    pairs = stretch_candidates(system, lower, upper, max_angle, exclude)
+    if pairs.shape[0] == 0:
+        return np.zeros(0, dtype=np.int64)
+    a, b = pairs[:, 0], pairs[:, 1]
+    pos, nrm, vel = system.positions, system.normals, system.velocities
+    mid = 0.5 * (pos[a] + pos[b])
+    nmean = nrm[a] + nrm[b]
+    nmean /= np.linalg.norm(nmean, axis=1)[:, None]
+    sz = 0.5 * (system.sizes[a] + system.sizes[b])
+    gap = np.linalg.norm(pos[b] - pos[a], axis=1) / natural_spacing(system.sizes[a], system.sizes[b])
+    order = np.argsort(-gap, kind="stable")  # widest openings first
+    ok = free_slots(system, mid, sz, clearance, order)
+    if not ok.any():
+        return np.zeros(0, dtype=np.int64)
+    new_vel = 0.5 * (vel[a[ok]] + vel[b[ok]])
+    oriented = system.oriented[a[ok]] & system.oriented[b[ok]]
+    idx = system.add(mid[ok], nmean[ok], sz[ok], active=True, oriented=oriented)
+    system.velocities[idx] = new_vel
+    return idx
+
+
+def _check_stretch(lower, upper, max_angle, clearance):
+    for name, v in (("lower", lower), ("upper", upper), ("max_angle", max_angle),
+                    ("clearance", clearance)):
+        if not (isinstance(v, (int, float, np.floating)) and math.isfinite(v) and v > 0):
+            raise ValidationError(f"stretch: {name} must be a finite number > 0, got {v!r}")
+    if not lower < upper:
+        raise ValidationError(f"stretch: lower ({lower}) must be below upper ({upper})")
+    if max_angle > 180:
+        raise ValidationError(f"stretch: max_angle is in degrees (0..180], got {max_angle}")
+
+
+# ---------------------------------------------------------------------- grow
+def tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit tangents (u, v), each (N, 3), with (u, v, n) right-handed and orthonormal."""
+    n = np.asarray(normals, dtype=np.float64)
+    helper = np.zeros_like(n)
+    axis = np.argmin(np.abs(n), axis=1)
+    helper[np.arange(n.shape[0]), axis] = 1.0
+    u = np.cross(n, helper)
+    u /= np.linalg.norm(u, axis=1)[:, None]
+    v = np.cross(n, u)
+    return u, v
+
+
+def grow_slots(system: ParticleSystem, parents: np.ndarray, size: float | None = None,
+               phase: np.ndarray | float = 0.0, curvature: np.ndarray | None = None):
+    """The growth slots around each parent (§5.6.1), before the overlap check.
+
+    Args:
+        system: the particles.
+        parents: (P,) indices of the particles to grow around.
+        size: growth size, or None for each parent's own size.
+        phase: starting angle(s) in radians, scalar or (P,).
+        curvature: (P,) normal curvature at each parent (``local_geometry``), or None
+            for the thesis' flat placement in the tangent plane.
+
+    Returns:
+        (points (K, 3), normals (K, 3), sizes (K,), parent (K,)): N_a slots per parent,
+        N_a = floor(circumference / diameter) = floor(pi (s_a + s_g) / s_g) with the
+        circumference of the circle the slots lie on (6 for equal sizes, the hexagonal
+        lattice; a's own circumference, pi s_a, would leave every other site empty), every
+        360 / N_a degrees at distance rad(a) + rad(g) from the parent, in its tangent
+        plane bent onto the osculating circle of the given curvature.
+    """
+    parents = np.asarray(parents, dtype=np.int64)
+    sa = system.sizes[parents]
+    sg = sa.copy() if size is None else np.full(parents.size, float(size))
+    # circumference of the slot circle, radius rad(a) + rad(g), over the growth diameter
+    count = np.maximum(1, np.floor(np.pi * (sa + sg) / sg + 1e-9).astype(np.int64))
+    parent = np.repeat(parents, count)
+    first = np.repeat(np.cumsum(count) - count, count)
+    slot = np.arange(parent.size) - first
+    per = np.repeat(count, count)
+    phase = np.broadcast_to(np.asarray(phase, dtype=np.float64), parents.shape)
+    theta = np.repeat(phase, count) + 2.0 * np.pi * slot / per
+    n = system.normals[parent]
+    u, v = tangent_frames(n)
+    t = np.cos(theta)[:, None] * u + np.sin(theta)[:, None] * v
+    dist = np.repeat(natural_spacing(sa, sg), count)
+    if curvature is None:
+        kappa = np.zeros(parent.size)
+    else:
+        kappa = np.repeat(np.asarray(curvature, dtype=np.float64).reshape(-1), count)
+    # the slot sits on the parent's osculating circle of curvature kappa (co-circular
+    # with it, thesis EQ 10): chord d at angle alpha below the tangent plane,
+    # sin(alpha) = d kappa / 2, and the normal turns by 2 alpha
+    sin_a = np.clip(0.5 * dist * kappa, -0.5, 0.5)
+    alpha = np.arcsin(sin_a)
+    pts = system.positions[parent] + dist[:, None] * (np.cos(alpha)[:, None] * t
+                                                       - sin_a[:, None] * n)
+    nrm = np.cos(2 * alpha)[:, None] * n + np.sin(2 * alpha)[:, None] * t
+    return pts, nrm, np.repeat(sg, count), parent
+
+
+def local_geometry(system: ParticleSystem, index, reach: float = 1.6):
+    """Normal curvature and nearest-neighbor direction at each indexed particle.
+
+    For neighbors b of a within reach x r(s_a, s_b),
+    kappa_a = mean of (n_b - n_a) . (p_b - p_a) / |p_b - p_a|^2, which is exactly 1/rho
+    on a sphere of radius rho with outward normals (negative with inward normals, 0 on
+    a plane and for a particle with no neighbor).
+
+    Returns:
+        (kappa (P,) in 1 / length units, phase (P,) angle in radians of the nearest
+        neighbor in the particle's ``tangent_frames`` (u, v), NaN without a neighbor).
+    """
+    index = system._index(index)
+    kappa = np.zeros(index.size)
+    phase = np.full(index.size, np.nan)
+    if index.size == 0 or system.n < 2:
+        return kappa, phase
+    pairs = neighbor_pairs(system.positions, system.sizes, cutoff=reach)
+    a = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    b = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    dp = system.positions[b] - system.positions[a]
+    dn = system.normals[b] - system.normals[a]
+    d2 = np.einsum("ij,ij->i", dp, dp)
+    k = np.einsum("ij,ij->i", dn, dp) / d2
+    total = np.bincount(a, k, system.n)
+    cnt = np.bincount(a, None, system.n)
+    kap = np.divide(total, cnt, out=np.zeros(system.n), where=cnt > 0)
+    # nearest neighbor of each particle: sort by (a, d2), take each a's first
+    order = np.lexsort((d2, a))
+    first = order[np.flatnonzero(np.r_[True, np.diff(a[order]) != 0])]
+    near = np.full(system.n, -1, dtype=np.int64)
+    near[a[first]] = b[first]
+    nb = near[index]
+    has = nb >= 0
+    if has.any():
+        u, v = tangent_frames(system.normals[index[has]])
+        d = system.positions[nb[has]] - system.positions[index[has]]
+        phase[has] = np.arctan2(np.einsum("ij,ij->i", d, v), np.einsum("ij,ij->i", d, u))
+    return kap[index], phase
+
+
+def grow(system: ParticleSystem, mask=None, size: float | None = None,
+         clearance: float = GROW_CLEARANCE, select_new: bool = False,
+         within: tuple | None = None, rng: np.random.Generator | None = None,
+         follow_curvature: bool = True) -> np.ndarray:
+    """One growing pass (§5.6.1) around the highlighted particles, in place.
+
+    Args:
+        system: edited in place; new particles are active, take the parent's normal,
+            orientation flag and velocity.
+        mask: particles to grow around (default: the selected ones).
+        size: uniform growth size (only parents with size >= it grow), or None to give
+            each growth particle its parent's size.
+        clearance: a slot is free when no particle (old or created in this pass) lies
+            within clearance x r(s_g, s_c); 0.9 keeps every pair above 0.8 r.
+        select_new: select the new particles too, so repeated passes spread the growth
+            over a sparse region. Bound it with ``within``: growth in tangent planes
+            leaves a curved surface, and unbounded it would spread without end.
+        within: (center (3,), radius) ball; slots outside it are not used (the
+            region of a ``HIGHLIGHT x y z SIZE = r``).
+        rng: random starting angle for parents without a neighbor (default 0); the
+            others start at their nearest neighbor's direction.
+        follow_curvature: bend each ring onto the surface's local curvature (estimated
+            from the parent's neighbors) instead of the flat tangent plane, so growth on
+            a sphere stays on it (beyond the thesis; False gives §5.6.1 exactly).
+
+    Returns:
+        (K,) indices of the created particles.
+    """
+    if size is not None and not (np.isfinite(size) and size > 0):
+        raise ValidationError(f"grow: growth size must be finite and > 0, got {size!r}")
+    if not (np.isfinite(clearance) and 0 < clearance):
+        raise ValidationError(f"grow: clearance must be > 0, got {clearance!r}")
+    sel = system.selected if mask is None else np.zeros(system.n, bool)
+    if mask is not None:
+        sel[system._index(mask)] = True
+    if size is not None:
+        sel = sel & (system.sizes >= size * (1 - 1e-9))
+    parents = np.flatnonzero(sel)
+    if parents.size == 0:
+        return np.zeros(0, dtype=np.int64)
+    kappa, phase = local_geometry(system, parents)
+    # the "arbitrary starting point" is the nearest neighbor's direction, so that on a
+    # hexagonal sheet every slot falls on a lattice site (a random one where it has none)
+    lone = np.isnan(phase)
+    phase[lone] = 0.0 if rng is None else rng.uniform(0, 2 * np.pi, int(lone.sum()))
+    pts, nrm, sz, parent = grow_slots(system, parents, size, phase,
+                                      kappa if follow_curvature else None)
+    if within is not None:
+        center, rad = _ball(within)
+        inside = np.linalg.norm(pts - center, axis=1) <= rad
+        pts, nrm, sz, parent = pts[inside], nrm[inside], sz[inside], parent[inside]
+    ok = free_slots(system, pts, sz, clearance)
+    if not ok.any():
+        return np.zeros(0, dtype=np.int64)
+    par = parent[ok]
+    idx = system.add(pts[ok], nrm[ok], sz[ok], active=True,
+                     oriented=system.oriented[par], selected=select_new)
+    system.velocities[idx] = system.velocities[par]
+    return idx
+
+
+def _ball(within):
+    try:
+        center, rad = within
+        center = np.asarray(center, dtype=np.float64).reshape(3)
+        rad = float(rad)
+    except (TypeError, ValueError) as exc:
+        raise ValidationError(f"within must be (center (3,), radius), got {within!r}") from exc
+    if not (np.all(np.isfinite(center)) and np.isfinite(rad) and rad > 0):
+        raise ValidationError(f"within needs a finite center and a radius > 0, got {within!r}")
+    return center, rad
+
+
+# ---------------------------------------------------------------------- hook
+def _find_cuts(sim):
+    for h in sim.hooks:
+        excluded = getattr(h, "excluded", None)
+        if callable(excluded):
+            return excluded
+    return None
+
+
+@dataclass
+class Interpolation:
+    """Simulation hook running the particle-creation heuristics during ANIMATE (§6.1.1).
+
+    Append it to ``sim.hooks``; toggle ``stretch`` / ``grow`` at any time (the script's
+    ``INTERPOLATION STRETCH|GROW MOPS_ON|MOPS_OFF``). A knife cut among the hooks
+    (anything with an ``excluded(pairs)`` method) is respected: stretching never
+    bridges it.
+
+    Attributes:
+        stretch: run the stretching pass.
+        grow: run the growing pass around the selected particles.
+        grow_size: uniform growth size, or None for the parents' sizes.
+        grow_select_new: new grown particles join the selection, so the growth
+            spreads; only with ``grow_within`` set (else it would never stop).
+        grow_within: (center, radius) ball bounding the growth, or None.
+        every: run every this many steps (1 = each step, as in the thesis).
+        created: particles created so far by this hook.
+    """
+
+    stretch: bool = False
+    grow: bool = False
+    grow_size: float | None = None
+    grow_select_new: bool = False
+    grow_within: tuple | None = None
+    every: int = 1
+    lower: float = STRETCH_LOWER
+    upper: float = STRETCH_UPPER
+    max_angle: float = STRETCH_MAX_ANGLE
+    clearance: float = STRETCH_CLEARANCE
+    grow_clearance: float = GROW_CLEARANCE
+    seed: int = 0
+    created: int = 0
+    _calls: int = field(default=0, repr=False)
+    _rng: np.random.Generator | None = field(default=None, repr=False)
+
+    def __post_init__(self):
+        if not (isinstance(self.every, (int, np.integer)) and self.every >= 1):
+            raise ValidationError(f"Interpolation.every must be an integer >= 1, got {self.every!r}")
+        _check_stretch(self.lower, self.upper, self.max_angle, self.clearance)
+        if self.grow_size is not None and not (np.isfinite(self.grow_size) and self.grow_size > 0):
+            raise ValidationError(f"Interpolation.grow_size must be > 0, got {self.grow_size!r}")
+
+    def __call__(self, sim) -> None:
+        self._calls += 1
+        if (self._calls - 1) % self.every or not (self.stretch or self.grow):
+            return
+        s = sim.system
+        if self.stretch:
+            self.created += stretch(s, self.lower, self.upper, self.max_angle, self.clearance,
+                                    exclude=_find_cuts(sim)).size
+        if self.grow:
+            if self._rng is None:
+                self._rng = np.random.default_rng(self.seed)
+            spread = self.grow_select_new and self.grow_within is not None
+            self.created += grow(s, None, self.grow_size, self.grow_clearance, spread,
+                                 self.grow_within, self._rng).size
+
+
+def interpolation_hook(stretch: bool = False, grow: bool = False, **options) -> Interpolation:
+    """A new ``Interpolation`` hook (see its attributes for the options)."""
+    return Interpolation(stretch=stretch, grow=grow, **options)
+
+
+def interpolation_of(sim, create: bool = True) -> Interpolation | None:
+    """The ``Interpolation`` hook of ``sim`` (appended, both heuristics off, when absent)."""
+    for h in sim.hooks:
+        if isinstance(h, Interpolation):
+            return h
+    if not create:
+        return None
+    h = Interpolation()
+    sim.hooks.append(h)
+    return h
