@@ -90,17 +90,6 @@ def morph_forces(positions, normals, sizes, pair_of, dst_center, dst_normal, eps
     return f, g, resid, src_c, src_n
 
 
-def close_counts(positions, sizes, offsets, neighbors, radius_r: float = 1.45) -> np.ndarray:
-    """(N,) number of neighbors within radius_r x r(s_a, s_b), from a half CSR list."""
-    n = positions.shape[0]
-    i = np.repeat(np.arange(n), np.diff(offsets))
-    j = neighbors
-    d2 = np.sum((positions[i] - positions[j]) ** 2, axis=1)
-    lim = (radius_r * R11 * 0.5 * (sizes[i] + sizes[j])) ** 2
-    ok = d2 < lim
-    return np.bincount(i[ok], minlength=n) + np.bincount(j[ok], minlength=n)
-
-
 def update_sweeps(src_sweep, dst_sweep, src_normal, eps):
     """EQ 2: s <- |s + eps (s_dst - s)|, kept in the plane of the source set."""
     s = src_sweep + eps * (dst_sweep - src_sweep)

@@ -29,7 +29,7 @@ from ..system import R11, ParticleSystem
 from ..physics.neighbors import neighbor_pairs
 from .correspond import Correspondence, Seed, auto_seeds, components, correspond, full_neighbors
 from .macro import MacroTransform, eigen_align, rigid_align
-from .micro import births, close_counts, deaths, morph_forces, set_means, update_sweeps
+from .micro import births, deaths, morph_forces, set_means, update_sweeps
 from .params import MorphParams
 
 
@@ -224,12 +224,17 @@ class Morph:
         return len(pos)
 
     def _remove_particles(self, dead: np.ndarray) -> int:
+        """Remove particles; a pair left without source particles frees its destination set."""
         if not dead.any():
             return 0
         self.system.remove(dead)
         keep = ~dead
         self.pair_of = self.pair_of[keep]
         self.orphan = self.orphan[keep]
+        alive = np.zeros(self.n_pairs, dtype=bool)
+        alive[self.pair_of[self.pair_of >= 0]] = True
+        gone = (self.dst_pair >= 0) & ~alive[np.where(self.dst_pair >= 0, self.dst_pair, 0)]
+        self.dst_pair[gone] = -1
         if self._last_pos is not None:
             self._last_pos = self._last_pos[keep]
         return int(dead.sum())
@@ -245,6 +250,23 @@ class Morph:
         # death (§4.2.6): orphaned or unmatched and tightly surrounded
         cand = self.orphan | (self.pair_of < 0)
         died += self._remove_particles(deaths(s.positions, s.sizes, cand, p.death_beta, p.death_count))
+        # stray (beyond the thesis, after §4.2.6 "squeezed out"): a particle with no
+        # neighbor within stray_r whose target another particle already holds leaves
+        if p.stray_r > 0 and s.n > 1:
+            tree = cKDTree(s.positions)
+            nn = tree.query(s.positions, k=2)[0][:, 1]
+            lone = nn > p.stray_r * R11 * s.sizes
+            lone &= self.pair_of >= 0
+            if lone.any():
+                idx = np.flatnonzero(lone)
+                tgt = self.dst_center[self.pair_of[idx]]
+                held = tree.query(tgt, k=2)[0]
+                dist_self = np.linalg.norm(s.positions[idx] - tgt, axis=1)
+                other = np.where(np.isclose(held[:, 0], dist_self), held[:, 1], held[:, 0])
+                occupied = other < p.stray_hold_r * R11 * s.sizes[idx]
+                dead = np.zeros(s.n, dtype=bool)
+                dead[idx[occupied]] = True
+                died += self._remove_particles(dead)
         resid = self._resid if self._resid.shape[0] == self.n_pairs else np.full(self.n_pairs, np.inf)
         arrived = np.nan_to_num(resid, nan=np.inf) < p.arrive_r * R11
         # balance (beyond the thesis): arrived sets take the size of their destination set
@@ -304,6 +326,14 @@ class Morph:
     def _hook(self, sim: Simulation) -> None:
         p = self.params
         s = sim.system
+        if not p.micro:
+            self.record.iteration.append(sim.iteration)
+            for name in ("eps", "residual_mean", "residual_max", "residual_q", "max_move"):
+                getattr(self.record, name).append(self.eps if name == "eps" else 0.0)
+            self.record.count.append(s.n)
+            self.record.births.append(0)
+            self.record.deaths.append(0)
+            return
         born = died = 0
         if sim.iteration % p.event_every == 0 and sim.iteration > 0:
             born, died = self._events(sim)
@@ -318,13 +348,6 @@ class Morph:
         f, g, resid, _, src_n = morph_forces(s.positions, s.normals, s.sizes, self.pair_of,
                                             self.dst_center, self.dst_normal, self.eps,
                                             gain, max_step)
-        if p.cohesion_count > 0 and s.n > 1:
-            nl = sim.neighbor_list
-            nl.update(s.positions / u if u != 1.0 else s.positions, s.sizes / u if u != 1.0 else s.sizes)
-            if nl.offsets.shape[0] == s.n + 1:
-                k = close_counts(s.positions / u, s.sizes / u, nl.offsets, nl.neighbors)
-                w = np.minimum(1.0, k / float(p.cohesion_count))
-                f *= w[:, None]
         # add_force takes user length units and scales by the unit length
         sim.add_force(f / (u * u), g)
         self.src_sweep = update_sweeps(self.src_sweep, self.dst_sweep, src_n, self.eps)
@@ -362,6 +385,8 @@ class Morph:
         r = self.record
         if not r.residual_mean or self.iteration < p.macro_frames + p.min_iterations:
             return False
+        if not p.micro:
+            return True
         if (r.residual_mean[-1] > p.tolerance_r * R11 or r.residual_q[-1] > p.tolerance_max_r * R11
                 or (self.dst_pair < 0).any()):
             return False

@@ -28,6 +28,8 @@ class MorphParams:
     of a settled sheet; §4.2.2 says "neighbors" without a radius)."""
     macro: str = "eigen"
     """Macro alignment (§4.1): 'eigen' (§4.1.2), 'rigid' (§4.1.1) or 'none'."""
+    micro: bool = True
+    """Run the micro morph (§4.2); False moves the source rigidly only (MOPS_MACRO)."""
     macro_frames: int = 100
     """Iterations over which the macro transform is applied incrementally (§4.1.1)."""
     birth: bool = True
@@ -51,6 +53,13 @@ class MorphParams:
     death_beta x rad is removed (§4.2.6: beta = 0.4)."""
     death_count: int = 3
     """How many close particles make a particle "tightly surrounded" (§4.2.6: three)."""
+    stray_r: float = 1.5
+    """Beyond the thesis (§4.2.6's "squeezed out"): a particle with no neighbor within
+    stray_r x r(1,1) s whose target another particle already holds (within stray_hold_r)
+    is removed; its destination particles become unmatched and grow back where the
+    surface is. 0 turns it off."""
+    stray_hold_r: float = 1.0
+    """See stray_r."""
     balance: bool = True
     """Beyond the thesis: once a pair has arrived (residual < arrive_r), its source set is
     brought to the size of its destination set, one particle per check: a set with more
@@ -73,11 +82,6 @@ class MorphParams:
     max_step_r: float = 0.25
     """Cap of the morph force: it alone moves a particle at most max_step_r x r(1,1) s per
     iteration (the acceptance bound is one r(1,1))."""
-    cohesion_count: int = 2
-    """Beyond the thesis: a particle with k < cohesion_count neighbors within 1.45 x r(s_a,
-    s_b) feels k / cohesion_count of its morph force, so the surface's own attraction pulls
-    a particle that ran ahead back instead of letting it tear off as a lone component; 0
-    turns it off."""
     eps_growth: float = 1.5
     """eps schedule (beyond §4.3): eps *= eps_growth when progress stalls."""
     eps_max: float = 0.3
@@ -105,7 +109,7 @@ class MorphParams:
                 if v not in MACRO_MODES:
                     raise ValidationError(f"MorphParams.macro must be one of {MACRO_MODES}, got {v!r}")
                 continue
-            if isinstance(v, bool) and f.name in ("birth", "balance"):
+            if isinstance(v, bool) and f.name in ("birth", "balance", "micro"):
                 continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValidationError(f"MorphParams.{f.name} must be a finite number, got {v!r}")

@@ -1,0 +1,167 @@
+"""Script commands of the morph (thesis Appendix A 3, 4a-4e, 9a-b, 12a-b; DESIGN §5).
+
+Handlers ``handler(session, command)`` named in ``surfels.script.commands.PLUGINS``.
+The morph state lives on the session as two attributes this module owns:
+``session.morph_seeds`` (list of Seed from CORRESPOND SEED) and ``session.morph_run``
+(the current Morph with the numbers of its source and destination systems).
+
+- The source is the focused system; the destination is ``CORRESPOND TARGET k`` or, when
+  there are exactly two systems, the other one.
+- CORRESPOND MOPS_MACRO runs the macro morph only, MOPS_MICRO the micro morph only,
+  MOPS_BOTH (and the default MOPS_OFF, the thesis' default UI mode) both.
+- CORRESPOND PARAMETERS MOPS_MACRO EIGEN | RIGID picks the alignment; RIGID uses the
+  particles of the first CORRESPOND SEED as the chosen pair (§4.1.1).
+- INTERPOLATION GROW MOPS_ON | MOPS_OFF turns particle birth (§4.2.5) on or off.
+- MORPH n runs n more iterations of the current morph (creating it if needed) and puts
+  the frame in the focused system; MORPH "base" n runs it to completion, writing
+  ``base_0000.ply`` (the start), one frame every n iterations, the final one last.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ValidationError
+from ..system import ParticleSystem
+from .correspond import Seed
+from .morpher import Morph
+
+
+def _pair(session) -> tuple[int, int]:
+    src = session.focus
+    if session.morph_target is not None:
+        dst = int(session.morph_target)
+    else:
+        others = [k for k, s in session.systems.items() if k != src and s.n > 0]
+        if len(others) != 1:
+            raise ValidationError(
+                f"MORPH needs a destination: there are {len(others)} other non-empty systems; "
+                "name one with CORRESPOND TARGET k")
+        dst = others[0]
+    if dst == src:
+        raise ValidationError(f"the destination system {dst} is the focused (source) system")
+    if dst not in session.systems or session.systems[dst].n == 0:
+        raise ValidationError(f"destination system {dst} is empty")
+    if session.systems.get(src) is None or session.systems[src].n == 0:
+        raise ValidationError(f"the focused system {src} is empty: nothing to morph")
+    return src, dst
+
+
+def _options(session) -> dict:
+    mode = str(getattr(session.morph_mode, "value", session.morph_mode)).upper()
+    sub = str(getattr(session.macro_submode, "value", session.macro_submode)).upper()
+    opts = {"birth": bool(session.grow), "adopt_after": 100 if session.grow else 0}
+    if mode == "MOPS_MACRO":
+        opts["micro"] = False
+    if mode == "MOPS_MICRO":
+        opts["macro"] = "none"
+    else:
+        opts["macro"] = "rigid" if sub == "RIGID" else "eigen"
+    return opts
+
+
+def _build(session) -> Morph:
+    src, dst = _pair(session)
+    seeds = list(getattr(session, "morph_seeds", []) or []) or None
+    opts = _options(session)
+    macro_particles = None
+    if opts.get("macro") == "rigid":
+        if not seeds:
+            raise ValidationError("RIGID macro alignment needs a chosen particle in each system: "
+                                  "give one with CORRESPOND SEED i j")
+        macro_particles = (seeds[0].source, seeds[0].destination)
+    m = Morph(session.systems[src], session.systems[dst], physics=session.params, seeds=seeds,
+              macro_particles=macro_particles, **opts)
+    session.morph_run = (m, src, dst, session.systems[src].version)
+    return m
+
+
+def _current(session) -> Morph:
+    run = getattr(session, "morph_run", None)
+    if run is not None:
+        m, src, dst, version = run
+        if (src, dst) == _pair(session) and session.systems[src].version == version:
+            return m
+    return _build(session)
+
+
+def _show(session, m: Morph, src: int) -> None:
+    """Put the morph's current frame into the source system (the same object)."""
+    target = session.systems[src]
+    frame = m.frame()
+    for name in ParticleSystem._ARRAYS:
+        setattr(target, name, getattr(frame, name).copy())
+    target.version += 1
+    m_, s_, d_, _ = session.morph_run
+    session.morph_run = (m_, s_, d_, target.version)
+
+
+def compute_correspondence(session, command) -> None:
+    """COMPUTE CORRESPONDENCE: (re)build the morph and its correspondence; print a summary."""
+    m = _build(session)
+    session.echo(f"correspondence: {m.correspondence.summary()}")
+
+
+def correspond_seed(session, command) -> None:
+    """CORRESPOND SEED i j [SWEEP sx sy sz dx dy dz]: add a seed pair (0-based indices)."""
+    a = command.args
+    src, dst = _pair(session)
+    ns, nd = session.systems[src].n, session.systems[dst].n
+    if not 0 <= a["source"] < ns:
+        raise command.error(f"source particle {a['source']} out of range 0..{ns - 1}")
+    if not 0 <= a["destination"] < nd:
+        raise command.error(f"destination particle {a['destination']} out of range 0..{nd - 1}")
+    sweep_s = tuple(a["sweep_source"]) if a.get("sweep_source") is not None else (1.0, 0.0, 0.0)
+    sweep_d = tuple(a["sweep_destination"]) if a.get("sweep_destination") is not None else None
+    seeds = list(getattr(session, "morph_seeds", []) or [])
+    seeds.append(Seed(int(a["source"]), int(a["destination"]), sweep_s, sweep_d))
+    session.morph_seeds = seeds
+    session.morph_run = None
+
+
+def morph(session, command) -> None:
+    """MORPH n | MORPH "base" n (thesis 12a-b)."""
+    n = int(command.args["iterations"])
+    m = _current(session)
+    _, src, _, _ = session.morph_run
+    if command.args.get("file") is None:
+        with session.progress("morph", n) as bar:
+            for k in range(n):
+                m.step(1)
+                bar.update(k + 1)
+        _show(session, m, src)
+        return
+    base = command.path()
+    out_dir, stem = base.parent, base.name
+    if stem.lower().endswith(".ply"):
+        stem = stem[:-4]
+    if not out_dir.is_dir():
+        raise command.error(f"folder {out_dir} does not exist")
+    total = m.params.max_iterations
+    with session.progress("morph", total) as bar:
+        res = m.run(every=n, out_dir=out_dir, base=stem, callback=lambda k, _m: bar.update(k))
+    _show(session, m, src)
+    session.echo(f"morph: {res.summary()}; wrote {len(res.frames)} frames {stem}_0000.ply ..")
+
+
+def visualize(session, command) -> None:
+    """VISUALIZE "base": load the cached frames base_NNNN.ply; the last one is shown."""
+    from ..io import load
+
+    base = command.path()
+    stem = base.name[:-4] if base.name.lower().endswith(".ply") else base.name
+    files = sorted(Path(base.parent).glob(f"{stem}_[0-9][0-9][0-9][0-9].ply"))
+    if not files:
+        raise command.error(f"no frames {stem}_NNNN.ply in {base.parent}")
+    frames = [load(f) for f in files]
+    session.morph_frames = frames
+    target = session.system
+    for name in ParticleSystem._ARRAYS:
+        setattr(target, name, getattr(frames[-1], name).copy())
+    target.version += 1
+    session.echo(f"visualize: {len(frames)} frames of {stem}")
+
+
+__all__ = ["compute_correspondence", "correspond_seed", "morph", "visualize", "np"]

@@ -1,0 +1,125 @@
+"""Shape specs for the command line: ``sphere:radius=10``, ``torus:major=8,minor=3``,
+``plane:nx=10,ny=10``, ``cylinder:radius=5,height=20``, several joined with ``+``
+(``sphere:radius=5,center=-6/0/0+sphere:radius=5,center=6/0/0``). Vectors are written
+with ``/`` between components. Each spec also knows its analytic surface (for measuring
+a morph against it).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ValidationError
+from ..system import ParticleSystem
+from .metrics import CylinderSurface, SphereSurface, TorusSurface, UnionSurface
+
+_KINDS = {
+    "sphere": {"radius": float, "size": float, "center": "vec"},
+    "torus": {"major": float, "minor": float, "size": float, "center": "vec"},
+    "plane": {"nx": int, "ny": int, "size": float, "center": "vec"},
+    "cylinder": {"radius": float, "height": float, "size": float, "center": "vec",
+                 "bump": float},
+}
+_REQUIRED = {"sphere": ("radius",), "torus": ("major", "minor"), "plane": (), "cylinder": ("radius", "height")}
+
+
+def _parse_one(text: str) -> tuple[str, dict]:
+    kind, _, rest = text.strip().partition(":")
+    kind = kind.strip().lower()
+    if kind not in _KINDS:
+        raise ValidationError(f"unknown shape {kind!r} in {text!r}; use one of {sorted(_KINDS)} "
+                              "(e.g. sphere:radius=10) or a .ply file")
+    args: dict = {}
+    for item in filter(None, (t.strip() for t in rest.split(","))):
+        key, eq, val = item.partition("=")
+        key = key.strip().lower()
+        if not eq or key not in _KINDS[kind]:
+            raise ValidationError(f"{kind}: bad argument {item!r}; known: {sorted(_KINDS[kind])}")
+        typ = _KINDS[kind][key]
+        try:
+            if typ == "vec":
+                v = [float(x) for x in val.split("/")]
+                if len(v) != 3:
+                    raise ValueError
+                args[key] = tuple(v)
+            else:
+                args[key] = typ(val)
+        except ValueError:
+            raise ValidationError(f"{kind}: {key}={val!r} is not a valid "
+                                  f"{'x/y/z vector' if typ == 'vec' else typ.__name__}") from None
+    missing = [k for k in _REQUIRED[kind] if k not in args]
+    if missing:
+        raise ValidationError(f"{kind} needs {', '.join(missing)} (e.g. {kind}:"
+                              + ",".join(f"{k}=5" for k in _REQUIRED[kind]) + ")")
+    return kind, args
+
+
+def cylinder(radius: float, height: float, size: float = 1.0, center=(0.0, 0.0, 0.0),
+             bump: float = 0.0) -> ParticleSystem:
+    """An open cylinder about z (rings at the sheet's rest spacing); ``bump`` > 0 pushes a
+    Gaussian bump of that height out of its side at +x (figure 2 of the thesis)."""
+    from ..shapes import rest_spacing
+
+    if not (np.isfinite(radius) and radius > 0 and np.isfinite(height) and height > 0):
+        raise ValidationError(f"cylinder needs radius, height > 0, got {radius}, {height}")
+    a = rest_spacing(size)
+    nz = max(2, int(round(height / (a * np.sqrt(3) / 2))) + 1)
+    nu = max(3, int(round(2 * np.pi * radius / a)))
+    q, k = np.meshgrid(np.arange(nz), np.arange(nu), indexing="ij")
+    u = 2 * np.pi * (k + 0.5 * (q % 2)) / nu
+    z = (q - (nz - 1) / 2) * a * np.sqrt(3) / 2
+    u, z = u.ravel(), z.ravel()
+    r = np.full(u.shape, float(radius))
+    if bump > 0:
+        w = 2.5 * a
+        ang = np.angle(np.exp(1j * u))
+        r = r + bump * np.exp(-((radius * ang) ** 2 + z ** 2) / (2 * w * w))
+    pos = np.stack([r * np.cos(u), r * np.sin(u), z], 1) + np.asarray(center, dtype=float)
+    nrm = np.stack([np.cos(u), np.sin(u), np.zeros_like(u)], 1)
+    return ParticleSystem(pos, nrm, np.full(len(u), float(size)))
+
+
+def _build(kind: str, args: dict):
+    from .. import shapes
+
+    c = args.get("center", (0.0, 0.0, 0.0))
+    if kind == "sphere":
+        return shapes.sphere(args["radius"], size=args.get("size", 1.0), center=c), \
+            SphereSurface(args["radius"], c)
+    if kind == "torus":
+        return shapes.torus(args["major"], args["minor"], size=args.get("size", 1.0), center=c), \
+            TorusSurface(args["major"], args["minor"], c)
+    if kind == "cylinder":
+        return cylinder(args["radius"], args["height"], args.get("size", 1.0), c, args.get("bump", 0.0)), \
+            CylinderSurface(args["radius"], args["height"], c)
+    return shapes.plane(args.get("nx", 10), args.get("ny", 10), size=args.get("size", 1.0), center=c), None
+
+
+def parse_shape(text: str):
+    """Build the system of a spec or PLY path.
+
+    Args:
+        text: a shape spec (see the module docstring) or a path to a PLY file.
+
+    Returns:
+        (ParticleSystem, analytic surface or None): the surface is None for files and planes.
+    """
+    if not isinstance(text, str) or not text.strip():
+        raise ValidationError("empty shape: give a PLY file or a spec like sphere:radius=10")
+    if ":" not in text or Path(text).suffix.lower() == ".ply":
+        from ..io import load
+
+        if not Path(text).exists():
+            raise ValidationError(f"{text!r} is neither a shape spec (e.g. sphere:radius=10) "
+                                  "nor an existing PLY file")
+        return load(text), None
+    parts = [_build(*_parse_one(t)) for t in text.split("+")]
+    system = ParticleSystem.concatenate([p[0] for p in parts])
+    surfaces = [p[1] for p in parts]
+    if any(s is None for s in surfaces):
+        surface = None
+    else:
+        surface = surfaces[0] if len(surfaces) == 1 else UnionSurface(tuple(surfaces))
+    return system, surface
