@@ -526,6 +526,31 @@ class Session:
                                   f"{', '.join(map(str, sorted(self.systems))) or 'none'}")
         self.morph_target = int(k)
 
+    def morph_systems(self) -> tuple[int, int]:
+        """(source, destination) numbers for MORPH (DESIGN §5).
+
+        The source is the focused system; the destination is ``morph_target``
+        (CORRESPOND TARGET k) or else the one other non-empty system.
+
+        Raises:
+            ValidationError: no destination can be told apart.
+        """
+        src = self.focus
+        if src not in self.systems or self.systems[src].n == 0:
+            raise ValidationError(f"the focused system {src} has no particles to morph")
+        if self.morph_target is not None:
+            if self.morph_target == src:
+                raise ValidationError(f"the morph target is the focused system {src}; "
+                                      "FOCUS the source or name another CORRESPOND TARGET")
+            if self.morph_target not in self.systems:
+                raise ValidationError(f"the morph target system {self.morph_target} no longer exists")
+            return src, self.morph_target
+        others = [k for k, v in sorted(self.systems.items()) if k != src and v.n]
+        if len(others) != 1:
+            why = "no other system has particles" if not others else f"systems {others} all could be"
+            raise ValidationError(f"MORPH needs a destination: {why}; name it with CORRESPOND TARGET k")
+        return src, others[0]
+
     def set_params(self, **changes: float) -> Params:
         """PHYSICS name = value ...: change physics constants (validated by Params)."""
         self.params = self._params.replace(**changes)
@@ -588,8 +613,11 @@ class Session:
             self.restore(snap)
             what = f"{exc.strerror or exc}" + (f": {exc.filename}" if exc.filename else "")
             raise command.error(f"{command.name}: {what}") from exc
-        except BaseException:
+        except BaseException as exc:
             self.restore(snap)
+            if isinstance(exc, Exception) and hasattr(exc, "add_note"):
+                exc.add_note(f"surfels: while running {command.file}:{command.line}:"
+                             f"{command.column}: {command.text}")
             raise
         finally:
             self._depth -= 1

@@ -317,3 +317,15 @@ def test_registrars_are_called_once_and_missing_ones_skipped(s, monkeypatch, tmp
     import registrar_for_surfels
     assert registrar_for_surfels.CALLS == [1]
     assert s.stdout.getvalue() == "hi\nhi\n" and s.system.n == 1
+
+
+def test_morph_systems(s):
+    with pytest.raises(ValidationError, match="no particles"):
+        s.morph_systems()
+    s.execute("DEFAULT s=1\nFOCUS 3\nFOCUS 2\nMAKE_SPHERE s=1 RADIUS_EQUAL 2\nFOCUS 1")
+    assert s.morph_systems() == (1, 2)          # the one other non-empty system
+    s.execute("FOCUS 3\nDEFAULT s=1\nFOCUS 1")
+    with pytest.raises(ValidationError, match="CORRESPOND TARGET"):
+        s.morph_systems()
+    s.execute("CORRESPOND TARGET 3")
+    assert s.morph_systems() == (1, 3)

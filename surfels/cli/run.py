@@ -56,6 +56,12 @@ def run(
     except SurfelsError as exc:
         print(f"error: {exc}".replace("\n", " "), file=sys.stderr)
         raise typer.Exit(1) from None
+    except Exception as exc:  # a bug: say where, in one line, and exit 2
+        where = next((n[len("surfels: while running "):] for n in getattr(exc, "__notes__", ())
+                      if n.startswith("surfels: while running ")), str(script))
+        print(f"error: {where}: internal error {type(exc).__name__}: {exc} "
+              "(please report it)".replace("\n", " "), file=sys.stderr)
+        raise typer.Exit(2) from None
 
 
 @app.command()

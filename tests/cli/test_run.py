@@ -141,3 +141,17 @@ def test_progress_bar_on_a_terminal_like_stderr(tmp_path):
     q = subprocess.run([sys.executable, "-c", "from surfels.cli import app; app()", "run", "-q",
                         "p.surf"], cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
     assert q.returncode == 0 and "ANIMATE" not in q.stderr
+
+
+def test_a_bug_in_a_handler_is_one_line_with_its_location(tmp_path, monkeypatch):
+    from surfels.script import commands
+
+    def broken(session, cmd):
+        raise ZeroDivisionError("oops")
+
+    commands.register_command("BROKEN", broken)
+    (tmp_path / "b.surf").write_text("DEFAULT s=1\n\n  BROKEN 3\n")
+    r = _invoke(["run", "b.surf"], tmp_path)
+    assert r.exit_code == 2
+    err = _stderr(r).strip().splitlines()
+    assert err == ["error: b.surf:3:3: BROKEN 3: internal error ZeroDivisionError: oops (please report it)"]
