@@ -17,10 +17,17 @@ Choices where the thesis is silent (documented, named arguments):
 - The deviation is sqrt(sum w |n_j - m|^2 / sum w) with m = sum w n_j / sum w and
   weights w = s_j^2 (disc areas; the thesis' plain mean for equal sizes): a large particle
   counts as the small ones it was made of (§5.3.2).
-- The conglomerate sits at the weighted mean of the SAME positions; its radius is the
-  last valid R, but never more than the collection's extent (max |p_j - c| + rad_j), so
-  a region that never stops being flat (a plane) is not covered by a particle larger
-  than itself.
+- The conglomerate sits at the weighted mean of the SAME positions. The thesis gives it
+  the last valid R. Taken literally that overlaps: the next particle just outside the
+  ball grows its own ball, whose disc covers half the first one, and settling then
+  pushes the crowded discs off the surface. So by default the radius is also capped
+  so the disc area equals the sum of the members' (sqrt(sum rad_j^2), §5.3.2: "the
+  number of smaller particles which can cover a larger particle is equal to the area
+  of the large particle divided by the area of the small particle"); for a full ball
+  that is 0.95 R, for the leftovers at a region's edge less. ``radius="thesis"`` keeps
+  the literal rule. Either way the radius is never more than the collection's extent
+  (max |p_j - c| + rad_j), so a region that never stops being flat (a plane) is not
+  covered by a particle larger than itself.
 - Only UNMARKED particles take part in a collection (a particle is merged once).
 """
 
@@ -32,7 +39,7 @@ import numpy as np
 from numba import njit
 
 from .errors import ValidationError
-from .physics.neighbors import _bucket, _build_table
+from .physics.neighbors import build_cell_table as _build_table, cell_bucket as _bucket
 from .system import R11, ParticleSystem
 
 
@@ -82,7 +89,8 @@ def _deviation(idx, k, nrm, w):
 
 
 @njit(cache=True)
-def _pass(pos, nrm, sizes, threshold, start_factor, growth, r11, max_size, diameter):
+def _pass(pos, nrm, sizes, threshold, start_factor, growth, r11, max_size, diameter,
+          area_radius):
     """One §7.1 pass. Returns (group (N,) int64 id of each particle's future particle,
     new positions (G,3), normals (G,3), sizes (G,), merged (G,) bool)."""
     n = pos.shape[0]
@@ -109,7 +117,8 @@ def _pass(pos, nrm, sizes, threshold, start_factor, growth, r11, max_size, diame
         radius = start_factor * r11 * sizes[i]
         k = _gather(i, radius, pos, alive, cells, start, order, h, mask, buf)
         dev, mx, my, mz = _deviation(buf, k, nrm, w)
-        if k <= 1 or dev >= threshold:
+        too_big = max_size > 0 and 2.0 * radius / r11 > max_size
+        if k <= 1 or dev >= threshold or too_big:
             alive[i] = False
             group[i] = g
             out_p[g] = pos[i]
@@ -157,7 +166,14 @@ def _pass(pos, nrm, sizes, threshold, start_factor, growth, r11, max_size, diame
             d = np.sqrt((pos[j, 0] - cxp) ** 2 + (pos[j, 1] - cyp) ** 2
                         + (pos[j, 2] - czp) ** 2) + 0.5 * r11 * sizes[j]
             extent = max(extent, d)
-        rad = min(rv, extent)
+        if area_radius:
+            # disc area conserved: pi rad^2 = sum of the members' pi rad_j^2
+            sa = 0.0
+            for t in range(kv):
+                sa += sizes[valid[t]] ** 2
+            rad = min(rv, extent, 0.5 * r11 * np.sqrt(sa))
+        else:
+            rad = min(rv, extent)
         nn = np.sqrt(vx * vx + vy * vy + vz * vz)
         out_p[g, 0] = cxp
         out_p[g, 1] = cyp
@@ -172,7 +188,8 @@ def _pass(pos, nrm, sizes, threshold, start_factor, growth, r11, max_size, diame
 
 
 def heterogenize_pass(system: ParticleSystem, threshold: float, *, start: float = 1.5,
-                      growth: float = 1.25, max_size: float | None = None) -> tuple[ParticleSystem, np.ndarray]:
+                      growth: float = 1.25, max_size: float | None = None,
+                      radius: str = "area") -> tuple[ParticleSystem, np.ndarray]:
     """One pass of §7.1 (see the module docstring).
 
     Args:
@@ -181,18 +198,24 @@ def heterogenize_pass(system: ParticleSystem, threshold: float, *, start: float 
         start: first search radius as a multiple of r(s_i, s_i) (thesis: 1.5).
         growth: factor the radius grows by while the region is flat (thesis: 1.25).
         max_size: no conglomerate grows beyond this size (None: unbounded).
+        radius: ``"area"`` (default) caps the conglomerate's radius so its disc area is the
+            sum of its members' (§5.3.2: a large particle is a conglomeration of small
+            ones); ``"thesis"`` gives it the last valid search radius as §7.1 says.
 
     Returns:
         (the future system, group (N,) int64: index of the future particle that each
         input particle became or joined).
     """
     threshold, start, growth, max_size = _check(threshold, start, growth, max_size)
+    if radius not in ("area", "thesis"):
+        raise ValidationError(f"heterogenize: radius must be 'area' or 'thesis', got {radius!r}")
     if system.n == 0:
         return system.copy(), np.zeros(0, dtype=np.int64)
     span = system.positions.max(axis=0) - system.positions.min(axis=0)
     diameter = float(np.linalg.norm(span)) + float(system.radii.max()) * 2.0
     group, p, n, s, merged = _pass(system.positions, system.normals, system.sizes,
-                                   threshold, start, growth, R11, max_size or 0.0, diameter)
+                                   threshold, start, growth, R11, max_size or 0.0, diameter,
+                                   radius == "area")
     # flags: a single particle keeps its own; a conglomerate is active and oriented if
     # any of its members was, and selected only if all were
     first = np.full(len(s), -1, dtype=np.int64)
@@ -211,7 +234,8 @@ def heterogenize_pass(system: ParticleSystem, threshold: float, *, start: float 
 
 
 def heterogenize(system: ParticleSystem, threshold: float, *, start: float = 1.5,
-                 growth: float = 1.25, max_size: float | None = None, max_passes: int = 100,
+                 growth: float = 1.25, max_size: float | None = None, radius: str = "area",
+                 max_passes: int = 100,
                  progress: Callable[[str, int, int], None] | None = None) -> ParticleSystem:
     """Merge flat regions into larger particles until a pass changes nothing (§7.1).
 
@@ -224,6 +248,7 @@ def heterogenize(system: ParticleSystem, threshold: float, *, start: float = 1.5
         start: first search radius as a multiple of r(s_i, s_i) (thesis: 1.5).
         growth: factor the radius grows by while the region is flat (thesis: 1.25).
         max_size: cap on the size of a conglomerate (None: unbounded).
+        radius: ``"area"`` or ``"thesis"``, see :func:`heterogenize_pass`.
         max_passes: stop after this many passes even if the last one changed something.
         progress: progress(stage, done, total) called after each pass.
 
@@ -238,7 +263,7 @@ def heterogenize(system: ParticleSystem, threshold: float, *, start: float = 1.5
     cur = system
     for k in range(int(max_passes)):
         nxt, _ = heterogenize_pass(cur, threshold, start=start, growth=growth,
-                                   max_size=max_size)
+                                   max_size=max_size, radius=radius)
         if progress is not None:
             progress("heterogeneous pass", k + 1, int(max_passes))
         changed = nxt.n != cur.n

@@ -31,7 +31,7 @@ from numba import njit
 from .errors import ValidationError
 from .io.volumes import Volume, check_volume_array, read_volume, spacing_affine
 from .params import Params
-from .physics.neighbors import _bucket, _build_table
+from .physics.neighbors import build_cell_table as _build_table, cell_bucket as _bucket
 from .system import ParticleSystem, natural_spacing
 
 Progress = Callable[[str, int, int], None]
@@ -427,3 +427,60 @@ def sample_volume(volume_or_path, size: float = 1.0, hetero: float | None = None
         normalize_scale(system)
         settle(system, iterations, params, progress, stage="settle (hetero)", constraint=hook)
     return system
+
+
+# ------------------------------------------------------------- script hooks
+def add_to_system(target: ParticleSystem, new: ParticleSystem) -> np.ndarray:
+    """Append ``new`` to ``target`` in place, converting units through their scales.
+
+    An empty target takes ``new``'s scale; otherwise ``new`` is expressed in the target's
+    model units (world = positions x scale for both).
+
+    Returns:
+        Indices of the added particles in ``target``.
+    """
+    if target.n == 0:
+        target.scale = new.scale
+    factor = new.scale / target.scale
+    if factor != 1.0:
+        new = new.copy()
+        new.positions *= factor
+        new.velocities *= factor
+        new.sizes = new.sizes * factor
+    start = target.n
+    target.extend(new)
+    return np.arange(start, target.n)
+
+
+def _session_progress(session, total: int):
+    """A progress(stage, done, total) callback over a session's progress bar."""
+    bar = session.progress("VOLUME", total)
+    state = {"base": 0, "stage": None, "last": 0}
+
+    def progress(stage, done, n):
+        if not stage.startswith("settle"):
+            return
+        if stage != state["stage"]:
+            state["base"] += state["last"]
+            state["stage"], state["last"] = stage, 0
+        state["last"] = done
+        bar.update(min(total, state["base"] + done))
+
+    return bar, progress
+
+
+def volume_command(session, command) -> None:
+    """Script handler of ``VOLUME "file" s=<size> <0|1> <threshold> <iterations>`` (App. A 21).
+
+    Samples the file (homogeneous for 0, heterogeneous with the normal std-dev
+    ``threshold`` for 1), settles ``iterations`` steps, and adds the particles to the
+    focused system (``add_to_system``).
+    """
+    a = command.args
+    hetero = float(a["threshold"]) if a["heterogeneous"] else None
+    iterations = int(a["iterations"])
+    bar, progress = _session_progress(session, iterations * (2 if hetero else 1))
+    with bar:
+        system = sample_volume(command.path(), size=float(a["size"]), hetero=hetero,
+                               iterations=iterations, progress=progress)
+    add_to_system(session.system, system)

@@ -239,7 +239,10 @@ def _tiff_to_xyz(arr: np.ndarray) -> np.ndarray:
 def _read_tiff(path: Path):
     import tifffile
 
-    return _tiff_to_xyz(_guard(str(path), "TIFF", lambda: tifffile.imread(str(path))))
+    arr = _guard(str(path), "TIFF", lambda: tifffile.imread(str(path)))
+    if arr.size == 0:
+        raise FileFormatError(f"{path}: not a readable TIFF file (no image data)")
+    return _tiff_to_xyz(arr)
 
 
 def _read_tiff_folder(path: Path):

@@ -1,0 +1,135 @@
+"""Mesh / point set -> particles, the file dispatch, `surfels sample` and the script hooks."""
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial import cKDTree
+
+import surfels
+from surfels.errors import FileFormatError, ValidationError
+from surfels.sampling import input_kind, mesh_particles, sample_points
+
+
+def _check_sphere(s, radius, size, dist_tol, ang_tol):
+    w = s.positions * s.scale
+    r = np.linalg.norm(w, axis=1)
+    assert np.abs(r - radius).max() < dist_tol
+    ang = np.degrees(np.arccos(np.clip(np.sum(w / r[:, None] * s.normals, axis=1), -1, 1)))
+    assert ang.max() < ang_tol
+    d, _ = cKDTree(w).query(w, k=2)
+    assert abs(np.median(d[:, 1]) / surfels.natural_spacing(size) - 1) < 0.1
+
+
+def test_mesh_sphere_even_sampling_then_settling():
+    mesh = trimesh.creation.icosphere(subdivisions=4, radius=12.0)
+    pos, nrm = mesh_particles(mesh, 1.0)
+    a = surfels.rest_spacing(1.0)
+    assert len(pos) == round(mesh.area / (np.sqrt(3) / 2 * a * a))   # the natural count
+    s = surfels.sample_mesh(mesh, size=2.0, iterations=200)
+    assert s.scale == 2.0 and np.all(s.sizes == 1)
+    _check_sphere(s, 12.0, 2.0, 0.3, 5.0)
+
+
+def test_mesh_torus_normals_outward(tmp_path):
+    mesh = trimesh.creation.torus(10.0, 4.0, major_sections=96, minor_sections=48)
+    mesh.export(tmp_path / "t.obj")
+    s = surfels.sample_mesh(tmp_path / "t.obj", size=1.0, iterations=100)
+    w = s.positions
+    rho = np.hypot(w[:, 0], w[:, 1])
+    q = rho - 10.0
+    n = np.stack([q * w[:, 0] / rho, q * w[:, 1] / rho, w[:, 2]], axis=1)
+    n /= np.linalg.norm(n, axis=1, keepdims=True)
+    assert np.abs(np.hypot(q, w[:, 2]) - 4.0).max() < 0.3
+    assert np.degrees(np.arccos(np.clip(np.sum(n * s.normals, 1), -1, 1))).max() < 10
+
+
+def test_inward_wound_mesh_is_fixed():
+    mesh = trimesh.creation.icosphere(subdivisions=3, radius=8.0)
+    mesh.invert()
+    s = surfels.sample_mesh(mesh, size=1.0, iterations=0)
+    assert np.all(np.sum(s.positions * s.normals, axis=1) > 0)
+
+
+def test_point_sets():
+    sph = surfels.sphere(8.0, size=0.5)
+    s = sample_points(sph.positions, sph.normals, iterations=0)    # size estimated
+    assert s.n == sph.n
+    assert s.scale == pytest.approx(0.5, rel=0.15)
+    thin = sample_points(sph.positions, sph.normals, size=1.0, iterations=0)
+    assert 0.15 * sph.n < thin.n < 0.5 * sph.n                       # ~1/4 of the points
+    with pytest.raises(ValidationError):
+        sample_points(np.zeros((0, 3)))
+
+
+def test_input_kind_and_dispatch(tmp_path):
+    np.save(tmp_path / "v.npy", np.zeros((4, 4, 4)))
+    trimesh.creation.box().export(tmp_path / "b.ply")
+    surfels.save(surfels.sphere(3.0), tmp_path / "p.ply")
+    (tmp_path / "p.xyz").write_text("0 0 0 0 0 1\n")
+    (tmp_path / "x.docx").write_text("?")
+    assert input_kind(tmp_path / "v.npy") == "volume"
+    assert input_kind(tmp_path / "b.ply") == "mesh"
+    assert input_kind(tmp_path / "p.ply") == "points"
+    assert input_kind(tmp_path / "p.xyz") == "points"
+    with pytest.raises(FileFormatError, match="cannot sample"):
+        input_kind(tmp_path / "x.docx")
+    with pytest.raises(FileFormatError, match="no such file"):
+        input_kind(tmp_path / "nope.obj")
+    with pytest.raises(ValidationError, match="constant"):
+        surfels.sample_file(tmp_path / "v.npy")
+    s = surfels.sample_file(tmp_path / "p.ply", iterations=0)
+    assert s.n == surfels.sphere(3.0).n
+
+
+def _ball_volume(path, radius=9.0):
+    g = np.mgrid[:28, :28, :28].astype(np.float64) - 13.5
+    r = np.sqrt((g ** 2).sum(0))
+    np.save(path, 1.0 / (1.0 + np.exp(r - radius)))           # bright ball, 0.5 at r = radius
+
+
+def test_cli_sample(tmp_path):
+    from typer.testing import CliRunner
+
+    from surfels.cli import app
+
+    _ball_volume(tmp_path / "ball.npy")
+    runner = CliRunner()
+    res = runner.invoke(app, ["sample", str(tmp_path / "ball.npy"), str(tmp_path / "o.ply"),
+                              "--size", "0.5", "--iterations", "20", "--iso", "0.5"])
+    assert res.exit_code == 0, res.output
+    s = surfels.load(tmp_path / "o.ply")
+    assert s.scale == pytest.approx(0.5)
+    r = np.linalg.norm(s.positions * s.scale - 13.5, axis=1)
+    assert np.abs(r - 9).max() < 0.5
+    res = runner.invoke(app, ["sample", str(tmp_path / "ball.npy"), str(tmp_path / "h.ply"),
+                              "--hetero", "0.25", "-k", "20", "--iso", "0.5"])
+    assert res.exit_code == 0, res.output
+    h = surfels.load(tmp_path / "h.ply")
+    assert h.n < s.n / 4
+    res = runner.invoke(app, ["sample", str(tmp_path / "missing.nii"), str(tmp_path / "m.ply")])
+    assert res.exit_code == 1 and "no such file" in res.output
+    assert not (tmp_path / "m.ply").exists()
+
+
+def test_script_volume_and_mesh_commands(tmp_path):
+    from surfels.sampling import register_script_commands
+    from surfels.session import Session
+
+    _ball_volume(tmp_path / "ball.npy")
+    trimesh.creation.icosphere(3, radius=5.0).export(tmp_path / "ico.obj")
+    session = Session()
+    session.run_string(f'VOLUME "{tmp_path / "ball.npy"}" s=1 1 0.2 10\n')
+    vol = session.system
+    assert vol.n > 10 and vol.sizes.min() == 1.0 and vol.sizes.max() > 1.0
+    r = np.linalg.norm(vol.positions * vol.scale - 13.5, axis=1)
+    assert r.mean() == pytest.approx(9.0, abs=1.0)
+    register_script_commands()
+    session.run_string(f'FOCUS 2\nMESH "{tmp_path / "ico.obj"}" s=0.5 5\n')
+    m = session.systems[2]
+    r = np.linalg.norm(m.positions * m.scale, axis=1)
+    assert np.abs(r - 5.0).max() < 0.3 and m.scale == 0.5
+    from surfels.errors import ScriptError
+
+    with pytest.raises(ScriptError, match="no such file"):
+        session.run_string(f'VOLUME "{tmp_path / "nope.npy"}" s=1 0 0 5\n')
+    assert session.systems[2].n == m.n                       # left as it was

@@ -1,0 +1,179 @@
+"""Volume -> particles (thesis §7.0): accuracy on analytic surfaces, units, bad volumes."""
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+import surfels
+from surfels.errors import FileFormatError, ValidationError
+from surfels.io.volumes import Volume, spacing_affine
+from surfels.volume import (IsoSurfaceConstraint, normalize_scale, spacing_filter,
+                            surface_polygons)
+
+N = 64
+C = (N - 1) / 2
+
+
+def _grid():
+    return np.mgrid[:N, :N, :N].astype(np.float64) - C
+
+
+def sphere_sdf(radius=20.0):
+    g = _grid()
+    return np.sqrt((g ** 2).sum(0)) - radius
+
+
+def torus_sdf(major=18.0, minor=8.0):
+    g = _grid()
+    q = np.hypot(g[0], g[1]) - major
+    return np.hypot(q, g[2]) - minor
+
+
+def sphere_truth(p, radius=20.0):
+    d = p - C
+    r = np.linalg.norm(d, axis=1)
+    return r - radius, d / r[:, None]
+
+
+def torus_truth(p, major=18.0, minor=8.0):
+    d = p - C
+    rho = np.hypot(d[:, 0], d[:, 1])
+    q = rho - major
+    n = np.stack([q * d[:, 0] / rho, q * d[:, 1] / rho, d[:, 2]], axis=1)
+    return np.hypot(q, d[:, 2]) - minor, n / np.linalg.norm(n, axis=1, keepdims=True)
+
+
+CASES = {"sphere": (sphere_sdf, sphere_truth), "torus": (torus_sdf, torus_truth)}
+
+
+@pytest.mark.parametrize("shape", ["sphere", "torus"])
+@pytest.mark.parametrize("size", [1.0, 2.0])
+def test_signed_distance_volumes_64(shape, size):
+    make, truth = CASES[shape]
+    s = surfels.sample_volume(make(), size=size, iterations=200, iso=0.0)
+    assert s.scale == pytest.approx(size) and np.all(s.sizes == 1.0)
+    world = s.positions * s.scale
+    dist, nrm = truth(world)
+    assert np.abs(dist).max() < 0.5                        # within half a voxel
+    ang = np.degrees(np.arccos(np.clip(np.sum(nrm * s.normals, axis=1), -1, 1)))
+    assert ang.max() < 10.0                                # normals outward, within 10 deg
+    d, _ = cKDTree(world).query(world, k=2)
+    r = surfels.natural_spacing(size)
+    assert abs(np.median(d[:, 1]) / r - 1) < 0.10           # spacing within 10 % of r(s, s)
+    assert np.percentile(d[:, 1], 5) / r > 0.9
+
+
+def test_thesis_settling_without_constraint_drifts_more():
+    """attach=False is the thesis' free smoothing: still a sphere, but further off."""
+    free = surfels.sample_volume(sphere_sdf(), size=1.0, iterations=200, iso=0.0, attach=False)
+    tied = surfels.sample_volume(sphere_sdf(), size=1.0, iterations=200, iso=0.0)
+    d_free = np.abs(sphere_truth(free.positions)[0])
+    d_tied = np.abs(sphere_truth(tied.positions)[0])
+    assert d_tied.mean() < d_free.mean()
+    assert d_free.max() < 3.0
+
+
+def test_spacing_filter_is_the_greedy_cube_check():
+    rng = np.random.default_rng(3)
+    pts = rng.uniform(0, 10, size=(3000, 3))
+    half = 0.8
+    keep = spacing_filter(pts, half)
+    k = pts[keep]
+    # no two kept points share a cube of half-edge `half`
+    cheb = np.abs(k[:, None] - k[None]).max(axis=2)
+    np.fill_diagonal(cheb, np.inf)
+    assert cheb.min() >= half
+    # greedy: every rejected point has an EARLIER kept point in its cube
+    idx = np.flatnonzero(keep)
+    for i in np.flatnonzero(~keep)[:200]:
+        earlier = idx[idx < i]
+        assert (np.abs(pts[earlier] - pts[i]).max(axis=1) < half).any()
+    assert keep[0]
+
+
+def test_surface_polygons_normals_point_out_of_either_object():
+    ball = -sphere_sdf(15.0)                              # bright ball (MR-like: inside high)
+    for data in (ball, -ball):
+        surf = surface_polygons(Volume(data, spacing_affine(1.0)), 0.0)
+        out = surf["centroids"] - C
+        assert np.all(np.sum(out * surf["normals"], axis=1) > 0)
+        assert surf["area"] == pytest.approx(4 * np.pi * 15 ** 2, rel=0.03)
+
+
+def test_voxel_spacing_and_affine_are_honoured():
+    # an ellipsoidal SDF sampled on 1 x 1 x 2 voxels is a sphere of radius 12 in the world
+    g = np.mgrid[:40, :40, :24].astype(np.float64)
+    world = np.stack([g[0] - 20, g[1] - 20, 2 * (g[2] - 12)])
+    data = np.sqrt((world ** 2).sum(0)) - 12.0
+    aff = spacing_affine((1.0, 1.0, 2.0))
+    aff[0, 0] = -1.0                                       # and a flipped x axis
+    aff[:3, 3] = [5.0, -3.0, 7.0]
+    vol = Volume(data, aff)
+    s = surfels.sample_volume(vol, size=1.0, iterations=0, iso=0.0)
+    w = s.positions * s.scale
+    center = np.array([5.0 - 20, -3.0 + 20, 7.0 + 24])
+    r = np.linalg.norm(w - center, axis=1)
+    assert np.abs(r - 12).max() < 0.2
+    assert np.all(np.sum((w - center) * s.normals, axis=1) / r > np.cos(np.radians(6)))
+    # area-true particle count: ~ 4 pi 12^2 / (sqrt(3)/2 a^2) on the world sphere
+    a = surfels.rest_spacing(1.0)
+    assert s.n == pytest.approx(4 * np.pi * 144 / (np.sqrt(3) / 2 * a * a), rel=0.2)
+
+
+def test_scale_round_trip_through_a_file(tmp_path):
+    s = surfels.sample_volume(sphere_sdf(), size=0.5, iterations=0, iso=0.0)
+    assert s.scale == 0.5 and s.sizes.min() == 1.0
+    surfels.save(s, tmp_path / "s.ply")
+    back = surfels.load(tmp_path / "s.ply")
+    assert back.scale == pytest.approx(0.5)
+    r = np.linalg.norm(back.positions * back.scale - C, axis=1)
+    assert np.abs(r - 20).max() < 0.1                      # the volume's own units
+
+
+def test_normalize_scale_keeps_world_coordinates():
+    s = surfels.ParticleSystem(np.eye(3), np.eye(3), [0.5, 1.0, 2.0], scale=3.0)
+    world = s.positions * s.scale
+    normalize_scale(s)
+    assert s.sizes.min() == 1.0 and s.scale == 1.5
+    np.testing.assert_allclose(s.positions * s.scale, world)
+
+
+def test_iso_constraint_projects_to_the_surface():
+    hook = IsoSurfaceConstraint(Volume(sphere_sdf(), spacing_affine(1.0)), 0.0, max_step=5)
+    p = C + np.array([[22.0, 0, 0], [0, 18.5, 0]])
+    q = hook.project(p)
+    np.testing.assert_allclose(np.linalg.norm(q - C, axis=1), 20.0, atol=0.05)
+
+
+def test_auto_iso_and_heterogeneous_volume():
+    vol = -sphere_sdf(20.0)
+    s = surfels.sample_volume(vol, size=1.0, iterations=10)   # Otsu picks the level
+    r = np.linalg.norm(s.positions * s.scale - C, axis=1)
+    assert 0 < r.min() and r.max() < 2 * 20
+    h = surfels.sample_volume(vol, size=1.0, hetero=0.25, iterations=10, iso=0.0)
+    assert h.n < s.n / 2 and h.sizes.min() == pytest.approx(1.0)
+    assert h.sizes.max() * h.scale > 2 * s.scale          # larger particles, world units
+    r = np.linalg.norm(h.positions * h.scale - C, axis=1)
+    assert np.abs(r - 20).max() < 1.0
+
+
+def test_bad_volumes_get_clear_errors(tmp_path):
+    with pytest.raises(ValidationError, match="constant"):
+        surfels.sample_volume(np.zeros((8, 8, 8)))
+    nan = sphere_sdf()
+    nan[3, 4, 5] = np.nan
+    with pytest.raises(ValidationError, match="NaN"):
+        surfels.sample_volume(nan, iso=0.0)
+    with pytest.raises(ValidationError, match="3-D"):
+        surfels.sample_volume(np.ones((8, 8)))
+    with pytest.raises(FileFormatError, match="no such file"):
+        surfels.sample_volume(tmp_path / "missing.nii.gz")
+    (tmp_path / "x.doc").write_text("not a volume")
+    with pytest.raises(FileFormatError, match="unknown volume format"):
+        surfels.sample_volume(tmp_path / "x.doc")
+    with pytest.raises(ValidationError, match="outside the data range"):
+        surfels.sample_volume(sphere_sdf(), iso=1e6)
+    with pytest.raises(ValidationError, match="size"):
+        surfels.sample_volume(sphere_sdf(), size=-1)
+    with pytest.raises(ValidationError, match="iterations"):
+        surfels.sample_volume(sphere_sdf(), iterations=2.5)
