@@ -39,7 +39,10 @@ import numpy as np
 from numba import njit
 
 from .errors import ValidationError
-from .physics.neighbors import build_cell_table as _build_table, cell_bucket as _bucket
+try:
+    from .physics.neighbors import build_cell_table as _build_table, cell_bucket as _bucket
+except ImportError:  # before neighbors.py exported its cell table
+    from .physics.neighbors import _bucket, _build_table
 from .system import R11, ParticleSystem
 
 

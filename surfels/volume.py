@@ -31,7 +31,10 @@ from numba import njit
 from .errors import ValidationError
 from .io.volumes import Volume, check_volume_array, read_volume, spacing_affine
 from .params import Params
-from .physics.neighbors import build_cell_table as _build_table, cell_bucket as _bucket
+try:
+    from .physics.neighbors import build_cell_table as _build_table, cell_bucket as _bucket
+except ImportError:  # before neighbors.py exported its cell table
+    from .physics.neighbors import _bucket, _build_table
 from .system import ParticleSystem, natural_spacing
 
 Progress = Callable[[str, int, int], None]
