@@ -47,23 +47,33 @@ def touching_ratio(system) -> np.ndarray:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--iterations", type=int, default=10, help="settling iterations K")
+    ap.add_argument("--sizes", default="0.25,0.5", help="comma-separated particle sizes")
+    ap.add_argument("--thresholds", default="0.1,0.15,0.25", help="comma-separated thresholds")
+    ap.add_argument("--free", action="store_true",
+                    help="settle without the iso-surface constraint (the thesis' free smoothing)")
     args = ap.parse_args()
+    sizes = [float(x) for x in args.sizes.split(",")]
+    thresholds = [float(x) for x in args.thresholds.split(",")]
+    attach = not args.free
     path = anatomical_path()
     vol = surfels.read_volume(path)
     voxel = float(vol.spacing.min())
     print(f"{os.path.basename(path)}: shape {vol.shape}, voxel {vol.spacing.tolist()} mm, "
-          f"Otsu iso {surfels.volume.auto_iso(vol.data):.1f}, K = {args.iterations}\n")
+          f"Otsu iso {surfels.volume.auto_iso(vol.data):.1f}, K = {args.iterations}, "
+          f"{'free settling' if args.free else 'settling on the iso-surface'}\n")
     print("| size | threshold | homogeneous | heterogeneous | reduction | mean dist (voxels) "
           "| max size | nbr dist / (rad a + rad b) | time (s) |")
     print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
-    for size in (0.25, 0.5):
+    for size in sizes:
         t0 = time.perf_counter()
-        homo = surfels.sample_volume(vol, size=size, iterations=args.iterations)
+        homo = surfels.sample_volume(vol, size=size, iterations=args.iterations,
+                                      attach=attach)
         t_h = time.perf_counter() - t0
         hw = homo.positions * homo.scale
-        for thr in (0.1, 0.15, 0.25):
+        for thr in thresholds:
             t0 = time.perf_counter()
-            het = surfels.sample_volume(vol, size=size, hetero=thr, iterations=args.iterations)
+            het = surfels.sample_volume(vol, size=size, hetero=thr, iterations=args.iterations,
+                                       attach=attach)
             t = time.perf_counter() - t0
             dist = distance_to_surface(het.positions * het.scale, hw, homo.normals) / voxel
             ratio = touching_ratio(het)
