@@ -7,6 +7,7 @@ from .errors import FileFormatError, NotBuiltError, ScriptError, SurfelsError, V
 from .io import load, save
 from .params import Params
 from .mesh import Mesh, MeshQuality, mesh_quality, save_mesh, triangulate
+from .morph import Morph, MorphParams, MorphResult, Seed, correspond, eigen_align, morph, rigid_align
 from .physics.neighbors import neighbor_pairs
 from .physics.potentials import energy, forces
 from .physics.simulation import Simulation
@@ -28,4 +29,5 @@ __all__ = [
     "sample_mesh", "sample_points", "sample_volume",
     "Session", "run_script",
     "Mesh", "MeshQuality", "mesh_quality", "save_mesh", "triangulate",
+    "Morph", "MorphParams", "MorphResult", "Seed", "correspond", "eigen_align", "morph", "rigid_align",
 ]

@@ -100,7 +100,7 @@ def update_sweeps(src_sweep, dst_sweep, src_normal, eps):
 @njit(cache=True)
 def _birth_kernel(sp, sn, ssz, s_head, s_next, soff, snbr, woff, wnbr,
                   dp, dn, dsz, d_head, d_next, doff, dnbr, dst_pair,
-                  src_sweep, may_grow, nw, search_rad, sigma_max, clearance_r, link_r, max_births):
+                  src_sweep, dst_sweep, may_grow, nw, search_rad, sigma_max, clearance_r, link_r, max_births):
     """One birth pass over the pairs (§4.2.5). Returns arrays of births.
 
     soff/snbr: source neighbors for partitions; woff/wnbr: wider source neighbors for
@@ -161,7 +161,7 @@ def _birth_kernel(sp, sn, ssz, s_head, s_next, soff, snbr, woff, wnbr,
         cs, c, n, e1 = _partition_all(s_head, s_next, k, sp, sn, soff, snbr, src_sweep[k], nw,
                                       s_stamp, tick, sbuf_i, sbuf_w)
         cd, cdc, ndc, e1d = _partition_all(d_head, d_next, k, dp, dn, doff, dnbr,
-                                           _tangent(src_sweep[k], _set_frame(d_head, d_next, dp, dn, k)[1]),
+                                           dst_sweep[k],
                                            nw, d_stamp, tick, dbuf_i, dbuf_w)
         # mean size of the parent set
         sz = 0.0
@@ -188,8 +188,15 @@ def _birth_kernel(sp, sn, ssz, s_head, s_next, soff, snbr, woff, wnbr,
             if jf < 0:
                 continue
             new_size = dsz[jf]
-            # rotate e1 clockwise about n into the middle of wedge w
-            ang = (w + 0.5) * 2 * math.pi / nw
+            # rotate e1 clockwise about n into wedge w, at the angle the unmatched
+            # destination particle has in the destination partition (inside wedge w)
+            vx = dp[jf, 0] - cdc[0]
+            vy = dp[jf, 1] - cdc[1]
+            vz = dp[jf, 2] - cdc[2]
+            e2dx = e1d[1] * ndc[2] - e1d[2] * ndc[1]
+            e2dy = e1d[2] * ndc[0] - e1d[0] * ndc[2]
+            e2dz = e1d[0] * ndc[1] - e1d[1] * ndc[0]
+            ang = math.atan2(vx * e2dx + vy * e2dy + vz * e2dz, vx * e1d[0] + vy * e1d[1] + vz * e1d[2])
             e2 = np.empty(3)
             e2[0] = e1[1] * n[2] - e1[2] * n[1]
             e2[1] = e1[2] * n[0] - e1[0] * n[2]
@@ -387,11 +394,12 @@ def pick_per_set(labels: np.ndarray, score: np.ndarray, eligible: np.ndarray) ->
 
 
 def births(src_pos, src_nrm, src_size, pair_of, n_pairs, dst, dst_pair, src_sweep, params,
-           may_grow=None, max_births: int | None = None):
+           may_grow=None, max_births: int | None = None, dst_sweep=None):
     """One birth pass (§4.2.5).
 
     Args:
         may_grow: (P,) bool, pairs allowed to grow (default all).
+        dst_sweep: (P, 3) destination sweep lines (default: the source ones).
 
     Returns:
         (positions (B, 3), normals (B, 3), sizes (B,), parent pair (B,), destination
@@ -410,7 +418,8 @@ def births(src_pos, src_nrm, src_size, pair_of, n_pairs, dst, dst_pair, src_swee
         may_grow = np.ones(n_pairs, dtype=np.bool_)
     return _birth_kernel(src_pos, src_nrm, src_size, s_head, s_next, soff, snbr, woff, wnbr,
                          dst.positions, dst.normals, dst.sizes, d_head, d_next, doff, dnbr,
-                         dst_pair, src_sweep, may_grow, int(params.wedges), float(params.birth_search_rad),
+                         dst_pair, src_sweep, src_sweep if dst_sweep is None else dst_sweep,
+                         may_grow, int(params.wedges), float(params.birth_search_rad),
                          float(params.birth_sigma_max), float(params.birth_clearance_r), float(params.birth_link_r),
                          int(max_births))
 

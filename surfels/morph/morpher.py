@@ -166,6 +166,9 @@ class Morph:
         self._last_birth_iter = -10 ** 9
         self._last_death_iter = -10 ** 9
         self._last_thesis_birth = 0
+        self._freed = np.zeros(self._dst.n, dtype=bool)
+        lab = components(self._dst.positions, self._dst.sizes)
+        self._dst_min_component = int(np.bincount(lab).min())
         self._resid = np.zeros(0)
 
     # ------------------------------------------------------------------ state
@@ -239,6 +242,35 @@ class Morph:
             self._last_pos = self._last_pos[keep]
         return int(dead.sum())
 
+    def _strays(self, small_components: bool = False) -> int:
+        """Remove particles that left the surface (beyond the thesis, after §4.2.6).
+
+        A particle with no neighbor within stray_r x r(1,1) s is no part of a surface;
+        with ``small_components``, so is every piece of fewer than stray_component
+        particles (when the destination has no piece that small). Their destination
+        particles become unmatched and are grown back where the surface is (adoption).
+        """
+        p = self.params
+        s = self.system
+        if p.stray_r <= 0 or s.n < 2 or self._dst_min_component <= p.stray_component:
+            return 0
+        from scipy.spatial import cKDTree
+
+        nn = cKDTree(s.positions).query(s.positions, k=2)[0][:, 1]
+        dead = nn > p.stray_r * R11 * s.sizes
+        if small_components and p.stray_component > 1:
+            lab = components(s.positions, s.sizes, p.stray_r)
+            cnt = np.bincount(lab)
+            dead |= cnt[lab] < p.stray_component
+        if dead.all():
+            return 0
+        if dead.any():
+            freed = np.isin(self.dst_pair, np.unique(self.pair_of[dead & (self.pair_of >= 0)]))
+            n = self._remove_particles(dead)
+            self._freed |= freed & (self.dst_pair < 0)
+            return n
+        return 0
+
     def _events(self, sim: Simulation) -> tuple[int, int]:
         from scipy.spatial import cKDTree
 
@@ -250,23 +282,7 @@ class Morph:
         # death (§4.2.6): orphaned or unmatched and tightly surrounded
         cand = self.orphan | (self.pair_of < 0)
         died += self._remove_particles(deaths(s.positions, s.sizes, cand, p.death_beta, p.death_count))
-        # stray (beyond the thesis, after §4.2.6 "squeezed out"): a particle with no
-        # neighbor within stray_r whose target another particle already holds leaves
-        if p.stray_r > 0 and s.n > 1:
-            tree = cKDTree(s.positions)
-            nn = tree.query(s.positions, k=2)[0][:, 1]
-            lone = nn > p.stray_r * R11 * s.sizes
-            lone &= self.pair_of >= 0
-            if lone.any():
-                idx = np.flatnonzero(lone)
-                tgt = self.dst_center[self.pair_of[idx]]
-                held = tree.query(tgt, k=2)[0]
-                dist_self = np.linalg.norm(s.positions[idx] - tgt, axis=1)
-                other = np.where(np.isclose(held[:, 0], dist_self), held[:, 1], held[:, 0])
-                occupied = other < p.stray_hold_r * R11 * s.sizes[idx]
-                dead = np.zeros(s.n, dtype=bool)
-                dead[idx[occupied]] = True
-                died += self._remove_particles(dead)
+        died += self._strays(small_components=True)
         resid = self._resid if self._resid.shape[0] == self.n_pairs else np.full(self.n_pairs, np.inf)
         arrived = np.nan_to_num(resid, nan=np.inf) < p.arrive_r * R11
         # balance (beyond the thesis): arrived sets take the size of their destination set
@@ -302,23 +318,27 @@ class Morph:
             may_grow = (r_ok < p.birth_parent_r * R11) if p.birth_parent_r > 0 else np.ones(self.n_pairs, bool)
             pos, nrm, sz, parent, dj = births(s.positions, s.normals, s.sizes, self.pair_of,
                                               self.n_pairs, self._dst, self.dst_pair,
-                                              self.src_sweep, p, may_grow=may_grow)
+                                              self.src_sweep, p, may_grow=may_grow,
+                                              dst_sweep=self.dst_sweep)
             n_b = self._add_particles(pos, nrm, sz, parent, dj)
             born += n_b
             if n_b:
                 self._last_thesis_birth = sim.iteration
         # adoption (beyond the thesis): unmatched destination particles join an arrived set
-        if (p.adopt_after and (self.dst_pair < 0).any()
-                and sim.iteration - self._last_thesis_birth >= p.adopt_after):
+        gate = p.adopt_after and sim.iteration - self._last_thesis_birth >= p.adopt_after
+        if (self.dst_pair < 0).any() and (gate or self._freed.any()):
             off, nbr = self._dst.neighbor_csr
             a = np.repeat(np.arange(self._dst.n), np.diff(off))
             arrived = np.concatenate([arrived, np.zeros(self.n_pairs - arrived.size, bool)])
             ok = (self.dst_pair[a] < 0) & (self.dst_pair[nbr] >= 0)
+            if not gate:
+                ok &= self._freed[a]
             ok[ok] &= arrived[self.dst_pair[nbr[ok]]]
             if ok.any():
                 a, b = a[ok], nbr[ok]
                 first = np.unique(a, return_index=True)[1]
                 self.dst_pair[a[first]] = self.dst_pair[b[first]]
+            self._freed &= self.dst_pair < 0
         if born or died or True:
             self._refresh_destination_sets()
         return born, died
@@ -341,6 +361,10 @@ class Morph:
                 self._last_birth_iter = sim.iteration
             if died:
                 self._last_death_iter = sim.iteration
+        elif sim.iteration > 0:
+            died = self._strays()
+            if died:
+                self._refresh_destination_sets()
         prm = sim.params
         gain = prm.damping / prm.dt
         u = float(s.sizes.min())
@@ -438,8 +462,14 @@ class Morph:
         comps: list[int] = []
         t0 = time.perf_counter()
 
+        last_emit = [-1]
+
         def emit(final: bool = False):
             fr = self.frame()
+            if final and last_emit[0] == self.iteration and out is not None and frames:
+                save(fr, out / "final.ply")
+                return fr
+            last_emit[0] = self.iteration
             comps.append(int(components(fr.positions, fr.sizes).max() + 1) if fr.n else 0)
             if out is not None:
                 path = out / f"{base}_{len(frames):04d}.ply"

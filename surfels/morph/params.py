@@ -55,10 +55,11 @@ class MorphParams:
     """How many close particles make a particle "tightly surrounded" (§4.2.6: three)."""
     stray_r: float = 1.5
     """Beyond the thesis (§4.2.6's "squeezed out"): a particle with no neighbor within
-    stray_r x r(1,1) s whose target another particle already holds (within stray_hold_r)
-    is removed; its destination particles become unmatched and grow back where the
-    surface is. 0 turns it off."""
-    stray_hold_r: float = 1.0
+    stray_r x r(1,1) s has left the surface and is removed (checked every iteration), as
+    is every piece of fewer than stray_component particles (checked with births and
+    deaths); its destination particles become unmatched and are grown back at the edge
+    of the surface. Off when the destination itself has pieces that small; 0 turns it off."""
+    stray_component: int = 4
     """See stray_r."""
     balance: bool = True
     """Beyond the thesis: once a pair has arrived (residual < arrive_r), its source set is
@@ -91,9 +92,9 @@ class MorphParams:
     stall_ratio: float = 0.97
     """Progress stalls when the residual fell to more than stall_ratio of its value one
     window ago."""
-    tolerance_r: float = 0.05
+    tolerance_r: float = 0.08
     """Converged when the mean pair residual |dc| < tolerance_r x r(1,1) ..."""
-    tolerance_max_r: float = 0.5
+    tolerance_max_r: float = 1.0
     """... and its 98th percentile < tolerance_max_r x r(1,1) (a few particles may sit one
     spacing off, swapped with a neighbor), with every destination particle matched and no
     birth or death in the last 4 checks."""
@@ -122,7 +123,7 @@ class MorphParams:
         if int(self.wedges) != self.wedges or self.wedges < 2:
             raise ValidationError(f"wedges must be an integer >= 2, got {self.wedges}")
         for name in ("macro_frames", "event_every", "stall_window", "max_iterations",
-                     "death_count", "min_iterations"):
+                     "death_count", "min_iterations", "stray_component"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ValidationError(f"MorphParams.{name} must be an integer")
         if self.event_every < 1 or self.stall_window < 1:

@@ -1,0 +1,110 @@
+"""Interpolation pieces (thesis §4.2.4-4.2.6): morph forces, birth, death."""
+
+import numpy as np
+
+import surfels
+from surfels.morph.micro import births, deaths, morph_forces, pick_per_set, update_sweeps
+from surfels.morph.morpher import _Destination
+from surfels.morph.params import MorphParams
+from surfels.system import R11
+
+
+def test_morph_force_moves_eps_of_the_difference_per_step():
+    # one pair of two source particles, destination center 10 units away along x
+    pos = np.array([[0.0, 0, 0], [R11, 0, 0]])
+    nrm = np.array([[0.0, 0, 1], [0, 0, 1]])
+    pair_of = np.array([0, 0])
+    dc = np.array([[10.0 + R11 / 2, 0, 0]])
+    dn = np.array([[0.0, 1, 0]])
+    sim = surfels.Simulation(surfels.ParticleSystem(pos, nrm))
+    sim.dynamics = False
+    gain = sim.params.damping / sim.params.dt
+    f, g, resid, c, n = morph_forces(pos, nrm, np.ones(2), pair_of, dc, dn, 0.03, gain,
+                                     np.full(2, 1e9))
+    assert np.isclose(resid[0], 10.0)
+    assert np.allclose(f, gain * 0.03 * np.array([[10.0, 0, 0]] * 2))
+    assert np.allclose(g, gain * 0.03 * np.array([[0.0, 1, -1]] * 2))
+    # capped: never more than max_step per iteration
+    f2, *_ = morph_forces(pos, nrm, np.ones(2), pair_of, dc, dn, 0.5, gain, np.full(2, 0.2))
+    assert np.allclose(np.linalg.norm(f2, axis=1), gain * 0.2)
+    # steady drift under the damped integrator is eps * dc per step (EQ 3)
+    drift = []
+    for _ in range(300):
+        before = sim.system.positions.copy()
+        sim.add_force(f, None)
+        sim.step(1)
+        drift.append(sim.system.positions[0, 0] - before[0, 0])
+    assert np.isclose(drift[-1], 0.03 * 10.0, rtol=0.02)
+
+
+def test_sweep_update_eq2():
+    s = np.array([[1.0, 0, 0]])
+    d = np.array([[0.0, 1, 0]])
+    n = np.array([[0.0, 0, 1]])
+    out = update_sweeps(s, d, n, 0.5)
+    assert np.allclose(out, [[1 / np.sqrt(2), 1 / np.sqrt(2), 0]])
+
+
+def _sheet_with_hole():
+    dst = surfels.plane(9, 9)
+    centre = int(np.argmin(np.linalg.norm(dst.positions, axis=1)))
+    src = dst.copy()
+    src.remove([centre])
+    return src, dst, centre
+
+
+def test_birth_fills_an_empty_wedge_facing_an_unmatched_particle():
+    src, dst, centre = _sheet_with_hole()
+    # identity pairs for every particle but the missing one (destination index shift)
+    d_index = np.delete(np.arange(dst.n), centre)
+    pair_of = np.arange(src.n)
+    dst_pair = -np.ones(dst.n, dtype=np.int64)
+    dst_pair[d_index] = np.arange(src.n)
+    sweeps = np.tile([1.0, 0, 0], (src.n, 1))
+    p = MorphParams()
+    pos, nrm, sz, parent, dj = births(src.positions, src.normals, src.sizes, pair_of, src.n,
+                                      _Destination(dst, p.neighbor_r), dst_pair, sweeps, p)
+    assert len(pos) == 1 and dj[0] == centre
+    assert np.linalg.norm(pos[0] - dst.positions[centre]) < 0.35 * R11
+    assert np.allclose(nrm[0], [0, 0, 1], atol=1e-9)
+    # its parent neighbours the hole
+    assert np.linalg.norm(src.positions[parent[0]] - dst.positions[centre]) < 1.2 * R11
+
+
+def test_birth_refused_where_normals_scatter():
+    src, dst, centre = _sheet_with_hole()
+    rng = np.random.default_rng(0)
+    src.normals = surfels.system.normalize_rows(rng.normal(size=src.normals.shape))
+    d_index = np.delete(np.arange(dst.n), centre)
+    dst_pair = -np.ones(dst.n, dtype=np.int64)
+    dst_pair[d_index] = np.arange(src.n)
+    p = MorphParams()
+    out = births(src.positions, src.normals, src.sizes, np.arange(src.n), src.n,
+                 _Destination(dst, p.neighbor_r), dst_pair, np.tile([1.0, 0, 0], (src.n, 1)), p)
+    assert len(out[0]) == 0  # sigma > 0.7: no growth into a crumpled region
+
+
+def test_death_removes_tightly_surrounded_candidates_only():
+    rad = R11 / 2
+    core = np.zeros((1, 3))
+    close = 0.3 * rad * np.array([[1.0, 0, 0], [-1, 0, 0], [0, 1, 0]])
+    far = np.array([[5.0, 0, 0], [5.0 + 0.3 * rad, 0, 0]])
+    pos = np.concatenate([core, close, far])
+    cand = np.zeros(len(pos), bool)
+    cand[0] = True
+    cand[-1] = True  # only one close particle: stays
+    dead = deaths(pos, np.ones(len(pos)), cand, 0.4, 3)
+    assert dead.tolist() == [True] + [False] * 5
+    assert not deaths(pos, np.ones(len(pos)), np.zeros(len(pos), bool)).any()
+    # a tight cluster of candidates is thinned, not wiped out
+    cluster = 0.1 * rad * np.eye(3)
+    pos2 = np.concatenate([np.zeros((1, 3)), cluster])
+    d2 = deaths(pos2, np.ones(4), np.ones(4, bool), 0.4, 3)
+    assert 1 <= d2.sum() < 4
+
+
+def test_pick_per_set():
+    labels = np.array([0, 0, 1, 1, 1, 2])
+    score = np.array([1.0, 5.0, 2.0, 2.0, 0.0, 9.0])
+    elig = np.array([True, True, True, True, True, False])
+    assert pick_per_set(labels, score, elig).tolist() == [1, 2]
