@@ -294,6 +294,8 @@ def local_geometry(system: ParticleSystem, index, reach: float = 1.6):
     total = np.bincount(a, k, system.n)
     cnt = np.bincount(a, None, system.n)
     kap = np.divide(total, cnt, out=np.zeros(system.n), where=cnt > 0)
+    if a.size == 0:
+        return kap[index], phase
     # nearest neighbor of each particle: sort by (a, d2), take each a's first
     order = np.lexsort((d2, a))
     first = order[np.flatnonzero(np.r_[True, np.diff(a[order]) != 0])]
@@ -406,7 +408,8 @@ class Interpolation:
         grow_select_new: new grown particles join the selection, so the growth
             spreads; only with ``grow_within`` set (else it would never stop).
         grow_within: (center, radius) ball bounding the growth, or None.
-        every: run every this many steps (1 = each step, as in the thesis).
+        every: run at the steps whose ``sim.iteration`` is a multiple of this (1 = each
+            step, as in the thesis).
         created: particles created so far by this hook.
     """
 
@@ -423,7 +426,6 @@ class Interpolation:
     grow_clearance: float = GROW_CLEARANCE
     seed: int = 0
     created: int = 0
-    _calls: int = field(default=0, repr=False)
     _rng: np.random.Generator | None = field(default=None, repr=False)
 
     def __post_init__(self):
@@ -434,8 +436,7 @@ class Interpolation:
             raise ValidationError(f"Interpolation.grow_size must be > 0, got {self.grow_size!r}")
 
     def __call__(self, sim) -> None:
-        self._calls += 1
-        if (self._calls - 1) % self.every or not (self.stretch or self.grow):
+        if sim.iteration % self.every or not (self.stretch or self.grow):
             return
         s = sim.system
         if self.stretch:
@@ -462,5 +463,25 @@ def interpolation_of(sim, create: bool = True) -> Interpolation | None:
     if not create:
         return None
     h = Interpolation()
-    sim.hooks.append(h)
+    # particle-creating hooks run before the ones that add forces (see surfels.tools)
+    at = next((k for k, g in enumerate(sim.hooks) if getattr(g, "adds_force", False)),
+              len(sim.hooks))
+    sim.hooks.insert(at, h)
+    return h
+
+
+def sync_interpolation(sim, grow: bool, stretch: bool, **options) -> Interpolation:
+    """Make ``sim``'s Interpolation hook match the INTERPOLATION toggles (for Session).
+
+    Args:
+        sim: the Simulation.
+        grow, stretch: the toggles.
+        **options: other ``Interpolation`` attributes to set (grow_size, grow_within, ...).
+    """
+    h = interpolation_of(sim)
+    h.grow, h.stretch = bool(grow), bool(stretch)
+    for k, v in options.items():
+        if not hasattr(h, k) or k.startswith("_"):
+            raise ValidationError(f"unknown Interpolation option {k!r}")
+        setattr(h, k, v)
     return h

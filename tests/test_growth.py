@@ -1,0 +1,263 @@
+"""Growing and stretching (thesis 5.6): unit behaviour and the issue's acceptance runs."""
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+import surfels
+from surfels.errors import ValidationError
+from surfels.growth import (Interpolation, free_slots, grow, grow_slots, interpolation_of,
+                            local_geometry, stretch, sync_interpolation)
+from surfels.system import R11, ParticleSystem, rotation_matrix
+
+
+def _pair(d, angle_deg=0.0, active=True):
+    """Two size-1 particles d apart along x, the second's normal tilted about x... y."""
+    t = np.radians(angle_deg)
+    return ParticleSystem([[0, 0, 0], [d, 0, 0]], [[0, 0, 1], [np.sin(t), 0, np.cos(t)]],
+                          active=active)
+
+
+# ------------------------------------------------------------------ stretch
+@pytest.mark.parametrize("gap", [1.85, 2.0, 2.45])
+def test_stretch_fills_an_opening_at_the_midpoint(gap):
+    s = _pair(gap * R11, 30.0)
+    new = stretch(s)
+    assert new.tolist() == [2]
+    np.testing.assert_allclose(s.positions[2], [gap * R11 / 2, 0, 0])
+    mean = s.normals[0] + s.normals[1]
+    np.testing.assert_allclose(s.normals[2], mean / np.linalg.norm(mean))
+    assert s.active[2] and s.oriented[2]
+
+
+@pytest.mark.parametrize("gap", [1.7, 1.79, 2.51, 2.9])
+def test_stretch_ignores_gaps_outside_the_window(gap):
+    s = _pair(gap * R11)
+    assert stretch(s).size == 0 and s.n == 2
+
+
+def test_stretch_needs_normals_within_82_degrees():
+    assert stretch(_pair(2.0 * R11, 81.0)).size == 1
+    assert stretch(_pair(2.0 * R11, 83.0)).size == 0
+
+
+def test_stretch_scales_with_sizes():
+    # r(1, 3) = 2 r(1,1): a gap of 2 r(1,1) is no opening for them, 4.4 r(1,1) is
+    for d, expect in ((2.0 * R11, 0), (4.4 * R11, 1)):
+        s = ParticleSystem([[0, 0, 0], [d, 0, 0]], [[0, 0, 1]] * 2, [1.0, 3.0])
+        new = stretch(s)
+        assert new.size == expect
+        if expect:
+            assert s.sizes[new[0]] == 2.0
+
+
+def test_stretch_needs_an_active_particle():
+    s = _pair(2.0 * R11, active=False)
+    assert stretch(s).size == 0
+    s.active[1] = True  # a cool (clamped) partner still counts
+    assert stretch(s).size == 1
+
+
+def test_stretch_respects_clearance_of_old_and_new_particles():
+    s = _pair(2.0 * R11)
+    s.add([[R11, 0.7 * R11, 0]], [[0, 0, 1]], active=False)  # 0.7 r from the midpoint
+    assert stretch(s).size == 0
+    # a square 2r x 2r: both diagonals are too long, the four sides propose four
+    # midpoints that do not crowd each other; two pairs proposing the same point make one
+    s = ParticleSystem([[0, 0, 0], [2 * R11, 0, 0], [0, 0.2, 0], [2 * R11, 0.2, 0]],
+                       [[0, 0, 1]] * 4)
+    new = stretch(s)
+    assert new.size == 1
+
+
+def test_stretch_exclude_filter_blocks_pairs():
+    s = _pair(2.0 * R11)
+    assert stretch(s, exclude=lambda pairs: np.ones(len(pairs), bool)).size == 0
+
+
+def test_stretch_validates_arguments():
+    with pytest.raises(ValidationError):
+        stretch(_pair(2.0), lower=2.5, upper=1.8)
+    with pytest.raises(ValidationError):
+        stretch(_pair(2.0), max_angle=float("nan"))
+    with pytest.raises(ValidationError):
+        Interpolation(every=0)
+
+
+def test_free_slots_greedy_keeps_one_of_two_crowding_candidates():
+    s = surfels.particle([10.0, 0, 0])
+    pts = np.array([[0, 0, 0], [0.5, 0, 0], [3.0, 0, 0], [10.5, 0, 0]])
+    ok = free_slots(s, pts, np.ones(4), 0.8)
+    assert ok.tolist() == [True, False, True, False]
+    ok = free_slots(s, pts, np.ones(4), 0.8, order=[1, 0, 2, 3])
+    assert ok.tolist() == [False, True, True, False]
+
+
+# --------------------------------------------------------------------- grow
+def test_grow_slots_ring_count_and_distance():
+    s = ParticleSystem([[0, 0, 0], [5, 0, 0]], [[0, 0, 1], [1, 0, 0]], [1.0, 2.0])
+    pts, nrm, sz, parent = grow_slots(s, np.array([0, 1]), size=1.0)
+    # circle radius rad(a) + rad(g) over diameter 2 rad(g): 6 for equal sizes, 9 for 2:1
+    assert np.bincount(parent).tolist() == [6, 9]
+    d = np.linalg.norm(pts - s.positions[parent], axis=1)
+    np.testing.assert_allclose(d[parent == 0], R11)
+    np.testing.assert_allclose(d[parent == 1], 1.5 * R11)
+    # in the tangent plane, evenly spaced
+    assert np.allclose((pts - s.positions[parent])[np.arange(15), :] @ np.zeros(3), 0)
+    assert np.allclose(np.einsum("ij,ij->i", pts - s.positions[parent], s.normals[parent]), 0)
+    ring = pts[parent == 0]
+    gaps = np.linalg.norm(ring - np.roll(ring, 1, axis=0), axis=1)
+    np.testing.assert_allclose(gaps, R11)
+
+
+def test_grow_slots_follow_the_curvature_of_a_sphere():
+    R = 6.0
+    sph = surfels.sphere(R)
+    kappa, phase = local_geometry(sph, np.arange(sph.n))
+    assert np.median(kappa) == pytest.approx(1 / R, rel=0.05)
+    assert not np.isnan(phase).any()
+    pts, nrm, _, parent = grow_slots(sph, np.arange(5), None, 0.0, np.full(5, 1 / R))
+    np.testing.assert_allclose(np.linalg.norm(pts, axis=1), R, rtol=1e-9)
+    np.testing.assert_allclose(nrm, pts / R, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(pts - sph.positions[parent], axis=1), R11)
+
+
+def test_grow_fills_a_hole_in_a_sheet_at_lattice_sites():
+    full = surfels.plane(8, 8)
+    hole = np.linalg.norm(full.positions[:, :2], axis=1) < 2.6
+    s = full.subset(~hole)
+    s.selected[:] = np.linalg.norm(s.positions[:, :2], axis=1) < 4.5
+    for _ in range(6):
+        grow(s, select_new=True, within=(np.zeros(3), 4.5))
+    assert s.n == full.n  # the removed lattice sites come back ...
+    d, _ = cKDTree(full.positions).query(s.positions)
+    # ... at the natural spacing r(1,1) from their parents (the sheet rests at 0.99 r)
+    assert d.max() < 0.05 * R11
+
+
+def test_grow_uniform_size_only_around_larger_parents():
+    s = ParticleSystem([[0, 0, 0], [50, 0, 0]], [[0, 0, 1]] * 2, [1.0, 2.0], selected=True)
+    new = grow(s, size=1.5)
+    assert set(np.unique(np.round(s.positions[new, 0] / 50))) == {1.0}
+    assert np.all(s.sizes[new] == 1.5)
+    with pytest.raises(ValidationError):
+        grow(s, size=-1.0)
+
+
+def test_grow_on_a_sparse_sphere_patch_fills_it():
+    """Acceptance: GROW on a highlighted sparse patch fills it; no pair closer than 0.8 r."""
+    rng = np.random.default_rng(3)
+    R, cap = 8.0, 5.0
+    s = surfels.sphere(R)
+    pole = np.array([0.0, 0.0, R])
+    in_cap = np.linalg.norm(s.positions - pole, axis=1) < cap
+    n_cap = int(in_cap.sum())
+    s.remove(in_cap & (rng.random(s.n) > 0.3))
+    sparse = s.copy()
+
+    def run(system, on):
+        sim = surfels.Simulation(system)
+        system.selected[:] = np.linalg.norm(system.positions - pole, axis=1) < cap
+        sim.cool()
+        sim.heat(system.selected)
+        sync_interpolation(sim, grow=on, stretch=False, grow_select_new=True,
+                           grow_within=(pole, cap), every=5)
+        sim.step(300)
+        p = system.positions
+        g = rng.normal(size=(4000, 3))
+        g = R * g / np.linalg.norm(g, axis=1)[:, None]
+        g = g[np.linalg.norm(g - pole, axis=1) < cap - 1.0]
+        # the patch's own surface: sample the sphere through its current particles
+        rad = np.median(np.linalg.norm(p[np.linalg.norm(p - pole, axis=1) < cap], axis=1))
+        gap = cKDTree(p).query(g * rad / R)[0].max() / R11
+        count = int((np.linalg.norm(p - pole, axis=1) < cap).sum())
+        return gap, count
+
+    gap, count = run(s, True)
+    assert surfels.neighbor_pairs(s.positions, s.sizes, cutoff=0.8).shape[0] == 0
+    assert gap < 1.2
+    assert count >= 0.8 * n_cap
+    gap_off, count_off = run(sparse, False)
+    assert gap_off > 1.2 and count_off < 0.5 * n_cap
+
+
+# --------------------------------------------------------------- acceptance
+def _pulled_sheet(on: bool, pull: float = 4.0, steps: int = 500):
+    """A 10x10 sheet in a tilted plane, two opposite edges pulled apart by pull spacings."""
+    s = surfels.plane(10, 10)
+    a = surfels.rest_spacing(1.0)
+    x = s.positions[:, 0].copy()
+    left = np.flatnonzero(x < x.min() + 0.6 * a)
+    right = np.flatnonzero(x > x.max() - 0.6 * a)
+    rot = rotation_matrix([1.0, 2.0, 0.5], 35.0)
+    s.apply_rotation(rot, np.zeros(3))
+    axis = rot @ np.array([1.0, 0.0, 0.0])
+    s.active[left] = False
+    s.active[right] = False
+    sim = surfels.Simulation(s)
+    step = pull * a / steps
+
+    def mover(sim):
+        sim.system.positions[left] -= step * axis
+        sim.system.positions[right] += step * axis
+
+    sim.hooks.append(mover)
+    sync_interpolation(sim, grow=False, stretch=on)
+    sim.step(steps)
+    # back to the sheet's frame: x along the pull, z off the plane
+    p = s.positions @ rot
+    xl, xr = p[left, 0].max(), p[right, 0].min()
+    half = 0.3 * (p[:, 1].max() - p[:, 1].min())
+    gx, gy = np.meshgrid(np.linspace(xl, xr, 80), np.linspace(-half, half, 25))
+    grid = np.stack([gx.ravel(), gy.ravel()], axis=1)
+    gap = cKDTree(p[:, :2]).query(grid)[0].max() / R11
+    return s, p, gap
+
+
+def test_pulled_sheet_with_stretch_stays_whole():
+    s, p, gap = _pulled_sheet(True)
+    assert s.n > 110
+    assert gap < 1.2
+    # every particle (the new ones included) on the best-fit plane
+    c = s.positions.mean(axis=0)
+    normal = np.linalg.svd(s.positions - c)[2][2]
+    assert np.abs((s.positions - c) @ normal).max() < 0.1 * R11
+
+
+def test_pulled_sheet_without_stretch_tears():
+    s, p, gap = _pulled_sheet(False)
+    assert s.n == 100
+    assert gap > 1.2
+
+
+def test_stretch_does_not_breed_on_a_jittered_sheet():
+    rng = np.random.default_rng(1)
+    s = surfels.plane(12, 12)
+    s.positions += rng.uniform(-0.1 * R11, 0.1 * R11, s.positions.shape)
+    n0 = s.n
+    sim = surfels.Simulation(s)
+    hook = interpolation_of(sim)
+    hook.stretch = True
+    counts = []
+    for _ in range(10):
+        sim.step(100)
+        counts.append(s.n)
+    assert max(abs(c - n0) for c in counts) <= 0.05 * n0
+    assert hook.created == s.n - n0
+
+
+def test_interpolation_toggles_and_every():
+    s = _pair(2.0 * R11)
+    sim = surfels.Simulation(s)
+    sim.dynamics = False
+    h = interpolation_of(sim)
+    assert interpolation_of(sim) is h and sim.hooks.count(h) == 1
+    sim.step(3)
+    assert s.n == 2  # both heuristics off by default
+    h.stretch, h.every = True, 2
+    sim.step(1)  # iteration 3: not a multiple of 2
+    assert s.n == 2
+    sim.step(1)
+    assert s.n == 3 and h.created == 1
+    with pytest.raises(ValidationError):
+        sync_interpolation(sim, True, True, no_such_option=1)
