@@ -67,12 +67,19 @@ def _wrap(a):
 
 
 @njit(cache=True)
-def _greedy(tri, order, eid, edir, nedges, pos, e1, e2, maxfan):
+def _greedy(tri, order, eid, edir, nedges, pos, e1, e2):
     n = pos.shape[0]
     ecount = np.zeros(nedges, dtype=np.int64)
     eforward = np.zeros(nedges, dtype=np.bool_)
-    fan_s = np.empty((n, maxfan), dtype=np.float64)
-    fan_w = np.empty((n, maxfan), dtype=np.float64)
+    # each vertex's accepted wedges (start, width), in CSR rows as long as the number
+    # of candidates at that vertex (the most it can ever hold)
+    fan_off = np.zeros(n + 1, dtype=np.int64)
+    for t in range(tri.shape[0]):
+        for c in range(3):
+            fan_off[tri[t, c] + 1] += 1
+    for v in range(n):
+        fan_off[v + 1] += fan_off[v]
+    fan = np.empty((fan_off[n], 2), dtype=np.float64)
     fan_n = np.zeros(n, dtype=np.int64)
     accepted = np.zeros(tri.shape[0], dtype=np.bool_)
     starts = np.empty(3, dtype=np.float64)
@@ -94,12 +101,13 @@ def _greedy(tri, order, eid, edir, nedges, pos, e1, e2, maxfan):
             w = tri[t, (c + 2) % 3]
             s = _angle(pos, e1, e2, v, u)
             wd = _wrap(_angle(pos, e1, e2, v, w) - s)
-            if wd <= eps or wd >= math.pi or fan_n[v] >= maxfan:
+            if wd <= eps or wd >= math.pi:
                 ok = False
                 break
-            for f in range(fan_n[v]):
-                s2 = fan_s[v, f]
-                w2 = fan_w[v, f]
+            base = fan_off[v]
+            for f in range(base, base + fan_n[v]):
+                s2 = fan[f, 0]
+                w2 = fan[f, 1]
                 if _wrap(s2 - s) < wd - eps or _wrap(s - s2) < w2 - eps:
                     ok = False
                     break
@@ -115,8 +123,9 @@ def _greedy(tri, order, eid, edir, nedges, pos, e1, e2, maxfan):
             ecount[e] += 1
             eforward[e] = edir[t, c]
             v = tri[t, c]
-            fan_s[v, fan_n[v]] = starts[c]
-            fan_w[v, fan_n[v]] = widths[c]
+            f = fan_off[v] + fan_n[v]
+            fan[f, 0] = starts[c]
+            fan[f, 1] = widths[c]
             fan_n[v] += 1
     return accepted
 
@@ -132,14 +141,14 @@ def _edge_ids(tri: np.ndarray, n: int):
 
 
 def select_manifold(tri: np.ndarray, score: np.ndarray, positions: np.ndarray,
-                    normals: np.ndarray, max_fan: int = 24) -> np.ndarray:
+                    normals: np.ndarray, levels: int = 16) -> np.ndarray:
     """Greedy manifold subset of oriented candidate triangles, best score first.
 
     Args:
         tri: (T, 3) candidates, counter-clockwise about the normals.
         score: (T,) lower is better (ties keep input order).
         positions, normals: (N, 3) particles.
-        max_fan: most triangles a vertex may hold.
+        levels: scores are ranked in this many equal bins (ties in input order).
 
     Returns:
         (F, 3) int64 faces: every edge in at most two faces, in opposite directions,
@@ -151,8 +160,12 @@ def select_manifold(tri: np.ndarray, score: np.ndarray, positions: np.ndarray,
     pos = np.ascontiguousarray(positions, dtype=np.float64)
     e1, e2 = tangent_frames(normals)
     eid, edir, ne = _edge_ids(tri, pos.shape[0])
-    order = np.argsort(score, kind="stable").astype(np.int64)
-    keep = _greedy(tri, order, eid, edir, ne, pos, e1, e2, int(max_fan))
+    # best first, but by score levels: inside a level the input (spatial) order is kept,
+    # so the sweep stays cache-friendly; conflicts are local, so levels decide them
+    lo, hi = float(score.min()), float(score.max())
+    level = np.floor((score - lo) * (levels / max(hi - lo, 1e-12))).astype(np.int64)
+    order = np.argsort(np.minimum(level, levels - 1), kind="stable").astype(np.int64)
+    keep = _greedy(tri, order, eid, edir, ne, pos, e1, e2)
     return tri[keep]
 
 

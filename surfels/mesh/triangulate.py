@@ -46,7 +46,8 @@ MIN_ANGLE = 25.0
 MAX_ANGLE = 130.0
 
 
-def full_adjacency(n: int, offsets: np.ndarray, nbr: np.ndarray):
+@njit(cache=True)
+def full_adjacency(n, offsets, nbr):
     """Symmetric CSR adjacency (each row sorted) from a half list.
 
     Args:
@@ -56,14 +57,58 @@ def full_adjacency(n: int, offsets: np.ndarray, nbr: np.ndarray):
     Returns:
         (offsets (n+1,), neighbors (2M,)) int64.
     """
-    i = np.repeat(np.arange(n, dtype=np.int64), np.diff(offsets))
-    src = np.concatenate([i, nbr])
-    dst = np.concatenate([nbr, i])
-    order = np.lexsort((dst, src))
-    src, dst = src[order], dst[order]
-    off = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(src, minlength=n), out=off[1:])
-    return off, np.ascontiguousarray(dst)
+    deg = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        deg[i + 1] += offsets[i + 1] - offsets[i]
+        for s in range(offsets[i], offsets[i + 1]):
+            deg[nbr[s] + 1] += 1
+    for i in range(n):
+        deg[i + 1] += deg[i]
+    fill = deg[:-1].copy()
+    adj = np.empty(deg[n], dtype=np.int64)
+    for i in range(n):
+        for s in range(offsets[i], offsets[i + 1]):
+            j = nbr[s]
+            adj[fill[i]] = j
+            fill[i] += 1
+            adj[fill[j]] = i
+            fill[j] += 1
+    for i in range(n):
+        adj[deg[i]:deg[i + 1]] = np.sort(adj[deg[i]:deg[i + 1]])
+    return deg, adj
+
+
+@njit(cache=True)
+def _spread_bits(v):
+    v &= 0x1FFFFF
+    v = (v | (v << 32)) & 0x1F00000000FFFF
+    v = (v | (v << 16)) & 0x1F0000FF0000FF
+    v = (v | (v << 8)) & 0x100F00F00F00F00F
+    v = (v | (v << 4)) & 0x10C30C30C30C30C3
+    v = (v | (v << 2)) & 0x1249249249249249
+    return v
+
+
+@njit(cache=True)
+def _morton_keys(pos, h):
+    n = pos.shape[0]
+    lo = np.empty(3)
+    for d in range(3):
+        lo[d] = pos[:, d].min()
+    keys = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        cx = np.int64((pos[i, 0] - lo[0]) / h)
+        cy = np.int64((pos[i, 1] - lo[1]) / h)
+        cz = np.int64((pos[i, 2] - lo[2]) / h)
+        keys[i] = _spread_bits(cx) | (_spread_bits(cy) << 1) | (_spread_bits(cz) << 2)
+    return keys
+
+
+def spatial_order(positions: np.ndarray, cell: float) -> np.ndarray:
+    """Permutation putting particles in Morton (Z-curve) order of cells of edge ``cell``,
+    so that neighbors sit close in memory."""
+    return np.argsort(_morton_keys(np.ascontiguousarray(positions, dtype=np.float64),
+                                   float(cell)), kind="stable")
 
 
 @njit(cache=True, inline="always")
@@ -266,7 +311,7 @@ def candidate_triangles(positions: np.ndarray, normals: np.ndarray, sizes: np.nd
     reach = side_factor / sin_min
     cutoff = max(side_factor / 2.0, reach / (1.0 + ratio)) * 1.02
     offsets, nbr = half_list(pos, sz, cutoff, 0.0)
-    off, adj = full_adjacency(n, offsets, nbr)
+    off, adj = full_adjacency(np.int64(n), offsets, nbr)
     soff, sadj = _side_graph(pos, rad, off, adj, float(side_factor))
     return _candidates(pos, nrm, rad, soff, sadj, off, adj, float(side_factor),
                        math.radians(min_angle), math.cos(math.radians(max_angle)),
@@ -311,10 +356,12 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
     if int(max_hole_edges) != max_hole_edges or max_hole_edges < 3:
         raise ValidationError(f"triangulate: max_hole_edges must be an integer >= 3, "
                               f"got {max_hole_edges}")
-    pos = system.positions
-    nrm = system.normals
-    tri, score = candidate_triangles(pos, nrm, system.sizes, side_factor, min_angle, max_angle,
-                                     max_normal_angle)
+    # work in Z-curve order (cache-friendly for any input order), map back at the end
+    perm = spatial_order(system.positions, 2.0 * R11 * float(system.sizes.min()))
+    pos = np.ascontiguousarray(system.positions[perm])
+    nrm = np.ascontiguousarray(system.normals[perm])
+    tri, score = candidate_triangles(pos, nrm, system.sizes[perm], side_factor, min_angle,
+                                     max_angle, max_normal_angle)
     info = {"candidates": int(tri.shape[0])}
     if close:
         faces = select_manifold(tri, score, pos, nrm)
@@ -328,5 +375,5 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
     else:
         faces = fill_three_cycles(tri, pos, nrm, manifold=False)
         info["three_cycle_fills"] = int(faces.shape[0] - tri.shape[0])
-    return Mesh.from_particles(pos, faces, nrm, keep_unused=keep_unused, info=info,
-                               scale=system.scale)
+    return Mesh.from_particles(system.positions, perm[faces].reshape(-1, 3), system.normals,
+                               keep_unused=keep_unused, info=info, scale=system.scale)
