@@ -177,3 +177,21 @@ def test_bad_volumes_get_clear_errors(tmp_path):
         surfels.sample_volume(sphere_sdf(), size=-1)
     with pytest.raises(ValidationError, match="iterations"):
         surfels.sample_volume(sphere_sdf(), iterations=2.5)
+
+
+def test_anatomical_nii_heterogeneous_reduction_and_distance():
+    """The §7.2 acceptance row: nibabel's bundled anatomical.nii, size 0.5, threshold 0.25."""
+    import os
+
+    import nibabel
+
+    path = os.path.join(os.path.dirname(nibabel.__file__), "tests", "data", "anatomical.nii")
+    vol = surfels.read_volume(path)
+    homo = surfels.sample_volume(vol, size=0.5, iterations=5)
+    het = surfels.sample_volume(vol, size=0.5, hetero=0.25, iterations=5)
+    assert homo.n >= 2 * het.n                                  # >= 2x fewer particles
+    hw = homo.positions * homo.scale
+    _, idx = cKDTree(hw).query(het.positions * het.scale)
+    dist = np.abs(np.sum((het.positions * het.scale - hw[idx]) * homo.normals[idx], axis=1))
+    assert dist.mean() / vol.spacing.min() < 1.0                # under one voxel
+    assert het.sizes.min() == pytest.approx(1.0) and het.sizes.max() > 3
