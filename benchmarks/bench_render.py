@@ -18,13 +18,16 @@ import numpy as np
 
 
 def _time(fn, repeats):
+    """(best wall, median wall, median CPU) seconds; CPU sums all threads of the process,
+    and shows the work done when the machine is shared and the wall clock waits."""
     fn()  # warm-up: numba compilation / cache load
-    ts = []
+    ts, cs = [], []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         fn()
         ts.append(time.perf_counter() - t)
-    return min(ts), statistics.median(ts)
+        cs.append(time.process_time() - c)
+    return min(ts), statistics.median(ts), statistics.median(cs)
 
 
 def main(argv=None):
@@ -51,21 +54,22 @@ def main(argv=None):
           f"{numba.get_num_threads()} numba threads, best/median of {args.repeats}")
     rows = []
     for ss in (1, 2):
-        best, med = _time(lambda: render_frame(sph, cam, (w, h), supersample=ss), args.repeats)
-        rows.append((f"particles, supersample {ss}", best, med))
-    best, med = _time(lambda: render_frame(sph, cam, (w, h), color="curvature"), args.repeats)
-    rows.append(("particles, color=curvature (incl. neighbor search)", best, med))
+        rows.append((f"particles, supersample {ss}",
+                     *_time(lambda: render_frame(sph, cam, (w, h), supersample=ss), args.repeats)))
+    rows.append(("particles, color=curvature (incl. neighbor search)",
+                 *_time(lambda: render_frame(sph, cam, (w, h), color="curvature"), args.repeats)))
     ortho = cam.copy()
     ortho.projection = "orthographic"
     ortho.fit(sph.positions, sph.radii, aspect=w / h)
-    best, med = _time(lambda: render_frame(sph, ortho, (w, h)), args.repeats)
-    rows.append(("particles, orthographic", best, med))
+    rows.append(("particles, orthographic", *_time(lambda: render_frame(sph, ortho, (w, h)),
+                                                   args.repeats)))
     ico = trimesh.creation.icosphere(subdivisions=6, radius=radius)
-    best, med = _time(lambda: render_frame(None, cam, (w, h), mesh=ico, mesh_mode="both"),
-                      args.repeats)
-    rows.append((f"mesh {len(ico.faces)} triangles, shaded+wire", best, med))
-    for name, best, med in rows:
-        print(f"  {name:<52s} best {best * 1e3:7.1f} ms   median {med * 1e3:7.1f} ms")
+    rows.append((f"mesh {len(ico.faces)} triangles, shaded+wire",
+                 *_time(lambda: render_frame(None, cam, (w, h), mesh=ico, mesh_mode="both"),
+                        args.repeats)))
+    for name, best, med, cpu in rows:
+        print(f"  {name:<52s} wall best {best * 1e3:7.1f} ms  median {med * 1e3:7.1f} ms"
+              f"   CPU {cpu * 1e3:7.1f} ms")
     target = rows[0][1]
     print(f"target < 100 ms for 50k particles at 800x600: {'met' if target < 0.1 else 'MISSED'}"
           f" ({target * 1e3:.1f} ms)")

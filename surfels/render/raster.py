@@ -168,7 +168,7 @@ def disc_setup(pos, nrm, circ, albedo, rot, eye, perspective, w, h, f, near, lig
     return centers, normals, t1, t2, apothem, rgb, box
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _disc_strip(color, depth, kind, index, ids, k0, k1, r0, r1, box, centers, normals,
                 t1, t2, apothem, rgb, perspective, cx, cy, f, near):
     for k in range(k0, k1):
@@ -349,6 +349,13 @@ def resolve(color, ss):
     w = color.shape[1] // ss
     out = np.empty((h, w, 3), np.uint8)
     inv = 255.0 / (ss * ss)
+    if ss == 1:
+        for y in prange(h):
+            for x in range(w):
+                for c in range(3):
+                    v = min(max(color[y, x, c] * 255.0 + 0.5, 0.0), 255.0)
+                    out[y, x, c] = np.uint8(v)
+        return out
     for y in prange(h):
         for x in range(w):
             for c in range(3):
