@@ -120,12 +120,25 @@ def test_voxel_spacing_and_affine_are_honoured():
     assert s.n == pytest.approx(4 * np.pi * 144 / (np.sqrt(3) / 2 * a * a), rel=0.2)
 
 
+def test_sub_voxel_particles_come_from_a_resampled_volume():
+    from surfels.volume import supersample_for
+
+    surf = surface_polygons(Volume(sphere_sdf(), spacing_affine(1.0)), 0.0)
+    assert supersample_for(len(surf["centroids"]), surf["area"], 2.0, N ** 3) == 1
+    assert supersample_for(len(surf["centroids"]), surf["area"], 0.25, N ** 3) >= 3
+    fine = surface_polygons(Volume(sphere_sdf(), spacing_affine(1.0)), 0.0, supersample=2)
+    assert len(fine["centroids"]) > 3.5 * len(surf["centroids"])
+    r = np.linalg.norm(fine["centroids"] - C, axis=1)
+    assert np.abs(r - 20).max() < 0.05                      # same sphere, world units
+    assert fine["area"] == pytest.approx(surf["area"], rel=0.01)
+
+
 def test_scale_round_trip_through_a_file(tmp_path):
-    s = surfels.sample_volume(sphere_sdf(), size=0.5, iterations=0, iso=0.0)
-    assert s.scale == 0.5 and s.sizes.min() == 1.0
+    s = surfels.sample_volume(sphere_sdf(), size=2.0, iterations=0, iso=0.0)
+    assert s.scale == 2.0 and s.sizes.min() == 1.0
     surfels.save(s, tmp_path / "s.ply")
     back = surfels.load(tmp_path / "s.ply")
-    assert back.scale == pytest.approx(0.5)
+    assert back.scale == pytest.approx(2.0)
     r = np.linalg.norm(back.positions * back.scale - C, axis=1)
     assert np.abs(r - 20).max() < 0.1                      # the volume's own units
 
