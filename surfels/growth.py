@@ -392,7 +392,7 @@ def _find_cuts(sim):
     return None
 
 
-@dataclass
+@dataclass(eq=False)
 class Interpolation:
     """Simulation hook running the particle-creation heuristics during ANIMATE (§6.1.1).
 

@@ -125,7 +125,7 @@ def select_sphere(system: ParticleSystem, center, radius: float, add: bool = Tru
     return inside
 
 
-@dataclass
+@dataclass(eq=False)
 class SelectSphere:
     """The select sphere: selects every particle it passes over."""
 
@@ -231,7 +231,7 @@ def fill_sphere_gaps(system: ParticleSystem, center, radius: float, direction, s
                       oriented=system.oriented[a[free]])
 
 
-@dataclass
+@dataclass(eq=False)
 class PushSphere:
     """The push sphere; with ``grow_size`` set it is the grow sphere.
 
@@ -295,7 +295,7 @@ def grow_sphere(center, radius: float, size: float) -> PushSphere:
 
 
 # -------------------------------------------------------------------- clamp
-@dataclass
+@dataclass(eq=False)
 class Clamp:
     """The clamp: grabs the particles inside its sphere and moves them rigidly (§6.2).
 
@@ -323,8 +323,14 @@ class Clamp:
         self.radius = _positive("clamp radius", self.radius)
 
     def grab(self, target) -> np.ndarray:
-        """Hold the particles inside now; returns their indices."""
+        """Hold the particles inside now; returns their indices.
+
+        With a Simulation the clamp installs itself as a hook (it keeps its particles
+        in place every step and follows deletions) until ``release``.
+        """
         s = _system_of(target)
+        if not isinstance(target, ParticleSystem):
+            install(target, self)
         self.indices = np.flatnonzero(inside_sphere(s, self.center, self.radius))
         self.offsets = s.positions[self.indices] - self.center
         self.normals0 = s.normals[self.indices].copy()
@@ -369,9 +375,15 @@ class Clamp:
     def apply(self, target, direction=None) -> np.ndarray:
         return self.move_to(target, self.center)
 
+    def __call__(self, sim) -> None:
+        """Hook: hold the particles where the clamp is."""
+        if self.indices.size:
+            self.place(sim)
+
     def release(self, target) -> None:
         """Let go: the held particles are heated and move with the physics again."""
-        s = _system_of(target)
+        if not isinstance(target, ParticleSystem) and self in target.hooks:
+            target.hooks.remove(self)
         if self.indices.size:
             touch(target, self.indices)
         self.indices = np.zeros(0, dtype=np.int64)
@@ -389,7 +401,7 @@ class Clamp:
 
 
 # ------------------------------------------------------------------ sweeping
-@dataclass
+@dataclass(eq=False)
 class ToolSweep:
     """Hook moving a tool from its position to ``end`` over ``steps`` simulation steps.
 
@@ -474,7 +486,7 @@ def sweep(sim, tool, to, steps: int, freeze_rest: bool = True, turn=None,
 
 
 # --------------------------------------------------------------------- drag
-@dataclass
+@dataclass(eq=False)
 class Drag:
     """Hook pushing the given particles with a constant external force (mouse drag, §6.1.2).
 
@@ -535,7 +547,7 @@ def drag(sim, force, mask=None, steps: int | None = None) -> Drag:
 
 
 # -------------------------------------------------------------------- knife
-@dataclass
+@dataclass(eq=False)
 class Cut:
     """One knife stroke: the planar patch swept by a blade from ``start`` to ``end``.
 
@@ -618,7 +630,7 @@ def _pair_forces_isolated(positions, normals, sizes, oriented, pairs, params):
     return f, g
 
 
-@dataclass
+@dataclass(eq=False)
 class Knife:
     """Persistent knife cuts: a Simulation hook so the rip never heals.
 

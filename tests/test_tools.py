@@ -1,0 +1,248 @@
+"""The modeling tools (thesis 6.2): push / grow / select sphere, clamp, knife, drag."""
+
+import numpy as np
+import pytest
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+from scipy.spatial.distance import pdist
+
+import surfels
+from surfels.edit import delete_selection
+from surfels.errors import ValidationError
+from surfels.growth import interpolation_of
+from surfels.system import R11, ParticleSystem
+from surfels.tools import (Clamp, Cut, Knife, PushSphere, SelectSphere, cut, drag, fill_sphere_gaps,
+                           grow_sphere, install, knife_of, push_sphere, select_sphere, sweep)
+
+
+def _components(s: ParticleSystem, reach: float = 1.3) -> int:
+    pairs = surfels.neighbor_pairs(s.positions, s.sizes, cutoff=reach)
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(s.n, s.n))
+    return connected_components(graph, directed=False)[0]
+
+
+# ------------------------------------------------------------ select sphere
+def test_select_sphere_adds_or_replaces():
+    s = surfels.plane(6, 6)
+    inside = select_sphere(s, [0, 0, 0], 2.0)
+    assert inside.sum() > 0
+    np.testing.assert_array_equal(inside, np.linalg.norm(s.positions, axis=1) <= 2.0)
+    far = select_sphere(s, s.positions[0], 0.1)
+    assert s.selected.sum() == inside.sum() + far.sum()
+    select_sphere(s, s.positions[0], 0.1, add=False)
+    assert s.selected.sum() == 1
+    with pytest.raises(ValidationError):
+        select_sphere(s, [0, 0], 1.0)
+    sim = surfels.Simulation(surfels.plane(8, 3))
+    s2 = sim.system
+    s2.selected[:] = False
+    xs = s2.positions[:, 0]
+    sweep(sim, SelectSphere([xs.min(), 0, 0], 1.0), [xs.max(), 0, 0], 20)
+    assert s2.selected.sum() >= 8  # a swept tube of radius 1 along the middle row
+
+
+# -------------------------------------------------------------- push sphere
+def test_push_sphere_places_leading_hemisphere_on_surface():
+    s = ParticleSystem([[0, 0, 0.5], [0, 0, -0.5], [3, 0, 0]], [[0, 0, 1]] * 3)
+    placed = push_sphere(s, [0, 0, 0], 1.0, [0, 0, 1])
+    assert placed.tolist() == [0]  # the trailing one and the outside one stay
+    np.testing.assert_allclose(s.positions[0], [0, 0, 1])
+    np.testing.assert_allclose(s.normals[0], [0, 0, 1])
+    # pushed from the other side the normal keeps the particle's orientation
+    s = ParticleSystem([[0, 0, -0.5]], [[0, 0, 1]])
+    push_sphere(s, [0, 0, 0], 1.0, [0, 0, -1])
+    np.testing.assert_allclose(s.positions[0], [0, 0, -1])
+    np.testing.assert_allclose(s.normals[0], [0, 0, 1])
+
+
+def test_push_sphere_dent_lies_on_the_sphere_and_the_rest_is_frozen():
+    s = surfels.plane(16, 16)
+    p0 = s.positions.copy()
+    sim = surfels.Simulation(s)
+    R = 5.0
+    tool = PushSphere([0, 0, R + 0.5], R)
+    touched = sweep(sim, tool, [0, 0, R - 2.5], 100, hold=False)
+    c = tool.center
+    foot = np.sqrt(R ** 2 - c[2] ** 2)  # the sphere's footprint on the original plane
+    dent = np.linalg.norm(s.positions[:, :2] - c[:2], axis=1) < 0.8 * foot
+    assert dent.sum() >= 8 and touched.sum() >= dent.sum()
+    assert s.positions[dent, 2].min() < -2.0  # a real dent, 2.5 deep at the bottom
+    err = np.abs(np.linalg.norm(s.positions[dent] - c, axis=1) - R) / R
+    assert err.max() < 0.02
+    assert np.all(s.normals[dent, 2] > 0.5)  # the sheet keeps its orientation
+    moved = np.any(s.positions != p0, axis=1)
+    assert moved.sum() < 0.5 * s.n  # the far sheet stayed frozen ...
+    far = np.linalg.norm(p0[:, :2], axis=1) > foot + 3 * surfels.Params().heat_radius * R11
+    assert not moved[far].any()  # ... bit for bit
+
+
+def test_grow_sphere_makes_a_bump_with_no_gap():
+    def bump(size):
+        s = surfels.plane(16, 16)
+        sim = surfels.Simulation(s)
+        R = 4.0
+        tool = PushSphere([0, 0, -R - 0.5], R, grow_size=size)
+        sweep(sim, tool, [0, 0, 0], 200, hold=False)
+        c = tool.center
+        g = np.random.default_rng(0).normal(size=(20000, 3))
+        g = c + R * g / np.linalg.norm(g, axis=1)[:, None]
+        g = g[g[:, 2] > 0.5]  # the cap raised above the sheet
+        gap = cKDTree(s.positions).query(g)[0].max() / R11
+        return s, gap
+
+    s, gap = bump(1.0)
+    assert s.n > 256 and gap < 1.2
+    assert surfels.neighbor_pairs(s.positions, s.sizes, cutoff=0.75).shape[0] == 0
+    assert s.positions[:, 2].max() > 3.5  # the bump reaches the sphere's top (z = 4)
+    plain, gap_push = bump(None)
+    assert plain.n == 256 and gap_push > 1.2  # pushing alone tears the sheet open
+
+
+def test_fill_sphere_gaps_puts_particles_on_the_sphere():
+    R = 4.0
+    # two particles on a sphere 2.2 r apart along a great circle
+    t = 2.2 * R11 / R
+    s = ParticleSystem([[0, 0, R], [R * np.sin(t), 0, R * np.cos(t)]],
+                       [[0, 0, 1], [np.sin(t), 0, np.cos(t)]])
+    new = fill_sphere_gaps(s, [0, 0, 0], R, [0, 0, 1], 1.0)
+    assert new.size == 1
+    assert np.linalg.norm(s.positions[new[0]]) == pytest.approx(R)
+    np.testing.assert_allclose(s.normals[new[0]], s.positions[new[0]] / R)
+    assert grow_sphere([0, 0, 0], 1.0, 0.5).grow_size == 0.5
+
+
+# -------------------------------------------------------------------- clamp
+def test_clamp_moves_its_particles_rigidly():
+    s = surfels.plane(12, 12)
+    sim = surfels.Simulation(s)
+    x0 = s.positions[:, 0].min()
+    clamp = Clamp([x0 + 2, 0, 0], 3.0)
+    held = clamp.grab(sim)
+    assert held.size >= 6
+    d0 = pdist(s.positions[held])
+    p0 = s.positions.copy()
+    sweep(sim, clamp, [x0 + 2, 0, 4.0], 200, turn=([0, 1, 0], 30.0))
+    np.testing.assert_allclose(pdist(s.positions[held]), d0, rtol=0, atol=1e-9)
+    rot = surfels.rotation_matrix([0, 1, 0], 30.0)
+    c0 = np.array([x0 + 2, 0, 0])
+    np.testing.assert_allclose(s.positions[held], c0 + [0, 0, 4.0] + (p0[held] - c0) @ rot.T,
+                               atol=1e-9)
+    assert np.allclose(s.normals[held] @ [0, 0, 1], np.cos(np.radians(30)))
+    others = np.setdiff1d(np.arange(s.n), held)
+    assert np.any(np.linalg.norm(s.positions[others] - p0[others], axis=1) > 0.5)  # pulled along
+    # a deletion renumbers the held particles
+    s.selected[:] = False
+    s.selected[others[:5]] = True
+    kept = np.setdiff1d(np.arange(s.n), others[:5])
+    delete_selection(sim)
+    np.testing.assert_array_equal(clamp.indices, np.searchsorted(kept, held))
+    clamp.release(sim)
+    assert clamp.indices.size == 0 and s.active.sum() > 0
+
+
+# -------------------------------------------------------------------- knife
+def test_knife_cut_gives_two_components_that_do_not_heal():
+    def run(keep_hook, stretch=False):
+        s = surfels.plane(14, 10)
+        sim = surfels.Simulation(s)
+        if stretch:
+            interpolation_of(sim).stretch = True
+        c = cut(sim, [0.3, -20, 0], [0.3, 20, 0])
+        assert isinstance(c, Cut)
+        k = knife_of(sim)
+        assert (k.labels[:, 0] > 0).sum() > 10 and (k.labels[:, 0] < 0).sum() > 10
+        if not keep_hook:
+            sim.hooks.remove(k)
+        sim.step(400)
+        return s
+
+    assert _components(run(True)) == 2
+    assert _components(run(True, stretch=True)) == 2  # stretching never bridges the cut
+    assert _components(run(False)) == 1  # separation alone heals
+
+
+def test_knife_only_cuts_along_its_stroke():
+    def run(keep_hook):
+        s = surfels.plane(14, 10)
+        sim = surfels.Simulation(s)
+        y = s.positions[:, 1]
+        left = s.positions[:, 0] < 0.3
+        low = y < -2.0
+        cut(sim, [0.3, y.min() - 2, 0], [0.3, 0.0, 0])  # half way across
+        if not keep_hook:
+            sim.hooks.remove(knife_of(sim))
+        sim.step(300)
+        gap = cKDTree(s.positions[left & low]).query(s.positions[~left & low])[0].min()
+        return s, gap / R11
+
+    s, gap = run(True)
+    assert _components(s) == 1  # a slit, not two pieces
+    assert gap > 1.05  # its lips only touch (repel), they never bond again
+    _, healed = run(False)
+    assert healed < 1.0
+
+
+def test_knife_labels_follow_added_and_removed_particles():
+    s = surfels.plane(8, 4)
+    sim = surfels.Simulation(s)
+    k = knife_of(sim)
+    cut(sim, [0, -10, 0], [0, 10, 0], gap=0.0)
+    side = k.labels[:, 0].copy()
+    s.add([[-0.5, 0, 0.0], [0.5, 0, 0.0]], [[0, 0, 1]] * 2)
+    sim.step(1)
+    assert k.labels[-2:, 0].tolist() == [-1, 1]
+    s.selected[:] = False
+    s.selected[:3] = True
+    delete_selection(sim)
+    np.testing.assert_array_equal(k.labels[: s.n - 2, 0], side[3:])
+    assert k.severed(np.array([[s.n - 2, s.n - 1]])).tolist() == [True]
+    with pytest.raises(ValidationError):
+        cut(sim, [0, 0, 0], [0, 0, 0])
+    with pytest.raises(ValidationError):
+        Cut([0, 0, 0], [1, 0, 0], [1, 0, 0], 1.0)  # blade along the stroke
+
+
+def test_knife_cancels_exactly_the_severed_pair_forces():
+    # two particles across a cut, 1.2 r apart: no force at all between them
+    s = ParticleSystem([[-0.6 * R11, 0, 0], [0.6 * R11, 0, 0]], [[0, 0, 1]] * 2)
+    sim = surfels.Simulation(s)
+    cut(sim, [0, -5, 0], [0, 5, 0], gap=0.0)
+    sim.step(20)
+    np.testing.assert_allclose(s.positions[:, 0], [-0.6 * R11, 0.6 * R11], atol=1e-12)
+    # closer than r they still repel (the sides do not pass through each other)
+    s2 = ParticleSystem([[-0.4 * R11, 0, 0], [0.4 * R11, 0, 0]], [[0, 0, 1]] * 2)
+    sim2 = surfels.Simulation(s2)
+    cut(sim2, [0, -5, 0], [0, 5, 0], gap=0.0)
+    sim2.step(20)
+    assert s2.positions[1, 0] - s2.positions[0, 0] > 0.8 * R11
+
+
+# --------------------------------------------------------------------- drag
+def test_drag_moves_the_selection_for_its_steps():
+    s = surfels.plane(6, 6)
+    sim = surfels.Simulation(s)
+    s.selected[:] = False
+    s.selected[:3] = True
+    p0 = s.positions.copy()
+    hook = drag(sim, [0, 0, 5.0], steps=30)
+    sim.step(40)
+    assert hook not in sim.hooks
+    assert np.all(s.positions[:3, 2] > p0[:3, 2] + 0.1)
+    assert np.all(s.positions[:3, 2] > s.positions[10:, 2].max())
+    with pytest.raises(ValidationError):
+        drag(sim, [0, 0, 1], steps=0)
+
+
+def test_install_orders_creating_before_forcing_hooks():
+    sim = surfels.Simulation(surfels.plane(3, 3))
+    k = Knife()
+    install(sim, k)
+    h = interpolation_of(sim)
+    assert sim.hooks.index(h) < sim.hooks.index(k)
+
+    def other(sim):
+        pass
+
+    install(sim, other)
+    assert sim.hooks.index(other) < sim.hooks.index(k)
