@@ -100,7 +100,7 @@ def update_sweeps(src_sweep, dst_sweep, src_normal, eps):
 @njit(cache=True)
 def _birth_kernel(sp, sn, ssz, s_head, s_next, soff, snbr, woff, wnbr,
                   dp, dn, dsz, d_head, d_next, doff, dnbr, dst_pair,
-                  src_sweep, dst_sweep, may_grow, nw, search_rad, sigma_max, clearance_r, link_r, max_births):
+                  src_sweep, dst_sweep, may_grow, nw, search_rad, sigma_max, clearance_r, link_r, min_links, max_births):
     """One birth pass over the pairs (§4.2.5). Returns arrays of births.
 
     soff/snbr: source neighbors for partitions; woff/wnbr: wider source neighbors for
@@ -259,9 +259,12 @@ def _birth_kernel(sp, sn, ssz, s_head, s_next, soff, snbr, woff, wnbr,
                     mean[a] = p[a]
             for a in range(3):
                 mean[a] += sigma * rad * mn[a]
-            # clearance: no source particle (or earlier birth) too close
+            # clearance: no source particle (or earlier birth) too close; and the newborn
+            # must touch the sheet (min_links particles within 1.5 spacings)
             clear = clearance_r * 1.7320508075688772 * new_size
+            link = 1.5 * spacing
             ok = True
+            links = 0
             tick += 1
             i = s_head[k]
             while i >= 0 and ok:
@@ -271,7 +274,13 @@ def _birth_kernel(sp, sn, ssz, s_head, s_next, soff, snbr, woff, wnbr,
                     if d2 < clear * clear:
                         ok = False
                         break
+                    if s_stamp[jj] != tick:
+                        s_stamp[jj] = tick
+                        if d2 < link * link:
+                            links += 1
                 i = s_next[i]
+            if links < min_links:
+                ok = False
             for b in range(nb):
                 d2 = (out_pos[b, 0] - mean[0]) ** 2 + (out_pos[b, 1] - mean[1]) ** 2 + (out_pos[b, 2] - mean[2]) ** 2
                 if d2 < clear * clear:
@@ -420,7 +429,7 @@ def births(src_pos, src_nrm, src_size, pair_of, n_pairs, dst, dst_pair, src_swee
                          dst.positions, dst.normals, dst.sizes, d_head, d_next, doff, dnbr,
                          dst_pair, src_sweep, src_sweep if dst_sweep is None else dst_sweep,
                          may_grow, int(params.wedges), float(params.birth_search_rad),
-                         float(params.birth_sigma_max), float(params.birth_clearance_r), float(params.birth_link_r),
+                         float(params.birth_sigma_max), float(params.birth_clearance_r), float(params.birth_link_r), int(params.birth_min_links),
                          int(max_births))
 
 

@@ -167,8 +167,12 @@ class Morph:
         self._last_death_iter = -10 ** 9
         self._last_thesis_birth = 0
         self._freed = np.zeros(self._dst.n, dtype=bool)
+        self._born_at = np.full(sys_.n, -10 ** 9, dtype=np.int64)
         lab = components(self._dst.positions, self._dst.sizes)
         self._dst_min_component = int(np.bincount(lab).min())
+        dpairs = neighbor_pairs(self._dst.positions, self._dst.sizes, cutoff=self.params.stray_r)
+        self._dst_closed = bool(np.bincount(dpairs.ravel(), minlength=self._dst.n).min()
+                                >= self.params.stray_neighbors)
         self._resid = np.zeros(0)
 
     # ------------------------------------------------------------------ state
@@ -218,6 +222,7 @@ class Morph:
         new_pairs = self.n_pairs + np.arange(len(pos))
         self.pair_of = np.concatenate([self.pair_of, new_pairs])
         self.orphan = np.concatenate([self.orphan, np.zeros(len(pos), bool)])
+        self._born_at = np.concatenate([self._born_at, np.full(len(pos), self.iteration)])
         self.dst_pair[dst_j] = new_pairs
         self.src_sweep = np.concatenate([self.src_sweep, self.src_sweep[parent]])
         self.dst_sweep = np.concatenate([self.dst_sweep, self.dst_sweep[parent]])
@@ -234,6 +239,7 @@ class Morph:
         keep = ~dead
         self.pair_of = self.pair_of[keep]
         self.orphan = self.orphan[keep]
+        self._born_at = self._born_at[keep]
         alive = np.zeros(self.n_pairs, dtype=bool)
         alive[self.pair_of[self.pair_of >= 0]] = True
         gone = (self.dst_pair >= 0) & ~alive[np.where(self.dst_pair >= 0, self.dst_pair, 0)]
@@ -245,7 +251,9 @@ class Morph:
     def _strays(self, small_components: bool = False) -> int:
         """Remove particles that left the surface (beyond the thesis, after §4.2.6).
 
-        A particle with no neighbor within stray_r x r(1,1) s is no part of a surface;
+        A particle with fewer than stray_neighbors neighbors within stray_r x r(s_a, s_b)
+        is no part of a surface (when every destination particle has that many; else one
+        with no neighbor at all);
         with ``small_components``, so is every piece of fewer than stray_component
         particles (when the destination has no piece that small). Their destination
         particles become unmatched and are grown back where the surface is (adoption).
@@ -254,10 +262,11 @@ class Morph:
         s = self.system
         if p.stray_r <= 0 or s.n < 2 or self._dst_min_component <= p.stray_component:
             return 0
-        from scipy.spatial import cKDTree
-
-        nn = cKDTree(s.positions).query(s.positions, k=2)[0][:, 1]
-        dead = nn > p.stray_r * R11 * s.sizes
+        pairs = neighbor_pairs(s.positions, s.sizes, cutoff=p.stray_r)
+        cnt = np.bincount(pairs.ravel(), minlength=s.n)
+        dead = cnt < (p.stray_neighbors if self._dst_closed else 1)
+        young = self.iteration - self._born_at < 2 * p.event_every
+        dead &= ~young | (cnt == 0)
         if small_components and p.stray_component > 1:
             lab = components(s.positions, s.sizes, p.stray_r)
             cnt = np.bincount(lab)

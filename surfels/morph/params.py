@@ -45,6 +45,9 @@ class MorphParams:
     birth_link_r: float = 1.2
     """Beyond the thesis: when the mean of S lies farther than birth_link_r x the natural
     spacing from every particle of the parent set (a wide tear), the newborn takes P."""
+    birth_min_links: int = 2
+    """Beyond the thesis: a newborn needs this many source particles within 1.5 natural
+    spacings, so it is born into the sheet, not beside it."""
     birth_clearance_r: float = 0.7
     """Refuse a birth within birth_clearance_r x r(1,1) s of a particle ("the surrounding
     space of the source wedge i is sufficiently empty", §4.2.5)."""
@@ -54,11 +57,15 @@ class MorphParams:
     death_count: int = 3
     """How many close particles make a particle "tightly surrounded" (§4.2.6: three)."""
     stray_r: float = 1.5
-    """Beyond the thesis (§4.2.6's "squeezed out"): a particle with no neighbor within
-    stray_r x r(1,1) s has left the surface and is removed (checked every iteration), as
-    is every piece of fewer than stray_component particles (checked with births and
-    deaths); its destination particles become unmatched and are grown back at the edge
-    of the surface. Off when the destination itself has pieces that small; 0 turns it off."""
+    """Beyond the thesis (§4.2.6's "squeezed out"): a particle with fewer than
+    stray_neighbors neighbors within stray_r x r(s_a, s_b) has left the surface and is
+    removed (checked every iteration; when the destination itself has such particles,
+    e.g. sheet corners, only particles with no neighbor at all), as is every piece of
+    fewer than stray_component particles (checked with births and deaths) unless the
+    destination has pieces that small. Their destination particles become unmatched
+    and are grown back at the edge of the surface. 0 turns it off."""
+    stray_neighbors: int = 3
+    """See stray_r."""
     stray_component: int = 4
     """See stray_r."""
     balance: bool = True
@@ -123,7 +130,7 @@ class MorphParams:
         if int(self.wedges) != self.wedges or self.wedges < 2:
             raise ValidationError(f"wedges must be an integer >= 2, got {self.wedges}")
         for name in ("macro_frames", "event_every", "stall_window", "max_iterations",
-                     "death_count", "min_iterations", "stray_component"):
+                     "death_count", "min_iterations", "stray_component", "stray_neighbors", "birth_min_links"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ValidationError(f"MorphParams.{name} must be an integer")
         if self.event_every < 1 or self.stall_window < 1:
