@@ -36,6 +36,8 @@ def sample(
     shape: Optional[str] = typer.Option(None, help="raw volumes: I,J,K"),
     dtype: Optional[str] = typer.Option(None, help="raw volumes: dtype, e.g. uint8"),
     spacing: Optional[str] = typer.Option(None, help="voxel spacing, one or three numbers"),
+    fill_nan: Optional[float] = typer.Option(None, "--fill-nan", help="volumes: replace NaN "
+                                             "voxels by this value"),
     ascii: bool = typer.Option(False, "--ascii", help="write an ASCII PLY"),
 ) -> None:
     """Sample INPUT into oriented particles and write them to OUTPUT (a PLY file).
@@ -55,12 +57,13 @@ def sample(
     try:
         kind = input_kind(input)
         if kind == "volume":
-            kw = {"shape": _shape(shape), "dtype": dtype}
+            kw = {"shape": _shape(shape), "dtype": dtype, "fill_nan": fill_nan}
             if spacing is not None:
                 kw["spacing"] = [float(x) for x in spacing.split(",")]
             kw = {k: v for k, v in kw.items() if v is not None}
-        elif shape or dtype or spacing:
-            raise typer.BadParameter("--shape, --dtype and --spacing apply to volumes only")
+        elif shape or dtype or spacing or fill_nan is not None:
+            raise typer.BadParameter("--shape, --dtype, --spacing and --fill-nan apply to "
+                                     "volumes only")
         with Progress(TextColumn("{task.description:<22}"), BarColumn(),
                       TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(),
                       console=console, transient=False) as bar:

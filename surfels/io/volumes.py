@@ -126,7 +126,7 @@ def check_volume_array(data, source: str = "<array>", fill_nan: float | None = N
         kind = "NaN" if np.isnan(arr[first]) else "infinite"
         raise ValidationError(f"{source}: volume holds {int(bad.sum())} non-finite voxel(s) "
                               f"(first: {kind} at index {first}); clean the data or pass "
-                              f"fill_nan=<value>")
+                              f"fill_nan=<value> (CLI: --fill-nan)")
     return arr
 
 
