@@ -1,0 +1,79 @@
+"""The mesh quality report on meshes whose topology is known by construction."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+
+from surfels.mesh import Mesh, mesh_quality
+
+TET_V = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1]], dtype=float)
+TET_F = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])  # outward
+
+
+def test_tetrahedron_is_closed_genus_zero_and_outward():
+    q = mesh_quality(Mesh(TET_V, TET_F))
+    assert (q.vertices, q.faces, q.edges) == (4, 4, 6)
+    assert q.watertight and q.manifold and q.consistently_oriented and q.outward
+    assert q.euler == 2 and q.genus_per_component == (0.0,)
+    assert q.signed_volume_per_component[0] == pytest.approx(1 / 6)
+    assert np.isnan(q.max_normal_deviation)  # no vertex normals given
+
+
+def test_open_flipped_and_inside_out():
+    q = mesh_quality(Mesh(TET_V, TET_F[:3]))
+    assert q.boundary_edges == 3 and q.boundary_loops == 1 and q.euler == 1
+    assert q.genus_per_component == (0.0,) and not q.watertight
+    flipped = TET_F.copy()
+    flipped[0] = flipped[0, ::-1]
+    q = mesh_quality(Mesh(TET_V, flipped))
+    assert q.inconsistent_edges == 3 and not q.consistently_oriented and q.watertight
+    q = mesh_quality(Mesh(TET_V, TET_F[:, ::-1]))
+    assert q.consistently_oriented and not q.outward
+
+
+def test_non_manifold_edge_and_vertex():
+    # three triangles on edge 0-1
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, -1, 0], [0, 0, 1]], dtype=float)
+    q = mesh_quality(Mesh(v, [[0, 1, 2], [1, 0, 3], [0, 1, 4]]))
+    assert q.non_manifold_edges == 1 and not q.manifold and not q.watertight
+    # two tetrahedra sharing only vertex 0: a bow-tie vertex, every edge fine
+    v2 = np.vstack([TET_V, -TET_V[1:]])
+    f2 = np.vstack([TET_F, [[0, 5, 4], [0, 4, 6], [0, 6, 5], [4, 5, 6]]])
+    q = mesh_quality(Mesh(v2, f2))
+    assert q.non_manifold_edges == 0 and q.non_manifold_vertices == 1 and q.boundary_edges == 0
+    assert not q.manifold
+
+
+def test_components_euler_and_genus_match_trimesh():
+    a = trimesh.creation.icosphere(2)
+    b = trimesh.creation.torus(3.0, 1.0)
+    b.apply_translation([10, 0, 0])
+    both = trimesh.util.concatenate([a, b])
+    m = Mesh(both.vertices, both.faces, both.vertex_normals)
+    q = mesh_quality(m)
+    assert q.components == 2
+    assert q.euler == both.euler_number == 2
+    assert sorted(q.euler_per_component) == [0, 2]
+    assert sorted(q.genus_per_component) == [0.0, 1.0]
+    assert sum(q.signed_volume_per_component) == pytest.approx(both.volume)
+    assert q.watertight and q.outward and q.manifold
+    assert q.max_normal_deviation < 30
+
+
+def test_degenerate_faces_and_report_text():
+    v = np.vstack([TET_V, [[2, 0, 0]]])
+    q = mesh_quality(Mesh(v, np.vstack([TET_F, [[0, 1, 4]], [[1, 1, 2]]])))
+    assert q.degenerate_faces == 2
+    text = str(mesh_quality(Mesh(TET_V, TET_F)))
+    for word in ("boundary edges", "non-manifold edges", "components", "Euler",
+                 "genus per component", "watertight"):
+        assert word in text
+    d = mesh_quality(Mesh(TET_V, TET_F)).as_dict()
+    assert d["watertight"] is True and d["euler"] == 2
+
+
+def test_empty_mesh():
+    q = mesh_quality(Mesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=int)))
+    assert q.faces == 0 and q.components == 0 and not q.watertight
