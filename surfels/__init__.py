@@ -16,6 +16,7 @@ from .sampling import (Volume, heterogenize, read_mesh, read_points, read_volume
 from .session import Session, run_script
 from .shapes import particle, plane, rest_spacing, sphere, torus
 from .system import R11, ParticleSystem, natural_spacing, radius, rotation_matrix
+from .tools import (Clamp, Cut, Drag, Interpolation, Knife, PushSphere, SelectSphere, cool_selection, cut, delete_selection, drag, grow, grow_sphere, heat_selection, highlight, interpolation_of, orient_selection, push_sphere, select_all, select_none, select_sphere, stretch, sweep, unorient_selection)  # noqa: E501
 
 __version__ = "0.1.0"
 
@@ -30,4 +31,8 @@ __all__ = [
     "Session", "run_script",
     "Mesh", "MeshQuality", "mesh_quality", "save_mesh", "triangulate",
     "Morph", "MorphParams", "MorphResult", "Seed", "correspond", "eigen_align", "morph", "rigid_align",
+    "Clamp", "Cut", "Drag", "Interpolation", "Knife", "PushSphere", "SelectSphere", "cool_selection",
+    "cut", "delete_selection", "drag", "grow", "grow_sphere", "heat_selection", "highlight",
+    "interpolation_of", "orient_selection", "push_sphere", "select_all", "select_none",
+    "select_sphere", "stretch", "sweep", "unorient_selection",
 ]

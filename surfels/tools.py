@@ -19,6 +19,10 @@ Tools:
                     attract again (a persistent ``Knife`` hook), so the rip does not heal.
     drag            an external force on the selected particles (§6.1.2, mouse drag).
 
+The Edit-menu operations (``surfels.edit``) and the creation heuristics
+(``surfels.growth``) are re-exported here, so ``surfels.tools`` is the modeling API in
+one place (and ``surfels`` exports the lot flat).
+
 Hook protocol (beyond ``hook(sim)``): a hook holding particle indices may define
 ``on_remove(keep)`` with keep the (N_old,) bool mask of survivors; ``surfels.edit``'s
 delete calls it. Hooks that add forces carry ``adds_force = True`` and must run after
@@ -34,7 +38,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .errors import ValidationError
-from .growth import free_slots
+from .edit import (cool_selection, delete_selection, heat_selection, highlight,  # noqa: F401
+                   orient_selection, select_all, select_none, unorient_selection)
+from .growth import (Interpolation, free_slots, grow, interpolation_hook,  # noqa: F401
+                     interpolation_of, stretch, sync_interpolation)
 from .physics.neighbors import neighbor_pairs
 from .system import ParticleSystem, natural_spacing, rotation_matrix
 
