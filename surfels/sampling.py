@@ -247,6 +247,11 @@ def sample_file(path, size: float | None = None, hetero: float | None = None,
     if kind == "mesh":
         return sample_mesh(path, 1.0 if size is None else size, iterations, hetero,
                            progress=progress)
+    if size is None and Path(path).suffix.lower() == ".ply":
+        # a particle file: keep its sizes and scale, only settle (and merge if asked)
+        from .io import load
+
+        return _finish(normalize_scale(load(path)), iterations, hetero, None, progress, None)
     pos, nrm = read_points(path)
     return sample_points(pos, nrm, size, iterations, hetero, progress=progress)
 

@@ -79,6 +79,11 @@ def test_input_kind_and_dispatch(tmp_path):
         surfels.sample_file(tmp_path / "v.npy")
     s = surfels.sample_file(tmp_path / "p.ply", iterations=0)
     assert s.n == surfels.sphere(3.0).n
+    mixed = surfels.ParticleSystem(np.eye(3) * 5, np.eye(3), [1.0, 2.0, 3.0], scale=0.25)
+    surfels.save(mixed, tmp_path / "m.ply")
+    back = surfels.sample_file(tmp_path / "m.ply", iterations=0)   # sizes and scale kept
+    np.testing.assert_allclose(back.sizes, [1, 2, 3])
+    assert back.scale == pytest.approx(0.25)
 
 
 def _ball_volume(path, radius=9.0):
