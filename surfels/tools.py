@@ -662,10 +662,12 @@ class Knife:
     labels: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=np.int8))
     core: float = 1.0
     band: list = field(default_factory=list)
+    _system: ParticleSystem | None = field(default=None, repr=False)
     adds_force = True
 
     # ------------------------------------------------------------ labels
     def _sync(self, system: ParticleSystem) -> None:
+        self._system = system
         n_old, n = self.labels.shape[0], system.n
         if n == n_old:
             return
@@ -696,6 +698,8 @@ class Knife:
         pairs = np.asarray(pairs, dtype=np.int64)
         if pairs.shape[0] == 0 or not self.cuts:
             return np.zeros(pairs.shape[0], dtype=bool)
+        if self._system is not None:
+            self._sync(self._system)
         la = self.labels[pairs[:, 0]].astype(np.int16)
         lb = self.labels[pairs[:, 1]].astype(np.int16)
         return np.any(la * lb < 0, axis=1)
@@ -805,3 +809,263 @@ def knife_of(sim, create: bool = True) -> Knife | None:
 def cut(sim, start, end, up=None, depth: float | None = None, gap: float = 1.0) -> Cut:
     """Knife cut from ``start`` to ``end`` in ``sim`` (see ``Knife.cut``); persists."""
     return knife_of(sim).cut(sim, start, end, up, depth, gap)
+
+
+# ----------------------------------------------------------- script commands
+_TOOL_HELP = {
+    "SELECT_SPHERE": "SELECT_SPHERE x y z RADIUS r [TO x y z STEPS n]: select the particles "
+                     "inside the sphere (swept to TO over n steps)",
+    "PUSH_SPHERE": "PUSH_SPHERE x y z RADIUS r TO x y z STEPS n: push a sphere through the "
+                   "surface over n animation steps",
+    "GROW_SPHERE": "GROW_SPHERE x y z RADIUS r TO x y z STEPS n s=<size>: push, filling the "
+                   "gaps on the sphere with size-s particles",
+    "CLAMP": "CLAMP x y z RADIUS r TO x y z STEPS n [TURN ax ay az ANGLE deg]: grab the "
+             "particles inside and move them rigidly; they stay held until RELEASE",
+    "RELEASE": "RELEASE: let go of every clamp",
+    "CUT": "CUT x y z TO x y z [UP nx ny nz] [DEPTH d] [GAP g]: knife cut along the stroke; "
+           "the rip never heals",
+    "DRAG": "DRAG fx fy fz STEPS n: push the selected particles with a force for n steps",
+    "HEAT": "HEAT [SPREAD k]: heat the selection and neighbors within k natural spacings",
+    "COOL": "COOL [ALL]: freeze the selection (ALL: every particle)",
+    "UNORIENT": "UNORIENT: only Lennard-Jones acts on the selection (a crease)",
+    "ORIENT": "ORIENT: the orientation potentials act on the selection again",
+    "SELECT": "SELECT ALL|NONE: select every particle / clear the selection",
+    "GROW_PARTICLES": "GROW_PARTICLES [n] [s=<size>]: n growing passes around the selection "
+                      "(size: the parents' when omitted)",
+    "STRETCH_PARTICLES": "STRETCH_PARTICLES [n]: n stretching passes over the active particles",
+    "GROW_SIZE": "GROW_SIZE s=<size> | GROW_SIZE PARENT: particle size INTERPOLATION GROW uses",
+}
+
+
+def _parse_args(command, head: int, keywords: dict[str, int]):
+    """Split an extension command's arguments: ``head`` leading numbers, then KEYWORD values.
+
+    Args:
+        command: the parsed Command (``args = {"positional": [...], "options": {...}}``).
+        head: how many numbers come first.
+        keywords: {KEYWORD: how many numbers follow it}; ``keyword = value`` options are
+            accepted for the one-number keywords too.
+
+    Returns:
+        (head values list, {KEYWORD: list of values}).
+    """
+    pos = list(command.args.get("positional", []))
+    opts = {str(k).upper(): v for k, v in command.args.get("options", {}).items()}
+    name = command.name
+
+    def number(v, what):
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise command.error(f"{name}: expected a number for {what}, got {v!r}")
+        return float(v)
+
+    if len(pos) < head:
+        raise command.error(f"{name}: expected {head} numbers first; usage: {_TOOL_HELP[name]}")
+    first = [number(v, "the position") for v in pos[:head]]
+    found: dict[str, list] = {}
+    k = head
+    while k < len(pos):
+        word = pos[k]
+        key = str(word).upper() if isinstance(word, str) else None
+        if key not in keywords:
+            raise command.error(f"{name}: unexpected {word!r}; usage: {_TOOL_HELP[name]}")
+        count = keywords[key]
+        vals = pos[k + 1:k + 1 + count]
+        if len(vals) < count:
+            raise command.error(f"{name}: {key} needs {count} number(s); usage: {_TOOL_HELP[name]}")
+        found[key] = [number(v, key) for v in vals]
+        k += 1 + count
+    for key, v in opts.items():
+        if key in ("S", "SIZE"):
+            found["S"] = [number(v, "s")]
+        elif keywords.get(key) == 1:
+            found[key] = [number(v, key)]
+        else:
+            raise command.error(f"{name}: unknown option {key.lower()}=; usage: {_TOOL_HELP[name]}")
+    return first, found
+
+
+def _steps(command, found, default=None) -> int:
+    if "STEPS" not in found:
+        if default is None:
+            raise command.error(f"{command.name}: STEPS n is required; usage: {_TOOL_HELP[command.name]}")
+        return default
+    n = found["STEPS"][0]
+    if n != int(n) or n < 1:
+        raise command.error(f"{command.name}: STEPS must be a whole number >= 1, got {n:g}")
+    return int(n)
+
+
+def _sim(session):
+    from .growth import sync_interpolation
+
+    sim = session.simulation()
+    sync_interpolation(sim, getattr(session, "grow", False), getattr(session, "stretch", False))
+    return sim
+
+
+def _sphere_command(session, command):
+    name = command.name
+    words = {"RADIUS": 1, "TO": 3, "STEPS": 1}
+    first, found = _parse_args(command, 3, words)
+    if "RADIUS" not in found:
+        raise command.error(f"{name}: RADIUS r is required; usage: {_TOOL_HELP[name]}")
+    radius = found["RADIUS"][0]
+    sim = _sim(session)
+    if name == "SELECT_SPHERE":
+        tool = SelectSphere(first, radius)
+        if "TO" in found:
+            sweep(sim, tool, found["TO"], _steps(command, found), freeze_rest=False)
+        else:
+            tool.apply(sim.system)
+        return
+    if "TO" not in found:
+        raise command.error(f"{name}: TO x y z is required; usage: {_TOOL_HELP[name]}")
+    size = None
+    if name == "GROW_SPHERE":
+        if "S" not in found:
+            raise command.error(f"GROW_SPHERE: s=<size> is required; usage: {_TOOL_HELP[name]}")
+        size = found["S"][0]
+    tool = PushSphere(first, radius, grow_size=size)
+    sweep(sim, tool, found["TO"], _steps(command, found))
+
+
+def _clamp_command(session, command):
+    first, found = _parse_args(command, 3, {"RADIUS": 1, "TO": 3, "STEPS": 1, "TURN": 3,
+                                            "ANGLE": 1})
+    for key in ("RADIUS", "TO"):
+        if key not in found:
+            raise command.error(f"CLAMP: {key} is required; usage: {_TOOL_HELP['CLAMP']}")
+    turn = None
+    if "TURN" in found:
+        turn = (found["TURN"], found.get("ANGLE", [0.0])[0])
+    sim = _sim(session)
+    clamp = Clamp(first, found["RADIUS"][0])
+    if clamp.grab(sim).size == 0:
+        sim.hooks.remove(clamp)
+        raise command.error("CLAMP: no particle inside the clamp's sphere")
+    sweep(sim, clamp, found["TO"], _steps(command, found), turn=turn)
+
+
+def _release_command(session, command):
+    sim = session.simulation()
+    for h in [h for h in sim.hooks if isinstance(h, Clamp)]:
+        h.release(sim)
+
+
+def _cut_command(session, command):
+    first, found = _parse_args(command, 3, {"TO": 3, "UP": 3, "DEPTH": 1, "GAP": 1})
+    if "TO" not in found:
+        raise command.error(f"CUT: TO x y z is required; usage: {_TOOL_HELP['CUT']}")
+    sim = _sim(session)
+    if sim.system.n == 0:
+        raise command.error("CUT: the focused system has no particles")
+    cut(sim, first, found["TO"], found.get("UP"), found.get("DEPTH", [None])[0],
+        found.get("GAP", [1.0])[0])
+
+
+def _drag_command(session, command):
+    first, found = _parse_args(command, 3, {"STEPS": 1})
+    sim = _sim(session)
+    if not sim.system.selected.any():
+        raise command.error("DRAG: nothing is selected (HIGHLIGHT or SELECT_SPHERE first)")
+    hook = drag(sim, first, steps=_steps(command, found))
+    try:
+        sim.step(hook.steps)
+    finally:
+        if hook in sim.hooks:
+            sim.hooks.remove(hook)
+
+
+def _heat_command(session, command):
+    _, found = _parse_args(command, 0, {"SPREAD": 1})
+    heat_selection(session.simulation(), found.get("SPREAD", [None])[0])
+
+
+def _cool_command(session, command):
+    _, found = _parse_args(command, 0, {"ALL": 0})
+    sim = session.simulation()
+    if "ALL" in found:
+        sim.cool()
+    else:
+        cool_selection(sim)
+
+
+def _unorient_command(session, command):
+    _parse_args(command, 0, {})
+    unorient_selection(session.system)
+
+
+def _orient_command(session, command):
+    _parse_args(command, 0, {})
+    orient_selection(session.system)
+
+
+def _select_command(session, command):
+    _, found = _parse_args(command, 0, {"ALL": 0, "NONE": 0})
+    if len(found) != 1:
+        raise command.error(f"SELECT: say ALL or NONE; usage: {_TOOL_HELP['SELECT']}")
+    (select_all if "ALL" in found else select_none)(session.system)
+
+
+def _passes(command):
+    pos = command.args.get("positional", [])
+    if not pos:
+        return 1, pos
+    n = pos[0]
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise command.error(f"{command.name}: the number of passes must be a whole number >= 1")
+    return n, pos[1:]
+
+
+def _grow_command(session, command):
+    n, rest = _passes(command)
+    fake = type("C", (), {"args": {"positional": rest, "options": command.args.get("options", {})},
+                          "name": command.name, "error": command.error})
+    _, found = _parse_args(fake, 0, {})
+    size = found.get("S", [None])[0]
+    for _ in range(n):
+        if grow(session.system, size=size).size == 0:
+            break
+
+
+def _stretch_command(session, command):
+    n, rest = _passes(command)
+    if rest or command.args.get("options"):
+        raise command.error(f"STRETCH_PARTICLES: unexpected arguments; usage: "
+                            f"{_TOOL_HELP['STRETCH_PARTICLES']}")
+    for _ in range(n):
+        if stretch(session.system).size == 0:
+            break
+
+
+def _grow_size_command(session, command):
+    pos = command.args.get("positional", [])
+    opts = {str(k).upper(): v for k, v in command.args.get("options", {}).items()}
+    sim = _sim(session)
+    h = interpolation_of(sim)
+    if [str(p).upper() for p in pos] == ["PARENT"] and not opts:
+        h.grow_size = None
+        return
+    v = opts.get("S", opts.get("SIZE"))
+    if pos or v is None or isinstance(v, bool) or not isinstance(v, (int, float)) \
+            or not (math.isfinite(v) and v > 0):
+        raise command.error(f"GROW_SIZE: usage: {_TOOL_HELP['GROW_SIZE']}")
+    h.grow_size = float(v)
+
+
+_HANDLERS = {
+    "SELECT_SPHERE": _sphere_command, "PUSH_SPHERE": _sphere_command,
+    "GROW_SPHERE": _sphere_command, "CLAMP": _clamp_command, "RELEASE": _release_command,
+    "CUT": _cut_command, "DRAG": _drag_command, "HEAT": _heat_command, "COOL": _cool_command,
+    "UNORIENT": _unorient_command, "ORIENT": _orient_command, "SELECT": _select_command,
+    "GROW_PARTICLES": _grow_command,
+    "STRETCH_PARTICLES": _stretch_command, "GROW_SIZE": _grow_size_command,
+}
+
+
+def register_script_commands() -> None:
+    """Register the tool and Edit-menu commands with the script interpreter (README)."""
+    from .script.commands import register_command
+
+    for name, fn in _HANDLERS.items():
+        register_command(name, fn, help=_TOOL_HELP[name])

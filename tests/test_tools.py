@@ -246,3 +246,52 @@ def test_install_orders_creating_before_forcing_hooks():
 
     install(sim, other)
     assert sim.hooks.index(other) < sim.hooks.index(k)
+
+
+# ------------------------------------------------------------------- script
+def test_script_tool_commands_replay_a_modeling_session():
+    from surfels.errors import ScriptError
+
+    ses = surfels.Session()
+    ses.run_string("""
+DEFAULT s=1
+PUSH_SPHERE 0 0 4 RADIUS 3 TO 0 0 1.5 STEPS 40
+""")
+    s = ses.system
+    d = np.linalg.norm(s.positions - [0, 0, 1.5], axis=1)
+    assert s.positions[:, 2].min() < -1.0 and d.min() > 3 * (1 - 0.02)
+    n0 = s.n
+    ses.run_string("""
+GROW_SPHERE 0 0 -4 RADIUS 3 TO 0 0 -1 STEPS 40 s=1
+SELECT_SPHERE 0 0 0 RADIUS 2
+UNORIENT
+""")
+    assert s.n > n0 and s.selected.any() and not s.oriented[s.selected].any()
+    ses.run_string("""
+ORIENT
+SELECT ALL
+COOL
+SELECT NONE
+HIGHLIGHT 4 0 0 SIZE = 1.5
+HEAT SPREAD 0
+""")
+    assert s.oriented.all() and s.active.sum() == s.selected.sum() > 0
+    ses.run_string("""
+COOL ALL
+CUT 0.3 -20 0 TO 0.3 20 0
+CLAMP -6 0 0 RADIUS 2 TO -6 0 3 STEPS 10 TURN 0 1 0 ANGLE 10
+""")
+    sim = ses.simulation()
+    assert any(isinstance(h, Knife) for h in sim.hooks)
+    assert any(isinstance(h, Clamp) for h in sim.hooks)
+    ses.run_string("RELEASE\nGROW_SIZE s=0.5\nGROW_PARTICLES 2 s=1\nSTRETCH_PARTICLES")
+    assert not any(isinstance(h, Clamp) for h in sim.hooks)
+    assert interpolation_of(sim).grow_size == 0.5
+    for bad in ("PUSH_SPHERE 0 0 4 RADIUS 3 STEPS 10", "PUSH_SPHERE 0 0 RADIUS 3",
+                "CUT 0 0 0 TO 0 0 0", "SELECT SOME", "DRAG 0 0 1 STEPS 0",
+                "GROW_SPHERE 0 0 0 RADIUS 1 TO 0 0 1 STEPS 3",
+                "CLAMP 100 100 100 RADIUS 1 TO 0 0 0 STEPS 2", "GROW_SIZE s=-1"):
+        before = s.positions.copy(), s.n
+        with pytest.raises(ScriptError):
+            ses.run_string(bad)
+        assert ses.system.n == before[1]

@@ -240,6 +240,7 @@ PLUGINS: dict[str, str] = {
 
 REGISTRARS: list[str] = [
     "surfels.sampling:register_script_commands",   # MESH; LOAD .obj/.stl/.off/.xyz
+    "surfels.tools:register_script_commands",      # tools + Edit menu (PUSH_SPHERE, CUT, ...)
 ]
 """Functions called once (lazily) to register commands, loaders and savers."""
 _called: set[str] = set()
