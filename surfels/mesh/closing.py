@@ -67,7 +67,7 @@ def _wrap(a):
 
 
 @njit(cache=True)
-def _greedy(tri, order, eid, edir, nedges, pos, e1, e2):
+def _greedy(tri, order, eid, edir, nedges, pos, e1, e2, nforced):
     n = pos.shape[0]
     ecount = np.zeros(nedges, dtype=np.int64)
     eforward = np.zeros(nedges, dtype=np.bool_)
@@ -86,14 +86,16 @@ def _greedy(tri, order, eid, edir, nedges, pos, e1, e2):
     widths = np.empty(3, dtype=np.float64)
     eps = 1e-9
     for t in order:
+        forced = t < nforced
         ok = True
         for c in range(3):
             e = eid[t, c]
             if ecount[e] >= 2 or (ecount[e] == 1 and eforward[e] == edir[t, c]):
                 ok = False
                 break
-        if not ok:
+        if not ok and not forced:
             continue
+        ok = True
         # the corner wedges, counter-clockwise about each corner's normal
         for c in range(3):
             v = tri[t, c]
@@ -101,6 +103,10 @@ def _greedy(tri, order, eid, edir, nedges, pos, e1, e2):
             w = tri[t, (c + 2) % 3]
             s = _angle(pos, e1, e2, v, u)
             wd = _wrap(_angle(pos, e1, e2, v, w) - s)
+            if forced:
+                starts[c] = s
+                widths[c] = wd if wd < math.pi else 0.0
+                continue
             if wd <= eps or wd >= math.pi:
                 ok = False
                 break
@@ -141,20 +147,29 @@ def _edge_ids(tri: np.ndarray, n: int):
 
 
 def select_manifold(tri: np.ndarray, score: np.ndarray, positions: np.ndarray,
-                    normals: np.ndarray, levels: int = 16) -> np.ndarray:
+                    normals: np.ndarray, levels: int = 16, keep: np.ndarray | None = None
+                    ) -> np.ndarray:
     """Greedy manifold subset of oriented candidate triangles, best score first.
 
     Args:
         tri: (T, 3) candidates, counter-clockwise about the normals.
         score: (T,) lower is better (ties keep input order).
         positions, normals: (N, 3) particles.
+        keep: (K, 3) faces of a manifold mesh accepted first, unconditionally; the
+            candidates are then added around them.
         levels: scores are ranked in this many equal bins (ties in input order).
 
     Returns:
-        (F, 3) int64 faces: every edge in at most two faces, in opposite directions,
-        and no two faces overlapping around a shared vertex.
+        (F, 3) int64 faces (``keep`` first): every edge in at most two faces, in opposite
+        directions, and no two faces overlapping around a shared vertex.
     """
-    tri = np.ascontiguousarray(tri, dtype=np.int64)
+    tri = np.ascontiguousarray(tri, dtype=np.int64).reshape(-1, 3)
+    score = np.asarray(score, dtype=np.float64).reshape(-1)
+    nforced = 0
+    if keep is not None and len(keep):
+        nforced = len(keep)
+        tri = np.concatenate([np.asarray(keep, dtype=np.int64).reshape(-1, 3), tri])
+        score = np.concatenate([np.full(nforced, score.min() if score.size else 0.0), score])
     if tri.shape[0] == 0:
         return tri.reshape(0, 3)
     pos = np.ascontiguousarray(positions, dtype=np.float64)
@@ -164,9 +179,11 @@ def select_manifold(tri: np.ndarray, score: np.ndarray, positions: np.ndarray,
     # so the sweep stays cache-friendly; conflicts are local, so levels decide them
     lo, hi = float(score.min()), float(score.max())
     level = np.floor((score - lo) * (levels / max(hi - lo, 1e-12))).astype(np.int64)
-    order = np.argsort(np.minimum(level, levels - 1), kind="stable").astype(np.int64)
-    keep = _greedy(tri, order, eid, edir, ne, pos, e1, e2)
-    return tri[keep]
+    level = np.minimum(level, levels - 1)
+    level[:nforced] = -1
+    order = np.argsort(level, kind="stable").astype(np.int64)
+    accepted = _greedy(tri, order, eid, edir, ne, pos, e1, e2, np.int64(nforced))
+    return tri[accepted]
 
 
 def boundary_half_edges(faces: np.ndarray, n: int) -> np.ndarray:

@@ -36,7 +36,7 @@ from numba import njit, prange
 from ..errors import ValidationError
 from ..physics.neighbors import half_list
 from ..system import R11, ParticleSystem
-from .closing import close_holes, fill_three_cycles, select_manifold
+from .closing import boundary_half_edges, close_holes, fill_three_cycles, select_manifold
 from .types import Mesh
 
 #: Thesis §8.1: no side longer than 3.0 x rad.
@@ -321,7 +321,8 @@ def candidate_triangles(positions: np.ndarray, normals: np.ndarray, sizes: np.nd
 def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
                 min_angle: float = MIN_ANGLE, max_angle: float = MAX_ANGLE,
                 max_normal_angle: float = 60.0, close: bool = True,
-                max_hole_edges: int = 16, keep_unused: bool = False) -> Mesh:
+                max_hole_edges: int = 16, fill_side_factor: float = 4.0,
+                keep_unused: bool = False) -> Mesh:
     """Triangulate an oriented particle system into a mesh (thesis §8.1 + closing).
 
     The vertices are the particle centres (model units; ``mesh.scale`` is the system's
@@ -340,6 +341,9 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
         close: run the closing passes (manifold selection, hole filling); False gives
             the thesis' two passes alone (which may leave overlaps and holes).
         max_hole_edges: the largest boundary loop (in edges) the closing pass fills.
+        fill_side_factor: when boundary edges remain, candidates with sides up to this
+            multiple of the mean radius (under-filled patches) are added where they fit,
+            then the holes closed again; <= side_factor turns this off.
         keep_unused: keep particles no face uses as (isolated) vertices.
 
     Returns:
@@ -350,12 +354,17 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
     for name, v, lo, hi in (("side_factor", side_factor, 0.5, 20.0),
                             ("min_angle", min_angle, 0.0, 60.0),
                             ("max_angle", max_angle, 60.0, 170.0),
-                            ("max_normal_angle", max_normal_angle, 0.0, 180.0)):
+                            ("max_normal_angle", max_normal_angle, 0.0, 180.0),
+                            ("fill_side_factor", fill_side_factor, 0.0, 20.0)):
         if not (np.isfinite(v) and lo <= v <= hi):
             raise ValidationError(f"triangulate: {name} = {v} must lie in [{lo}, {hi}]")
     if int(max_hole_edges) != max_hole_edges or max_hole_edges < 3:
         raise ValidationError(f"triangulate: max_hole_edges must be an integer >= 3, "
                               f"got {max_hole_edges}")
+    if system.n < 3:
+        return Mesh.from_particles(system.positions, np.zeros((0, 3), dtype=np.int64),
+                                   system.normals, keep_unused=keep_unused,
+                                   info={"candidates": 0}, scale=system.scale)
     # work in Z-curve order (cache-friendly for any input order), map back at the end
     perm = spatial_order(system.positions, 2.0 * R11 * float(system.sizes.min()))
     pos = np.ascontiguousarray(system.positions[perm])
@@ -372,6 +381,15 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
         n2 = faces.shape[0]
         faces = close_holes(faces, pos, nrm, int(max_hole_edges))
         info["hole_fills"] = int(faces.shape[0] - n2)
+        if fill_side_factor > side_factor and boundary_half_edges(faces, pos.shape[0]).size:
+            # under-filled patches: sides up to fill_side_factor, around the faces so far
+            tri2, score2 = candidate_triangles(pos, nrm, system.sizes[perm], fill_side_factor,
+                                               min_angle, max_angle, max_normal_angle)
+            n3 = faces.shape[0]
+            faces = select_manifold(tri2, score2, pos, nrm, keep=faces)
+            faces = fill_three_cycles(faces, pos, nrm)
+            faces = close_holes(faces, pos, nrm, int(max_hole_edges))
+            info["loose_fills"] = int(faces.shape[0] - n3)
     else:
         faces = fill_three_cycles(tri, pos, nrm, manifold=False)
         info["three_cycle_fills"] = int(faces.shape[0] - tri.shape[0])

@@ -47,15 +47,23 @@ def test_closed_surfaces_give_closed_manifold_outward_meshes(closed_systems, nam
 
 
 def test_open_sheet_has_one_rim_and_no_holes():
+    from surfels.mesh.closing import boundary_half_edges
+
     for system in (surfels.plane(), surfels.plane(10, 10, size=2.0)):
-        q = mesh_quality(triangulate(system))
+        mesh = triangulate(system)
+        q = mesh_quality(mesh)
         assert q.boundary_loops == 1
         assert q.components == 1 and q.euler == 1  # a disc: chi = 1 with one boundary
         assert q.genus_per_component == (0.0,)
         assert q.vertices == system.n
         assert q.non_manifold_edges == 0 and q.inconsistent_edges == 0
-        # 10x10 triangular lattice: 2 (nx-1)(ny-1) faces, rim of 2(nx-1) + 2(ny-1) - ...
-        assert q.faces == 2 * 9 * 9
+        assert q.faces >= 2 * 9 * 9  # every lattice triangle (+ notches of the rim)
+        # the boundary runs only through rim particles (fewer than 6 lattice neighbors)
+        a = surfels.rest_spacing(system.sizes[0])
+        d = np.linalg.norm(system.positions[:, None] - system.positions[None], axis=2)
+        rim = np.sum(d < 1.1 * a, axis=1) - 1 < 6
+        bverts = mesh.particle_index[boundary_half_edges(mesh.faces, mesh.n_vertices)]
+        assert rim[bverts].all()
 
 
 def test_sheet_with_a_hole_keeps_the_hole():
@@ -72,7 +80,7 @@ def test_small_hole_in_a_closed_surface_is_filled_but_not_with_close_false(settl
     # remove two neighboring particles: their ring of ~8 neighbors bounds a hole
     d = np.linalg.norm(s.positions - s.positions[100], axis=1)
     s.remove([100, int(np.argsort(d)[1])])
-    q_open = mesh_quality(triangulate(s, max_hole_edges=5))
+    q_open = mesh_quality(triangulate(s, max_hole_edges=5, fill_side_factor=0))
     q = mesh_quality(triangulate(s))
     assert q_open.boundary_loops == 1 and q_open.boundary_edges >= 6
     assert q.watertight and q.euler == 2 and q.vertices == s.n
@@ -202,3 +210,15 @@ def test_bad_arguments_raise_validation_errors(settled_sphere):
                {"max_hole_edges": 2}, {"max_hole_edges": 4.5}, {"max_normal_angle": 200}):
         with pytest.raises(ValidationError):
             triangulate(settled_sphere, **kw)
+
+
+def test_heterogeneous_system_sampled_from_a_volume_closes():
+    g = np.mgrid[-30:30, -30:30, -30:30].astype(float) + 0.5
+    s = surfels.sample_volume(np.linalg.norm(g, axis=0) - 22.0, size=1.0, hetero=0.05,
+                              iterations=20)
+    assert len(np.unique(s.sizes)) > 3 and s.sizes.max() >= 2 * s.sizes.min()
+    mesh = triangulate(s)
+    q = mesh_quality(mesh)
+    assert q.watertight and q.manifold and q.consistently_oriented and q.outward
+    assert q.euler_per_component == (2,) and q.genus_per_component == (0.0,)
+    assert face_normal_deviation(mesh) < 60.0
