@@ -2,7 +2,10 @@
 
 Every shape is covered evenly at the rest spacing of a flat sheet, a_eq, so settling
 barely moves it. a_eq is slightly below r(1,1) (0.9906 r(1,1) with the default Params):
-in a sheet, second and third neighbors inside the 3 r cutoff pull a little.
+in a sheet, second and third neighbors inside the 3 r cutoff pull a little. Curved
+shapes start from a near-even lattice (Fibonacci sphere, staggered torus rings) and are
+then relaxed for ``relax_steps`` steps with every particle held on the exact surface,
+which evens out the spacing without changing the shape.
 """
 
 from __future__ import annotations
@@ -81,9 +84,46 @@ def plane(nx: int = 10, ny: int = 10, size: float = 1.0, center=(0.0, 0.0, 0.0),
     return ParticleSystem(pos, nrm, np.full(pos.shape[0], float(size)))
 
 
+def relax_on_surface(system: ParticleSystem, project, steps: int,
+                     params: Params | None = None) -> ParticleSystem:
+    """Settle ``system`` while holding it on a surface; returns it (edited in place).
+
+    Args:
+        system: particles near the surface.
+        project: maps positions (N,3) to (closest surface points (N,3), unit normals (N,3)).
+        steps: simulation steps; after each, particles are projected back and their
+            velocities made tangent.
+        params: physics constants.
+    """
+    from .physics.simulation import Simulation
+
+    def hold(sim):
+        s = sim.system
+        s.positions[:], s.normals[:] = project(s.positions)
+        v = s.velocities
+        v -= np.einsum("ij,ij->i", v, s.normals)[:, None] * s.normals
+        s.normal_velocities[:] = 0.0
+
+    if steps > 0 and system.n > 1:
+        sim = Simulation(system, params)
+        sim.hooks.append(hold)
+        sim.step(int(steps))
+        hold(sim)
+        system.velocities[:] = 0.0
+    return system
+
+
 def sphere(radius: float, size: float = 1.0, center=(0.0, 0.0, 0.0),
-           params: Params | None = None) -> ParticleSystem:
-    """A sphere of the given radius, evenly covered (Fibonacci lattice), outward normals."""
+           params: Params | None = None, relax_steps: int = 100) -> ParticleSystem:
+    """A sphere of the given radius, evenly covered, outward normals.
+
+    Args:
+        radius: sphere radius (length units).
+        size: particle size.
+        center: (3,) center.
+        params: physics constants (spacing and relaxation).
+        relax_steps: steps of on-surface relaxation of the Fibonacci start (0: none).
+    """
     if not np.isfinite(radius) or radius <= 0:
         raise ValidationError(f"sphere radius must be finite and > 0, got {radius}")
     _check_size(size)
@@ -95,11 +135,18 @@ def sphere(radius: float, size: float = 1.0, center=(0.0, 0.0, 0.0),
     phi = np.pi * (1 + np.sqrt(5)) * k
     rho = np.sqrt(np.clip(1 - z * z, 0, 1))
     nrm = np.stack([rho * np.cos(phi), rho * np.sin(phi), z], axis=1)
-    return ParticleSystem(c + radius * nrm, nrm, np.full(n, float(size)))
+    system = ParticleSystem(c + radius * nrm, nrm, np.full(n, float(size)))
+
+    def project(p):
+        u = p - c
+        u /= np.linalg.norm(u, axis=1)[:, None]
+        return c + radius * u, u
+
+    return relax_on_surface(system, project, relax_steps, params)
 
 
 def torus(major: float, minor: float, size: float = 1.0, center=(0.0, 0.0, 0.0),
-          params: Params | None = None) -> ParticleSystem:
+          params: Params | None = None, relax_steps: int = 100) -> ParticleSystem:
     """A torus about the z axis (tube radius ``minor`` around a circle of radius ``major``).
 
     Rings around the tube are spaced a * sqrt(3)/2 apart; each ring holds as many
@@ -128,7 +175,18 @@ def torus(major: float, minor: float, size: float = 1.0, center=(0.0, 0.0, 0.0),
                             axis=1))
     pos = np.concatenate(pts) + c
     nrm = np.concatenate(nrms)
-    return ParticleSystem(pos, nrm, np.full(pos.shape[0], float(size)))
+    system = ParticleSystem(pos, nrm, np.full(pos.shape[0], float(size)))
+
+    def project(p):
+        q = p - c
+        ring = np.hypot(q[:, 0], q[:, 1])
+        ring = np.where(ring < 1e-12, 1e-12, ring)
+        core = np.stack([q[:, 0] / ring * major, q[:, 1] / ring * major, np.zeros(len(q))], 1)
+        u = q - core
+        u /= np.linalg.norm(u, axis=1)[:, None]
+        return c + core + minor * u, u
+
+    return relax_on_surface(system, project, relax_steps, params)
 
 
 def particle(position, normal=(0.0, 0.0, 1.0), size: float = 1.0) -> ParticleSystem:

@@ -1,15 +1,19 @@
 """Neighbor search: a uniform spatial hash over cells, correct for mixed sizes (thesis §5.5).
 
 Two particles a, b are neighbors when |p_a - p_b| < cutoff * r(s_a, s_b) (+ skin for
-the stored list). Each particle is hashed into the cell holding its center; the cell
-edge h is the interaction range of the two smallest particles, and particle a scans
-every cell within R_a + R_max, where R_a = cutoff * rad-range of a. So a size-1
-particle finds its size-10 neighbor (the failure of the KD tree in §5.4.1), and the
-work is O(N) while sizes stay within a bounded ratio.
+the stored list), i.e. when |p_a - p_b| < reach_a + reach_b with
+reach_a = (cutoff * r(1,1) * s_a + skin) / 2. Each particle is hashed into the cell
+holding its center; the cell edge h is twice the smallest reach, and particle a scans
+the cells within reach_a + reach_max. So a size-1 particle finds its size-10 neighbor
+(the failure of the KD tree in §5.4.1), and the work is O(N) while sizes stay within a
+bounded ratio. Only half of the stencil is scanned (cells lexicographically after the
+own cell, and later particles of the own cell), so each pair is met once.
 
-The hash (thesis EQ 34 uses Knuth's multiplicative hash on 3x + 113y + 2311z; we use
-a 64-bit multiplicative mix of the three cell coordinates) only chooses a bucket;
-cells are compared exactly, so collisions cost time, never correctness.
+The particles are first grouped by cell (a counting sort by hash bucket), and the
+search runs over that reordered copy, so the particles of one cell sit together in
+memory. The hash (thesis EQ 34 uses Knuth's multiplicative hash on 3x + 113y + 2311z;
+we mix the three cell coordinates with large primes) only chooses a bucket; cells are
+compared exactly, so collisions cost time, never correctness.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from numba import njit, prange
 from ..errors import ValidationError
 from ..system import R11
 
+_SUBDIV = 1  # dense cells per smallest interaction range (2: half-size cells scan less volume)
 _PRIME_X = np.int64(73856093)
 _PRIME_Y = np.int64(19349663)
 _PRIME_Z = np.int64(83492791)
@@ -32,55 +37,89 @@ def _bucket(cx, cy, cz, mask):
 
 
 @njit(cache=True)
-def _build_table(pos, h, nbuckets):
+def _sort_by_cell(pos, reach, h, nbuckets):
     """Counting sort of particles by the bucket of their cell.
 
     Returns:
-        cells (N,3) int64 cell coordinates, start (B+1,) bucket offsets, order (N,) particle
-        indices grouped by bucket.
+        perm (N,) original index of each sorted slot, spos (N,3) sorted positions,
+        sreach (N,), cells (N,3) int64 sorted cell coordinates, start (B+1,) bucket
+        offsets into the sorted order.
     """
     n = pos.shape[0]
     mask = np.int64(nbuckets - 1)
-    cells = np.empty((n, 3), dtype=np.int64)
+    cell = np.empty((n, 3), dtype=np.int64)
     bucket_of = np.empty(n, dtype=np.int64)
-    counts = np.zeros(nbuckets + 1, dtype=np.int64)
+    start = np.zeros(nbuckets + 1, dtype=np.int64)
     for i in range(n):
-        cx = np.int64(np.floor(pos[i, 0] / h))
-        cy = np.int64(np.floor(pos[i, 1] / h))
-        cz = np.int64(np.floor(pos[i, 2] / h))
-        cells[i, 0] = cx
-        cells[i, 1] = cy
-        cells[i, 2] = cz
-        b = _bucket(cx, cy, cz, mask)
+        for a in range(3):
+            cell[i, a] = np.int64(np.floor(pos[i, a] / h))
+        b = _bucket(cell[i, 0], cell[i, 1], cell[i, 2], mask)
         bucket_of[i] = b
-        counts[b + 1] += 1
+        start[b + 1] += 1
     for b in range(nbuckets):
-        counts[b + 1] += counts[b]
-    fill = counts[:-1].copy()
-    order = np.empty(n, dtype=np.int64)
+        start[b + 1] += start[b]
+    fill = start[:-1].copy()
+    perm = np.empty(n, dtype=np.int64)
     for i in range(n):
         b = bucket_of[i]
-        order[fill[b]] = i
+        perm[fill[b]] = i
         fill[b] += 1
-    return cells, counts, order
+    spos = np.empty((n, 3))
+    sreach = np.empty(n)
+    cells = np.empty((n, 3), dtype=np.int64)
+    for t in range(n):
+        i = perm[t]
+        sreach[t] = reach[i]
+        for a in range(3):
+            spos[t, a] = pos[i, a]
+            cells[t, a] = cell[i, a]
+    return perm, spos, sreach, cells, start
 
 
 @njit(cache=True)
-def _scan(i, pos, reach, cells, start, order, h, mask, rmax, out, write):
-    """Visit particle i's candidates j > i; count them, or write them from out[0]."""
+def build_cell_table(pos, h, nbuckets):
+    """A bucketed cell table for custom point queries (numba-callable).
+
+    Args:
+        pos: (N, 3) points. h: cell edge. nbuckets: table size, a power of two.
+
+    Returns:
+        cells (N,3) int64 cell coordinates floor(p / h), start (B+1,) bucket offsets,
+        order (N,) point indices grouped by bucket: the points hashed to bucket
+        ``cell_bucket(cx, cy, cz, nbuckets - 1)`` are ``order[start[b]:start[b+1]]`` (compare
+        their ``cells`` rows to the cell you want: buckets may hold several cells).
+    """
+    n = pos.shape[0]
+    perm, _, _, scells, start = _sort_by_cell(pos, np.zeros(n), h, nbuckets)
+    cells = np.empty((n, 3), dtype=np.int64)
+    for t in range(n):
+        for a in range(3):
+            cells[perm[t], a] = scells[t, a]
+    return cells, start, perm
+
+
+cell_bucket = _bucket
+_build_table = build_cell_table  # old name, kept for callers written against it
+
+
+@njit(cache=True)
+def _scan(i, pos, reach, cells, start, h, mask, rmax, out, write):
+    """Count (or write from out[0]) the neighbors of sorted particle i in the half stencil."""
     ri = reach[i]
     span = np.int64(np.ceil((ri + rmax) / h))
     cx, cy, cz = cells[i, 0], cells[i, 1], cells[i, 2]
     xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
     count = 0
-    for dx in range(-span, span + 1):
-        for dy in range(-span, span + 1):
-            for dz in range(-span, span + 1):
+    for dx in range(0, span + 1):
+        ylo = -span if dx > 0 else 0
+        for dy in range(ylo, span + 1):
+            zlo = -span if (dx > 0 or dy > 0) else 0
+            for dz in range(zlo, span + 1):
+                own = dx == 0 and dy == 0 and dz == 0
                 qx, qy, qz = cx + dx, cy + dy, cz + dz
                 b = _bucket(qx, qy, qz, mask)
-                for t in range(start[b], start[b + 1]):
-                    j = order[t]
-                    if j <= i:
+                for j in range(start[b], start[b + 1]):
+                    if own and j <= i:
                         continue
                     if cells[j, 0] != qx or cells[j, 1] != qy or cells[j, 2] != qz:
                         continue
@@ -96,24 +135,163 @@ def _scan(i, pos, reach, cells, start, order, h, mask, rmax, out, write):
 
 
 @njit(cache=True, parallel=True)
-def _csr_pairs(pos, reach, h, nbuckets):
-    """Half neighbor list in CSR form: for each i, the j > i with |p_i - p_j| < reach_i + reach_j."""
+def _sorted_csr(pos, reach, h, nbuckets):
     n = pos.shape[0]
-    cells, start, order = _build_table(pos, h, nbuckets)
+    perm, spos, sreach, cells, start = _sort_by_cell(pos, reach, h, nbuckets)
     mask = np.int64(nbuckets - 1)
     rmax = 0.0
     for i in range(n):
-        rmax = max(rmax, reach[i])
+        rmax = max(rmax, sreach[i])
     counts = np.zeros(n + 1, dtype=np.int64)
     dummy = np.empty(1, dtype=np.int64)
     for i in prange(n):
-        counts[i + 1] = _scan(i, pos, reach, cells, start, order, h, mask, rmax, dummy, False)
+        counts[i + 1] = _scan(i, spos, sreach, cells, start, h, mask, rmax, dummy, False)
     for i in range(n):
         counts[i + 1] += counts[i]
     nbr = np.empty(counts[n], dtype=np.int64)
     for i in prange(n):
-        _scan(i, pos, reach, cells, start, order, h, mask, rmax, nbr[counts[i]:counts[i + 1]], True)
-    return counts, nbr
+        _scan(i, spos, sreach, cells, start, h, mask, rmax, nbr[counts[i]:counts[i + 1]], True)
+    return perm, counts, nbr
+
+
+# ---------------------------------------------------------------- dense grid path
+# When the occupied box holds at most a few cells per particle, cells are numbered
+# densely, x fastest (id = ix + nx (iy + ny iz)), and the particles sorted by id: the
+# cells ix-s..ix+s of one (iy, iz) row are then one contiguous run of particles, so the
+# half stencil is a handful of contiguous ranges and needs no hashing at all.
+
+@njit(cache=True)
+def _dense_sort(pos, reach, h, lo, nx, ny, nz):
+    n = pos.shape[0]
+    ncell = nx * ny * nz
+    cid = np.empty(n, dtype=np.int64)
+    start = np.zeros(ncell + 1, dtype=np.int64)
+    for i in range(n):
+        ix = min(max(np.int64((pos[i, 0] - lo[0]) / h), 0), nx - 1)
+        iy = min(max(np.int64((pos[i, 1] - lo[1]) / h), 0), ny - 1)
+        iz = min(max(np.int64((pos[i, 2] - lo[2]) / h), 0), nz - 1)
+        c = ix + nx * (iy + ny * iz)
+        cid[i] = c
+        start[c + 1] += 1
+    for c in range(ncell):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    perm = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        c = cid[i]
+        perm[fill[c]] = i
+        fill[c] += 1
+    spos = np.empty((3, n))  # struct of arrays: x, y, z rows
+    sreach = np.empty(n)
+    scid = np.empty(n, dtype=np.int64)
+    for t in range(n):
+        i = perm[t]
+        sreach[t] = reach[i]
+        scid[t] = cid[i]
+        for a in range(3):
+            spos[a, t] = pos[i, a]
+    return perm, spos, sreach, scid, start
+
+
+@njit(cache=True, inline="always")
+def _row_range(i, scid, start, nx, ny, nz, dy, dz, s, own):
+    """Sorted-slot range [a, b) of the cells dx in -s..s (own row: after slot i) of a row."""
+    c = scid[i]
+    cx = c % nx
+    cy = (c // nx) % ny
+    cz = c // (nx * ny)
+    y = cy + dy
+    z = cz + dz
+    if y < 0 or y >= ny or z < 0 or z >= nz:
+        return 0, 0
+    xhi = min(cx + s, nx - 1)
+    row = nx * (y + ny * z)
+    if own:
+        return i + 1, start[row + xhi + 1]
+    xlo = max(cx - s, 0)
+    return start[row + xlo], start[row + xhi + 1]
+
+
+@njit(cache=True)
+def _dense_visit(i, spos, sreach, scid, start, nx, ny, nz, h, rmax, out, base, write):
+    ri = sreach[i]
+    s = np.int64(np.ceil((ri + rmax) / h))
+    px, py, pz = spos[0], spos[1], spos[2]
+    xi, yi, zi = px[i], py[i], pz[i]
+    count = 0
+    for dz in range(0, s + 1):
+        for dy in range(-s, s + 1):
+            if dz == 0 and dy < 0:
+                continue
+            a, b = _row_range(i, scid, start, nx, ny, nz, dy, dz, s, dz == 0 and dy == 0)
+            if not write:
+                count += max(b - a, 0)
+                continue
+            for j in range(a, b):
+                ex = px[j] - xi
+                ey = py[j] - yi
+                ez = pz[j] - zi
+                lim = ri + sreach[j]
+                # branch-free: always write, advance only on a hit (out has room: bound)
+                out[base + count] = j
+                count += np.int64(ex * ex + ey * ey + ez * ez < lim * lim)
+    return count
+
+
+@njit(cache=True, parallel=True)
+def _dense_csr(pos, reach, h, lo, nx, ny, nz):
+    n = pos.shape[0]
+    perm, spos, sreach, scid, start = _dense_sort(pos, reach, h, lo, nx, ny, nz)
+    rmax = 0.0
+    for i in range(n):
+        rmax = max(rmax, sreach[i])
+    bound = np.zeros(n + 1, dtype=np.int64)
+    dummy = np.empty(1, dtype=np.int64)
+    for i in prange(n):
+        bound[i + 1] = _dense_visit(i, spos, sreach, scid, start, nx, ny, nz, h, rmax,
+                                    dummy, 0, False)
+    for i in range(n):
+        bound[i + 1] += bound[i]
+    tmp = np.empty(bound[n], dtype=np.int64)
+    counts = np.zeros(n + 1, dtype=np.int64)
+    for i in prange(n):
+        counts[i + 1] = _dense_visit(i, spos, sreach, scid, start, nx, ny, nz, h, rmax,
+                                     tmp, bound[i], True)
+    for i in range(n):
+        counts[i + 1] += counts[i]
+    nbr = np.empty(counts[n], dtype=np.int64)
+    for i in prange(n):
+        k = counts[i + 1] - counts[i]
+        for t in range(k):
+            nbr[counts[i] + t] = tmp[bound[i] + t]
+    return perm, counts, nbr
+
+
+@njit(cache=True)
+def _to_original(perm, offsets, nbr):
+    """Map a sorted-space half list to original indices, each pair as (min, max), CSR by min."""
+    n = perm.shape[0]
+    m = nbr.shape[0]
+    lo = np.empty(m, dtype=np.int64)
+    hi = np.empty(m, dtype=np.int64)
+    counts = np.zeros(n + 1, dtype=np.int64)
+    for a in range(n):
+        pa = perm[a]
+        for s in range(offsets[a], offsets[a + 1]):
+            pb = perm[nbr[s]]
+            if pa < pb:
+                lo[s], hi[s] = pa, pb
+            else:
+                lo[s], hi[s] = pb, pa
+            counts[lo[s] + 1] += 1
+    for i in range(n):
+        counts[i + 1] += counts[i]
+    fill = counts[:-1].copy()
+    out = np.empty(m, dtype=np.int64)
+    for s in range(m):
+        out[fill[lo[s]]] = hi[s]
+        fill[lo[s]] += 1
+    return counts, out
 
 
 def _validate(positions, sizes):
@@ -132,30 +310,49 @@ def _validate(positions, sizes):
     return pos, sz
 
 
-def half_list(positions, sizes, cutoff: float, skin: float = 0.0):
-    """Half neighbor list in CSR form.
+def sorted_half_list(positions, sizes, cutoff: float, skin: float = 0.0,
+                     force_hash: bool = False):
+    """Half neighbor list over the particles reordered by cell.
 
     Args:
         positions: (N, 3) centers.
         sizes: (N,) sizes.
         cutoff: neighbors within cutoff * r(s_a, s_b) ...
         skin: ... plus this absolute distance.
+        force_hash: use the hashed cells even where a dense grid would fit (tests).
+
+    Returns:
+        (perm (N,), offsets (N+1,), neighbors (M,)) int64: sorted slot t holds particle
+        perm[t]; the neighbors of slot t are the slots ``neighbors[offsets[t]:offsets[t+1]]``
+        (each pair once).
+    """
+    pos, sz = _validate(positions, sizes)
+    n = pos.shape[0]
+    if not (np.isfinite(cutoff) and cutoff > 0) or not (np.isfinite(skin) and skin >= 0):
+        raise ValidationError(f"cutoff must be > 0 and skin >= 0, got {cutoff}, {skin}")
+    if n == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    reach = 0.5 * (cutoff * R11 * sz + skin)
+    h = 2.0 * reach.min() / _SUBDIV
+    lo = pos.min(axis=0)
+    dims = np.floor((pos.max(axis=0) - lo) / h).astype(np.int64) + 1
+    if not force_hash and float(np.prod(dims.astype(np.float64))) <= max(8.0 * _SUBDIV ** 3 * n, 65536.0):
+        return _dense_csr(pos, reach, h, lo, int(dims[0]), int(dims[1]), int(dims[2]))
+    nbuckets = 1 << max(4, int(np.ceil(np.log2(2 * n))))
+    return _sorted_csr(pos, reach, 2.0 * reach.min(), nbuckets)
+
+
+def half_list(positions, sizes, cutoff: float, skin: float = 0.0):
+    """Half neighbor list in CSR form, in the particles' own order.
 
     Returns:
         (offsets (N+1,), neighbors (M,)) int64: the neighbors j > i of particle i are
         ``neighbors[offsets[i]:offsets[i+1]]``.
     """
-    pos, sz = _validate(positions, sizes)
-    n = pos.shape[0]
-    if n == 0:
-        return np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    if not (np.isfinite(cutoff) and cutoff > 0) or not (np.isfinite(skin) and skin >= 0):
-        raise ValidationError(f"cutoff must be > 0 and skin >= 0, got {cutoff}, {skin}")
-    # reach_a + reach_b = cutoff * r11 * (s_a + s_b) / 2 + skin
-    reach = 0.5 * (cutoff * R11 * sz + skin)
-    h = 2.0 * reach.min()
-    nbuckets = 1 << max(4, int(np.ceil(np.log2(2 * n))))
-    return _csr_pairs(pos, reach, h, nbuckets)
+    perm, offsets, nbr = sorted_half_list(positions, sizes, cutoff, skin)
+    if perm.size == 0:
+        return offsets, nbr
+    return _to_original(perm, offsets, nbr)
 
 
 def neighbor_pairs(positions, sizes=None, cutoff: float = 3.0) -> np.ndarray:
@@ -167,7 +364,7 @@ def neighbor_pairs(positions, sizes=None, cutoff: float = 3.0) -> np.ndarray:
         cutoff: multiple of the natural spacing r(s_i, s_j) = r(1,1)(s_i + s_j)/2.
 
     Returns:
-        (M, 2) int64 array of pairs (i, j), i < j, sorted by i then by search order.
+        (M, 2) int64 array of pairs (i, j), i < j, grouped by i in increasing order.
     """
     offsets, nbr = half_list(positions, sizes, cutoff, 0.0)
     i = np.repeat(np.arange(len(offsets) - 1, dtype=np.int64), np.diff(offsets))
@@ -175,20 +372,21 @@ def neighbor_pairs(positions, sizes=None, cutoff: float = 3.0) -> np.ndarray:
 
 
 class NeighborList:
-    """A half neighbor list with a skin, rebuilt only when needed.
+    """A cell-sorted half neighbor list with a skin, rebuilt only when needed.
 
     ``update(positions, sizes)`` rebuilds when the particle count or sizes changed, or
     some particle moved more than skin/2 since the last build (then no pair can have
     come within the cutoff unseen).
 
     Attributes:
-        offsets, neighbors: the CSR half list (see ``half_list``).
+        perm, offsets, neighbors: the list in sorted space (see ``sorted_half_list``).
         builds: how many times it was rebuilt.
     """
 
     def __init__(self, cutoff: float, skin: float):
         self.cutoff = float(cutoff)
         self.skin = float(skin)
+        self.perm = np.zeros(0, dtype=np.int64)
         self.offsets = np.zeros(1, dtype=np.int64)
         self.neighbors = np.zeros(0, dtype=np.int64)
         self._ref = np.zeros((0, 3))
@@ -204,7 +402,8 @@ class NeighborList:
         if (positions.shape == self._ref.shape and np.array_equal(sizes, self._sizes)
                 and _max_disp2(positions, self._ref) <= (0.5 * self.skin) ** 2):
             return False
-        self.offsets, self.neighbors = half_list(positions, sizes, self.cutoff, self.skin)
+        self.perm, self.offsets, self.neighbors = sorted_half_list(positions, sizes,
+                                                                   self.cutoff, self.skin)
         self._ref = positions.copy()
         self._sizes = sizes.copy()
         self.builds += 1

@@ -31,7 +31,7 @@ from numba import njit, prange
 
 from ..params import Params
 from ..system import R11, ParticleSystem
-from .neighbors import half_list
+from .neighbors import sorted_half_list
 
 # indices into the coefficient vector the kernels take
 _C_LJ, _C_P, _C_N, _C_C, _A, _B, _N, _M, _INV2S2, _CAP, _CUT, _SHIFT, _FAST = range(13)
@@ -47,82 +47,20 @@ def coefficients(params: Params) -> np.ndarray:
                      params.cutoff * R11, shift, fast], dtype=np.float64)
 
 
-@njit(cache=True, inline="always", fastmath=False)
-def _pair(i, j, pos, nrm, sz, ori, c, out):
-    """Energy of pair (i, j) and its gradients; returns energy, fills out (9,):
-
-    out[0:3] = force on i (= -force on j), out[3:6] = force on n_i, out[6:9] = force on n_j.
-    Returns NaN-free 0.0 energy and zero out when the pair is beyond the cutoff (flag in
-    the return tuple).
-    """
-    rx = pos[j, 0] - pos[i, 0]
-    ry = pos[j, 1] - pos[i, 1]
-    rz = pos[j, 2] - pos[i, 2]
-    d2 = rx * rx + ry * ry + rz * rz
-    k = 0.5 * (sz[i] + sz[j])
-    rc = c[_CUT] * k
-    if d2 >= rc * rc or d2 == 0.0:
-        return 0.0, False
-    d = math.sqrt(d2)
-    if c[_FAST] == 1.0:
-        x = k * k / d2
-        tm = x * x * x
-        tn = tm * tm
-    else:
-        tn = (k / d) ** c[_N]
-        tm = (k / d) ** c[_M]
-    e = c[_C_LJ] * (c[_B] * tn - c[_A] * tm - c[_SHIFT])
-    # dE/dd / d for LJ: then dE/dr = that * r
-    g = c[_C_LJ] * (-c[_N] * c[_B] * tn + c[_M] * c[_A] * tm) / d2
-    gx = g * rx
-    gy = g * ry
-    gz = g * rz
-    for t in range(3, 9):
-        out[t] = 0.0
-    if ori[i] and ori[j]:
-        k2 = k * k
-        psi = math.exp(-d2 / k2 * c[_INV2S2])
-        dpsi = -2.0 * c[_INV2S2] / k2 * psi  # dpsi/dr = dpsi * r
-        nix, niy, niz = nrm[i, 0], nrm[i, 1], nrm[i, 2]
-        njx, njy, njz = nrm[j, 0], nrm[j, 1], nrm[j, 2]
-        ai = nix * rx + niy * ry + niz * rz
-        aj = njx * rx + njy * ry + njz * rz
-        dnx, dny, dnz = nix - njx, niy - njy, niz - njz
-        snx, sny, snz = nix + njx, niy + njy, niz + njz
-        cc = snx * rx + sny * ry + snz * rz
-        cp, cn, ccw = c[_C_P], c[_C_N], c[_C_C]
-        eo = cp * (ai * ai + aj * aj) + cn * (dnx * dnx + dny * dny + dnz * dnz) + ccw * cc * cc
-        e += eo * psi
-        w = eo * dpsi
-        p2 = 2.0 * psi
-        gx += p2 * (cp * (ai * nix + aj * njx) + ccw * cc * snx) + w * rx
-        gy += p2 * (cp * (ai * niy + aj * njy) + ccw * cc * sny) + w * ry
-        gz += p2 * (cp * (ai * niz + aj * njz) + ccw * cc * snz) + w * rz
-        # -dE/dn_i and -dE/dn_j
-        out[3] = -p2 * ((cp * ai + ccw * cc) * rx + cn * dnx)
-        out[4] = -p2 * ((cp * ai + ccw * cc) * ry + cn * dny)
-        out[5] = -p2 * ((cp * ai + ccw * cc) * rz + cn * dnz)
-        out[6] = -p2 * ((cp * aj + ccw * cc) * rx - cn * dnx)
-        out[7] = -p2 * ((cp * aj + ccw * cc) * ry - cn * dny)
-        out[8] = -p2 * ((cp * aj + ccw * cc) * rz - cn * dnz)
-    gm2 = gx * gx + gy * gy + gz * gz
-    cap = c[_CAP]
-    if gm2 > cap * cap:
-        s = cap / math.sqrt(gm2)
-        gx *= s
-        gy *= s
-        gz *= s
-    out[0] = gx
-    out[1] = gy
-    out[2] = gz
-    return e, True
-
-
 @njit(cache=True, parallel=True)
 def _accumulate(pos, nrm, sz, ori, offsets, nbr, c, bounds, fbuf, gbuf, ebuf):
-    """Sum pair forces into per-chunk buffers; chunk t owns particles bounds[t]..bounds[t+1]."""
+    """Sum pair energies and forces into per-chunk buffers.
+
+    Chunk t owns the pairs of particles bounds[t]..bounds[t+1] and writes only its own
+    buffers fbuf[t] (positions) and gbuf[t] (normals), so no two threads write the
+    same memory. See the module docstring for the energy; the gradients are written out
+    term by term below.
+    """
     nchunks = bounds.shape[0] - 1
     n = pos.shape[0]
+    c_lj, cp, cn, ccw = c[_C_LJ], c[_C_P], c[_C_N], c[_C_C]
+    lj_a, lj_b, lj_n, lj_m = c[_A], c[_B], c[_N], c[_M]
+    inv2s2, cap, cut, shift, fast = c[_INV2S2], c[_CAP], c[_CUT], c[_SHIFT], c[_FAST] == 1.0
     for t in prange(nchunks):
         f = fbuf[t]
         gn = gbuf[t]
@@ -130,35 +68,118 @@ def _accumulate(pos, nrm, sz, ori, offsets, nbr, c, bounds, fbuf, gbuf, ebuf):
             for a in range(3):
                 f[q, a] = 0.0
                 gn[q, a] = 0.0
-        out = np.empty(9)
         e = 0.0
         for i in range(bounds[t], bounds[t + 1]):
+            xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+            nix, niy, niz = nrm[i, 0], nrm[i, 1], nrm[i, 2]
+            si = sz[i]
+            oi = ori[i]
+            fix = fiy = fiz = 0.0
+            gix = giy = giz = 0.0
             for s in range(offsets[i], offsets[i + 1]):
                 j = nbr[s]
-                eij, hit = _pair(i, j, pos, nrm, sz, ori, c, out)
-                if not hit:
+                rx = pos[j, 0] - xi
+                ry = pos[j, 1] - yi
+                rz = pos[j, 2] - zi
+                d2 = rx * rx + ry * ry + rz * rz
+                k = 0.5 * (si + sz[j])
+                rc = cut * k
+                if d2 >= rc * rc or d2 == 0.0:
                     continue
-                e += eij
-                for a in range(3):
-                    f[i, a] += out[a]
-                    f[j, a] -= out[a]
-                    gn[i, a] += out[3 + a]
-                    gn[j, a] += out[6 + a]
+                k2 = k * k
+                if fast:
+                    x = k2 / d2
+                    tm = x * x * x
+                    tn = tm * tm
+                else:
+                    d = math.sqrt(d2)
+                    tn = (k / d) ** lj_n
+                    tm = (k / d) ** lj_m
+                e += c_lj * (lj_b * tn - lj_a * tm - shift)
+                # dE/dr = g * r for LJ
+                g = c_lj * (-lj_n * lj_b * tn + lj_m * lj_a * tm) / d2
+                gx = g * rx
+                gy = g * ry
+                gz = g * rz
+                if oi and ori[j]:
+                    psi = math.exp(-d2 / k2 * inv2s2)
+                    dpsi = -2.0 * inv2s2 / k2 * psi  # dpsi/dr = dpsi * r
+                    njx, njy, njz = nrm[j, 0], nrm[j, 1], nrm[j, 2]
+                    ai = nix * rx + niy * ry + niz * rz
+                    aj = njx * rx + njy * ry + njz * rz
+                    dnx, dny, dnz = nix - njx, niy - njy, niz - njz
+                    snx, sny, snz = nix + njx, niy + njy, niz + njz
+                    cc = snx * rx + sny * ry + snz * rz
+                    eo = (cp * (ai * ai + aj * aj) + cn * (dnx * dnx + dny * dny + dnz * dnz)
+                          + ccw * cc * cc)
+                    e += eo * psi
+                    w = eo * dpsi
+                    p2 = 2.0 * psi
+                    gx += p2 * (cp * (ai * nix + aj * njx) + ccw * cc * snx) + w * rx
+                    gy += p2 * (cp * (ai * niy + aj * njy) + ccw * cc * sny) + w * ry
+                    gz += p2 * (cp * (ai * niz + aj * njz) + ccw * cc * snz) + w * rz
+                    # forces on the normals: -dE/dn_i, -dE/dn_j
+                    ui = p2 * (cp * ai + ccw * cc)
+                    uj = p2 * (cp * aj + ccw * cc)
+                    vn = p2 * cn
+                    gix -= ui * rx + vn * dnx
+                    giy -= ui * ry + vn * dny
+                    giz -= ui * rz + vn * dnz
+                    gn[j, 0] -= uj * rx - vn * dnx
+                    gn[j, 1] -= uj * ry - vn * dny
+                    gn[j, 2] -= uj * rz - vn * dnz
+                gm2 = gx * gx + gy * gy + gz * gz
+                if gm2 > cap * cap:
+                    sc = cap / math.sqrt(gm2)
+                    gx *= sc
+                    gy *= sc
+                    gz *= sc
+                fix += gx
+                fiy += gy
+                fiz += gz
+                f[j, 0] -= gx
+                f[j, 1] -= gy
+                f[j, 2] -= gz
+            f[i, 0] += fix
+            f[i, 1] += fiy
+            f[i, 2] += fiz
+            gn[i, 0] += gix
+            gn[i, 1] += giy
+            gn[i, 2] += giz
         ebuf[t] = e
 
 
 @njit(cache=True, parallel=True)
-def _reduce(fbuf, gbuf, f, g):
+def _reduce(fbuf, gbuf, perm, f, g):
+    """f[perm[q]] = sum over chunks of fbuf[:, q] (and the same for g)."""
     nchunks = fbuf.shape[0]
     for q in prange(f.shape[0]):
+        i = perm[q]
         for a in range(3):
             sf = 0.0
             sg = 0.0
             for t in range(nchunks):
                 sf += fbuf[t, q, a]
                 sg += gbuf[t, q, a]
-            f[q, a] = sf
-            g[q, a] = sg
+            f[i, a] = sf
+            g[i, a] = sg
+
+
+@njit(cache=True, parallel=True)
+def _gather(perm, pos, nrm, sz, ori):
+    n = perm.shape[0]
+    spos = np.empty((n, 3))
+    snrm = np.empty((n, 3))
+    ssz = np.empty(n)
+    sori = np.empty(n, dtype=np.bool_)
+    for q in prange(n):
+        i = perm[q]
+        for a in range(3):
+            spos[q, a] = pos[i, a]
+            snrm[q, a] = nrm[i, a]
+        ssz[q] = sz[i]
+        sori[q] = ori[i]
+    return spos, snrm, ssz, sori
 
 
 class ForceWorkspace:
@@ -184,21 +205,21 @@ def _chunk_bounds(offsets: np.ndarray, nchunks: int) -> np.ndarray:
     return np.clip(np.maximum.accumulate(b), 0, n)
 
 
-def pair_forces(positions, normals, sizes, oriented, offsets, neighbors, coef,
+def pair_forces(positions, normals, sizes, oriented, perm, offsets, neighbors, coef,
                 workspace: ForceWorkspace | None = None):
-    """Energy and forces over a CSR half neighbor list.
+    """Energy and forces over a cell-sorted half neighbor list.
 
     Args:
         positions, normals: (N, 3) float64.
         sizes: (N,) float64.
         oriented: (N,) bool.
-        offsets, neighbors: CSR half list (``neighbors.half_list``); pairs beyond the
-            cutoff are skipped, so a list with a skin is fine.
+        perm, offsets, neighbors: the list from ``neighbors.sorted_half_list``; pairs
+            beyond the cutoff are skipped, so a list with a skin is fine.
         coef: ``coefficients(params)``.
         workspace: optional reusable buffers.
 
     Returns:
-        (energy float, f_pos (N,3), f_normal (N,3)).
+        (energy float, f_pos (N,3), f_normal (N,3)) in the particles' own order.
     """
     n = positions.shape[0]
     nchunks = max(1, min(numba.get_num_threads(), n))
@@ -206,19 +227,19 @@ def pair_forces(positions, normals, sizes, oriented, offsets, neighbors, coef,
     fbuf, gbuf = ws.buffers(nchunks, n)
     ebuf = np.zeros(nchunks)
     bounds = _chunk_bounds(offsets, nchunks)
-    _accumulate(positions, normals, sizes, oriented, offsets, neighbors, coef, bounds,
-                fbuf, gbuf, ebuf)
+    spos, snrm, ssz, sori = _gather(perm, positions, normals, sizes, oriented)
+    _accumulate(spos, snrm, ssz, sori, offsets, neighbors, coef, bounds, fbuf, gbuf, ebuf)
     f = np.empty((n, 3))
     g = np.empty((n, 3))
-    _reduce(fbuf, gbuf, f, g)
+    _reduce(fbuf, gbuf, perm, f, g)
     return float(ebuf.sum()), f, g
 
 
 def _evaluate(system: ParticleSystem, params: Params | None):
     params = params or Params()
-    offsets, nbr = half_list(system.positions, system.sizes, params.cutoff, 0.0)
+    perm, offsets, nbr = sorted_half_list(system.positions, system.sizes, params.cutoff, 0.0)
     return pair_forces(system.positions, system.normals, system.sizes, system.oriented,
-                       offsets, nbr, coefficients(params))
+                       perm, offsets, nbr, coefficients(params))
 
 
 def energy(system: ParticleSystem, params: Params | None = None) -> float:

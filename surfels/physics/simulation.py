@@ -139,7 +139,7 @@ class Simulation:
         nl.update(pos, sz)
         if self._coef_for is not self.params:
             self._coef, self._coef_for = coefficients(self.params), self.params
-        return pair_forces(pos, s.normals, sz, s.oriented, nl.offsets, nl.neighbors,
+        return pair_forces(pos, s.normals, sz, s.oriented, nl.perm, nl.offsets, nl.neighbors,
                            self._coef, self._ws)
 
     def step(self, n: int = 1, callback: Callable[[int, int], None] | None = None) -> None:

@@ -71,3 +71,27 @@ def test_degenerate_inputs():
         sf.neighbor_pairs(np.zeros((3, 2)))
     with pytest.raises(sf.ValidationError):
         sf.neighbor_pairs(np.zeros((3, 3)), sizes=[1, 0, 1])
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_dense_grid_and_hashed_cells_agree(seed):
+    from surfels.physics.neighbors import sorted_half_list
+
+    rng = np.random.default_rng(seed)
+    pos = np.concatenate([rng.uniform(0, 20, (200, 3)), rng.uniform(0, 20, (200, 3)) + 1e4])
+    sizes = rng.uniform(1, 4, 400)
+
+    def pairs(**kw):
+        perm, off, nbr = sorted_half_list(pos, sizes, 2.5, 0.3, **kw)
+        i = perm[np.repeat(np.arange(400), np.diff(off))]
+        j = perm[nbr]
+        return set(zip(np.minimum(i, j).tolist(), np.maximum(i, j).tolist()))
+
+    hashed = pairs(force_hash=True)  # two clusters far apart: the dense grid would be huge
+    assert hashed == pairs() == brute_force(pos, sizes, 2.5, 0.3)
+    compact = pos[:200]
+    perm, off, nbr = sorted_half_list(compact, sizes[:200], 2.5, 0.3)
+    i = perm[np.repeat(np.arange(200), np.diff(off))]
+    j = perm[nbr]
+    got = set(zip(np.minimum(i, j).tolist(), np.maximum(i, j).tolist()))
+    assert got == brute_force(compact, sizes[:200], 2.5, 0.3)

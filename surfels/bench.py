@@ -1,0 +1,90 @@
+"""Physics benchmark: steps/s and pair interactions/s of Simulation.step, and the neighbor
+build against scipy's cKDTree on the same points (run by ``surfels bench`` and
+``benchmarks/bench_physics.py``). Figures only; nothing here is a test."""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def _sphere_for(n: int):
+    from .shapes import rest_spacing, sphere
+
+    a = rest_spacing()
+    radius = np.sqrt(n * np.sqrt(3) / 2 * a * a / (4 * np.pi))
+    return sphere(radius, relax_steps=0)
+
+
+def _time(fn, repeat: int = 3) -> float:
+    best = float("inf")
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        best = min(best, time.perf_counter() - t)
+    return best
+
+
+def neighbor_build_vs_ckdtree(system, cutoff: float = 3.0) -> dict:
+    """Time our half-list build and cKDTree build + query_pairs at the same radius."""
+    from scipy.spatial import cKDTree
+
+    from .physics.neighbors import sorted_half_list as half_list
+    from .system import R11
+
+    pos, sz = system.positions, system.sizes
+    half_list(pos, sz, cutoff, 0.0)  # compile
+    ours = _time(lambda: half_list(pos, sz, cutoff, 0.0))
+    radius = cutoff * R11 * float(sz.max())
+    ref = _time(lambda: cKDTree(pos).query_pairs(radius, output_type="ndarray"), repeat=2)
+    return {"ours_s": ours, "ckdtree_s": ref, "speedup": ref / ours}
+
+
+def step_rate(system, steps: int) -> dict:
+    """Steps/s and unique pairs/s of full Simulation steps (forces + integration + lists)."""
+    from .physics.simulation import Simulation
+
+    sim = Simulation(system)
+    rng = np.random.default_rng(0)
+    system.velocities += rng.normal(0, 0.05, system.velocities.shape)  # keep lists rebuilding
+    sim.step(3)  # compile and build
+    builds0 = sim.neighbor_list.builds
+    t = time.perf_counter()
+    sim.step(steps)
+    dt = time.perf_counter() - t
+    offsets = sim.neighbor_list.offsets
+    pairs_in_list = int(offsets[-1])
+    return {"steps_per_s": steps / dt, "pairs_in_list": pairs_in_list,
+            "pairs_per_s": pairs_in_list * steps / dt, "rebuilds": sim.neighbor_list.builds - builds0}
+
+
+def run_physics_benchmark(sizes, steps: int, threads) -> list[dict]:
+    """Print and return the figures for each size and thread count."""
+    import numba
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console()
+    rows = []
+    table = Table(title="surfels physics benchmark (sphere of N size-1 particles)")
+    for col in ("N", "threads", "steps/s", "M pairs/s", "list pairs", "rebuilds",
+                "nbr build ms", "cKDTree ms", "speedup"):
+        table.add_column(col, justify="right")
+    max_threads = numba.config.NUMBA_NUM_THREADS
+    for n in sizes:
+        system = _sphere_for(n)
+        for th in threads:
+            numba.set_num_threads(min(th, max_threads))
+            nb = neighbor_build_vs_ckdtree(system)
+            k = steps if n <= 200_000 else max(3, steps // 5)
+            sr = step_rate(system.copy(), k)
+            row = {"n": system.n, "threads": th, **sr, **nb}
+            rows.append(row)
+            table.add_row(f"{system.n:,}", str(th), f"{sr['steps_per_s']:.1f}",
+                          f"{sr['pairs_per_s'] / 1e6:.1f}", f"{sr['pairs_in_list']:,}",
+                          str(sr["rebuilds"]), f"{nb['ours_s'] * 1e3:.1f}",
+                          f"{nb['ckdtree_s'] * 1e3:.1f}", f"{nb['speedup']:.2f}x")
+    numba.set_num_threads(max_threads)
+    console.print(table)
+    return rows
