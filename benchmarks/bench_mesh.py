@@ -3,7 +3,8 @@
 Triangulates spheres of 10k..100k particles (positions jittered by 0.05 rad so the
 closing passes have work to do), reports the time of each stage and of the whole
 ``surfels.triangulate``, the time per particle, the ratio of the largest to the
-smallest run against the particle ratio, and the same-process reference: scipy's
+smallest run (process CPU time, robust on a shared machine) against the particle
+ratio, and the same-process reference: scipy's
 ConvexHull (qhull) on the same points, which for points on a sphere is their Delaunay
 surface triangulation.
 
@@ -31,12 +32,12 @@ def sphere_of(n: int, seed: int = 0):
     return s
 
 
-def best_of(fn, repeat: int):
+def best_of(fn, repeat: int, clock=time.perf_counter):
     best, out = float("inf"), None
     for _ in range(repeat):
-        t = time.perf_counter()
+        t = clock()
         out = fn()
-        best = min(best, time.perf_counter() - t)
+        best = min(best, clock() - t)
     return best, out
 
 
@@ -52,11 +53,12 @@ def run(sizes, threads: int, repeat: int) -> dict:
     surfels.triangulate(sphere_of(500))  # compile / load the numba cache
     rows = {}
     print(f"triangulate, {threads} thread(s), best of {repeat}")
-    print(f"{'N':>8} {'faces':>8} {'total s':>8} {'us/part':>8} {'cand s':>7} {'select':>7} "
-          f"{'3-cyc':>7} {'close':>7} {'holes':>6} {'closed':>6} {'qhull s':>8}")
+    print(f"{'N':>8} {'faces':>8} {'wall s':>8} {'cpu s':>8} {'cpu us/p':>8} {'cand s':>7} "
+          f"{'select':>7} {'3-cyc':>7} {'close':>7} {'holes':>6} {'closed':>6} {'qhull s':>8}")
     for n in sizes:
         s = sphere_of(n)
-        t_total, mesh = best_of(lambda: surfels.triangulate(s), repeat)
+        t_wall, mesh = best_of(lambda: surfels.triangulate(s), repeat)
+        t_total, _ = best_of(lambda: surfels.triangulate(s), repeat, time.process_time)
         q = surfels.mesh_quality(mesh)
         pos, nrm = s.positions, s.normals
         t_c, (tri, sc) = best_of(lambda: candidate_triangles(pos, nrm, s.sizes), repeat)
@@ -65,13 +67,14 @@ def run(sizes, threads: int, repeat: int) -> dict:
         t_h, f3 = best_of(lambda: close_holes(f2, pos, nrm), repeat)
         t_q, _ = best_of(lambda: ConvexHull(pos), repeat)
         rows[s.n] = t_total
-        print(f"{s.n:>8} {q.faces:>8} {t_total:>8.3f} {1e6 * t_total / s.n:>8.2f} {t_c:>7.3f} "
+        print(f"{s.n:>8} {q.faces:>8} {t_wall:>8.3f} {t_total:>8.3f} {1e6 * t_total / s.n:>8.2f} "
+              f"{t_c:>7.3f} "
               f"{t_s:>7.3f} {t_3:>7.3f} {t_h:>7.3f} {mesh.info['hole_fills']:>6} "
               f"{str(q.watertight):>6} {t_q:>8.3f}")
     ns = sorted(rows)
     if len(ns) > 1:
         lo, hi = ns[0], ns[-1]
-        print(f"time ratio {hi}/{lo} particles = {rows[hi] / rows[lo]:.2f} "
+        print(f"cpu time ratio {hi}/{lo} particles = {rows[hi] / rows[lo]:.2f} "
               f"(particle ratio {hi / lo:.2f}; linear scaling gives the same)")
     return rows
 
