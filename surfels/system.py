@@ -68,12 +68,17 @@ def _as_vector(name: str, value, n: int, default, dtype) -> np.ndarray:
     return arr
 
 
-def normalize_rows(v: np.ndarray, name: str = "normals") -> np.ndarray:
-    """Return unit rows of v (N,3); raise if a row is (near) zero."""
+def normalize_rows(v: np.ndarray, name: str = "normals", tol: float = 0.0) -> np.ndarray:
+    """Return unit rows of v (N,3); raise if a row is (near) zero.
+
+    Rows whose length is already within ``tol`` of 1 are returned unchanged (so float32
+    data read from a file keeps its exact values and saves back bit for bit).
+    """
     norm = np.linalg.norm(v, axis=1)
     if np.any(norm < 1e-12):
         bad = int(np.argmax(norm < 1e-12))
         raise ValidationError(f"{name}: row {bad} is zero and has no direction")
+    norm[np.abs(norm - 1.0) <= tol] = 1.0
     return v / norm[:, None]
 
 
@@ -108,7 +113,7 @@ class ParticleSystem:
     def __post_init__(self):
         self.positions = _as_matrix("positions", self.positions, None)
         n = self.positions.shape[0]
-        self.normals = normalize_rows(_as_matrix("normals", self.normals, n))
+        self.normals = normalize_rows(_as_matrix("normals", self.normals, n), tol=1e-6)
         self.sizes = _as_vector("sizes", self.sizes, n, 1.0, np.float64)
         if not np.all(np.isfinite(self.sizes)) or np.any(self.sizes <= 0):
             raise ValidationError("sizes must be finite and > 0")
