@@ -20,3 +20,4 @@ from . import run  # noqa: E402,F401
 from . import mesh  # noqa: E402,F401
 from . import render  # noqa: E402,F401
 from . import morph  # noqa: E402,F401
+from . import demo  # noqa: E402,F401
