@@ -186,25 +186,28 @@ def select_manifold(tri: np.ndarray, score: np.ndarray, positions: np.ndarray,
     return tri[accepted]
 
 
-def boundary_half_edges(faces: np.ndarray, n: int) -> np.ndarray:
+def boundary_half_edges(faces: np.ndarray, n: int, return_faces: bool = False):
     """Directed edges (a, b) of the faces whose undirected edge lies in one face only.
 
     Args:
         faces: (F, 3) int faces.
         n: vertex count.
+        return_faces: also return the face each half-edge belongs to.
 
     Returns:
-        (B, 2) int64 half-edges, in the direction their one face runs them.
+        (B, 2) int64 half-edges, in the direction their one face runs them
+        [, (B,) int64 face indices].
     """
-    faces = np.asarray(faces, dtype=np.int64)
-    if faces.shape[0] == 0:
-        return np.zeros((0, 2), dtype=np.int64)
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     a = faces.ravel()
     b = np.roll(faces, -1, axis=1).ravel()
     keys = np.minimum(a, b) * np.int64(n) + np.maximum(a, b)
     _, inv, counts = np.unique(keys, return_inverse=True, return_counts=True)
     once = counts[inv] == 1
-    return np.stack([a[once], b[once]], axis=1)
+    he = np.stack([a[once], b[once]], axis=1)
+    if return_faces:
+        return he, np.flatnonzero(once) // 3
+    return he
 
 
 def _csr(src: np.ndarray, n: int):
@@ -215,17 +218,22 @@ def _csr(src: np.ndarray, n: int):
 
 
 @njit(cache=True)
-def _three_cycles(he, off, order):
-    """Directed 3-cycles a->b->c->a of half-edges, each once (a is the smallest)."""
+def _three_cycles(he, hface, off, order):
+    """Directed 3-cycles a->b->c->a of half-edges, each once (a is the smallest), except
+    the rim of a lone triangle (all three half-edges of one face)."""
     out = []
     for h in range(he.shape[0]):
         a, b = he[h, 0], he[h, 1]
+        if b < a:
+            continue
         for s in range(off[b], off[b + 1]):
-            c = he[order[s], 1]
-            if c == a or c == b:
+            g = order[s]
+            c = he[g, 1]
+            if c <= a or c == b:
                 continue
             for s2 in range(off[c], off[c + 1]):
-                if he[order[s2], 1] == a and a < b and a < c:
+                k = order[s2]
+                if he[k, 1] == a and not (hface[h] == hface[g] and hface[g] == hface[k]):
                     out.append((a, c, b))
     res = np.empty((len(out), 3), dtype=np.int64)
     for i in range(len(out)):
@@ -287,11 +295,11 @@ def fill_three_cycles(faces: np.ndarray, positions: np.ndarray, normals: np.ndar
     """
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     n = positions.shape[0]
-    he = boundary_half_edges(faces, n)
+    he, hface = boundary_half_edges(faces, n, return_faces=True)
     if he.shape[0] < 3:
         return faces
     off, order = _csr(he[:, 0], n)
-    cand = _three_cycles(he, off, order)
+    cand = _three_cycles(he, hface, off, order)
     if cand.shape[0] == 0:
         return faces
     if manifold:

@@ -14,8 +14,8 @@ class MeshQuality:
     """Counts and topology of a triangle mesh.
 
     Attributes:
-        vertices, faces, edges: counts (vertices used by no face are counted, and each
-            forms its own component).
+        vertices, faces, edges: counts.
+        isolated_vertices: vertices no face uses (left out of components, Euler, genus).
         boundary_edges: edges in exactly one face.
         boundary_loops: connected chains of boundary edges.
         non_manifold_edges: edges in three or more faces.
@@ -23,7 +23,7 @@ class MeshQuality:
         inconsistent_edges: two-face edges that both faces run the same way.
         degenerate_faces: faces of zero area or with a repeated vertex.
         components: connected components (through shared vertices).
-        euler: V - E + F of the whole mesh.
+        euler: V - E + F of the whole mesh (used vertices).
         euler_per_component: V - E + F of each component (largest first).
         genus_per_component: (2 - chi - boundary loops) / 2 of each component.
         signed_volume_per_component: enclosed volume (> 0: normals point outwards;
@@ -34,6 +34,7 @@ class MeshQuality:
     """
 
     vertices: int
+    isolated_vertices: int
     faces: int
     edges: int
     boundary_edges: int
@@ -79,7 +80,8 @@ class MeshQuality:
 
     def __str__(self) -> str:
         rows = [
-            ("vertices", self.vertices), ("faces", self.faces), ("edges", self.edges),
+            ("vertices", self.vertices), ("isolated vertices", self.isolated_vertices),
+            ("faces", self.faces), ("edges", self.edges),
             ("boundary edges", self.boundary_edges), ("boundary loops", self.boundary_loops),
             ("non-manifold edges", self.non_manifold_edges),
             ("non-manifold vertices", self.non_manifold_vertices),
@@ -139,8 +141,20 @@ def mesh_quality(mesh: Mesh) -> MeshQuality:
     repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
     degenerate = int(np.sum(repeated | (area2 <= 1e-14)))
 
-    # components through shared vertices
-    ncomp, label = _components(nv, a, b) if nv else (0, np.zeros(0, dtype=np.int64))
+    # components through shared vertices, over the vertices faces use
+    used = np.zeros(nv, dtype=bool)
+    used[a] = True
+    n_isolated = int(nv - used.sum())
+    if nv:
+        _, raw = _components(nv, a, b)
+        # number the components faces touch 0..ncomp-1; isolated vertices get -1
+        ids = np.unique(raw[used])
+        ncomp = int(ids.size)
+        remap = np.full(int(raw.max()) + 1, -1, dtype=np.int64)
+        remap[ids] = np.arange(ncomp)
+        label = remap[raw]
+    else:
+        ncomp, label = 0, np.zeros(0, dtype=np.int64)
     # boundary loops: components of the boundary-edge graph
     be = uniq[boundary]
     ba, bb = be // n, be % n
@@ -154,7 +168,7 @@ def mesh_quality(mesh: Mesh) -> MeshQuality:
         loop_comp[blabel] = label[bverts]
         np.add.at(loops_of, loop_comp, 1)
     # Euler characteristic per component
-    vc = np.bincount(label, minlength=ncomp) if nv else np.zeros(0, dtype=np.int64)
+    vc = np.bincount(label[used], minlength=ncomp) if nv else np.zeros(0, dtype=np.int64)
     fc = np.bincount(label[f[:, 0]], minlength=ncomp) if nf else np.zeros(ncomp, dtype=np.int64)
     ec = np.bincount(label[uniq // n], minlength=ncomp) if ne else np.zeros(ncomp, dtype=np.int64)
     chi = vc - ec + fc
@@ -178,7 +192,8 @@ def mesh_quality(mesh: Mesh) -> MeshQuality:
         cosv = np.divide(cosv, ln, out=np.ones_like(cosv), where=ln > 0)
         dev = float(np.degrees(np.arccos(np.clip(cosv.min(), -1.0, 1.0))))
     return MeshQuality(
-        vertices=int(nv), faces=int(nf), edges=int(ne), boundary_edges=n_boundary,
+        vertices=int(nv), isolated_vertices=n_isolated, faces=int(nf), edges=int(ne),
+        boundary_edges=n_boundary,
         boundary_loops=n_loops, non_manifold_edges=n_nonmanifold,
         non_manifold_vertices=nm_vertices, inconsistent_edges=inconsistent,
         degenerate_faces=degenerate, components=int(ncomp), euler=int(chi.sum()),
@@ -215,6 +230,6 @@ def _non_manifold_vertices(f, inv, per_half, fid, nv) -> int:
     dst = np.concatenate([np.where(qa0, c0[q], c1[q]), np.where(qa0, c1[q], c0[q])])
     ncomp, label = _components(3 * nf, src, dst)
     corner_vertex = f.ravel()
-    pairs = np.unique(np.stack([corner_vertex, label], axis=1), axis=0)
-    fans = np.bincount(pairs[:, 0], minlength=nv)
+    pairs = np.unique(corner_vertex.astype(np.int64) * np.int64(ncomp) + label)
+    fans = np.bincount(pairs // np.int64(ncomp), minlength=nv)
     return int(np.sum(fans > 1))

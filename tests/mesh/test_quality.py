@@ -19,6 +19,8 @@ def test_tetrahedron_is_closed_genus_zero_and_outward():
     assert q.euler == 2 and q.genus_per_component == (0.0,)
     assert q.signed_volume_per_component[0] == pytest.approx(1 / 6)
     assert np.isnan(q.max_normal_deviation)  # no vertex normals given
+    q = mesh_quality(Mesh(np.vstack([TET_V, [[5.0, 5.0, 5.0]]]), TET_F))
+    assert q.isolated_vertices == 1 and q.components == 1 and q.euler == 2 and q.watertight
 
 
 def test_open_flipped_and_inside_out():

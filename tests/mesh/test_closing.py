@@ -1,0 +1,83 @@
+"""The closing passes on small hand-made configurations."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from surfels.mesh import Mesh, mesh_quality
+from surfels.mesh.closing import (boundary_half_edges, close_holes, fill_three_cycles,
+                                  select_manifold)
+
+UP = np.array([0.0, 0.0, 1.0])
+
+
+def hexagon(with_center=True):
+    ang = np.radians(np.arange(6) * 60.0)
+    ring = np.stack([np.cos(ang), np.sin(ang), np.zeros(6)], axis=1)
+    pos = np.vstack([ring, [[0.0, 0.0, 0.0]]]) if with_center else ring
+    return pos, np.tile(UP, (len(pos), 1))
+
+
+def test_overlapping_diagonals_keep_one_better_triangle_pair():
+    pos = np.array([[0, 0, 0], [1, 0, 0], [1, 1.05, 0], [0, 1, 0]], dtype=float)
+    nrm = np.tile(UP, (4, 1))
+    cand = np.array([[0, 1, 2], [0, 2, 3], [0, 1, 3], [1, 2, 3]])  # both diagonals
+    faces = select_manifold(cand, np.zeros(4), pos, nrm)
+    q = mesh_quality(Mesh(pos, faces))
+    assert len(faces) == 2 and q.non_manifold_edges == 0 and q.boundary_loops == 1
+    # a candidate running an edge the same way as an accepted face is refused
+    faces = select_manifold(np.array([[0, 1, 2], [0, 1, 3]]), np.zeros(2), pos, nrm)
+    assert len(faces) == 1
+
+
+def test_forced_faces_come_first_and_candidates_fit_around_them():
+    pos, nrm = hexagon()
+    fan = np.array([[6, i, (i + 1) % 6] for i in range(6)])
+    overlap = np.array([[0, 1, 2], [6, 0, 2]])
+    faces = select_manifold(overlap, np.zeros(2), pos, nrm, keep=fan[:3])
+    assert len(faces) == 3  # both candidates overlap the kept wedges
+    faces = select_manifold(fan[3:], np.zeros(3), pos, nrm, keep=fan[:3])
+    assert len(faces) == 6 and mesh_quality(Mesh(pos, faces)).euler == 1
+
+
+def disc():
+    """A hexagonal fan (centre 6, ring 0..5) inside an annulus to a bigger ring 7..12."""
+    pos, _ = hexagon()
+    pos = np.vstack([pos, 2.2 * pos[:6]])
+    inner, outer = np.arange(6), np.arange(7, 13)
+    ann = []
+    for i in range(6):
+        j = (i + 1) % 6
+        ann += [[inner[i], outer[i], outer[j]], [inner[i], outer[j], inner[j]]]
+    fan = [[6, i, (i + 1) % 6] for i in range(6)]
+    return pos, np.tile(UP, (len(pos), 1)), np.array(fan), np.array(ann), outer
+
+
+def test_three_cycle_pass_fills_a_missed_triangle_but_not_a_lone_one():
+    pos, nrm, fan, ann, _ = disc()
+    full = np.vstack([fan, ann])
+    out = fill_three_cycles(np.delete(full, 2, axis=0), pos, nrm)
+    assert len(out) == len(full)
+    assert {tuple(np.roll(f, -np.argmin(f))) for f in out.tolist()} == \
+        {tuple(np.roll(f, -np.argmin(f))) for f in full.tolist()}
+    q = mesh_quality(Mesh(pos, out))
+    assert q.boundary_loops == 1 and q.euler == 1 and q.inconsistent_edges == 0
+    assert len(fill_three_cycles(fan[:1], pos, nrm, manifold=False)) == 1
+
+
+def test_close_holes_fills_holes_not_rims():
+    ring_pos, ring_nrm, _, ann, outer = disc()
+    ring_pos = ring_pos.copy()
+    ring_pos[6] = [0.0, 0.0, 5.0]  # the centre particle is no part of the annulus
+    q0 = mesh_quality(Mesh(ring_pos, ann))
+    assert q0.boundary_loops == 2 and q0.euler == 0 and q0.inconsistent_edges == 0
+    closed = close_holes(ann, ring_pos, ring_nrm, max_edges=6)
+    q = mesh_quality(Mesh(ring_pos, closed))
+    assert len(closed) == len(ann) + 4  # the 6-gon hole in 4 triangles, the rim left open
+    assert q.boundary_loops == 1 and q.euler == 1 and q.inconsistent_edges == 0
+    assert set(boundary_half_edges(closed, len(ring_pos)).ravel()) == set(outer)
+    # too small a limit leaves the hole
+    assert len(close_holes(ann, ring_pos, ring_nrm, max_edges=5)) == len(ann)
+    # fill faces face the same way as the mesh
+    fn = Mesh(ring_pos, closed).face_normals()
+    assert np.all(fn[:, 2] > 0.99)
