@@ -16,7 +16,10 @@ see). Three passes fix that:
    clockwise about its particles' mean normal (a hole, not an outer rim) is filled by
    ear clipping in that plane, best-shaped ear first, never duplicating an edge.
 
-All three are numba kernels over flat arrays; the work is O(faces).
+:func:`surfels.mesh.triangulate` runs them in that order; where boundary edges remain
+it adds looser candidates (longer sides) with :func:`select_manifold` around the faces
+made so far (``keep``) and runs passes 2 and 3 again. All are numba kernels over flat
+arrays; the work is O(faces).
 """
 
 from __future__ import annotations

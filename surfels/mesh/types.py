@@ -13,7 +13,7 @@ from ..errors import ValidationError
 MESH_FORMATS = {".obj": "obj", ".ply": "ply", ".stl": "stl", ".off": "off"}
 
 
-@dataclass
+@dataclass(eq=False)
 class Mesh:
     """A triangle mesh.
 

@@ -122,7 +122,8 @@ def _brute_force_candidates(pos, nrm, sizes, side_factor=3.0, min_angle=25.0,
             angles = []
             for a in range(3):
                 u, v = p[(a + 1) % 3] - p[a], p[(a + 2) % 3] - p[a]
-                angles.append(math.degrees(math.acos(u @ v / np.linalg.norm(u) / np.linalg.norm(v))))
+                cos = u @ v / np.linalg.norm(u) / np.linalg.norm(v)
+                angles.append(math.degrees(math.acos(cos)))
             if min(angles) < min_angle or max(angles) > max_angle:
                 continue
             f = np.cross(p[1] - p[0], p[2] - p[0])
