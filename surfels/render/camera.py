@@ -238,7 +238,8 @@ class Camera:
         return math.degrees(math.asin(float(np.clip(d @ u / np.linalg.norm(d), -1, 1))))
 
     def set_view(self, azimuth: float, elevation: float, distance: float | None = None) -> "Camera":
-        """Put the eye at azimuth/elevation (degrees) around the target, same distance by default."""
+        """Put the eye at azimuth/elevation (degrees) around the target (same distance by
+        default)."""
         dist = self.distance if distance is None else float(distance)
         if not (np.isfinite(dist) and dist > 0):
             raise ValidationError(f"distance must be > 0, got {distance}")
