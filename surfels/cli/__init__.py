@@ -21,3 +21,4 @@ from . import mesh  # noqa: E402,F401
 from . import render  # noqa: E402,F401
 from . import morph  # noqa: E402,F401
 from . import demo  # noqa: E402,F401
+from . import ui  # noqa: E402,F401

@@ -1,0 +1,597 @@
+"""The web UI's server: a viser scene of the session's particle systems (thesis §6.1).
+
+One source of truth: every action the page takes (a menu button, a click, a tool
+moved by its gizmo, a console line) becomes script text run by ONE worker thread
+through ``Session.run_string`` under ``UIApp.lock``; it is echoed in the console and
+lands in ``Session.history`` (save it from File > Save history; it replays to the same
+state). Long commands (ANIMATE, MORPH, tool sweeps) report progress through the
+Session's progress factory; the UI's factory redraws the scene from inside the worker
+(so the arrays are consistent), at most ``max_rate`` times a second, and honours
+STOP / GO, which the page sends while a command runs (they bypass the queue).
+
+The scene: each system is one batched mesh of discs (a 16-gon, oriented by the
+normals, scaled by the radii), colored by system, the selection in yellow; the
+triangulated surface (``surfels.triangulate``) shaded or as wireframe when the
+Rendering folder says so.
+"""
+
+from __future__ import annotations
+
+import math
+import queue
+import threading
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ..errors import SurfelsError
+from ..session import Session
+from ..system import ParticleSystem
+from .console import Console
+from .picking import pick_in_systems, ray_plane
+
+__all__ = ["UIApp", "disc_geometry", "normals_to_wxyz", "SYSTEM_COLORS"]
+
+SYSTEM_COLORS = np.array([[90, 160, 255], [255, 130, 80], [110, 210, 120], [200, 120, 230],
+                          [240, 200, 90], [90, 220, 220], [230, 100, 150], [170, 170, 170]],
+                         dtype=np.uint8)
+SELECTED_COLOR = np.array([255, 235, 40], dtype=np.uint8)
+SPHERE_TOOLS = ("push sphere", "select sphere", "grow sphere", "clamp")
+TOOLS = ("none",) + SPHERE_TOOLS + ("knife",)
+
+
+def disc_geometry(segments: int = 16) -> tuple[np.ndarray, np.ndarray]:
+    """A unit disc in the xy plane facing +z: ((segments+1, 3) vertices, (segments, 3) faces)."""
+    a = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
+    v = np.zeros((segments + 1, 3), dtype=np.float32)
+    v[1:, 0], v[1:, 1] = np.cos(a), np.sin(a)
+    k = np.arange(segments)
+    f = np.stack([np.zeros(segments, dtype=np.int64), 1 + k, 1 + (k + 1) % segments], axis=1)
+    return v, f.astype(np.uint32)
+
+
+def normals_to_wxyz(normals: np.ndarray) -> np.ndarray:
+    """(N, 4) unit quaternions (w, x, y, z) turning +z onto each (N, 3) unit normal."""
+    n = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
+    # q = (1 + z.n, z x n) normalized: the half-way rotation; z x n = (-ny, nx, 0).
+    q = np.stack([1.0 + n[:, 2], -n[:, 1], n[:, 0], np.zeros(len(n))], axis=1)
+    norm = np.linalg.norm(q, axis=1)
+    flip = norm < 1e-6                                        # n = -z: half turn about x
+    q[flip] = (0.0, 1.0, 0.0, 0.0)
+    norm[flip] = 1.0
+    return (q / norm[:, None]).astype(np.float32)
+
+
+def _fmt(x: float) -> str:
+    """A number as script text that parses back to the same float."""
+    x = float(x)
+    return repr(0.0 if x == 0 else x)
+
+
+def _vec(v) -> str:
+    return " ".join(_fmt(c) for c in np.asarray(v, dtype=np.float64).reshape(3))
+
+
+class _LiveProgress:
+    """The Session progress reporter of the UI: redraws the scene and honours STOP / GO."""
+
+    def __init__(self, app: "UIApp", description: str, total: int):
+        self.app, self.description, self.total = app, description, total
+
+    def __enter__(self):
+        self.app._set_progress(self.description, 0, self.total)
+        return self
+
+    def __exit__(self, *exc):
+        self.app._set_progress(self.description, self.total, self.total, finished=True)
+        return False
+
+    def update(self, done: int) -> None:
+        """Called by the session after each step (in the worker thread, lock held)."""
+        app = self.app
+        app._run_interrupts()
+        while app.session.paused and not app._closing:
+            time.sleep(0.05)
+            app._run_interrupts()
+        now = time.perf_counter()
+        if now - app._last_live >= 1.0 / app.max_rate:
+            app._last_live = now
+            app.redraw(live=self.description)
+            app._set_progress(self.description, done, self.total)
+
+
+class UIApp:
+    """The interactive environment: a viser server over one Session.
+
+    Args:
+        session: the Session to drive (a new one by default).
+        host: interface to bind (127.0.0.1: this machine only).
+        port: TCP port (0: a free one).
+        max_rate: most scene redraws per second while a command runs.
+
+    Attributes:
+        session, lock, console, server: the pieces; ``url`` the page.
+        redraws: how many scene redraws happened (``redraw_times`` their times).
+        last_error: message of the last failed command ('' if none since).
+    """
+
+    def __init__(self, session: Session | None = None, host: str = "127.0.0.1", port: int = 8080,
+                 max_rate: float = 60.0):
+        import viser
+
+        if port == 0:
+            import socket
+
+            with socket.socket() as s:
+                s.bind((host, 0))
+                port = s.getsockname()[1]
+        self.console = Console()
+        self.session = session or Session()
+        self.session.stdout = self.console
+        self.session.progress_factory = lambda d, t: _LiveProgress(self, d, t)
+        self.session.ui = self
+        self.lock = threading.RLock()
+        self.max_rate = float(max_rate)
+        self.server = viser.ViserServer(host=host, port=port, verbose=False)
+        self.host, self.port = host, self.server.get_port()
+        self.url = f"http://{host}:{self.port}"
+        self.server.scene.set_up_direction("+z")
+        self.server.scene.add_light_ambient("/ambient", intensity=0.35)
+        self.redraws = 0
+        self.redraw_times: list[float] = []
+        self.last_error = ""
+        self._last_ok = True
+        self.show = "particles"          # particles | surface | all
+        self.wireframe = False
+        self._handles: dict[int, tuple] = {}
+        self._surfaces: dict[int, tuple] = {}
+        self._last_live = 0.0
+        self._jobs: queue.Queue = queue.Queue()
+        self._interrupts: queue.Queue = queue.Queue()
+        self._busy = threading.Event()
+        self._running_command = False
+        self._closing = False
+        # tools
+        self.tool = "none"
+        self.tool_radius = 3.0
+        self.tool_grow_size = 1.0
+        self.tool_steps_per_unit = 10.0
+        self.tool_pos = np.zeros(3)
+        self._tool_target: np.ndarray | None = None
+        self._tool_pending = False
+        self.drag_gain = 1.0
+        self.drag_steps = 20
+        self._drag_anchor: np.ndarray | None = None
+        self._drag_target: np.ndarray | None = None
+        self._drag_pending = False
+        # seed picking: None, or the step 0..3 of (source particle, its sweep point,
+        # destination particle, its sweep point)
+        self.seed_step: int | None = None
+        self._seed: list = []
+        self._sphere = self._gizmo = self._drag_gizmo = None
+        from .panels import build_panels
+
+        self.panels = build_panels(self)
+        self.server.scene.on_click()(lambda e: self._on_click(e, add=False))
+        self.server.scene.on_click(modifier="shift")(lambda e: self._on_click(e, add=True))
+        self.server.on_client_connect(self._on_connect)
+        self._worker = threading.Thread(target=self._work, name="surfels-ui-worker", daemon=True)
+        self._worker.start()
+        self.redraw()
+
+    # ------------------------------------------------------------ commands
+    def submit(self, text: str) -> None:
+        """Run script text through the session (queued; STOP / GO act at once)."""
+        text = str(text).strip()
+        if not text:
+            return
+        word = text.split()[0].upper() if text.split() else ""
+        if word in ("STOP", "GO") and len(text.split()) == 1 and self._running_command:
+            self.console.log(f"> {text}")
+            self._interrupts.put(text)
+            return
+        self._jobs.put(("text", text))
+
+    def call(self, fn: Callable[[], None]) -> None:
+        """Run ``fn()`` in the worker (under the lock, after the queued commands)."""
+        self._jobs.put(("call", fn))
+
+    def wait_idle(self, timeout: float = 60.0) -> bool:
+        """Wait until every queued job has run; False on timeout."""
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            if self._jobs.unfinished_tasks == 0:
+                return True
+            time.sleep(0.02)
+        return False
+
+    @property
+    def busy(self) -> bool:
+        """Whether a job is queued or running."""
+        return self._jobs.unfinished_tasks > 0
+
+    def _work(self) -> None:
+        while True:
+            kind, payload = self._jobs.get()
+            try:
+                if kind == "stop":
+                    return
+                with self.lock:
+                    if kind == "text":
+                        self._run_text(payload)
+                    else:
+                        payload()
+                    self.redraw()
+                    self.panels.sync()
+            except Exception as exc:  # a bug must not kill the worker: show it
+                self._error(f"internal error: {type(exc).__name__}: {exc}")
+            finally:
+                self._jobs.task_done()
+
+    def _run_text(self, text: str) -> bool:
+        """Echo and run ``text`` (worker thread, lock held); errors go to the page."""
+        self.console.log(f"> {text}")
+        self._running_command = True
+        try:
+            self.session.run_string(text, file="<ui>")
+            self._last_ok = True
+            return True
+        except SurfelsError as exc:
+            self._last_ok = False
+            self._error(str(exc))
+            return False
+        finally:
+            self._running_command = False
+            while not self._interrupts.empty():      # STOP/GO that came too late: apply now
+                self._interrupts.get_nowait()
+
+    def _run_interrupts(self) -> None:
+        while True:
+            try:
+                text = self._interrupts.get_nowait()
+            except queue.Empty:
+                return
+            try:
+                self.session.execute(text)
+            except SurfelsError as exc:
+                self._error(str(exc))
+
+    def _error(self, message: str) -> None:
+        self.last_error = message
+        self.console.log(f"error: {message}")
+        self.panels.show_error(message)
+        for client in self.server.get_clients().values():
+            client.add_notification("Error", message, color="red", auto_close_seconds=10.0)
+
+    def _set_progress(self, description: str, done: int, total: int, finished: bool = False) -> None:
+        self.panels.progress(description, done, total, finished)
+
+    # --------------------------------------------------------------- scene
+    def redraw(self, live: str | None = None) -> None:
+        """Push every system (and the surface) to the page. Call with the lock held."""
+        systems = dict(self.session.systems)
+        if live == "morph":
+            run = getattr(self.session, "morph_run", None)
+            if run is not None:
+                systems[run[1]] = run[0].frame()
+        scene = self.server.scene
+        with self.server.atomic():
+            for k in list(self._handles):
+                if k not in systems or systems[k].n == 0:
+                    self._handles.pop(k)[0].remove()
+            for k, s in systems.items():
+                if s.n:
+                    self._draw_system(k, s)
+            self._draw_surfaces(systems, live is not None)
+        self.redraws += 1
+        self.redraw_times.append(time.perf_counter())
+        del self.redraw_times[:-2000]
+        if live is None:
+            self._place_drag_gizmo()
+        _ = scene
+
+    def _draw_system(self, k: int, s: ParticleSystem) -> None:
+        pos = np.ascontiguousarray(s.positions, dtype=np.float32)
+        wxyz = normals_to_wxyz(s.normals)
+        scales = np.ascontiguousarray(s.radii * 0.95, dtype=np.float32)
+        colors = np.empty((s.n, 3), dtype=np.uint8)
+        colors[:] = SYSTEM_COLORS[(k - 1) % len(SYSTEM_COLORS)]
+        colors[s.selected] = SELECTED_COLOR
+        visible = self.show in ("particles", "all")
+        old = self._handles.get(k)
+        if old is not None and old[1] == s.n:
+            h = old[0]
+            h.batched_positions = pos
+            h.batched_wxyzs = wxyz
+            h.batched_scales = scales
+            h.batched_colors = colors
+            h.visible = visible
+            return
+        if old is not None:
+            old[0].remove()
+        v, f = disc_geometry()
+        h = self.server.scene.add_batched_meshes_simple(
+            f"/systems/{k}", v, f, batched_wxyzs=wxyz, batched_positions=pos,
+            batched_scales=scales, batched_colors=colors, lod="off", side="double",
+            cast_shadow=False, receive_shadow=False, visible=visible)
+        self._handles[k] = (h, s.n)
+
+    def _draw_surfaces(self, systems: dict, live: bool) -> None:
+        want = self.show in ("surface", "all")
+        for k in list(self._surfaces):
+            if not want or k not in systems or systems[k].n < 3:
+                self._surfaces.pop(k)[0].remove()
+        if not want:
+            return
+        from ..mesh import triangulate
+
+        now = time.perf_counter()
+        for k, s in systems.items():
+            if s.n < 3:
+                continue
+            old = self._surfaces.get(k)
+            key = (id(s), s.version, s.n, self.wireframe)
+            if old is not None and (old[1] == key or (live and now - old[2] < 0.5)):
+                continue
+            try:
+                mesh = triangulate(s)
+            except SurfelsError as exc:
+                self.console.log(f"surface of system {k}: {exc}")
+                continue
+            if old is not None:
+                old[0].remove()
+            color = tuple(int(c) for c in SYSTEM_COLORS[(k - 1) % len(SYSTEM_COLORS)])
+            h = self.server.scene.add_mesh_simple(
+                f"/surface/{k}", mesh.vertices.astype(np.float32), mesh.faces.astype(np.uint32),
+                color=color, wireframe=self.wireframe, side="double",
+                flat_shading=False)
+            self._surfaces[k] = (h, key, now)
+
+    def set_show(self, show: str, wireframe: bool | None = None) -> None:
+        """Rendering: show "particles", "surface" or "all"; the surface as wireframe or shaded."""
+        if show not in ("particles", "surface", "all"):
+            raise ValueError(f"show must be particles, surface or all, got {show!r}")
+        self.show = show
+        if wireframe is not None:
+            self.wireframe = bool(wireframe)
+        with self.lock:
+            self.redraw()
+
+    # -------------------------------------------------------------- camera
+    def _bounds(self) -> tuple[np.ndarray, float]:
+        pts = [s.positions for s in self.session.systems.values() if s.n]
+        if not pts:
+            return np.zeros(3), 10.0
+        p = np.concatenate(pts)
+        lo, hi = p.min(axis=0), p.max(axis=0)
+        return (lo + hi) / 2, float(max(np.linalg.norm(hi - lo), 4.0))
+
+    def fit_camera(self, client=None) -> None:
+        """Point the page's camera at the scene: from above (+z), a little in front."""
+        center, extent = self._bounds()
+        clients = [client] if client is not None else list(self.server.get_clients().values())
+        direction = np.array([0.0, -0.35, 1.0]) / np.linalg.norm([0.0, -0.35, 1.0])
+        for c in clients:
+            with c.atomic():
+                c.camera.up_direction = (0.0, 0.0, 1.0)
+                c.camera.look_at = tuple(center)
+                c.camera.position = tuple(center + direction * extent * 1.3)
+
+    def _on_connect(self, client) -> None:
+        with self.lock:
+            self.fit_camera(client)
+
+    # --------------------------------------------------------------- mouse
+    def _on_click(self, event, add: bool) -> None:
+        origin, direction = np.array(event.ray_origin), np.array(event.ray_direction)
+        self.call(lambda: self._click(origin, direction, add))
+
+    def _click(self, origin: np.ndarray, direction: np.ndarray, add: bool) -> None:
+        """A click: seed picking when it is on, else select the picked particle."""
+        s = self.session
+        if self.seed_step is not None:
+            self._seed_click(origin, direction)
+            return
+        k, i = pick_in_systems(origin, direction, s.systems)
+        if k < 0:
+            if not add:
+                self._run_text("HIGHLIGHT NONE")
+            return
+        p = s.systems[k].positions[i]
+        lines = [] if k == s.focus else [f"FOCUS {k}"]
+        if add:
+            lines.append(f"SELECT_SPHERE {_vec(p)} RADIUS 0")
+        else:
+            lines.append(f"HIGHLIGHT {_vec(p)} SIZE = 0")
+        self._run_text("\n".join(lines))
+
+    # ---------------------------------------------------------- seed picks
+    def start_seed_pick(self) -> None:
+        """Morph > Pick seed pair: the next four clicks pick it (worker thread)."""
+        try:
+            self.session.morph_systems()
+        except SurfelsError as exc:
+            self._error(f"seed picking: {exc}")
+            return
+        self.seed_step = 0
+        self._seed = []
+        self.panels.seed_status("click a particle of the source (focused) system")
+
+    def _seed_click(self, origin, direction) -> None:
+        s = self.session
+        src, dst = s.morph_systems()
+        step = self.seed_step
+        k = src if step < 2 else dst
+        if step in (0, 2):
+            kk, i = pick_in_systems(origin, direction, {k: s.systems[k]}, only=k)
+            if kk < 0:
+                self.panels.seed_status(f"missed: click a particle of system {k}")
+                return
+            self._seed.append(i)
+            self._mark_seed(step, s.systems[k].positions[i])
+            self.seed_step += 1
+            self.panels.seed_status(f"particle {i} of system {k}: now click a point of its "
+                                    "sweep line (in its tangent plane)")
+            return
+        i = self._seed[-1]
+        p, n = s.systems[k].positions[i], s.systems[k].normals[i]
+        q = ray_plane(origin, direction, p, n)
+        if q is None or np.linalg.norm(q - p) < 1e-9:
+            self.panels.seed_status("that ray misses the particle's plane: click beside it")
+            return
+        self._seed.append(q - p)
+        self._mark_seed(step, q)
+        if step == 1:
+            self.seed_step = 2
+            self.panels.seed_status(f"now click a particle of the destination system {dst}")
+            return
+        self.seed_step = None
+        si, sv, di, dv = self._seed
+        self.panels.seed_status(f"seed pair {si} -> {di} picked")
+        self._run_text(f"CORRESPOND SEED {si} {di} SWEEP {_vec(sv)} {_vec(dv)}")
+
+    def _mark_seed(self, step: int, point) -> None:
+        self.server.scene.add_icosphere(f"/seeds/{step}", radius=0.3,
+                                        color=(255, 40, 40) if step % 2 == 0 else (40, 40, 40),
+                                        position=tuple(np.asarray(point, dtype=float)))
+
+    # --------------------------------------------------------------- tools
+    def set_tool(self, tool: str) -> None:
+        """Tools menu: none, push sphere, select sphere, grow sphere, clamp, knife."""
+        if tool not in TOOLS:
+            raise ValueError(f"tool must be one of {TOOLS}, got {tool!r}")
+        with self.lock:
+            if self.tool == "clamp" and tool != "clamp":
+                self._run_text("RELEASE")
+            self.tool = tool
+            for h in (self._sphere, self._gizmo):
+                if h is not None:
+                    h.remove()
+            self._sphere = self._gizmo = None
+            if tool == "none":
+                self._place_drag_gizmo()
+                return
+            center, extent = self._bounds()
+            s = self.session.systems.get(self.session.focus)
+            up = np.array([0.0, 0.0, 1.0])
+            if s is not None and s.n:
+                m = s.normals.mean(axis=0)
+                up = m / np.linalg.norm(m) if np.linalg.norm(m) > 0.5 else up
+                center = s.positions.mean(axis=0)
+                extent = float(np.ptp(s.positions @ up)) / 2
+            r = self.tool_radius
+            start = center if tool == "knife" else center + up * (extent + r + 1.0)
+            self.tool_pos = np.asarray(start, dtype=np.float64)
+            self._gizmo = self.server.scene.add_transform_controls(
+                "/tool/gizmo", scale=max(2.0, r), disable_rotations=True,
+                position=tuple(self.tool_pos))
+            if tool in SPHERE_TOOLS:
+                self._sphere = self.server.scene.add_icosphere(
+                    "/tool/gizmo/sphere", radius=r, color=(250, 120, 120), opacity=0.35,
+                    subdivisions=3)
+            self._gizmo.on_update(lambda e: self.move_tool(self._gizmo.position, from_gizmo=True))
+            self._place_drag_gizmo()
+            self.panels.tool_position(self.tool_pos)
+
+    def move_tool(self, to, from_gizmo: bool = False) -> None:
+        """Move the active tool to ``to``; it acts along the way (coalesced, in the worker)."""
+        to = np.asarray(to, dtype=np.float64).reshape(3)
+        self._tool_target = to
+        if not from_gizmo and self._gizmo is not None:
+            self._gizmo.position = tuple(to)
+        if not self._tool_pending:
+            self._tool_pending = True
+            self.call(self._tool_step)
+
+    def _tool_step(self) -> None:
+        self._tool_pending = False
+        to, a = self._tool_target, self.tool_pos
+        if to is None or self.tool == "none" or np.linalg.norm(to - a) < 1e-9:
+            return
+        dist = float(np.linalg.norm(to - a))
+        steps = max(1, int(math.ceil(self.tool_steps_per_unit * dist)))
+        r = _fmt(self.tool_radius)
+        text = {
+            "push sphere": f"PUSH_SPHERE {_vec(a)} RADIUS {r} TO {_vec(to)} STEPS {steps}",
+            "grow sphere": f"GROW_SPHERE {_vec(a)} RADIUS {r} TO {_vec(to)} STEPS {steps} "
+                           f"s={_fmt(self.tool_grow_size)}",
+            "select sphere": f"SELECT_SPHERE {_vec(a)} RADIUS {r} TO {_vec(to)} STEPS {steps}",
+            "clamp": f"RELEASE\nCLAMP {_vec(a)} RADIUS {r} TO {_vec(to)} STEPS {steps}",
+            "knife": f"CUT {_vec(a)} TO {_vec(to)}",
+        }[self.tool]
+        self._run_text(text)
+        self.tool_pos = to.copy()
+        self.panels.tool_position(self.tool_pos)
+
+    def set_tool_radius(self, r: float) -> None:
+        """Tools > radius of the sphere tools."""
+        self.tool_radius = float(r)
+        if self._sphere is not None:
+            self.set_tool(self.tool)
+
+    # drag the selection: a gizmo at the selection's centroid; moving it pushes
+    def _place_drag_gizmo(self) -> None:
+        s = self.session.systems.get(self.session.focus)
+        has = s is not None and s.n and s.selected.any() and self.tool == "none"
+        if not has:
+            if self._drag_gizmo is not None:
+                self._drag_gizmo.remove()
+                self._drag_gizmo = None
+            return
+        c = s.positions[s.selected].mean(axis=0)
+        self._drag_anchor = c
+        if self._drag_gizmo is None:
+            self._drag_gizmo = self.server.scene.add_transform_controls(
+                "/drag", scale=1.5, disable_rotations=True, position=tuple(c))
+            self._drag_gizmo.on_update(lambda e: self.drag_to(self._drag_gizmo.position))
+        else:
+            self._drag_gizmo.position = tuple(c)
+
+    def drag_to(self, to) -> None:
+        """The mouse drags the selection toward ``to``: DRAG with a force gain x offset."""
+        self._drag_target = np.asarray(to, dtype=np.float64).reshape(3)
+        if not self._drag_pending:
+            self._drag_pending = True
+            self.call(self._drag_step)
+
+    def _drag_step(self) -> None:
+        self._drag_pending = False
+        if self._drag_target is None or self._drag_anchor is None:
+            return
+        f = (self._drag_target - self._drag_anchor) * self.drag_gain
+        if np.linalg.norm(f) < 1e-9:
+            return
+        self._run_text(f"DRAG {_vec(f)} STEPS {int(self.drag_steps)}")
+
+    # ------------------------------------------------------------- history
+    def save_history(self, path) -> Path:
+        """Write the session's history as a script (atomic); it replays to the same state."""
+        from ..io.atomic import atomic_path
+
+        path = self.session._resolve(path)
+        if not path.parent.is_dir():
+            raise SurfelsError(f"{path.parent}: no such folder")
+        with atomic_path(path) as tmp:
+            Path(tmp).write_text("\n".join(self.session.history) + "\n")
+        return path
+
+    # ------------------------------------------------------------ lifetime
+    def close(self) -> None:
+        """Stop the worker and the server."""
+        self._closing = True
+        self.session.paused = False
+        self._jobs.put(("stop", None))
+        self._worker.join(timeout=5)
+        self.server.stop()
+
+    def serve_forever(self) -> None:
+        """Block until Ctrl-C."""
+        try:
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass
+        finally:
+            self.close()
