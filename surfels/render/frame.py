@@ -1,6 +1,8 @@
 """Render one frame: particle systems as oriented octagonal discs, meshes as triangles.
 
-Shading is ambient + Lambert under one directional light fixed to the camera (up, left
+Particles are drawn in world units, their positions and radii multiplied by the
+system's ``scale`` (the units meshes are saved in, so a particle file and its mesh line
+up). Shading is ambient + Lambert under one directional light fixed to the camera (up, left
 and behind the eye), two-sided: a surface seen from behind is lit through its flipped
 normal and tinted towards ``back_color`` so that back faces read as back faces.
 """
@@ -121,9 +123,9 @@ def as_meshes(mesh, smooth: bool = True) -> list[Mesh]:
 
 def scene_points(systems, meshes, disc_scale: float = 1.0):
     """Every point that must stay in view (N, 3) and its radius (N,): particle centers
-    with their disc radii, mesh vertices with none."""
-    pts = [s.positions for s in systems] + [m.vertices for m in meshes]
-    rad = [particle_radius(s.sizes) * disc_scale for s in systems]
+    with their disc radii (world units: x each system's scale), mesh vertices with none."""
+    pts = [s.positions * s.scale for s in systems] + [m.vertices for m in meshes]
+    rad = [particle_radius(s.sizes) * (s.scale * disc_scale) for s in systems]
     rad += [np.zeros(m.vertices.shape[0]) for m in meshes]
     if not pts:
         return np.zeros((0, 3)), np.zeros(0)
@@ -188,9 +190,10 @@ def _bin(y0, y1, h):
 def _draw_discs(buf, cam, systems, colors, W, H, light, ambient, diffuse, back_color,
                 back_mix, disc_scale):
     color, depth, kind, index = buf
-    pos = np.concatenate([s.positions for s in systems])
+    # world units: model positions and radii x the system's scale (as meshes are saved)
+    pos = np.concatenate([s.positions * s.scale for s in systems])
     nrm = np.concatenate([s.normals for s in systems])
-    circ = np.concatenate([particle_radius(s.sizes) for s in systems]) * disc_scale
+    circ = np.concatenate([particle_radius(s.sizes) * s.scale for s in systems]) * disc_scale
     albedo = np.concatenate(colors).astype(np.float64)
     persp = cam.projection == "perspective"
     f = cam.focal(H) if persp else cam.scale(H)

@@ -243,3 +243,15 @@ def test_particles_flag_and_empty_scene():
 def test_bad_render_arguments_raise(kw):
     with pytest.raises(surfels.ValidationError):
         render_frame(surfels.sphere(2.0), **kw)
+
+
+def test_particles_are_drawn_in_world_units_like_their_meshes():
+    sph = surfels.sphere(10.0, size=0.5)
+    scaled = sph.copy()
+    scaled.positions = scaled.positions / 4.0
+    scaled.sizes = scaled.sizes / 4.0
+    scaled.scale = 4.0  # the same sphere in world units
+    cam = Camera.from_view(10, 10).fit(sph.positions, sph.radii, aspect=1.0)
+    a = render_buffers(sph, cam, (80, 80)).kind > 0
+    b = render_buffers(scaled, cam, (80, 80)).kind > 0
+    assert np.count_nonzero(a ^ b) <= 0.01 * np.count_nonzero(a)
