@@ -323,6 +323,9 @@ class Session:
     def _add(self, new: ParticleSystem) -> np.ndarray:
         """Append ``new`` to the focused system; an empty system takes ``new``'s scale,
         otherwise ``new`` is converted to the system's model units (world = model x scale)."""
+        if not (np.all(np.isfinite(new.positions)) and np.all(np.isfinite(new.normals))):
+            raise ValidationError("the new particles have non-finite positions or normals "
+                                  "(is the particle size far too large for the shape?)")
         target = self.system
         if target.n == 0:
             target.scale = new.scale
@@ -362,8 +365,8 @@ class Session:
 
         if all(np.isfinite(v) for v in (major, minor, size)) and size > 0:
             a = rest_spacing(size, self._params)
-            self._check_count(4 * np.pi ** 2 * abs(major * minor) / (np.sqrt(3) / 2 * a * a),
-                              "MAKE_TORUS")
+            rings = max(3.0, 2 * np.pi * abs(minor) / (np.sqrt(3) / 2 * a))
+            self._check_count(rings * 2 * np.pi * (abs(major) + abs(minor)) / a, "MAKE_TORUS")
         return self._add(torus(major, minor, size, center, params=self._params))
 
     def add_particle(self, position, normal=None, size: float = 1.0) -> int:
@@ -609,6 +612,9 @@ class Session:
         except SurfelsError as exc:
             self.restore(snap)
             raise command.error(f"{command.name}: {exc}") from exc
+        except MemoryError:
+            self.restore(snap)
+            raise command.error(f"{command.name}: not enough memory for this command") from None
         except OSError as exc:
             self.restore(snap)
             what = f"{exc.strerror or exc}" + (f": {exc.filename}" if exc.filename else "")

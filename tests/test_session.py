@@ -329,3 +329,20 @@ def test_morph_systems(s):
         s.morph_systems()
     s.execute("CORRESPOND TARGET 3")
     assert s.morph_systems() == (1, 3)
+
+
+def test_degenerate_shapes_are_refused(s, monkeypatch):
+    s.max_particles = 100_000
+    with pytest.raises(ScriptError, match="max_particles"):
+        s.execute("MAKE_TORUS 1e9 1e-9 s=1")   # tiny area but a huge ring
+    import surfels.shapes as shapes
+
+    def nan_torus(*a, **k):
+        t = surfels.particle((0, 0, 0))
+        t.positions[:] = np.nan   # what a broken generator could hand back
+        return t
+
+    monkeypatch.setattr(shapes, "torus", nan_torus)
+    with pytest.raises(ScriptError, match="non-finite"):
+        s.execute("MAKE_TORUS 4 1 s=1")
+    assert s.systems == {}
