@@ -20,7 +20,7 @@ from ..io.atomic import atomic_path
 from ..system import ParticleSystem
 from .camera import Camera
 from .colors import attribute_values, colorize, scalar_range
-from .frame import Mesh, as_mesh, default_camera, parse_size, render_buffers, scene_points
+from .frame import MeshArrays, as_mesh, default_camera, parse_size, render_buffers, scene_points
 
 MESH_SUFFIXES = (".obj", ".stl", ".off")
 """File suffixes always read as meshes (a .ply is a mesh only if it has faces)."""
@@ -73,7 +73,7 @@ def _ply_has_faces(path: Path) -> bool:
     return False
 
 
-def load_scene_file(path) -> ParticleSystem | Mesh:
+def load_scene_file(path) -> ParticleSystem | MeshArrays:
     """A particle system (PLY without faces) or a mesh (OBJ/STL/OFF/PLY with faces)."""
     from ..io import load
 

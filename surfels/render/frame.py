@@ -33,7 +33,7 @@ DEFAULT_MESH_COLOR = (0.78, 0.8, 0.86)
 
 
 @dataclass
-class Mesh:
+class MeshArrays:
     """A triangle mesh as plain arrays.
 
     Attributes:
@@ -47,16 +47,17 @@ class Mesh:
     normals: np.ndarray | None = None
 
 
-def as_mesh(mesh, smooth: bool = True) -> Mesh:
-    """Read a mesh from a trimesh.Trimesh, anything with ``vertices`` and ``faces``, or a
-    tuple (vertices, faces[, vertex_normals]).
+def as_mesh(mesh, smooth: bool = True) -> MeshArrays:
+    """Read a mesh from a trimesh.Trimesh, a surfels.mesh.Mesh (its vertices x its
+    ``scale``: world units, like the particles), anything with ``vertices`` and
+    ``faces``, or a tuple (vertices, faces[, vertex_normals]).
 
     Args:
         mesh: the mesh.
         smooth: take vertex normals (given, or trimesh's) for smooth shading; else flat.
     """
     normals = None
-    if isinstance(mesh, Mesh):
+    if isinstance(mesh, MeshArrays):
         v, f, normals = mesh.vertices, mesh.faces, mesh.normals
     elif isinstance(mesh, (tuple, list)):
         if len(mesh) not in (2, 3):
@@ -66,6 +67,10 @@ def as_mesh(mesh, smooth: bool = True) -> Mesh:
         normals = mesh[2] if len(mesh) == 3 else None
     elif hasattr(mesh, "vertices") and hasattr(mesh, "faces"):
         v, f = mesh.vertices, mesh.faces
+        from ..mesh.types import Mesh as ParticleMesh
+
+        if isinstance(mesh, ParticleMesh):  # model units x scale = world units
+            v = np.asarray(v, dtype=np.float64) * float(mesh.scale)
         if smooth:
             normals = getattr(mesh, "vertex_normals", None)
             if normals is None:
@@ -92,7 +97,7 @@ def as_mesh(mesh, smooth: bool = True) -> Mesh:
                                   f"got {normals.shape}")
     else:
         normals = None
-    return Mesh(v, f.astype(np.int64), normals)
+    return MeshArrays(v, f.astype(np.int64), normals)
 
 
 def as_systems(scene) -> list[ParticleSystem]:
@@ -112,8 +117,8 @@ def as_systems(scene) -> list[ParticleSystem]:
     return systems
 
 
-def as_meshes(mesh, smooth: bool = True) -> list[Mesh]:
-    """None, one mesh or a list of meshes -> list of Mesh."""
+def as_meshes(mesh, smooth: bool = True) -> list[MeshArrays]:
+    """None, one mesh or a list of meshes -> list of MeshArrays."""
     if mesh is None:
         return []
     if isinstance(mesh, list):

@@ -255,3 +255,17 @@ def test_particles_are_drawn_in_world_units_like_their_meshes():
     a = render_buffers(sph, cam, (80, 80)).kind > 0
     b = render_buffers(scaled, cam, (80, 80)).kind > 0
     assert np.count_nonzero(a ^ b) <= 0.01 * np.count_nonzero(a)
+
+
+def test_a_triangulated_system_lines_up_with_its_particles_at_any_scale():
+    from surfels.mesh import triangulate
+
+    sph = surfels.sphere(5.0, size=0.5)
+    sph.positions = sph.positions / 3.0
+    sph.sizes = sph.sizes / 3.0
+    sph.scale = 3.0
+    mesh = triangulate(sph)
+    cam = Camera.from_view(10, 10).fit(sph.positions * 3.0, sph.radii * 3.0, aspect=1.0)
+    a = _silhouette(render_buffers(sph, cam, (80, 80)))
+    b = _silhouette(render_buffers(None, cam, (80, 80), mesh=mesh))
+    assert np.count_nonzero(a & b) / np.count_nonzero(a | b) > 0.9
