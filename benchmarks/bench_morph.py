@@ -67,7 +67,7 @@ def run_case(src_spec: str, dst_spec: str, every: int = 10, max_iterations: int 
     # rip frames: the sample where the component count changes and its neighbours
     rip = np.zeros(comps.size, dtype=bool)
     for c in changes:
-        rip[max(0, c - 1):c + 2] = True
+        rip[max(0, c - 3):c + 4] = True
     sp = np.asarray(sparse)
     rep.update(dst_n=dst.n, src_n=src.n, iterations=m.iteration, seconds=seconds,
                converged=m.converged, frames=int(comps.size),

@@ -167,12 +167,15 @@ class Morph:
         self._last_death_iter = -10 ** 9
         self._last_thesis_birth = 0
         self._freed = np.zeros(self._dst.n, dtype=bool)
+        self._unmatched_since = np.zeros(self._dst.n, dtype=np.int64)
         self._born_at = np.full(sys_.n, -10 ** 9, dtype=np.int64)
         lab = components(self._dst.positions, self._dst.sizes)
         self._dst_min_component = int(np.bincount(lab).min())
-        dpairs = neighbor_pairs(self._dst.positions, self._dst.sizes, cutoff=self.params.stray_r)
-        self._dst_closed = bool(np.bincount(dpairs.ravel(), minlength=self._dst.n).min()
-                                >= self.params.stray_neighbors)
+        self._dst_closed = False
+        if self.params.stray_r > 0:
+            dpairs = neighbor_pairs(self._dst.positions, self._dst.sizes, cutoff=self.params.stray_r)
+            self._dst_closed = bool(np.bincount(dpairs.ravel(), minlength=self._dst.n).min()
+                                    >= self.params.stray_neighbors)
         self._resid = np.zeros(0)
 
     # ------------------------------------------------------------------ state
@@ -260,17 +263,18 @@ class Morph:
         """
         p = self.params
         s = self.system
-        if p.stray_r <= 0 or s.n < 2 or self._dst_min_component <= p.stray_component:
+        if p.stray_r <= 0 or s.n < 2 or self._dst_min_component <= 4 * p.stray_component:
             return 0
         pairs = neighbor_pairs(s.positions, s.sizes, cutoff=p.stray_r)
         cnt = np.bincount(pairs.ravel(), minlength=s.n)
         dead = cnt < (p.stray_neighbors if self._dst_closed else 1)
-        young = self.iteration - self._born_at < 2 * p.event_every
+        young = self.iteration - self._born_at < p.stray_grace
         dead &= ~young | (cnt == 0)
         if small_components and p.stray_component > 1:
             lab = components(s.positions, s.sizes, p.stray_r)
             cnt = np.bincount(lab)
-            dead |= cnt[lab] < p.stray_component
+            limit = max(p.stray_component, p.stray_piece * self._dst_min_component)
+            dead |= cnt[lab] < limit
         if dead.all():
             return 0
         if dead.any():
@@ -334,22 +338,22 @@ class Morph:
             if n_b:
                 self._last_thesis_birth = sim.iteration
         # adoption (beyond the thesis): unmatched destination particles join an arrived set
-        gate = p.adopt_after and sim.iteration - self._last_thesis_birth >= p.adopt_after
-        if (self.dst_pair < 0).any() and (gate or self._freed.any()):
+        unmatched = self.dst_pair < 0
+        self._unmatched_since[~unmatched] = sim.iteration
+        if unmatched.any() and (p.adopt_after or self._freed.any()):
+            waited = (sim.iteration - self._unmatched_since >= p.adopt_after) if p.adopt_after else False
+            want = self._freed | waited
             off, nbr = self._dst.neighbor_csr
             a = np.repeat(np.arange(self._dst.n), np.diff(off))
             arrived = np.concatenate([arrived, np.zeros(self.n_pairs - arrived.size, bool)])
-            ok = (self.dst_pair[a] < 0) & (self.dst_pair[nbr] >= 0)
-            if not gate:
-                ok &= self._freed[a]
+            ok = unmatched[a] & want[a] & (self.dst_pair[nbr] >= 0)
             ok[ok] &= arrived[self.dst_pair[nbr[ok]]]
             if ok.any():
                 a, b = a[ok], nbr[ok]
                 first = np.unique(a, return_index=True)[1]
                 self.dst_pair[a[first]] = self.dst_pair[b[first]]
             self._freed &= self.dst_pair < 0
-        if born or died or True:
-            self._refresh_destination_sets()
+        self._refresh_destination_sets()
         return born, died
 
     def _hook(self, sim: Simulation) -> None:
@@ -370,10 +374,6 @@ class Morph:
                 self._last_birth_iter = sim.iteration
             if died:
                 self._last_death_iter = sim.iteration
-        elif sim.iteration > 0:
-            died = self._strays()
-            if died:
-                self._refresh_destination_sets()
         prm = sim.params
         gain = prm.damping / prm.dt
         u = float(s.sizes.min())
@@ -423,6 +423,10 @@ class Morph:
         if (r.residual_mean[-1] > p.tolerance_r * R11 or r.residual_q[-1] > p.tolerance_max_r * R11
                 or (self.dst_pair < 0).any()):
             return False
+        if p.balance:
+            cnt_s = np.bincount(self.pair_of[self.pair_of >= 0], minlength=self.n_pairs)
+            if np.any(self.dst_count > cnt_s):
+                return False
         quiet = 4 * p.event_every
         if self.iteration - self._last_birth_iter < quiet or self.iteration - self._last_death_iter < quiet:
             return False
@@ -434,9 +438,16 @@ class Morph:
         return self._converged_now()
 
     # ------------------------------------------------------------------ running
+    def _after_step(self) -> None:
+        """Per-iteration cleanup once the physics moved: strays leave before anyone looks."""
+        if self.params.micro and self._strays(small_components=True):
+            self._refresh_destination_sets()
+
     def step(self, n: int = 1) -> None:
         """Run n morph iterations."""
-        self.simulation.step(n)
+        for _ in range(int(n)):
+            self.simulation.step(1)
+            self._after_step()
 
     def run(self, max_iterations: int | None = None, every: int = 0, out_dir=None,
             base: str = "frame", callback: Callable[[int, "Morph"], None] | None = None,
@@ -494,6 +505,7 @@ class Morph:
         start = self.iteration
         while self.iteration - start < max_it:
             self.simulation.step(1)
+            self._after_step()
             k = self.iteration - start
             if callback is not None:
                 callback(k, self)

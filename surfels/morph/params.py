@@ -68,6 +68,11 @@ class MorphParams:
     """See stray_r."""
     stray_component: int = 4
     """See stray_r."""
+    stray_piece: float = 0.05
+    """A piece smaller than stray_piece x the destination's smallest piece (a droplet
+    left between two snaps of a neck) is removed too (with stray_component as floor)."""
+    stray_grace: int = 5
+    """Iterations a newborn may have fewer than stray_neighbors neighbors (not none)."""
     balance: bool = True
     """Beyond the thesis: once a pair has arrived (residual < arrive_r), its source set is
     brought to the size of its destination set, one particle per check: a set with more
@@ -77,9 +82,10 @@ class MorphParams:
     arrive_r: float = 0.5
     """A pair has arrived when its residual |dc| < arrive_r x r(1,1)."""
     adopt_after: int = 100
-    """Beyond the thesis: when no §4.2.5 birth happened for this many iterations, an
-    unmatched destination particle next to an arrived pair joins that pair's destination
-    set (balance then grows its source particle), so no hole stays; 0 turns it off."""
+    """Beyond the thesis: a destination particle unmatched for this many iterations (so
+    §4.2.5 births had their chance), next to an arrived pair, joins that pair's
+    destination set (balance then grows its source particle), so no hole stays; 0 turns
+    it off."""
     balance_clearance_r: float = 0.35
     """A balance birth is refused within balance_clearance_r x r(1,1) s of a particle."""
     event_every: int = 5
@@ -130,7 +136,7 @@ class MorphParams:
         if int(self.wedges) != self.wedges or self.wedges < 2:
             raise ValidationError(f"wedges must be an integer >= 2, got {self.wedges}")
         for name in ("macro_frames", "event_every", "stall_window", "max_iterations",
-                     "death_count", "min_iterations", "stray_component", "stray_neighbors", "birth_min_links"):
+                     "death_count", "min_iterations", "stray_component", "stray_neighbors", "birth_min_links", "stray_grace"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ValidationError(f"MorphParams.{name} must be an integer")
         if self.event_every < 1 or self.stall_window < 1:
