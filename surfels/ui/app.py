@@ -34,10 +34,11 @@ from .picking import pick_in_systems, ray_plane
 
 __all__ = ["UIApp", "disc_geometry", "normals_to_wxyz", "SYSTEM_COLORS"]
 
-SYSTEM_COLORS = np.array([[90, 160, 255], [255, 130, 80], [110, 210, 120], [200, 120, 230],
-                          [240, 200, 90], [90, 220, 220], [230, 100, 150], [170, 170, 170]],
+# the page shows instance colors brightened (sRGB): these are dark on purpose
+SYSTEM_COLORS = np.array([[10, 50, 200], [200, 40, 10], [20, 140, 30], [110, 20, 160],
+                          [170, 120, 0], [0, 130, 140], [170, 10, 70], [80, 80, 80]],
                          dtype=np.uint8)
-SELECTED_COLOR = np.array([255, 235, 40], dtype=np.uint8)
+SELECTED_COLOR = np.array([255, 200, 0], dtype=np.uint8)
 SPHERE_TOOLS = ("push sphere", "select sphere", "grow sphere", "clamp")
 TOOLS = ("none",) + SPHERE_TOOLS + ("knife",)
 
@@ -138,7 +139,9 @@ class UIApp:
         self.host, self.port = host, self.server.get_port()
         self.url = f"http://{host}:{self.port}"
         self.server.scene.set_up_direction("+z")
-        self.server.scene.add_light_ambient("/ambient", intensity=0.35)
+        self.server.scene.configure_environment_map(None)
+        self.server.scene.add_light_directional("/sun", intensity=2.0, wxyz=(1.0, 0.0, 0.0, 0.0))
+        self.server.scene.add_light_ambient("/ambient", intensity=0.6)
         self.redraws = 0
         self.redraw_times: list[float] = []
         self.last_error = ""
@@ -169,6 +172,7 @@ class UIApp:
         # seed picking: None, or the step 0..3 of (source particle, its sweep point,
         # destination particle, its sweep point)
         self.seed_step: int | None = None
+        self.last_ray: tuple[np.ndarray, np.ndarray] | None = None
         self._seed: list = []
         self._sphere = self._gizmo = self._drag_gizmo = None
         from .panels import build_panels
@@ -219,12 +223,15 @@ class UIApp:
                 if kind == "stop":
                     return
                 with self.lock:
+                    was_empty = not any(s.n for s in self.session.systems.values())
                     if kind == "text":
                         self._run_text(payload)
                     else:
                         payload()
                     self.redraw()
                     self.panels.sync()
+                    if was_empty and any(s.n for s in self.session.systems.values()):
+                        self.fit_camera()
             except Exception as exc:  # a bug must not kill the worker: show it
                 self._error(f"internal error: {type(exc).__name__}: {exc}")
             finally:
@@ -314,7 +321,7 @@ class UIApp:
         v, f = disc_geometry()
         h = self.server.scene.add_batched_meshes_simple(
             f"/systems/{k}", v, f, batched_wxyzs=wxyz, batched_positions=pos,
-            batched_scales=scales, batched_colors=colors, lod="off", side="double",
+            batched_scales=scales, batched_colors=colors, lod="off", side="double", material="toon3",
             cast_shadow=False, receive_shadow=False, visible=visible)
         self._handles[k] = (h, s.n)
 
@@ -374,14 +381,16 @@ class UIApp:
         clients = [client] if client is not None else list(self.server.get_clients().values())
         direction = np.array([0.0, -0.35, 1.0]) / np.linalg.norm([0.0, -0.35, 1.0])
         for c in clients:
-            with c.atomic():
-                c.camera.up_direction = (0.0, 0.0, 1.0)
-                c.camera.look_at = tuple(center)
-                c.camera.position = tuple(center + direction * extent * 1.3)
+            c.camera.up_direction = (0.0, 0.0, 1.0)
+            c.camera.look_at = tuple(center)
+            c.camera.position = tuple(center + direction * extent * 1.3)
 
     def _on_connect(self, client) -> None:
-        with self.lock:
-            self.fit_camera(client)
+        # the page applies camera messages only once its view is up: fit a moment later
+        def later() -> None:
+            with self.lock:
+                self.fit_camera(client)
+        threading.Timer(0.5, later).start()
 
     # --------------------------------------------------------------- mouse
     def _on_click(self, event, add: bool) -> None:
@@ -391,6 +400,7 @@ class UIApp:
     def _click(self, origin: np.ndarray, direction: np.ndarray, add: bool) -> None:
         """A click: seed picking when it is on, else select the picked particle."""
         s = self.session
+        self.last_ray = (origin, direction)
         if self.seed_step is not None:
             self._seed_click(origin, direction)
             return
@@ -400,11 +410,13 @@ class UIApp:
                 self._run_text("HIGHLIGHT NONE")
             return
         p = s.systems[k].positions[i]
+        # a sphere far smaller than the particle around its center: exactly that one
+        tiny = _fmt(1e-3 * float(s.systems[k].radii[i]))
         lines = [] if k == s.focus else [f"FOCUS {k}"]
         if add:
-            lines.append(f"SELECT_SPHERE {_vec(p)} RADIUS 0")
+            lines.append(f"SELECT_SPHERE {_vec(p)} RADIUS {tiny}")
         else:
-            lines.append(f"HIGHLIGHT {_vec(p)} SIZE = 0")
+            lines.append(f"HIGHLIGHT {_vec(p)} SIZE = {tiny}")
         self._run_text("\n".join(lines))
 
     # ---------------------------------------------------------- seed picks

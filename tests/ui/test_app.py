@@ -1,0 +1,151 @@
+"""The web UI in headless chromium: every acceptance item of issue 9."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from surfels.session import Session
+
+
+def _default_surface(ui) -> None:
+    ui.button("Default surface")
+    ui.idle()
+    ui.wait_text("100 particles")
+
+
+def test_page_loads_and_scene_renders(ui):
+    import imageio.v3 as iio
+
+    _default_surface(ui)
+    assert ui.app.session.system.n == 100
+    assert "> DEFAULT s=1.0" in ui.app.console.text()
+    img = iio.imread(ui.shot("default-surface"))[:, :850, :3].astype(int)  # left of the panel
+    r, g, b = img[..., 0], img[..., 1], img[..., 2]
+    blue = (b > 150) & (b - r > 60) & (b - g > 30)        # system 1's discs
+    assert blue.sum() > 5000, f"only {blue.sum()} disc-colored pixels: scene not rendered"
+    assert img.std() > 20
+
+
+def test_click_selects_nearest_particle_and_shift_adds(ui):
+    _default_surface(ui)
+    s = ui.app.session.system
+    ui.click_canvas()
+    ui.idle()
+    assert s.selected.sum() == 1
+    o, d = ui.app.last_ray
+    d = d / np.linalg.norm(d)
+    rel = s.positions - o
+    perp = np.linalg.norm(rel - np.outer(rel @ d, d), axis=1)
+    i = int(np.flatnonzero(s.selected)[0])
+    assert perp[i] <= s.radii[i]                            # the ray goes through its disc
+    assert perp[i] == pytest.approx(perp.min())             # nothing else is nearer the ray
+    ui.wait_text("1 selected")
+    ui.click_canvas(dx=70, shift=True)
+    ui.idle()
+    assert s.selected.sum() == 2 and s.selected[i]
+    ui.wait_text("2 selected")
+    ui.shot("selected")
+    ui.click_canvas(dx=-70)                                 # a plain click replaces
+    ui.idle()
+    assert s.selected.sum() == 1 and not s.selected[i]
+
+
+def test_console_animate_runs_with_live_updates(ui):
+    _default_surface(ui)
+    ui.app.max_rate = 1e6                                   # redraw at every step
+    before = ui.app.session.system.positions.copy()
+    redraws = ui.app.redraws
+    ui.console("ANIMATE 20")
+    ui.idle()
+    assert ui.app.session.simulation(1).iteration == 20
+    assert ui.app.redraws - redraws >= 20                   # live, not only at the end
+    assert not np.allclose(before, ui.app.session.system.positions)
+    ui.wait_text("> ANIMATE 20")
+    assert ui.app.session.history[-1] == "ANIMATE 20"
+
+
+def test_push_sphere_moved_into_sheet_makes_a_dent(ui):
+    _default_surface(ui)
+    ui.choose("Tool", "push sphere")
+    ui.idle()
+    start = ui.app.tool_pos.copy()
+    assert start[2] > ui.app.tool_radius                    # placed above the sheet
+    ui.fill("Tool position", 1.0, index=2)                  # move it down into the sheet
+    ui.idle(timeout=90)
+    assert ui.app.tool_pos[2] == pytest.approx(1.0)
+    assert ui.app.session.history[-1].startswith("PUSH_SPHERE")
+    p = ui.app.session.system.positions
+    rho = np.linalg.norm(p[:, :2] - start[:2], axis=1)
+    assert p[rho < 1.5, 2].max() < -1.0                     # pushed down under the sphere
+    assert np.abs(p[rho > 6.0, 2]).max() < 0.5              # the rim stays in the plane
+    ui.shot("dent")
+
+
+def test_seed_pair_picked_in_page_and_morph_reaches_the_end(ui, tmp_path):
+    for line in ("DEFAULT s=1", "FOCUS 2", "DEFAULT s=1", "ROTATE AXIS 1 0 0 ANGLE 30",
+                 "FOCUS 1"):
+        ui.console(line)
+        ui.idle()
+    assert [s.n for s in ui.app.session.systems.values()] == [100, 100]
+    ui.app.call(ui.app.fit_camera)
+    ui.button("Pick seed pair")
+    ui.idle()
+    for dx in (0, 90, 0, 90):        # source particle, its sweep point, destination, sweep
+        ui.click_canvas(dx=dx)
+        ui.idle()
+    seeds = getattr(ui.app.session, "morph_seeds", [])
+    assert len(seeds) == 1
+    assert ui.app.session.history[-1].startswith("CORRESPOND SEED")
+    sweep = np.asarray(seeds[0].sweep_source, dtype=float)
+    n0 = ui.app.session.systems[1].normals[seeds[0].source]
+    assert abs(sweep @ n0) < 1e-6 * np.linalg.norm(sweep)   # in the particle's plane
+    ui.shot("seeds")
+    ui.fill("Frame output", tmp_path / "frames")
+    ui.button("Run morph")
+    ui.idle(timeout=120)
+    text = ui.app.console.text()
+    assert "morph: converged" in text, text[-500:]
+    frames = sorted(tmp_path.glob("frames_*.ply"))
+    assert len(frames) >= 2 and (tmp_path / "final.ply").is_file()
+    ui.shot("morphed")
+
+
+def test_saved_history_replays_to_the_same_state(ui, tmp_path):
+    _default_surface(ui)
+    ui.click_canvas()
+    ui.idle()
+    ui.button("Delete selected")
+    ui.idle()
+    ui.console("ANIMATE 5")
+    ui.idle()
+    n = ui.app.session.system.n
+    assert n == 99
+    out = tmp_path / "history.surf"
+    ui.fill("Path", out)
+    ui.button("Save history")
+    ui.idle()
+    assert out.is_file()
+    replay = Session()
+    replay.run_script(out)
+    assert replay.system.n == n
+    np.testing.assert_allclose(replay.system.positions, ui.app.session.system.positions, atol=1e-9)
+
+
+@pytest.mark.parametrize("kind", ["missing", "unreadable", "unsupported"])
+def test_bad_path_shows_an_error_and_changes_nothing(ui, tmp_path, kind):
+    _default_surface(ui)
+    before = ui.app.session.snapshot()
+    path = {"missing": tmp_path / "nope.ply", "unreadable": tmp_path / "junk.ply",
+            "unsupported": tmp_path / "model.xyzzy"}[kind]
+    if kind != "missing":
+        path.write_bytes(b"not a ply file at all\n\x00\x01")
+    ui.fill("Path", path)
+    ui.button("Open")
+    ui.idle()
+    ui.wait_text("Error:")
+    assert ui.app.last_error and path.name in ui.app.last_error
+    assert ui.app.session.snapshot() == before             # the session went on unchanged
+    ui.button("Select all")                                 # ... and still works
+    ui.idle()
+    assert ui.app.session.system.selected.all()
