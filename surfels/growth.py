@@ -38,6 +38,11 @@ STRETCH_UPPER = 2.5
 """... and is below this x r(s_a, s_b) (§5.6.2, dist_upper)."""
 STRETCH_MAX_ANGLE = 82.0
 """Largest angle between the two normals, degrees (§5.6.2, the "critical" angle)."""
+STRETCH_MAX_TILT = 30.0
+"""The opening must lie within this many degrees of both tangent planes (beyond the thesis)."""
+STRETCH_MAX_CROWD = 8
+"""A new particle may have at most this many particles within 1.5 r (beyond the thesis)."""
+STRETCH_CROWD_REACH = 1.5
 STRETCH_CLEARANCE = 0.8
 """No particle may lie within this x r of the new particle (§5.6.2)."""
 GROW_CLEARANCE = 0.9
@@ -97,6 +102,18 @@ def _greedy_accept(n_old, k, pi, pj, order):
     return accepted
 
 
+def crowding(system: ParticleSystem, points: np.ndarray, sizes: np.ndarray,
+             reach: float) -> np.ndarray:
+    """(K,) number of existing particles within reach x r(s_c, s_e) of each candidate."""
+    k = points.shape[0]
+    if k == 0 or system.n == 0:
+        return np.zeros(k, dtype=np.int64)
+    pairs = neighbor_pairs(np.concatenate([system.positions, points]),
+                           np.concatenate([system.sizes, sizes]), cutoff=reach)
+    m = (pairs[:, 0] < system.n) & (pairs[:, 1] >= system.n)
+    return np.bincount(pairs[m, 1] - system.n, minlength=k)
+
+
 def free_slots(system: ParticleSystem, points: np.ndarray, sizes: np.ndarray,
                clearance: float, order: np.ndarray | None = None) -> np.ndarray:
     """Which candidate particles can be created without crowding anything.
@@ -129,15 +146,18 @@ def free_slots(system: ParticleSystem, points: np.ndarray, sizes: np.ndarray,
 # ------------------------------------------------------------------- stretch
 def stretch_candidates(system: ParticleSystem, lower: float = STRETCH_LOWER,
                        upper: float = STRETCH_UPPER, max_angle: float = STRETCH_MAX_ANGLE,
-                       exclude: PairFilter | None = None) -> np.ndarray:
+                       exclude: PairFilter | None = None,
+                       max_tilt: float | None = STRETCH_MAX_TILT) -> np.ndarray:
     """Pairs of neighbors, one of them active at least, with a stretch-sized opening.
 
     A pair of a hot particle and a cool one counts: a clamped edge is driven
     kinematically, so it is cool, yet the gap opening behind it must be filled.
 
     Returns:
-        (M, 2) int64 pairs (global indices) with lower r < d < upper r and the angle
-        between their normals below ``max_angle``, excluded pairs removed.
+        (M, 2) int64 pairs (global indices) with lower r < d < upper r, the angle
+        between their normals below ``max_angle``, the line between them within
+        ``max_tilt`` degrees of both tangent planes (None: no such check), excluded
+        pairs removed.
     """
     if not system.active.any():
         return np.zeros((0, 2), dtype=np.int64)
@@ -149,6 +169,13 @@ def stretch_candidates(system: ParticleSystem, lower: float = STRETCH_LOWER,
     r = natural_spacing(system.sizes[a], system.sizes[b])
     cos = np.einsum("ij,ij->i", system.normals[a], system.normals[b])
     keep = (d > lower * r) & (cos > math.cos(math.radians(max_angle)))
+    if max_tilt is not None:
+        # the opening must lie in the surface: across two layers (the line between the
+        # pair along the normals) there is nothing to fill
+        lim = math.sin(math.radians(max_tilt)) * d
+        dp = system.positions[b] - system.positions[a]
+        keep &= (np.abs(np.einsum("ij,ij->i", system.normals[a], dp)) < lim)
+        keep &= (np.abs(np.einsum("ij,ij->i", system.normals[b], dp)) < lim)
     pairs = pairs[keep]
     if exclude is not None and pairs.shape[0]:
         pairs = pairs[~np.asarray(exclude(pairs), dtype=bool)]
@@ -157,7 +184,8 @@ def stretch_candidates(system: ParticleSystem, lower: float = STRETCH_LOWER,
 
 def stretch(system: ParticleSystem, lower: float = STRETCH_LOWER, upper: float = STRETCH_UPPER,
             max_angle: float = STRETCH_MAX_ANGLE, clearance: float = STRETCH_CLEARANCE,
-            exclude: PairFilter | None = None) -> np.ndarray:
+            exclude: PairFilter | None = None, max_tilt: float | None = STRETCH_MAX_TILT,
+            max_crowd: int | None = STRETCH_MAX_CROWD) -> np.ndarray:
     """One stretching pass (§5.6.2): fill openings between active neighbors, in place.
 
     Args:
@@ -167,12 +195,21 @@ def stretch(system: ParticleSystem, lower: float = STRETCH_LOWER, upper: float =
         max_angle: the parents' normals must differ by less than this (degrees).
         clearance: no particle within clearance x r of the new one, old or new.
         exclude: optional filter of pairs that must not be bridged (a knife cut).
+        max_tilt: the line between the pair must lie within this many degrees of both
+            particles' tangent planes (beyond the thesis: without it, two layers of a
+            folded or crumpled surface breed particles between them without end);
+            None switches the check off (the thesis' rule exactly).
+        max_crowd: at most this many particles may lie within 1.5 r of the new one
+            (beyond the thesis: a gap in a surface sees 6 at most, a crumpled, folded
+            region many more, and filling it would breed without end); None: no limit.
 
     Returns:
         (K,) indices of the created particles.
     """
     _check_stretch(lower, upper, max_angle, clearance)
-    pairs = stretch_candidates(system, lower, upper, max_angle, exclude)
+    if max_tilt is not None and not (math.isfinite(max_tilt) and 0 < max_tilt <= 90):
+        raise ValidationError(f"stretch: max_tilt is in degrees (0..90], got {max_tilt!r}")
+    pairs = stretch_candidates(system, lower, upper, max_angle, exclude, max_tilt)
     if pairs.shape[0] == 0:
         return np.zeros(0, dtype=np.int64)
     a, b = pairs[:, 0], pairs[:, 1]
@@ -184,6 +221,8 @@ def stretch(system: ParticleSystem, lower: float = STRETCH_LOWER, upper: float =
     gap = np.linalg.norm(pos[b] - pos[a], axis=1) / natural_spacing(system.sizes[a], system.sizes[b])
     order = np.argsort(-gap, kind="stable")  # widest openings first
     ok = free_slots(system, mid, sz, clearance, order)
+    if max_crowd is not None and ok.any():
+        ok &= crowding(system, mid, sz, STRETCH_CROWD_REACH) <= max_crowd
     if not ok.any():
         return np.zeros(0, dtype=np.int64)
     new_vel = 0.5 * (vel[a[ok]] + vel[b[ok]])
@@ -422,6 +461,8 @@ class Interpolation:
     lower: float = STRETCH_LOWER
     upper: float = STRETCH_UPPER
     max_angle: float = STRETCH_MAX_ANGLE
+    max_tilt: float | None = STRETCH_MAX_TILT
+    max_crowd: int | None = STRETCH_MAX_CROWD
     clearance: float = STRETCH_CLEARANCE
     grow_clearance: float = GROW_CLEARANCE
     seed: int = 0
@@ -441,7 +482,8 @@ class Interpolation:
         s = sim.system
         if self.stretch:
             self.created += stretch(s, self.lower, self.upper, self.max_angle, self.clearance,
-                                    exclude=_find_cuts(sim)).size
+                                    exclude=_find_cuts(sim), max_tilt=self.max_tilt,
+                                    max_crowd=self.max_crowd).size
         if self.grow:
             if self._rng is None:
                 self._rng = np.random.default_rng(self.seed)

@@ -149,7 +149,8 @@ class SelectSphere:
 
 
 # -------------------------------------------------------------- push sphere
-def push_sphere(system: ParticleSystem, center, radius: float, direction) -> np.ndarray:
+def push_sphere(system: ParticleSystem, center, radius: float, direction,
+                trailing: bool = True) -> np.ndarray:
     """Put the particles in the sphere's leading hemisphere on its surface (§6.2), in place.
 
     A particle inside the sphere with (p - c) . direction >= 0 moves radially onto the
@@ -161,6 +162,10 @@ def push_sphere(system: ParticleSystem, center, radius: float, direction) -> np.
         center: (3,) sphere center.
         radius: sphere radius.
         direction: (3,) the sphere's motion (any length; zero pushes every particle inside).
+        trailing: also put back on the surface the particles inside the trailing
+            hemisphere (beyond the thesis). With moves split into small substeps none
+            gets there by the sphere's motion, but a sheet wrapped round the sphere pulls
+            its particles in below the equator; left inside they would crumple.
 
     Returns:
         (K,) indices of the particles placed.
@@ -170,7 +175,9 @@ def push_sphere(system: ParticleSystem, center, radius: float, direction) -> np.
     d = _vec3("push direction", direction)
     rel = system.positions - c
     dist2 = np.einsum("ij,ij->i", rel, rel)
-    hit = (dist2 < r * r) & (rel @ d >= 0.0)
+    hit = dist2 < r * r
+    if not trailing:
+        hit &= rel @ d >= 0.0
     idx = np.flatnonzero(hit)
     if idx.size == 0:
         return idx

@@ -12,10 +12,10 @@ from surfels.system import R11, ParticleSystem, rotation_matrix
 
 
 def _pair(d, angle_deg=0.0, active=True):
-    """Two size-1 particles d apart along x, the second's normal tilted about x... y."""
-    t = np.radians(angle_deg)
-    return ParticleSystem([[0, 0, 0], [d, 0, 0]], [[0, 0, 1], [np.sin(t), 0, np.cos(t)]],
-                          active=active)
+    """Two size-1 particles d apart along x, normals angle_deg apart as on a circle."""
+    t = np.radians(angle_deg) / 2
+    return ParticleSystem([[0, 0, 0], [d, 0, 0]], [[-np.sin(t), 0, np.cos(t)],
+                                                   [np.sin(t), 0, np.cos(t)]], active=active)
 
 
 # ------------------------------------------------------------------ stretch
@@ -37,8 +37,11 @@ def test_stretch_ignores_gaps_outside_the_window(gap):
 
 
 def test_stretch_needs_normals_within_82_degrees():
-    assert stretch(_pair(2.0 * R11, 81.0)).size == 1
-    assert stretch(_pair(2.0 * R11, 83.0)).size == 0
+    assert stretch(_pair(2.0 * R11, 81.0), max_tilt=None).size == 1
+    assert stretch(_pair(2.0 * R11, 83.0), max_tilt=None).size == 0
+    # by default the opening must also lie within 30 degrees of both tangent planes
+    assert stretch(_pair(2.0 * R11, 58.0)).size == 1
+    assert stretch(_pair(2.0 * R11, 62.0)).size == 0
 
 
 def test_stretch_scales_with_sizes():
@@ -68,6 +71,18 @@ def test_stretch_respects_clearance_of_old_and_new_particles():
                        [[0, 0, 1]] * 4)
     new = stretch(s)
     assert new.size == 1
+
+
+def test_stretch_does_not_fill_between_two_layers():
+    # two stacked sheets 2 r apart: the thesis' rule alone would fill between them
+    s = ParticleSystem([[0, 0, 0], [0, 0, 2.0 * R11]], [[0, 0, 1]] * 2)
+    assert stretch(s).size == 0
+    assert stretch(s, max_tilt=None).size == 1
+    tilted = _pair(2.0 * R11)
+    tilted.positions[1, 2] = 0.4 * R11  # 11 degrees out of the tangent planes: fine
+    assert stretch(tilted).size == 1
+    with pytest.raises(ValidationError):
+        stretch(_pair(2.0), max_tilt=120.0)
 
 
 def test_stretch_exclude_filter_blocks_pairs():

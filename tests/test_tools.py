@@ -45,10 +45,14 @@ def test_select_sphere_adds_or_replaces():
 # -------------------------------------------------------------- push sphere
 def test_push_sphere_places_leading_hemisphere_on_surface():
     s = ParticleSystem([[0, 0, 0.5], [0, 0, -0.5], [3, 0, 0]], [[0, 0, 1]] * 3)
-    placed = push_sphere(s, [0, 0, 0], 1.0, [0, 0, 1])
-    assert placed.tolist() == [0]  # the trailing one and the outside one stay
+    placed = push_sphere(s, [0, 0, 0], 1.0, [0, 0, 1], trailing=False)
+    assert placed.tolist() == [0]  # the trailing one and the outside one stay (thesis)
     np.testing.assert_allclose(s.positions[0], [0, 0, 1])
     np.testing.assert_allclose(s.normals[0], [0, 0, 1])
+    np.testing.assert_allclose(s.positions[1], [0, 0, -0.5])
+    assert push_sphere(s, [0, 0, 0], 1.0, [0, 0, 1]).tolist() == [1]  # by default: out too
+    np.testing.assert_allclose(s.positions[1], [0, 0, -1])
+    np.testing.assert_allclose(s.normals[1], [0, 0, 1])  # signed like the particle's own
     # pushed from the other side the normal keeps the particle's orientation
     s = ParticleSystem([[0, 0, -0.5]], [[0, 0, 1]])
     push_sphere(s, [0, 0, 0], 1.0, [0, 0, -1])
@@ -263,7 +267,7 @@ PUSH_SPHERE 0 0 4 RADIUS 3 TO 0 0 1.5 STEPS 40
     n0 = s.n
     ses.run_string("""
 GROW_SPHERE 0 0 -4 RADIUS 3 TO 0 0 -1 STEPS 40 s=1
-SELECT_SPHERE 0 0 0 RADIUS 2
+SELECT_SPHERE 0 0 2 RADIUS 3
 UNORIENT
 """)
     assert s.n > n0 and s.selected.any() and not s.oriented[s.selected].any()
@@ -295,3 +299,16 @@ CLAMP -6 0 0 RADIUS 2 TO -6 0 3 STEPS 10 TURN 0 1 0 ANGLE 10
         with pytest.raises(ScriptError):
             ses.run_string(bad)
         assert ses.system.n == before[1]
+
+
+def test_stretch_stays_bounded_while_tools_crumple_the_sheet():
+    # a dent, then a grow sphere from below that starts inside the dent: the sheet
+    # crumples; stretching must fill gaps in the surface, not breed a cloud
+    s = surfels.plane(16, 16)
+    sim = surfels.Simulation(s)
+    interpolation_of(sim).stretch = True
+    sweep(sim, PushSphere([0, 0, 5.5], 5.0), [0, 0, 2.5], steps=100)
+    sweep(sim, PushSphere([0, 0, -4.5], 4.0, grow_size=1.0), [0, 0, 0], steps=200)
+    assert s.n < 1.3 * 256
+    sim.step(100)
+    assert s.n < 1.3 * 256
