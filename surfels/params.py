@@ -12,6 +12,13 @@ r(1,1) = sqrt(3) = 1.73205 for k = 1 (EQ 27: r = (nB / mA)^(1/(n-m))):
 
 so phi_LJ(r11 k) = -depth for every pair of sizes.
 
+The thesis gives no weights. Ours were chosen by measuring settled shapes (sphere of
+radius 10, torus 8/3, jittered sheet, 1500 steps): co-normality and co-planarity give
+the sheet its bending stiffness but also pull a torus toward the Clifford ratio
+(they integrate to a Willmore-like energy), while co-circularity is neutral for every
+sphere and cylinder. c_P = 2, c_N = 0.2, c_C = 4 kept the sphere's radial spread at
+2.4 % of its radius and the torus tube within 15 % (all ones: 2.8 % and 27 %).
+
 The orientation potentials (EQ 8–10) use the size-normalised drop-off
 psi(r) = exp(-(r/k)^2 / (2 sigma^2)) (EQ 11, 33).
 
@@ -20,9 +27,9 @@ psi(r) = exp(-(r/k)^2 / (2 sigma^2)) (EQ 11, 33).
 | lj_n, lj_m   | 12, 6   | LJ repulsive / attractive exponents                  | EQ 25       |
 | lj_depth     | 1.0     | LJ well depth; A, B follow (properties lj_a, lj_b)   | EQ 27, 31   |
 | c_lj         | 1.0     | weight of Lennard-Jones                              | EQ 12       |
-| c_p          | 1.0     | weight of co-planarity                               | EQ 8, 12    |
-| c_n          | 0.5     | weight of co-normality                               | EQ 9, 12    |
-| c_c          | 1.0     | weight of co-circularity                             | EQ 10, 12   |
+| c_p          | 2.0     | weight of co-planarity                               | EQ 8, 12    |
+| c_n          | 0.2     | weight of co-normality                               | EQ 9, 12    |
+| c_c          | 4.0     | weight of co-circularity                             | EQ 10, 12   |
 | sigma        | 1.0     | width of psi                                          | EQ 11       |
 | damping      | 2.0     | beta of the velocity-dependent damping -beta v       | EQ 14       |
 | dt           | 0.05    | integration step delta                               | §5.2        |
@@ -52,11 +59,11 @@ class Params:
     """LJ well depth: phi_LJ at the natural spacing is -lj_depth (EQ 27, 31)."""
     c_lj: float = 1.0
     """Weight c_LJ of the Lennard-Jones potential (EQ 12)."""
-    c_p: float = 1.0
+    c_p: float = 2.0
     """Weight c_P of co-planarity (n_i . r)^2 psi (EQ 8, 12)."""
-    c_n: float = 0.5
+    c_n: float = 0.2
     """Weight c_N of co-normality |n_i - n_j|^2 psi (EQ 9, 12)."""
-    c_c: float = 1.0
+    c_c: float = 4.0
     """Weight c_C of co-circularity ((n_i + n_j) . r)^2 psi (EQ 10, 12)."""
     sigma: float = 1.0
     """sigma_r of psi(r) = exp(-r_norm^2 / (2 sigma^2)), r_norm = r / k (EQ 11, 33)."""

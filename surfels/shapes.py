@@ -113,16 +113,29 @@ def relax_on_surface(system: ParticleSystem, project, steps: int,
     return system
 
 
+def _fibonacci(n: int) -> np.ndarray:
+    k = np.arange(n) + 0.5
+    z = 1 - 2 * k / n
+    phi = np.pi * (1 + np.sqrt(5)) * k
+    rho = np.sqrt(np.clip(1 - z * z, 0, 1))
+    return np.stack([rho * np.cos(phi), rho * np.sin(phi), z], axis=1)
+
+
 def sphere(radius: float, size: float = 1.0, center=(0.0, 0.0, 0.0),
            params: Params | None = None, relax_steps: int = 100) -> ParticleSystem:
     """A sphere of the given radius, evenly covered, outward normals.
+
+    A Fibonacci lattice is relaxed on a sphere whose radius may breathe (it follows the
+    particles' mean distance), which finds the radius at which that many particles are
+    at rest; the count is then corrected so that radius is ``radius``, relaxed again and
+    scaled onto ``radius`` exactly. Settling therefore keeps the radius.
 
     Args:
         radius: sphere radius (length units).
         size: particle size.
         center: (3,) center.
         params: physics constants (spacing and relaxation).
-        relax_steps: steps of on-surface relaxation of the Fibonacci start (0: none).
+        relax_steps: steps of each on-surface relaxation (0: the raw Fibonacci lattice).
     """
     if not np.isfinite(radius) or radius <= 0:
         raise ValidationError(f"sphere radius must be finite and > 0, got {radius}")
@@ -130,19 +143,27 @@ def sphere(radius: float, size: float = 1.0, center=(0.0, 0.0, 0.0),
     c = _check_center(center)
     a = rest_spacing(size, params)
     n = max(1, int(round(4 * np.pi * radius ** 2 / (np.sqrt(3) / 2 * a * a))))
-    k = np.arange(n) + 0.5
-    z = 1 - 2 * k / n
-    phi = np.pi * (1 + np.sqrt(5)) * k
-    rho = np.sqrt(np.clip(1 - z * z, 0, 1))
-    nrm = np.stack([rho * np.cos(phi), rho * np.sin(phi), z], axis=1)
-    system = ParticleSystem(c + radius * nrm, nrm, np.full(n, float(size)))
 
     def project(p):
         u = p - c
-        u /= np.linalg.norm(u, axis=1)[:, None]
-        return c + radius * u, u
+        r = np.linalg.norm(u, axis=1)
+        u /= r[:, None]
+        return c + r.mean() * u, u
 
-    return relax_on_surface(system, project, relax_steps, params)
+    def relaxed(count):
+        nrm = _fibonacci(count)
+        system = ParticleSystem(c + radius * nrm, nrm, np.full(count, float(size)))
+        relax_on_surface(system, project, relax_steps, params)
+        return system, float(np.linalg.norm(system.positions - c, axis=1).mean())
+
+    system, r_eq = relaxed(n)
+    if relax_steps > 0 and n > 12:
+        n2 = max(1, int(round(n * (radius / r_eq) ** 2)))
+        if n2 != n:
+            system, r_eq = relaxed(n2)
+    u = system.normals
+    system.positions = c + radius * u
+    return system
 
 
 def torus(major: float, minor: float, size: float = 1.0, center=(0.0, 0.0, 0.0),

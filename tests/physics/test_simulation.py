@@ -25,8 +25,8 @@ def test_pair_settles_at_natural_spacing(sizes):
 def test_energy_never_increases_with_damping():
     rng = np.random.default_rng(4)
     s = sf.plane(8, 8)
-    s.positions += rng.normal(0, 0.15, s.positions.shape)
-    s.normals = sf.system.normalize_rows(s.normals + rng.normal(0, 0.2, s.normals.shape))
+    s.positions += rng.normal(0, 0.05, s.positions.shape)
+    s.normals = sf.system.normalize_rows(s.normals + rng.normal(0, 0.3, s.normals.shape))
     sim = sf.Simulation(s)
     total = []
     for _ in range(300):
