@@ -214,66 +214,36 @@ def _draw_discs(buf, cam, systems, colors, W, H, light, ambient, diffuse, back_c
 def _draw_meshes(buf, cam, meshes, W, H, light, ambient, diffuse, back_color, back_mix,
                  mesh_color, mode, wire_color, wire_width, background):
     color, depth, kind, index = buf
-    rot = cam.basis()
-    persp = cam.projection == "perspective"
-    tri_v, tri_n, tri_alb = [], [], []
     colors = [mesh_color] * len(meshes) if is_rgb(mesh_color) else list(mesh_color)
     if len(colors) != len(meshes):
         raise ValidationError(f"mesh_color holds {len(colors)} colors for {len(meshes)} meshes")
-    for m, mc in zip(meshes, colors):
-        if m.faces.shape[0] == 0:
-            continue
-        tri_v.append(m.vertices[m.faces])
-        tri_n.append(None if m.normals is None else m.normals[m.faces])
-        rgb = np.asarray(mc, np.float64).reshape(3)
-        tri_alb.append(np.tile(rgb, (m.faces.shape[0], 1)))
-    if not tri_v:
+    keep = [(m, c) for m, c in zip(meshes, colors) if m.faces.shape[0] > 0]
+    if not keep:
         return
-    tv = np.concatenate(tri_v)  # (T, 3, 3) world
-    cv = (tv - cam.eye) @ rot.T  # camera space
-    # face normal from the winding, in world space (camera space is left-handed)
-    ng = np.cross(tv[:, 1] - tv[:, 0], tv[:, 2] - tv[:, 0]) @ rot.T
-    ng_len = np.linalg.norm(ng, axis=1, keepdims=True)
-    ng = ng / np.where(ng_len > 0, ng_len, 1.0)
-    vn = []
-    for tn, tvk in zip(tri_n, tri_v):
-        k = tvk.shape[0]
-        vn.append(np.repeat(np.zeros((k, 1, 3)), 3, axis=1) if tn is None else tn @ rot.T)
-    vn = np.concatenate(vn)
-    flat = np.concatenate([np.full(t.shape[0], tn is None) for tn, t in zip(tri_n, tri_v)])
-    vn[flat] = ng[flat][:, None, :]
-    facing = np.einsum("ij,ij->i", ng, cv[:, 0]) if persp else ng[:, 2]
-    front = facing < 0
-    vn = np.where(front[:, None, None], vn, -vn)
-    alb = np.concatenate(tri_alb)
+    # one vertex array for all meshes; faces offset into it
+    offsets = np.cumsum([0] + [m.vertices.shape[0] for m, _ in keep])
+    verts = np.concatenate([m.vertices for m, _ in keep])
+    faces = np.concatenate([m.faces + o for (m, _), o in zip(keep, offsets)])
+    # per face: interpolate vertex normals where the mesh has them, else flat
+    smooth = np.concatenate([np.full(m.faces.shape[0], m.normals is not None) for m, _ in keep])
+    vnorm = np.concatenate([np.zeros_like(m.vertices) if m.normals is None else m.normals
+                            for m, _ in keep])
+    alb = np.concatenate([np.tile(np.asarray(c, np.float64).reshape(3), (m.faces.shape[0], 1))
+                          for m, c in keep])
     alb_b = (1 - back_mix) * alb + back_mix * back_color
-    z = cv[..., 2]
-    if persp:
-        f = cam.focal(H)
-        ok = z.min(axis=1) > cam.near
-        zs = np.where(z > cam.near, z, cam.near)
-        sx = W / 2.0 + f * cv[..., 0] / zs
-        sy = H / 2.0 - f * cv[..., 1] / zs
-    else:
-        f = cam.scale(H)
-        ok = z.min(axis=1) > cam.near
-        sx = W / 2.0 + f * cv[..., 0]
-        sy = H / 2.0 - f * cv[..., 1]
-    box = np.empty((len(cv), 4), np.int64)
-    # pixels whose centers (p + 0.5) fall in the triangle's screen box
-    box[:, 0] = np.clip(np.ceil(sx.min(1) - 0.5), 0, W)
-    box[:, 1] = np.clip(np.floor(sx.max(1) - 0.5) + 1, 0, W)
-    box[:, 2] = np.clip(np.ceil(sy.min(1) - 0.5), 0, H)
-    box[:, 3] = np.clip(np.floor(sy.max(1) - 0.5) + 1, 0, H)
-    box[~ok | (box[:, 1] <= box[:, 0]), 3] = -1
-    offsets, ids = _bin(box[:, 2], box[:, 3], H)
+    persp = cam.projection == "perspective"
+    f = cam.focal(H) if persp else cam.scale(H)
+    sx, sy, sz, vn, front, box = raster.triangle_setup(
+        np.ascontiguousarray(verts, np.float64), np.ascontiguousarray(faces, np.int64),
+        np.ascontiguousarray(vnorm, np.float64), smooth, cam.basis(), cam.eye, persp, W, H, f,
+        cam.near)
+    offsets_s, ids = _bin(box[:, 2], box[:, 3], H)
     raster.raster_triangles(
-        color, depth, kind, index, offsets, ids, raster.STRIP_ROWS, box,
-        np.ascontiguousarray(sx), np.ascontiguousarray(sy), np.ascontiguousarray(z),
-        np.ascontiguousarray(vn), front, alb.astype(np.float32), alb_b.astype(np.float32),
-        light, float(ambient), float(diffuse), mode in ("shaded", "both"),
-        mode in ("wireframe", "both"), np.asarray(wire_color, np.float32),
-        0.5 * float(wire_width), np.asarray(background, np.float32), persp, cam.near)
+        color, depth, kind, index, offsets_s, ids, raster.STRIP_ROWS, box, sx, sy, sz, vn,
+        front, alb.astype(np.float32), alb_b.astype(np.float32), light, float(ambient),
+        float(diffuse), mode in ("shaded", "both"), mode in ("wireframe", "both"),
+        np.asarray(wire_color, np.float32), 0.5 * float(wire_width),
+        np.asarray(background, np.float32), persp, cam.near)
 
 
 def default_camera(systems, meshes, size, view=None, projection="perspective",

@@ -168,6 +168,91 @@ def disc_setup(pos, nrm, circ, albedo, rot, eye, perspective, w, h, f, near, lig
     return centers, normals, t1, t2, apothem, rgb, box
 
 
+@njit(parallel=True, cache=True)
+def triangle_setup(vertices, faces, vnormals, smooth, rot, eye, perspective, w, h, f, near):
+    """Per-triangle screen corners, depths, visible-side normals and pixel boxes.
+
+    Args:
+        vertices: (V, 3) world positions.
+        faces: (T, 3) int64 vertex indices (counter-clockwise seen from the front).
+        vnormals: (V, 3) world vertex normals (used when ``smooth``).
+        smooth: (T,) bool per face: interpolate vertex normals; else the face's own normal.
+        rot, eye, perspective, w, h, f, near: as in ``disc_setup``.
+
+    Returns:
+        sx, sy (T, 3) screen coordinates; sz (T, 3) camera depth; vn (T, 3, 3)
+        camera-space normals flipped to the side seen; front (T,) bool; box (T, 4)
+        int64 pixel box (y1 = -1 when culled: behind the near plane or off screen).
+    """
+    nv = vertices.shape[0]
+    cam = np.empty((nv, 3))
+    for i in prange(nv):
+        d0, d1, d2 = vertices[i, 0] - eye[0], vertices[i, 1] - eye[1], vertices[i, 2] - eye[2]
+        for r in range(3):
+            cam[i, r] = rot[r, 0] * d0 + rot[r, 1] * d1 + rot[r, 2] * d2
+    t = faces.shape[0]
+    sx = np.empty((t, 3))
+    sy = np.empty((t, 3))
+    sz = np.empty((t, 3))
+    vn = np.empty((t, 3, 3))
+    front = np.empty(t, np.bool_)
+    box = np.empty((t, 4), np.int64)
+    for k in prange(t):
+        a, b, c = faces[k, 0], faces[k, 1], faces[k, 2]
+        # face normal from the winding, in world space (camera space is left-handed)
+        e10 = vertices[b, 0] - vertices[a, 0]
+        e11 = vertices[b, 1] - vertices[a, 1]
+        e12 = vertices[b, 2] - vertices[a, 2]
+        e20 = vertices[c, 0] - vertices[a, 0]
+        e21 = vertices[c, 1] - vertices[a, 1]
+        e22 = vertices[c, 2] - vertices[a, 2]
+        g0 = e11 * e22 - e12 * e21
+        g1 = e12 * e20 - e10 * e22
+        g2 = e10 * e21 - e11 * e20
+        gl = np.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+        if gl > 0.0:
+            g0, g1, g2 = g0 / gl, g1 / gl, g2 / gl
+        n0 = rot[0, 0] * g0 + rot[0, 1] * g1 + rot[0, 2] * g2
+        n1 = rot[1, 0] * g0 + rot[1, 1] * g1 + rot[1, 2] * g2
+        n2 = rot[2, 0] * g0 + rot[2, 1] * g1 + rot[2, 2] * g2
+        if perspective:
+            facing = n0 * cam[a, 0] + n1 * cam[a, 1] + n2 * cam[a, 2]
+        else:
+            facing = n2
+        front[k] = facing < 0.0
+        sgn = 1.0 if facing < 0.0 else -1.0
+        zmin = np.inf
+        xlo, xhi, ylo, yhi = np.inf, -np.inf, np.inf, -np.inf
+        for q in range(3):
+            v = faces[k, q]
+            z = cam[v, 2]
+            sz[k, q] = z
+            zmin = min(zmin, z)
+            zs = max(z, near)
+            if perspective:
+                sx[k, q] = w / 2.0 + f * cam[v, 0] / zs
+                sy[k, q] = h / 2.0 - f * cam[v, 1] / zs
+            else:
+                sx[k, q] = w / 2.0 + f * cam[v, 0]
+                sy[k, q] = h / 2.0 - f * cam[v, 1]
+            xlo, xhi = min(xlo, sx[k, q]), max(xhi, sx[k, q])
+            ylo, yhi = min(ylo, sy[k, q]), max(yhi, sy[k, q])
+            if smooth[k]:
+                for r in range(3):
+                    vn[k, q, r] = sgn * (rot[r, 0] * vnormals[v, 0] + rot[r, 1] * vnormals[v, 1]
+                                         + rot[r, 2] * vnormals[v, 2])
+            else:
+                vn[k, q, 0], vn[k, q, 1], vn[k, q, 2] = sgn * n0, sgn * n1, sgn * n2
+        # pixels whose centers (p + 0.5) fall in the triangle's screen box
+        box[k, 0] = min(max(int(np.ceil(max(xlo, -1.0) - 0.5)), 0), w)
+        box[k, 1] = min(max(int(np.floor(min(xhi, w + 1.0) - 0.5)) + 1, 0), w)
+        box[k, 2] = min(max(int(np.ceil(max(ylo, -1.0) - 0.5)), 0), h)
+        box[k, 3] = min(max(int(np.floor(min(yhi, h + 1.0) - 0.5)) + 1, 0), h)
+        if zmin <= near or box[k, 1] <= box[k, 0]:
+            box[k, 3] = -1
+    return sx, sy, sz, vn, front, box
+
+
 @njit(cache=True)
 def _disc_strip(color, depth, kind, index, ids, k0, k1, r0, r1, box, centers, normals,
                 t1, t2, apothem, rgb, perspective, cx, cy, f, near):

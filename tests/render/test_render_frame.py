@@ -269,3 +269,20 @@ def test_a_triangulated_system_lines_up_with_its_particles_at_any_scale():
     a = _silhouette(render_buffers(sph, cam, (80, 80)))
     b = _silhouette(render_buffers(None, cam, (80, 80), mesh=mesh))
     assert np.count_nonzero(a & b) / np.count_nonzero(a | b) > 0.9
+
+
+def test_smooth_and_flat_meshes_together():
+    ico = trimesh.creation.icosphere(2, radius=3.0)
+    flat = (ico.vertices + [8.0, 0, 0], ico.faces)
+    smooth = (ico.vertices, ico.faces, ico.vertex_normals)
+    cam = Camera.from_view(0, 0).fit(np.concatenate([ico.vertices, flat[0]]), aspect=2.0)
+    both = render_buffers(None, cam, (160, 80), mesh=[smooth, flat])
+    alone_s = render_buffers(None, cam, (160, 80), mesh=smooth)
+    alone_f = render_buffers(None, cam, (160, 80), mesh=[flat])
+    s_px, f_px = alone_s.kind > 0, alone_f.kind > 0
+    assert np.array_equal(both.image[s_px], alone_s.image[s_px])
+    assert np.array_equal(both.image[f_px], alone_f.image[f_px])
+    # flat shading shows facets: fewer distinct colors than smooth shading
+    n_s = len(np.unique(alone_s.image[s_px], axis=0))
+    n_f = len(np.unique(alone_f.image[f_px], axis=0))
+    assert n_f < n_s
