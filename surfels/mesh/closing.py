@@ -12,9 +12,11 @@ see). Three passes fix that:
    resolved here: they are never created.
 2. :func:`fill_three_cycles` -- the thesis' second pass: every directed three-cycle of
    boundary edges (edges in one triangle) becomes a triangle.
-3. :func:`close_holes` -- every remaining boundary loop of up to ``k`` edges that winds
-   clockwise about its particles' mean normal (a hole, not an outer rim) is filled by
-   ear clipping in that plane, best-shaped ear first, never duplicating an edge.
+3. :func:`close_holes` -- after :func:`drop_islands` removed open slivers of a few
+   faces (a lone triangle inside a hole), every remaining boundary loop of up to ``k``
+   edges that winds clockwise about its particles' mean normal (a hole, not an outer
+   rim) is filled by ear clipping in that plane, best-shaped ear first, never
+   duplicating an edge.
 
 :func:`surfels.mesh.triangulate` runs them in that order; where boundary edges remain
 it adds looser candidates (longer sides) with :func:`select_manifold` around the faces
@@ -373,14 +375,21 @@ def _key(a, b, n):
 
 
 @njit(cache=True)
-def _fill_loop(loop, pos, nrm, edges, n, cos_normal, out):
-    """Ear-clip one boundary loop; append its faces to ``out`` and return True, or
-    leave everything unchanged and return False."""
+def _project_hole(loop, pos, nrm):
+    """Project a loop onto the plane of its particles' mean normal.
+
+    Returns:
+        (x (m,), y (m,), is_hole): is_hole when the loop visits no vertex twice, its
+        normals agree (mean length >= 0.5) and it winds clockwise about the mean normal
+        (a hole; an outer rim winds counter-clockwise).
+    """
     m = loop.shape[0]
+    x = np.zeros(m)
+    y = np.zeros(m)
     for i in range(m):
         for j in range(i + 1, m):
             if loop[i] == loop[j]:
-                return False
+                return x, y, False
     mx = 0.0
     my = 0.0
     mz = 0.0
@@ -390,7 +399,7 @@ def _fill_loop(loop, pos, nrm, edges, n, cos_normal, out):
         mz += nrm[loop[i], 2]
     ln = math.sqrt(mx * mx + my * my + mz * mz)
     if ln < 0.5 * m:
-        return False
+        return x, y, False
     mx, my, mz = mx / ln, my / ln, mz / ln
     # plane frame, counter-clockwise about the mean normal
     if abs(mx) < 0.9:
@@ -402,8 +411,6 @@ def _fill_loop(loop, pos, nrm, edges, n, cos_normal, out):
     lu = math.sqrt(ux * ux + uy * uy + uz * uz)
     ux, uy, uz = ux / lu, uy / lu, uz / lu
     vx, vy, vz = my * uz - mz * uy, mz * ux - mx * uz, mx * uy - my * ux
-    x = np.empty(m)
-    y = np.empty(m)
     for i in range(m):
         px = pos[loop[i], 0] - pos[loop[0], 0]
         py = pos[loop[i], 1] - pos[loop[0], 1]
@@ -414,8 +421,17 @@ def _fill_loop(loop, pos, nrm, edges, n, cos_normal, out):
     for i in range(m):
         j = (i + 1) % m
         area += x[i] * y[j] - x[j] * y[i]
-    if area >= 0.0:
-        return False  # counter-clockwise: an outer rim, not a hole
+    return x, y, area < 0.0
+
+
+@njit(cache=True)
+def _fill_loop(loop, pos, nrm, edges, n, cos_normal, out):
+    """Ear-clip one boundary loop; append its faces to ``out`` and return True, or
+    leave everything unchanged and return False."""
+    m = loop.shape[0]
+    x, y, is_hole = _project_hole(loop, pos, nrm)
+    if not is_hole:
+        return False
     ring = list(range(m))
     faces = []
     new_keys = []
@@ -509,6 +525,38 @@ def _close(faces, loff, lverts, pos, nrm, cos_normal):
     for i in range(len(out)):
         res[i, 0], res[i, 1], res[i, 2] = out[i]
     return res, filled
+
+
+def drop_islands(faces: np.ndarray, n: int, max_faces: int = 3) -> np.ndarray:
+    """Remove open slivers: components of at most ``max_faces`` faces with a boundary,
+    when another component is ten times bigger (a lone triangle inside a hole would
+    otherwise overlap the faces that close it).
+
+    Args:
+        faces: (F, 3) int64 faces.
+        n: vertex count.
+        max_faces: largest island removed.
+
+    Returns:
+        (F', 3) faces.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    if faces.shape[0] == 0:
+        return faces
+    a = faces.ravel()
+    b = np.roll(faces, -1, axis=1).ravel()
+    g = coo_matrix((np.ones(a.size, dtype=np.int8), (a, b)), shape=(n, n))
+    _, label = connected_components(g, directed=False)
+    flabel = label[faces[:, 0]]
+    size = np.bincount(flabel)
+    he = boundary_half_edges(faces, n)
+    open_comp = np.zeros(size.size, dtype=bool)
+    open_comp[label[he[:, 0]]] = True
+    island = open_comp & (size <= max_faces) & (size.max() >= 10 * np.maximum(size, 1))
+    return faces[~island[flabel]]
 
 
 def close_holes(faces: np.ndarray, positions: np.ndarray, normals: np.ndarray,

@@ -36,7 +36,8 @@ from numba import njit, prange
 from ..errors import ValidationError
 from ..physics.neighbors import half_list
 from ..system import R11, ParticleSystem
-from .closing import boundary_half_edges, close_holes, fill_three_cycles, select_manifold
+from .closing import (boundary_half_edges, close_holes, drop_islands, fill_three_cycles,
+                      select_manifold)
 from .types import Mesh
 
 #: Thesis §8.1: no side longer than 3.0 x rad.
@@ -342,8 +343,9 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
             the thesis' two passes alone (which may leave overlaps and holes).
         max_hole_edges: the largest boundary loop (in edges) the closing pass fills.
         fill_side_factor: when boundary edges remain, candidates with sides up to this
-            multiple of the mean radius (under-filled patches) are added where they fit,
-            then the holes closed again; <= side_factor turns this off.
+            multiple of the mean radius (under-filled patches) are added where they fit
+            around the faces so far, then the holes are closed again; <= side_factor
+            turns this off. (On an open sheet this fills the notches of its rim.)
         keep_unused: keep particles no face uses as (isolated) vertices.
 
     Returns:
@@ -378,6 +380,7 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
         n1 = faces.shape[0]
         faces = fill_three_cycles(faces, pos, nrm)
         info["three_cycle_fills"] = int(faces.shape[0] - n1)
+        faces = drop_islands(faces, pos.shape[0])
         n2 = faces.shape[0]
         faces = close_holes(faces, pos, nrm, int(max_hole_edges))
         info["hole_fills"] = int(faces.shape[0] - n2)
@@ -387,7 +390,7 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
                                                min_angle, max_angle, max_normal_angle)
             n3 = faces.shape[0]
             faces = select_manifold(tri2, score2, pos, nrm, keep=faces)
-            faces = fill_three_cycles(faces, pos, nrm)
+            faces = drop_islands(fill_three_cycles(faces, pos, nrm), pos.shape[0])
             faces = close_holes(faces, pos, nrm, int(max_hole_edges))
             info["loose_fills"] = int(faces.shape[0] - n3)
     else:

@@ -81,3 +81,16 @@ def test_close_holes_fills_holes_not_rims():
     # fill faces face the same way as the mesh
     fn = Mesh(ring_pos, closed).face_normals()
     assert np.all(fn[:, 2] > 0.99)
+
+
+def test_drop_islands_removes_slivers_only_beside_a_big_component():
+    from surfels.mesh.closing import drop_islands
+
+    _, _, fan, ann, _ = disc()
+    big = np.vstack([fan, ann])                     # 18 faces on vertices 0..12
+    lone = np.array([[13, 14, 15]])
+    out = drop_islands(np.vstack([big, lone]), 16)
+    assert len(out) == len(big) and not np.isin([13, 14, 15], out).any()
+    assert len(drop_islands(lone, 16)) == 1        # alone it is the surface
+    tet = np.array([[13, 15, 14], [13, 14, 16], [13, 16, 15], [14, 15, 16]])
+    assert len(drop_islands(np.vstack([big, tet]), 17)) == len(big) + 4  # closed: kept

@@ -75,14 +75,20 @@ def test_sheet_with_a_hole_keeps_the_hole():
     assert q.euler == 0
 
 
-def test_small_hole_in_a_closed_surface_is_filled_but_not_with_close_false(settled_sphere):
+def test_a_hole_is_closed_unless_the_limits_forbid(settled_sphere):
+    from surfels.mesh.closing import boundary_half_edges
+
     s = settled_sphere.copy()
     # remove two neighboring particles: their ring of ~8 neighbors bounds a hole
-    d = np.linalg.norm(s.positions - s.positions[100], axis=1)
+    where = s.positions[100].copy()
+    d = np.linalg.norm(s.positions - where, axis=1)
     s.remove([100, int(np.argsort(d)[1])])
-    q_open = mesh_quality(triangulate(s, max_hole_edges=5, fill_side_factor=0))
+    m_open = triangulate(s, max_hole_edges=5, fill_side_factor=0)
+    q_open = mesh_quality(m_open)
+    bv = m_open.vertices[np.unique(boundary_half_edges(m_open.faces, m_open.n_vertices))]
+    assert q_open.boundary_loops >= 1
+    assert np.sum(np.linalg.norm(bv - where, axis=1) < 2 * surfels.R11) >= 6
     q = mesh_quality(triangulate(s))
-    assert q_open.boundary_loops == 1 and q_open.boundary_edges >= 6
     assert q.watertight and q.euler == 2 and q.vertices == s.n
 
 
