@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -97,7 +99,7 @@ def test_seed_pair_picked_in_page_and_morph_reaches_the_end(ui, tmp_path):
     seeds = getattr(ui.app.session, "morph_seeds", [])
     assert len(seeds) == 1
     assert ui.app.session.history[-1].startswith("CORRESPOND SEED")
-    sweep = np.asarray(seeds[0].sweep_source, dtype=float)
+    sweep = np.asarray(seeds[0].source_sweep, dtype=float)
     n0 = ui.app.session.systems[1].normals[seeds[0].source]
     assert abs(sweep @ n0) < 1e-6 * np.linalg.norm(sweep)   # in the particle's plane
     ui.shot("seeds")
@@ -149,3 +151,91 @@ def test_bad_path_shows_an_error_and_changes_nothing(ui, tmp_path, kind):
     ui.button("Select all")                                 # ... and still works
     ui.idle()
     assert ui.app.session.system.selected.all()
+
+
+def test_surface_shaded_and_wireframe(ui):
+    ui.console("MAKE_SPHERE s=1 RADIUS_EQUAL 4")
+    ui.idle()
+    ui.page.get_by_text("Rendering", exact=True).click()
+    ui.choose("Show", "all")
+    ui.idle()
+    h, key, _ = ui.app._surfaces[1]
+    assert len(h.faces) > ui.app.session.system.n           # a closed triangulated surface
+    assert not h.wireframe and ui.app._handles[1][0].visible
+    ui.shot("surface-shaded")
+    ui.choose("Surface", "wireframe")
+    ui.idle()
+    assert ui.app._surfaces[1][0].wireframe
+    ui.choose("Show", "surface")
+    ui.idle()
+    assert not ui.app._handles[1][0].visible                # particles hidden
+    ui.shot("surface-wireframe")
+
+
+def test_stop_and_go_pause_a_running_command(ui):
+    _default_surface(ui)
+    ui.app.max_rate = 1e6                                   # redraw every step: a slow command
+    ui.console("ANIMATE 3000")
+    sim = ui.app.session.simulation(1)
+    deadline = time.monotonic() + 30
+    while sim.iteration < 5 and time.monotonic() < deadline:
+        time.sleep(0.05)
+    ui.page.get_by_text("Morph", exact=True).first.scroll_into_view_if_needed()
+    ui.button("STOP")
+    time.sleep(0.6)
+    paused_at = sim.iteration
+    time.sleep(0.6)
+    assert ui.app.busy and sim.iteration == paused_at < 3000   # the page answered while busy
+    ui.button("GO")
+    time.sleep(0.5)
+    assert sim.iteration > paused_at
+    ui.app.max_rate = 60.0
+    ui.idle(timeout=90)
+    assert sim.iteration == 3000
+    assert ui.app.session.history[-1] == "ANIMATE 3000"      # STOP / GO are not replayed
+
+
+def _listening_addresses(port: int) -> set[str]:
+    out = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            lines = open(table).read().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            f = line.split()
+            addr, p = f[1].rsplit(":", 1)
+            if int(p, 16) == port and f[3] == "0A":           # LISTEN
+                out.add(addr)
+    return out
+
+
+def test_cli_serves_script_on_localhost(browser, tmp_path):
+    import socket
+    import subprocess
+    import sys
+
+    script = tmp_path / "start.surf"
+    script.write_text("DEFAULT s=1\nANIMATE 2\n")
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    proc = subprocess.Popen([sys.executable, "-c", "from surfels.cli import app; app()", "ui",
+                             str(script), "--port", str(port)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    page = browser.new_page(viewport={"width": 1200, "height": 800})
+    try:
+        line = ""
+        deadline = time.monotonic() + 60
+        while "serving" not in line and time.monotonic() < deadline:
+            line = proc.stdout.readline()
+            assert line or proc.poll() is None, "surfels ui exited early"
+        assert f"http://127.0.0.1:{port}" in line
+        assert _listening_addresses(port) <= {"0100007F", "00000000000000000000000001000000"}
+        page.goto(f"http://127.0.0.1:{port}")
+        page.get_by_text("100 particles").first.wait_for(timeout=60000)
+        page.get_by_text("> ANIMATE 2").first.wait_for(timeout=30000)
+    finally:
+        page.close()
+        proc.terminate()
+        proc.wait(timeout=20)
