@@ -87,8 +87,9 @@ def _accumulate(pos, nrm, sz, ori, offsets, nbr, c, bounds, fbuf, gbuf, ebuf):
                 if d2 >= rc * rc or d2 == 0.0:
                     continue
                 k2 = k * k
+                inv_d2 = 1.0 / d2
                 if fast:
-                    x = k2 / d2
+                    x = k2 * inv_d2
                     tm = x * x * x
                     tn = tm * tm
                 else:
@@ -97,13 +98,14 @@ def _accumulate(pos, nrm, sz, ori, offsets, nbr, c, bounds, fbuf, gbuf, ebuf):
                     tm = (k / d) ** lj_m
                 e += c_lj * (lj_b * tn - lj_a * tm - shift)
                 # dE/dr = g * r for LJ
-                g = c_lj * (-lj_n * lj_b * tn + lj_m * lj_a * tm) / d2
+                g = c_lj * (-lj_n * lj_b * tn + lj_m * lj_a * tm) * inv_d2
                 gx = g * rx
                 gy = g * ry
                 gz = g * rz
                 if oi and ori[j]:
-                    psi = math.exp(-d2 / k2 * inv2s2)
-                    dpsi = -2.0 * inv2s2 / k2 * psi  # dpsi/dr = dpsi * r
+                    q = inv2s2 / k2
+                    psi = math.exp(-d2 * q)
+                    dpsi = -2.0 * q * psi  # dpsi/dr = dpsi * r
                     njx, njy, njz = nrm[j, 0], nrm[j, 1], nrm[j, 2]
                     ai = nix * rx + niy * ry + niz * rz
                     aj = njx * rx + njy * ry + njz * rz
