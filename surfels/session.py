@@ -320,9 +320,18 @@ class Session:
                 f"{what} would make about {n:.3g} particles, more than max_particles = "
                 f"{self.max_particles:,}; use larger particles or raise Session.max_particles")
 
-    def _add(self, new: ParticleSystem) -> np.ndarray:
-        """Append ``new`` to the focused system; an empty system takes ``new``'s scale,
-        otherwise ``new`` is converted to the system's model units (world = model x scale)."""
+    def add_particles(self, new: ParticleSystem) -> np.ndarray:
+        """Append ``new`` to the focused system (created if needed).
+
+        An empty system takes ``new``'s scale; otherwise ``new`` is converted to the
+        system's model units (world = model x scale).
+
+        Args:
+            new: the particles to add (not modified).
+
+        Returns:
+            (K,) indices of the added particles in the focused system.
+        """
         if not (np.all(np.isfinite(new.positions)) and np.all(np.isfinite(new.normals))):
             raise ValidationError("the new particles have non-finite positions or normals "
                                   "(is the particle size far too large for the shape?)")
@@ -347,7 +356,7 @@ class Session:
         """
         from .shapes import plane
 
-        return self._add(plane(10, 10, size, params=self._params))
+        return self.add_particles(plane(10, 10, size, params=self._params))
 
     def make_sphere(self, radius: float, size: float = 1.0, center=(0.0, 0.0, 0.0)) -> np.ndarray:
         """MAKE_SPHERE: add a sphere of ``radius`` covered by ``size`` particles."""
@@ -356,7 +365,7 @@ class Session:
         if np.isfinite(radius) and np.isfinite(size) and size > 0:
             a = rest_spacing(size, self._params)
             self._check_count(4 * np.pi * radius ** 2 / (np.sqrt(3) / 2 * a * a), "MAKE_SPHERE")
-        return self._add(sphere(radius, size, center, params=self._params))
+        return self.add_particles(sphere(radius, size, center, params=self._params))
 
     def make_torus(self, major: float, minor: float, size: float = 1.0,
                    center=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -367,7 +376,7 @@ class Session:
             a = rest_spacing(size, self._params)
             rings = max(3.0, 2 * np.pi * abs(minor) / (np.sqrt(3) / 2 * a))
             self._check_count(rings * 2 * np.pi * (abs(major) + abs(minor)) / a, "MAKE_TORUS")
-        return self._add(torus(major, minor, size, center, params=self._params))
+        return self.add_particles(torus(major, minor, size, center, params=self._params))
 
     def add_particle(self, position, normal=None, size: float = 1.0) -> int:
         """PARTICLE: add one particle; without a normal it copies the nearest particle's.
@@ -385,7 +394,7 @@ class Session:
                 normal = s.normals[nearest]
             else:
                 normal = (0.0, 0.0, 1.0)
-        return int(self._add(particle(pos, normal, size))[0])
+        return int(self.add_particles(particle(pos, normal, size))[0])
 
     def particle_count(self) -> int:
         """PARTICLE NUMBER: particles in the focused system (0 if it does not exist)."""
@@ -418,7 +427,7 @@ class Session:
         fn = reader_for(path)
         if not path.is_file():
             raise FileFormatError(f"{path}: no such file")
-        return self._add(fn(path))
+        return self.add_particles(fn(path))
 
     def save(self, path) -> Path:
         """SAVE: write the focused system atomically (PLY, or a registered suffix)."""

@@ -39,6 +39,15 @@ HOW TO PLUG IN A COMMAND (other modules: morph, volume, mesh, render, tools, ui)
 Long commands report progress through ``session.progress(description, total)``: a
 context manager whose ``update(done)`` moves the CLI's rich bar (silent otherwise).
 
+What a handler can use: ``session.system`` (the focused ParticleSystem),
+``session.systems`` / ``session.simulation(k)``, ``session.morph_systems()`` (source,
+destination for MORPH), ``session.morph_mode`` / ``macro_submode`` / ``grow`` /
+``stretch`` / ``dynamics`` / ``params`` / ``camera``, ``session.paused`` (STOP/GO:
+a morph loop should wait or stop while it is True), ``session.echo(text)`` for output,
+``command.path()`` for file names. Add particles to the focused system with
+``session.add_particles(system)`` (it reconciles ``scale``); edit systems in place
+rather than replacing ``session.systems[k]``.
+
 Argument table of the built-in commands (``command.name``: ``command.args``):
 
     ANIMATE                 iterations: int >= 0
