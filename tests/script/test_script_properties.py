@@ -26,8 +26,14 @@ PUNCT = ["=", "s=", "s", "SIZE", "#", "\n", "'", '"', "(", ";"]
 
 
 
+_A_PLY: list[bytes] = []
+
+
 def _make_dir(d: Path) -> Path:
-    surfels.save(surfels.sphere(2.0, 1.0), d / "a.ply")
+    if not _A_PLY:
+        surfels.save(surfels.sphere(2.0, 1.0), d / "a.ply")
+        _A_PLY.append((d / "a.ply").read_bytes())
+    (d / "a.ply").write_bytes(_A_PLY[0])
     (d / "inc.surf").write_text("DEFAULT s=1\nFOCUS 2\nMAKE_SPHERE s=1 RADIUS_EQUAL 2\n")
     (d / "bad.surf").write_text("DEFAULT s=1\nFOCUS 3\nLOAD \"nope.ply\"\n")
     (d / "self.surf").write_text("DEFAULT s=1\nSCRIPT \"self.surf\"\n")
