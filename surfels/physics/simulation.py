@@ -170,10 +170,10 @@ class Simulation:
             self.last_energy, f, g = self._pair_forces()
         else:
             f, g = np.zeros((s.n, 3)), np.zeros((s.n, 3))
-        if ext_f is not None and ext_f.shape == f.shape:
-            f += ext_f * u
-        if ext_g is not None and ext_g.shape == g.shape:
-            g += ext_g
+        if ext_f is not None:
+            f += _fit(ext_f, s.n) * u
+        if ext_g is not None:
+            g += _fit(ext_g, s.n)
         p = self.params
         if u == 1.0:
             integrate(s.positions, s.normals, s.velocities, s.normal_velocities, s.sizes,
@@ -185,6 +185,16 @@ class Simulation:
             s.positions[:] = pos * u
             s.velocities[:] = vel * u
         self.iteration += 1
+
+
+def _fit(force: np.ndarray, n: int) -> np.ndarray:
+    """An external force given before particles were appended covers the first rows."""
+    if force.shape[0] == n:
+        return force
+    if force.shape[0] < n:
+        return np.concatenate([force, np.zeros((n - force.shape[0], 3))])
+    raise ValidationError(f"an external force for {force.shape[0]} particles was added, but a hook "
+                          f"removed particles (now {n}); add forces after editing the particle set")
 
 
 def heat(system: ParticleSystem, mask, spread: float) -> np.ndarray:
