@@ -1,6 +1,8 @@
 """Benchmark of the offscreen renderer: one frame of N particles (a sphere) at WxH.
 
 Run: NUMBA_NUM_THREADS=2 python benchmarks/bench_render.py [--n 50000] [--size 800x600]
+(NUMBA_THREADING_LAYER=workqueue: numba's OpenMP layer spin-waits, which costs 2-3x in
+wall time on a machine shared with other processes; the line printed names the layer.)
 
 Prints the time per frame (best and median of several), split into setup (numpy:
 transforms, colors, boxes) and total, for supersample 1 and 2, particles and a
@@ -50,8 +52,13 @@ def main(argv=None):
     radius = float(np.sqrt(args.n * np.sqrt(3) / 2 * a * a / (4 * np.pi)))
     sph = surfels.sphere(radius, 1.0)
     cam = Camera.from_view().fit(sph.positions, sph.radii, aspect=w / h)
+    import os
+
+    render_frame(sph, cam, (w, h))  # compile / load the kernels before asking for the layer
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"renderer benchmark: {sph.n} particles (sphere r={radius:.1f}), {w}x{h}, "
-          f"{numba.get_num_threads()} numba threads, best/median of {args.repeats}")
+          f"{numba.get_num_threads()} numba threads ({numba.threading_layer()}), "
+          f"best/median of {args.repeats}; {os.cpu_count()} CPUs, load average {load:.1f}")
     rows = []
     for ss in (1, 2):
         rows.append((f"particles, supersample {ss}",
