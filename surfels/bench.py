@@ -53,10 +53,12 @@ def step_rate(system, steps: int) -> dict:
     t = time.perf_counter()
     sim.step(steps)
     dt = time.perf_counter() - t
-    offsets = sim.neighbor_list.offsets
-    pairs_in_list = int(offsets[-1])
-    return {"steps_per_s": steps / dt, "pairs_in_list": pairs_in_list,
-            "pairs_per_s": pairs_in_list * steps / dt, "rebuilds": sim.neighbor_list.builds - builds0}
+    from .physics.neighbors import sorted_half_list
+
+    pairs_in_list = int(sim.neighbor_list.offsets[-1])
+    in_cutoff = int(sorted_half_list(system.positions, system.sizes, sim.params.cutoff)[1][-1])
+    return {"steps_per_s": steps / dt, "pairs_in_list": pairs_in_list, "pairs": in_cutoff,
+            "pairs_per_s": in_cutoff * steps / dt, "rebuilds": sim.neighbor_list.builds - builds0}
 
 
 def run_physics_benchmark(sizes, steps: int, threads) -> list[dict]:
@@ -65,10 +67,11 @@ def run_physics_benchmark(sizes, steps: int, threads) -> list[dict]:
     from rich.console import Console
     from rich.table import Table
 
-    console = Console()
+    console = Console(width=150)
     rows = []
-    table = Table(title="surfels physics benchmark (sphere of N size-1 particles)")
-    for col in ("N", "threads", "steps/s", "M pairs/s", "list pairs", "rebuilds",
+    table = Table(title="surfels physics benchmark (sphere of N size-1 particles; pairs = unique "
+                        "pairs within the cutoff, M pairs/s = pairs x steps/s)")
+    for col in ("N", "threads", "steps/s", "M pairs/s", "pairs", "rebuilds",
                 "nbr build ms", "cKDTree ms", "speedup"):
         table.add_column(col, justify="right")
     max_threads = numba.config.NUMBA_NUM_THREADS
@@ -82,7 +85,7 @@ def run_physics_benchmark(sizes, steps: int, threads) -> list[dict]:
             row = {"n": system.n, "threads": th, **sr, **nb}
             rows.append(row)
             table.add_row(f"{system.n:,}", str(th), f"{sr['steps_per_s']:.1f}",
-                          f"{sr['pairs_per_s'] / 1e6:.1f}", f"{sr['pairs_in_list']:,}",
+                          f"{sr['pairs_per_s'] / 1e6:.1f}", f"{sr['pairs']:,}",
                           str(sr["rebuilds"]), f"{nb['ours_s'] * 1e3:.1f}",
                           f"{nb['ckdtree_s'] * 1e3:.1f}", f"{nb['speedup']:.2f}x")
     numba.set_num_threads(max_threads)
