@@ -133,7 +133,7 @@ def normal_deviation(system, cutoff: float = CURVATURE_CUTOFF) -> np.ndarray:
     return np.sqrt(np.clip(var, 0.0, None))
 
 
-def _check_rgb(value, name="color") -> np.ndarray:
+def check_rgb(value, name="color") -> np.ndarray:
     rgb = np.asarray(value, dtype=np.float64).reshape(-1)
     if rgb.shape != (3,) or not np.all(np.isfinite(rgb)) or rgb.min() < 0 or rgb.max() > 1:
         raise ValidationError(f"{name} must be 3 numbers in [0, 1], got {value!r}")
@@ -197,7 +197,7 @@ def attribute_values(systems, color, pairs=None) -> list:
             out.append(p.astype(np.int64))
         return out
     if is_rgb(color):
-        rgb = _check_rgb(color)
+        rgb = check_rgb(color)
         return [np.tile(rgb, (s.n, 1)) for s in systems]
     arrays = list(color) if isinstance(color, (list, tuple)) else [color]
     if len(arrays) != len(systems):

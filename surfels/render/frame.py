@@ -17,7 +17,7 @@ from ..errors import ValidationError
 from ..system import ParticleSystem, radius as particle_radius
 from . import raster
 from .camera import Camera
-from .colors import _check_rgb, is_rgb, particle_colors
+from .colors import check_rgb, is_rgb, particle_colors
 
 OCTAGON_APOTHEM = float(np.cos(np.pi / 8))
 """Center-to-side distance of a regular octagon of circumradius 1."""
@@ -264,7 +264,16 @@ def render_buffers(scene=None, camera: Camera | None = None, size=(800, 600),
                    back_color=DEFAULT_BACK_COLOR, back_mix: float = 0.65,
                    pairs=None, vrange=None, disc_scale: float = 1.0, view=None,
                    projection: str = "perspective", colors=None) -> RenderResult:
-    """Render a frame and keep its depth and index buffers (see ``render_frame``)."""
+    """Render a frame and keep its depth and index buffers.
+
+    Takes the arguments of ``render_frame`` (documented there), and ``colors``: one
+    precomputed (N, 3) RGB array per system, overriding ``color`` (animations use it to
+    keep one colormap range over all frames).
+
+    Returns:
+        RenderResult: the image and the depth / kind / index buffers (at the
+        supersampled resolution), and the camera used.
+    """
     W, H = parse_size(size)
     ss = int(supersample)
     if ss != supersample or not 1 <= ss <= 8:
@@ -279,12 +288,12 @@ def render_buffers(scene=None, camera: Camera | None = None, size=(800, 600),
         raise ValidationError(f"disc_scale must be > 0, got {disc_scale}")
     if not (np.isfinite(wire_width) and wire_width > 0):
         raise ValidationError(f"wire_width must be > 0 pixels, got {wire_width}")
-    bg = _check_rgb(background, "background")
-    back = _check_rgb(back_color, "back_color").astype(np.float64)
-    wire_rgb = _check_rgb(wire_color, "wire_color")
+    bg = check_rgb(background, "background")
+    back = check_rgb(back_color, "back_color").astype(np.float64)
+    wire_rgb = check_rgb(wire_color, "wire_color")
     mcols = [mesh_color] if is_rgb(mesh_color) else list(mesh_color)
     for mc in mcols:
-        _check_rgb(mc, "mesh_color")
+        check_rgb(mc, "mesh_color")
     lvec = _unit(light, "light")
 
     systems = [s for s in as_systems(scene) if s.n > 0] if particles else []
