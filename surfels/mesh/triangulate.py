@@ -17,8 +17,9 @@ limit of an edge comes from the radii of its two end particles, ``side_factor x
 (rad_a + rad_b) / 2``, and the lower angle bound of a corner is scaled by that corner's
 angle in the rest triangle of the three sizes (sides r(a,b), r(b,c), r(c,a)) over 60
 degrees -- a big particle between two small ones rests at a narrow angle -- so equal
-sizes give the thesis' filter exactly. A candidate's normal must lie within ``max_normal_angle`` of
-its corners' particle normals; and :mod:`surfels.mesh.closing` turns the candidates
+sizes give the thesis' filter exactly. A candidate's normal must lie within
+``max_normal_angle`` of its corners' particle normals; and :mod:`surfels.mesh.closing`
+turns the candidates
 into a manifold, consistently oriented mesh and closes the small holes that remain
 (see there).
 
@@ -304,9 +305,10 @@ def candidate_triangles(positions: np.ndarray, normals: np.ndarray, sizes: np.nd
     rad = R11 * sz / 2.0
     if n < 3:
         return np.zeros((0, 3), dtype=np.int64), np.zeros(0)
-    # The circumradius is at most longest side / (2 sin max_angle) <= 3 x rad_max of the
-    # triangle / (2 sin max_angle), so any particle inside the circumsphere is within
-    # 2R of the largest corner t; half_list's cutoff c reaches c (rad_t + rad_q).
+    # The circumradius R is at most longest side / (2 sin A), A the largest angle (60 ..
+    # max_angle), and the longest side at most side_factor x rad_t (t the largest
+    # corner), so any particle inside the circumsphere is within 2R of t; half_list's
+    # cutoff c reaches c (rad_t + rad_q) >= c rad_t (1 + smallest / largest size).
     ratio = float(sz.min() / sz.max())
     sin_min = min(math.sin(math.radians(60.0)), math.sin(math.radians(max_angle)))
     reach = side_factor / sin_min
