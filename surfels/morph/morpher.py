@@ -169,6 +169,7 @@ class Morph:
         self._freed = np.zeros(self._dst.n, dtype=bool)
         self._unmatched_since = np.zeros(self._dst.n, dtype=np.int64)
         self._born_at = np.full(sys_.n, -10 ** 9, dtype=np.int64)
+        self._stray_debt = 0
         lab = components(self._dst.positions, self._dst.sizes)
         self._dst_min_component = int(np.bincount(lab).min())
         self._dst_closed = False
@@ -263,7 +264,8 @@ class Morph:
         """
         p = self.params
         s = self.system
-        if p.stray_r <= 0 or s.n < 2 or self._dst_min_component <= 4 * p.stray_component:
+        if (p.stray_r <= 0 or s.n < 2 or self._dst_min_component <= 4 * p.stray_component
+                or self._stray_debt > p.stray_budget * s.n):
             return 0
         pairs = neighbor_pairs(s.positions, s.sizes, cutoff=p.stray_r)
         cnt = np.bincount(pairs.ravel(), minlength=s.n)
@@ -272,17 +274,60 @@ class Morph:
         dead &= ~young | (cnt == 0)
         if small_components and p.stray_component > 1:
             lab = components(s.positions, s.sizes, p.stray_r)
-            cnt = np.bincount(lab)
+            piece = np.bincount(lab)
             limit = max(p.stray_component, p.stray_piece * self._dst_min_component)
-            dead |= cnt[lab] < limit
+            dead |= piece[lab] < limit
         if dead.all():
             return 0
+        cap = max(1, int(p.stray_max_fraction * s.n))
+        if dead.sum() > cap:
+            # fewest neighbors first; never more than a small fraction at once
+            idx = np.flatnonzero(dead)
+            keep_dead = idx[np.argsort(cnt[idx], kind="stable")[:cap]]
+            dead = np.zeros(s.n, dtype=bool)
+            dead[keep_dead] = True
         if dead.any():
             freed = np.isin(self.dst_pair, np.unique(self.pair_of[dead & (self.pair_of >= 0)]))
             n = self._remove_particles(dead)
+            self._stray_debt += n
             self._freed |= freed & (self.dst_pair < 0)
             return n
         return 0
+
+    def _refine(self, arrived: np.ndarray) -> int:
+        """Split arrived multi-particle sets into 1:1 pairs (nearest assignment); returns splits."""
+        from scipy.optimize import linear_sum_assignment
+
+        s = self.system
+        self._refresh_destination_sets()
+        cnt_s = np.bincount(self.pair_of[self.pair_of >= 0], minlength=self.n_pairs)
+        arr = np.zeros(self.n_pairs, dtype=bool)
+        arr[:min(arrived.size, self.n_pairs)] = arrived[:self.n_pairs]
+        multi = np.flatnonzero(arr & (cnt_s >= 2) & (self.dst_count >= 2))
+        if multi.size == 0:
+            return 0
+        so = np.argsort(self.pair_of, kind="stable")
+        sb = np.searchsorted(self.pair_of[so], np.arange(self.n_pairs + 1))
+        do = np.argsort(self.dst_pair, kind="stable")
+        db = np.searchsorted(self.dst_pair[do], np.arange(self.n_pairs + 1))
+        new_src, new_dst, parents = [], [], []
+        for k in multi:  # once per set: a set is split the first time it arrives
+            si, dj = so[sb[k]:sb[k + 1]], do[db[k]:db[k + 1]]
+            cost = np.linalg.norm(s.positions[si][:, None] - self._dst.positions[dj][None], axis=2)
+            r, c = linear_sum_assignment(cost)
+            new_src.append(si[r[1:]])
+            new_dst.append(dj[c[1:]])
+            parents.append(np.full(len(r) - 1, k))
+        src_i, dst_j, par = np.concatenate(new_src), np.concatenate(new_dst), np.concatenate(parents)
+        ids = self.n_pairs + np.arange(len(src_i))
+        self.pair_of[src_i] = ids
+        self.orphan[src_i] = False
+        self.dst_pair[dst_j] = ids
+        self.src_sweep = np.concatenate([self.src_sweep, self.src_sweep[par]])
+        self.dst_sweep = np.concatenate([self.dst_sweep, self.dst_sweep[par]])
+        self._resid = np.concatenate([self._resid, np.full(len(ids), np.inf)])
+        self._refresh_destination_sets()
+        return len(ids)
 
     def _events(self, sim: Simulation) -> tuple[int, int]:
         from scipy.spatial import cKDTree
@@ -298,6 +343,24 @@ class Morph:
         died += self._strays(small_components=True)
         resid = self._resid if self._resid.shape[0] == self.n_pairs else np.full(self.n_pairs, np.inf)
         arrived = np.nan_to_num(resid, nan=np.inf) < p.arrive_r * R11
+        # stacked (beyond the thesis): once the morph has nearly arrived, a particle still
+        # far from its target while another particle holds that target sits on top of the
+        # surface; it leaves and balance grows its set back where there is room
+        r = self.record
+        if (p.balance and r.residual_mean and r.residual_mean[-1] < 2 * p.tolerance_r * R11
+                and self._resid.shape[0] == self.n_pairs):
+            from scipy.spatial import cKDTree
+
+            ok = self.pair_of >= 0
+            tgt = self.dst_center[np.where(ok, self.pair_of, 0)]
+            own = np.linalg.norm(s.positions - tgt, axis=1)
+            far = ok & (own > p.stacked_r * R11 * s.sizes)
+            if far.any():
+                idx = np.flatnonzero(far)
+                d = cKDTree(s.positions).query(tgt[idx], k=1)[0]
+                dead = np.zeros(s.n, dtype=bool)
+                dead[idx[d < 0.5 * R11 * s.sizes[idx]]] = True
+                died += self._remove_particles(dead)
         # balance (beyond the thesis): arrived sets take the size of their destination set
         if p.balance and arrived.any():
             cnt_s, src_c = set_means(self.pair_of, s.positions, self.n_pairs)
@@ -325,6 +388,10 @@ class Morph:
                     pick = pick[ok]
                     born += self._add_particles(self._dst.positions[pick], self._dst.normals[pick],
                                                 self._dst.sizes[pick], self.dst_pair[pick], pick)
+        # refine (beyond the thesis): an arrived set of several particles is split into
+        # one-to-one pairs by the nearest assignment, since EQ 3 only moves a set's center
+        if p.refine and arrived.any():
+            self._refine(arrived)
         # birth (§4.2.5)
         if p.birth and (self.dst_pair < 0).any():
             r_ok = np.nan_to_num(resid, nan=np.inf)
@@ -370,6 +437,7 @@ class Morph:
         born = died = 0
         if sim.iteration % p.event_every == 0 and sim.iteration > 0:
             born, died = self._events(sim)
+            self._stray_debt = max(0, self._stray_debt - born)
             if born:
                 self._last_birth_iter = sim.iteration
             if died:
@@ -440,8 +508,12 @@ class Morph:
     # ------------------------------------------------------------------ running
     def _after_step(self) -> None:
         """Per-iteration cleanup once the physics moved: strays leave before anyone looks."""
-        if self.params.micro and self._strays(small_components=True):
-            self._refresh_destination_sets()
+        if self.params.micro:
+            n = self._strays(small_components=True)
+            if n:
+                self._refresh_destination_sets()
+                if self.record.deaths:
+                    self.record.deaths[-1] += n
 
     def step(self, n: int = 1) -> None:
         """Run n morph iterations."""

@@ -71,6 +71,12 @@ class MorphParams:
     stray_piece: float = 0.05
     """A piece smaller than stray_piece x the destination's smallest piece (a droplet
     left between two snaps of a neck) is removed too (with stray_component as floor)."""
+    stray_max_fraction: float = 0.005
+    """At most this fraction of the particles (at least one) leaves as strays per
+    iteration, so a turbulent morph thins out slowly instead of dissolving."""
+    stray_budget: float = 0.05
+    """Stray removal pauses while the strays removed and not yet grown back exceed this
+    fraction of the particles, so a small or tightly curved system never dissolves."""
     stray_grace: int = 5
     """Iterations a newborn may have fewer than stray_neighbors neighbors (not none)."""
     balance: bool = True
@@ -79,6 +85,14 @@ class MorphParams:
     source particles loses one (an orphan first, else the most crowded), a set with more
     destination particles grows one at its farthest destination member's place. So the
     final count matches the destination's (the thesis' sets keep their counts, §4.3)."""
+    stacked_r: float = 0.75
+    """Beyond the thesis: when the mean residual is under twice the tolerance, a particle
+    farther than stacked_r x r(1,1) s from its target while another particle sits within
+    half a spacing of that target (it lies on top of the surface) is removed."""
+    refine: bool = True
+    """Beyond the thesis: an arrived set of several source and destination particles is
+    split into one-to-one pairs (nearest assignment), so each particle, not only the
+    set's center, reaches the destination."""
     arrive_r: float = 0.5
     """A pair has arrived when its residual |dc| < arrive_r x r(1,1)."""
     adopt_after: int = 100
@@ -123,7 +137,7 @@ class MorphParams:
                 if v not in MACRO_MODES:
                     raise ValidationError(f"MorphParams.macro must be one of {MACRO_MODES}, got {v!r}")
                 continue
-            if isinstance(v, bool) and f.name in ("birth", "balance", "micro"):
+            if isinstance(v, bool) and f.name in ("birth", "balance", "micro", "refine"):
                 continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValidationError(f"MorphParams.{f.name} must be a finite number, got {v!r}")

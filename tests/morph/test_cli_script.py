@@ -1,0 +1,81 @@
+"""`surfels morph` and the script commands of the morph (Appendix A 3, 4a-e, 9a, 12a-b)."""
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import surfels
+from surfels.cli import app
+from surfels.errors import ValidationError
+from surfels.morph.specs import parse_shape
+
+
+def test_shape_specs():
+    s, surf = parse_shape("sphere:radius=5,center=-8/0/0+sphere:radius=5,center=8/0/0")
+    assert np.isclose(s.positions[:, 0].min(), -13, atol=0.1)
+    assert np.allclose(surf.distance(s.positions), 0, atol=1e-6)
+    t, _ = parse_shape("torus:major=6,minor=2")
+    assert t.n > 100
+    p, surf = parse_shape("plane:nx=4,ny=3")
+    assert p.n == 12 and surf is None
+    for bad in ("cube:x=1", "sphere:radius=abc", "torus:major=5", "sphere:radius=2,center=1/2",
+                "nothere.ply"):
+        with pytest.raises(ValidationError):
+            parse_shape(bad)
+
+
+def test_cli_morph_writes_frames_and_final(tmp_path):
+    out = tmp_path / "run"
+    r = CliRunner().invoke(app, ["morph", "sphere:radius=4", "torus:major=4,minor=1.6",
+                                 "--out", str(out), "--every", "50", "--max-iterations", "200"])
+    assert r.exit_code == 0, r.output
+    names = sorted(p.name for p in out.iterdir())
+    assert names[0] == "final.ply" and "frame_0000.ply" in names and "frame_0004.ply" in names
+    assert "iterations" in r.output
+    src_file = tmp_path / "src.ply"
+    surfels.save(surfels.sphere(3.0), src_file)
+    r = CliRunner().invoke(app, ["morph", str(src_file), "sphere:radius=3.5", "--out",
+                                 str(tmp_path / "b"), "--max-iterations", "30"])
+    assert r.exit_code == 0, r.output
+
+
+def test_cli_morph_bad_spec_fails_cleanly(tmp_path):
+    r = CliRunner().invoke(app, ["morph", "sphere:radius=4", "cube:x=1", "--out", str(tmp_path)])
+    assert r.exit_code == 1
+    assert "unknown shape" in r.output
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_script_morph_writes_base_frames(tmp_path):
+    s = surfels.Session()
+    s.base_dir = tmp_path
+    s.run_string("""
+MAKE_SPHERE 0 0 0 s=1 RADIUS_EQUAL 5
+FOCUS 2
+MAKE_TORUS 5 2.2 0 0 0 s=1
+FOCUS 1
+CORRESPOND MOPS_BOTH
+CORRESPOND PARAMETERS MOPS_MACRO EIGEN
+INTERPOLATION GROW MOPS_ON
+CORRESPOND SEED 0 5
+COMPUTE CORRESPONDENCE
+MORPH "m" 100
+""")
+    frames = sorted(tmp_path.glob("m_*.ply"))
+    assert frames[0].name == "m_0000.ply" and len(frames) >= 3
+    final = surfels.load(frames[-1])
+    assert np.allclose(final.positions, s.systems[1].positions, atol=1e-4)
+    assert abs(s.systems[1].n - s.systems[2].n) <= 0.05 * s.systems[2].n
+    run = s.morph_run[0]
+    assert run.correspondence.seeds[0].source == 0 and run.correspondence.seeds[0].destination == 5
+
+
+def test_script_morph_n_steps_and_errors(tmp_path):
+    s = surfels.Session()
+    s.run_string("MAKE_SPHERE 0 0 0 s=1 RADIUS_EQUAL 3\nFOCUS 2\nMAKE_SPHERE 20 0 0 s=1 RADIUS_EQUAL 3\nFOCUS 1\n"
+                 "CORRESPOND MOPS_MACRO\nMORPH 50")
+    # macro only: rigid motion halfway (macro_frames = 100)
+    assert np.allclose(s.systems[1].centroid, [10.0, 0, 0], atol=0.5)
+    s2 = surfels.Session()
+    with pytest.raises(surfels.SurfelsError):
+        s2.run_string("MAKE_SPHERE 0 0 0 s=1 RADIUS_EQUAL 3\nMORPH 10")
