@@ -493,7 +493,7 @@ class Morph:
             return False
         if p.balance:
             cnt_s = np.bincount(self.pair_of[self.pair_of >= 0], minlength=self.n_pairs)
-            if np.any(self.dst_count > cnt_s):
+            if np.sum(np.maximum(self.dst_count - cnt_s, 0)) > 0.005 * self._dst.n:
                 return False
         quiet = 4 * p.event_every
         if self.iteration - self._last_birth_iter < quiet or self.iteration - self._last_death_iter < quiet:
