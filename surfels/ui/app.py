@@ -93,6 +93,9 @@ class _LiveProgress:
         """Called by the session after each step (in the worker thread, lock held)."""
         app = self.app
         app._run_interrupts()
+        if app.session.paused:
+            app.redraw(live=self.description)
+            app._set_progress(f"{self.description} (paused: GO resumes)", done, self.total)
         while app.session.paused and not app._closing:
             time.sleep(0.05)
             app._run_interrupts()
