@@ -3,6 +3,12 @@
 The public API, re-exported flat. See README.md for a tour.
 """
 
+import os as _os
+
+# numba's default OpenMP layer spin-waits and loses 2-4x in wall time when another
+# process holds a core; the workqueue layer does not. A user's own choice wins.
+_os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")
+
 from .errors import FileFormatError, NotBuiltError, ScriptError, SurfelsError, ValidationError
 from .io import load, save
 from .params import Params

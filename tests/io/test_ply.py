@@ -79,3 +79,14 @@ def test_failed_write_keeps_previous_file(tmp_path, monkeypatch):
         sf.save(sf.plane(4, 4), path)
     assert path.read_bytes() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.ply"]
+
+
+def test_written_files_get_the_usual_permissions(tmp_path):
+    import os
+
+    mask = os.umask(0o022)
+    try:
+        sf.save(sf.plane(2, 2), tmp_path / "m.ply")
+    finally:
+        os.umask(mask)
+    assert (tmp_path / "m.ply").stat().st_mode & 0o777 == 0o644
