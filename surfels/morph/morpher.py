@@ -523,7 +523,7 @@ class Morph:
 
     def run(self, max_iterations: int | None = None, every: int = 0, out_dir=None,
             base: str = "frame", callback: Callable[[int, "Morph"], None] | None = None,
-            components_every: int = 0) -> MorphResult:
+            components_every: int = 0, final_name: str | None = "final.ply") -> MorphResult:
         """Run to convergence (or max_iterations), writing a frame every ``every`` iterations.
 
         Args:
@@ -535,6 +535,7 @@ class Morph:
             base: file name stem of the frames.
             callback: callback(iteration, morph) after each iteration (progress bars).
             components_every: count components every this many iterations (0: at frames).
+            final_name: file name of the copy of the last frame in out_dir (None: none).
 
         Returns:
             MorphResult.
@@ -559,7 +560,8 @@ class Morph:
         def emit(final: bool = False):
             fr = self.frame()
             if final and last_emit[0] == self.iteration and out is not None and frames:
-                save(fr, out / "final.ply")
+                if final_name:
+                    save(fr, out / final_name)
                 return fr
             last_emit[0] = self.iteration
             comps.append(int(components(fr.positions, fr.sizes).max() + 1) if fr.n else 0)
@@ -567,8 +569,8 @@ class Morph:
                 path = out / f"{base}_{len(frames):04d}.ply"
                 save(fr, path)
                 frames.append(path)
-                if final:
-                    save(fr, out / "final.ply")
+                if final and final_name:
+                    save(fr, out / final_name)
             return fr
 
         if every > 0:

@@ -141,7 +141,8 @@ def morph(session, command) -> None:
         raise command.error(f"folder {out_dir} does not exist")
     total = m.params.max_iterations
     with session.progress("morph", total) as bar:
-        res = m.run(every=n, out_dir=out_dir, base=stem, callback=lambda k, _m: bar.update(k))
+        res = m.run(every=n, out_dir=out_dir, base=stem, callback=lambda k, _m: bar.update(k),
+                    final_name=None)
     _show(session, m, src)
     session.echo(f"morph: {res.summary()}; wrote {len(res.frames)} frames {stem}_0000.ply ..")
 
