@@ -267,7 +267,6 @@ def mesh_command(session, command) -> None:
     Samples a mesh (or point set, or volume) file and adds the particles to the focused
     system. Defaults: s=1, 10 settling iterations, homogeneous.
     """
-    from .volume import add_to_system
 
     a = command.args
     pos = list(a.get("positional", []))
@@ -291,7 +290,7 @@ def mesh_command(session, command) -> None:
     system = sample_file(path, size=None if size is None else float(size),
                          hetero=None if hetero is None else float(hetero),
                          iterations=iterations)
-    add_to_system(session.system, system)
+    session.add_particles(system)
 
 
 def load_mesh_file(path) -> ParticleSystem:

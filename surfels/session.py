@@ -335,18 +335,7 @@ class Session:
         if not (np.all(np.isfinite(new.positions)) and np.all(np.isfinite(new.normals))):
             raise ValidationError("the new particles have non-finite positions or normals "
                                   "(is the particle size far too large for the shape?)")
-        target = self.system
-        if target.n == 0:
-            target.scale = new.scale
-        elif new.scale != target.scale:
-            factor = new.scale / target.scale
-            new = new.copy()
-            new.positions *= factor
-            new.velocities *= factor
-            new.sizes = new.sizes * factor
-        start = target.n
-        target.extend(new)
-        return np.arange(start, target.n)
+        return self.system.extend(new)
 
     def default_surface(self, size: float = 1.0) -> np.ndarray:
         """DEFAULT s=: add the thesis' flat 10 x 10 sheet of ``size`` particles at the origin.

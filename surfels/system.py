@@ -195,16 +195,29 @@ class ParticleSystem:
         other = ParticleSystem(positions, normals, sizes,
                                active=np.broadcast_to(active, (k,)).copy(),
                                oriented=np.broadcast_to(oriented, (k,)).copy(),
-                               selected=np.broadcast_to(selected, (k,)).copy())
-        start = self.n
-        self.extend(other)
-        return np.arange(start, self.n)
+                               selected=np.broadcast_to(selected, (k,)).copy(), scale=self.scale)
+        return self.extend(other)
 
-    def extend(self, other: "ParticleSystem") -> None:
-        """Append all particles of ``other`` in place."""
+    def extend(self, other: "ParticleSystem") -> np.ndarray:
+        """Append all particles of ``other`` in place, converting units through the scales.
+
+        An empty system takes ``other``'s scale; otherwise ``other``'s positions, velocities
+        and sizes are expressed in this system's model units (world = model x scale).
+
+        Returns:
+            (K,) indices of the appended particles.
+        """
+        if self.n == 0:
+            self.scale = other.scale
+        factor = other.scale / self.scale
+        start = self.n
         for k in self._ARRAYS:
-            setattr(self, k, np.concatenate([getattr(self, k), getattr(other, k)]))
+            value = getattr(other, k)
+            if factor != 1.0 and k in ("positions", "velocities", "sizes"):
+                value = value * factor
+            setattr(self, k, np.concatenate([getattr(self, k), value]))
         self.version += 1
+        return np.arange(start, self.n)
 
     def remove(self, index) -> None:
         """Delete the particles picked by a bool mask or index array, in place."""

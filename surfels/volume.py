@@ -433,28 +433,6 @@ def sample_volume(volume_or_path, size: float = 1.0, hetero: float | None = None
 
 
 # ------------------------------------------------------------- script hooks
-def add_to_system(target: ParticleSystem, new: ParticleSystem) -> np.ndarray:
-    """Append ``new`` to ``target`` in place, converting units through their scales.
-
-    An empty target takes ``new``'s scale; otherwise ``new`` is expressed in the target's
-    model units (world = positions x scale for both).
-
-    Returns:
-        Indices of the added particles in ``target``.
-    """
-    if target.n == 0:
-        target.scale = new.scale
-    factor = new.scale / target.scale
-    if factor != 1.0:
-        new = new.copy()
-        new.positions *= factor
-        new.velocities *= factor
-        new.sizes = new.sizes * factor
-    start = target.n
-    target.extend(new)
-    return np.arange(start, target.n)
-
-
 def _session_progress(session, total: int):
     """A progress(stage, done, total) callback over a session's progress bar."""
     bar = session.progress("VOLUME", total)
@@ -477,7 +455,7 @@ def volume_command(session, command) -> None:
 
     Samples the file (homogeneous for 0, heterogeneous with the normal std-dev
     ``threshold`` for 1), settles ``iterations`` steps, and adds the particles to the
-    focused system (``add_to_system``).
+    focused system (``Session.add_particles``).
     """
     a = command.args
     hetero = float(a["threshold"]) if a["heterogeneous"] else None
@@ -486,4 +464,4 @@ def volume_command(session, command) -> None:
     with bar:
         system = sample_volume(command.path(), size=float(a["size"]), hetero=hetero,
                                iterations=iterations, progress=progress)
-    add_to_system(session.system, system)
+    session.add_particles(system)
