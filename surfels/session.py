@@ -396,12 +396,12 @@ class Session:
         Returns:
             How many were deleted.
         """
+        from .edit import delete_selection
+
         s = self.systems.get(self.focus)
         if s is None or not s.selected.any():
             return 0
-        n = int(s.selected.sum())
-        s.remove(s.selected)
-        return n
+        return delete_selection(self.simulation())
 
     def focus_system(self, k: int) -> None:
         """FOCUS k: focus system k, creating it empty if it does not exist."""
@@ -429,7 +429,15 @@ class Session:
         return path
 
     def animate(self, iterations: int) -> None:
-        """ANIMATE n: take n physics steps on every system (each in its own Simulation)."""
+        """ANIMATE n: take n physics steps on every system (each in its own Simulation).
+
+        The INTERPOLATION GROW / STRETCH toggles act during these steps (thesis §5.6).
+        """
+        from .growth import Interpolation, sync_interpolation
+
+        def interpolation_present(sim):
+            return any(isinstance(h, Interpolation) for h in sim.hooks)
+
         if isinstance(iterations, bool) or not isinstance(iterations, (int, np.integer)) \
                 or iterations < 0:
             raise ValidationError(f"ANIMATE needs a whole number >= 0, got {iterations!r}")
@@ -438,7 +446,10 @@ class Session:
         with self.progress("ANIMATE", total) as bar:
             for j, k in enumerate(keys):
                 done = j * int(iterations)
-                self.simulation(k).step(int(iterations),
+                sim = self.simulation(k)
+                if self.grow or self.stretch or interpolation_present(sim):
+                    sync_interpolation(sim, self.grow, self.stretch)
+                sim.step(int(iterations),
                                         callback=lambda d, _n, base=done: bar.update(base + d))
 
     def set_dynamics(self, on: bool) -> None:
