@@ -80,6 +80,23 @@ class UI:
         self.page.locator("canvas[data-engine]").click(
             position={"x": 600 + dx, "y": 400 + dy}, modifiers=["Shift"] if shift else None)
 
+    def project(self, point) -> tuple[float, float]:
+        """Page pixel of a world point, through the connected page's camera (pinhole)."""
+        import numpy as np
+
+        cam = next(iter(self.app.server.get_clients().values())).camera
+        pos, look, up = (np.asarray(v, dtype=float) for v in (cam.position, cam.look_at,
+                                                               cam.up_direction))
+        f = (look - pos) / np.linalg.norm(look - pos)
+        r = np.cross(f, up)
+        r /= np.linalg.norm(r)
+        u = np.cross(r, f)
+        d = np.asarray(point, dtype=float) - pos
+        t = np.tan(cam.fov / 2)
+        w, h = VIEW["width"], VIEW["height"]
+        return (w / 2 + (d @ r) / (d @ f) / (t * cam.aspect) * w / 2,
+                h / 2 - (d @ u) / (d @ f) / t * h / 2)
+
     def idle(self, timeout: float = 60.0, settle: float = 0.3) -> None:
         """Wait for the page's messages to arrive and every job to finish."""
         time.sleep(settle)

@@ -56,6 +56,19 @@ def test_click_selects_nearest_particle_and_shift_adds(ui):
     ui.click_canvas(dx=-70)                                 # a plain click replaces
     ui.idle()
     assert s.selected.sum() == 1 and not s.selected[i]
+    # dragging the selection's handle (its x arrow) applies a force to the selection
+    j = int(np.flatnonzero(s.selected)[0])
+    before = s.positions[j].copy()
+    x, y = ui.project(before + [0.7 * 1.5, 0, 0])
+    ui.page.mouse.move(x, y)
+    ui.page.mouse.down()
+    for k in range(1, 11):
+        ui.page.mouse.move(x + 4 * k, y)
+        time.sleep(0.03)
+    ui.page.mouse.up()
+    ui.idle()
+    assert any(h.startswith("DRAG ") for h in ui.app.session.history)
+    assert s.positions[j, 0] > before[0] + 0.05             # pulled toward +x
 
 
 def test_console_animate_runs_with_live_updates(ui):
@@ -78,7 +91,22 @@ def test_push_sphere_moved_into_sheet_makes_a_dent(ui):
     ui.idle()
     start = ui.app.tool_pos.copy()
     assert start[2] > ui.app.tool_radius                    # placed above the sheet
-    ui.fill("Tool position", 1.0, index=2)                  # move it down into the sheet
+    # grab the gizmo's z arrow in the page and drag it down into the sheet
+    x, y = ui.project(start + [0, 0, 0.7 * max(2.0, ui.app.tool_radius)])
+    ui.page.mouse.move(x, y)
+    ui.page.mouse.down()
+    for k in range(1, 80):
+        ui.page.mouse.move(x, y + 2 * k)
+        time.sleep(0.03)
+        target = ui.app._tool_target
+        if target is not None and target[2] < 1.2:
+            break
+    ui.page.mouse.up()
+    ui.idle(timeout=90)
+    moves = [h for h in ui.app.session.history if h.startswith("PUSH_SPHERE")]
+    assert len(moves) >= 2                                  # it acts as it moves
+    assert -0.5 < ui.app.tool_pos[2] < 1.2
+    ui.fill("Tool position", 1.0, index=2)                  # or typed in the Tools folder
     ui.idle(timeout=90)
     assert ui.app.tool_pos[2] == pytest.approx(1.0)
     assert ui.app.session.history[-1].startswith("PUSH_SPHERE")
