@@ -157,8 +157,9 @@ class SessionSnapshot:
                     arrays[a].shape != o_arrays[a].shape or not np.array_equal(arrays[a], o_arrays[a])
                     for a in _SYS_ARRAYS):
                 return False
-        sims = {k: v[1:] for k, v in self.sims.items()}
-        o_sims = {k: v[1:] for k, v in other.sims.items()}
+        # hooks are compared by kind: their own state is not comparable by value
+        sims = {k: (v[1], [type(h).__name__ for h in v[2]], v[3]) for k, v in self.sims.items()}
+        o_sims = {k: (v[1], [type(h).__name__ for h in v[2]], v[3]) for k, v in other.sims.items()}
         return (sims == o_sims and self.scalars == other.scalars
                 and _camera_state(self.camera) == _camera_state(other.camera)
                 and self.history == other.history)

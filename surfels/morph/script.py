@@ -148,8 +148,10 @@ def morph(session, command) -> None:
 
 
 def visualize(session, command) -> None:
-    """VISUALIZE "base": load the cached frames base_NNNN.ply; the last one is shown."""
+    """VISUALIZE "base": load the cached frames base_NNNN.ply (the last one is shown) and
+    turn them into ``base.mp4`` through one camera fitted to every frame."""
     from ..io import load
+    from ..render.animate import visualize as to_video
 
     base = command.path()
     stem = base.name[:-4] if base.name.lower().endswith(".ply") else base.name
@@ -162,7 +164,8 @@ def visualize(session, command) -> None:
     for name in ParticleSystem._ARRAYS:
         setattr(target, name, getattr(frames[-1], name).copy())
     target.version += 1
-    session.echo(f"visualize: {len(frames)} frames of {stem}")
+    video = to_video(base.parent / stem)
+    session.echo(f"visualize: {len(frames)} frames of {stem} -> {video}")
 
 
 __all__ = ["compute_correspondence", "correspond_seed", "morph", "visualize", "np"]

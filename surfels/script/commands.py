@@ -242,7 +242,7 @@ PLUGINS: dict[str, str] = {
     "VOLUME": "surfels.volume:volume_command",
     "VISUALIZE": "surfels.morph.script:visualize",
     "UI": "surfels.ui.script:ui",
-    "TRIANGULATE": "surfels.mesh:triangulate_command",
+    "TRIANGULATE": "surfels.mesh.script:triangulate_command",
     "RENDER": "surfels.render:render_command",
 }
 """Lazily imported handlers of the commands other modules build."""
@@ -250,6 +250,7 @@ PLUGINS: dict[str, str] = {
 REGISTRARS: list[str] = [
     "surfels.sampling:register_script_commands",   # MESH; LOAD .obj/.stl/.off/.xyz
     "surfels.tools:register_script_commands",      # tools + Edit menu (PUSH_SPHERE, CUT, ...)
+    "surfels.mesh.script:register_script_commands",  # SAVE "x.obj" / .stl / .off: a mesh
 ]
 """Functions called once (lazily) to register commands, loaders and savers."""
 _called: set[str] = set()

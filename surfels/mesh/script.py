@@ -1,0 +1,49 @@
+"""Script commands of the triangulation (thesis §6.1.1 "Show surface", §8.1).
+
+- ``TRIANGULATE`` triangulates the focused system, keeps the mesh on the session
+  (``session.meshes[k]``) and prints the quality report's figures.
+- ``SAVE "x.obj"`` (also .stl, .off) writes the focused system's mesh, triangulating it
+  first; ``SAVE "x.ply"`` stays the particle file of DESIGN §6.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from .quality import mesh_quality
+from .triangulate import triangulate
+from .types import save_mesh
+
+MESH_SUFFIXES = (".obj", ".stl", ".off")
+
+
+def _meshes(session) -> dict:
+    if not hasattr(session, "meshes"):
+        session.meshes = {}
+    return session.meshes
+
+
+def triangulate_command(session, command) -> None:
+    """TRIANGULATE: mesh the focused system and report vertices, faces, holes and genus."""
+    system = session.system
+    if system.n < 3:
+        raise command.error(f"TRIANGULATE needs at least 3 particles in system {session.focus}, "
+                            f"it has {system.n}")
+    mesh = triangulate(system)
+    _meshes(session)[session.focus] = mesh
+    q = mesh_quality(mesh)
+    genus = ",".join(str(g) for g in q.genus_per_component)
+    session.echo(f"TRIANGULATE: {q.vertices} vertices, {q.faces} faces, {q.boundary_edges} "
+                 f"boundary edges, {q.components} component(s), genus {genus}")
+
+
+def _save_mesh_of(system, path: Path) -> None:
+    save_mesh(triangulate(system), path)
+
+
+def register_script_commands() -> None:
+    """Make SAVE choose the mesh formats by suffix."""
+    from ..session import register_saver
+
+    for suffix in MESH_SUFFIXES:
+        register_saver(suffix, _save_mesh_of)
