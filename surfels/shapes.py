@@ -170,8 +170,9 @@ def torus(major: float, minor: float, size: float = 1.0, center=(0.0, 0.0, 0.0),
           params: Params | None = None, relax_steps: int = 100) -> ParticleSystem:
     """A torus about the z axis (tube radius ``minor`` around a circle of radius ``major``).
 
-    Rings around the tube are spaced a * sqrt(3)/2 apart; each ring holds as many
-    particles as fit at spacing a on its circle, every other ring offset by half a slot.
+    Rings around the tube are spaced about a * sqrt(3)/2 apart (an even number of them);
+    each ring holds the particles of its strip at the sheet's density, every other ring
+    offset by half a slot; then the lattice is relaxed on the torus.
     """
     for name, v in (("major", major), ("minor", minor)):
         if not np.isfinite(v) or v <= 0:
@@ -181,14 +182,20 @@ def torus(major: float, minor: float, size: float = 1.0, center=(0.0, 0.0, 0.0),
     _check_size(size)
     c = _check_center(center)
     a = rest_spacing(size, params)
-    # rings around the tube: arc length along v weighted so area per ring is even
-    nv = max(3, int(round(2 * np.pi * minor / (a * np.sqrt(3) / 2))))
-    nv += nv % 2
+    if 2 * np.pi * minor < 3 * a:
+        raise ValidationError(
+            f"particle size {size:g} is too large for a torus tube of radius {minor:g}: fewer "
+            f"than 3 particles fit around it (use size <= {2 * np.pi * minor / (3 * a / size):.3g})")
+    # rings around the tube, an even number so that the stagger closes; each ring holds
+    # the particles of its strip of area (2 pi ring) x (ring spacing) at the sheet density
+    cell = np.sqrt(3) / 2 * a * a
+    nv = max(4, 2 * int(round(np.pi * minor / (a * np.sqrt(3) / 2))))
+    h = 2 * np.pi * minor / nv
     pts, nrms = [], []
     for q in range(nv):
         v = 2 * np.pi * q / nv
         ring = major + minor * np.cos(v)
-        nu = max(3, int(round(2 * np.pi * ring / a)))
+        nu = max(3, int(round(2 * np.pi * ring * h / cell)))
         u = 2 * np.pi * (np.arange(nu) + 0.5 * (q % 2)) / nu
         nx, ny, nz = np.cos(v) * np.cos(u), np.cos(v) * np.sin(u), np.full(nu, np.sin(v))
         nrms.append(np.stack([nx, ny, nz], axis=1))
