@@ -137,12 +137,21 @@ def test_seed_pair_picked_in_page_and_morph_reaches_the_end(ui, tmp_path):
     assert abs(sweep @ n0) < 1e-6 * np.linalg.norm(sweep)   # in the particle's plane
     ui.shot("seeds")
     ui.fill("Frame output", tmp_path / "frames")
+    redraws = ui.app.redraws
     ui.button("Run morph")
     ui.idle(timeout=120)
     text = ui.app.console.text()
     assert "morph: converged" in text, text[-500:]
+    assert ui.app.redraws - redraws >= 3                    # live frames, not only the end
+    import surfels
+
     frames = sorted(tmp_path.glob("frames_*.ply"))
-    assert len(frames) >= 2 and (tmp_path / "final.ply").is_file()
+    assert len(frames) >= 2
+    last = surfels.load(frames[-1])                          # the end is what the page shows
+    shown = ui.app.session.systems[1]
+    assert last.n == shown.n
+    np.testing.assert_allclose(last.positions * last.scale, shown.positions * shown.scale,
+                               atol=1e-4)
     ui.shot("morphed")
 
 
