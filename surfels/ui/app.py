@@ -286,7 +286,6 @@ class UIApp:
             run = getattr(self.session, "morph_run", None)
             if run is not None:
                 systems[run[1]] = run[0].frame()
-        scene = self.server.scene
         with self.server.atomic():
             for k in list(self._handles):
                 if k not in systems or systems[k].n == 0:
@@ -300,7 +299,6 @@ class UIApp:
         del self.redraw_times[:-2000]
         if live is None:
             self._place_drag_gizmo()
-        _ = scene
 
     def _draw_system(self, k: int, s: ParticleSystem) -> None:
         pos = np.ascontiguousarray(s.positions, dtype=np.float32)
