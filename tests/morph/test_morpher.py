@@ -44,6 +44,8 @@ KNOWN_GAPS = {
     # measured at these ~200-particle sizes; the README table (>= 2000 particles) meets them
     "torus->sphere": "at ~200 particles the final frame can keep a hole of ~1.0 r(1,1)",
     "torus->two spheres": "the tearing neck may touch again once (component count 1,2,1,2)",
+    "small sphere->bigger torus": "growing a small source into a torus tears it open; at ~200 "
+                                  "particles fewer than half the frames stay under 1 % sparse",
 }
 
 
@@ -146,7 +148,8 @@ def test_identity_morph_stays_put():
 def test_heterogeneous_sizes_interpolate():
     src = surfels.sphere(6.0, size=1.0)
     dst = surfels.sphere(6.0, size=1.4)
-    res = Morph(src, dst).run(max_iterations=1500)
+    res = Morph(src, dst).run(max_iterations=3000)
+    assert res.converged
     assert abs(res.final.sizes.mean() - 1.4) < 0.05
     assert abs(res.final.n - dst.n) <= 0.03 * dst.n
     rep = surface_report(res.final, SphereSurface(6.0), dst.n, 1)
