@@ -9,12 +9,13 @@ import time
 import numpy as np
 
 
-def _sphere_for(n: int):
+def _sphere_for(n: int, relax_steps: int = 20):
+    """A sphere of about n size-1 particles, generated as ``surfels.sphere`` makes it."""
     from .shapes import rest_spacing, sphere
 
     a = rest_spacing()
     radius = np.sqrt(n * np.sqrt(3) / 2 * a * a / (4 * np.pi))
-    return sphere(radius, relax_steps=0)
+    return sphere(radius, relax_steps=relax_steps)
 
 
 def _time(fn, repeat: int = 3) -> float:
@@ -42,12 +43,14 @@ def neighbor_build_vs_ckdtree(system, cutoff: float = 3.0) -> dict:
 
 
 def step_rate(system, steps: int) -> dict:
-    """Steps/s and unique pairs/s of full Simulation steps (forces + integration + lists)."""
+    """Steps/s and unique pairs/s of full Simulation steps (forces + integration + lists).
+
+    The sphere settles freely while it is timed, so the neighbor list is rebuilt as often
+    as its motion asks for (``rebuilds`` counts them).
+    """
     from .physics.simulation import Simulation
 
     sim = Simulation(system)
-    rng = np.random.default_rng(0)
-    system.velocities += rng.normal(0, 0.05, system.velocities.shape)  # keep lists rebuilding
     sim.step(3)  # compile and build
     builds0 = sim.neighbor_list.builds
     t = time.perf_counter()

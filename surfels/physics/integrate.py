@@ -26,39 +26,67 @@ def mass_of(size):
     return 0.75 * math.pi * size * size
 
 
+@njit(cache=True, inline="always")
+def _advance(i, fx, fy, fz, gx, gy, gz, pos, nrm, vel, nvel, sz, active, oriented, beta, dt):
+    """One damped symplectic Euler step of particle i under total forces f (position), g (normal)."""
+    if not active[i]:
+        for a in range(3):
+            vel[i, a] = 0.0
+            nvel[i, a] = 0.0
+        return
+    m = mass_of(sz[i])
+    damp = 1.0 / (1.0 + dt * beta / m)
+    f = (fx, fy, fz)
+    for a in range(3):
+        v = (vel[i, a] + dt * f[a] / m) * damp
+        vel[i, a] = v
+        pos[i, a] += dt * v
+    if not oriented[i]:
+        for a in range(3):
+            nvel[i, a] = 0.0
+        return
+    g = (gx, gy, gz)
+    gn = gx * nrm[i, 0] + gy * nrm[i, 1] + gz * nrm[i, 2]
+    norm2 = 0.0
+    for a in range(3):
+        w = (nvel[i, a] + dt * (g[a] - gn * nrm[i, a]) / m) * damp
+        nvel[i, a] = w
+        nrm[i, a] += dt * w
+        norm2 += nrm[i, a] * nrm[i, a]
+    inv = 1.0 / math.sqrt(norm2)
+    wn = 0.0
+    for a in range(3):
+        nrm[i, a] *= inv
+        wn += nvel[i, a] * nrm[i, a]
+    for a in range(3):
+        nvel[i, a] -= wn * nrm[i, a]
+
+
 @njit(cache=True, parallel=True)
 def integrate(pos, nrm, vel, nvel, sz, active, oriented, f, g, beta, dt):
-    """Advance one step in place; f, g (N,3) are the total forces on positions / normals.
+    """Advance one step in place; f, g (N,3) are the total forces on positions / normals."""
+    for i in prange(pos.shape[0]):
+        _advance(i, f[i, 0], f[i, 1], f[i, 2], g[i, 0], g[i, 1], g[i, 2],
+                 pos, nrm, vel, nvel, sz, active, oriented, beta, dt)
 
-    """
-    n = pos.shape[0]
-    for i in prange(n):
-        if not active[i]:
-            for a in range(3):
-                vel[i, a] = 0.0
-                nvel[i, a] = 0.0
-            continue
-        m = mass_of(sz[i])
-        damp = 1.0 / (1.0 + dt * beta / m)
-        for a in range(3):
-            v = (vel[i, a] + dt * f[i, a] / m) * damp
-            vel[i, a] = v
-            pos[i, a] += dt * v
-        if not oriented[i]:
-            for a in range(3):
-                nvel[i, a] = 0.0
-            continue
-        gn = g[i, 0] * nrm[i, 0] + g[i, 1] * nrm[i, 1] + g[i, 2] * nrm[i, 2]
-        norm2 = 0.0
-        for a in range(3):
-            w = (nvel[i, a] + dt * (g[i, a] - gn * nrm[i, a]) / m) * damp
-            nvel[i, a] = w
-            nrm[i, a] += dt * w
-            norm2 += nrm[i, a] * nrm[i, a]
-        inv = 1.0 / math.sqrt(norm2)
-        wn = 0.0
-        for a in range(3):
-            nrm[i, a] *= inv
-            wn += nvel[i, a] * nrm[i, a]
-        for a in range(3):
-            nvel[i, a] -= wn * nrm[i, a]
+
+@njit(cache=True, parallel=True)
+def integrate_buffers(pos, nrm, vel, nvel, sz, active, oriented, fbuf, gbuf, perm,
+                      ext_f, ext_g, beta, dt):
+    """Advance one step in place from the per-chunk pair-force buffers of
+    ``potentials.pair_force_buffers`` (sorted slots; particle perm[q] is slot q) plus the
+    external forces ext_f, ext_g (N,3, particle order): the reduction and the update in
+    one pass."""
+    nchunks = fbuf.shape[0]
+    for q in prange(perm.shape[0]):
+        i = perm[q]
+        fx, fy, fz = ext_f[i, 0], ext_f[i, 1], ext_f[i, 2]
+        gx, gy, gz = ext_g[i, 0], ext_g[i, 1], ext_g[i, 2]
+        for t in range(nchunks):
+            fx += fbuf[t, q, 0]
+            fy += fbuf[t, q, 1]
+            fz += fbuf[t, q, 2]
+            gx += gbuf[t, q, 0]
+            gy += gbuf[t, q, 1]
+            gz += gbuf[t, q, 2]
+        _advance(i, fx, fy, fz, gx, gy, gz, pos, nrm, vel, nvel, sz, active, oriented, beta, dt)

@@ -207,9 +207,9 @@ def _chunk_bounds(offsets: np.ndarray, nchunks: int) -> np.ndarray:
     return np.clip(np.maximum.accumulate(b), 0, n)
 
 
-def pair_forces(positions, normals, sizes, oriented, perm, offsets, neighbors, coef,
-                workspace: ForceWorkspace | None = None):
-    """Energy and forces over a cell-sorted half neighbor list.
+def pair_force_buffers(positions, normals, sizes, oriented, perm, offsets, neighbors, coef,
+                       workspace: ForceWorkspace | None = None):
+    """Energy and per-chunk force buffers over a cell-sorted half neighbor list.
 
     Args:
         positions, normals: (N, 3) float64.
@@ -221,7 +221,8 @@ def pair_forces(positions, normals, sizes, oriented, perm, offsets, neighbors, c
         workspace: optional reusable buffers.
 
     Returns:
-        (energy float, f_pos (N,3), f_normal (N,3)) in the particles' own order.
+        (energy float, fbuf (C,N,3), gbuf (C,N,3)): the forces on positions / normals of
+        sorted slot q are the sums over chunks of fbuf[:, q] / gbuf[:, q].
     """
     n = positions.shape[0]
     nchunks = max(1, min(numba.get_num_threads(), n))
@@ -231,10 +232,23 @@ def pair_forces(positions, normals, sizes, oriented, perm, offsets, neighbors, c
     bounds = _chunk_bounds(offsets, nchunks)
     spos, snrm, ssz, sori = _gather(perm, positions, normals, sizes, oriented)
     _accumulate(spos, snrm, ssz, sori, offsets, neighbors, coef, bounds, fbuf, gbuf, ebuf)
+    return float(ebuf.sum()), fbuf, gbuf
+
+
+def pair_forces(positions, normals, sizes, oriented, perm, offsets, neighbors, coef,
+                workspace: ForceWorkspace | None = None):
+    """Energy and forces over a cell-sorted half neighbor list (see ``pair_force_buffers``).
+
+    Returns:
+        (energy float, f_pos (N,3), f_normal (N,3)) in the particles' own order.
+    """
+    e, fbuf, gbuf = pair_force_buffers(positions, normals, sizes, oriented, perm, offsets,
+                                       neighbors, coef, workspace)
+    n = positions.shape[0]
     f = np.empty((n, 3))
     g = np.empty((n, 3))
     _reduce(fbuf, gbuf, perm, f, g)
-    return float(ebuf.sum()), f, g
+    return e, f, g
 
 
 def _evaluate(system: ParticleSystem, params: Params | None):

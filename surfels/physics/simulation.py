@@ -20,9 +20,9 @@ import numpy as np
 from ..errors import ValidationError
 from ..params import Params
 from ..system import ParticleSystem
-from .integrate import integrate
+from .integrate import integrate, integrate_buffers
 from .neighbors import NeighborList, neighbor_pairs
-from .potentials import ForceWorkspace, coefficients, pair_forces
+from .potentials import ForceWorkspace, coefficients, pair_force_buffers, pair_forces
 
 Hook = Callable[["Simulation"], None]
 
@@ -137,10 +137,13 @@ class Simulation:
         sz = s.sizes if u == 1.0 else s.sizes / u
         nl = self.neighbor_list
         nl.update(pos, sz)
+        return pair_forces(pos, s.normals, sz, s.oriented, nl.perm, nl.offsets, nl.neighbors,
+                           self._coefficients(), self._ws)
+
+    def _coefficients(self) -> np.ndarray:
         if self._coef_for is not self.params:
             self._coef, self._coef_for = coefficients(self.params), self.params
-        return pair_forces(pos, s.normals, sz, s.oriented, nl.perm, nl.offsets, nl.neighbors,
-                           self._coef, self._ws)
+        return self._coef
 
     def step(self, n: int = 1, callback: Callable[[int, int], None] | None = None) -> None:
         """Take ``n`` steps.
@@ -163,25 +166,27 @@ class Simulation:
         if s.n == 0:
             self.iteration += 1
             return
-        ext_f, ext_g = self._ext_f, self._ext_g
+        ext_f = np.zeros((s.n, 3)) if self._ext_f is None else _fit(self._ext_f, s.n)
+        ext_g = np.zeros((s.n, 3)) if self._ext_g is None else _fit(self._ext_g, s.n)
         self._ext_f = self._ext_g = None
         u = self._unit()
-        if self.dynamics:
-            self.last_energy, f, g = self._pair_forces()
-        else:
-            f, g = np.zeros((s.n, 3)), np.zeros((s.n, 3))
-        if ext_f is not None:
-            f += _fit(ext_f, s.n) * u
-        if ext_g is not None:
-            g += _fit(ext_g, s.n)
         p = self.params
-        if u == 1.0:
-            integrate(s.positions, s.normals, s.velocities, s.normal_velocities, s.sizes,
-                      s.active, s.oriented, f, g, p.damping, p.dt)
+        pos, vel, sz = (s.positions, s.velocities, s.sizes) if u == 1.0 else \
+            (s.positions / u, s.velocities / u, s.sizes / u)
+        if u != 1.0:
+            ext_f *= u
+        if self.dynamics:
+            nl = self.neighbor_list
+            nl.update(pos, sz)
+            self.last_energy, fbuf, gbuf = pair_force_buffers(
+                pos, s.normals, sz, s.oriented, nl.perm, nl.offsets, nl.neighbors,
+                self._coefficients(), self._ws)
+            integrate_buffers(pos, s.normals, vel, s.normal_velocities, sz, s.active,
+                              s.oriented, fbuf, gbuf, nl.perm, ext_f, ext_g, p.damping, p.dt)
         else:
-            pos, vel, sz = s.positions / u, s.velocities / u, s.sizes / u
             integrate(pos, s.normals, vel, s.normal_velocities, sz, s.active, s.oriented,
-                      f, g, p.damping, p.dt)
+                      ext_f, ext_g, p.damping, p.dt)
+        if u != 1.0:
             s.positions[:] = pos * u
             s.velocities[:] = vel * u
         self.iteration += 1
