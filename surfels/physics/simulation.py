@@ -140,6 +140,15 @@ class Simulation:
         return pair_forces(pos, s.normals, sz, s.oriented, nl.perm, nl.offsets, nl.neighbors,
                            self._coefficients(), self._ws)
 
+    def _zeros(self, n: int) -> np.ndarray:
+        """A shared read-only (n, 3) zero array (no external force this step)."""
+        z = getattr(self, "_zero_rows", None)
+        if z is None or z.shape[0] != n:
+            z = np.zeros((n, 3))
+            z.setflags(write=False)
+            self._zero_rows = z
+        return z
+
     def _coefficients(self) -> np.ndarray:
         if self._coef_for is not self.params:
             self._coef, self._coef_for = coefficients(self.params), self.params
@@ -166,14 +175,15 @@ class Simulation:
         if s.n == 0:
             self.iteration += 1
             return
-        ext_f = np.zeros((s.n, 3)) if self._ext_f is None else _fit(self._ext_f, s.n)
-        ext_g = np.zeros((s.n, 3)) if self._ext_g is None else _fit(self._ext_g, s.n)
+        ext_f = self._zeros(s.n) if self._ext_f is None else _fit(self._ext_f, s.n)
+        ext_g = self._zeros(s.n) if self._ext_g is None else _fit(self._ext_g, s.n)
+        scale_ext = self._ext_f is not None
         self._ext_f = self._ext_g = None
         u = self._unit()
         p = self.params
         pos, vel, sz = (s.positions, s.velocities, s.sizes) if u == 1.0 else \
             (s.positions / u, s.velocities / u, s.sizes / u)
-        if u != 1.0:
+        if u != 1.0 and scale_ext:
             ext_f *= u
         if self.dynamics:
             nl = self.neighbor_list
