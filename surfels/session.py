@@ -132,8 +132,15 @@ def _format_for(table: dict, path: Path, verb: str):
 
 # ------------------------------------------------------------- snapshot
 _SYS_ARRAYS = ParticleSystem._ARRAYS
-_SCALARS = ("focus", "morph_mode", "macro_submode", "morph_target", "grow", "stretch",
-            "dynamics", "params", "paused", "quit_requested", "max_particles")
+_SCALARS = ("focus", "morph_mode", "macro_submode", "morph_target", "morph_epsilon", "grow",
+            "stretch", "dynamics", "params", "paused", "quit_requested", "max_particles",
+            "morph_run")
+# containers a command replaces or fills: snapshot keeps shallow copies (their items,
+# seeds, frames and meshes, are never edited in place), so a failing command that added
+# a seed, a frame list or a mesh leaves them as they were
+_CONTAINERS = ("morph_seeds", "morph_frames", "meshes")
+DEFAULT_MORPH_EPSILON = 0.03
+"""eps of thesis §4.2.4 (``surfels.morph.params.MorphParams.epsilon``)."""
 
 
 @dataclass
@@ -201,6 +208,12 @@ class Session:
         morph_mode: MorphMode (CORRESPOND MOPS_*).
         macro_submode: MacroSubmode (CORRESPOND PARAMETERS MOPS_MACRO).
         morph_target: destination system of MORPH, or None (the other system).
+        morph_epsilon: eps of the morph, thesis §4.2.4 (CORRESPOND EPS; default 0.03).
+        morph_seeds: seed pairs (``surfels.morph.correspond.Seed``) of CORRESPOND SEED.
+        morph_run: the current morph as (Morph, source, destination, source version),
+            or None (set by MORPH / COMPUTE CORRESPONDENCE, dropped by CORRESPOND SEED).
+        morph_frames: the ParticleSystems VISUALIZE loaded.
+        meshes: {system number: Mesh} of TRIANGULATE.
         grow, stretch: interpolation heuristics on/off (INTERPOLATION).
         dynamics: physics on/off (DYNAMICS).
         camera: the surfels.render Camera (CAMERA RESET puts it back to its start).
@@ -219,6 +232,11 @@ class Session:
         self.morph_mode = MorphMode.OFF
         self.macro_submode = MacroSubmode.EIGEN
         self.morph_target: int | None = None
+        self.morph_epsilon = DEFAULT_MORPH_EPSILON
+        self.morph_seeds: list = []
+        self.morph_run: tuple | None = None
+        self.morph_frames: list[ParticleSystem] = []
+        self.meshes: dict[int, Any] = {}
         self.grow = False
         self.stretch = False
         self.dynamics = True
@@ -286,7 +304,8 @@ class Session:
                      for k, s in self.systems.items()},
             sims={k: (sim, sim.iteration, list(sim.hooks), sim.dynamics)
                   for k, sim in self.simulations.items()},
-            scalars={name: getattr(self, name) for name in _SCALARS},
+            scalars={**{name: getattr(self, name) for name in _SCALARS},
+                     **{name: copy.copy(getattr(self, name)) for name in _CONTAINERS}},
             camera=self.camera.copy(), history=list(self.history))
 
     def restore(self, snap: SessionSnapshot) -> None:
@@ -309,6 +328,8 @@ class Session:
         for name, value in snap.scalars.items():
             if name == "params":
                 self._params = value
+            elif name in _CONTAINERS:
+                setattr(self, name, copy.copy(value))
             else:
                 setattr(self, name, value)
         self.camera.__dict__.update(copy.deepcopy(snap.camera.__dict__))
@@ -529,6 +550,23 @@ class Session:
             self.macro_submode = MacroSubmode(value)
         except ValueError:
             raise ValidationError(f"macro submode must be EIGEN (1) or RIGID (0), got {submode!r}") from None
+
+    def set_morph_epsilon(self, epsilon: float) -> None:
+        """CORRESPOND EPS e: the morph's eps (thesis §4.2.4); a morph in progress takes it
+        at its next MORPH, a new one starts with it.
+
+        Args:
+            epsilon: fraction of the remaining difference a pair moves per iteration,
+                finite, in (0, 1].
+        """
+        try:
+            e = float(epsilon)
+        except (TypeError, ValueError):
+            raise ValidationError(f"the morph's eps must be a number, got {epsilon!r}") from None
+        if isinstance(epsilon, bool) or not np.isfinite(e) or not 0 < e <= 1:
+            raise ValidationError(f"the morph's eps must be a finite number in (0, 1] "
+                                  f"(thesis default {DEFAULT_MORPH_EPSILON}), got {epsilon!r}")
+        self.morph_epsilon = e
 
     def set_morph_target(self, k: int) -> None:
         """CORRESPOND TARGET k: system k is the destination of MORPH (it must exist)."""

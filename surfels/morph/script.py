@@ -1,7 +1,8 @@
 """Script commands of the morph (thesis Appendix A 3, 4a-4e, 9a-b, 12a-b; DESIGN §5).
 
 Handlers ``handler(session, command)`` named in ``surfels.script.commands.PLUGINS``.
-The morph state lives on the session as two attributes this module owns:
+The morph state lives on the session as attributes this module fills (declared in
+``Session.__init__``):
 ``session.morph_seeds`` (list of Seed from CORRESPOND SEED) and ``session.morph_run``
 (the current Morph with the numbers of its source and destination systems).
 
@@ -12,6 +13,9 @@ The morph state lives on the session as two attributes this module owns:
 - CORRESPOND PARAMETERS MOPS_MACRO EIGEN | RIGID picks the alignment; RIGID uses the
   particles of the first CORRESPOND SEED as the chosen pair (§4.1.1).
 - INTERPOLATION GROW MOPS_ON | MOPS_OFF turns particle birth (§4.2.5) on or off.
+- CORRESPOND EPS e (``session.morph_epsilon``) is the eps of §4.2.4: a new morph starts
+  with it, a morph in progress takes it at its next MORPH (its eps schedule then grows
+  from e, up to max(eps_max, e)).
 - MORPH n runs n more iterations of the current morph (creating it if needed) and puts
   the frame in the focused system; MORPH "base" n runs it to completion, writing
   ``base_0000.ply`` (the start), one frame every n iterations, the final one last.
@@ -27,6 +31,7 @@ from ..errors import ValidationError
 from ..system import ParticleSystem
 from .correspond import Seed
 from .morpher import Morph
+from .params import MorphParams
 
 
 def _pair(session) -> tuple[int, int]:
@@ -62,10 +67,16 @@ def _options(session) -> dict:
     return opts
 
 
+def _eps_options(session) -> dict:
+    """epsilon (CORRESPOND EPS) and an eps_max the schedule can start from."""
+    eps = float(session.morph_epsilon)
+    return {"epsilon": eps, "eps_max": max(MorphParams.eps_max, eps)}
+
+
 def _build(session) -> Morph:
     src, dst = _pair(session)
-    seeds = list(getattr(session, "morph_seeds", []) or []) or None
-    opts = _options(session)
+    seeds = list(session.morph_seeds) or None
+    opts = {**_options(session), **_eps_options(session)}
     macro_particles = None
     if opts.get("macro") == "rigid":
         if not seeds:
@@ -79,10 +90,14 @@ def _build(session) -> Morph:
 
 
 def _current(session) -> Morph:
-    run = getattr(session, "morph_run", None)
+    run = session.morph_run
     if run is not None:
         m, src, dst, version = run
         if (src, dst) == _pair(session) and session.systems[src].version == version:
+            eps = _eps_options(session)
+            if m.params.epsilon != eps["epsilon"]:  # CORRESPOND EPS since the last MORPH
+                m.params = m.params.replace(**eps)
+                m.eps = eps["epsilon"]
             return m
     return _build(session)
 
@@ -115,7 +130,7 @@ def correspond_seed(session, command) -> None:
         raise command.error(f"destination particle {a['destination']} out of range 0..{nd - 1}")
     sweep_s = tuple(a["sweep_source"]) if a.get("sweep_source") is not None else (1.0, 0.0, 0.0)
     sweep_d = tuple(a["sweep_destination"]) if a.get("sweep_destination") is not None else None
-    seeds = list(getattr(session, "morph_seeds", []) or [])
+    seeds = list(session.morph_seeds)
     seeds.append(Seed(int(a["source"]), int(a["destination"]), sweep_s, sweep_d))
     session.morph_seeds = seeds
     session.morph_run = None

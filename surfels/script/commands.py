@@ -56,6 +56,7 @@ Argument table of the built-in commands (``command.name``: ``command.args``):
     CORRESPOND              mode: "MOPS_OFF" | "MOPS_MACRO" | "MOPS_MICRO" | "MOPS_BOTH"
     CORRESPOND PARAMETERS   submode: "EIGEN" | "RIGID"  (1 | 0 are mapped)
     CORRESPOND TARGET       system: int >= 1
+    CORRESPOND EPS          epsilon: float in (0, 1]
     CORRESPOND SEED         source, destination: int >= 0 (particle indices),
                             sweep_source, sweep_destination: (3,) floats or None
     DEFAULT                 size: float > 0
@@ -105,6 +106,10 @@ def _correspond(s, c):
 
 def _correspond_parameters(s, c):
     s.set_macro_submode(c.args["submode"])
+
+
+def _correspond_eps(s, c):
+    s.set_morph_epsilon(c.args["epsilon"])
 
 
 def _correspond_target(s, c):
@@ -211,6 +216,7 @@ COMMANDS: dict[str, Handler] = {
     "CORRESPOND": _correspond,
     "CORRESPOND PARAMETERS": _correspond_parameters,
     "CORRESPOND TARGET": _correspond_target,
+    "CORRESPOND EPS": _correspond_eps,
     "DEFAULT": _default,
     "DYNAMICS": _dynamics,
     "FOCUS": _focus,

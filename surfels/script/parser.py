@@ -304,6 +304,14 @@ class _Builder:
             value = "EIGEN" if value == "1" else "RIGID"
         return "CORRESPOND PARAMETERS", {"submode": value}
 
+    def _correspond_eps(self, st):
+        tree = st.children[2]
+        value = self.num(tree, "CORRESPOND EPS")
+        if not 0 < value <= 1:
+            raise self._err(self._tok(tree), f"CORRESPOND EPS: the morph's eps must be in (0, 1] "
+                                             f"(thesis default 0.03), got {value:g}")
+        return "CORRESPOND EPS", {"epsilon": value}
+
     def _correspond_target(self, st):
         return "CORRESPOND TARGET", {"system": self.integer(st.children[2], "system number", 1)}
 
