@@ -16,12 +16,13 @@ from ..params import Params
 if TYPE_CHECKING:  # pragma: no cover
     from .app import UIApp
 
-__all__ = ["Panels", "build_panels", "quote_path"]
+__all__ = ["EPS_LABEL", "Panels", "build_panels", "quote_path"]
 
 WEIGHTS = {"c_lj": "LJ weight (c_lj)", "c_p": "co-planarity weight (c_p)",
            "c_n": "co-normality weight (c_n)", "c_c": "co-circularity weight (c_c)",
            "damping": "damping", "dt": "step size (dt)"}
 MODES = ("MOPS_OFF", "MOPS_MACRO", "MOPS_MICRO", "MOPS_BOTH")
+EPS_LABEL = "Morph ε"
 
 
 def quote_path(path: str) -> str:
@@ -202,6 +203,9 @@ class Panels:
             self.mode = gui.add_dropdown("Mode", MODES, initial_value=app.session.morph_mode.value)
             self.submode = gui.add_dropdown("Macro submode", ("EIGEN", "RIGID"),
                                             initial_value=app.session.macro_submode.value)
+            self.eps = gui.add_number(EPS_LABEL, float(app.session.morph_epsilon), min=1e-4,
+                                      max=1.0, step=0.005,
+                                      hint="the morph's eps (thesis 4.2.4): CORRESPOND EPS")
             b_seed = gui.add_button("Pick seed pair")
             self.seed_info = gui.add_markdown("")
             b_corr = gui.add_button("Compute correspondence")
@@ -217,6 +221,8 @@ class Panels:
         self.mode.on_update(lambda e: _user(e) and app.submit(f"CORRESPOND {self.mode.value}"))
         self.submode.on_update(lambda e: _user(e) and app.submit(
             f"CORRESPOND PARAMETERS MOPS_MACRO {self.submode.value}"))
+        self.eps.on_update(lambda e: _user(e) and app.submit(
+            f"CORRESPOND EPS {float(self.eps.value)!r}"))
         b_seed.on_click(lambda e: app.call(app.start_seed_pick))
         b_corr.on_click(lambda e: app.submit("COMPUTE CORRESPONDENCE"))
 
@@ -275,6 +281,8 @@ class Panels:
             self.mode.value = s.morph_mode.value
         if self.submode.value != s.macro_submode.value:
             self.submode.value = s.macro_submode.value
+        if float(self.eps.value) != float(s.morph_epsilon):
+            self.eps.value = float(s.morph_epsilon)
 
 
 def build_panels(app: "UIApp") -> Panels:
