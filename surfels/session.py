@@ -214,6 +214,8 @@ class Session:
             or None (set by MORPH / COMPUTE CORRESPONDENCE, dropped by CORRESPOND SEED).
         morph_frames: the ParticleSystems VISUALIZE loaded.
         meshes: {system number: Mesh} of TRIANGULATE.
+        ui: the running web UI (``surfels.ui.UIApp``) the UI command opened, or None;
+            not part of snapshot/restore.
         grow, stretch: interpolation heuristics on/off (INTERPOLATION).
         dynamics: physics on/off (DYNAMICS).
         camera: the surfels.render Camera (CAMERA RESET puts it back to its start).
@@ -237,6 +239,7 @@ class Session:
         self.morph_run: tuple | None = None
         self.morph_frames: list[ParticleSystem] = []
         self.meshes: dict[int, Any] = {}
+        self.ui: Any = None
         self.grow = False
         self.stretch = False
         self.dynamics = True

@@ -42,6 +42,8 @@ def run(
 
     Exits 0 on success; on the first error prints FILE:LINE:COL: message and exits 1.
     Output of commands (PARTICLE NUMBER) goes to stdout, progress bars to stderr.
+    A script that ran `UI` keeps its web UI serving after its last line, until Ctrl-C
+    (unless it ended with QUIT).
     """
     from rich.console import Console
 
@@ -52,7 +54,11 @@ def run(
     progress = None if quiet else _rich_progress(err)
     session = Session(stdout=sys.stdout, progress=progress)
     try:
-        session.run_script(script)
+        try:
+            session.run_script(script)
+        except BaseException:
+            _close_ui(session)
+            raise
     except SurfelsError as exc:
         print(f"error: {exc}".replace("\n", " "), file=sys.stderr)
         raise typer.Exit(1) from None
@@ -62,6 +68,23 @@ def run(
         print(f"error: {where}: internal error {type(exc).__name__}: {exc} "
               "(please report it)".replace("\n", " "), file=sys.stderr)
         raise typer.Exit(2) from None
+    ui = session.ui
+    if ui is None:
+        return
+    if session.quit_requested:
+        _close_ui(session)
+        return
+    print(f"surfels run: the script opened the UI: serving {ui.url}  (Ctrl-C stops)",
+          file=sys.stderr, flush=True)
+    ui.serve_forever()
+
+
+def _close_ui(session) -> None:
+    """Stop the web UI a script started (if any)."""
+    ui = session.ui
+    if ui is not None:
+        session.ui = None
+        ui.close()
 
 
 @app.command()
