@@ -903,8 +903,6 @@ def _steps(command, found, default=None) -> int:
 
 
 def _sim(session):
-    from .growth import sync_interpolation
-
     sim = session.simulation()
     sync_interpolation(sim, getattr(session, "grow", False), getattr(session, "stretch", False))
     return sim

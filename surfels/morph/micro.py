@@ -29,7 +29,7 @@ from numba import njit
 
 from ..physics.neighbors import neighbor_pairs
 from ..system import R11
-from .correspond import _set_frame, _tangent, _wedge_of
+from .correspond import _partition
 
 
 def set_means(labels: np.ndarray, values: np.ndarray, n_sets: int):
@@ -301,25 +301,9 @@ def _birth_kernel(sp, sn, ssz, s_head, s_next, soff, snbr, woff, wnbr,
 
 @njit(cache=True)
 def _partition_all(head, nxt, k, pos, nrm, off, nbr, sweep, nw, stamp, tick, out_idx, out_w):
-    c, n, _ = _set_frame(head, nxt, pos, nrm, k)
-    e1 = _tangent(sweep, n)
-    cnt = 0
-    i = head[k]
-    while i >= 0:
-        stamp[i] = tick
-        i = nxt[i]
-    i = head[k]
-    while i >= 0:
-        for q in range(off[i], off[i + 1]):
-            j = nbr[q]
-            if stamp[j] == tick:
-                continue
-            stamp[j] = tick
-            out_idx[cnt] = j
-            out_w[cnt] = _wedge_of(pos[j], c, n, e1, nw)
-            cnt += 1
-        i = nxt[i]
-    return cnt, c, n, e1
+    """``correspond._partition`` of set k over all its neighbors, paired or not."""
+    return _partition(head, nxt, k, pos, nrm, off, nbr, np.zeros(0, dtype=np.int64), False,
+                      sweep, nw, stamp, tick, out_idx, out_w)
 
 
 def linked_sets(labels: np.ndarray, n_sets: int):

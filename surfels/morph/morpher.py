@@ -27,7 +27,7 @@ from ..params import Params
 from ..physics.simulation import Simulation
 from ..system import R11, ParticleSystem
 from ..physics.neighbors import neighbor_pairs
-from .correspond import Correspondence, Seed, auto_seeds, components, correspond, full_neighbors
+from .correspond import Correspondence, auto_seeds, components, correspond, full_neighbors
 from .macro import MacroTransform, eigen_align, rigid_align
 from .micro import births, deaths, morph_forces, set_means, update_sweeps
 from .params import MorphParams
