@@ -17,6 +17,7 @@ import numpy as np
 
 from ..errors import FileFormatError, ValidationError
 from ..io.atomic import atomic_path
+from ..io.meshes import ply_has_faces
 from ..system import ParticleSystem
 from .camera import Camera
 from .colors import attribute_values, colorize, scalar_range
@@ -58,21 +59,6 @@ def expand_inputs(inputs) -> list[Path]:
     return out
 
 
-def _ply_has_faces(path: Path) -> bool:
-    """True when the PLY header declares a non-empty ``face`` element."""
-    with open(path, "rb") as fh:
-        if fh.readline().strip() != b"ply":
-            raise FileFormatError(f"{path}: not a PLY file (no 'ply' magic line)")
-        for _ in range(10000):
-            line = fh.readline()
-            if not line or line.strip() == b"end_header":
-                break
-            words = line.split()
-            if len(words) == 3 and words[0] == b"element" and words[1] == b"face":
-                return words[2].isdigit() and int(words[2]) > 0
-    return False
-
-
 def load_scene_file(path) -> ParticleSystem | MeshArrays:
     """A particle system (PLY without faces) or a mesh (OBJ/STL/OFF/PLY with faces)."""
     from ..io import load
@@ -81,7 +67,7 @@ def load_scene_file(path) -> ParticleSystem | MeshArrays:
     if not p.is_file():
         raise FileFormatError(f"{p}: no such file")
     suffix = p.suffix.lower()
-    if suffix == ".ply" and not _ply_has_faces(p):
+    if suffix == ".ply" and not ply_has_faces(p):
         return load(p)
     if suffix in MESH_SUFFIXES or suffix == ".ply":
         from ..io.meshes import read_mesh
