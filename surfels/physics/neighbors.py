@@ -37,6 +37,23 @@ def _bucket(cx, cy, cz, mask):
 
 
 @njit(cache=True)
+def _counting_sort(keys, nkeys):
+    """Stable counting sort of keys in 0..nkeys-1: (perm, start) with the items of key b
+    at perm[start[b]:start[b+1]]."""
+    start = np.zeros(nkeys + 1, dtype=np.int64)
+    for i in range(keys.shape[0]):
+        start[keys[i] + 1] += 1
+    for b in range(nkeys):
+        start[b + 1] += start[b]
+    fill = start[:-1].copy()
+    perm = np.empty(keys.shape[0], dtype=np.int64)
+    for i in range(keys.shape[0]):
+        perm[fill[keys[i]]] = i
+        fill[keys[i]] += 1
+    return perm, start
+
+
+@njit(cache=True)
 def _sort_by_cell(pos, reach, h, nbuckets):
     """Counting sort of particles by the bucket of their cell.
 
@@ -49,21 +66,11 @@ def _sort_by_cell(pos, reach, h, nbuckets):
     mask = np.int64(nbuckets - 1)
     cell = np.empty((n, 3), dtype=np.int64)
     bucket_of = np.empty(n, dtype=np.int64)
-    start = np.zeros(nbuckets + 1, dtype=np.int64)
     for i in range(n):
         for a in range(3):
             cell[i, a] = np.int64(np.floor(pos[i, a] / h))
-        b = _bucket(cell[i, 0], cell[i, 1], cell[i, 2], mask)
-        bucket_of[i] = b
-        start[b + 1] += 1
-    for b in range(nbuckets):
-        start[b + 1] += start[b]
-    fill = start[:-1].copy()
-    perm = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        b = bucket_of[i]
-        perm[fill[b]] = i
-        fill[b] += 1
+        bucket_of[i] = _bucket(cell[i, 0], cell[i, 1], cell[i, 2], mask)
+    perm, start = _counting_sort(bucket_of, nbuckets)
     spos = np.empty((n, 3))
     sreach = np.empty(n)
     cells = np.empty((n, 3), dtype=np.int64)
@@ -163,24 +170,13 @@ def _sorted_csr(pos, reach, h, nbuckets):
 @njit(cache=True)
 def _dense_sort(pos, reach, h, lo, nx, ny, nz):
     n = pos.shape[0]
-    ncell = nx * ny * nz
     cid = np.empty(n, dtype=np.int64)
-    start = np.zeros(ncell + 1, dtype=np.int64)
     for i in range(n):
         ix = min(max(np.int64((pos[i, 0] - lo[0]) / h), 0), nx - 1)
         iy = min(max(np.int64((pos[i, 1] - lo[1]) / h), 0), ny - 1)
         iz = min(max(np.int64((pos[i, 2] - lo[2]) / h), 0), nz - 1)
-        c = ix + nx * (iy + ny * iz)
-        cid[i] = c
-        start[c + 1] += 1
-    for c in range(ncell):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    perm = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        c = cid[i]
-        perm[fill[c]] = i
-        fill[c] += 1
+        cid[i] = ix + nx * (iy + ny * iz)
+    perm, start = _counting_sort(cid, nx * ny * nz)
     spos = np.empty((3, n))  # struct of arrays: x, y, z rows
     sreach = np.empty(n)
     scid = np.empty(n, dtype=np.int64)
