@@ -25,11 +25,11 @@ from .io.meshes import read_mesh, read_points
 from .io.volumes import Volume, read_volume
 from .params import Params
 from .system import ParticleSystem, natural_spacing
-from .volume import (Progress, _check_iterations, _check_size, normalize_scale, sample_volume,
-                     settle, spacing_filter)
+from .volume import (Progress, SurfaceConstraint, _check_iterations, _check_size, normalize_scale,
+                     sample_volume, settle, spacing_filter)
 
 
-class MeshConstraint:
+class MeshConstraint(SurfaceConstraint):
     """A Simulation hook that keeps particles on a triangle mesh while they settle.
 
     Each step every active particle is projected onto the tangent plane of the nearest of
@@ -56,13 +56,6 @@ class MeshConstraint:
         _, idx = self._tree.query(world)
         q, m = self.points[idx], self.normals[idx]
         return world - np.sum((world - q) * m, axis=1, keepdims=True) * m
-
-    def __call__(self, sim) -> None:
-        s = sim.system
-        if s.n == 0:
-            return
-        moved = self.project(s.positions * s.scale) / s.scale
-        s.positions[s.active] = moved[s.active]
 
 
 def _as_mesh(mesh_or_path):

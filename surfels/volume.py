@@ -286,7 +286,22 @@ def normalize_scale(system: ParticleSystem) -> ParticleSystem:
     return system
 
 
-class IsoSurfaceConstraint:
+class SurfaceConstraint:
+    """Base of the Simulation hooks that hold active particles on a surface while they
+    settle: subclasses define ``project(world (N,3)) -> (N,3)`` in world units."""
+
+    def project(self, world: np.ndarray) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def __call__(self, sim) -> None:
+        s = sim.system
+        if s.n == 0:
+            return
+        moved = self.project(s.positions * s.scale) / s.scale
+        s.positions[s.active] = moved[s.active]
+
+
+class IsoSurfaceConstraint(SurfaceConstraint):
     """A Simulation hook that keeps particles on a volume's iso-surface while they settle.
 
     Each step, before the forces, every particle takes one Newton step towards the iso
@@ -324,13 +339,6 @@ class IsoSurfaceConstraint:
         over = norm > self.max_step
         step[over] *= (self.max_step / norm[over])[:, None]
         return world + step @ self.volume.affine[:3, :3].T
-
-    def __call__(self, sim) -> None:
-        s = sim.system
-        if s.n == 0:
-            return
-        moved = self.project(s.positions * s.scale) / s.scale
-        s.positions[s.active] = moved[s.active]
 
 
 def settle(system: ParticleSystem, iterations: int, params: Params | None = None,
