@@ -17,12 +17,6 @@ from .types import save_mesh
 MESH_SUFFIXES = (".obj", ".stl", ".off")
 
 
-def _meshes(session) -> dict:
-    if not hasattr(session, "meshes"):
-        session.meshes = {}
-    return session.meshes
-
-
 def triangulate_command(session, command) -> None:
     """TRIANGULATE: mesh the focused system and report vertices, faces, holes and genus."""
     system = session.system
@@ -30,7 +24,7 @@ def triangulate_command(session, command) -> None:
         raise command.error(f"TRIANGULATE needs at least 3 particles in system {session.focus}, "
                             f"it has {system.n}")
     mesh = triangulate(system)
-    _meshes(session)[session.focus] = mesh
+    session.meshes[session.focus] = mesh
     q = mesh_quality(mesh)
     genus = ",".join(str(g) for g in q.genus_per_component)
     session.echo(f"TRIANGULATE: {q.vertices} vertices, {q.faces} faces, {q.boundary_edges} "
