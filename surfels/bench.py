@@ -42,16 +42,17 @@ def neighbor_build_vs_ckdtree(system, cutoff: float = 3.0) -> dict:
     return {"ours_s": ours, "ckdtree_s": ref, "speedup": ref / ours}
 
 
-def step_rate(system, steps: int) -> dict:
+def step_rate(system, steps: int, presettle: int = 0) -> dict:
     """Steps/s and unique pairs/s of full Simulation steps (forces + integration + lists).
 
     The sphere settles freely while it is timed, so the neighbor list is rebuilt as often
-    as its motion asks for (``rebuilds`` counts them).
+    as its motion asks for (``rebuilds`` counts them). ``presettle`` untimed steps first
+    measure a calmer, already settled surface instead.
     """
     from .physics.simulation import Simulation
 
     sim = Simulation(system)
-    sim.step(3)  # compile and build
+    sim.step(3 + presettle)  # compile and build (and settle first, untimed)
     builds0 = sim.neighbor_list.builds
     t = time.perf_counter()
     sim.step(steps)
@@ -72,10 +73,11 @@ def run_physics_benchmark(sizes, steps: int, threads) -> list[dict]:
 
     console = Console(width=150)
     rows = []
-    table = Table(title="surfels physics benchmark (sphere of N size-1 particles; pairs = unique "
-                        "pairs within the cutoff, M pairs/s = pairs x steps/s)")
+    table = Table(title="surfels physics benchmark (a sphere of N size-1 particles settling from "
+                        "generation; settled = after 300 untimed steps; pairs = unique pairs "
+                        "within the cutoff, M pairs/s = pairs x steps/s)")
     for col in ("N", "threads", "steps/s", "M pairs/s", "pairs", "rebuilds",
-                "nbr build ms", "cKDTree ms", "speedup"):
+                "settled steps/s", "nbr build ms", "cKDTree ms", "speedup"):
         table.add_column(col, justify="right")
     max_threads = numba.config.NUMBA_NUM_THREADS
     for n in sizes:
@@ -85,11 +87,14 @@ def run_physics_benchmark(sizes, steps: int, threads) -> list[dict]:
             nb = neighbor_build_vs_ckdtree(system)
             k = steps if n <= 200_000 else max(3, steps // 5)
             sr = step_rate(system.copy(), k)
-            row = {"n": system.n, "threads": th, **sr, **nb}
+            settled = (step_rate(system.copy(), 2 * k, presettle=300)["steps_per_s"]
+                       if n <= 200_000 else float("nan"))
+            row = {"n": system.n, "threads": th, **sr, "settled_steps_per_s": settled, **nb}
             rows.append(row)
             table.add_row(f"{system.n:,}", str(th), f"{sr['steps_per_s']:.1f}",
                           f"{sr['pairs_per_s'] / 1e6:.1f}", f"{sr['pairs']:,}",
-                          str(sr["rebuilds"]), f"{nb['ours_s'] * 1e3:.1f}",
+                          str(sr["rebuilds"]), "-" if settled != settled else f"{settled:.1f}",
+                          f"{nb['ours_s'] * 1e3:.1f}",
                           f"{nb['ckdtree_s'] * 1e3:.1f}", f"{nb['speedup']:.2f}x")
     numba.set_num_threads(max_threads)
     console.print(table)
