@@ -78,7 +78,7 @@ class DemoMorph:
                 f"{' (converged)' if self.converged else ''}, mean distance {self.mean:.3f} "
                 f"max {self.max:.2f} hole {self.hole:.2f} r(1,1), {self.components} piece(s) "
                 f"(destination {self.destination_components}), mesh {self.mesh_faces} faces "
-                f"genus {list(self.mesh_genus)}, {self.seconds:.1f} s")
+                f"genus {' '.join(f'{g:g}' for g in self.mesh_genus)}, {self.seconds:.1f} s")
 
 
 def run_demo(out_dir="surfels-demo", scale: float = DEFAULT_SCALE, every: int = 10,
