@@ -315,10 +315,14 @@ class Session:
         """Put the session back to ``snap`` (the same system objects, with their old arrays)."""
         self.systems = {}
         for k, (obj, arrays, scale) in snap.systems.items():
+            changed = obj.scale != scale or any(
+                getattr(obj, a).shape != arrays[a].shape or not np.array_equal(getattr(obj, a), arrays[a])
+                for a in _SYS_ARRAYS)
             for a in _SYS_ARRAYS:
                 setattr(obj, a, arrays[a].copy())
             obj.scale = scale
-            obj.version += 1
+            if changed:  # an untouched system keeps its version (a running morph goes on)
+                obj.version += 1
             self.systems[k] = obj
         self.simulations = {}
         for k, (sim, iteration, hooks, dyn) in snap.sims.items():
