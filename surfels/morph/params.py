@@ -71,14 +71,21 @@ class MorphParams:
     stray_piece: float = 0.05
     """A piece smaller than stray_piece x the destination's smallest piece (a droplet
     left between two snaps of a neck) is removed too (with stray_component as floor)."""
-    stray_max_fraction: float = 0.005
+    stray_max_fraction: float = 0.02
     """At most this fraction of the particles (at least one) leaves as strays per
-    iteration, so a turbulent morph thins out slowly instead of dissolving."""
+    iteration, so a turbulent morph thins out slowly instead of dissolving. 2 %: a
+    growing morph (small sphere -> bigger torus, §4.2.5) withdraws up to ~15 failed
+    newborns per birth pass of ~700 particles; a 0.5 % cap left them standing as cloud
+    particles for several iterations (4 % of its sampled frames >= 1 % sparse)."""
     stray_budget: float = 0.05
     """Stray removal pauses while the strays removed and not yet grown back exceed this
     fraction of the particles, so a small or tightly curved system never dissolves."""
-    stray_grace: int = 5
-    """Iterations a newborn may have fewer than stray_neighbors neighbors (not none)."""
+    stray_grace: int = 1
+    """Iterations a newborn may have fewer than stray_neighbors neighbors (not none).
+    1: a birth (§4.2.5 or balance) that did not land in the sheet after its first
+    physics step is withdrawn (its destination particle is grown again later) instead
+    of standing beside the sheet as a cloud particle; 5 let ~30 % of the balance
+    births of a growing morph count as sparse for 5 iterations each."""
     balance: bool = True
     """Beyond the thesis: once a pair has arrived (residual < arrive_r), its source set is
     brought to the size of its destination set, one particle per check: a set with more
