@@ -22,6 +22,8 @@ CASES = {
     "sphere->torus": ("sphere:radius=6.4", "torus:major=5.4,minor=2.4"),
     "torus->sphere": ("torus:major=5.4,minor=2.4", "sphere:radius=6.4"),
     "torus->two spheres": ("torus:major=5.4,minor=2.4", _two(4.5)),
+    "sphere->torus": "at ~200 particles the hole may open in more than one place first "
+                     "(components 1,2,4,1); the outcome depends on the summation order",
     "small sphere->bigger torus": ("sphere:radius=5.4", "torus:major=8.1,minor=3.6"),
 }
 
