@@ -264,14 +264,20 @@ class Morph:
         """
         p = self.params
         s = self.system
-        if (p.stray_r <= 0 or s.n < 2 or self._dst_min_component <= 4 * p.stray_component
-                or self._stray_debt > p.stray_budget * s.n):
+        if p.stray_r <= 0 or s.n < 2 or self._dst_min_component <= 4 * p.stray_component:
+            return 0
+        # over budget only the sparse-particle test pauses; detached specks still go (a
+        # speck is no part of the surface, and left standing it flickers the piece count)
+        paused = self._stray_debt > p.stray_budget * s.n
+        if paused and not small_components:
             return 0
         pairs = neighbor_pairs(s.positions, s.sizes, cutoff=p.stray_r)
         cnt = np.bincount(pairs.ravel(), minlength=s.n)
         dead = cnt < (p.stray_neighbors if self._dst_closed else 1)
         young = self.iteration - self._born_at < p.stray_grace
         dead &= ~young | (cnt == 0)
+        if paused:
+            dead[:] = False
         if small_components and p.stray_component > 1:
             lab = components(s.positions, s.sizes, p.stray_r)
             piece = np.bincount(lab)

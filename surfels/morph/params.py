@@ -77,9 +77,13 @@ class MorphParams:
     growing morph (small sphere -> bigger torus, §4.2.5) withdraws up to ~15 failed
     newborns per birth pass of ~700 particles; a 0.5 % cap left them standing as cloud
     particles for several iterations (4 % of its sampled frames >= 1 % sparse)."""
-    stray_budget: float = 0.05
-    """Stray removal pauses while the strays removed and not yet grown back exceed this
-    fraction of the particles, so a small or tightly curved system never dissolves."""
+    stray_budget: float = 0.1
+    """Removal of sparse particles pauses while the strays removed and not yet grown back
+    exceed this fraction of the particles, so a small or tightly curved system never
+    dissolves; detached specks (pieces under stray_component / stray_piece) still go.
+    10 %: torus -> sphere squeezes ~5 % of the torus out by iteration 75 (its inner
+    ring); at 5 % removal paused there and the loose particles stood as specks and
+    sparse particles (component count 1, 5, 2, 1 over iterations 70-150)."""
     stray_grace: int = 1
     """Iterations a newborn may have fewer than stray_neighbors neighbors (not none).
     1: a birth (§4.2.5 or balance) that did not land in the sheet after its first
