@@ -140,22 +140,8 @@ def _birth_kernel(sp, sn, ssz, s_head, s_next, soff, snbr, woff, wnbr,
             j = d_next[j]
         if not any_free:
             continue
-        m = 0
-        i = s_head[k]
-        while i >= 0:
-            m += soff[i + 1] - soff[i]
-            i = s_next[i]
-        if m > sbuf_i.shape[0]:
-            sbuf_i = np.empty(2 * m, dtype=np.int64)
-            sbuf_w = np.empty(2 * m, dtype=np.int64)
-        m = 0
-        j = d_head[k]
-        while j >= 0:
-            m += doff[j + 1] - doff[j]
-            j = d_next[j]
-        if m > dbuf_i.shape[0]:
-            dbuf_i = np.empty(2 * m, dtype=np.int64)
-            dbuf_w = np.empty(2 * m, dtype=np.int64)
+        sbuf_i, sbuf_w = _room_for_set(s_head, s_next, soff, k, sbuf_i, sbuf_w)
+        dbuf_i, dbuf_w = _room_for_set(d_head, d_next, doff, k, dbuf_i, dbuf_w)
         tick += 1
         # source partition over all neighbors; destination partition over all neighbors
         cs, c, n, e1 = _partition_all(s_head, s_next, k, sp, sn, soff, snbr, src_sweep[k], nw,
@@ -297,6 +283,19 @@ def _birth_kernel(sp, sn, ssz, s_head, s_next, soff, snbr, woff, wnbr,
             nb += 1
             break  # one birth per pair per pass
     return out_pos[:nb], out_nrm[:nb], out_size[:nb], out_parent[:nb], out_dst[:nb]
+
+
+@njit(cache=True)
+def _room_for_set(head, nxt, off, k, buf_i, buf_w):
+    """Buffers large enough for the neighbor entries of every particle of set k."""
+    m = 0
+    i = head[k]
+    while i >= 0:
+        m += off[i + 1] - off[i]
+        i = nxt[i]
+    if m > buf_i.shape[0]:
+        return np.empty(2 * m, dtype=np.int64), np.empty(2 * m, dtype=np.int64)
+    return buf_i, buf_w
 
 
 @njit(cache=True)
