@@ -34,20 +34,40 @@ from ..system import R11, ParticleSystem
 from .neighbors import sorted_half_list
 
 # indices into the coefficient vector the kernels take
-_C_LJ, _C_P, _C_N, _C_C, _A, _B, _N, _M, _INV2S2, _CAP, _CUT, _SHIFT, _FAST = range(13)
+_C_LJ, _C_P, _C_N, _C_C, _A, _B, _N, _M, _INV2S2, _CAP, _CUT, _SHIFT, _FAST, _NSQ = range(14)
+
+# psi = exp(y), y in [-Y, 0] with Y = (cutoff r(1,1))^2 / (2 sigma^2) inside the cutoff,
+# is evaluated as p(y / 2^n)^(2^n): p the Taylor polynomial of degree 12 and n the least
+# number of squarings with Y / 2^n <= 1/2, where the truncation error is below 2e-14 before
+# squaring. libm's exp is a call that stops the loop from being vectorized; this is not.
+_EXP_REDUCED = 0.5
 
 
 def coefficients(params: Params) -> np.ndarray:
-    """Pack Params into the (13,) float64 vector the kernels read."""
+    """Pack Params into the (14,) float64 vector the kernels read."""
     rc = params.cutoff * R11
     shift = params.lj_b * rc ** -params.lj_n - params.lj_a * rc ** -params.lj_m
     fast = 1.0 if (params.lj_n == 12.0 and params.lj_m == 6.0) else 0.0
+    inv2s2 = 0.5 / params.sigma ** 2
+    nsq = max(0, math.ceil(math.log2(rc * rc * inv2s2 / _EXP_REDUCED)))
     return np.array([params.c_lj, params.c_p, params.c_n, params.c_c, params.lj_a, params.lj_b,
-                     params.lj_n, params.lj_m, 0.5 / params.sigma ** 2, params.force_cap,
-                     params.cutoff * R11, shift, fast], dtype=np.float64)
+                     params.lj_n, params.lj_m, inv2s2, params.force_cap,
+                     params.cutoff * R11, shift, fast, nsq], dtype=np.float64)
 
 
-@njit(cache=True, parallel=True)
+# The pair kernel works on blocks of _BLOCK pairs: it gathers what each pair needs into
+# a scratch array, evaluates all pairs of the block in branch-free loops that LLVM turns
+# into SIMD code (pairs beyond the cutoff get weight 0 instead of a branch), and then
+# scatters the block's forces. The scratch is one flat array with one row of _BLOCK
+# values per quantity, so every loop reads and writes at constant offsets from a single
+# base pointer and needs no run-time aliasing checks.
+_BLOCK = 128
+(_RX, _RY, _RZ, _NIX, _NIY, _NIZ, _NJX, _NJY, _NJZ, _K, _OR, _D2, _W, _PSI, _TN, _TM,
+ _GX, _GY, _GZ, _HX, _HY, _HZ, _LX, _LY, _LZ, _E) = (q * _BLOCK for q in range(26))
+_ROWS = 26
+
+
+@njit(cache=True, parallel=True, error_model="numpy")
 def _accumulate(pos, nrm, sz, ori, offsets, nbr, c, bounds, fbuf, gbuf, ebuf):
     """Sum pair energies and forces into per-chunk buffers.
 
@@ -61,6 +81,10 @@ def _accumulate(pos, nrm, sz, ori, offsets, nbr, c, bounds, fbuf, gbuf, ebuf):
     c_lj, cp, cn, ccw = c[_C_LJ], c[_C_P], c[_C_N], c[_C_C]
     lj_a, lj_b, lj_n, lj_m = c[_A], c[_B], c[_N], c[_M]
     inv2s2, cap, cut, shift, fast = c[_INV2S2], c[_CAP], c[_CUT], c[_SHIFT], c[_FAST] == 1.0
+    nsq = np.int64(c[_NSQ])
+    cut2 = cut * cut
+    cap2 = cap * cap
+    yscale = -inv2s2 * 0.5 ** nsq
     for t in prange(nchunks):
         f = fbuf[t]
         gn = gbuf[t]
@@ -68,86 +92,115 @@ def _accumulate(pos, nrm, sz, ori, offsets, nbr, c, bounds, fbuf, gbuf, ebuf):
             for a in range(3):
                 f[q, a] = 0.0
                 gn[q, a] = 0.0
+        S = np.empty(_ROWS * _BLOCK)
+        ii = np.empty(_BLOCK, dtype=np.int64)
+        jj = np.empty(_BLOCK, dtype=np.int64)
         e = 0.0
-        for i in range(bounds[t], bounds[t + 1]):
-            xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-            nix, niy, niz = nrm[i, 0], nrm[i, 1], nrm[i, 2]
-            si = sz[i]
-            oi = ori[i]
-            fix = fiy = fiz = 0.0
-            gix = giy = giz = 0.0
-            for s in range(offsets[i], offsets[i + 1]):
-                j = nbr[s]
-                rx = pos[j, 0] - xi
-                ry = pos[j, 1] - yi
-                rz = pos[j, 2] - zi
+        i = bounds[t]
+        s0 = offsets[i]
+        end = offsets[bounds[t + 1]]
+        while s0 < end:
+            m = min(_BLOCK, end - s0)
+            for u in range(m):  # gather
+                while offsets[i + 1] <= s0 + u:
+                    i += 1
+                j = nbr[s0 + u]
+                ii[u] = i
+                jj[u] = j
+                S[_RX + u] = pos[j, 0] - pos[i, 0]
+                S[_RY + u] = pos[j, 1] - pos[i, 1]
+                S[_RZ + u] = pos[j, 2] - pos[i, 2]
+                S[_NIX + u] = nrm[i, 0]
+                S[_NIY + u] = nrm[i, 1]
+                S[_NIZ + u] = nrm[i, 2]
+                S[_NJX + u] = nrm[j, 0]
+                S[_NJY + u] = nrm[j, 1]
+                S[_NJZ + u] = nrm[j, 2]
+                S[_K + u] = 0.5 * (sz[i] + sz[j])
+                S[_OR + u] = 1.0 if (ori[i] and ori[j]) else 0.0
+            for u in range(m):  # cutoff weight, and y / 2^nsq for psi = exp(y)
+                rx, ry, rz = S[_RX + u], S[_RY + u], S[_RZ + u]
                 d2 = rx * rx + ry * ry + rz * rz
-                k = 0.5 * (si + sz[j])
-                rc = cut * k
-                if d2 >= rc * rc or d2 == 0.0:
-                    continue
-                k2 = k * k
-                inv_d2 = 1.0 / d2
-                if fast:
-                    x = k2 * inv_d2
+                k2 = S[_K + u] * S[_K + u]
+                inside = (d2 < cut2 * k2) & (d2 > 0.0)
+                d2 = d2 if inside else k2  # a harmless stand-in where the weight is 0
+                S[_D2 + u] = d2
+                S[_W + u] = 1.0 if inside else 0.0
+                y = d2 / k2 * yscale
+                S[_PSI + u] = 1.0 + y * (1.0 + y * (1 / 2 + y * (1 / 6 + y * (1 / 24 + y * (
+                    1 / 120 + y * (1 / 720 + y * (1 / 5040 + y * (1 / 40320 + y * (
+                        1 / 362880 + y * (1 / 3628800 + y * (1 / 39916800 + y / 479001600)))))))))))
+            for _ in range(nsq):
+                for u in range(m):
+                    S[_PSI + u] *= S[_PSI + u]
+            if fast:
+                for u in range(m):
+                    x = S[_K + u] * S[_K + u] / S[_D2 + u]
                     tm = x * x * x
-                    tn = tm * tm
-                else:
-                    d = math.sqrt(d2)
-                    tn = (k / d) ** lj_n
-                    tm = (k / d) ** lj_m
-                e += c_lj * (lj_b * tn - lj_a * tm - shift)
-                # dE/dr = g * r for LJ
-                g = c_lj * (-lj_n * lj_b * tn + lj_m * lj_a * tm) * inv_d2
-                gx = g * rx
-                gy = g * ry
-                gz = g * rz
-                if oi and ori[j]:
-                    q = inv2s2 / k2
-                    psi = math.exp(-d2 * q)
-                    dpsi = -2.0 * q * psi  # dpsi/dr = dpsi * r
-                    njx, njy, njz = nrm[j, 0], nrm[j, 1], nrm[j, 2]
-                    ai = nix * rx + niy * ry + niz * rz
-                    aj = njx * rx + njy * ry + njz * rz
-                    dnx, dny, dnz = nix - njx, niy - njy, niz - njz
-                    snx, sny, snz = nix + njx, niy + njy, niz + njz
-                    cc = snx * rx + sny * ry + snz * rz
-                    eo = (cp * (ai * ai + aj * aj) + cn * (dnx * dnx + dny * dny + dnz * dnz)
-                          + ccw * cc * cc)
-                    e += eo * psi
-                    w = eo * dpsi
-                    p2 = 2.0 * psi
-                    gx += p2 * (cp * (ai * nix + aj * njx) + ccw * cc * snx) + w * rx
-                    gy += p2 * (cp * (ai * niy + aj * njy) + ccw * cc * sny) + w * ry
-                    gz += p2 * (cp * (ai * niz + aj * njz) + ccw * cc * snz) + w * rz
-                    # forces on the normals: -dE/dn_i, -dE/dn_j
-                    ui = p2 * (cp * ai + ccw * cc)
-                    uj = p2 * (cp * aj + ccw * cc)
-                    vn = p2 * cn
-                    gix -= ui * rx + vn * dnx
-                    giy -= ui * ry + vn * dny
-                    giz -= ui * rz + vn * dnz
-                    gn[j, 0] -= uj * rx - vn * dnx
-                    gn[j, 1] -= uj * ry - vn * dny
-                    gn[j, 2] -= uj * rz - vn * dnz
-                gm2 = gx * gx + gy * gy + gz * gz
-                if gm2 > cap * cap:
-                    sc = cap / math.sqrt(gm2)
-                    gx *= sc
-                    gy *= sc
-                    gz *= sc
-                fix += gx
-                fiy += gy
-                fiz += gz
-                f[j, 0] -= gx
-                f[j, 1] -= gy
-                f[j, 2] -= gz
-            f[i, 0] += fix
-            f[i, 1] += fiy
-            f[i, 2] += fiz
-            gn[i, 0] += gix
-            gn[i, 1] += giy
-            gn[i, 2] += giz
+                    S[_TM + u] = tm
+                    S[_TN + u] = tm * tm
+            else:
+                for u in range(m):
+                    kd = S[_K + u] / math.sqrt(S[_D2 + u])
+                    S[_TN + u] = kd ** lj_n
+                    S[_TM + u] = kd ** lj_m
+            for u in range(m):  # energy and forces of each pair
+                rx, ry, rz = S[_RX + u], S[_RY + u], S[_RZ + u]
+                w = S[_W + u]
+                tn, tm = S[_TN + u], S[_TM + u]
+                inv_d2 = 1.0 / S[_D2 + u]
+                elj = c_lj * (lj_b * tn - lj_a * tm - shift)
+                g = c_lj * (-lj_n * lj_b * tn + lj_m * lj_a * tm) * inv_d2  # dE/dr = g r
+                psi = S[_PSI + u] * S[_OR + u]  # orientation terms only between oriented
+                q = inv2s2 / (S[_K + u] * S[_K + u])
+                dpsi = -2.0 * q * psi  # dpsi/dr = dpsi * r
+                nix, niy, niz = S[_NIX + u], S[_NIY + u], S[_NIZ + u]
+                njx, njy, njz = S[_NJX + u], S[_NJY + u], S[_NJZ + u]
+                ai = nix * rx + niy * ry + niz * rz
+                aj = njx * rx + njy * ry + njz * rz
+                dnx, dny, dnz = nix - njx, niy - njy, niz - njz
+                snx, sny, snz = nix + njx, niy + njy, niz + njz
+                cc = snx * rx + sny * ry + snz * rz
+                eo = (cp * (ai * ai + aj * aj) + cn * (dnx * dnx + dny * dny + dnz * dnz)
+                      + ccw * cc * cc)
+                wo = eo * dpsi
+                p2 = 2.0 * psi
+                gx = g * rx + p2 * (cp * (ai * nix + aj * njx) + ccw * cc * snx) + wo * rx
+                gy = g * ry + p2 * (cp * (ai * niy + aj * njy) + ccw * cc * sny) + wo * ry
+                gz = g * rz + p2 * (cp * (ai * niz + aj * njz) + ccw * cc * snz) + wo * rz
+                # the force cap: scale by cap / |g| where |g| > cap (1 elsewhere)
+                sc = w * cap / math.sqrt(max(gx * gx + gy * gy + gz * gz, cap2))
+                S[_GX + u] = gx * sc
+                S[_GY + u] = gy * sc
+                S[_GZ + u] = gz * sc
+                # forces on the normals: -dE/dn_i, -dE/dn_j
+                ui = w * p2 * (cp * ai + ccw * cc)
+                uj = w * p2 * (cp * aj + ccw * cc)
+                vn = w * p2 * cn
+                S[_HX + u] = -(ui * rx + vn * dnx)
+                S[_HY + u] = -(ui * ry + vn * dny)
+                S[_HZ + u] = -(ui * rz + vn * dnz)
+                S[_LX + u] = vn * dnx - uj * rx
+                S[_LY + u] = vn * dny - uj * ry
+                S[_LZ + u] = vn * dnz - uj * rz
+                S[_E + u] = w * (elj + eo * psi)
+            for u in range(m):  # scatter
+                a = ii[u]
+                b = jj[u]
+                f[a, 0] += S[_GX + u]
+                f[a, 1] += S[_GY + u]
+                f[a, 2] += S[_GZ + u]
+                f[b, 0] -= S[_GX + u]
+                f[b, 1] -= S[_GY + u]
+                f[b, 2] -= S[_GZ + u]
+                gn[a, 0] += S[_HX + u]
+                gn[a, 1] += S[_HY + u]
+                gn[a, 2] += S[_HZ + u]
+                gn[b, 0] += S[_LX + u]
+                gn[b, 1] += S[_LY + u]
+                gn[b, 2] += S[_LZ + u]
+                e += S[_E + u]
+            s0 += m
         ebuf[t] = e
 
 
