@@ -99,25 +99,33 @@ def _accumulate(pos, nrm, sz, ori, offsets, nbr, c, bounds, fbuf, gbuf, ebuf):
         i = bounds[t]
         s0 = offsets[i]
         end = offsets[bounds[t + 1]]
+        row_end = s0  # loads particle i's data at the first pair
+        xi = yi = zi = nix = niy = niz = si = 0.0
+        oi = False
         while s0 < end:
             m = min(_BLOCK, end - s0)
             for u in range(m):  # gather
-                while offsets[i + 1] <= s0 + u:
-                    i += 1
+                if s0 + u >= row_end:  # the pairs of the next particle(s) begin
+                    while offsets[i + 1] <= s0 + u:
+                        i += 1
+                    row_end = offsets[i + 1]
+                    xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+                    nix, niy, niz = nrm[i, 0], nrm[i, 1], nrm[i, 2]
+                    si, oi = sz[i], ori[i]
                 j = nbr[s0 + u]
                 ii[u] = i
                 jj[u] = j
-                S[_RX + u] = pos[j, 0] - pos[i, 0]
-                S[_RY + u] = pos[j, 1] - pos[i, 1]
-                S[_RZ + u] = pos[j, 2] - pos[i, 2]
-                S[_NIX + u] = nrm[i, 0]
-                S[_NIY + u] = nrm[i, 1]
-                S[_NIZ + u] = nrm[i, 2]
+                S[_RX + u] = pos[j, 0] - xi
+                S[_RY + u] = pos[j, 1] - yi
+                S[_RZ + u] = pos[j, 2] - zi
+                S[_NIX + u] = nix
+                S[_NIY + u] = niy
+                S[_NIZ + u] = niz
                 S[_NJX + u] = nrm[j, 0]
                 S[_NJY + u] = nrm[j, 1]
                 S[_NJZ + u] = nrm[j, 2]
-                S[_K + u] = 0.5 * (sz[i] + sz[j])
-                S[_OR + u] = 1.0 if (ori[i] and ori[j]) else 0.0
+                S[_K + u] = 0.5 * (si + sz[j])
+                S[_OR + u] = 1.0 if (oi and ori[j]) else 0.0
             for u in range(m):  # cutoff weight, and y / 2^nsq for psi = exp(y)
                 rx, ry, rz = S[_RX + u], S[_RY + u], S[_RZ + u]
                 d2 = rx * rx + ry * ry + rz * rz
@@ -184,22 +192,38 @@ def _accumulate(pos, nrm, sz, ori, offsets, nbr, c, bounds, fbuf, gbuf, ebuf):
                 S[_LY + u] = vn * dny - uj * ry
                 S[_LZ + u] = vn * dnz - uj * rz
                 S[_E + u] = w * (elj + eo * psi)
-            for u in range(m):  # scatter
-                a = ii[u]
+            a = ii[0]
+            fax = fay = faz = hax = hay = haz = 0.0
+            for u in range(m):  # scatter; particle i's sums stay in registers along its row
+                if ii[u] != a:
+                    f[a, 0] += fax
+                    f[a, 1] += fay
+                    f[a, 2] += faz
+                    gn[a, 0] += hax
+                    gn[a, 1] += hay
+                    gn[a, 2] += haz
+                    a = ii[u]
+                    fax = fay = faz = hax = hay = haz = 0.0
                 b = jj[u]
-                f[a, 0] += S[_GX + u]
-                f[a, 1] += S[_GY + u]
-                f[a, 2] += S[_GZ + u]
+                fax += S[_GX + u]
+                fay += S[_GY + u]
+                faz += S[_GZ + u]
+                hax += S[_HX + u]
+                hay += S[_HY + u]
+                haz += S[_HZ + u]
                 f[b, 0] -= S[_GX + u]
                 f[b, 1] -= S[_GY + u]
                 f[b, 2] -= S[_GZ + u]
-                gn[a, 0] += S[_HX + u]
-                gn[a, 1] += S[_HY + u]
-                gn[a, 2] += S[_HZ + u]
                 gn[b, 0] += S[_LX + u]
                 gn[b, 1] += S[_LY + u]
                 gn[b, 2] += S[_LZ + u]
                 e += S[_E + u]
+            f[a, 0] += fax
+            f[a, 1] += fay
+            f[a, 2] += faz
+            gn[a, 0] += hax
+            gn[a, 1] += hay
+            gn[a, 2] += haz
             s0 += m
         ebuf[t] = e
 
