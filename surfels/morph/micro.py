@@ -27,6 +27,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ..errors import ValidationError
 from ..physics.neighbors import neighbor_pairs
 from ..system import R11
 from .correspond import _partition
@@ -408,10 +409,17 @@ def births(src_pos, src_nrm, src_size, pair_of, n_pairs, dst, dst_pair, src_swee
         max_births = max(1, int((dst_pair < 0).sum()))
     if may_grow is None:
         may_grow = np.ones(n_pairs, dtype=np.bool_)
+    dsw = src_sweep if dst_sweep is None else dst_sweep
+    # the kernel indexes these by pair without bounds checks: a short array reads garbage
+    for name, a in (("may_grow", may_grow), ("src_sweep", src_sweep), ("dst_sweep", dsw)):
+        if a.shape[0] != n_pairs:
+            raise ValidationError(f"births: {name} has {a.shape[0]} rows for {n_pairs} pairs")
+    if pair_of.shape[0] != src_pos.shape[0] or dst_pair.shape[0] != dst.positions.shape[0]:
+        raise ValidationError("births: pair_of / dst_pair must have one entry per source / "
+                              "destination particle")
     return _birth_kernel(src_pos, src_nrm, src_size, s_head, s_next, soff, snbr, woff, wnbr,
                          dst.positions, dst.normals, dst.sizes, d_head, d_next, doff, dnbr,
-                         dst_pair, src_sweep, src_sweep if dst_sweep is None else dst_sweep,
-                         may_grow, int(params.wedges), float(params.birth_search_rad),
+                         dst_pair, src_sweep, dsw, np.ascontiguousarray(may_grow, dtype=np.bool_), int(params.wedges), float(params.birth_search_rad),
                          float(params.birth_sigma_max), float(params.birth_clearance_r), float(params.birth_link_r), int(params.birth_min_links),
                          int(max_births))
 

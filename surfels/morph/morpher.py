@@ -400,7 +400,9 @@ class Morph:
             self._refine(arrived)
         # birth (§4.2.5)
         if p.birth and (self.dst_pair < 0).any():
-            r_ok = np.nan_to_num(resid, nan=np.inf)
+            # balance and refine above may have added pairs: they have not arrived (inf)
+            r_ok = np.full(self.n_pairs, np.inf)
+            r_ok[:resid.shape[0]] = np.nan_to_num(resid, nan=np.inf)
             may_grow = (r_ok < p.birth_parent_r * R11) if p.birth_parent_r > 0 else np.ones(self.n_pairs, bool)
             pos, nrm, sz, parent, dj = births(s.positions, s.normals, s.sizes, self.pair_of,
                                               self.n_pairs, self._dst, self.dst_pair,

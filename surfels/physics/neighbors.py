@@ -150,7 +150,6 @@ def _sorted_csr(pos, reach, h, nbuckets):
     for i in range(n):
         rmax = max(rmax, sreach[i])
     counts = np.zeros(n + 1, dtype=np.int64)
-    dummy = np.empty(1, dtype=np.int64)
     for i in prange(n):
         counts[i + 1] = _scan(i, spos, sreach, cells, start, h, mask, rmax, dummy, False)
     for i in range(n):
@@ -170,32 +169,30 @@ def _sorted_csr(pos, reach, h, nbuckets):
 @njit(cache=True)
 def _dense_sort(pos, reach, h, lo, nx, ny, nz):
     n = pos.shape[0]
+    cell = np.empty((n, 3), dtype=np.int64)
     cid = np.empty(n, dtype=np.int64)
     for i in range(n):
-        ix = min(max(np.int64((pos[i, 0] - lo[0]) / h), 0), nx - 1)
-        iy = min(max(np.int64((pos[i, 1] - lo[1]) / h), 0), ny - 1)
-        iz = min(max(np.int64((pos[i, 2] - lo[2]) / h), 0), nz - 1)
-        cid[i] = ix + nx * (iy + ny * iz)
+        cell[i, 0] = min(max(np.int64((pos[i, 0] - lo[0]) / h), 0), nx - 1)
+        cell[i, 1] = min(max(np.int64((pos[i, 1] - lo[1]) / h), 0), ny - 1)
+        cell[i, 2] = min(max(np.int64((pos[i, 2] - lo[2]) / h), 0), nz - 1)
+        cid[i] = cell[i, 0] + nx * (cell[i, 1] + ny * cell[i, 2])
     perm, start = _counting_sort(cid, nx * ny * nz)
     spos = np.empty((3, n))  # struct of arrays: x, y, z rows
     sreach = np.empty(n)
-    scid = np.empty(n, dtype=np.int64)
+    scell = np.empty((n, 3), dtype=np.int64)  # cell coordinates of each sorted slot
     for t in range(n):
         i = perm[t]
         sreach[t] = reach[i]
-        scid[t] = cid[i]
         for a in range(3):
             spos[a, t] = pos[i, a]
-    return perm, spos, sreach, scid, start
+            scell[t, a] = cell[i, a]
+    return perm, spos, sreach, scell, start
 
 
 @njit(cache=True, inline="always")
-def _row_range(i, scid, start, nx, ny, nz, dy, dz, s, own):
-    """Sorted-slot range [a, b) of the cells dx in -s..s (own row: after slot i) of a row."""
-    c = scid[i]
-    cx = c % nx
-    cy = (c // nx) % ny
-    cz = c // (nx * ny)
+def _row_range(i, cx, cy, cz, start, nx, ny, nz, dy, dz, s, own):
+    """Sorted-slot range [a, b) of the cells dx in -s..s (own row: after slot i) of the
+    row (cy + dy, cz + dz) seen from cell (cx, cy, cz)."""
     y = cy + dy
     z = cz + dz
     if y < 0 or y >= ny or z < 0 or z >= nz:
@@ -209,20 +206,33 @@ def _row_range(i, scid, start, nx, ny, nz, dy, dz, s, own):
 
 
 @njit(cache=True)
-def _dense_visit(i, spos, sreach, scid, start, nx, ny, nz, h, rmax, out, base, write):
+def _dense_count(i, sreach, scell, start, nx, ny, nz, h, rmax):
+    """How many candidates the half stencil of sorted slot i holds (an upper bound)."""
+    s = np.int64(np.ceil((sreach[i] + rmax) / h))
+    cx, cy, cz = scell[i, 0], scell[i, 1], scell[i, 2]
+    count = 0
+    for dz in range(0, s + 1):
+        for dy in range(-s, s + 1):
+            if dz == 0 and dy < 0:
+                continue
+            a, b = _row_range(i, cx, cy, cz, start, nx, ny, nz, dy, dz, s, dz == 0 and dy == 0)
+            count += max(b - a, 0)
+    return count
+
+
+@njit(cache=True)
+def _dense_visit(i, px, py, pz, sreach, scell, start, nx, ny, nz, h, rmax, out, base):
+    """Write the neighbors of sorted slot i into out[base:]; return how many."""
     ri = sreach[i]
     s = np.int64(np.ceil((ri + rmax) / h))
-    px, py, pz = spos[0], spos[1], spos[2]
+    cx, cy, cz = scell[i, 0], scell[i, 1], scell[i, 2]
     xi, yi, zi = px[i], py[i], pz[i]
     count = 0
     for dz in range(0, s + 1):
         for dy in range(-s, s + 1):
             if dz == 0 and dy < 0:
                 continue
-            a, b = _row_range(i, scid, start, nx, ny, nz, dy, dz, s, dz == 0 and dy == 0)
-            if not write:
-                count += max(b - a, 0)
-                continue
+            a, b = _row_range(i, cx, cy, cz, start, nx, ny, nz, dy, dz, s, dz == 0 and dy == 0)
             for j in range(a, b):
                 ex = px[j] - xi
                 ey = py[j] - yi
@@ -237,22 +247,21 @@ def _dense_visit(i, spos, sreach, scid, start, nx, ny, nz, h, rmax, out, base, w
 @njit(cache=True, parallel=True)
 def _dense_csr(pos, reach, h, lo, nx, ny, nz):
     n = pos.shape[0]
-    perm, spos, sreach, scid, start = _dense_sort(pos, reach, h, lo, nx, ny, nz)
+    perm, spos, sreach, scell, start = _dense_sort(pos, reach, h, lo, nx, ny, nz)
+    px, py, pz = spos[0], spos[1], spos[2]
     rmax = 0.0
     for i in range(n):
         rmax = max(rmax, sreach[i])
     bound = np.zeros(n + 1, dtype=np.int64)
-    dummy = np.empty(1, dtype=np.int64)
     for i in prange(n):
-        bound[i + 1] = _dense_visit(i, spos, sreach, scid, start, nx, ny, nz, h, rmax,
-                                    dummy, 0, False)
+        bound[i + 1] = _dense_count(i, sreach, scell, start, nx, ny, nz, h, rmax)
     for i in range(n):
         bound[i + 1] += bound[i]
     tmp = np.empty(bound[n], dtype=np.int64)
     counts = np.zeros(n + 1, dtype=np.int64)
     for i in prange(n):
-        counts[i + 1] = _dense_visit(i, spos, sreach, scid, start, nx, ny, nz, h, rmax,
-                                     tmp, bound[i], True)
+        counts[i + 1] = _dense_visit(i, px, py, pz, sreach, scell, start, nx, ny, nz, h, rmax,
+                                     tmp, bound[i])
     for i in range(n):
         counts[i + 1] += counts[i]
     nbr = np.empty(counts[n], dtype=np.int64)

@@ -245,33 +245,32 @@ def _reduce(fbuf, gbuf, perm, f, g):
 
 
 @njit(cache=True, parallel=True)
-def _gather(perm, pos, nrm, sz, ori):
-    n = perm.shape[0]
-    spos = np.empty((n, 3))
-    snrm = np.empty((n, 3))
-    ssz = np.empty(n)
-    sori = np.empty(n, dtype=np.bool_)
-    for q in prange(n):
+def _gather(perm, pos, nrm, sz, ori, spos, snrm, ssz, sori):
+    """Copy the particles into sorted order: slot q holds particle perm[q]."""
+    for q in prange(perm.shape[0]):
         i = perm[q]
         for a in range(3):
             spos[q, a] = pos[i, a]
             snrm[q, a] = nrm[i, a]
         ssz[q] = sz[i]
         sori[q] = ori[i]
-    return spos, snrm, ssz, sori
 
 
 class ForceWorkspace:
     """Reusable buffers for ``pair_forces`` (avoids reallocating per step)."""
 
     def __init__(self):
-        self.fbuf = np.zeros((0, 0, 3))
-        self.gbuf = np.zeros((0, 0, 3))
+        self._n = self._chunks = -1
 
     def buffers(self, nchunks: int, n: int):
-        if self.fbuf.shape[:2] != (nchunks, n):
+        """(fbuf, gbuf) (nchunks, n, 3) per-chunk force buffers and the sorted copies
+        (spos (n,3), snrm (n,3), ssz (n,), sori (n,) bool)."""
+        if (nchunks, n) != (self._chunks, self._n):
+            self._chunks, self._n = nchunks, n
             self.fbuf = np.zeros((nchunks, n, 3))
             self.gbuf = np.zeros((nchunks, n, 3))
+            self.sorted = (np.empty((n, 3)), np.empty((n, 3)), np.empty(n),
+                           np.empty(n, dtype=np.bool_))
         return self.fbuf, self.gbuf
 
 
@@ -307,7 +306,8 @@ def pair_force_buffers(positions, normals, sizes, oriented, perm, offsets, neigh
     fbuf, gbuf = ws.buffers(nchunks, n)
     ebuf = np.zeros(nchunks)
     bounds = _chunk_bounds(offsets, nchunks)
-    spos, snrm, ssz, sori = _gather(perm, positions, normals, sizes, oriented)
+    spos, snrm, ssz, sori = ws.sorted
+    _gather(perm, positions, normals, sizes, oriented, spos, snrm, ssz, sori)
     _accumulate(spos, snrm, ssz, sori, offsets, neighbors, coef, bounds, fbuf, gbuf, ebuf)
     return float(ebuf.sum()), fbuf, gbuf
 
