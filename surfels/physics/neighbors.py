@@ -150,6 +150,7 @@ def _sorted_csr(pos, reach, h, nbuckets):
     for i in range(n):
         rmax = max(rmax, sreach[i])
     counts = np.zeros(n + 1, dtype=np.int64)
+    dummy = np.empty(1, dtype=np.int64)
     for i in prange(n):
         counts[i + 1] = _scan(i, spos, sreach, cells, start, h, mask, rmax, dummy, False)
     for i in range(n):
