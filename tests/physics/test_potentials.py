@@ -112,3 +112,34 @@ def test_unoriented_particles_feel_only_lj():
     f_lj, _ = sf.forces(system, Params(force_cap=1e12, **WEIGHTS["lj"]))
     np.testing.assert_allclose(f_all, f_lj)
     assert np.abs(g_all).max() == 0.0
+
+
+def direct_energy(system, params):
+    """E of the module docstring, summed over all pairs with numpy (libm exp, pow)."""
+    i, j = np.triu_indices(system.n, 1)
+    r = system.positions[j] - system.positions[i]
+    d = np.linalg.norm(r, axis=1)
+    k = 0.5 * (system.sizes[i] + system.sizes[j])
+    rc = params.cutoff * params.r11
+    inside = d < rc * k
+    lj = params.lj_b * (k / d) ** params.lj_n - params.lj_a * (k / d) ** params.lj_m
+    shift = params.lj_b * rc ** -params.lj_n - params.lj_a * rc ** -params.lj_m
+    ni, nj = system.normals[i], system.normals[j]
+    psi = np.exp(-(d / k) ** 2 / (2 * params.sigma ** 2))
+    ai, aj = np.sum(ni * r, axis=1), np.sum(nj * r, axis=1)
+    orient = (params.c_p * (ai ** 2 + aj ** 2) + params.c_n * np.sum((ni - nj) ** 2, axis=1)
+              + params.c_c * np.sum((ni + nj) * r, axis=1) ** 2) * psi
+    both = system.oriented[i] & system.oriented[j]
+    return float(np.sum(np.where(inside, params.c_lj * (lj - shift) + np.where(both, orient, 0.0),
+                                 0.0)))
+
+
+@pytest.mark.parametrize("overrides", [{}, dict(sigma=0.35), dict(sigma=2.5, cutoff=4.0),
+                                       dict(lj_n=9.0, lj_m=5.0)])
+def test_energy_equals_direct_sum_over_all_pairs(overrides):
+    # the kernel's psi is a squared Taylor polynomial and its pair loop skips nothing but
+    # pairs beyond the cutoff: compare with libm exp over every pair, for several widths
+    system = cluster(seed=11)
+    system.oriented[::5] = False
+    params = Params(**overrides)
+    assert sf.energy(system, params) == pytest.approx(direct_energy(system, params), rel=1e-11)
