@@ -1,0 +1,57 @@
+"""A morph is a function of its inputs: no state carries over between morphs in a process."""
+
+import numpy as np
+import pytest
+
+import surfels
+from surfels.errors import ValidationError
+from surfels.morph import Morph
+from surfels.morph.micro import births
+from surfels.morph.morpher import _Destination
+from surfels.morph.params import MorphParams
+from surfels.morph.specs import parse_shape
+
+TWO = "sphere:radius=4.5,center=-7/0/0+sphere:radius=4.5,center=7/0/0"
+
+
+def _final(src_spec, dst_spec, iterations):
+    src, _ = parse_shape(src_spec)
+    dst, _ = parse_shape(dst_spec)
+    m = Morph(src, dst)
+    m.step(iterations)
+    return m.system.positions.copy(), m.pair_of.copy(), m.record.births, m.record.deaths
+
+
+def test_same_morph_twice_in_one_process_is_identical_even_after_another_morph():
+    # the morph's births, deaths and rips fall in these iterations; an earlier bug read
+    # past the end of a per-pair array in the birth kernel, so the outcome depended on
+    # whatever an earlier morph had left in memory
+    first = _final("sphere:radius=6.4", TWO, 400)
+    _final("torus:major=5.4,minor=2.4", "sphere:radius=6.4", 200)
+    junk = [np.ones(n, dtype=bool) for n in (64, 128, 160, 192, 256, 512)]  # noqa: F841
+    again = _final("sphere:radius=6.4", TWO, 400)
+    assert sum(first[2]) > 0 and sum(first[3]) > 0  # births and deaths happened
+    assert first[0].shape == again[0].shape
+    assert np.array_equal(first[0], again[0])
+    assert np.array_equal(first[1], again[1])
+    assert first[2] == again[2] and first[3] == again[3]
+
+
+def test_births_rejects_per_pair_arrays_of_the_wrong_length():
+    s = surfels.sphere(3.0)
+    p = MorphParams()
+    dst = _Destination(s, p.neighbor_r)
+    n = s.n
+    pair_of = np.arange(n)
+    dst_pair = np.arange(n)
+    dst_pair[0] = -1
+    sweep = np.tile([1.0, 0.0, 0.0], (n, 1))
+    ok = births(s.positions, s.normals, s.sizes, pair_of, n, dst, dst_pair, sweep, p,
+                may_grow=np.ones(n, bool), dst_sweep=sweep)
+    assert len(ok) == 5
+    with pytest.raises(ValidationError, match="may_grow"):
+        births(s.positions, s.normals, s.sizes, pair_of, n, dst, dst_pair, sweep, p,
+               may_grow=np.ones(n - 3, bool), dst_sweep=sweep)
+    with pytest.raises(ValidationError, match="dst_sweep"):
+        births(s.positions, s.normals, s.sizes, pair_of, n, dst, dst_pair, sweep, p,
+               may_grow=np.ones(n, bool), dst_sweep=sweep[:-1])
