@@ -71,22 +71,22 @@ def integrate(pos, nrm, vel, nvel, sz, active, oriented, f, g, beta, dt):
 
 
 @njit(cache=True, parallel=True)
-def integrate_buffers(pos, nrm, vel, nvel, sz, active, oriented, fbuf, gbuf, perm,
-                      ext_f, ext_g, beta, dt):
-    """Advance one step in place from the per-chunk pair-force buffers of
-    ``potentials.pair_force_buffers`` (sorted slots; particle perm[q] is slot q) plus the
-    external forces ext_f, ext_g (N,3, particle order): the reduction and the update in
-    one pass."""
-    nchunks = fbuf.shape[0]
+def integrate_buffers(pos, nrm, vel, nvel, sz, active, oriented, fgbuf, perm, ext_f, ext_g,
+                      beta, dt):
+    """Advance one step in place from the per-chunk pair-force buffer of
+    ``potentials.pair_force_buffers`` (sorted slots; particle perm[q] is slot q; columns
+    0-2 position, 3-5 normal) plus the external forces ext_f, ext_g (N,3, particle
+    order): the reduction and the update in one pass."""
+    nchunks = fgbuf.shape[0]
     for q in prange(perm.shape[0]):
         i = perm[q]
         fx, fy, fz = ext_f[i, 0], ext_f[i, 1], ext_f[i, 2]
         gx, gy, gz = ext_g[i, 0], ext_g[i, 1], ext_g[i, 2]
         for t in range(nchunks):
-            fx += fbuf[t, q, 0]
-            fy += fbuf[t, q, 1]
-            fz += fbuf[t, q, 2]
-            gx += gbuf[t, q, 0]
-            gy += gbuf[t, q, 1]
-            gz += gbuf[t, q, 2]
+            fx += fgbuf[t, q, 0]
+            fy += fgbuf[t, q, 1]
+            fz += fgbuf[t, q, 2]
+            gx += fgbuf[t, q, 3]
+            gy += fgbuf[t, q, 4]
+            gz += fgbuf[t, q, 5]
         _advance(i, fx, fy, fz, gx, gy, gz, pos, nrm, vel, nvel, sz, active, oriented, beta, dt)

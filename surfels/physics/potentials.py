@@ -68,16 +68,17 @@ _ROWS = 26
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def _accumulate(pos, nrm, sz, ori, offsets, nbr, c, bounds, fbuf, gbuf, ebuf):
+def _accumulate(pk, offsets, nbr, c, bounds, fgbuf, ebuf):
     """Sum pair energies and forces into per-chunk buffers.
 
-    Chunk t owns the pairs of particles bounds[t]..bounds[t+1] and writes only its own
-    buffers fbuf[t] (positions) and gbuf[t] (normals), so no two threads write the
-    same memory. See the module docstring for the energy; the gradients are written out
+    pk (N, 8) holds one particle per row (``_pack``). Chunk t owns the pairs of particles
+    bounds[t]..bounds[t+1] and writes only its own buffer fgbuf[t] (N, 8): columns 0-2
+    the force on the position, 3-5 on the normal; so no two threads write the same
+    memory. See the module docstring for the energy; the gradients are written out
     term by term below.
     """
     nchunks = bounds.shape[0] - 1
-    n = pos.shape[0]
+    n = pk.shape[0]
     c_lj, cp, cn, ccw = c[_C_LJ], c[_C_P], c[_C_N], c[_C_C]
     lj_a, lj_b, lj_n, lj_m = c[_A], c[_B], c[_N], c[_M]
     inv2s2, cap, cut, shift, fast = c[_INV2S2], c[_CAP], c[_CUT], c[_SHIFT], c[_FAST] == 1.0
@@ -86,12 +87,10 @@ def _accumulate(pos, nrm, sz, ori, offsets, nbr, c, bounds, fbuf, gbuf, ebuf):
     cap2 = cap * cap
     yscale = -inv2s2 * 0.5 ** nsq
     for t in prange(nchunks):
-        f = fbuf[t]
-        gn = gbuf[t]
+        fg = fgbuf[t]
         for q in range(n):
-            for a in range(3):
-                f[q, a] = 0.0
-                gn[q, a] = 0.0
+            for a in range(6):
+                fg[q, a] = 0.0
         S = np.empty(_ROWS * _BLOCK)
         ii = np.empty(_BLOCK, dtype=np.int64)
         jj = np.empty(_BLOCK, dtype=np.int64)
@@ -100,8 +99,7 @@ def _accumulate(pos, nrm, sz, ori, offsets, nbr, c, bounds, fbuf, gbuf, ebuf):
         s0 = offsets[i]
         end = offsets[bounds[t + 1]]
         row_end = s0  # loads particle i's data at the first pair
-        xi = yi = zi = nix = niy = niz = si = 0.0
-        oi = False
+        xi = yi = zi = nix = niy = niz = si = oi = 0.0
         while s0 < end:
             m = min(_BLOCK, end - s0)
             for u in range(m):  # gather
@@ -109,23 +107,23 @@ def _accumulate(pos, nrm, sz, ori, offsets, nbr, c, bounds, fbuf, gbuf, ebuf):
                     while offsets[i + 1] <= s0 + u:
                         i += 1
                     row_end = offsets[i + 1]
-                    xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
-                    nix, niy, niz = nrm[i, 0], nrm[i, 1], nrm[i, 2]
-                    si, oi = sz[i], ori[i]
+                    xi, yi, zi = pk[i, 0], pk[i, 1], pk[i, 2]
+                    nix, niy, niz = pk[i, 3], pk[i, 4], pk[i, 5]
+                    si, oi = pk[i, 6], pk[i, 7]
                 j = nbr[s0 + u]
                 ii[u] = i
                 jj[u] = j
-                S[_RX + u] = pos[j, 0] - xi
-                S[_RY + u] = pos[j, 1] - yi
-                S[_RZ + u] = pos[j, 2] - zi
+                S[_RX + u] = pk[j, 0] - xi
+                S[_RY + u] = pk[j, 1] - yi
+                S[_RZ + u] = pk[j, 2] - zi
                 S[_NIX + u] = nix
                 S[_NIY + u] = niy
                 S[_NIZ + u] = niz
-                S[_NJX + u] = nrm[j, 0]
-                S[_NJY + u] = nrm[j, 1]
-                S[_NJZ + u] = nrm[j, 2]
-                S[_K + u] = 0.5 * (si + sz[j])
-                S[_OR + u] = 1.0 if (oi and ori[j]) else 0.0
+                S[_NJX + u] = pk[j, 3]
+                S[_NJY + u] = pk[j, 4]
+                S[_NJZ + u] = pk[j, 5]
+                S[_K + u] = 0.5 * (si + pk[j, 6])
+                S[_OR + u] = oi * pk[j, 7]
             for u in range(m):  # cutoff weight, and y / 2^nsq for psi = exp(y)
                 rx, ry, rz = S[_RX + u], S[_RY + u], S[_RZ + u]
                 d2 = rx * rx + ry * ry + rz * rz
@@ -196,12 +194,12 @@ def _accumulate(pos, nrm, sz, ori, offsets, nbr, c, bounds, fbuf, gbuf, ebuf):
             fax = fay = faz = hax = hay = haz = 0.0
             for u in range(m):  # scatter; particle i's sums stay in registers along its row
                 if ii[u] != a:
-                    f[a, 0] += fax
-                    f[a, 1] += fay
-                    f[a, 2] += faz
-                    gn[a, 0] += hax
-                    gn[a, 1] += hay
-                    gn[a, 2] += haz
+                    fg[a, 0] += fax
+                    fg[a, 1] += fay
+                    fg[a, 2] += faz
+                    fg[a, 3] += hax
+                    fg[a, 4] += hay
+                    fg[a, 5] += haz
                     a = ii[u]
                     fax = fay = faz = hax = hay = haz = 0.0
                 b = jj[u]
@@ -211,49 +209,50 @@ def _accumulate(pos, nrm, sz, ori, offsets, nbr, c, bounds, fbuf, gbuf, ebuf):
                 hax += S[_HX + u]
                 hay += S[_HY + u]
                 haz += S[_HZ + u]
-                f[b, 0] -= S[_GX + u]
-                f[b, 1] -= S[_GY + u]
-                f[b, 2] -= S[_GZ + u]
-                gn[b, 0] += S[_LX + u]
-                gn[b, 1] += S[_LY + u]
-                gn[b, 2] += S[_LZ + u]
+                fg[b, 0] -= S[_GX + u]
+                fg[b, 1] -= S[_GY + u]
+                fg[b, 2] -= S[_GZ + u]
+                fg[b, 3] += S[_LX + u]
+                fg[b, 4] += S[_LY + u]
+                fg[b, 5] += S[_LZ + u]
                 e += S[_E + u]
-            f[a, 0] += fax
-            f[a, 1] += fay
-            f[a, 2] += faz
-            gn[a, 0] += hax
-            gn[a, 1] += hay
-            gn[a, 2] += haz
+            fg[a, 0] += fax
+            fg[a, 1] += fay
+            fg[a, 2] += faz
+            fg[a, 3] += hax
+            fg[a, 4] += hay
+            fg[a, 5] += haz
             s0 += m
         ebuf[t] = e
 
 
 @njit(cache=True, parallel=True)
-def _reduce(fbuf, gbuf, perm, f, g):
-    """f[perm[q]] = sum over chunks of fbuf[:, q] (and the same for g)."""
-    nchunks = fbuf.shape[0]
+def _reduce(fgbuf, perm, f, g):
+    """f[perm[q]], g[perm[q]] = sums over chunks of fgbuf[:, q, 0:3], fgbuf[:, q, 3:6]."""
+    nchunks = fgbuf.shape[0]
     for q in prange(f.shape[0]):
         i = perm[q]
         for a in range(3):
             sf = 0.0
             sg = 0.0
             for t in range(nchunks):
-                sf += fbuf[t, q, a]
-                sg += gbuf[t, q, a]
+                sf += fgbuf[t, q, a]
+                sg += fgbuf[t, q, 3 + a]
             f[i, a] = sf
             g[i, a] = sg
 
 
 @njit(cache=True, parallel=True)
-def _gather(perm, pos, nrm, sz, ori, spos, snrm, ssz, sori):
-    """Copy the particles into sorted order: slot q holds particle perm[q]."""
+def _pack(perm, pos, nrm, sz, ori, pk):
+    """pk[q] = (x, y, z, nx, ny, nz, size, oriented as 0/1) of particle perm[q]: one
+    64-byte row per particle, so the kernel touches one cache line per neighbor."""
     for q in prange(perm.shape[0]):
         i = perm[q]
         for a in range(3):
-            spos[q, a] = pos[i, a]
-            snrm[q, a] = nrm[i, a]
-        ssz[q] = sz[i]
-        sori[q] = ori[i]
+            pk[q, a] = pos[i, a]
+            pk[q, 3 + a] = nrm[i, a]
+        pk[q, 6] = sz[i]
+        pk[q, 7] = 1.0 if ori[i] else 0.0
 
 
 class ForceWorkspace:
@@ -263,15 +262,12 @@ class ForceWorkspace:
         self._n = self._chunks = -1
 
     def buffers(self, nchunks: int, n: int):
-        """(fbuf, gbuf) (nchunks, n, 3) per-chunk force buffers and the sorted copies
-        (spos (n,3), snrm (n,3), ssz (n,), sori (n,) bool)."""
+        """The per-chunk force buffer (nchunks, n, 8) and the packed particles (n, 8)."""
         if (nchunks, n) != (self._chunks, self._n):
             self._chunks, self._n = nchunks, n
-            self.fbuf = np.zeros((nchunks, n, 3))
-            self.gbuf = np.zeros((nchunks, n, 3))
-            self.sorted = (np.empty((n, 3)), np.empty((n, 3)), np.empty(n),
-                           np.empty(n, dtype=np.bool_))
-        return self.fbuf, self.gbuf
+            self.fgbuf = np.zeros((nchunks, n, 8))
+            self.packed = np.empty((n, 8))
+        return self.fgbuf, self.packed
 
 
 def _chunk_bounds(offsets: np.ndarray, nchunks: int) -> np.ndarray:
@@ -297,19 +293,18 @@ def pair_force_buffers(positions, normals, sizes, oriented, perm, offsets, neigh
         workspace: optional reusable buffers.
 
     Returns:
-        (energy float, fbuf (C,N,3), gbuf (C,N,3)): the forces on positions / normals of
-        sorted slot q are the sums over chunks of fbuf[:, q] / gbuf[:, q].
+        (energy float, fgbuf (C,N,8)): the forces on the position / normal of sorted slot
+        q are the sums over chunks of fgbuf[:, q, 0:3] / fgbuf[:, q, 3:6].
     """
     n = positions.shape[0]
     nchunks = max(1, min(numba.get_num_threads(), n))
     ws = workspace or ForceWorkspace()
-    fbuf, gbuf = ws.buffers(nchunks, n)
+    fgbuf, packed = ws.buffers(nchunks, n)
     ebuf = np.zeros(nchunks)
     bounds = _chunk_bounds(offsets, nchunks)
-    spos, snrm, ssz, sori = ws.sorted
-    _gather(perm, positions, normals, sizes, oriented, spos, snrm, ssz, sori)
-    _accumulate(spos, snrm, ssz, sori, offsets, neighbors, coef, bounds, fbuf, gbuf, ebuf)
-    return float(ebuf.sum()), fbuf, gbuf
+    _pack(perm, positions, normals, sizes, oriented, packed)
+    _accumulate(packed, offsets, neighbors, coef, bounds, fgbuf, ebuf)
+    return float(ebuf.sum()), fgbuf
 
 
 def pair_forces(positions, normals, sizes, oriented, perm, offsets, neighbors, coef,
@@ -319,12 +314,12 @@ def pair_forces(positions, normals, sizes, oriented, perm, offsets, neighbors, c
     Returns:
         (energy float, f_pos (N,3), f_normal (N,3)) in the particles' own order.
     """
-    e, fbuf, gbuf = pair_force_buffers(positions, normals, sizes, oriented, perm, offsets,
-                                       neighbors, coef, workspace)
+    e, fgbuf = pair_force_buffers(positions, normals, sizes, oriented, perm, offsets,
+                                  neighbors, coef, workspace)
     n = positions.shape[0]
     f = np.empty((n, 3))
     g = np.empty((n, 3))
-    _reduce(fbuf, gbuf, perm, f, g)
+    _reduce(fgbuf, perm, f, g)
     return e, f, g
 
 

@@ -188,11 +188,11 @@ class Simulation:
         if self.dynamics:
             nl = self.neighbor_list
             nl.update(pos, sz)
-            self.last_energy, fbuf, gbuf = pair_force_buffers(
+            self.last_energy, fgbuf = pair_force_buffers(
                 pos, s.normals, sz, s.oriented, nl.perm, nl.offsets, nl.neighbors,
                 self._coefficients(), self._ws)
             integrate_buffers(pos, s.normals, vel, s.normal_velocities, sz, s.active,
-                              s.oriented, fbuf, gbuf, nl.perm, ext_f, ext_g, p.damping, p.dt)
+                              s.oriented, fgbuf, nl.perm, ext_f, ext_g, p.damping, p.dt)
         else:
             integrate(pos, s.normals, vel, s.normal_velocities, sz, s.active, s.oriented,
                       ext_f, ext_g, p.damping, p.dt)
