@@ -155,7 +155,7 @@ def _sorted_csr(pos, reach, h, nbuckets):
         counts[i + 1] = _scan(i, spos, sreach, cells, start, h, mask, rmax, dummy, False)
     for i in range(n):
         counts[i + 1] += counts[i]
-    nbr = np.empty(counts[n], dtype=np.int64)
+    nbr = np.empty(counts[n], dtype=np.int32)
     for i in prange(n):
         _scan(i, spos, sreach, cells, start, h, mask, rmax, nbr[counts[i]:counts[i + 1]], True)
     return perm, counts, nbr
@@ -246,7 +246,10 @@ def _dense_visit(i, px, py, pz, sreach, scell, start, nx, ny, nz, h, rmax, out, 
 
 
 @njit(cache=True, parallel=True)
-def _dense_csr(pos, reach, h, lo, nx, ny, nz):
+def _dense_csr(pos, reach, h, lo, nx, ny, nz, scratch):
+    """(perm, offsets, neighbors int32, scratch): scratch holds the candidates while they
+    are filtered; it is reused when big enough (a fresh one of ~3x the pairs would cost
+    page faults at every rebuild), else replaced by a bigger one, which is returned."""
     n = pos.shape[0]
     perm, spos, sreach, scell, start = _dense_sort(pos, reach, h, lo, nx, ny, nz)
     px, py, pz = spos[0], spos[1], spos[2]
@@ -258,19 +261,19 @@ def _dense_csr(pos, reach, h, lo, nx, ny, nz):
         bound[i + 1] = _dense_count(i, sreach, scell, start, nx, ny, nz, h, rmax)
     for i in range(n):
         bound[i + 1] += bound[i]
-    tmp = np.empty(bound[n], dtype=np.int64)
+    tmp = scratch if scratch.shape[0] >= bound[n] else np.empty(bound[n] + bound[n] // 8, np.int32)
     counts = np.zeros(n + 1, dtype=np.int64)
     for i in prange(n):
         counts[i + 1] = _dense_visit(i, px, py, pz, sreach, scell, start, nx, ny, nz, h, rmax,
                                      tmp, bound[i])
     for i in range(n):
         counts[i + 1] += counts[i]
-    nbr = np.empty(counts[n], dtype=np.int64)
+    nbr = np.empty(counts[n], dtype=np.int32)
     for i in prange(n):
         k = counts[i + 1] - counts[i]
         for t in range(k):
             nbr[counts[i] + t] = tmp[bound[i] + t]
-    return perm, counts, nbr
+    return perm, counts, nbr, tmp
 
 
 @njit(cache=True)
@@ -317,7 +320,7 @@ def _validate(positions, sizes):
 
 
 def sorted_half_list(positions, sizes, cutoff: float, skin: float = 0.0,
-                     force_hash: bool = False):
+                     force_hash: bool = False, workspace: dict | None = None):
     """Half neighbor list over the particles reordered by cell.
 
     Args:
@@ -326,24 +329,30 @@ def sorted_half_list(positions, sizes, cutoff: float, skin: float = 0.0,
         cutoff: neighbors within cutoff * r(s_a, s_b) ...
         skin: ... plus this absolute distance.
         force_hash: use the hashed cells even where a dense grid would fit (tests).
+        workspace: a dict kept between calls (``NeighborList`` keeps one) to reuse the
+            candidate buffer of the dense grid.
 
     Returns:
-        (perm (N,), offsets (N+1,), neighbors (M,)) int64: sorted slot t holds particle
-        perm[t]; the neighbors of slot t are the slots ``neighbors[offsets[t]:offsets[t+1]]``
-        (each pair once).
+        (perm (N,) int64, offsets (N+1,) int64, neighbors (M,) int32): sorted slot t holds
+        particle perm[t]; the neighbors of slot t are the slots
+        ``neighbors[offsets[t]:offsets[t+1]]`` (each pair once).
     """
     pos, sz = _validate(positions, sizes)
     n = pos.shape[0]
     if not (np.isfinite(cutoff) and cutoff > 0) or not (np.isfinite(skin) and skin >= 0):
         raise ValidationError(f"cutoff must be > 0 and skin >= 0, got {cutoff}, {skin}")
     if n == 0:
-        return np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int64)
+        return np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int32)
     reach = 0.5 * (cutoff * R11 * sz + skin)
     h = 2.0 * reach.min() / _SUBDIV
     lo = pos.min(axis=0)
     dims = np.floor((pos.max(axis=0) - lo) / h).astype(np.int64) + 1
     if not force_hash and float(np.prod(dims.astype(np.float64))) <= max(8.0 * _SUBDIV ** 3 * n, 65536.0):
-        return _dense_csr(pos, reach, h, lo, int(dims[0]), int(dims[1]), int(dims[2]))
+        ws = {} if workspace is None else workspace
+        scratch = ws.get("scratch", np.zeros(0, dtype=np.int32))
+        perm, offsets, nbr, ws["scratch"] = _dense_csr(pos, reach, h, lo, int(dims[0]),
+                                                       int(dims[1]), int(dims[2]), scratch)
+        return perm, offsets, nbr
     nbuckets = 1 << max(4, int(np.ceil(np.log2(2 * n))))
     return _sorted_csr(pos, reach, 2.0 * reach.min(), nbuckets)
 
@@ -394,7 +403,8 @@ class NeighborList:
         self.skin = float(skin)
         self.perm = np.zeros(0, dtype=np.int64)
         self.offsets = np.zeros(1, dtype=np.int64)
-        self.neighbors = np.zeros(0, dtype=np.int64)
+        self.neighbors = np.zeros(0, dtype=np.int32)
+        self._workspace: dict = {}
         self._ref = np.zeros((0, 3))
         self._sizes = np.zeros(0)
         self.builds = 0
@@ -408,8 +418,8 @@ class NeighborList:
         if (positions.shape == self._ref.shape and np.array_equal(sizes, self._sizes)
                 and _max_disp2(positions, self._ref) <= (0.5 * self.skin) ** 2):
             return False
-        self.perm, self.offsets, self.neighbors = sorted_half_list(positions, sizes,
-                                                                   self.cutoff, self.skin)
+        self.perm, self.offsets, self.neighbors = sorted_half_list(
+            positions, sizes, self.cutoff, self.skin, workspace=self._workspace)
         self._ref = positions.copy()
         self._sizes = sizes.copy()
         self.builds += 1
