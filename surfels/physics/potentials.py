@@ -63,8 +63,8 @@ def coefficients(params: Params) -> np.ndarray:
 # base pointer and needs no run-time aliasing checks.
 _BLOCK = 128
 (_RX, _RY, _RZ, _NIX, _NIY, _NIZ, _NJX, _NJY, _NJZ, _K, _OR, _D2, _W, _PSI, _TN, _TM,
- _GX, _GY, _GZ, _HX, _HY, _HZ, _LX, _LY, _LZ, _E) = (q * _BLOCK for q in range(26))
-_ROWS = 26
+ _GX, _GY, _GZ, _HX, _HY, _HZ, _LX, _LY, _LZ, _E, _IK2, _ID2) = (q * _BLOCK for q in range(28))
+_ROWS = 28
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -132,7 +132,9 @@ def _accumulate(pk, offsets, nbr, c, bounds, fgbuf, ebuf):
                 d2 = d2 if inside else k2  # a harmless stand-in where the weight is 0
                 S[_D2 + u] = d2
                 S[_W + u] = 1.0 if inside else 0.0
-                y = d2 / k2 * yscale
+                ik2 = 1.0 / k2
+                S[_IK2 + u] = ik2
+                y = d2 * ik2 * yscale
                 S[_PSI + u] = 1.0 + y * (1.0 + y * (1 / 2 + y * (1 / 6 + y * (1 / 24 + y * (
                     1 / 120 + y * (1 / 720 + y * (1 / 5040 + y * (1 / 40320 + y * (
                         1 / 362880 + y * (1 / 3628800 + y * (1 / 39916800 + y / 479001600)))))))))))
@@ -141,12 +143,15 @@ def _accumulate(pk, offsets, nbr, c, bounds, fgbuf, ebuf):
                     S[_PSI + u] *= S[_PSI + u]
             if fast:
                 for u in range(m):
-                    x = S[_K + u] * S[_K + u] / S[_D2 + u]
+                    inv_d2 = 1.0 / S[_D2 + u]
+                    S[_ID2 + u] = inv_d2
+                    x = S[_K + u] * S[_K + u] * inv_d2
                     tm = x * x * x
                     S[_TM + u] = tm
                     S[_TN + u] = tm * tm
             else:
                 for u in range(m):
+                    S[_ID2 + u] = 1.0 / S[_D2 + u]
                     kd = S[_K + u] / math.sqrt(S[_D2 + u])
                     S[_TN + u] = kd ** lj_n
                     S[_TM + u] = kd ** lj_m
@@ -154,11 +159,11 @@ def _accumulate(pk, offsets, nbr, c, bounds, fgbuf, ebuf):
                 rx, ry, rz = S[_RX + u], S[_RY + u], S[_RZ + u]
                 w = S[_W + u]
                 tn, tm = S[_TN + u], S[_TM + u]
-                inv_d2 = 1.0 / S[_D2 + u]
+                inv_d2 = S[_ID2 + u]
                 elj = c_lj * (lj_b * tn - lj_a * tm - shift)
                 g = c_lj * (-lj_n * lj_b * tn + lj_m * lj_a * tm) * inv_d2  # dE/dr = g r
                 psi = S[_PSI + u] * S[_OR + u]  # orientation terms only between oriented
-                q = inv2s2 / (S[_K + u] * S[_K + u])
+                q = inv2s2 * S[_IK2 + u]
                 dpsi = -2.0 * q * psi  # dpsi/dr = dpsi * r
                 nix, niy, niz = S[_NIX + u], S[_NIY + u], S[_NIZ + u]
                 njx, njy, njz = S[_NJX + u], S[_NJY + u], S[_NJZ + u]
