@@ -71,15 +71,18 @@ def integrate(pos, nrm, vel, nvel, sz, active, oriented, f, g, beta, dt):
 
 
 @njit(cache=True, parallel=True)
-def integrate_buffers(pos, nrm, vel, nvel, sz, active, oriented, fgbuf, perm, ext_f, ext_g,
+def integrate_buffers(pos, nrm, vel, nvel, sz, active, oriented, fgbuf, slot, ext_f, ext_g,
                       beta, dt):
     """Advance one step in place from the per-chunk pair-force buffer of
-    ``potentials.pair_force_buffers`` (sorted slots; particle perm[q] is slot q; columns
-    0-2 position, 3-5 normal) plus the external forces ext_f, ext_g (N,3, particle
-    order): the reduction and the update in one pass."""
+    ``potentials.pair_force_buffers`` plus the external forces ext_f, ext_g (N,3): the
+    reduction and the update in one pass.
+
+    fgbuf (C, N, 8) is in sorted slots (columns 0-2 position, 3-5 normal) and particle
+    i sits in slot slot[i]; the loop runs in particle order, so only the buffer is read
+    out of order."""
     nchunks = fgbuf.shape[0]
-    for q in prange(perm.shape[0]):
-        i = perm[q]
+    for i in prange(pos.shape[0]):
+        q = slot[i]
         fx, fy, fz = ext_f[i, 0], ext_f[i, 1], ext_f[i, 2]
         gx, gy, gz = ext_g[i, 0], ext_g[i, 1], ext_g[i, 2]
         for t in range(nchunks):

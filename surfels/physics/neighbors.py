@@ -395,6 +395,7 @@ class NeighborList:
 
     Attributes:
         perm, offsets, neighbors: the list in sorted space (see ``sorted_half_list``).
+        slot: (N,) the inverse of perm: particle i sits in sorted slot slot[i].
         builds: how many times it was rebuilt.
     """
 
@@ -404,6 +405,7 @@ class NeighborList:
         self.perm = np.zeros(0, dtype=np.int64)
         self.offsets = np.zeros(1, dtype=np.int64)
         self.neighbors = np.zeros(0, dtype=np.int32)
+        self.slot = np.zeros(0, dtype=np.int64)
         self._workspace: dict = {}
         self._ref = np.zeros((0, 3))
         self._sizes = np.zeros(0)
@@ -420,6 +422,8 @@ class NeighborList:
             return False
         self.perm, self.offsets, self.neighbors = sorted_half_list(
             positions, sizes, self.cutoff, self.skin, workspace=self._workspace)
+        self.slot = np.empty_like(self.perm)
+        self.slot[self.perm] = np.arange(self.perm.size)
         self._ref = positions.copy()
         self._sizes = sizes.copy()
         self.builds += 1

@@ -192,7 +192,7 @@ class Simulation:
                 pos, s.normals, sz, s.oriented, nl.perm, nl.offsets, nl.neighbors,
                 self._coefficients(), self._ws)
             integrate_buffers(pos, s.normals, vel, s.normal_velocities, sz, s.active,
-                              s.oriented, fgbuf, nl.perm, ext_f, ext_g, p.damping, p.dt)
+                              s.oriented, fgbuf, nl.slot, ext_f, ext_g, p.damping, p.dt)
         else:
             integrate(pos, s.normals, vel, s.normal_velocities, sz, s.active, s.oriented,
                       ext_f, ext_g, p.damping, p.dt)
