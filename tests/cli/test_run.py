@@ -71,7 +71,7 @@ def test_error_on_line_7_keeps_earlier_saves_complete(tmp_path):
     assert len(err) == 1 and re.match(r"^error: name\.surf:7:1: MAKE_TORUS: .*minor", err[0]), err
     one = surfels.load(tmp_path / "one.ply")  # the second SAVE: complete and loadable
     expected = surfels.Session()
-    expected.run_string("\n".join(lines[:3]))
+    expected.run_string("\n".join([lines[0], lines[2]]))  # the same state, no SAVE into cwd
     assert one.n == expected.system.n
     assert np.allclose(one.positions, expected.system.positions, atol=1e-5)
     assert not (tmp_path / "never.ply").exists()
