@@ -168,6 +168,8 @@ class Morph:
         self._last_thesis_birth = 0
         self._freed = np.zeros(self._dst.n, dtype=bool)
         self._unmatched_since = np.zeros(self._dst.n, dtype=np.int64)
+        self._covered_at = np.zeros(self._dst.n, dtype=np.int64)
+        self._uncovered = 0
         self._born_at = np.full(sys_.n, -10 ** 9, dtype=np.int64)
         self._stray_debt = 0
         lab = components(self._dst.positions, self._dst.sizes)
@@ -368,7 +370,9 @@ class Morph:
                 dead[idx[d < 0.5 * R11 * s.sizes[idx]]] = True
                 died += self._remove_particles(dead)
         # balance (beyond the thesis): arrived sets take the size of their destination set
-        if p.balance and arrived.any():
+        late = bool(r.residual_mean) and r.residual_mean[-1] < 2 * p.tolerance_r * R11
+        grow_ok = arrived | (late & (np.nan_to_num(resid, nan=np.inf) < p.birth_parent_r * R11))
+        if p.balance and grow_ok.any():
             cnt_s, src_c = set_means(self.pair_of, s.positions, self.n_pairs)
             over = arrived & (cnt_s > self.dst_count)
             if over.any():
@@ -382,7 +386,11 @@ class Morph:
                     dead[pick] = True
                     died += self._remove_particles(dead)
             cnt_s, src_c = set_means(self.pair_of, s.positions, self.n_pairs)
-            under = arrived & (cnt_s > 0) & (self.dst_count > cnt_s)
+            # a set short of source particles may never arrive (one particle cannot sit at
+            # the middle of two destination sites the sheet already holds apart): once the
+            # morph has nearly arrived, it grows as soon as it is as close as a set that
+            # may grow by §4.2.5 (birth_parent_r), else the deficit stays a hole
+            under = grow_ok & (cnt_s > 0) & (self.dst_count > cnt_s)
             if under.any():
                 dlab = np.where(self.dst_pair >= 0, self.dst_pair, 0)
                 elig = (self.dst_pair >= 0) & under[dlab]
@@ -428,8 +436,74 @@ class Morph:
                 first = np.unique(a, return_index=True)[1]
                 self.dst_pair[a[first]] = self.dst_pair[b[first]]
             self._freed &= self.dst_pair < 0
+        # fill (beyond the thesis, after §4.2.5): once the morph has nearly arrived, a
+        # destination particle with no particle near it for fill_after iterations faces an
+        # empty source region, and one is born at its place
+        born += self._fill(late)
         self._refresh_destination_sets()
         return born, died
+
+    def _fill(self, late: bool) -> int:
+        """Grow a particle at every destination place left uncovered late in the morph.
+
+        A destination particle j is uncovered when no source particle lies within
+        fill_r x r(1,1) s_j of it. Late in the morph (mean residual under twice the
+        tolerance) such a place is a vacancy the sheet closed around (the particles
+        nearby are one short and sit compressed around it, each held by its neighbors
+        short of its own target), not a particle on its way. After fill_after iterations
+        a newborn takes j's place and normal and forms a one-to-one pair with j; the set j
+        left keeps its other destination particles, or, when j was its only one, its
+        source particles join the set of their nearest destination particle, where balance
+        removes one if that set now holds too many (death handles the overcrowding).
+        Returns the particles born.
+        """
+        from scipy.spatial import cKDTree
+
+        p = self.params
+        s = self.system
+        it = self.iteration
+        if p.fill_r <= 0 or s.n == 0 or not late:
+            self._covered_at[:] = it
+            self._uncovered = 0
+            return 0
+        dpos = self._dst.positions
+        tree = cKDTree(s.positions)
+        d = tree.query(dpos)[0]
+        unc = d > p.fill_r * R11 * self._dst.sizes
+        self._covered_at[~unc] = it
+        self._uncovered = int(unc.sum())
+        due = np.flatnonzero(unc & (it - self._covered_at >= p.fill_after))
+        if due.size == 0:
+            return 0
+        # two uncovered neighbors in one hole both get a particle (they are a spacing
+        # apart); only places closer than fill_r to an earlier one are left for later
+        if due.size > 1:
+            close = cKDTree(dpos[due]).query_pairs(p.fill_r * R11 * float(self._dst.sizes[due].min()),
+                                                   output_type="ndarray")
+            if close.size:
+                drop = np.zeros(due.size, dtype=bool)
+                drop[np.max(close, axis=1)] = True
+                due = due[~drop]
+        old = self.dst_pair[due].copy()
+        near_pair = self.pair_of[tree.query(dpos[due])[1]]
+        parent = np.where(old >= 0, old, np.maximum(near_pair, 0))
+        n = self._add_particles(dpos[due], self._dst.normals[due], self._dst.sizes[due], parent, due)
+        # a set that gave up its last destination particle has no target left: its source
+        # particles join the set of their nearest destination particle (not a filled
+        # place); where that set then holds too many, balance removes the most crowded
+        dcount = np.bincount(self.dst_pair[self.dst_pair >= 0], minlength=self.n_pairs)
+        lost = np.unique(old[old >= 0])
+        lost = lost[dcount[lost] == 0]
+        if lost.size:
+            idx = np.flatnonzero(np.isin(self.pair_of, lost))
+            filled = np.zeros(self._dst.n, dtype=bool)
+            filled[due] = True
+            k = min(self._dst.n, due.size + 1)
+            nn = cKDTree(dpos).query(s.positions[idx], k=k)[1].reshape(idx.size, k)
+            first = np.argmax(~filled[nn], axis=1)  # some column is no filled place
+            self.pair_of[idx] = self.dst_pair[nn[np.arange(idx.size), first]]
+        self._covered_at[due] = it
+        return n
 
     def _hook(self, sim: Simulation) -> None:
         p = self.params
@@ -497,9 +571,11 @@ class Morph:
         if not p.micro:
             return True
         if (r.residual_mean[-1] > p.tolerance_r * R11 or r.residual_q[-1] > p.tolerance_max_r * R11
-                or (self.dst_pair < 0).any()):
+                or (self.dst_pair < 0).any() or self._uncovered):
             return False
-        if p.balance:
+        if p.balance and p.fill_r <= 0:
+            # (with fill on, coverage replaces this: a set short of source particles whose
+            # destination places others' particles hold is bookkeeping, not a hole)
             cnt_s = np.bincount(self.pair_of[self.pair_of >= 0], minlength=self.n_pairs)
             if np.sum(np.maximum(self.dst_count - cnt_s, 0)) > 0.005 * self._dst.n:
                 return False

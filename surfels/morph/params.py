@@ -111,6 +111,18 @@ class MorphParams:
     §4.2.5 births had their chance), next to an arrived pair, joins that pair's
     destination set (balance then grows its source particle), so no hole stays; 0 turns
     it off."""
+    fill_r: float = 0.6
+    """Beyond the thesis (after §4.2.5): once the mean residual is under twice the
+    tolerance, a destination particle with no source particle within fill_r x r(1,1) s
+    for fill_after iterations is a vacancy the sheet closed around (on a settled morph
+    the nearest particle of a destination particle is ~0.05 r(1,1) away; at a vacancy
+    0.7-0.9, its neighbors compressed around it, each stuck short of its own target): a
+    particle is born at its place. The morph converges only when every destination
+    particle is covered; with fill on, that replaces the test that the sets lack at
+    most 0.5 % of the destination's count in source particles (a short set whose
+    places other sets' particles hold is bookkeeping, not a hole). 0 turns it off."""
+    fill_after: int = 50
+    """See fill_r."""
     balance_clearance_r: float = 0.35
     """A balance birth is refused within balance_clearance_r x r(1,1) s of a particle."""
     event_every: int = 5
@@ -134,8 +146,8 @@ class MorphParams:
     """Converged when the mean pair residual |dc| < tolerance_r x r(1,1) ..."""
     tolerance_max_r: float = 1.0
     """... and its 98th percentile < tolerance_max_r x r(1,1) (a few particles may sit one
-    spacing off, swapped with a neighbor), with every destination particle matched and no
-    birth or death in the last 4 checks."""
+    spacing off, swapped with a neighbor), with every destination particle matched (and
+    covered, see fill_r) and no birth or death in the last 4 checks."""
     min_iterations: int = 0
     """Do not stop before this many iterations (beyond macro_frames)."""
     max_iterations: int = 5000
@@ -161,7 +173,7 @@ class MorphParams:
         if int(self.wedges) != self.wedges or self.wedges < 2:
             raise ValidationError(f"wedges must be an integer >= 2, got {self.wedges}")
         for name in ("macro_frames", "event_every", "stall_window", "max_iterations",
-                     "death_count", "min_iterations", "stray_component", "stray_neighbors", "birth_min_links", "stray_grace"):
+                     "death_count", "min_iterations", "fill_after", "stray_component", "stray_neighbors", "birth_min_links", "stray_grace"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ValidationError(f"MorphParams.{name} must be an integer")
         if self.event_every < 1 or self.stall_window < 1:
