@@ -55,3 +55,43 @@ def test_births_rejects_per_pair_arrays_of_the_wrong_length():
     with pytest.raises(ValidationError, match="dst_sweep"):
         births(s.positions, s.normals, s.sizes, pair_of, n, dst, dst_pair, sweep, p,
                may_grow=np.ones(n, bool), dst_sweep=sweep[:-1])
+
+
+def _vacancy_morph(**kw):
+    """A converged identity morph with one vacancy the bookkeeping does not see: the
+    source particle at destination place j is gone, and j belongs to a neighbor's set."""
+    from scipy.spatial import cKDTree
+
+    s = surfels.sphere(5.0)
+    m = Morph(s, s.copy(), **kw)
+    m.run(max_iterations=400)
+    j = 0
+    dead = np.zeros(m.system.n, dtype=bool)
+    dead[cKDTree(m.system.positions).query(m._dst.positions[j])[1]] = True
+    m._remove_particles(dead)
+    nb = cKDTree(m._dst.positions).query(m._dst.positions[j], k=2)[1][1]
+    m.dst_pair[j] = m.dst_pair[nb]
+    m._refresh_destination_sets()
+    return m, j
+
+
+def _gap(m, j):
+    from scipy.spatial import cKDTree
+
+    return cKDTree(m.system.positions).query(m._dst.positions[j])[0] / surfels.system.R11
+
+
+@pytest.mark.parametrize("balance", [True, False])
+def test_a_vacancy_the_sheet_closed_around_is_filled_before_convergence(balance):
+    m, j = _vacancy_morph(balance=balance)
+    assert _gap(m, j) > m.params.fill_r
+    res = m.run(max_iterations=400)
+    assert res.converged
+    assert _gap(m, j) < 0.3
+    assert abs(m.system.n - m._dst.n) <= 1
+
+
+def test_without_fill_the_vacancy_stays():
+    m, j = _vacancy_morph(balance=False, fill_r=0.0)
+    m.run(max_iterations=200)
+    assert _gap(m, j) > 0.6
