@@ -41,13 +41,10 @@ def _run(src_spec, dst_spec, every=10, max_iterations=3000, **kw):
 
 
 KNOWN_GAPS = {
-    # measured at these ~200-particle sizes (the README table has the >= 2000-particle figures)
-    "torus->sphere": "at ~200 particles the final frame can keep a hole of ~1.0 r(1,1)",
+    # measured at these ~200-particle sizes (the README table has the >= 2000-particle figures);
+    # sphere->torus, torus->sphere and small sphere->bigger torus left this list once the
+    # morph fills vacancies before it converges (they pass with sources perturbed by 1e-12)
     "torus->two spheres": "the tearing neck may touch again once (component count 1,2,1,2)",
-    "sphere->torus": "at ~200 particles the hole may open in more than one place first "
-                     "(components 1,2,4,1); the outcome depends on the summation order",
-    "small sphere->bigger torus": "growing a small source into a torus tears it open; at ~200 "
-                                  "particles fewer than half the frames stay under 1 % sparse",
 }
 
 
