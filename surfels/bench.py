@@ -42,27 +42,34 @@ def neighbor_build_vs_ckdtree(system, cutoff: float = 3.0) -> dict:
     return {"ours_s": ours, "ckdtree_s": ref, "speedup": ref / ours}
 
 
-def step_rate(system, steps: int, presettle: int = 0) -> dict:
+def step_rate(system, steps: int, presettle: int = 0, repeat: int = 2) -> dict:
     """Steps/s and unique pairs/s of full Simulation steps (forces + integration + lists).
 
     The sphere settles freely while it is timed, so the neighbor list is rebuilt as often
     as its motion asks for (``rebuilds`` counts them). ``presettle`` untimed steps first
-    measure a calmer, already settled surface instead.
+    measure a calmer, already settled surface instead. The same window is timed
+    ``repeat`` times from the same start and the fastest counts (as timeit does: on a
+    shared machine the slower runs measure the neighbors' load).
     """
+    from .physics.neighbors import sorted_half_list
     from .physics.simulation import Simulation
 
-    sim = Simulation(system)
-    sim.step(3 + presettle)  # compile and build (and settle first, untimed)
-    builds0 = sim.neighbor_list.builds
-    t = time.perf_counter()
-    sim.step(steps)
-    dt = time.perf_counter() - t
-    from .physics.neighbors import sorted_half_list
-
+    best = None
+    for _ in range(max(1, repeat)):
+        sim = Simulation(system.copy())
+        sim.step(3 + presettle)  # compile and build (and settle first, untimed)
+        builds0 = sim.neighbor_list.builds
+        t = time.perf_counter()
+        sim.step(steps)
+        dt = time.perf_counter() - t
+        if best is None or dt < best[0]:
+            best = (dt, sim, sim.neighbor_list.builds - builds0)
+    dt, sim, rebuilds = best
     pairs_in_list = int(sim.neighbor_list.offsets[-1])
-    in_cutoff = int(sorted_half_list(system.positions, system.sizes, sim.params.cutoff)[1][-1])
+    final = sim.system
+    in_cutoff = int(sorted_half_list(final.positions, final.sizes, sim.params.cutoff)[1][-1])
     return {"steps_per_s": steps / dt, "pairs_in_list": pairs_in_list, "pairs": in_cutoff,
-            "pairs_per_s": in_cutoff * steps / dt, "rebuilds": sim.neighbor_list.builds - builds0}
+            "pairs_per_s": in_cutoff * steps / dt, "rebuilds": rebuilds}
 
 
 def run_physics_benchmark(sizes, steps: int, threads) -> list[dict]:
@@ -86,8 +93,8 @@ def run_physics_benchmark(sizes, steps: int, threads) -> list[dict]:
             numba.set_num_threads(min(th, max_threads))
             nb = neighbor_build_vs_ckdtree(system)
             k = steps if n <= 200_000 else max(3, steps // 5)
-            sr = step_rate(system.copy(), k)
-            settled = (step_rate(system.copy(), 2 * k, presettle=300)["steps_per_s"]
+            sr = step_rate(system, k, repeat=2 if n <= 200_000 else 1)
+            settled = (step_rate(system, 2 * k, presettle=300, repeat=1)["steps_per_s"]
                        if n <= 200_000 else float("nan"))
             row = {"n": system.n, "threads": th, **sr, "settled_steps_per_s": settled, **nb}
             rows.append(row)
