@@ -208,7 +208,11 @@ def _row_range(i, cx, cy, cz, start, nx, ny, nz, dy, dz, s, own):
 
 @njit(cache=True)
 def _dense_count(i, sreach, scell, start, nx, ny, nz, h, rmax):
-    """How many candidates the half stencil of sorted slot i holds (an upper bound)."""
+    """How many candidates the half stencil of sorted slot i holds (an upper bound).
+
+    The stencil loop is the one of ``_dense_visit``; one function with a count/write
+    flag ran the count pass 7x slower (19 ms vs 2.5 ms at 100k particles), so the two
+    passes keep their own copies of it."""
     s = np.int64(np.ceil((sreach[i] + rmax) / h))
     cx, cy, cz = scell[i, 0], scell[i, 1], scell[i, 2]
     count = 0

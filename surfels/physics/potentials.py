@@ -67,6 +67,17 @@ _BLOCK = 128
 _ROWS = 28
 
 
+@njit(cache=True, inline="always")
+def _add_row(fg, a, fx, fy, fz, gx, gy, gz):
+    """Add a particle's summed position (f) and normal (g) forces to its buffer row."""
+    fg[a, 0] += fx
+    fg[a, 1] += fy
+    fg[a, 2] += fz
+    fg[a, 3] += gx
+    fg[a, 4] += gy
+    fg[a, 5] += gz
+
+
 @njit(cache=True, parallel=True, error_model="numpy")
 def _accumulate(pk, offsets, nbr, c, bounds, fgbuf, ebuf):
     """Sum pair energies and forces into per-chunk buffers.
@@ -199,12 +210,7 @@ def _accumulate(pk, offsets, nbr, c, bounds, fgbuf, ebuf):
             fax = fay = faz = hax = hay = haz = 0.0
             for u in range(m):  # scatter; particle i's sums stay in registers along its row
                 if ii[u] != a:
-                    fg[a, 0] += fax
-                    fg[a, 1] += fay
-                    fg[a, 2] += faz
-                    fg[a, 3] += hax
-                    fg[a, 4] += hay
-                    fg[a, 5] += haz
+                    _add_row(fg, a, fax, fay, faz, hax, hay, haz)
                     a = ii[u]
                     fax = fay = faz = hax = hay = haz = 0.0
                 b = jj[u]
@@ -221,12 +227,7 @@ def _accumulate(pk, offsets, nbr, c, bounds, fgbuf, ebuf):
                 fg[b, 4] += S[_LY + u]
                 fg[b, 5] += S[_LZ + u]
                 e += S[_E + u]
-            fg[a, 0] += fax
-            fg[a, 1] += fay
-            fg[a, 2] += faz
-            fg[a, 3] += hax
-            fg[a, 4] += hay
-            fg[a, 5] += haz
+            _add_row(fg, a, fax, fay, faz, hax, hay, haz)
             s0 += m
         ebuf[t] = e
 
