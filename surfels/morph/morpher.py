@@ -495,15 +495,34 @@ class Morph:
         lost = np.unique(old[old >= 0])
         lost = lost[dcount[lost] == 0]
         if lost.size:
-            idx = np.flatnonzero(np.isin(self.pair_of, lost))
             filled = np.zeros(self._dst.n, dtype=bool)
             filled[due] = True
-            k = min(self._dst.n, due.size + 1)
-            nn = cKDTree(dpos).query(s.positions[idx], k=k)[1].reshape(idx.size, k)
-            first = np.argmax(~filled[nn], axis=1)  # some column is no filled place
-            self.pair_of[idx] = self.dst_pair[nn[np.arange(idx.size), first]]
+            self._join_nearest_set(np.flatnonzero(np.isin(self.pair_of, lost)), exclude=filled)
         self._covered_at[due] = it
         return n
+
+    def _join_nearest_set(self, idx: np.ndarray, exclude: np.ndarray | None = None) -> None:
+        """Source particles ``idx`` join the set of their nearest matched destination particle.
+
+        They join as orphans (§4.2.3), so balance thins an overfull set by them first and
+        death (§4.2.6) may take them. Only destination particles in a pair (and not in
+        ``exclude``, (Nd,) bool) count: an unmatched one has no set, and a source particle
+        joining "its" set would end in no pair, feel no morph force and stay wherever it
+        stood, off the sheet.
+        """
+        from scipy.spatial import cKDTree
+
+        if idx.size == 0:
+            return
+        ok = self.dst_pair >= 0
+        if exclude is not None:
+            ok &= ~exclude
+        cand = np.flatnonzero(ok)
+        if cand.size == 0:
+            return
+        j = cand[cKDTree(self._dst.positions[cand]).query(self.system.positions[idx])[1]]
+        self.pair_of[idx] = self.dst_pair[j]
+        self.orphan[idx] = True
 
     def _hook(self, sim: Simulation) -> None:
         p = self.params

@@ -95,3 +95,40 @@ def test_without_fill_the_vacancy_stays():
     m, j = _vacancy_morph(balance=False, fill_r=0.0)
     m.run(max_iterations=200)
     assert _gap(m, j) > 0.6
+
+
+def test_fill_keeps_every_source_particle_in_a_pair():
+    """A set that gives its only destination place to fill hands its source particles to
+    the nearest *matched* destination particle's set. Joining an unmatched one left them in
+    no pair (sphere -> torus on two threads: three such particles, no morph force, ended
+    1.1 r(1,1) off the torus)."""
+    from scipy.spatial import cKDTree
+
+    from surfels.morph.metrics import SphereSurface
+
+    s = surfels.sphere(5.0)
+    m = Morph(s, s.copy())
+    m.run(max_iterations=400)
+    dpos = m._dst.positions
+    j = 0
+    nb = cKDTree(dpos).query(dpos[j], k=2)[1][1]
+    tree = cKDTree(m.system.positions)
+    dead = np.zeros(m.system.n, dtype=bool)
+    dead[tree.query(dpos[j])[1]] = True
+    i = tree.query(dpos[nb])[1]  # the source particle at nb
+    k = m.pair_of[i]
+    m._remove_particles(dead)
+    # the set of the particle at nb holds only place j; nb itself is unmatched
+    m.dst_pair[m.dst_pair == k] = -1
+    m.dst_pair[j] = k
+    m._refresh_destination_sets()
+    m._covered_at[j] = m.iteration - m.params.fill_after
+    assert m._fill(True) == 1
+    m._refresh_destination_sets()  # as _events does after fill
+    assert (m.pair_of >= 0).all()
+    res = m.run(max_iterations=600)
+    assert res.converged
+    assert (m.pair_of >= 0).all()
+    d = SphereSurface(5.0).distance(m.system.positions) / surfels.system.R11
+    assert d.max() < 0.75
+    assert abs(m.system.n - m._dst.n) <= 1
