@@ -3,6 +3,7 @@ analytic destination surface (issue 6 acceptance). Prints a Markdown table.
 
     NUMBA_NUM_THREADS=1 python benchmarks/bench_morph.py            # README sizes (>= 2000)
     NUMBA_NUM_THREADS=1 python benchmarks/bench_morph.py --scale 0.5
+    NUMBA_NUM_THREADS=2 python benchmarks/bench_morph.py --perturb 1e-12  # robustness
 
 Columns: destination particles, iterations, wall seconds, final mean / max distance to
 the analytic surface and the largest hole (all in r(1,1)), count error, components
@@ -43,9 +44,17 @@ def cases(scale: float = 1.0) -> list[tuple[str, str, str]]:
 
 
 def run_case(src_spec: str, dst_spec: str, every: int = 10, max_iterations: int = 4000,
-             **overrides) -> dict:
-    """Run one morph; sample every ``every`` iterations; return the figures."""
+             perturb: float = 0.0, **overrides) -> dict:
+    """Run one morph; sample every ``every`` iterations; return the figures.
+
+    ``perturb`` > 0 moves every source position by a seeded uniform offset of that size
+    per coordinate (round-off-level changes, like another thread count, must not change
+    whether the figures hold).
+    """
     src, _ = parse_shape(src_spec)
+    if perturb > 0:
+        rng = np.random.default_rng(12345)
+        src.positions = src.positions + perturb * rng.uniform(-1.0, 1.0, src.positions.shape)
     dst, surface = parse_shape(dst_spec)
     t0 = time.perf_counter()
     m = Morph(src, dst, **overrides)
@@ -99,13 +108,15 @@ def main() -> None:
     ap.add_argument("--scale", type=float, default=1.0, help="scale of every shape (1: README)")
     ap.add_argument("--only", default="", help="comma-separated case numbers (1-6)")
     ap.add_argument("--max-iterations", type=int, default=4000)
+    ap.add_argument("--perturb", type=float, default=0.0,
+                    help="move every source coordinate by up to this much (seeded), e.g. 1e-12")
     a = ap.parse_args()
     chosen = [int(x) for x in a.only.split(",") if x] or list(range(1, 7))
     results = []
     for k, (name, s, d) in enumerate(cases(a.scale), 1):
         if k not in chosen:
             continue
-        r = run_case(s, d, max_iterations=a.max_iterations)
+        r = run_case(s, d, max_iterations=a.max_iterations, perturb=a.perturb)
         results.append((name, r))
         print(f"{name}: {r['iterations']} it, {r['seconds']:.1f} s, mean {r['mean']:.3f} max {r['max']:.2f} "
               f"hole {r['hole']:.2f} count {r['count']}/{r['dst_n']} comps {r['components']} "
