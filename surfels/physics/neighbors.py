@@ -343,6 +343,8 @@ def sorted_half_list(positions, sizes, cutoff: float, skin: float = 0.0,
     """
     pos, sz = _validate(positions, sizes)
     n = pos.shape[0]
+    if n >= 2 ** 31:
+        raise ValidationError(f"{n} particles: neighbor lists hold int32 indices (< 2^31 particles)")
     if not (np.isfinite(cutoff) and cutoff > 0) or not (np.isfinite(skin) and skin >= 0):
         raise ValidationError(f"cutoff must be > 0 and skin >= 0, got {cutoff}, {skin}")
     if n == 0:
