@@ -81,10 +81,15 @@ def integrate_buffers(pos, nrm, vel, nvel, sz, active, oriented, fgbuf, slot, ex
     i sits in slot slot[i]; the loop runs in particle order, so only the buffer is read
     out of order."""
     nchunks = fgbuf.shape[0]
+    has_f = ext_f.shape[0] > 0
+    has_g = ext_g.shape[0] > 0
     for i in prange(pos.shape[0]):
         q = slot[i]
-        fx, fy, fz = ext_f[i, 0], ext_f[i, 1], ext_f[i, 2]
-        gx, gy, gz = ext_g[i, 0], ext_g[i, 1], ext_g[i, 2]
+        fx = fy = fz = gx = gy = gz = 0.0
+        if has_f:
+            fx, fy, fz = ext_f[i, 0], ext_f[i, 1], ext_f[i, 2]
+        if has_g:
+            gx, gy, gz = ext_g[i, 0], ext_g[i, 1], ext_g[i, 2]
         for t in range(nchunks):
             fx += fgbuf[t, q, 0]
             fy += fgbuf[t, q, 1]

@@ -25,6 +25,7 @@ from .neighbors import NeighborList, neighbor_pairs
 from .potentials import ForceWorkspace, coefficients, pair_force_buffers, pair_forces
 
 Hook = Callable[["Simulation"], None]
+_NO_FORCE = np.zeros((0, 3))  # integrate_buffers: no external force this step
 
 
 class Simulation:
@@ -177,7 +178,8 @@ class Simulation:
             return
         ext_f = self._zeros(s.n) if self._ext_f is None else _fit(self._ext_f, s.n)
         ext_g = self._zeros(s.n) if self._ext_g is None else _fit(self._ext_g, s.n)
-        scale_ext = self._ext_f is not None
+        scale_ext = given_f = self._ext_f is not None
+        given_g = self._ext_g is not None
         self._ext_f = self._ext_g = None
         u = self._unit()
         p = self.params
@@ -191,8 +193,10 @@ class Simulation:
             self.last_energy, fgbuf = pair_force_buffers(
                 pos, s.normals, sz, s.oriented, nl.perm, nl.offsets, nl.neighbors,
                 self._coefficients(), self._ws)
+            none = _NO_FORCE
             integrate_buffers(pos, s.normals, vel, s.normal_velocities, sz, s.active,
-                              s.oriented, fgbuf, nl.slot, ext_f, ext_g, p.damping, p.dt)
+                              s.oriented, fgbuf, nl.slot, ext_f if given_f else none,
+                              ext_g if given_g else none, p.damping, p.dt)
         else:
             integrate(pos, s.normals, vel, s.normal_velocities, sz, s.active, s.oriented,
                       ext_f, ext_g, p.damping, p.dt)
