@@ -19,6 +19,8 @@ import math
 
 from numba import njit, prange
 
+from .potentials import chunk_sum
+
 
 @njit(cache=True, inline="always")
 def mass_of(size):
@@ -62,39 +64,37 @@ def _advance(i, fx, fy, fz, gx, gy, gz, pos, nrm, vel, nvel, sz, active, oriente
         nvel[i, a] -= wn * nrm[i, a]
 
 
+@njit(cache=True, inline="always")
+def _row(force, i):
+    """Row i of an (N,3) force; the empty (0,3) array stands for no force (no zeros read)."""
+    if force.shape[0] == 0:
+        return 0.0, 0.0, 0.0
+    return force[i, 0], force[i, 1], force[i, 2]
+
+
 @njit(cache=True, parallel=True)
 def integrate(pos, nrm, vel, nvel, sz, active, oriented, f, g, beta, dt):
-    """Advance one step in place; f, g (N,3) are the total forces on positions / normals."""
+    """Advance one step in place; f, g (N,3) are the total forces on positions / normals
+    (an empty (0,3) array for none)."""
     for i in prange(pos.shape[0]):
-        _advance(i, f[i, 0], f[i, 1], f[i, 2], g[i, 0], g[i, 1], g[i, 2],
-                 pos, nrm, vel, nvel, sz, active, oriented, beta, dt)
+        fx, fy, fz = _row(f, i)
+        gx, gy, gz = _row(g, i)
+        _advance(i, fx, fy, fz, gx, gy, gz, pos, nrm, vel, nvel, sz, active, oriented, beta, dt)
 
 
 @njit(cache=True, parallel=True)
 def integrate_buffers(pos, nrm, vel, nvel, sz, active, oriented, fgbuf, slot, ext_f, ext_g,
                       beta, dt):
     """Advance one step in place from the per-chunk pair-force buffer of
-    ``potentials.pair_force_buffers`` plus the external forces ext_f, ext_g (N,3): the
-    reduction and the update in one pass.
+    ``potentials.pair_force_buffers`` plus the external forces ext_f, ext_g (N,3; an empty
+    (0,3) array for none): the reduction and the update in one pass.
 
     fgbuf (C, N, 8) is in sorted slots (columns 0-2 position, 3-5 normal) and particle
     i sits in slot slot[i]; the loop runs in particle order, so only the buffer is read
     out of order."""
-    nchunks = fgbuf.shape[0]
-    has_f = ext_f.shape[0] > 0
-    has_g = ext_g.shape[0] > 0
     for i in prange(pos.shape[0]):
-        q = slot[i]
-        fx = fy = fz = gx = gy = gz = 0.0
-        if has_f:
-            fx, fy, fz = ext_f[i, 0], ext_f[i, 1], ext_f[i, 2]
-        if has_g:
-            gx, gy, gz = ext_g[i, 0], ext_g[i, 1], ext_g[i, 2]
-        for t in range(nchunks):
-            fx += fgbuf[t, q, 0]
-            fy += fgbuf[t, q, 1]
-            fz += fgbuf[t, q, 2]
-            gx += fgbuf[t, q, 3]
-            gy += fgbuf[t, q, 4]
-            gz += fgbuf[t, q, 5]
-        _advance(i, fx, fy, fz, gx, gy, gz, pos, nrm, vel, nvel, sz, active, oriented, beta, dt)
+        fx, fy, fz = _row(ext_f, i)
+        gx, gy, gz = _row(ext_g, i)
+        px, py, pz, nx, ny, nz = chunk_sum(fgbuf, slot[i])
+        _advance(i, fx + px, fy + py, fz + pz, gx + nx, gy + ny, gz + nz,
+                 pos, nrm, vel, nvel, sz, active, oriented, beta, dt)

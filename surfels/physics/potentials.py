@@ -232,20 +232,27 @@ def _accumulate(pk, offsets, nbr, c, bounds, fgbuf, ebuf):
         ebuf[t] = e
 
 
+@njit(cache=True, inline="always")
+def chunk_sum(fgbuf, q):
+    """Pair forces on slot q summed over the chunks of ``pair_force_buffers``:
+    (fx, fy, fz) on the position and (gx, gy, gz) on the normal."""
+    fx = fy = fz = gx = gy = gz = 0.0
+    for t in range(fgbuf.shape[0]):
+        fx += fgbuf[t, q, 0]
+        fy += fgbuf[t, q, 1]
+        fz += fgbuf[t, q, 2]
+        gx += fgbuf[t, q, 3]
+        gy += fgbuf[t, q, 4]
+        gz += fgbuf[t, q, 5]
+    return fx, fy, fz, gx, gy, gz
+
+
 @njit(cache=True, parallel=True)
 def _reduce(fgbuf, perm, f, g):
-    """f[perm[q]], g[perm[q]] = sums over chunks of fgbuf[:, q, 0:3], fgbuf[:, q, 3:6]."""
-    nchunks = fgbuf.shape[0]
+    """f[perm[q]], g[perm[q]] = the chunk sums of slot q (``chunk_sum``)."""
     for q in prange(f.shape[0]):
         i = perm[q]
-        for a in range(3):
-            sf = 0.0
-            sg = 0.0
-            for t in range(nchunks):
-                sf += fgbuf[t, q, a]
-                sg += fgbuf[t, q, 3 + a]
-            f[i, a] = sf
-            g[i, a] = sg
+        f[i, 0], f[i, 1], f[i, 2], g[i, 0], g[i, 1], g[i, 2] = chunk_sum(fgbuf, q)
 
 
 @njit(cache=True, parallel=True)

@@ -25,7 +25,7 @@ from .neighbors import NeighborList, neighbor_pairs
 from .potentials import ForceWorkspace, coefficients, pair_force_buffers, pair_forces
 
 Hook = Callable[["Simulation"], None]
-_NO_FORCE = np.zeros((0, 3))  # integrate_buffers: no external force this step
+_NO_FORCE = np.zeros((0, 3))  # the integrators read an empty force as zero
 
 
 class Simulation:
@@ -141,15 +141,6 @@ class Simulation:
         return pair_forces(pos, s.normals, sz, s.oriented, nl.perm, nl.offsets, nl.neighbors,
                            self._coefficients(), self._ws)
 
-    def _zeros(self, n: int) -> np.ndarray:
-        """A shared read-only (n, 3) zero array (no external force this step)."""
-        z = getattr(self, "_zero_rows", None)
-        if z is None or z.shape[0] != n:
-            z = np.zeros((n, 3))
-            z.setflags(write=False)
-            self._zero_rows = z
-        return z
-
     def _coefficients(self) -> np.ndarray:
         if self._coef_for is not self.params:
             self._coef, self._coef_for = coefficients(self.params), self.params
@@ -176,27 +167,23 @@ class Simulation:
         if s.n == 0:
             self.iteration += 1
             return
-        ext_f = self._zeros(s.n) if self._ext_f is None else _fit(self._ext_f, s.n)
-        ext_g = self._zeros(s.n) if self._ext_g is None else _fit(self._ext_g, s.n)
-        scale_ext = given_f = self._ext_f is not None
-        given_g = self._ext_g is not None
+        ext_f = _NO_FORCE if self._ext_f is None else _fit(self._ext_f, s.n)
+        ext_g = _NO_FORCE if self._ext_g is None else _fit(self._ext_g, s.n)
         self._ext_f = self._ext_g = None
         u = self._unit()
         p = self.params
         pos, vel, sz = (s.positions, s.velocities, s.sizes) if u == 1.0 else \
             (s.positions / u, s.velocities / u, s.sizes / u)
-        if u != 1.0 and scale_ext:
-            ext_f *= u
+        if u != 1.0:
+            ext_f = ext_f * u
         if self.dynamics:
             nl = self.neighbor_list
             nl.update(pos, sz)
             self.last_energy, fgbuf = pair_force_buffers(
                 pos, s.normals, sz, s.oriented, nl.perm, nl.offsets, nl.neighbors,
                 self._coefficients(), self._ws)
-            none = _NO_FORCE
             integrate_buffers(pos, s.normals, vel, s.normal_velocities, sz, s.active,
-                              s.oriented, fgbuf, nl.slot, ext_f if given_f else none,
-                              ext_g if given_g else none, p.damping, p.dt)
+                              s.oriented, fgbuf, nl.slot, ext_f, ext_g, p.damping, p.dt)
         else:
             integrate(pos, s.normals, vel, s.normal_velocities, sz, s.active, s.oriented,
                       ext_f, ext_g, p.damping, p.dt)
