@@ -54,13 +54,36 @@ def _counting_sort(keys, nkeys):
 
 
 @njit(cache=True)
+def _cell_order(cell, keys, nkeys, pos, reach):
+    """Counting-sort the particles by key (their cell's bucket or id) and copy them in
+    that order.
+
+    Returns:
+        perm (N,) original index of each sorted slot, spos (3,N) sorted positions as
+        x, y, z rows, sreach (N,), scell (N,3) int64 sorted cell coordinates, start
+        (nkeys+1,) key offsets into the sorted order.
+    """
+    n = pos.shape[0]
+    perm, start = _counting_sort(keys, nkeys)
+    spos = np.empty((3, n))
+    sreach = np.empty(n)
+    scell = np.empty((n, 3), dtype=np.int64)
+    for t in range(n):
+        i = perm[t]
+        sreach[t] = reach[i]
+        for a in range(3):
+            spos[a, t] = pos[i, a]
+            scell[t, a] = cell[i, a]
+    return perm, spos, sreach, scell, start
+
+
+@njit(cache=True)
 def _sort_by_cell(pos, reach, h, nbuckets):
     """Counting sort of particles by the bucket of their cell.
 
     Returns:
-        perm (N,) original index of each sorted slot, spos (N,3) sorted positions,
-        sreach (N,), cells (N,3) int64 sorted cell coordinates, start (B+1,) bucket
-        offsets into the sorted order.
+        (perm, spos (3,N), sreach, cells, start) as ``_cell_order`` gives them, keyed by
+        bucket (start has B+1 entries).
     """
     n = pos.shape[0]
     mask = np.int64(nbuckets - 1)
@@ -70,17 +93,7 @@ def _sort_by_cell(pos, reach, h, nbuckets):
         for a in range(3):
             cell[i, a] = np.int64(np.floor(pos[i, a] / h))
         bucket_of[i] = _bucket(cell[i, 0], cell[i, 1], cell[i, 2], mask)
-    perm, start = _counting_sort(bucket_of, nbuckets)
-    spos = np.empty((n, 3))
-    sreach = np.empty(n)
-    cells = np.empty((n, 3), dtype=np.int64)
-    for t in range(n):
-        i = perm[t]
-        sreach[t] = reach[i]
-        for a in range(3):
-            spos[t, a] = pos[i, a]
-            cells[t, a] = cell[i, a]
-    return perm, spos, sreach, cells, start
+    return _cell_order(cell, bucket_of, nbuckets, pos, reach)
 
 
 @njit(cache=True)
@@ -111,11 +124,12 @@ _build_table = build_cell_table  # old name, kept for callers written against it
 
 @njit(cache=True)
 def _scan(i, pos, reach, cells, start, h, mask, rmax, out, write):
-    """Count (or write from out[0]) the neighbors of sorted particle i in the half stencil."""
+    """Count (or write from out[0]) the neighbors of sorted particle i in the half stencil
+    (pos: (3,N) sorted x, y, z rows)."""
     ri = reach[i]
     span = np.int64(np.ceil((ri + rmax) / h))
     cx, cy, cz = cells[i, 0], cells[i, 1], cells[i, 2]
-    xi, yi, zi = pos[i, 0], pos[i, 1], pos[i, 2]
+    xi, yi, zi = pos[0, i], pos[1, i], pos[2, i]
     count = 0
     for dx in range(0, span + 1):
         ylo = -span if dx > 0 else 0
@@ -130,9 +144,9 @@ def _scan(i, pos, reach, cells, start, h, mask, rmax, out, write):
                         continue
                     if cells[j, 0] != qx or cells[j, 1] != qy or cells[j, 2] != qz:
                         continue
-                    ex = pos[j, 0] - xi
-                    ey = pos[j, 1] - yi
-                    ez = pos[j, 2] - zi
+                    ex = pos[0, j] - xi
+                    ey = pos[1, j] - yi
+                    ez = pos[2, j] - zi
                     lim = ri + reach[j]
                     if ex * ex + ey * ey + ez * ez < lim * lim:
                         if write:
@@ -177,17 +191,7 @@ def _dense_sort(pos, reach, h, lo, nx, ny, nz):
         cell[i, 1] = min(max(np.int64((pos[i, 1] - lo[1]) / h), 0), ny - 1)
         cell[i, 2] = min(max(np.int64((pos[i, 2] - lo[2]) / h), 0), nz - 1)
         cid[i] = cell[i, 0] + nx * (cell[i, 1] + ny * cell[i, 2])
-    perm, start = _counting_sort(cid, nx * ny * nz)
-    spos = np.empty((3, n))  # struct of arrays: x, y, z rows
-    sreach = np.empty(n)
-    scell = np.empty((n, 3), dtype=np.int64)  # cell coordinates of each sorted slot
-    for t in range(n):
-        i = perm[t]
-        sreach[t] = reach[i]
-        for a in range(3):
-            spos[a, t] = pos[i, a]
-            scell[t, a] = cell[i, a]
-    return perm, spos, sreach, scell, start
+    return _cell_order(cell, cid, nx * ny * nz, pos, reach)
 
 
 @njit(cache=True, inline="always")
