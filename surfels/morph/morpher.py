@@ -468,7 +468,7 @@ class Morph:
             return 0
         dpos = self._dst.positions
         tree = cKDTree(s.positions)
-        d = tree.query(dpos)[0]
+        d, nearest = tree.query(dpos)
         unc = d > p.fill_r * R11 * self._dst.sizes
         self._covered_at[~unc] = it
         self._uncovered = int(unc.sum())
@@ -485,7 +485,7 @@ class Morph:
                 drop[np.max(close, axis=1)] = True
                 due = due[~drop]
         old = self.dst_pair[due].copy()
-        near_pair = self.pair_of[tree.query(dpos[due])[1]]
+        near_pair = self.pair_of[nearest[due]]
         parent = np.where(old >= 0, old, np.maximum(near_pair, 0))
         n = self._add_particles(dpos[due], self._dst.normals[due], self._dst.sizes[due], parent, due)
         # a set that gave up its last destination particle has no target left: its source
