@@ -20,27 +20,8 @@ import numpy as np
 
 from surfels.morph import Morph
 from surfels.morph.metrics import component_count, sparse_fraction, surface_report
-from surfels.morph.specs import parse_shape
+from surfels.morph.specs import parse_shape, primitive_cases as cases
 from surfels.system import R11
-
-
-def cases(scale: float = 1.0) -> list[tuple[str, str, str]]:
-    """(name, source spec, destination spec) of the six primitive morphs at a scale."""
-    def f(x):
-        return f"{x * scale:g}"
-
-    gap = f"{15 * scale + 2.5:g}"  # 5 units between the spheres at every scale
-    two = f"sphere:radius={f(15)},center=-{gap}/0/0+sphere:radius={f(15)},center={gap}/0/0"
-    big = f"sphere:radius={f(21.3)}"
-    tor = f"torus:major={f(18)},minor={f(8)}"
-    return [
-        ("sphere -> two spheres", f"sphere:radius={f(21.2)}", two),
-        ("two spheres -> sphere", two, f"sphere:radius={f(21.2)}"),
-        ("sphere -> torus", big, tor),
-        ("torus -> sphere", tor, big),
-        ("torus -> two spheres", tor, two),
-        ("small sphere -> bigger torus", f"sphere:radius={f(12)}", tor),
-    ]
 
 
 def run_case(src_spec: str, dst_spec: str, every: int = 10, max_iterations: int = 4000,

@@ -123,3 +123,26 @@ def parse_shape(text: str):
     else:
         surface = surfaces[0] if len(surfaces) == 1 else UnionSurface(tuple(surfaces))
     return system, surface
+
+
+def primitive_cases(scale: float = 1.0) -> list[tuple[str, str, str]]:
+    """(name, source spec, destination spec) of the six primitive morphs of thesis §4.4.
+
+    At scale 1 every destination holds 2198-2231 size-1 particles (the README table of
+    ``benchmarks/bench_morph.py``); the two spheres stay 5 units apart at every scale.
+    """
+    def f(x):
+        return f"{x * scale:g}"
+
+    gap = f"{15 * scale + 2.5:g}"
+    two = f"sphere:radius={f(15)},center=-{gap}/0/0+sphere:radius={f(15)},center={gap}/0/0"
+    big = f"sphere:radius={f(21.3)}"
+    tor = f"torus:major={f(18)},minor={f(8)}"
+    return [
+        ("sphere -> two spheres", f"sphere:radius={f(21.2)}", two),
+        ("two spheres -> sphere", two, f"sphere:radius={f(21.2)}"),
+        ("sphere -> torus", big, tor),
+        ("torus -> sphere", tor, big),
+        ("torus -> two spheres", tor, two),
+        ("small sphere -> bigger torus", f"sphere:radius={f(12)}", tor),
+    ]

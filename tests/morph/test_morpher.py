@@ -7,7 +7,7 @@ import surfels
 from surfels.morph import Morph, principal_axes
 from surfels.morph.metrics import (CylinderSurface, SphereSurface, TorusSurface, UnionSurface, component_count,
                                    sparse_fraction, surface_report)
-from surfels.morph.specs import cylinder, parse_shape
+from surfels.morph.specs import cylinder, parse_shape, primitive_cases
 from surfels.system import R11, rotation_matrix
 
 
@@ -82,6 +82,29 @@ def test_primitive_morph_reaches_destination_as_a_surface(name):
         # benchmarks/bench_morph.py); at these ~200 particles one particle is 0.5 %, so
         # the bound here is 1.5 % (three particles)
         assert np.all(sparse[~rip] <= 0.015 * count[~rip]), sparse[~rip].max()
+
+
+# at half the README's scale (536-559 destination particles) five of the six morphs meet
+# every figure exactly as issue 6 states it; small sphere -> bigger torus has loose
+# newborns in 3 % of its sampled frames there (it meets them at the README's size)
+HALF = {name: (src, dst) for name, src, dst in primitive_cases(0.5)
+        if name != "small sphere -> bigger torus"}
+
+
+@pytest.mark.parametrize("name", list(HALF))
+def test_primitive_morph_at_half_scale_meets_every_figure(name):
+    m, dst, surface, comps, sparse, count = _run(*HALF[name])
+    assert dst.n > 500
+    rep = surface_report(m.frame(), surface, dst.n, component_count(dst))
+    assert rep["mean"] <= 0.1 and rep["max"] <= 0.75 and rep["hole"] <= 1.0, rep
+    assert rep["count_error"] <= 0.03 and rep["components_ok"], rep
+    assert np.max(m.record.max_move) < R11
+    steps = np.sign(np.diff(comps))
+    assert comps.min() > 0 and (np.all(steps >= 0) or np.all(steps <= 0)), comps
+    rip = np.zeros(comps.size, bool)
+    for c in np.flatnonzero(np.diff(comps) != 0) + 1:
+        rip[max(0, c - 3):c + 4] = True
+    assert np.all(sparse[~rip] < 0.01 * count[~rip]), (sparse[~rip] / count[~rip]).max()
 
 
 def _neck(fr):
