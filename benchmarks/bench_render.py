@@ -1,8 +1,9 @@
 """Benchmark of the offscreen renderer: one frame of N particles (a sphere) at WxH.
 
 Run: NUMBA_NUM_THREADS=2 python benchmarks/bench_render.py [--n 50000] [--size 800x600]
-(NUMBA_THREADING_LAYER=workqueue: numba's OpenMP layer spin-waits, which costs 2-3x in
-wall time on a machine shared with other processes; the line printed names the layer.)
+(surfels picks numba's TBB layer, else workqueue, never OpenMP first: that one
+spin-waits, which costs 2-3x in wall time on a machine shared with other processes; the
+line printed names the layer.)
 
 Prints the time per frame (best and median of several), split into setup (numpy:
 transforms, colors, boxes) and total, for supersample 1 and 2, particles and a

@@ -10,5 +10,4 @@ if ! command -v chromium >/dev/null 2>&1; then
       || echo "warning: could not install chromium; UI tests will be skipped" >&2
   fi
 fi
-export NUMBA_THREADING_LAYER="${NUMBA_THREADING_LAYER:-workqueue}"
 python -m pytest -q "$@"

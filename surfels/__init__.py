@@ -5,9 +5,12 @@ The public API, re-exported flat. See README.md for a tour.
 
 import os as _os
 
-# numba's default OpenMP layer spin-waits and loses 2-4x in wall time when another
-# process holds a core; the workqueue layer does not. A user's own choice wins.
-_os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")
+# numba's threading layer: TBB (the ``tbb`` wheel) where it loads, else workqueue; never
+# the OpenMP layer first, which spin-waits and loses 2-4x in wall time when another
+# process holds a core. TBB lets the force kernel's threads take chunks dynamically
+# (workqueue hands them out in a fixed order). A user's own choice wins.
+_os.environ.setdefault("NUMBA_THREADING_LAYER", "default")
+_os.environ.setdefault("NUMBA_THREADING_LAYER_PRIORITY", "tbb workqueue omp")
 
 from .errors import FileFormatError, NotBuiltError, ScriptError, SurfelsError, ValidationError
 from .io import load, save

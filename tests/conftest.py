@@ -1,3 +1,1 @@
-import os
-
-os.environ.setdefault("NUMBA_THREADING_LAYER", "workqueue")
+import surfels  # noqa: F401  (sets numba's threading-layer defaults before any kernel runs)

@@ -83,18 +83,50 @@ def integrate(pos, nrm, vel, nvel, sz, active, oriented, f, g, beta, dt):
 
 
 @njit(cache=True, parallel=True)
-def integrate_buffers(pos, nrm, vel, nvel, sz, active, oriented, fgbuf, slot, ext_f, ext_g,
-                      beta, dt):
-    """Advance one step in place from the per-chunk pair-force buffer of
-    ``potentials.pair_force_buffers`` plus the external forces ext_f, ext_g (N,3; an empty
-    (0,3) array for none): the reduction and the update in one pass.
+def integrate_buffers(pos, nrm, vel, nvel, sz, active, oriented, rows, first, where, slot,
+                      ext_f, ext_g, beta, dt):
+    """Advance one step in place from the pair forces of ``potentials.pair_force_buffers``
+    (rows, first, where: its ``ForceBuffers``, in sorted slots) plus the external forces
+    ext_f, ext_g (N,3; an empty (0,3) array for none): the reduction and the update in
+    one pass.
 
-    fgbuf (C, N, 8) is in sorted slots (columns 0-2 position, 3-5 normal) and particle
-    i sits in slot slot[i]; the loop runs in particle order, so only the buffer is read
-    out of order."""
+    Particle i sits in slot slot[i]; the loop runs in particle order, so only the force
+    rows are read out of order."""
     for i in prange(pos.shape[0]):
         fx, fy, fz = _row(ext_f, i)
         gx, gy, gz = _row(ext_g, i)
-        px, py, pz, nx, ny, nz = chunk_sum(fgbuf, slot[i])
+        px, py, pz, nx, ny, nz = chunk_sum(rows, first, where, slot[i])
         _advance(i, fx + px, fy + py, fz + pz, gx + nx, gy + ny, gz + nz,
                  pos, nrm, vel, nvel, sz, active, oriented, beta, dt)
+
+
+@njit(cache=True, parallel=True)
+def integrate_sorted(pk, vk, act, rows, first, where, ext_f, ext_g, ref, beta, dt):
+    """``integrate_buffers`` for a state kept in sorted slots (``sorted_state``): every
+    array is indexed by slot, so each is read and written in order.
+
+    Args:
+        pk: (N, 8) packed particles (x y z nx ny nz size oriented), updated in place.
+        vk: (N, 6) velocities of positions (0-2) and normals (3-5), updated in place.
+        act: (N,) bool active flags.
+        rows, first, where: the pair forces (``potentials.ForceBuffers``).
+        ext_f, ext_g: (N, 3) external forces, or empty (0, 3) arrays for none.
+        ref: (N, 3) positions at the last neighbor-list build.
+
+    Returns:
+        The largest squared distance of a particle from its ``ref`` position after the step.
+    """
+    pos, nrm, sz, ori = pk[:, 0:3], pk[:, 3:6], pk[:, 6], pk[:, 7]
+    vel, nvel = vk[:, 0:3], vk[:, 3:6]
+    moved = 0.0
+    for q in prange(pk.shape[0]):
+        fx, fy, fz = _row(ext_f, q)
+        gx, gy, gz = _row(ext_g, q)
+        px, py, pz, nx, ny, nz = chunk_sum(rows, first, where, q)
+        _advance(q, fx + px, fy + py, fz + pz, gx + nx, gy + ny, gz + nz,
+                 pos, nrm, vel, nvel, sz, act, ori, beta, dt)
+        dx = pk[q, 0] - ref[q, 0]
+        dy = pk[q, 1] - ref[q, 1]
+        dz = pk[q, 2] - ref[q, 2]
+        moved = max(moved, dx * dx + dy * dy + dz * dz)
+    return moved

@@ -311,7 +311,27 @@ def _to_original(perm, offsets, nbr):
     return counts, out
 
 
+@njit(cache=True)
+def _box(pos):
+    """(lo (3,), hi (3,)) corners of the bounding box of pos (N>0, 3); NaN when a
+    coordinate is not finite."""
+    lo = pos[0].copy()
+    hi = pos[0].copy()
+    bad = False
+    for i in range(pos.shape[0]):
+        for a in range(3):
+            x = pos[i, a]
+            bad |= not np.isfinite(x)
+            lo[a] = min(lo[a], x)
+            hi[a] = max(hi[a], x)
+    if bad:
+        lo[:] = np.nan
+    return lo, hi
+
+
 def _validate(positions, sizes):
+    """(positions (N,3), sizes (N,), lo, hi): contiguous float64 copies where needed and
+    the bounding box (None for no particles); bad input raises ValidationError."""
     pos = np.ascontiguousarray(positions, dtype=np.float64)
     if pos.ndim != 2 or pos.shape[1] != 3:
         raise ValidationError(f"positions must have shape (N, 3), got {pos.shape}")
@@ -320,11 +340,12 @@ def _validate(positions, sizes):
     else:
         sz = np.ascontiguousarray(np.broadcast_to(np.asarray(sizes, dtype=np.float64),
                                                   (pos.shape[0],)))
-    if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(sz))):
+    lo, hi = _box(pos) if pos.shape[0] else (np.zeros(3), np.zeros(3))
+    if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(sz))):
         raise ValidationError("positions and sizes must be finite")
     if np.any(sz <= 0):
         raise ValidationError("sizes must be > 0")
-    return pos, sz
+    return pos, sz, lo, hi
 
 
 def sorted_half_list(positions, sizes, cutoff: float, skin: float = 0.0,
@@ -345,7 +366,7 @@ def sorted_half_list(positions, sizes, cutoff: float, skin: float = 0.0,
         particle perm[t]; the neighbors of slot t are the slots
         ``neighbors[offsets[t]:offsets[t+1]]`` (each pair once).
     """
-    pos, sz = _validate(positions, sizes)
+    pos, sz, lo, hi = _validate(positions, sizes)
     n = pos.shape[0]
     if n >= 2 ** 31:
         raise ValidationError(f"{n} particles: neighbor lists hold int32 indices (< 2^31 particles)")
@@ -355,8 +376,7 @@ def sorted_half_list(positions, sizes, cutoff: float, skin: float = 0.0,
         return np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int32)
     reach = 0.5 * (cutoff * R11 * sz + skin)
     h = 2.0 * reach.min() / _SUBDIV
-    lo = pos.min(axis=0)
-    dims = np.floor((pos.max(axis=0) - lo) / h).astype(np.int64) + 1
+    dims = np.floor((hi - lo) / h).astype(np.int64) + 1
     if not force_hash and float(np.prod(dims.astype(np.float64))) <= max(8.0 * _SUBDIV ** 3 * n, 65536.0):
         ws = {} if workspace is None else workspace
         scratch = ws.get("scratch", np.zeros(0, dtype=np.int32))
@@ -406,6 +426,7 @@ class NeighborList:
     Attributes:
         perm, offsets, neighbors: the list in sorted space (see ``sorted_half_list``).
         slot: (N,) the inverse of perm: particle i sits in sorted slot slot[i].
+        reference: (N, 3) the positions it was built from (empty before the first build).
         builds: how many times it was rebuilt.
     """
 
@@ -417,24 +438,29 @@ class NeighborList:
         self.neighbors = np.zeros(0, dtype=np.int32)
         self.slot = np.zeros(0, dtype=np.int64)
         self._workspace: dict = {}
-        self._ref = np.zeros((0, 3))
+        self.reference = np.zeros((0, 3))
         self._sizes = np.zeros(0)
         self.builds = 0
 
     def invalidate(self) -> None:
         """Force a rebuild at the next update."""
-        self._ref = np.zeros((0, 3))
+        self.reference = np.zeros((0, 3))
+
+    def stale(self, moved2: float) -> bool:
+        """Whether a particle that moved sqrt(moved2) since the build may have met a new
+        neighbor unseen (it moved more than skin/2)."""
+        return moved2 > (0.5 * self.skin) ** 2
 
     def update(self, positions: np.ndarray, sizes: np.ndarray) -> bool:
         """Rebuild if needed; return True when it did."""
-        if (positions.shape == self._ref.shape and np.array_equal(sizes, self._sizes)
-                and _max_disp2(positions, self._ref) <= (0.5 * self.skin) ** 2):
+        if (positions.shape == self.reference.shape and np.array_equal(sizes, self._sizes)
+                and not self.stale(_max_disp2(positions, self.reference))):
             return False
         self.perm, self.offsets, self.neighbors = sorted_half_list(
             positions, sizes, self.cutoff, self.skin, workspace=self._workspace)
         self.slot = np.empty_like(self.perm)
         self.slot[self.perm] = np.arange(self.perm.size)
-        self._ref = positions.copy()
+        self.reference = positions.copy()
         self._sizes = sizes.copy()
         self.builds += 1
         return True

@@ -24,6 +24,7 @@ the only place where forces differ from -grad E.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -79,17 +80,20 @@ def _add_row(fg, a, fx, fy, fz, gx, gy, gz):
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
-def _accumulate(pk, offsets, nbr, c, bounds, fgbuf, ebuf):
-    """Sum pair energies and forces into per-chunk buffers.
+def _accumulate(pk, offsets, nbr, c, bounds, lo, base, rows, ebuf):
+    """Sum pair energies and forces into per-chunk rows.
 
     pk (N, 8) holds one particle per row (``_pack``). Chunk t owns the pairs of particles
-    bounds[t]..bounds[t+1] and writes only its own buffer fgbuf[t] (N, 8): columns 0-2
-    the force on the position, 3-5 on the normal; so no two threads write the same
-    memory. See the module docstring for the energy; the gradients are written out
+    bounds[t]..bounds[t+1] and writes only its own rows: the force on slot q goes to
+    rows[base[t] + q - lo[t]] (columns 0-2 on the position, 3-5 on the normal), and
+    its energy to ebuf[t]; so no two threads write the same memory, and the sums do not
+    depend on which thread ran which chunk. Called with a parallel chunk size of 1
+    (``packed_force_buffers``), threads take chunks as they finish the last one, so a
+    thread slowed by other work on its core holds up no other.
+    See the module docstring for the energy; the gradients are written out
     term by term below.
     """
     nchunks = bounds.shape[0] - 1
-    n = pk.shape[0]
     c_lj, cp, cn, ccw = c[_C_LJ], c[_C_P], c[_C_N], c[_C_C]
     lj_a, lj_b, lj_n, lj_m = c[_A], c[_B], c[_N], c[_M]
     inv2s2, cap, cut, shift, fast = c[_INV2S2], c[_CAP], c[_CUT], c[_SHIFT], c[_FAST] == 1.0
@@ -98,10 +102,10 @@ def _accumulate(pk, offsets, nbr, c, bounds, fgbuf, ebuf):
     cap2 = cap * cap
     yscale = -inv2s2 * 0.5 ** nsq
     for t in prange(nchunks):
-        fg = fgbuf[t]
-        for q in range(n):
+        off = base[t] - lo[t]
+        for r in range(base[t], base[t + 1]):
             for a in range(6):
-                fg[q, a] = 0.0
+                rows[r, a] = 0.0
         S = np.empty(_ROWS * _BLOCK)
         ii = np.empty(_BLOCK, dtype=np.int64)
         jj = np.empty(_BLOCK, dtype=np.int64)
@@ -210,49 +214,82 @@ def _accumulate(pk, offsets, nbr, c, bounds, fgbuf, ebuf):
             fax = fay = faz = hax = hay = haz = 0.0
             for u in range(m):  # scatter; particle i's sums stay in registers along its row
                 if ii[u] != a:
-                    _add_row(fg, a, fax, fay, faz, hax, hay, haz)
+                    _add_row(rows, a + off, fax, fay, faz, hax, hay, haz)
                     a = ii[u]
                     fax = fay = faz = hax = hay = haz = 0.0
-                b = jj[u]
+                b = jj[u] + off
                 fax += S[_GX + u]
                 fay += S[_GY + u]
                 faz += S[_GZ + u]
                 hax += S[_HX + u]
                 hay += S[_HY + u]
                 haz += S[_HZ + u]
-                fg[b, 0] -= S[_GX + u]
-                fg[b, 1] -= S[_GY + u]
-                fg[b, 2] -= S[_GZ + u]
-                fg[b, 3] += S[_LX + u]
-                fg[b, 4] += S[_LY + u]
-                fg[b, 5] += S[_LZ + u]
+                rows[b, 0] -= S[_GX + u]
+                rows[b, 1] -= S[_GY + u]
+                rows[b, 2] -= S[_GZ + u]
+                rows[b, 3] += S[_LX + u]
+                rows[b, 4] += S[_LY + u]
+                rows[b, 5] += S[_LZ + u]
                 e += S[_E + u]
-            _add_row(fg, a, fax, fay, faz, hax, hay, haz)
+            _add_row(rows, a + off, fax, fay, faz, hax, hay, haz)
             s0 += m
         ebuf[t] = e
 
 
 @njit(cache=True, inline="always")
-def chunk_sum(fgbuf, q):
-    """Pair forces on slot q summed over the chunks of ``pair_force_buffers``:
+def chunk_sum(rows, first, where, q):
+    """Pair forces on slot q summed over the chunk rows that hold them (``ForceBuffers``):
     (fx, fy, fz) on the position and (gx, gy, gz) on the normal."""
     fx = fy = fz = gx = gy = gz = 0.0
-    for t in range(fgbuf.shape[0]):
-        fx += fgbuf[t, q, 0]
-        fy += fgbuf[t, q, 1]
-        fz += fgbuf[t, q, 2]
-        gx += fgbuf[t, q, 3]
-        gy += fgbuf[t, q, 4]
-        gz += fgbuf[t, q, 5]
+    for k in range(first[q], first[q + 1]):
+        r = where[k]
+        fx += rows[r, 0]
+        fy += rows[r, 1]
+        fz += rows[r, 2]
+        gx += rows[r, 3]
+        gy += rows[r, 4]
+        gz += rows[r, 5]
     return fx, fy, fz, gx, gy, gz
 
 
 @njit(cache=True, parallel=True)
-def _reduce(fgbuf, perm, f, g):
-    """f[perm[q]], g[perm[q]] = the chunk sums of slot q (``chunk_sum``)."""
+def _reduce(rows, first, where, perm, f, g):
+    """f[perm[q]], g[perm[q]] = the pair forces on slot q (``chunk_sum``)."""
     for q in prange(f.shape[0]):
         i = perm[q]
-        f[i, 0], f[i, 1], f[i, 2], g[i, 0], g[i, 1], g[i, 2] = chunk_sum(fgbuf, q)
+        f[i, 0], f[i, 1], f[i, 2], g[i, 0], g[i, 1], g[i, 2] = chunk_sum(rows, first, where, q)
+
+
+@njit(cache=True)
+def _chunk_layout(offsets, nbr, bounds):
+    """Where each chunk's force rows go: chunk t touches slots lo[t]..hi[t] (its own
+    particles and their listed neighbors) and gets rows base[t]..base[t+1]; slot q's
+    rows are where[first[q]:first[q+1]], in chunk order (a fixed summation order)."""
+    n = offsets.shape[0] - 1
+    nchunks = bounds.shape[0] - 1
+    lo = np.empty(nchunks, dtype=np.int64)
+    hi = np.empty(nchunks, dtype=np.int64)
+    base = np.zeros(nchunks + 1, dtype=np.int64)
+    first = np.zeros(n + 1, dtype=np.int64)
+    for t in range(nchunks):
+        a, b = bounds[t], bounds[t + 1]
+        lo_t, hi_t = a, b - 1
+        for s in range(offsets[a], offsets[b]):
+            lo_t = min(lo_t, np.int64(nbr[s]))
+            hi_t = max(hi_t, np.int64(nbr[s]))
+        lo[t], hi[t] = lo_t, hi_t
+        base[t + 1] = base[t] + max(hi_t - lo_t + 1, 0)
+        for q in range(lo_t, hi_t + 1):
+            first[q + 1] += 1
+    for q in range(n):
+        first[q + 1] += first[q]
+    where = np.empty(first[n], dtype=np.int64)
+    fill = first[:-1].copy()
+    for t in range(nchunks):
+        for q in range(lo[t], hi[t] + 1):
+            where[fill[q]] = base[t] + q - lo[t]
+            fill[q] += 1
+    return lo, base, first, where
 
 
 @njit(cache=True, parallel=True)
@@ -268,19 +305,56 @@ def _pack(perm, pos, nrm, sz, ori, pk):
         pk[q, 7] = 1.0 if ori[i] else 0.0
 
 
+@dataclass
+class ForceBuffers:
+    """Pair forces as the kernel leaves them: per-chunk rows, summed by ``chunk_sum``.
+
+    Attributes:
+        rows: (R, 8) force rows (columns 0-2 on positions, 3-5 on normals).
+        first, where: slot q's force is the sum of rows[where[first[q]:first[q+1]]].
+    """
+
+    rows: np.ndarray
+    first: np.ndarray
+    where: np.ndarray
+
+
 class ForceWorkspace:
-    """Reusable buffers for ``pair_forces`` (avoids reallocating per step)."""
+    """Reusable buffers for ``pair_forces``: the packed particles, the force rows, and
+    the chunk layout of the last neighbor list (recomputed when the list changes)."""
 
     def __init__(self):
-        self._n = self._chunks = -1
+        self.packed = np.empty((0, 8))
+        self._rows = np.empty((0, 8))
+        self._layout_key = None
 
-    def buffers(self, nchunks: int, n: int):
-        """The per-chunk force buffer (nchunks, n, 8) and the packed particles (n, 8)."""
-        if (nchunks, n) != (self._chunks, self._n):
-            self._chunks, self._n = nchunks, n
-            self.fgbuf = np.zeros((nchunks, n, 8))
+    def pack_buffer(self, n: int) -> np.ndarray:
+        """An (n, 8) array for ``_pack``."""
+        if self.packed.shape[0] != n:
             self.packed = np.empty((n, 8))
-        return self.fgbuf, self.packed
+        return self.packed
+
+    def layout(self, offsets: np.ndarray, neighbors: np.ndarray):
+        """(bounds, lo, base, ForceBuffers) for this list and the current thread count."""
+        threads = numba.get_num_threads()
+        key = (id(offsets), id(neighbors), offsets.shape[0], neighbors.shape[0], threads)
+        if key != self._layout_key:
+            n = offsets.shape[0] - 1
+            # several chunks per thread let a thread that finishes early take more work;
+            # a neighbor list whose neighbors lie far apart in slot order (the hashed
+            # grid's) would make their rows overlap too much, so it gets one per thread
+            for nchunks in (max(1, min(8 * threads if threads > 1 else 1, n)),
+                            max(1, min(threads, n))):
+                bounds = _chunk_bounds(offsets, nchunks)
+                lo, base, first, where = _chunk_layout(offsets, neighbors, bounds)
+                if base[-1] <= 3 * max(n, 1):
+                    break
+            if self._rows.shape[0] < base[-1]:
+                self._rows = np.empty((int(base[-1] * 1.25) + 8, 8))
+            self._layout = (bounds, lo, base, ForceBuffers(self._rows, first, where))
+            self._layout_key = key
+            self._offsets, self._neighbors = offsets, neighbors  # keep the ids valid
+        return self._layout
 
 
 def _chunk_bounds(offsets: np.ndarray, nchunks: int) -> np.ndarray:
@@ -294,7 +368,7 @@ def _chunk_bounds(offsets: np.ndarray, nchunks: int) -> np.ndarray:
 
 def pair_force_buffers(positions, normals, sizes, oriented, perm, offsets, neighbors, coef,
                        workspace: ForceWorkspace | None = None):
-    """Energy and per-chunk force buffers over a cell-sorted half neighbor list.
+    """Energy and pair forces over a cell-sorted half neighbor list.
 
     Args:
         positions, normals: (N, 3) float64.
@@ -306,18 +380,25 @@ def pair_force_buffers(positions, normals, sizes, oriented, perm, offsets, neigh
         workspace: optional reusable buffers.
 
     Returns:
-        (energy float, fgbuf (C,N,8)): the forces on the position / normal of sorted slot
-        q are the sums over chunks of fgbuf[:, q, 0:3] / fgbuf[:, q, 3:6].
+        (energy float, ForceBuffers): the forces on sorted slot q are ``chunk_sum`` of q.
     """
-    n = positions.shape[0]
-    nchunks = max(1, min(numba.get_num_threads(), n))
     ws = workspace or ForceWorkspace()
-    fgbuf, packed = ws.buffers(nchunks, n)
-    ebuf = np.zeros(nchunks)
-    bounds = _chunk_bounds(offsets, nchunks)
+    packed = ws.pack_buffer(positions.shape[0])
     _pack(perm, positions, normals, sizes, oriented, packed)
-    _accumulate(packed, offsets, neighbors, coef, bounds, fgbuf, ebuf)
-    return float(ebuf.sum()), fgbuf
+    return packed_force_buffers(packed, offsets, neighbors, coef, ws)
+
+
+def packed_force_buffers(packed, offsets, neighbors, coef, workspace: ForceWorkspace):
+    """``pair_force_buffers`` for particles already packed in sorted slots ((N, 8) rows as
+    ``_pack`` writes them)."""
+    bounds, lo, base, buffers = workspace.layout(offsets, neighbors)
+    ebuf = np.zeros(bounds.shape[0] - 1)
+    schedule = numba.set_parallel_chunksize(1)
+    try:
+        _accumulate(packed, offsets, neighbors, coef, bounds, lo, base, buffers.rows, ebuf)
+    finally:
+        numba.set_parallel_chunksize(schedule)
+    return float(ebuf.sum()), buffers
 
 
 def pair_forces(positions, normals, sizes, oriented, perm, offsets, neighbors, coef,
@@ -327,12 +408,12 @@ def pair_forces(positions, normals, sizes, oriented, perm, offsets, neighbors, c
     Returns:
         (energy float, f_pos (N,3), f_normal (N,3)) in the particles' own order.
     """
-    e, fgbuf = pair_force_buffers(positions, normals, sizes, oriented, perm, offsets,
-                                  neighbors, coef, workspace)
+    e, buf = pair_force_buffers(positions, normals, sizes, oriented, perm, offsets,
+                                neighbors, coef, workspace)
     n = positions.shape[0]
     f = np.empty((n, 3))
     g = np.empty((n, 3))
-    _reduce(fgbuf, perm, f, g)
+    _reduce(buf.rows, buf.first, buf.where, perm, f, g)
     return e, f, g
 
 

@@ -20,9 +20,11 @@ import numpy as np
 from ..errors import ValidationError
 from ..params import Params
 from ..system import ParticleSystem
-from .integrate import integrate, integrate_buffers
+from .integrate import integrate, integrate_buffers, integrate_sorted
 from .neighbors import NeighborList, neighbor_pairs
-from .potentials import ForceWorkspace, coefficients, pair_force_buffers, pair_forces
+from .potentials import (ForceWorkspace, coefficients, packed_force_buffers,
+                         pair_force_buffers, pair_forces)
+from .sorted_state import SortedState
 
 Hook = Callable[["Simulation"], None]
 _NO_FORCE = np.zeros((0, 3))  # the integrators read an empty force as zero
@@ -149,16 +151,67 @@ class Simulation:
     def step(self, n: int = 1, callback: Callable[[int, int], None] | None = None) -> None:
         """Take ``n`` steps.
 
+        With no hooks, several steps run on a copy of the state in the neighbor list's
+        cell order (``sorted_state``) that is written back to ``system`` when they end,
+        also when interrupted; a hook sees and may edit the system at every step.
+
         Args:
             n: number of steps (>= 0).
-            callback: called as callback(done, n) after each step (progress bars).
+            callback: called as callback(done, n) after each step, for progress bars
+                (it reports progress only: ``system`` is up to date when ``step``
+                returns or inside a hook).
         """
         if not isinstance(n, (int, np.integer)) or n < 0:
             raise ValidationError(f"number of steps must be an integer >= 0, got {n!r}")
-        for k in range(int(n)):
+        n = int(n)
+        if n >= 2 and not self.hooks and self.dynamics and self.system.n:
+            self._run_sorted(n, callback)
+            return
+        for k in range(n):
             self._step_once()
             if callback is not None:
-                callback(k + 1, int(n))
+                callback(k + 1, n)
+
+    def _run_sorted(self, n: int, callback) -> None:
+        """n steps on a ``SortedState``: the same arithmetic as ``_step_once`` (bit for
+        bit when the smallest size is 1), with every array read and written in order."""
+        s = self.system
+        u = self._unit()
+        p = self.params
+        pos, sz = (s.positions, s.sizes) if u == 1.0 else (s.positions / u, s.sizes / u)
+        nl = self.neighbor_list
+        nl.update(pos, sz)
+        ext_f, ext_g = self._pending_forces(u)
+        ext_f = ext_f if ext_f.shape[0] == 0 else ext_f[nl.perm]
+        ext_g = ext_g if ext_g.shape[0] == 0 else ext_g[nl.perm]
+        state = SortedState.gather(s, u, nl.perm, nl.reference)
+        coef = self._coefficients()
+        moved2 = 0.0
+        try:
+            for k in range(n):
+                if nl.stale(moved2):
+                    old_slot = nl.slot
+                    state.positions_into(nl.perm, pos)
+                    nl.update(pos, sz)
+                    state.reorder(old_slot[nl.perm])
+                self.last_energy, buf = packed_force_buffers(state.pk, nl.offsets,
+                                                             nl.neighbors, coef, self._ws)
+                moved2 = integrate_sorted(state.pk, state.vk, state.act, buf.rows, buf.first,
+                                          buf.where, ext_f, ext_g, state.ref, p.damping, p.dt)
+                ext_f = ext_g = _NO_FORCE
+                self.iteration += 1
+                if callback is not None:
+                    callback(k + 1, n)
+        finally:
+            state.write_back(s, u, nl.perm)
+
+    def _pending_forces(self, u: float):
+        """The external forces added for this step, in simulation units (then cleared)."""
+        n = self.system.n
+        ext_f = _NO_FORCE if self._ext_f is None else _fit(self._ext_f, n) * u
+        ext_g = _NO_FORCE if self._ext_g is None else _fit(self._ext_g, n)
+        self._ext_f = self._ext_g = None
+        return ext_f, ext_g
 
     def _step_once(self) -> None:
         for hook in list(self.hooks):
@@ -167,23 +220,20 @@ class Simulation:
         if s.n == 0:
             self.iteration += 1
             return
-        ext_f = _NO_FORCE if self._ext_f is None else _fit(self._ext_f, s.n)
-        ext_g = _NO_FORCE if self._ext_g is None else _fit(self._ext_g, s.n)
-        self._ext_f = self._ext_g = None
         u = self._unit()
+        ext_f, ext_g = self._pending_forces(u)
         p = self.params
         pos, vel, sz = (s.positions, s.velocities, s.sizes) if u == 1.0 else \
             (s.positions / u, s.velocities / u, s.sizes / u)
-        if u != 1.0:
-            ext_f = ext_f * u
         if self.dynamics:
             nl = self.neighbor_list
             nl.update(pos, sz)
-            self.last_energy, fgbuf = pair_force_buffers(
+            self.last_energy, buf = pair_force_buffers(
                 pos, s.normals, sz, s.oriented, nl.perm, nl.offsets, nl.neighbors,
                 self._coefficients(), self._ws)
             integrate_buffers(pos, s.normals, vel, s.normal_velocities, sz, s.active,
-                              s.oriented, fgbuf, nl.slot, ext_f, ext_g, p.damping, p.dt)
+                              s.oriented, buf.rows, buf.first, buf.where, nl.slot, ext_f, ext_g,
+                              p.damping, p.dt)
         else:
             integrate(pos, s.normals, vel, s.normal_velocities, sz, s.active, s.oriented,
                       ext_f, ext_g, p.damping, p.dt)

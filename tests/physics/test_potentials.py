@@ -143,3 +143,31 @@ def test_energy_equals_direct_sum_over_all_pairs(overrides):
     system.oriented[::5] = False
     params = Params(**overrides)
     assert sf.energy(system, params) == pytest.approx(direct_energy(system, params), rel=1e-11)
+
+
+@pytest.mark.parametrize("force_hash", [False, True])
+def test_forces_do_not_depend_on_how_the_pairs_are_chunked(force_hash):
+    # many chunks (several per thread, each with its own force rows) against one
+    import numba
+
+    from surfels.physics.neighbors import sorted_half_list
+    from surfels.physics.potentials import coefficients, pair_forces
+
+    rng = np.random.default_rng(3)
+    s = sf.sphere(7.0)
+    s.positions += rng.normal(0, 0.1, s.positions.shape)
+    s.sizes[::3] = 1.7
+    p = Params()
+    lst = sorted_half_list(s.positions, s.sizes, p.cutoff, p.skin, force_hash=force_hash)
+    before = numba.get_num_threads()
+    results = []
+    for threads in (1, numba.config.NUMBA_NUM_THREADS):
+        numba.set_num_threads(threads)
+        results.append(pair_forces(s.positions, s.normals, s.sizes, s.oriented, *lst,
+                                   coefficients(p)))
+    numba.set_num_threads(before)
+    (e1, f1, g1), (e2, f2, g2) = results
+    assert e2 == pytest.approx(e1, rel=1e-12)
+    scale = np.abs(f1).max()
+    assert np.abs(f2 - f1).max() < 1e-12 * scale
+    assert np.abs(g2 - g1).max() < 1e-12 * np.abs(g1).max()

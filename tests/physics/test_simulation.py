@@ -141,3 +141,54 @@ def test_bad_arguments():
         Params().replace(bogus=1)
     with pytest.raises(sf.ValidationError):
         sf.Simulation("not a system")
+
+
+def _jittered_mixed_sphere(scale=1.0):
+    rng = np.random.default_rng(11)
+    s = sf.sphere(6.0)
+    s.positions += rng.normal(0, 0.2, s.positions.shape)
+    s.sizes[::5] = 1.5
+    s.oriented[::7] = False
+    s.active[::11] = False
+    s.positions *= scale
+    s.sizes *= scale
+    return s, rng.normal(0, 0.1, (s.n, 3)), rng.normal(0, 0.1, (s.n, 3))
+
+
+@pytest.mark.parametrize("scale", [1.0, 0.5])
+def test_steps_on_the_sorted_copy_equal_steps_on_the_system_bit_for_bit(scale):
+    # step(n) without hooks runs on a cell-sorted copy of the state; a hook forces the
+    # per-step path on the system itself; both must give the very same floats,
+    # neighbor-list rebuilds, inactive, unoriented and larger particles included
+    s, f, g = _jittered_mixed_sphere(scale)
+    fast, slow = sf.Simulation(s.copy()), sf.Simulation(s.copy())
+    slow.hooks.append(lambda sim: None)
+    for sim in (fast, slow):
+        sim.add_force(f, g)
+        sim.step(120)
+    assert fast.neighbor_list.builds == slow.neighbor_list.builds > 3
+    for name in ("positions", "normals", "velocities", "normal_velocities"):
+        np.testing.assert_array_equal(getattr(fast.system, name), getattr(slow.system, name))
+    assert fast.last_energy == slow.last_energy
+    assert fast.iteration == slow.iteration == 120
+
+
+def test_interrupted_steps_leave_the_system_at_the_last_finished_step():
+    s, _, _ = _jittered_mixed_sphere()
+    ref = sf.Simulation(s.copy())
+    ref.hooks.append(lambda sim: None)
+    ref.step(37)
+
+    def stop(done, total):
+        if done == 37:
+            raise KeyboardInterrupt
+
+    sim = sf.Simulation(s.copy())
+    with pytest.raises(KeyboardInterrupt):
+        sim.step(100, callback=stop)
+    assert sim.iteration == 37
+    np.testing.assert_array_equal(sim.system.positions, ref.system.positions)
+    np.testing.assert_array_equal(sim.system.normal_velocities, ref.system.normal_velocities)
+    sim.step(5)  # and it goes on from there
+    ref.step(5)
+    np.testing.assert_array_equal(sim.system.normals, ref.system.normals)
