@@ -33,6 +33,7 @@ from numba import njit, prange
 from ..params import Params
 from ..system import R11, ParticleSystem
 from .neighbors import sorted_half_list
+from .schedule import dynamic_chunks
 
 # indices into the coefficient vector the kernels take
 _C_LJ, _C_P, _C_N, _C_C, _A, _B, _N, _M, _INV2S2, _CAP, _CUT, _SHIFT, _FAST, _NSQ = range(14)
@@ -393,11 +394,8 @@ def packed_force_buffers(packed, offsets, neighbors, coef, workspace: ForceWorks
     ``_pack`` writes them)."""
     bounds, lo, base, buffers = workspace.layout(offsets, neighbors)
     ebuf = np.zeros(bounds.shape[0] - 1)
-    schedule = numba.set_parallel_chunksize(1)
-    try:
+    with dynamic_chunks(1):
         _accumulate(packed, offsets, neighbors, coef, bounds, lo, base, buffers.rows, ebuf)
-    finally:
-        numba.set_parallel_chunksize(schedule)
     return float(ebuf.sum()), buffers
 
 

@@ -1,0 +1,24 @@
+"""How numba hands the iterations of a parallel loop to its threads."""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+
+import numba
+
+
+@contextmanager
+def dynamic_chunks(size: int):
+    """Within the block, parallel loops go out in chunks of ``size`` iterations that
+    threads take as they finish the last one (numba's TBB layer; the workqueue layer
+    deals them out in turn). On a machine whose other processes slow one core, the other
+    threads then take over its share instead of waiting for it.
+
+    Args:
+        size: iterations per chunk (>= 1).
+    """
+    before = numba.set_parallel_chunksize(int(size))
+    try:
+        yield
+    finally:
+        numba.set_parallel_chunksize(before)
