@@ -261,7 +261,7 @@ def _reduce(rows, first, where, perm, f, g):
         f[i, 0], f[i, 1], f[i, 2], g[i, 0], g[i, 1], g[i, 2] = chunk_sum(rows, first, where, q)
 
 
-@njit(cache=True)
+@njit(cache=True, parallel=True)
 def _chunk_layout(offsets, nbr, bounds):
     """Where each chunk's force rows go: chunk t touches slots lo[t]..hi[t] (its own
     particles and their listed neighbors) and gets rows base[t]..base[t+1]; slot q's
@@ -272,15 +272,16 @@ def _chunk_layout(offsets, nbr, bounds):
     hi = np.empty(nchunks, dtype=np.int64)
     base = np.zeros(nchunks + 1, dtype=np.int64)
     first = np.zeros(n + 1, dtype=np.int64)
-    for t in range(nchunks):
+    for t in prange(nchunks):
         a, b = bounds[t], bounds[t + 1]
         lo_t, hi_t = a, b - 1
         for s in range(offsets[a], offsets[b]):
             lo_t = min(lo_t, np.int64(nbr[s]))
             hi_t = max(hi_t, np.int64(nbr[s]))
         lo[t], hi[t] = lo_t, hi_t
-        base[t + 1] = base[t] + max(hi_t - lo_t + 1, 0)
-        for q in range(lo_t, hi_t + 1):
+    for t in range(nchunks):
+        base[t + 1] = base[t] + max(hi[t] - lo[t] + 1, 0)
+        for q in range(lo[t], hi[t] + 1):
             first[q + 1] += 1
     for q in range(n):
         first[q + 1] += first[q]
