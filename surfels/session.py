@@ -224,6 +224,9 @@ class Session:
         history: executed top-level command lines, replayable (file names absolute).
         max_particles: largest system a MAKE_* command may create (guards typos).
         base_dir: folder relative file names resolve against outside scripts.
+        report_every: ANIMATE reports progress after every this many steps; the steps
+            in between may run on the simulation's cell-sorted copy (default 8; the web
+            UI, which redraws and takes clicks at each report, sets 1).
     """
 
     def __init__(self, params: Params | None = None, stdout: TextIO | None = None,
@@ -252,6 +255,7 @@ class Session:
         self.base_dir = Path.cwd()
         self.stdout = stdout
         self.progress_factory = progress
+        self.report_every = 8
         self._script_stack: list[Path] = []
         self._depth = 0
 
@@ -478,8 +482,8 @@ class Session:
                 sim = self.simulation(k)
                 if self.grow or self.stretch or interpolation_present(sim):
                     sync_interpolation(sim, self.grow, self.stretch)
-                sim.step(int(iterations),
-                                        callback=lambda d, _n, base=done: bar.update(base + d))
+                sim.step(int(iterations), every=self.report_every,
+                         callback=lambda d, _n, base=done: bar.update(base + d))
 
     def set_dynamics(self, on: bool) -> None:
         """DYNAMICS MOPS_ON / MOPS_OFF: turn the particle physics on or off."""

@@ -357,7 +357,7 @@ def settle(system: ParticleSystem, iterations: int, params: Params | None = None
         if constraint is not None:
             sim.hooks.append(constraint)
         cb = None if progress is None else (lambda d, t: progress(stage, d, t))
-        sim.step(iterations, callback=cb)
+        sim.step(iterations, callback=cb, every=10)
         system.velocities[:] = 0.0
         system.normal_velocities[:] = 0.0
     return system

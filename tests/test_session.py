@@ -77,9 +77,15 @@ def test_animate_steps_every_system_with_progress(s):
     s.focus_system(2)
     s.default_surface(1.0)
     s.focus_system(5)  # empty: nothing to step
+    s.report_every = 1
     s.animate(4)
     assert s.simulation(1).iteration == 4 and s.simulation(2).iteration == 4
     assert calls[0] == ("open", "ANIMATE", 8) and calls[1:] == list(range(1, 9))
+    calls.clear()
+    s.report_every = 8  # the default: a report after every 8 steps and at each system's end
+    s.animate(20)
+    assert s.simulation(1).iteration == 24 and s.simulation(2).iteration == 24
+    assert calls == [("open", "ANIMATE", 40), 8, 16, 20, 28, 36, 40]
 
 
 def test_params_and_dynamics_reach_every_simulation(s):

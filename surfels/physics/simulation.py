@@ -148,31 +148,45 @@ class Simulation:
             self._coef, self._coef_for = coefficients(self.params), self.params
         return self._coef
 
-    def step(self, n: int = 1, callback: Callable[[int, int], None] | None = None) -> None:
+    def step(self, n: int = 1, callback: Callable[[int, int], None] | None = None,
+             every: int = 1) -> None:
         """Take ``n`` steps.
 
-        With no hooks, several steps run on a copy of the state in the neighbor list's
-        cell order (``sorted_state``) that is written back to ``system`` when they end,
-        also when interrupted; a hook sees and may edit the system at every step.
+        Without hooks, runs of several steps go on a copy of the state in the neighbor
+        list's cell order (``sorted_state``) that is written back to ``system`` when the
+        run ends, also when interrupted; a hook sees and may edit the system at every
+        step, and so may ``callback`` each time it is called.
 
         Args:
             n: number of steps (>= 0).
-            callback: called as callback(done, n) after each step, for progress bars
-                (it reports progress only: ``system`` is up to date when ``step``
-                returns or inside a hook).
+            callback: called as callback(done, n) after every ``every`` steps and after
+                the last (progress bars, live views); ``system`` is up to date then.
+            every: steps between two calls of ``callback`` (>= 1); with no hooks, a
+                larger value lets the steps in between run on the sorted copy.
         """
         if not isinstance(n, (int, np.integer)) or n < 0:
             raise ValidationError(f"number of steps must be an integer >= 0, got {n!r}")
+        if not isinstance(every, (int, np.integer)) or every < 1:
+            raise ValidationError(f"every must be an integer >= 1, got {every!r}")
         n = int(n)
-        if n >= 2 and not self.hooks and self.dynamics and self.system.n:
-            self._run_sorted(n, callback)
+        if callback is None:
+            self._advance(n)
             return
-        for k in range(n):
-            self._step_once()
-            if callback is not None:
-                callback(k + 1, n)
+        done = 0
+        while done < n:
+            k = min(int(every), n - done)
+            self._advance(k)
+            done += k
+            callback(done, n)
 
-    def _run_sorted(self, n: int, callback) -> None:
+    def _advance(self, n: int) -> None:
+        if n >= 2 and not self.hooks and self.dynamics and self.system.n:
+            self._run_sorted(n)
+        else:
+            for _ in range(n):
+                self._step_once()
+
+    def _run_sorted(self, n: int) -> None:
         """n steps on a ``SortedState``: the same arithmetic as ``_step_once`` (bit for
         bit when the smallest size is 1), with every array read and written in order."""
         s = self.system
@@ -188,7 +202,7 @@ class Simulation:
         coef = self._coefficients()
         moved2 = 0.0
         try:
-            for k in range(n):
+            for _ in range(n):
                 if nl.stale(moved2):
                     old_slot = nl.slot
                     state.positions_into(nl.perm, pos)
@@ -200,8 +214,6 @@ class Simulation:
                                           buf.where, ext_f, ext_g, state.ref, p.damping, p.dt)
                 ext_f = ext_g = _NO_FORCE
                 self.iteration += 1
-                if callback is not None:
-                    callback(k + 1, n)
         finally:
             state.write_back(s, u, nl.perm)
 

@@ -135,6 +135,7 @@ class UIApp:
         self.session = session or Session()
         self.session.stdout = self.console
         self.session.progress_factory = lambda d, t: _LiveProgress(self, d, t)
+        self.session.report_every = 1  # a live frame and the queued clicks after each step
         self.session.ui = self
         self.lock = threading.RLock()
         self.max_rate = float(max_rate)

@@ -173,22 +173,54 @@ def test_steps_on_the_sorted_copy_equal_steps_on_the_system_bit_for_bit(scale):
     assert fast.iteration == slow.iteration == 120
 
 
-def test_interrupted_steps_leave_the_system_at_the_last_finished_step():
+def test_interrupted_steps_leave_the_system_at_the_last_finished_step(monkeypatch):
+    from surfels.physics import simulation as simulation_module
+
     s, _, _ = _jittered_mixed_sphere()
     ref = sf.Simulation(s.copy())
     ref.hooks.append(lambda sim: None)
     ref.step(37)
 
-    def stop(done, total):
-        if done == 37:
-            raise KeyboardInterrupt
+    calls = []
+    integrate = simulation_module.integrate_sorted
 
+    def interrupt_at_38(*args):  # Ctrl-C in the middle of a run on the sorted copy
+        calls.append(1)
+        if len(calls) == 38:
+            raise KeyboardInterrupt
+        return integrate(*args)
+
+    monkeypatch.setattr(simulation_module, "integrate_sorted", interrupt_at_38)
     sim = sf.Simulation(s.copy())
     with pytest.raises(KeyboardInterrupt):
-        sim.step(100, callback=stop)
+        sim.step(100)
+    monkeypatch.undo()
     assert sim.iteration == 37
     np.testing.assert_array_equal(sim.system.positions, ref.system.positions)
     np.testing.assert_array_equal(sim.system.normal_velocities, ref.system.normal_velocities)
     sim.step(5)  # and it goes on from there
     ref.step(5)
     np.testing.assert_array_equal(sim.system.normals, ref.system.normals)
+
+
+def test_callback_sees_the_system_up_to_date_and_may_edit_it():
+    s, _, _ = _jittered_mixed_sphere()
+    ref = sf.Simulation(s.copy())
+    ref.hooks.append(lambda sim: None)
+    seen = []
+
+    def look(done, total):
+        seen.append(done)
+        ref.step(done - ref.iteration)
+        np.testing.assert_array_equal(sim.system.positions, ref.system.positions)
+        if done == 20:  # an edit between reports takes effect from the next step
+            sim.system.remove(np.arange(10))
+            ref.system.remove(np.arange(10))
+
+    sim = sf.Simulation(s.copy())
+    sim.step(45, callback=look, every=10)
+    assert seen == [10, 20, 30, 40, 45]
+    assert sim.system.n == s.n - 10
+    np.testing.assert_array_equal(sim.system.velocities, ref.system.velocities)
+    with pytest.raises(sf.ValidationError):
+        sim.step(3, callback=look, every=0)
