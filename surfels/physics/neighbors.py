@@ -331,7 +331,7 @@ def _box(pos):
 
 def _validate(positions, sizes):
     """(positions (N,3), sizes (N,), lo, hi): contiguous float64 copies where needed and
-    the bounding box (None for no particles); bad input raises ValidationError."""
+    the bounding box corners (zeros for no particles); bad input raises ValidationError."""
     pos = np.ascontiguousarray(positions, dtype=np.float64)
     if pos.ndim != 2 or pos.shape[1] != 3:
         raise ValidationError(f"positions must have shape (N, 3), got {pos.shape}")

@@ -67,6 +67,9 @@ def test_degenerate_inputs():
     assert same.tolist() == [[0, 1], [0, 2], [1, 2]]
     with pytest.raises(sf.ValidationError):
         sf.neighbor_pairs(np.full((3, 3), np.nan))
+    for bad in (np.inf, -np.inf, np.nan):  # one bad coordinate among finite ones
+        with pytest.raises(sf.ValidationError, match="finite"):
+            sf.neighbor_pairs([[0.0, 0.0, 0.0], [1.0, bad, 0.0], [2.0, 0.0, 0.0]])
     with pytest.raises(sf.ValidationError):
         sf.neighbor_pairs(np.zeros((3, 2)))
     with pytest.raises(sf.ValidationError):
