@@ -393,9 +393,9 @@ def pair_force_buffers(positions, normals, sizes, oriented, perm, offsets, neigh
 def packed_force_buffers(packed, offsets, neighbors, coef, workspace: ForceWorkspace):
     """``pair_force_buffers`` for particles already packed in sorted slots ((N, 8) rows as
     ``_pack`` writes them)."""
-    bounds, lo, base, buffers = workspace.layout(offsets, neighbors)
-    ebuf = np.zeros(bounds.shape[0] - 1)
     with dynamic_chunks(1):
+        bounds, lo, base, buffers = workspace.layout(offsets, neighbors)
+        ebuf = np.zeros(bounds.shape[0] - 1)
         _accumulate(packed, offsets, neighbors, coef, bounds, lo, base, buffers.rows, ebuf)
     return float(ebuf.sum()), buffers
 

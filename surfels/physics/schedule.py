@@ -22,3 +22,9 @@ def dynamic_chunks(size: int):
         yield
     finally:
         numba.set_parallel_chunksize(before)
+
+
+def particle_chunk(n: int) -> int:
+    """Chunk size for a loop over n particles: about eight chunks per thread, and at
+    least 256 particles, below which taking a chunk costs more than it saves."""
+    return max(256, -(-int(n) // (8 * numba.get_num_threads())))

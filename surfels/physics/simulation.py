@@ -24,6 +24,7 @@ from .integrate import integrate, integrate_buffers, integrate_sorted
 from .neighbors import NeighborList, neighbor_pairs
 from .potentials import (ForceWorkspace, coefficients, packed_force_buffers,
                          pair_force_buffers, pair_forces)
+from .schedule import dynamic_chunks, particle_chunk
 from .sorted_state import SortedState
 
 Hook = Callable[["Simulation"], None]
@@ -202,18 +203,20 @@ class Simulation:
         coef = self._coefficients()
         moved2 = 0.0
         try:
-            for _ in range(n):
-                if nl.stale(moved2):
-                    old_slot = nl.slot
-                    state.positions_into(nl.perm, pos)
-                    nl.update(pos, sz)
-                    state.reorder(old_slot[nl.perm])
-                self.last_energy, buf = packed_force_buffers(state.pk, nl.offsets,
-                                                             nl.neighbors, coef, self._ws)
-                moved2 = integrate_sorted(state.pk, state.vk, state.act, buf.rows, buf.first,
-                                          buf.where, ext_f, ext_g, state.ref, p.damping, p.dt)
-                ext_f = ext_g = _NO_FORCE
-                self.iteration += 1
+            with dynamic_chunks(particle_chunk(s.n)):
+                for _ in range(n):
+                    if nl.stale(moved2):
+                        old_slot = nl.slot
+                        state.positions_into(nl.perm, pos)
+                        nl.update(pos, sz)
+                        state.reorder(old_slot[nl.perm])
+                    self.last_energy, buf = packed_force_buffers(state.pk, nl.offsets,
+                                                                 nl.neighbors, coef, self._ws)
+                    moved2 = integrate_sorted(state.pk, state.vk, state.act, buf.rows,
+                                              buf.first, buf.where, ext_f, ext_g, state.ref,
+                                              p.damping, p.dt)
+                    ext_f = ext_g = _NO_FORCE
+                    self.iteration += 1
         finally:
             state.write_back(s, u, nl.perm)
 
