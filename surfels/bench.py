@@ -42,7 +42,7 @@ def neighbor_build_vs_ckdtree(system, cutoff: float = 3.0) -> dict:
     return {"ours_s": ours, "ckdtree_s": ref, "speedup": ref / ours}
 
 
-def step_rate(system, steps: int, presettle: int = 0, repeat: int = 3) -> dict:
+def step_rate(system, steps: int, presettle: int = 0, repeat: int = 5) -> dict:
     """Steps/s and unique pairs/s of full Simulation steps (forces + integration + lists).
 
     The sphere settles freely while it is timed, so the neighbor list is rebuilt as often
@@ -93,7 +93,7 @@ def run_physics_benchmark(sizes, steps: int, threads) -> list[dict]:
             numba.set_num_threads(min(th, max_threads))
             nb = neighbor_build_vs_ckdtree(system)
             k = steps if n <= 200_000 else max(3, steps // 5)
-            sr = step_rate(system, k, repeat=3 if n <= 200_000 else 1)
+            sr = step_rate(system, k, repeat=5 if n <= 200_000 else 1)
             settled = (step_rate(system, 2 * k, presettle=300, repeat=1)["steps_per_s"]
                        if n <= 200_000 else float("nan"))
             row = {"n": system.n, "threads": th, **sr, "settled_steps_per_s": settled, **nb}
