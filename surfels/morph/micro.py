@@ -419,9 +419,10 @@ def births(src_pos, src_nrm, src_size, pair_of, n_pairs, dst, dst_pair, src_swee
                               "destination particle")
     return _birth_kernel(src_pos, src_nrm, src_size, s_head, s_next, soff, snbr, woff, wnbr,
                          dst.positions, dst.normals, dst.sizes, d_head, d_next, doff, dnbr,
-                         dst_pair, src_sweep, dsw, np.ascontiguousarray(may_grow, dtype=np.bool_), int(params.wedges), float(params.birth_search_rad),
-                         float(params.birth_sigma_max), float(params.birth_clearance_r), float(params.birth_link_r), int(params.birth_min_links),
-                         int(max_births))
+                         dst_pair, src_sweep, dsw, np.ascontiguousarray(may_grow, dtype=np.bool_),
+                         int(params.wedges), float(params.birth_search_rad),
+                         float(params.birth_sigma_max), float(params.birth_clearance_r),
+                         float(params.birth_link_r), int(params.birth_min_links), int(max_births))
 
 
 __all__ = ["morph_forces", "update_sweeps", "births", "deaths", "set_means", "linked_sets", "R11"]

@@ -456,6 +456,12 @@ class NeighborList:
         if (positions.shape == self.reference.shape and np.array_equal(sizes, self._sizes)
                 and not self.stale(_max_disp2(positions, self.reference))):
             return False
+        self.rebuild(positions, sizes)
+        return True
+
+    def rebuild(self, positions: np.ndarray, sizes: np.ndarray) -> None:
+        """Build the list from these positions now (for a caller that has checked
+        ``stale`` itself)."""
         self.perm, self.offsets, self.neighbors = sorted_half_list(
             positions, sizes, self.cutoff, self.skin, workspace=self._workspace)
         self.slot = np.empty_like(self.perm)
@@ -463,7 +469,6 @@ class NeighborList:
         self.reference = positions.copy()
         self._sizes = sizes.copy()
         self.builds += 1
-        return True
 
 
 @njit(cache=True)

@@ -328,7 +328,7 @@ class ForceWorkspace:
     def __init__(self):
         self.packed = np.empty((0, 8))
         self._rows = np.empty((0, 8))
-        self._layout_key = None
+        self._layout_for = (None, None, 0)  # (offsets, neighbors, threads) of _layout
 
     def pack_buffer(self, n: int) -> np.ndarray:
         """An (n, 8) array for ``_pack``."""
@@ -339,8 +339,8 @@ class ForceWorkspace:
     def layout(self, offsets: np.ndarray, neighbors: np.ndarray):
         """(bounds, lo, base, ForceBuffers) for this list and the current thread count."""
         threads = numba.get_num_threads()
-        key = (id(offsets), id(neighbors), offsets.shape[0], neighbors.shape[0], threads)
-        if key != self._layout_key:
+        was_offsets, was_neighbors, was_threads = self._layout_for
+        if not (offsets is was_offsets and neighbors is was_neighbors and threads == was_threads):
             n = offsets.shape[0] - 1
             # several chunks per thread let a thread that finishes early take more work;
             # a neighbor list whose neighbors lie far apart in slot order (the hashed
@@ -354,8 +354,7 @@ class ForceWorkspace:
             if self._rows.shape[0] < base[-1]:
                 self._rows = np.empty((int(base[-1] * 1.25) + 8, 8))
             self._layout = (bounds, lo, base, ForceBuffers(self._rows, first, where))
-            self._layout_key = key
-            self._offsets, self._neighbors = offsets, neighbors  # keep the ids valid
+            self._layout_for = (offsets, neighbors, threads)
         return self._layout
 
 

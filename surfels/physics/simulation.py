@@ -208,7 +208,7 @@ class Simulation:
                     if nl.stale(moved2):
                         old_slot = nl.slot
                         state.positions_into(nl.perm, pos)
-                        nl.update(pos, sz)
+                        nl.rebuild(pos, sz)
                         state.reorder(old_slot[nl.perm])
                     self.last_energy, buf = packed_force_buffers(state.pk, nl.offsets,
                                                                  nl.neighbors, coef, self._ws)
