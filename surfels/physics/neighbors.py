@@ -14,6 +14,24 @@ search runs over that reordered copy, so the particles of one cell sit together 
 memory. The hash (thesis EQ 34 uses Knuth's multiplicative hash on 3x + 113y + 2311z;
 we mix the three cell coordinates with large primes) only chooses a bucket; cells are
 compared exactly, so collisions cost time, never correctness.
+
+Limits (checked before any cell is computed, so no input can overflow the grid, hang the
+scan or exhaust memory; each refusal is a ValidationError naming the particle):
+
+- sizes within a ratio of ``MAX_SIZE_RATIO`` (10^4) of each other. Beyond a ratio of
+  ``_CLASS_RATIO`` (8) one grid would make every small particle scan a stencil as wide
+  as the largest reach (a size-10^4 particle among 170 cost 17 s), so the particles are
+  split into size classes (a factor ``_CLASS_FACTOR`` = 4 each), each with its own grid:
+  pairs within a class come from the class's half stencil, pairs across classes from
+  the smaller particle querying the larger class's grid (at most 7 x 7 x 7 cells). The
+  work is then O(N x classes) for any ratio up to the limit.
+- coordinates within 2^50 cells of the origin (about 10^15 times the smallest size): a
+  cell index is an int64 and must not overflow.
+- at most ``max(PAIRS_PER_PARTICLE * N, MIN_PAIR_LIMIT)`` listed pairs (1024 per
+  particle, or 2 x 10^7) and eight times that many candidates (the particles of the
+  cells a stencil covers, counted from the cell table before any is read): a pile of
+  coincident particles or a huge particle overlapping many small ones would otherwise
+  need time and memory quadratic in N. A settled surface lists about 16 per particle.
 """
 
 from __future__ import annotations
@@ -25,6 +43,14 @@ from ..errors import ValidationError
 from ..system import R11
 
 _SUBDIV = 1  # dense cells per smallest interaction range (2: half-size cells scan less volume)
+MAX_SIZE_RATIO = 1e4
+"""Largest ratio of particle sizes a neighbor list accepts."""
+PAIRS_PER_PARTICLE = 1024
+MIN_PAIR_LIMIT = 20_000_000
+"""A list may hold max(PAIRS_PER_PARTICLE * N, MIN_PAIR_LIMIT) pairs."""
+_CLASS_RATIO = 8.0   # size ratio above which the particles go into size classes
+_CLASS_FACTOR = 4.0  # size ratio spanned by one class
+_MAX_CELLS = 2.0 ** 50  # largest |coordinate| / cell edge (cell indices are int64)
 _PRIME_X = np.int64(73856093)
 _PRIME_Y = np.int64(19349663)
 _PRIME_Z = np.int64(83492791)
@@ -156,23 +182,221 @@ def _scan(i, pos, reach, cells, start, h, mask, rmax, out, write):
 
 
 @njit(cache=True, parallel=True)
-def _sorted_csr(pos, reach, h, nbuckets):
-    n = pos.shape[0]
-    perm, spos, sreach, cells, start = _sort_by_cell(pos, reach, h, nbuckets)
-    mask = np.int64(nbuckets - 1)
-    rmax = 0.0
-    for i in range(n):
-        rmax = max(rmax, sreach[i])
-    counts = np.zeros(n + 1, dtype=np.int64)
+def _bucket_bound(qpos, qreach, start, h, mask, rmax, lo, hi, half):
+    """(Nq,) an upper bound of the candidates each query point (qpos (3,Nq)) meets in a
+    grid: the sizes of the buckets its stencil touches (half: the half stencil of a grid
+    point; else the full stencil, skipped beyond the grid's box lo..hi), without reading
+    their members."""
+    nq = qpos.shape[1]
+    bound = np.zeros(nq, dtype=np.int64)
+    for i in prange(nq):
+        far = qreach[i] + rmax
+        if not half and (qpos[0, i] < lo[0] - far or qpos[0, i] > hi[0] + far
+                         or qpos[1, i] < lo[1] - far or qpos[1, i] > hi[1] + far
+                         or qpos[2, i] < lo[2] - far or qpos[2, i] > hi[2] + far):
+            continue
+        span = np.int64(np.ceil(far / h))
+        cx = np.int64(np.floor(qpos[0, i] / h))
+        cy = np.int64(np.floor(qpos[1, i] / h))
+        cz = np.int64(np.floor(qpos[2, i] / h))
+        total = 0
+        for dx in range(0 if half else -span, span + 1):
+            ylo = -span if (dx > 0 or not half) else 0
+            for dy in range(ylo, span + 1):
+                zlo = -span if (dx > 0 or dy > 0 or not half) else 0
+                for dz in range(zlo, span + 1):
+                    b = _bucket(cx + dx, cy + dy, cz + dz, mask)
+                    total += start[b + 1] - start[b]
+        bound[i] = total
+    return bound
+
+
+@njit(cache=True, parallel=True)
+def _half_counts(spos, sreach, cells, start, h, mask, rmax):
+    """(N,) how many neighbors each sorted slot lists in its half stencil."""
+    n = spos.shape[1]
+    counts = np.zeros(n, dtype=np.int64)
     dummy = np.empty(1, dtype=np.int64)
     for i in prange(n):
-        counts[i + 1] = _scan(i, spos, sreach, cells, start, h, mask, rmax, dummy, False)
-    for i in range(n):
-        counts[i + 1] += counts[i]
-    nbr = np.empty(counts[n], dtype=np.int32)
-    for i in prange(n):
-        _scan(i, spos, sreach, cells, start, h, mask, rmax, nbr[counts[i]:counts[i + 1]], True)
-    return perm, counts, nbr
+        counts[i] = _scan(i, spos, sreach, cells, start, h, mask, rmax, dummy, False)
+    return counts
+
+
+@njit(cache=True, parallel=True)
+def _half_write(spos, sreach, cells, start, h, mask, rmax, nbr, at, offset):
+    """Write the half-stencil neighbors of slot i at nbr[at[i]:], as slot + offset."""
+    for i in prange(spos.shape[1]):
+        a = at[i]
+        k = _scan(i, spos, sreach, cells, start, h, mask, rmax, nbr[a:], True)
+        for t in range(a, a + k):
+            nbr[t] += offset
+
+
+def _grid(pos, reach):
+    """A hashed cell grid over pos (N,3) with cell edge twice the smallest reach.
+
+    Returns:
+        dict: perm (local slot -> row of pos), spos (3,N), sreach, cells, start, h,
+        mask, rmax, lo, hi (bounding box).
+    """
+    n = pos.shape[0]
+    h = 2.0 * float(reach.min())
+    nbuckets = 1 << max(4, int(np.ceil(np.log2(2 * n))))
+    perm, spos, sreach, cells, start = _sort_by_cell(pos, reach, h, nbuckets)
+    return dict(perm=perm, spos=spos, sreach=sreach, cells=cells, start=start, h=h,
+                mask=np.int64(nbuckets - 1), rmax=float(sreach.max()),
+                lo=spos.min(axis=1), hi=spos.max(axis=1))
+
+
+def _crowded(pos, candidates: int, limit: int, h: float):
+    """Raise the error of a list that would need more than ``limit`` candidate pairs,
+    naming the fullest cell of edge h."""
+    _, first, count = np.unique(np.floor(pos / h), axis=0, return_index=True,
+                                return_counts=True)
+    k = int(np.argmax(count))
+    i = int(first[k])
+    p = pos[i]
+    raise ValidationError(
+        f"the neighbor list would need {candidates:,} candidate pairs, more than {limit:,}: "
+        f"particles are crowded far beyond a surface's density ({int(count[k])} lie within "
+        f"{h:.3g} of each other around particle {i} at ({p[0]:.6g}, {p[1]:.6g}, {p[2]:.6g}); "
+        "spread them out)")
+
+
+def _check_bound(pos, bound, limit, h):
+    total = int(bound.sum())
+    if total > 8 * limit:
+        _crowded(pos, total, 8 * limit, h)
+
+
+def _sorted_csr(pos, reach, limit):
+    """The hashed path: (perm, offsets, neighbors) of one grid over every particle."""
+    g = _grid(pos, reach)
+    _check_bound(pos, _bucket_bound(g["spos"], g["sreach"], g["start"], g["h"], g["mask"],
+                                    g["rmax"], g["lo"], g["hi"], True), limit, g["h"])
+    counts = _half_counts(g["spos"], g["sreach"], g["cells"], g["start"], g["h"], g["mask"],
+                          g["rmax"])
+    offsets = np.zeros(counts.size + 1, dtype=np.int64)
+    np.cumsum(counts, out=offsets[1:])
+    _check_pairs(offsets[-1], counts, g["perm"], limit)
+    nbr = np.empty(offsets[-1], dtype=np.int32)
+    _half_write(g["spos"], g["sreach"], g["cells"], g["start"], g["h"], g["mask"], g["rmax"],
+                nbr, offsets[:-1], 0)
+    return g["perm"], offsets, nbr
+
+
+def _check_pairs(total, counts, perm, limit):
+    if total > limit:
+        worst = int(np.argmax(counts))
+        raise ValidationError(
+            f"the neighbor list would hold {int(total):,} pairs, more than the limit of "
+            f"{int(limit):,} (particle {int(perm[worst])} alone lists {int(counts[worst]):,}): "
+            "particles are piled up, or a huge particle overlaps many small ones")
+
+
+# ------------------------------------------------------------- size classes
+@njit(cache=True)
+def _scan_full(xi, yi, zi, ri, pos, reach, cells, start, h, mask, rmax, out, base, write):
+    """Count (or write from out[base], as slots) the particles of a grid within
+    ri + reach[j] of the point (xi, yi, zi): the full stencil."""
+    span = np.int64(np.ceil((ri + rmax) / h))
+    cx = np.int64(np.floor(xi / h))
+    cy = np.int64(np.floor(yi / h))
+    cz = np.int64(np.floor(zi / h))
+    count = 0
+    for qx in range(cx - span, cx + span + 1):
+        for qy in range(cy - span, cy + span + 1):
+            for qz in range(cz - span, cz + span + 1):
+                b = _bucket(qx, qy, qz, mask)
+                for j in range(start[b], start[b + 1]):
+                    if cells[j, 0] != qx or cells[j, 1] != qy or cells[j, 2] != qz:
+                        continue
+                    ex = pos[0, j] - xi
+                    ey = pos[1, j] - yi
+                    ez = pos[2, j] - zi
+                    lim = ri + reach[j]
+                    if ex * ex + ey * ey + ez * ez < lim * lim:
+                        if write:
+                            out[base + count] = j
+                        count += 1
+    return count
+
+
+@njit(cache=True, parallel=True)
+def _cross(qpos, qreach, pos, reach, cells, start, h, mask, rmax, lo, hi, out, at, offset,
+           write):
+    """Per query slot i (qpos (3,Nq)): the particles of another class's grid within
+    reach; counts (Nq,), and with ``write`` the slots + offset at out[at[i]:]."""
+    nq = qpos.shape[1]
+    counts = np.zeros(nq, dtype=np.int64)
+    for i in prange(nq):
+        xi, yi, zi, ri = qpos[0, i], qpos[1, i], qpos[2, i], qreach[i]
+        far = ri + rmax
+        if (xi < lo[0] - far or xi > hi[0] + far or yi < lo[1] - far or yi > hi[1] + far
+                or zi < lo[2] - far or zi > hi[2] + far):
+            continue
+        base = at[i] if write else 0
+        k = _scan_full(xi, yi, zi, ri, pos, reach, cells, start, h, mask, rmax, out, base,
+                       write)
+        if write:
+            for t in range(base, base + k):
+                out[t] += offset
+        counts[i] = k
+    return counts
+
+
+def _classed_csr(pos, sz, reach, limit):
+    """(perm, offsets, neighbors) for sizes spanning more than ``_CLASS_RATIO``: one
+    hashed grid per size class; a pair across classes is listed by the smaller particle."""
+    n = pos.shape[0]
+    level = np.floor(np.log(sz / sz.min()) / np.log(_CLASS_FACTOR) + 1e-9).astype(np.int64)
+    grids, offset = [], 0
+    for c in np.unique(level):
+        idx = np.flatnonzero(level == c)
+        g = _grid(pos[idx], reach[idx])
+        g["perm"] = idx[g["perm"]]
+        g["offset"] = offset
+        offset += idx.size
+        grids.append(g)
+    dummy = np.empty(1, dtype=np.int32)
+    none = np.zeros(1, dtype=np.int64)
+    bound = 0
+    for a, q in enumerate(grids):
+        for t in grids[a:]:
+            bound += int(_bucket_bound(q["spos"], q["sreach"], t["start"], t["h"], t["mask"],
+                                       t["rmax"], t["lo"], t["hi"], t is q).sum())
+    if bound > 8 * limit:
+        _crowded(pos, bound, 8 * limit, grids[0]["h"])
+    parts = []  # (query class, target class, counts)
+    for a, q in enumerate(grids):
+        parts.append((a, a, _half_counts(q["spos"], q["sreach"], q["cells"], q["start"], q["h"],
+                                         q["mask"], q["rmax"])))
+        for b in range(a + 1, len(grids)):
+            t = grids[b]
+            parts.append((a, b, _cross(q["spos"], q["sreach"], t["spos"], t["sreach"], t["cells"],
+                                       t["start"], t["h"], t["mask"], t["rmax"], t["lo"], t["hi"],
+                                       dummy, none, 0, False)))
+    counts = np.zeros(n, dtype=np.int64)
+    for a, _, k in parts:
+        o = grids[a]["offset"]
+        counts[o:o + k.size] += k
+    offsets = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(counts, out=offsets[1:])
+    perm = np.concatenate([g["perm"] for g in grids])
+    _check_pairs(offsets[-1], counts, perm, limit)
+    nbr = np.empty(offsets[-1], dtype=np.int32)
+    fill = offsets[:-1].copy()
+    for a, b, k in parts:
+        q, t = grids[a], grids[b]
+        at = fill[q["offset"]:q["offset"] + k.size]
+        if a == b:
+            _half_write(q["spos"], q["sreach"], q["cells"], q["start"], q["h"], q["mask"],
+                        q["rmax"], nbr, at, q["offset"])
+        else:
+            _cross(q["spos"], q["sreach"], t["spos"], t["sreach"], t["cells"], t["start"], t["h"],
+                   t["mask"], t["rmax"], t["lo"], t["hi"], nbr, at, t["offset"], True)
+        at += k
+    return perm, offsets, nbr
 
 
 # ---------------------------------------------------------------- dense grid path
@@ -254,10 +478,12 @@ def _dense_visit(i, px, py, pz, sreach, scell, start, nx, ny, nz, h, rmax, out, 
 
 
 @njit(cache=True, parallel=True)
-def _dense_csr(pos, reach, h, lo, nx, ny, nz, scratch):
-    """(perm, offsets, neighbors int32, scratch): scratch holds the candidates while they
-    are filtered; it is reused when big enough (a fresh one of ~3x the pairs would cost
-    page faults at every rebuild), else replaced by a bigger one, which is returned."""
+def _dense_csr(pos, reach, h, lo, nx, ny, nz, scratch, candidate_limit):
+    """(perm, offsets, neighbors int32, scratch, status): scratch holds the candidates
+    while they are filtered; it is reused when big enough (a fresh one of ~3x the pairs
+    would cost page faults at every rebuild), else replaced by a bigger one, which is
+    returned. status is 0, or (nothing listed) the candidate count when it exceeds
+    candidate_limit."""
     n = pos.shape[0]
     perm, spos, sreach, scell, start = _dense_sort(pos, reach, h, lo, nx, ny, nz)
     px, py, pz = spos[0], spos[1], spos[2]
@@ -269,6 +495,8 @@ def _dense_csr(pos, reach, h, lo, nx, ny, nz, scratch):
         bound[i + 1] = _dense_count(i, sreach, scell, start, nx, ny, nz, h, rmax)
     for i in range(n):
         bound[i + 1] += bound[i]
+    if bound[n] > candidate_limit:
+        return perm, start[:1], np.zeros(0, dtype=np.int32), scratch, bound[n]
     tmp = scratch if scratch.shape[0] >= bound[n] else np.empty(bound[n] + bound[n] // 8, np.int32)
     counts = np.zeros(n + 1, dtype=np.int64)
     for i in prange(n):
@@ -281,7 +509,7 @@ def _dense_csr(pos, reach, h, lo, nx, ny, nz, scratch):
         k = counts[i + 1] - counts[i]
         for t in range(k):
             nbr[counts[i] + t] = tmp[bound[i] + t]
-    return perm, counts, nbr, tmp
+    return perm, counts, nbr, tmp, 0
 
 
 @njit(cache=True)
@@ -345,7 +573,23 @@ def _validate(positions, sizes):
         raise ValidationError("positions and sizes must be finite")
     if np.any(sz <= 0):
         raise ValidationError("sizes must be > 0")
+    if sz.size and sz.max() > MAX_SIZE_RATIO * sz.min():
+        a, b = int(np.argmin(sz)), int(np.argmax(sz))
+        raise ValidationError(f"particle sizes span {sz[a]:.3g} (particle {a}) to {sz[b]:.3g} "
+                              f"(particle {b}), a ratio of {sz[b] / sz[a]:.3g}; at most "
+                              f"{MAX_SIZE_RATIO:g} is supported")
     return pos, sz, lo, hi
+
+
+def _check_extent(pos, lo, hi, h):
+    """Refuse coordinates whose cell index floor(x / h) could overflow an int64."""
+    far = max(float(np.max(np.abs(lo))), float(np.max(np.abs(hi))))
+    if far > _MAX_CELLS * h:
+        i = int(np.argmax(np.max(np.abs(pos), axis=1)))
+        p = pos[i]
+        raise ValidationError(f"particle {i} at ({p[0]:.6g}, {p[1]:.6g}, {p[2]:.6g}) is too far "
+                              f"from the origin for particles this small: coordinates must stay "
+                              f"within {_MAX_CELLS * h:.3g} (2^50 neighbor cells)")
 
 
 def sorted_half_list(positions, sizes, cutoff: float, skin: float = 0.0,
@@ -354,7 +598,7 @@ def sorted_half_list(positions, sizes, cutoff: float, skin: float = 0.0,
 
     Args:
         positions: (N, 3) centers.
-        sizes: (N,) sizes.
+        sizes: (N,) sizes (within a ratio of ``MAX_SIZE_RATIO``).
         cutoff: neighbors within cutoff * r(s_a, s_b) ...
         skin: ... plus this absolute distance.
         force_hash: use the hashed cells even where a dense grid would fit (tests).
@@ -365,6 +609,11 @@ def sorted_half_list(positions, sizes, cutoff: float, skin: float = 0.0,
         (perm (N,) int64, offsets (N+1,) int64, neighbors (M,) int32): sorted slot t holds
         particle perm[t]; the neighbors of slot t are the slots
         ``neighbors[offsets[t]:offsets[t+1]]`` (each pair once).
+
+    Raises:
+        ValidationError: non-finite input, sizes beyond the ratio limit, coordinates beyond
+            the grid, a pile of more than ``CELL_LIMIT`` particles in one cell, or more
+            pairs than the pair limit (see the module docstring).
     """
     pos, sz, lo, hi = _validate(positions, sizes)
     n = pos.shape[0]
@@ -376,15 +625,22 @@ def sorted_half_list(positions, sizes, cutoff: float, skin: float = 0.0,
         return np.zeros(0, dtype=np.int64), np.zeros(1, dtype=np.int64), np.zeros(0, dtype=np.int32)
     reach = 0.5 * (cutoff * R11 * sz + skin)
     h = 2.0 * reach.min() / _SUBDIV
-    dims = np.floor((hi - lo) / h).astype(np.int64) + 1
-    if not force_hash and float(np.prod(dims.astype(np.float64))) <= max(8.0 * _SUBDIV ** 3 * n, 65536.0):
+    _check_extent(pos, lo, hi, h)
+    limit = max(PAIRS_PER_PARTICLE * n, MIN_PAIR_LIMIT)
+    if sz.max() > _CLASS_RATIO * sz.min():
+        return _classed_csr(pos, sz, reach, limit)
+    cells = np.floor((hi - lo) / h) + 1.0  # float: a far outlier must not overflow
+    if not force_hash and float(np.prod(cells)) <= max(8.0 * _SUBDIV ** 3 * n, 65536.0):
+        dims = cells.astype(np.int64)
         ws = {} if workspace is None else workspace
         scratch = ws.get("scratch", np.zeros(0, dtype=np.int32))
-        perm, offsets, nbr, ws["scratch"] = _dense_csr(pos, reach, h, lo, int(dims[0]),
-                                                       int(dims[1]), int(dims[2]), scratch)
+        perm, offsets, nbr, ws["scratch"], status = _dense_csr(
+            pos, reach, h, lo, int(dims[0]), int(dims[1]), int(dims[2]), scratch, 8 * limit)
+        if status:
+            _crowded(pos, int(status), 8 * limit, h)
+        _check_pairs(offsets[-1], np.diff(offsets), perm, limit)
         return perm, offsets, nbr
-    nbuckets = 1 << max(4, int(np.ceil(np.log2(2 * n))))
-    return _sorted_csr(pos, reach, 2.0 * reach.min(), nbuckets)
+    return _sorted_csr(pos, reach, limit)
 
 
 def half_list(positions, sizes, cutoff: float, skin: float = 0.0):

@@ -98,3 +98,74 @@ def test_dense_grid_and_hashed_cells_agree(seed):
     j = perm[nbr]
     got = set(zip(np.minimum(i, j).tolist(), np.maximum(i, j).tolist()))
     assert got == brute_force(compact, sizes[:200], 2.5, 0.3)
+
+
+# ---------------------------------------------------------------- hardening (issue 21)
+def _sorted_pairs(pos, sizes, cutoff, skin=0.0, **kw):
+    from surfels.physics.neighbors import sorted_half_list
+
+    perm, off, nbr = sorted_half_list(pos, sizes, cutoff, skin, **kw)
+    i = perm[np.repeat(np.arange(len(perm)), np.diff(off))]
+    j = perm[nbr]
+    pairs = list(zip(np.minimum(i, j).tolist(), np.maximum(i, j).tolist()))
+    assert len(pairs) == len(set(pairs))  # each pair once
+    return set(pairs)
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_size_classes_equal_brute_force(seed):
+    # ratios beyond 8 go through one grid per size class; up to the 1e4 limit
+    rng = np.random.default_rng(seed)
+    n = 300
+    ratio = [20.0, 300.0, 1e4][seed % 3]
+    sizes = np.exp(rng.uniform(0, np.log(ratio), n))
+    sizes[:2] = [1.0, ratio]
+    pos = rng.uniform(-1, 1, (n, 3)) * rng.uniform(5, 60) * sizes[:, None] ** 0.5
+    assert _sorted_pairs(pos, sizes, 2.5, 0.4) == brute_force(pos, sizes, 2.5, 0.4)
+
+
+@pytest.mark.timeout(120)
+def test_one_huge_particle_among_small_ones_is_listed_in_bounded_work():
+    # issue 21: one size-1e4 particle among 170 cost 17 s per build; sizes 1 and 1e4 now
+    # go through size classes whose stencils are a few cells wide
+    s = sf.plane(13, 13)
+    pos = np.concatenate([s.positions, [[0.0, 0.0, 3.0]]])
+    sizes = np.concatenate([s.sizes, [1e4]])
+    pairs = _sorted_pairs(pos, sizes, 3.0)
+    assert pairs == brute_force(pos, sizes, 3.0)
+    assert sum(1 for a, b in pairs if b == len(pos) - 1) == s.n  # it reaches every one
+
+
+def test_size_ratio_beyond_the_limit_names_the_particles():
+    from surfels.physics.neighbors import MAX_SIZE_RATIO
+
+    with pytest.raises(sf.ValidationError, match=r"particle 0\).*particle 1\).*10000"):
+        sf.neighbor_pairs(np.zeros((2, 3)) + [[0, 0, 0], [5, 0, 0]], [1.0, 1e5])
+    rng = np.random.default_rng(3)  # issue 21: 300 particles sized 1e-3 .. 1e3
+    with pytest.raises(sf.ValidationError, match="ratio"):
+        sf.neighbor_pairs(rng.uniform(-50, 50, (300, 3)), np.geomspace(1e-3, 1e3, 300))
+    assert len(sf.neighbor_pairs([[0, 0, 0], [1, 0, 0]], [1.0, MAX_SIZE_RATIO])) == 1
+
+
+def test_far_outlier_is_refused_or_costs_nothing():
+    # issue 21: positions[0] = 1e20 overflowed the int64 grid size (segfault)
+    p = sf.sphere(4).positions.copy()
+    p[0] = [1e20, 0, 0]
+    with pytest.raises(sf.ValidationError, match=r"particle 0 at \(1e\+20, 0, 0\) is too far"):
+        sf.neighbor_pairs(p)
+    with pytest.raises(sf.ValidationError):
+        sf.neighbor_pairs([[1e308, 0, 0], [0, 0, 0]], [1.0, 1.0])
+    p[0] = [1e11, 0, 0]  # far but inside the grid: the hashed cells take it
+    assert brute_force(p, np.ones(len(p)), 3.0) == set(map(tuple, sf.neighbor_pairs(p).tolist()))
+    tiny = sf.sphere(4).positions * 1e-38  # sizes 1e-38: 'negative dimensions' before
+    assert len(sf.neighbor_pairs(tiny, 1e-38)) == len(sf.neighbor_pairs(tiny * 1e38))
+
+
+@pytest.mark.parametrize("offset", [0.0, 1e6])  # dense grid, then hashed cells
+def test_piles_are_listed_or_refused_by_their_size(offset):
+    pile = np.zeros((50, 3))
+    assert len(sf.neighbor_pairs(pile)) == 50 * 49 // 2
+    big = np.zeros((100_000, 3))
+    big[0] = [offset, 0, 0]
+    with pytest.raises(sf.ValidationError, match="candidate pairs.*lie within"):
+        sf.neighbor_pairs(big)
