@@ -22,6 +22,13 @@ sphere and cylinder. c_P = 2, c_N = 0.2, c_C = 4 kept the sphere's radial spread
 The orientation potentials (EQ 8–10) use the size-normalised drop-off
 psi(r) = exp(-(r/k)^2 / (2 sigma^2)) (EQ 11, 33).
 
+Every field is checked against ``RANGES`` (dt in (0, 0.1], weights in [0, 1e4], sigma in
+[0.05, 20], cutoff in [1.2, 10], ...) and two stability limits measured on settling
+spheres and tori (600 steps): dt^2 x c_lj x lj_depth <= 0.025 (c_lj 10 at dt 0.05 is
+stable, 15 collapses the sphere, 20 blows it up; at c_lj 1 a torus flings particles off
+at dt 0.15 and a sphere at 0.2) and dt^2 x (c_p + c_n + c_c) <= 0.5 (c_c 200 at dt 0.05
+is stable, 400 is not). An error names the field, its value and the allowed range.
+
 | field        | default | meaning                                              | thesis      |
 |--------------|---------|------------------------------------------------------|-------------|
 | lj_n, lj_m   | 12, 6   | LJ repulsive / attractive exponents                  | EQ 25       |
@@ -45,6 +52,21 @@ import math
 from dataclasses import asdict, dataclass, fields, replace
 
 from .errors import ValidationError
+
+
+RANGES: dict[str, tuple[float, bool, float]] = {
+    # name: (low, low excluded, high): where the physics and the kernels are sound
+    "lj_n": (0.0, True, 64.0), "lj_m": (0.0, True, 32.0), "lj_depth": (0.0, True, 1e4),
+    "c_lj": (0.0, False, 1e4), "c_p": (0.0, False, 1e4), "c_n": (0.0, False, 1e4),
+    "c_c": (0.0, False, 1e4), "sigma": (0.05, False, 20.0), "damping": (0.0, False, 1e4),
+    "dt": (0.0, True, 0.1), "force_cap": (0.0, True, 1e12), "cutoff": (1.2, False, 10.0),
+    "skin": (0.0, False, 10.0), "heat_radius": (0.0, False, 100.0),
+}
+"""Allowed range of every field: (low, whether low itself is excluded, high included)."""
+LJ_STABILITY = 0.025
+"""Largest dt^2 x c_lj x lj_depth: beyond, the LJ stiffness makes the step unstable."""
+ORIENTATION_STABILITY = 0.5
+"""Largest dt^2 x (c_p + c_n + c_c): beyond, the orientation stiffness does."""
 
 
 @dataclass(frozen=True)
@@ -85,18 +107,26 @@ class Params:
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValidationError(f"Params.{f.name} must be a finite number, got {v!r}")
-        for name in ("lj_depth", "sigma", "dt", "force_cap", "cutoff", "lj_m"):
-            if getattr(self, name) <= 0:
-                raise ValidationError(f"Params.{name} must be > 0, got {getattr(self, name)}")
-        for name in ("c_lj", "c_p", "c_n", "c_c", "damping", "skin", "heat_radius"):
-            if getattr(self, name) < 0:
-                raise ValidationError(f"Params.{name} must be >= 0, got {getattr(self, name)}")
+        for name, (lo, lo_open, hi) in RANGES.items():
+            v = getattr(self, name)
+            if (v <= lo if lo_open else v < lo) or v > hi:
+                raise ValidationError(f"Params.{name} = {v:g} is out of range: allowed "
+                                      f"{'(' if lo_open else '['}{lo:g}, {hi:g}]")
         if self.lj_n <= self.lj_m:
-            raise ValidationError(f"Params.lj_n ({self.lj_n}) must exceed lj_m ({self.lj_m})")
-        if self.dt > 1.0:
-            raise ValidationError(f"Params.dt = {self.dt} is unstable; use a step <= 1")
-        if self.cutoff < 1.2:
-            raise ValidationError(f"Params.cutoff = {self.cutoff} would cut the LJ well; use >= 1.2")
+            raise ValidationError(f"Params.lj_n ({self.lj_n:g}) must exceed lj_m ({self.lj_m:g})")
+        stiff = self.dt ** 2 * self.c_lj * self.lj_depth
+        if stiff > LJ_STABILITY * (1 + 1e-9):
+            raise ValidationError(
+                f"Params: dt^2 x c_lj x lj_depth = {stiff:.3g} exceeds {LJ_STABILITY:g}, where the "
+                f"integration blows up (dt = {self.dt:g}, c_lj = {self.c_lj:g}, lj_depth = "
+                f"{self.lj_depth:g}); use dt <= {math.sqrt(LJ_STABILITY / (self.c_lj * self.lj_depth)):.3g}")
+        stiff = self.dt ** 2 * (self.c_p + self.c_n + self.c_c)
+        if stiff > ORIENTATION_STABILITY * (1 + 1e-9):
+            raise ValidationError(
+                f"Params: dt^2 x (c_p + c_n + c_c) = {stiff:.3g} exceeds {ORIENTATION_STABILITY:g}, "
+                f"where the integration blows up (dt = {self.dt:g}); use dt <= "
+                f"{math.sqrt(ORIENTATION_STABILITY / (self.c_p + self.c_n + self.c_c)):.3g} or "
+                "smaller weights")
 
     @property
     def r11(self) -> float:

@@ -4,6 +4,21 @@ Each step: hooks run (they may add external forces or edit the particle set), th
 neighbor list is refreshed if some particle moved more than skin/2, pair forces are
 summed, and the damped symplectic Euler step moves the active particles.
 
+Blow-ups: ``Params`` refuses a dt or weights beyond the measured stability limits, so a
+valid system stays finite; should a step still make a value non-finite (an energy, a
+position, a velocity, a normal), the run stops with a ``BlowUpError`` naming the step, the
+particle and the likely cause (dt, a weight, an external force). The system is left at
+its last finite state: the runs of steps on the sorted copy replay from their start up
+to the step before (deterministic, so bit for bit); the per-step path restores the
+positions and normals saved before the step and stops every particle. The sorted runs
+check two scalars per step (the energy and the largest displacement, computed anyway)
+and the state once per run. The size of a step is not a test: a pile of 1000 coincident
+particles pushes itself apart with steps of 34 sizes, as fast as a blow-up at dt = 1.
+
+Coincident particles (exactly equal positions) feel no force from each other, so they
+would never separate: each time the particle set changes, every particle that repeats an
+earlier one's position is moved by 1e-6 x its size in a direction drawn from a fixed seed.
+
 Units: the physics runs in units where the smallest particle has size 1 (thesis §7.0,
 step 3: "we scale all particles such that the smallest particle has size 1.0 ... thus
 the discrete time step ... can remain the same"). A system of size-0.5 particles
@@ -13,11 +28,13 @@ positions and velocities are stored in the user's units throughout.
 
 from __future__ import annotations
 
+import math
 from typing import Callable
 
 import numpy as np
+from numba import njit, prange
 
-from ..errors import ValidationError
+from ..errors import SurfelsError, ValidationError
 from ..params import Params
 from ..system import ParticleSystem
 from .integrate import integrate, integrate_buffers, integrate_sorted
@@ -29,6 +46,22 @@ from .sorted_state import SortedState
 
 Hook = Callable[["Simulation"], None]
 _NO_FORCE = np.zeros((0, 3))  # the integrators read an empty force as zero
+COINCIDENT_OFFSET = 1e-6
+"""How far (x its size) a particle that repeats another's position is moved."""
+
+
+class BlowUpError(SurfelsError):
+    """A step made the state non-finite or moved a particle further than physics allows.
+
+    Attributes:
+        step: the iteration (``Simulation.iteration`` numbering, 1-based) that failed.
+        kept: the iteration the system was left at (its last good state).
+    """
+
+    def __init__(self, message: str, step: int, kept: int):
+        super().__init__(message)
+        self.step = step
+        self.kept = kept
 
 
 class Simulation:
@@ -60,6 +93,9 @@ class Simulation:
         self._ws = ForceWorkspace()
         self._coef_for: Params | None = None
         self._coef = None
+        self._checked_set: tuple | None = None  # (version, n, positions id) last separated
+        self._backup: tuple | None = None  # per-step path: positions, normals before a step
+        self._scratch = np.zeros((0, 3))  # sorted runs rebuild the neighbor list from it
 
     # ------------------------------------------------------------ params
     @property
@@ -182,33 +218,57 @@ class Simulation:
 
     def _advance(self, n: int) -> None:
         if n >= 2 and not self.hooks and self.dynamics and self.system.n:
+            self._separate_coincident()
             self._run_sorted(n)
         else:
             for _ in range(n):
                 self._step_once()
 
-    def _run_sorted(self, n: int) -> None:
+    def _separate_coincident(self) -> None:
+        """Move particles that repeat an earlier particle's exact position by
+        ``COINCIDENT_OFFSET`` x size (seeded directions); checked when the set changed."""
+        s = self.system
+        key = (s.version, s.n, id(s.positions))
+        if key == self._checked_set:
+            return
+        dup = _duplicate_rows(s.positions)
+        if dup.size:
+            v = np.random.default_rng(0x5EED).normal(size=(dup.size, 3))
+            v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-300)
+            s.positions[dup] += COINCIDENT_OFFSET * s.sizes[dup, None] * v
+        self._checked_set = (s.version, s.n, id(s.positions))
+
+    def _run_sorted(self, n: int, checked: bool = True) -> None:
         """n steps on a ``SortedState``: the same arithmetic as ``_step_once`` (bit for
-        bit when the smallest size is 1), with every array read and written in order."""
+        bit when the smallest size is 1), with every array read and written in order.
+
+        The system is not written until the steps end (the neighbor list is rebuilt from a
+        scratch copy of the positions), so a blow-up can start over from it and replay up
+        to the last good step (``_rewind``)."""
         s = self.system
         u = self._unit()
         p = self.params
         pos, sz = (s.positions, s.sizes) if u == 1.0 else (s.positions / u, s.sizes / u)
         nl = self.neighbor_list
         nl.update(pos, sz)
+        start = self._save_point() if checked else None
+        if self._scratch.shape != pos.shape:
+            self._scratch = np.empty_like(pos)
+        scratch = self._scratch
         ext_f, ext_g = self._pending_forces(u)
         ext_f = ext_f if ext_f.shape[0] == 0 else ext_f[nl.perm]
         ext_g = ext_g if ext_g.shape[0] == 0 else ext_g[nl.perm]
         state = SortedState.gather(s, u, nl.perm, nl.reference)
         coef = self._coefficients()
         moved2 = 0.0
+        failed = None
         try:
             with dynamic_chunks(particle_chunk(s.n)):
-                for _ in range(n):
+                for k in range(n):
                     if nl.stale(moved2):
                         old_slot = nl.slot
-                        state.positions_into(nl.perm, pos)
-                        nl.rebuild(pos, sz)
+                        state.positions_into(nl.perm, scratch)
+                        nl.rebuild(scratch, sz)
                         state.reorder(old_slot[nl.perm])
                     self.last_energy, buf = packed_force_buffers(state.pk, nl.offsets,
                                                                  nl.neighbors, coef, self._ws)
@@ -217,8 +277,56 @@ class Simulation:
                                               p.damping, p.dt)
                     ext_f = ext_g = _NO_FORCE
                     self.iteration += 1
-        finally:
+                    if checked and not (math.isfinite(moved2) and math.isfinite(self.last_energy)):
+                        failed = k + 1
+                        break
+        except BaseException:
             state.write_back(s, u, nl.perm)
+            raise
+        if checked and failed is None and not _all_finite(state.pk, state.vk):
+            failed = n
+        if failed is None:
+            state.write_back(s, u, nl.perm)
+            return
+        self._blew_up(start, failed, state, nl.perm, u)
+
+    def _save_point(self) -> tuple:
+        """What ``_rewind`` needs to replay a run of sorted steps from its start."""
+        nl = self.neighbor_list
+        return (nl.perm, nl.offsets, nl.neighbors, nl.slot, nl.reference, nl._sizes,
+                nl.builds, self._ext_f, self._ext_g, self.iteration)
+
+    def _rewind(self, start: tuple, k: int) -> None:
+        """Put the neighbor list, pending forces and counter back to ``start`` and replay
+        k sorted steps from the unchanged system (deterministic: the same results)."""
+        nl = self.neighbor_list
+        (nl.perm, nl.offsets, nl.neighbors, nl.slot, nl.reference, nl._sizes, nl.builds,
+         self._ext_f, self._ext_g, self.iteration) = start
+        if k > 0:
+            self._run_sorted(k, checked=False)
+
+    def _blew_up(self, start, failed: int, state, perm, u: float) -> None:
+        """Leave the system at the last finite step before ``failed`` and raise."""
+        s = self.system
+        bad = ~np.all(np.isfinite(state.pk), axis=1) | ~np.all(np.isfinite(state.vk), axis=1)
+        who = f"particle {int(perm[int(np.argmax(bad))])}" if bad.any() else "the pair energy"
+        keep = self._last_finite(start, failed)
+        raise BlowUpError(f"step {start[-1] + keep + 1}: the integration blew up ({who} became "
+                          f"non-finite); {_likely_cause(self.params)}; the system is left at "
+                          f"step {start[-1] + keep}, its last finite state",
+                          start[-1] + keep + 1, start[-1] + keep)
+
+    def _last_finite(self, start, upto: int) -> int:
+        """Leave the system at the most sorted steps from ``start`` (< upto) whose state
+        and energy are finite, and return how many. The run that failed at step ``upto``
+        is replayed in one go up to upto - 1 (the same arithmetic), stepping back while
+        that state is not finite (the energy may turn before the state does)."""
+        keep = upto - 1
+        while True:
+            self._rewind(start, keep)
+            if keep == 0 or (_system_finite(self.system) and math.isfinite(self.energy())):
+                return keep
+            keep -= 1
 
     def _pending_forces(self, u: float):
         """The external forces added for this step, in simulation units (then cleared)."""
@@ -235,9 +343,15 @@ class Simulation:
         if s.n == 0:
             self.iteration += 1
             return
+        self._separate_coincident()
         u = self._unit()
         ext_f, ext_g = self._pending_forces(u)
         p = self.params
+        backup = self._backup
+        if backup is None or backup[0].shape != s.positions.shape:
+            backup = self._backup = (np.empty_like(s.positions), np.empty_like(s.normals))
+        np.copyto(backup[0], s.positions)
+        np.copyto(backup[1], s.normals)
         pos, vel, sz = (s.positions, s.velocities, s.sizes) if u == 1.0 else \
             (s.positions / u, s.velocities / u, s.sizes / u)
         if self.dynamics:
@@ -256,6 +370,95 @@ class Simulation:
             s.positions[:] = pos * u
             s.velocities[:] = vel * u
         self.iteration += 1
+        if _all_finite_rows(pos, s.normals, vel, s.normal_velocities):
+            return
+        bad = ~(np.isfinite(pos).all(axis=1) & np.isfinite(s.normals).all(axis=1)
+                & np.isfinite(vel).all(axis=1) & np.isfinite(s.normal_velocities).all(axis=1))
+        s.positions[:] = backup[0]
+        s.normals[:] = backup[1]
+        s.velocities[:] = 0.0
+        s.normal_velocities[:] = 0.0
+        self.iteration -= 1
+        cause = _likely_cause(p) if ext_f.shape[0] == 0 else \
+            "the likely cause is the external force (a drag or a hook's force) being too strong"
+        raise BlowUpError(f"step {self.iteration + 1}: the integration blew up (particle "
+                          f"{int(np.argmax(bad))} became non-finite); {cause}; the system is left "
+                          f"at step {self.iteration}, its last finite state (every particle "
+                          "stopped)", self.iteration + 1, self.iteration)
+
+
+def _likely_cause(p: Params) -> str:
+    """Name the constant most likely to blame for a blow-up: the one closest to its
+    stability limit (``surfels.params``)."""
+    from ..params import LJ_STABILITY, ORIENTATION_STABILITY
+
+    lj = p.dt ** 2 * p.c_lj * p.lj_depth / LJ_STABILITY
+    ori = p.dt ** 2 * (p.c_p + p.c_n + p.c_c) / ORIENTATION_STABILITY
+    if max(lj, ori) < 0.5 and p.dt <= 0.06:
+        return ("the likely cause is the particle set itself (piled-up or far overlapping "
+                "particles), not the constants")
+    if lj >= ori:
+        return (f"the likely cause is dt = {p.dt:g} with c_lj x lj_depth = {p.c_lj * p.lj_depth:g} "
+                f"({lj:.3g} x the stability limit; lower either)")
+    return (f"the likely cause is dt = {p.dt:g} with c_p + c_n + c_c = {p.c_p + p.c_n + p.c_c:g} "
+            f"({ori:.3g} x the stability limit; lower either)")
+
+
+@njit(cache=True, parallel=True)
+def _all_finite_rows(pos, nrm, vel, nvel):
+    """Whether every value of the four (N,3) arrays is finite (one parallel pass)."""
+    bad = 0
+    for i in prange(pos.shape[0]):
+        x = 0.0
+        for a in range(3):
+            x += pos[i, a] + nrm[i, a] + vel[i, a] + nvel[i, a]
+        if not math.isfinite(x):
+            bad += 1
+    return bad == 0
+
+
+@njit(cache=True, parallel=True)
+def _all_finite(pk, vk):
+    bad = 0
+    for q in prange(pk.shape[0]):
+        x = 0.0
+        for a in range(6):
+            x += pk[q, a] + vk[q, a]
+        if not math.isfinite(x):
+            bad += 1
+    return bad == 0
+
+
+def _system_finite(s: ParticleSystem) -> bool:
+    return bool(np.isfinite(s.positions).all() and np.isfinite(s.normals).all()
+                and np.isfinite(s.velocities).all() and np.isfinite(s.normal_velocities).all())
+
+
+@njit(cache=True)
+def _duplicate_rows(pos):
+    """Indices of the rows of pos (N,3) equal to an earlier row (open addressing on the
+    values; -0.0 counts as 0.0)."""
+    n = pos.shape[0]
+    size = 1
+    while size < 2 * n:
+        size *= 2
+    table = np.full(size, -1, dtype=np.int64)
+    out = np.empty(n, dtype=np.int64)
+    count = 0
+    for i in range(n):
+        x, y, z = pos[i, 0] + 0.0, pos[i, 1] + 0.0, pos[i, 2] + 0.0
+        h = np.int64(hash((x, y, z))) & (size - 1)
+        while True:
+            j = table[h]
+            if j < 0:
+                table[h] = i
+                break
+            if pos[j, 0] == x and pos[j, 1] == y and pos[j, 2] == z:
+                out[count] = i
+                count += 1
+                break
+            h = (h + 1) & (size - 1)
+    return out[:count]
 
 
 def _fit(force: np.ndarray, n: int) -> np.ndarray:
