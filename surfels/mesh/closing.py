@@ -527,10 +527,40 @@ def _close(faces, loff, lverts, pos, nrm, cos_normal):
     return res, filled
 
 
+def face_components(faces: np.ndarray, n: int) -> np.ndarray:
+    """Component label of each face, faces being joined through shared edges only (two
+    pieces that touch at a vertex are two components).
+
+    Args:
+        faces: (F, 3) int64 faces.
+        n: vertex count.
+
+    Returns:
+        (F,) int64 labels 0..C-1.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    nf = faces.shape[0]
+    if nf == 0:
+        return np.zeros(0, dtype=np.int64)
+    a = faces.ravel()
+    b = np.roll(faces, -1, axis=1).ravel()
+    _, inv = np.unique(np.minimum(a, b) * np.int64(n) + np.maximum(a, b), return_inverse=True)
+    ne = int(inv.max()) + 1
+    fid = np.repeat(np.arange(nf), 3)
+    g = coo_matrix((np.ones(3 * nf, dtype=np.int8), (fid, nf + inv.ravel())),
+                   shape=(nf + ne, nf + ne))
+    _, label = connected_components(g, directed=False)
+    return label[:nf].astype(np.int64)
+
+
 def drop_islands(faces: np.ndarray, n: int, max_faces: int = 3) -> np.ndarray:
-    """Remove open slivers: components of at most ``max_faces`` faces with a boundary,
-    when another component is ten times bigger (a lone triangle inside a hole would
-    otherwise overlap the faces that close it).
+    """Remove open slivers: pieces of at most ``max_faces`` faces with a boundary, when
+    another piece is ten times bigger (a lone triangle inside a hole would otherwise
+    overlap the faces that close it). Pieces are joined through shared edges, so a fin
+    hanging from the surface at one vertex is a piece of its own.
 
     Args:
         faces: (F, 3) int64 faces.
@@ -540,21 +570,14 @@ def drop_islands(faces: np.ndarray, n: int, max_faces: int = 3) -> np.ndarray:
     Returns:
         (F', 3) faces.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     if faces.shape[0] == 0:
         return faces
-    a = faces.ravel()
-    b = np.roll(faces, -1, axis=1).ravel()
-    g = coo_matrix((np.ones(a.size, dtype=np.int8), (a, b)), shape=(n, n))
-    _, label = connected_components(g, directed=False)
-    flabel = label[faces[:, 0]]
+    flabel = face_components(faces, n)
     size = np.bincount(flabel)
-    he = boundary_half_edges(faces, n)
+    _, hface = boundary_half_edges(faces, n, return_faces=True)
     open_comp = np.zeros(size.size, dtype=bool)
-    open_comp[label[he[:, 0]]] = True
+    open_comp[flabel[hface]] = True
     island = open_comp & (size <= max_faces) & (size.max() >= 10 * np.maximum(size, 1))
     return faces[~island[flabel]]
 

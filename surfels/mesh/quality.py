@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
 from .types import Mesh
+
+#: Components with fewer faces are counted apart as small pieces (debris of a crumpled
+#: fold, a lone patch): ``MeshQuality.small_components``.
+SMALL_COMPONENT_FACES = 50
 
 
 @dataclass(frozen=True)
@@ -25,10 +30,14 @@ class MeshQuality:
         components: connected components (through shared vertices).
         euler: V - E + F of the whole mesh (used vertices).
         euler_per_component: V - E + F of each component (largest first).
-        genus_per_component: (2 - chi - boundary loops) / 2 of each component.
+        genus_per_component: (2 - chi) / 2 of each closed component; NaN for a
+            component with a boundary (an open piece has no genus of its own).
         signed_volume_per_component: enclosed volume (> 0: normals point outwards;
             meaningful for closed components).
         boundary_loops_per_component: boundary loops of each component.
+        faces_per_component, boundary_edges_per_component: of each component.
+        small_components: components of fewer than ``SMALL_COMPONENT_FACES`` faces.
+        small_component_faces: the faces of those.
         max_normal_deviation: largest angle (degrees) between a face normal and the
             vertex normals of its corners; NaN without vertex normals.
     """
@@ -50,6 +59,10 @@ class MeshQuality:
     signed_volume_per_component: tuple
     boundary_loops_per_component: tuple
     max_normal_deviation: float
+    faces_per_component: tuple = ()
+    boundary_edges_per_component: tuple = ()
+    small_components: int = 0
+    small_component_faces: int = 0
 
     @property
     def watertight(self) -> bool:
@@ -87,9 +100,15 @@ class MeshQuality:
             ("non-manifold vertices", self.non_manifold_vertices),
             ("inconsistently oriented edges", self.inconsistent_edges),
             ("degenerate faces", self.degenerate_faces),
-            ("components", self.components), ("Euler characteristic", self.euler),
-            ("Euler per component", " ".join(map(str, self.euler_per_component))),
-            ("genus per component", " ".join(f"{g:g}" for g in self.genus_per_component)),
+            ("components", self.components),
+            (f"  of < {SMALL_COMPONENT_FACES} faces", f"{self.small_components} "
+             f"({self.small_component_faces} faces)"),
+            ("faces per component", _row(self.faces_per_component)),
+            ("boundary edges per component", _row(self.boundary_edges_per_component)),
+            ("Euler characteristic", self.euler),
+            ("Euler per component", _row(self.euler_per_component)),
+            ("genus per component (closed)", " ".join(
+                "-" if math.isnan(g) else f"{g:g}" for g in self.genus_per_component)),
             ("signed volume per component",
              " ".join(f"{v:.4g}" for v in self.signed_volume_per_component)),
             ("max normal deviation (deg)", f"{self.max_normal_deviation:.1f}"),
@@ -99,6 +118,12 @@ class MeshQuality:
         ]
         w = max(len(r[0]) for r in rows)
         return "\n".join(f"{k:<{w}}  {v}" for k, v in rows)
+
+
+def _row(values, shown: int = 12) -> str:
+    """Space-separated values, the first ``shown`` of them (and how many more)."""
+    head = " ".join(map(str, values[:shown]))
+    return head + (f" ... (+{len(values) - shown})" if len(values) > shown else "")
 
 
 def _components(n: int, a: np.ndarray, b: np.ndarray):
@@ -172,7 +197,9 @@ def mesh_quality(mesh: Mesh) -> MeshQuality:
     fc = np.bincount(label[f[:, 0]], minlength=ncomp) if nf else np.zeros(ncomp, dtype=np.int64)
     ec = np.bincount(label[uniq // n], minlength=ncomp) if ne else np.zeros(ncomp, dtype=np.int64)
     chi = vc - ec + fc
-    genus = (2 - chi - loops_of) / 2.0
+    genus = np.where(loops_of == 0, (2 - chi) / 2.0, np.nan)
+    bc = (np.bincount(label[ba], minlength=ncomp) if be.size
+          else np.zeros(ncomp, dtype=np.int64))
     # signed volume per component (divergence theorem)
     if nf:
         vol_f = np.einsum("ij,ij->i", v[f[:, 0]], np.cross(v[f[:, 1]], v[f[:, 2]])) / 6.0
@@ -201,7 +228,11 @@ def mesh_quality(mesh: Mesh) -> MeshQuality:
         genus_per_component=tuple(float(x) for x in genus[order]),
         signed_volume_per_component=tuple(float(x) for x in vol[order]),
         boundary_loops_per_component=tuple(int(x) for x in loops_of[order]),
-        max_normal_deviation=dev)
+        max_normal_deviation=dev,
+        faces_per_component=tuple(int(x) for x in fc[order]),
+        boundary_edges_per_component=tuple(int(x) for x in bc[order]),
+        small_components=int(np.sum(fc < SMALL_COMPONENT_FACES)),
+        small_component_faces=int(fc[fc < SMALL_COMPONENT_FACES].sum()))
 
 
 def _non_manifold_vertices(f, inv, per_half, fid, nv) -> int:

@@ -8,9 +8,10 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
-from .quality import mesh_quality
+from .quality import SMALL_COMPONENT_FACES, mesh_quality
 from .triangulate import triangulate
 from .types import save_mesh
 
@@ -26,9 +27,12 @@ def triangulate_command(session, command) -> None:
     mesh = triangulate(system)
     session.meshes[session.focus] = mesh
     q = mesh_quality(mesh)
-    genus = ",".join(str(g) for g in q.genus_per_component)
+    genus = ",".join("-" if math.isnan(g) else f"{g:g}" for g in q.genus_per_component)
+    small = (f" ({q.small_components} under {SMALL_COMPONENT_FACES} faces)"
+             if q.small_components else "")
     session.echo(f"TRIANGULATE: {q.vertices} vertices, {q.faces} faces, {q.boundary_edges} "
-                 f"boundary edges, {q.components} component(s), genus {genus}")
+                 f"boundary edges, {q.components} component(s){small}, genus {genus} "
+                 "(- for an open piece)")
 
 
 def _save_mesh_of(system, path: Path) -> None:

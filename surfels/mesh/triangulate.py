@@ -39,6 +39,7 @@ from ..physics.neighbors import half_list
 from ..system import R11, ParticleSystem
 from .closing import (boundary_half_edges, close_holes, drop_islands, fill_three_cycles,
                       select_manifold)
+from .holes import close_loops
 from .types import Mesh
 
 #: Thesis §8.1: no side longer than 3.0 x rad.
@@ -200,6 +201,8 @@ def _triangle(i, j, k, pos, nrm, rad, off, adj, side_factor, min_angle, cos_max,
             q = adj[s]
             if q == i or q == j or q == k:
                 continue
+            if fx * nrm[q, 0] + fy * nrm[q, 1] + fz * nrm[q, 2] < 0.0:
+                continue  # the far wall of a fold (a sulcus) is another sheet
             dx = pos[q, 0] - mx
             dy = pos[q, 1] - my
             dz = pos[q, 2] - mz
@@ -325,7 +328,7 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
                 min_angle: float = MIN_ANGLE, max_angle: float = MAX_ANGLE,
                 max_normal_angle: float = 60.0, close: bool = True,
                 max_hole_edges: int = 16, fill_side_factor: float = 4.0,
-                keep_unused: bool = False) -> Mesh:
+                max_loop_edges: int = 600, keep_unused: bool = False) -> Mesh:
     """Triangulate an oriented particle system into a mesh (thesis §8.1 + closing).
 
     The vertices are the particle centres (model units; ``mesh.scale`` is the system's
@@ -348,6 +351,10 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
             multiple of the mean radius (under-filled patches) are added where they fit
             around the faces so far, then the holes are closed again; <= side_factor
             turns this off. (On an open sheet this fills the notches of its rim.)
+        max_loop_edges: boundary loops still open after that, up to this many edges,
+            are closed where the particle sheet goes on (not at its rim) by
+            :func:`surfels.mesh.holes.close_loops` (minimum-weight patches across
+            creases and folds); 0 turns this off.
         keep_unused: keep particles no face uses as (isolated) vertices.
 
     Returns:
@@ -362,6 +369,9 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
                             ("fill_side_factor", fill_side_factor, 0.0, 20.0)):
         if not (np.isfinite(v) and lo <= v <= hi):
             raise ValidationError(f"triangulate: {name} = {v} must lie in [{lo}, {hi}]")
+    if int(max_loop_edges) != max_loop_edges or max_loop_edges < 0:
+        raise ValidationError(f"triangulate: max_loop_edges must be an integer >= 0, "
+                              f"got {max_loop_edges}")
     if int(max_hole_edges) != max_hole_edges or max_hole_edges < 3:
         raise ValidationError(f"triangulate: max_hole_edges must be an integer >= 3, "
                               f"got {max_hole_edges}")
@@ -395,6 +405,10 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
             faces = drop_islands(fill_three_cycles(faces, pos, nrm), pos.shape[0])
             faces = close_holes(faces, pos, nrm, int(max_hole_edges))
             info["loose_fills"] = int(faces.shape[0] - n3)
+        if max_loop_edges and boundary_half_edges(faces, pos.shape[0]).size:
+            n4 = faces.shape[0]
+            faces = close_loops(faces, pos, nrm, system.sizes[perm], max_edges=int(max_loop_edges))
+            info["loop_fills"] = int(faces.shape[0] - n4)
     else:
         faces = fill_three_cycles(tri, pos, nrm, manifold=False)
         info["three_cycle_fills"] = int(faces.shape[0] - tri.shape[0])

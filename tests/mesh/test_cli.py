@@ -17,7 +17,7 @@ def test_mesh_command_writes_the_mesh_and_prints_the_report(tmp_path):
     q = mesh_quality(load_mesh(tmp_path / "t.obj"))
     assert q.watertight and q.euler == 0
     lines = {ln.split("  ")[0]: ln.split()[-1] for ln in res.output.splitlines() if "  " in ln}
-    assert lines["genus per component"] == "1" and lines["watertight"] == "True"
+    assert lines["genus per component (closed)"] == "1" and lines["watertight"] == "True"
 
 
 def test_mesh_command_errors(tmp_path):

@@ -26,7 +26,9 @@ def test_tetrahedron_is_closed_genus_zero_and_outward():
 def test_open_flipped_and_inside_out():
     q = mesh_quality(Mesh(TET_V, TET_F[:3]))
     assert q.boundary_edges == 3 and q.boundary_loops == 1 and q.euler == 1
-    assert q.genus_per_component == (0.0,) and not q.watertight
+    assert np.isnan(q.genus_per_component[0]) and not q.watertight  # open: no genus
+    assert q.boundary_edges_per_component == (3,) and q.faces_per_component == (3,)
+    assert "genus per component (closed)   -" in str(q)
     flipped = TET_F.copy()
     flipped[0] = flipped[0, ::-1]
     q = mesh_quality(Mesh(TET_V, flipped))

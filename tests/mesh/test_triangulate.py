@@ -54,7 +54,7 @@ def test_open_sheet_has_one_rim_and_no_holes():
         q = mesh_quality(mesh)
         assert q.boundary_loops == 1
         assert q.components == 1 and q.euler == 1  # a disc: chi = 1 with one boundary
-        assert q.genus_per_component == (0.0,)
+        assert np.isnan(q.genus_per_component[0])  # open: no genus printed
         assert q.vertices == system.n
         assert q.non_manifold_edges == 0 and q.inconsistent_edges == 0
         assert q.faces >= 2 * 9 * 9  # every lattice triangle (+ notches of the rim)
@@ -83,7 +83,7 @@ def test_a_hole_is_closed_unless_the_limits_forbid(settled_sphere):
     where = s.positions[100].copy()
     d = np.linalg.norm(s.positions - where, axis=1)
     s.remove([100, int(np.argsort(d)[1])])
-    m_open = triangulate(s, max_hole_edges=5, fill_side_factor=0)
+    m_open = triangulate(s, max_hole_edges=5, fill_side_factor=0, max_loop_edges=0)
     q_open = mesh_quality(m_open)
     bv = m_open.vertices[np.unique(boundary_half_edges(m_open.faces, m_open.n_vertices))]
     assert q_open.boundary_loops >= 1
