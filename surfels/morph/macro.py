@@ -6,14 +6,21 @@ of the positions about the centroid (EQ 1), largest with largest, then the next;
 third is their cross product in both systems, so handedness always agrees and the
 result is a proper rotation.
 
-Signs of the axes are fixed by the third moment (skewness) of the positions along each
-axis, which turns with the object, so a rotated copy yields exactly the rotation that
-made it. For objects symmetric along an axis (skew ~ 0) the sign is chosen by a fixed
-rule (largest component of the axis positive): deterministic, and any choice is a valid
-alignment of a symmetric object.
+An axis' sign is not given by the eigenvectors. Aligning the axes leaves four proper
+rotations (flip the first two axes' signs in pairs; the third follows as their cross
+product), and ``eigen_align`` takes the one whose rotated source lies closest to the
+destination: the symmetric mean nearest-neighbour distance, on up to 2,000 points of
+each. Where two choices fit within 1 %, the third moment (skewness) along each axis
+decides, which turns with the object, so a rotated copy yields exactly the rotation
+that made it; for objects symmetric along an axis (skew ~ 0) a fixed rule (largest
+component of the axis positive) keeps it deterministic. The result is always a proper
+rotation (det +1). A destination that is a mirror image of the source is reported:
+``MacroTransform.mirrored`` is True (and ``note`` says so) when a reflection would fit
+much better than every rotation; no rotation can undo a mirror, so the micro morph
+does the rest.
 
-The transform is applied incrementally over frames (§4.1.1): at fraction f the centroid
-has moved by f of the translation and the object has turned by f of the rotation angle
+The transform is applied incrementally (§4.1.1, §4.0): at fraction f the centroid has
+moved by f of the translation and the object has turned by f of the rotation angle
 about the same axis.
 """
 
@@ -80,6 +87,14 @@ class MacroTransform:
     rotation: np.ndarray
     src_centroid: np.ndarray
     dst_centroid: np.ndarray
+    residual: float = float("nan")
+    """Symmetric mean nearest-neighbour distance of the aligned source to the destination
+    (length units; nan when not measured)."""
+    mirrored: bool = False
+    """True when the destination looks like a mirror image of the source (a reflection
+    fits far better than any rotation); the rotation is still proper."""
+    note: str = ""
+    """What the alignment found worth saying (a mirror image, a chosen RIGID pair)."""
 
     @staticmethod
     def identity(centroid=(0.0, 0.0, 0.0)) -> "MacroTransform":
@@ -104,15 +119,28 @@ class MacroTransform:
         rf = Rotation.from_rotvec(f * rv).as_matrix()
         return rf, self.src_centroid + f * (self.dst_centroid - self.src_centroid)
 
-    def display(self, points: np.ndarray, fraction: float) -> np.ndarray:
+    def display(self, points: np.ndarray, fraction: float, center=None) -> np.ndarray:
         """Points of the aligned (destination) frame shown at ``fraction`` of the macro morph.
 
         The micro morph runs in the aligned frame; frame i is shown after i/n of the
         macro transform (§4.0: "the i-th step model in the micro morph in the i-th
         position of the macro transformation"). fraction = 1 is the identity.
+
+        Args:
+            points: (N, 3) points of the aligned frame.
+            fraction: 0..1 of the macro transform.
+            center: (3,) the micro state's own centroid, or None. Given, the object is
+                carried about it: its centroid is shown at c_src + f (c_dst - c_src)
+                plus f of its offset from the destination's centroid, so the centroid
+                travels the straight line at the macro's pace while the shape changes
+                about it, and fraction 1 is still the identity.
         """
         rf, cf = self.partial(fraction)
-        return (np.asarray(points) - self.dst_centroid) @ (rf @ self.rotation.T).T + cf
+        pivot = self.dst_centroid
+        if center is not None:
+            f = float(np.clip(fraction, 0.0, 1.0))
+            pivot = self.dst_centroid + (1.0 - f) * (np.asarray(center, dtype=np.float64) - self.dst_centroid)
+        return (np.asarray(points) - pivot) @ (rf @ self.rotation.T).T + cf
 
     def display_vectors(self, vectors: np.ndarray, fraction: float) -> np.ndarray:
         """Directions (normals) of the aligned frame shown at ``fraction``."""
@@ -125,20 +153,58 @@ class MacroTransform:
         return float(np.degrees(np.arccos(np.clip((np.trace(self.rotation) - 1) / 2, -1, 1))))
 
 
+def _subsample(pos: np.ndarray, k: int = 2000) -> np.ndarray:
+    if len(pos) <= k:
+        return pos
+    return pos[np.linspace(0, len(pos) - 1, k).astype(np.int64)]
+
+
+def fit_residual(source_points: np.ndarray, destination_points: np.ndarray) -> float:
+    """Symmetric mean nearest-neighbour distance between two point sets (length units)."""
+    from scipy.spatial import cKDTree
+
+    a, b = _subsample(source_points), _subsample(destination_points)
+    return 0.5 * float(cKDTree(b).query(a)[0].mean() + cKDTree(a).query(b)[0].mean())
+
+
 def eigen_align(source, destination) -> MacroTransform:
-    """EIGEN macro alignment (§4.1.2).
+    """EIGEN macro alignment (§4.1.2), always a proper rotation.
 
     Args:
         source, destination: ParticleSystems or (N, 3) position arrays.
 
     Returns:
         MacroTransform whose rotation maps the source's principal axes (largest, next,
-        their cross product) onto the destination's. For a destination that is a rotated
-        and translated copy of the source, it is that rotation (to rounding).
+        their cross product) onto the destination's, with the axes' signs that fit the
+        rotated source best to the destination (module docstring). For a destination
+        that is a rotated and translated copy of the source, it is that rotation (to
+        rounding). ``residual`` is the fit; ``mirrored`` / ``note`` report a mirror image.
     """
-    cs, es, _ = principal_axes(source)
-    cd, ed, _ = principal_axes(destination)
-    return MacroTransform(ed @ es.T, cs, cd)
+    ps, pd = _positions(source), _positions(destination)
+    cs, es, _ = principal_axes(ps)
+    cd, ed, _ = principal_axes(pd)
+    xs, xd = ps - cs, pd - cd
+    skew_rule = ed @ es.T
+    best = None
+    for sa, sb in ((1, 1), (-1, -1), (1, -1), (-1, 1)):
+        flip = np.diag([sa, sb, sa * sb]).astype(np.float64)
+        rot = ed @ flip @ es.T
+        res = fit_residual(xs @ rot.T, xd)
+        key = (res, 0 if np.allclose(rot, skew_rule) else 1)
+        if best is None or key[0] < 0.99 * best[0][0] or (key[0] <= 1.01 * best[0][0] and key < best[0]):
+            best = (key, rot)
+    (res, _), rot = best
+    out = MacroTransform(rot, cs, cd, residual=res)
+    # a mirror: some reflection (an improper sign choice) fits far better than any rotation
+    mirror = min(fit_residual(xs @ (ed @ np.diag(d).astype(np.float64) @ es.T).T, xd)
+                 for d in ((1, 1, -1), (1, -1, 1), (-1, 1, 1), (-1, -1, -1)))
+    scale = float(np.sqrt(np.mean(np.sum(xd * xd, axis=1)))) or 1.0
+    if mirror < 0.5 * res and res > 0.02 * scale:
+        out.mirrored = True
+        out.note = (f"the destination is a mirror image of the source: a reflection fits it "
+                    f"{res / max(mirror, 1e-300):.1f}x better than any rotation; the best proper "
+                    f"rotation was taken and the micro morph does the rest")
+    return out
 
 
 def _rotation_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -157,17 +223,50 @@ def _rotation_between(u: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.eye(3) + s * kx + (1 - c) * (kx @ kx)
 
 
-def rigid_align(source, destination, source_particle: int, destination_particle: int) -> MacroTransform:
+def rigid_pair(source, destination) -> tuple[int, int]:
+    """The chosen particles RIGID aligns when the user gave none.
+
+    The destination particle farthest from its centroid along its largest principal
+    axis, and the source particle that the EIGEN alignment carries nearest to it: the
+    two "tips" that EIGEN would put together, so RIGID's one vector alignment turns the
+    object the way the shapes suggest.
+
+    Returns:
+        (source index, destination index), 0-based.
+    """
+    from scipy.spatial import cKDTree
+
+    ps, pd = _positions(source), _positions(destination)
+    cd, ed, _ = principal_axes(pd)
+    j = int(np.argmax(np.abs((pd - cd) @ ed[:, 0])))
+    e = eigen_align(ps, pd)
+    i = int(cKDTree(e.apply(ps)).query(pd[j])[1])
+    if np.linalg.norm(ps[i] - ps.mean(axis=0)) < 1e-12 or np.linalg.norm(pd[j] - cd) < 1e-12:
+        raise ValidationError("RIGID alignment needs a particle away from each system's centroid; "
+                              "give macro_particles=(i, j) (script: CORRESPOND SEED i j)")
+    return i, j
+
+
+def rigid_align(source, destination, source_particle: int | None = None,
+                destination_particle: int | None = None) -> MacroTransform:
     """RIGID macro alignment (§4.1.1): centroid -> chosen-particle vectors.
 
     Args:
         source, destination: ParticleSystems or (N, 3) positions.
-        source_particle, destination_particle: 0-based indices of the chosen particles.
+        source_particle, destination_particle: 0-based indices of the chosen particles;
+            None (both) picks them with :func:`rigid_pair` and says so in ``note``.
 
     Returns:
         MacroTransform with the smallest rotation taking the source's unit vector from its
         centroid to its chosen particle onto the destination's.
     """
+    note = ""
+    if source_particle is None or destination_particle is None:
+        if source_particle is not None or destination_particle is not None:
+            raise ValidationError("RIGID alignment takes both chosen particles or neither")
+        source_particle, destination_particle = rigid_pair(source, destination)
+        note = (f"RIGID alignment chose source particle {source_particle} and destination "
+                f"particle {destination_particle} (the tips of the largest axes)")
     ps, pd = _positions(source), _positions(destination)
     for name, i, n in (("source", source_particle, len(ps)), ("destination", destination_particle, len(pd))):
         if int(i) != i or not 0 <= i < n:
@@ -176,4 +275,5 @@ def rigid_align(source, destination, source_particle: int, destination_particle:
     u, v = ps[int(source_particle)] - cs, pd[int(destination_particle)] - cd
     if np.linalg.norm(u) < 1e-12 or np.linalg.norm(v) < 1e-12:
         raise ValidationError("a chosen particle sits at its system's centroid: pick another one")
-    return MacroTransform(_rotation_between(u, v), cs, cd)
+    rot = _rotation_between(u, v)
+    return MacroTransform(rot, cs, cd, residual=fit_residual((ps - cs) @ rot.T, pd - cd), note=note)

@@ -6,6 +6,7 @@ import pytest
 import surfels
 from surfels.errors import ValidationError
 from surfels.morph import eigen_align, principal_axes, rigid_align
+from surfels.morph.macro import rigid_pair
 from surfels.system import rotation_matrix
 
 
@@ -75,3 +76,56 @@ def test_incremental_display():
     rf, _ = m.partial(0.5)
     ang = np.degrees(np.arccos((np.trace(rf) - 1) / 2))
     assert np.isclose(ang, 0.5 * m.angle_deg, atol=1e-9)
+
+
+def _sign_ambiguous():
+    """Centrally symmetric (p and -p) but not symmetric under any half turn: the third
+    moment along every axis is exactly 0, so skew cannot tell an axis' sign."""
+    half = _asymmetric(n=300, seed=4)
+    half = half - half.mean(0)
+    return np.concatenate([half, -half])
+
+
+def test_eigen_picks_the_sign_choice_that_fits_when_skew_cannot_tell():
+    dst = _sign_ambiguous()
+    for axis, angle in (((0, 0, 1), 180.0), ((1, 0, 0), 180.0), ((1, 2, 3), 60.0)):
+        q = rotation_matrix(axis, angle)
+        src = dst @ q.T + [3.0, 1.0, -2.0]
+        m = eigen_align(src, dst)
+        assert np.isclose(np.linalg.det(m.rotation), 1.0)
+        assert np.allclose(m.apply(src), dst, atol=1e-6), (axis, angle)
+        assert m.residual < 1e-6 and not m.mirrored
+
+
+def test_eigen_of_a_mirrored_copy_is_a_proper_rotation_and_says_so():
+    dst = _asymmetric(seed=5)
+    src = dst * [1.0, 1.0, -1.0] + 4.0            # mirror image: no rotation maps it back
+    m = eigen_align(src, dst)
+    assert np.isclose(np.linalg.det(m.rotation), 1.0)
+    assert m.mirrored and "mirror" in m.note
+
+
+def test_rigid_without_chosen_particles_picks_the_tips_of_the_largest_axes():
+    dst = _asymmetric(seed=6)
+    src = (dst - dst.mean(0)) @ rotation_matrix((0, 1, 1), 50.0).T + 7.0
+    m = rigid_align(src, dst)
+    assert np.isclose(np.linalg.det(m.rotation), 1.0)
+    assert "chose" in m.note
+    # its chosen tips coincide after the alignment
+    i, j = rigid_pair(src, dst)
+    assert np.linalg.norm(m.apply(src)[i] - dst[j]) < 1e-6
+    with pytest.raises(ValidationError):
+        rigid_align(src, dst, 3, None)
+
+
+def test_display_carries_the_centroid_on_the_straight_line():
+    dst = _asymmetric()
+    src = dst @ rotation_matrix((0, 0, 1), 40.0).T + 30.0
+    m = eigen_align(src, dst)
+    drift = m.apply(src) + [2.0, -1.0, 0.5]          # the micro state moved off the dst centroid
+    for f in (0.0, 0.3, 0.7, 1.0):
+        shown = m.display(drift, f, center=drift.mean(0))
+        line = src.mean(0) + f * (dst.mean(0) - src.mean(0))
+        off = np.linalg.norm(shown.mean(0) - line)     # the drift, turned, shows only by f
+        assert np.isclose(off, f * np.linalg.norm(drift.mean(0) - dst.mean(0)), atol=1e-9)
+    assert np.allclose(m.display(drift, 1.0, center=drift.mean(0)), drift, atol=1e-9)
