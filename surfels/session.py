@@ -24,6 +24,7 @@ Semantics where the thesis is silent (DESIGN §5):
 from __future__ import annotations
 
 import copy
+import os
 import sys
 from dataclasses import dataclass, fields
 from enum import Enum
@@ -143,15 +144,36 @@ DEFAULT_MORPH_EPSILON = 0.03
 """eps of thesis §4.2.4 (``surfels.morph.params.MorphParams.epsilon``)."""
 
 
+# commands whose handlers never write into an existing array (they append, or replace
+# arrays whole): the transaction of such a command keeps references, not copies, so its
+# cost is O(what it changes); every other command's transaction copies the arrays, at
+# most what the command itself costs (ANIMATE, the tools, SCRIPT, MORPH, VOLUME ...)
+COPY_FREE = frozenset({
+    "CAMERA RESET", "CORRESPOND", "CORRESPOND PARAMETERS", "CORRESPOND TARGET", "CORRESPOND EPS",
+    "DEFAULT", "DYNAMICS", "FOCUS", "HIGHLIGHT", "HIGHLIGHT ALL", "HIGHLIGHT NONE",
+    "INTERPOLATION", "LOAD", "MAKE_SPHERE", "MAKE_TORUS", "PARTICLE", "PARTICLE NUMBER",
+    "PARTICLE DELETE", "STOP", "GO", "QUIT", "ROTATE", "SAVE", "PHYSICS"})
+MAX_SCRIPT_DEPTH = 64
+"""Most scripts one SCRIPT chain may nest (a deeper chain is an error, not a crash)."""
+
+
 @dataclass
 class SessionSnapshot:
-    """Everything ``Session.restore`` needs to put a session back; compares by value."""
+    """Everything ``Session.restore`` needs to put a session back; compares by value.
+
+    ``owned``: the arrays are copies (``Session.snapshot``); otherwise they are the
+    session's own arrays, which the command being undone did not write into, and
+    ``history`` is None: the history is cut back to ``history_len`` lines. ``camera`` is
+    None for a command that cannot move it.
+    """
 
     systems: dict[int, tuple[ParticleSystem, dict[str, np.ndarray], float]]
     sims: dict[int, tuple[Simulation, int, list, bool]]
     scalars: dict[str, Any]
-    camera: Camera
-    history: list[str]
+    camera: Camera | None
+    history: list[str] | None
+    history_len: int = 0
+    owned: bool = True
 
     def __eq__(self, other) -> bool:
         if not isinstance(other, SessionSnapshot):
@@ -168,7 +190,8 @@ class SessionSnapshot:
         sims = {k: (v[1], [type(h).__name__ for h in v[2]], v[3]) for k, v in self.sims.items()}
         o_sims = {k: (v[1], [type(h).__name__ for h in v[2]], v[3]) for k, v in other.sims.items()}
         return (sims == o_sims and self.scalars == other.scalars
-                and _camera_state(self.camera) == _camera_state(other.camera)
+                and (self.camera is None) == (other.camera is None)
+                and (self.camera is None or _camera_state(self.camera) == _camera_state(other.camera))
                 and self.history == other.history)
 
 
@@ -306,24 +329,34 @@ class Session:
 
     def snapshot(self) -> SessionSnapshot:
         """A deep copy of the state (systems, simulations' counters, flags, camera, history)."""
+        return self._snapshot(owned=True)
+
+    def _snapshot(self, owned: bool, camera: bool = True) -> SessionSnapshot:
+        """The state; with ``owned`` False the arrays and history are not copied (the
+        transaction of a ``COPY_FREE`` command), without ``camera`` not the camera."""
         return SessionSnapshot(
-            systems={k: (s, {a: getattr(s, a).copy() for a in _SYS_ARRAYS}, s.scale)
+            systems={k: (s, {a: getattr(s, a).copy() if owned else getattr(s, a)
+                             for a in _SYS_ARRAYS}, s.scale)
                      for k, s in self.systems.items()},
             sims={k: (sim, sim.iteration, list(sim.hooks), sim.dynamics)
                   for k, sim in self.simulations.items()},
             scalars={**{name: getattr(self, name) for name in _SCALARS},
                      **{name: copy.copy(getattr(self, name)) for name in _CONTAINERS}},
-            camera=self.camera.copy(), history=list(self.history))
+            camera=self.camera.copy() if camera else None,
+            history=list(self.history) if owned else None,
+            history_len=len(self.history), owned=owned)
 
     def restore(self, snap: SessionSnapshot) -> None:
         """Put the session back to ``snap`` (the same system objects, with their old arrays)."""
         self.systems = {}
         for k, (obj, arrays, scale) in snap.systems.items():
             changed = obj.scale != scale or any(
-                getattr(obj, a).shape != arrays[a].shape or not np.array_equal(getattr(obj, a), arrays[a])
+                getattr(obj, a) is not arrays[a] and (
+                    getattr(obj, a).shape != arrays[a].shape
+                    or not np.array_equal(getattr(obj, a), arrays[a]))
                 for a in _SYS_ARRAYS)
             for a in _SYS_ARRAYS:
-                setattr(obj, a, arrays[a].copy())
+                setattr(obj, a, arrays[a].copy() if snap.owned else arrays[a])
             obj.scale = scale
             if changed:  # an untouched system keeps its version (a running morph goes on)
                 obj.version += 1
@@ -343,8 +376,12 @@ class Session:
                 setattr(self, name, copy.copy(value))
             else:
                 setattr(self, name, value)
-        self.camera.__dict__.update(copy.deepcopy(snap.camera.__dict__))
-        self.history = list(snap.history)
+        if snap.camera is not None:
+            self.camera.__dict__.update(copy.deepcopy(snap.camera.__dict__))
+        if snap.history is not None:
+            self.history = list(snap.history)
+        else:
+            del self.history[snap.history_len:]
 
     # ----------------------------------------------------------- commands
     def _check_count(self, n: float, what: str) -> None:
@@ -368,6 +405,18 @@ class Session:
         if not (np.all(np.isfinite(new.positions)) and np.all(np.isfinite(new.normals))):
             raise ValidationError("the new particles have non-finite positions or normals "
                                   "(is the particle size far too large for the shape?)")
+        if new.n:
+            from .physics.neighbors import MAX_SIZE_RATIO
+
+            s = self.systems.get(self.focus)
+            factor = new.scale / s.scale if s is not None and s.n else 1.0
+            lo, hi = float(new.sizes.min()) * factor, float(new.sizes.max()) * factor
+            if s is not None and s.n:
+                lo, hi = min(lo, float(s.sizes.min())), max(hi, float(s.sizes.max()))
+            if hi > MAX_SIZE_RATIO * lo:
+                raise ValidationError(
+                    f"system {self.focus} would hold sizes from {lo:.3g} to {hi:.3g}, a ratio of "
+                    f"{hi / lo:.3g}; the physics handles at most {MAX_SIZE_RATIO:g}")
         return self.system.extend(new)
 
     def default_surface(self, size: float = 1.0) -> np.ndarray:
@@ -408,7 +457,11 @@ class Session:
         """
         from .shapes import particle
 
+        from .system import check_coordinates
+
         pos = np.asarray(position, dtype=np.float64).reshape(-1)
+        if pos.shape == (3,) and np.all(np.isfinite(pos)):
+            check_coordinates("PARTICLE position", pos.reshape(1, 3))
         if normal is None:
             s = self.systems.get(self.focus)
             if s is not None and s.n and pos.shape == (3,) and np.all(np.isfinite(pos)):
@@ -445,10 +498,13 @@ class Session:
 
     def load(self, path) -> np.ndarray:
         """LOAD: add the particles of a file (PLY, or a registered suffix) to the focused system."""
+        from .io.paths import regular_file
+
         path = self._resolve(path)
+        if os.path.lexists(path):  # a folder or a device is named as such, before its suffix
+            regular_file(path)
         fn = reader_for(path)
-        if not path.is_file():
-            raise FileFormatError(f"{path}: no such file")
+        regular_file(path)
         return self.add_particles(fn(path))
 
     def save(self, path) -> Path:
@@ -530,13 +586,13 @@ class Session:
         """HIGHLIGHT ALL: select every particle of the focused system."""
         s = self.systems.get(self.focus)
         if s is not None:
-            s.selected[:] = True
+            s.selected = np.ones(s.n, dtype=bool)  # a new array: see COPY_FREE
 
     def select_none(self) -> None:
         """HIGHLIGHT NONE: clear the focused system's selection."""
         s = self.systems.get(self.focus)
         if s is not None:
-            s.selected[:] = False
+            s.selected = np.zeros(s.n, dtype=bool)
 
     def set_interpolation(self, heuristic: str, on: bool) -> None:
         """INTERPOLATION GROW|STRETCH MOPS_ON|MOPS_OFF: the gap-filling heuristics (thesis 5.6)."""
@@ -657,7 +713,8 @@ class Session:
             handler = handler_for(command.name)
         except NotBuiltError as exc:
             raise ScriptNotBuiltError(str(exc), command.file, command.line, command.column) from exc
-        snap = self.snapshot()
+        light = command.name in COPY_FREE
+        snap = self._snapshot(owned=not light, camera=not light or command.name == "CAMERA RESET")
         self._depth += 1
         try:
             handler(self, command)
@@ -725,8 +782,19 @@ class Session:
             chain = [p.name for p in self._script_stack[self._script_stack.index(real):]]
             msg = f"script cycle: {' -> '.join(chain + [real.name])}"
             raise origin.error(f"SCRIPT: {msg}") if origin is not None else ScriptError(msg, shown)
-        if origin is not None and not real.is_file():
-            raise origin.error(f"SCRIPT: {shown}: no such script file")
+        if len(self._script_stack) >= MAX_SCRIPT_DEPTH:
+            msg = (f"scripts nest deeper than {MAX_SCRIPT_DEPTH} (SCRIPT inside SCRIPT ...); "
+                   f"{real.name} would be level {len(self._script_stack) + 1}")
+            raise origin.error(f"SCRIPT: {msg}") if origin is not None else ScriptError(msg, shown)
+        if origin is not None:
+            from .io.paths import regular_file
+
+            try:
+                regular_file(real, "script")
+            except FileFormatError as exc:
+                why = str(exc).split(": ", 1)[1]
+                raise origin.error(f"SCRIPT: {shown}: "
+                                   f"{'no such script file' if why == 'no such file' else why}") from None
         try:
             commands = parse_file(real, shown)
         except ScriptError as exc:

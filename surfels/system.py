@@ -16,6 +16,28 @@ from .errors import ValidationError
 
 R11 = float(np.sqrt(3.0))
 """Natural spacing r(1,1) of two size-1 particles (thesis §5.3.2, footnote: 1.73205)."""
+COORDINATE_LIMIT = 1e12
+"""Largest |coordinate| of a particle (and of a tool or point a command names)."""
+SIZE_RANGE = (1e-9, 1e9)
+"""Smallest and largest particle size."""
+
+
+def check_coordinates(name: str, arr: np.ndarray) -> None:
+    """Raise ValidationError when a finite (N,3) array holds a coordinate beyond
+    ``COORDINATE_LIMIT`` (naming the first offending row)."""
+    if arr.size and not np.max(np.abs(arr)) <= COORDINATE_LIMIT:
+        bad = int(np.argmax(np.max(np.abs(arr), axis=1) > COORDINATE_LIMIT))
+        raise ValidationError(f"{name}: row {bad} holds {arr[bad].tolist()}, beyond the coordinate "
+                              f"limit of +-{COORDINATE_LIMIT:g}")
+
+
+def check_sizes(name: str, sizes: np.ndarray) -> None:
+    """Raise ValidationError unless every size is finite and within ``SIZE_RANGE``."""
+    lo, hi = SIZE_RANGE
+    if sizes.size and not (np.min(sizes) >= lo and np.max(sizes) <= hi):
+        bad = int(np.argmax(~((sizes >= lo) & (sizes <= hi))))
+        raise ValidationError(f"{name}: particle {bad} has size {sizes[bad]:.6g}; sizes must be "
+                              f"finite and within [{lo:g}, {hi:g}]")
 
 
 def natural_spacing(size_a, size_b=None):
@@ -114,9 +136,11 @@ class ParticleSystem:
         self.positions = _as_matrix("positions", self.positions, None)
         n = self.positions.shape[0]
         self.normals = normalize_rows(_as_matrix("normals", self.normals, n), tol=1e-6)
+        check_coordinates("positions", self.positions)
         self.sizes = _as_vector("sizes", self.sizes, n, 1.0, np.float64)
         if not np.all(np.isfinite(self.sizes)) or np.any(self.sizes <= 0):
             raise ValidationError("sizes must be finite and > 0")
+        check_sizes("sizes", self.sizes)
         self.velocities = (np.zeros((n, 3)) if self.velocities is None
                            else _as_matrix("velocities", self.velocities, n))
         self.normal_velocities = (np.zeros((n, 3)) if self.normal_velocities is None
@@ -126,6 +150,7 @@ class ParticleSystem:
         self.selected = _as_vector("selected", self.selected, n, False, bool)
         if not (np.isfinite(self.scale) and self.scale > 0):
             raise ValidationError(f"scale must be finite and > 0, got {self.scale}")
+        self._buffers: dict[str, tuple] = {}  # extend's (buffer, view handed out) by array
 
     # ------------------------------------------------------------------ basics
     _ARRAYS = ("positions", "normals", "sizes", "velocities", "normal_velocities",
@@ -203,6 +228,9 @@ class ParticleSystem:
 
         An empty system takes ``other``'s scale; otherwise ``other``'s positions, velocities
         and sizes are expressed in this system's model units (world = model x scale).
+        The arrays become views of buffers with room to grow, so a run of small appends
+        costs O(1) per particle; arrays held from before the call keep their old rows
+        and length (the new rows land beyond them).
 
         Returns:
             (K,) indices of the appended particles.
@@ -211,11 +239,28 @@ class ParticleSystem:
             self.scale = other.scale
         factor = other.scale / self.scale
         start = self.n
+        total = start + other.n
+        if factor != 1.0:
+            moved = other.positions * factor
+            check_coordinates("positions", moved)
+            check_sizes("sizes", other.sizes * factor)
+        buffers = getattr(self, "_buffers", None)
+        if buffers is None:
+            buffers = self._buffers = {}
         for k in self._ARRAYS:
             value = getattr(other, k)
             if factor != 1.0 and k in ("positions", "velocities", "sizes"):
                 value = value * factor
-            setattr(self, k, np.concatenate([getattr(self, k), value]))
+            cur = getattr(self, k)
+            buf, view = buffers.get(k, (None, None))
+            if not (cur is view and buf.shape[0] >= total):
+                # appends double the room (amortized O(1) per particle); the first fill is exact
+                buf = np.empty((max(total, 2 * start),) + cur.shape[1:], dtype=cur.dtype)
+                buf[:start] = cur
+            buf[start:total] = value
+            view = buf[:total]
+            buffers[k] = (buf, view)
+            setattr(self, k, view)
         self.version += 1
         return np.arange(start, self.n)
 

@@ -12,6 +12,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FileFormatError, ValidationError
+from .paths import regular_file
 
 MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
 """Endings read_mesh is meant for (trimesh may read more)."""
@@ -20,12 +21,7 @@ POINT_SUFFIXES = (".xyz", ".pts", ".ply")
 
 
 def _check_path(path) -> Path:
-    path = Path(path)
-    if not path.exists():
-        raise FileFormatError(f"{path}: no such file")
-    if path.is_dir():
-        raise FileFormatError(f"{path}: is a folder, not a mesh file")
-    return path
+    return regular_file(path, "mesh or point file")
 
 
 def _load_trimesh(path: Path):
@@ -46,7 +42,7 @@ def ply_has_faces(path) -> bool:
             if fh.readline().strip() != b"ply":
                 raise FileFormatError(f"{path}: not a PLY file (no 'ply' magic line)")
             for _ in range(10000):
-                line = fh.readline()
+                line = fh.readline(4096)
                 if not line or line.strip() == b"end_header":
                     break
                 parts = line.split()

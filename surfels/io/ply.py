@@ -14,6 +14,7 @@ import numpy as np
 from ..errors import FileFormatError, SurfelsError
 from ..system import ParticleSystem
 from .atomic import atomic_path
+from .paths import regular_file
 
 
 def save(system: ParticleSystem, path, ascii: bool = False) -> Path:
@@ -61,20 +62,22 @@ def load(path) -> ParticleSystem:
     """
     from plyfile import PlyData
 
-    path = Path(path)
-    if not path.is_file():
-        raise FileFormatError(f"{path}: no such file")
+    path = regular_file(path, "PLY file")
     try:
         data = PlyData.read(str(path))
     except Exception as exc:  # plyfile raises many types on bad input
         raise FileFormatError(f"{path}: not a readable PLY file ({exc})") from exc
     if "vertex" not in data:
         raise FileFormatError(f"{path}: PLY file has no 'vertex' element")
+    _check_body(path, data)
     v = data["vertex"].data
     names = v.dtype.names or ()
     missing = [k for k in ("x", "y", "z") if k not in names]
     if missing:
         raise FileFormatError(f"{path}: vertex element lacks {', '.join(missing)}")
+    for k in ("x", "y", "z", "nx", "ny", "nz", "size"):
+        if k in names and v.dtype[k].kind not in "biuf":
+            raise FileFormatError(f"{path}: vertex property {k!r} is a list, not a number")
     pos = np.stack([np.asarray(v[k], dtype=np.float64) for k in ("x", "y", "z")], axis=1)
     if not np.all(np.isfinite(pos)):
         raise FileFormatError(f"{path}: vertex positions hold NaN or infinite values")
@@ -104,6 +107,50 @@ def load(path) -> ParticleSystem:
         return ParticleSystem(pos, nrm, sizes, scale=scale)
     except SurfelsError as exc:
         raise FileFormatError(f"{path}: {exc}") from exc
+
+
+def _check_body(path: Path, data) -> None:
+    """Refuse a PLY body that holds more than its header declares (a header claiming 50
+    vertices over 117 rows would load 50 silently): extra text rows, or extra bytes after
+    fixed-size binary elements."""
+    with open(path, "rb") as fh:
+        head = fh.read(1 << 16)
+    end = head.find(b"end_header")
+    if end < 0:
+        return  # plyfile read it, so the header is longer than 64 KiB: nothing to compare
+    body = end + len(b"end_header")
+    body += 2 if head[body:body + 2] == b"\r\n" else 1
+    declared = sum(el.count for el in data.elements)
+    if data.text:
+        with open(path, "rb") as fh:
+            fh.seek(body)
+            rows = sum(1 for line in fh if line.strip())
+        if rows > declared:
+            raise FileFormatError(f"{path}: holds {rows} data rows but its header declares "
+                                  f"{declared} elements ({_counts(data)})")
+        return
+    if any(p.__class__.__name__ == "PlyListProperty" for el in data.elements
+           for p in el.properties):
+        return  # list lengths vary: the size says nothing
+    need = sum(el.count * el.data.dtype.itemsize for el in data.elements)
+    have = path.stat().st_size - body
+    if have > need and not _blank_tail(path, body + need, have - need):
+        raise FileFormatError(f"{path}: holds {have - need} bytes beyond the {need} its header "
+                              f"declares ({_counts(data)})")
+
+
+def _blank_tail(path: Path, start: int, size: int) -> bool:
+    """Whether the ``size`` bytes from ``start`` are a few bytes of whitespace (some
+    writers end a binary body with a newline)."""
+    if size > 16:
+        return False
+    with open(path, "rb") as fh:
+        fh.seek(start)
+        return not fh.read(size).strip()
+
+
+def _counts(data) -> str:
+    return ", ".join(f"{el.count} {el.name}" for el in data.elements)
 
 
 def estimate_normals(positions: np.ndarray, k: int = 12) -> np.ndarray:

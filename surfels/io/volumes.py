@@ -12,12 +12,14 @@ Axis order: NIfTI and NumPy arrays are used as stored. A TIFF stack is stored as
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import FileFormatError, ValidationError
+from .paths import regular_file
 
 VOLUME_SUFFIXES = (".nii", ".nii.gz", ".npy", ".npz", ".tif", ".tiff", ".raw", ".bin")
 """File name endings read_volume understands (a folder of TIFF slices also works)."""
@@ -167,6 +169,7 @@ def read_volume(path, *, shape=None, dtype=None, spacing=None, key: str | None =
     if path.is_dir():
         data = _read_tiff_folder(path)
         return Volume(check_volume_array(data, src, fill_nan), spacing_affine(spacing), src)
+    regular_file(path, "volume file")
     suf = _suffix(path)
     if suf in (".nii", ".nii.gz"):
         data, affine = _read_nifti(path)
@@ -176,6 +179,7 @@ def read_volume(path, *, shape=None, dtype=None, spacing=None, key: str | None =
             affine[:3, :3] = affine[:3, :3] / np.linalg.norm(affine[:3, :3], axis=0) * sp
         return Volume(check_volume_array(data, src, fill_nan), affine, src)
     if suf == ".npy":
+        _check_npy_size(path)
         data = _guard(src, "NumPy .npy", lambda: np.load(path, allow_pickle=False))
     elif suf == ".npz":
         data = _read_npz(path, key)
@@ -200,11 +204,42 @@ def _guard(src: str, what: str, fn):
                               f"{exc})") from exc
 
 
+MAX_VOXELS = 2 ** 30
+"""Most voxels a volume may declare (8 GiB as float64): a header may claim any shape."""
+
+
+def _check_voxels(path, shape) -> None:
+    count = math.prod(int(s) for s in shape)
+    if count > MAX_VOXELS:
+        raise FileFormatError(f"{path}: declares shape {tuple(int(s) for s in shape)}, "
+                              f"{count:,} voxels, more than the {MAX_VOXELS:,} surfels reads")
+
+
+def _check_npy_size(path: Path) -> None:
+    """Compare a .npy header's shape with the bytes that follow it."""
+    try:
+        with open(path, "rb") as fh:
+            fmt = np.lib.format
+            version = fmt.read_magic(fh)
+            read = fmt.read_array_header_1_0 if version == (1, 0) else fmt.read_array_header_2_0
+            shape, _, dtype = read(fh)
+            body = fh.tell()
+    except Exception:  # noqa: BLE001 - np.load reports a malformed header in its words
+        return
+    _check_voxels(path, shape)
+    need = math.prod(shape) * dtype.itemsize
+    have = path.stat().st_size - body
+    if dtype.hasobject or have < need:
+        raise FileFormatError(f"{path}: not a readable NumPy .npy file (its header declares "
+                              f"shape {tuple(shape)} of {dtype}, {need:,} bytes; {have:,} follow)")
+
+
 def _read_nifti(path: Path):
     import nibabel
 
     def load():
         img = nibabel.load(str(path))
+        _check_voxels(path, img.shape)
         return np.asanyarray(img.dataobj), np.asarray(img.affine, dtype=np.float64)
 
     return _guard(str(path), "NIfTI", load)
@@ -276,7 +311,7 @@ def _read_raw(path: Path, shape, dtype, byte_order, offset):
         raise ValidationError(f"unknown raw dtype {dtype!r}") from exc
     if int(offset) < 0:
         raise ValidationError(f"raw offset must be >= 0, got {offset}")
-    need = int(np.prod(shp)) * dt.itemsize + int(offset)
+    need = math.prod(shp) * dt.itemsize + int(offset)  # Python ints: no overflow
     have = path.stat().st_size
     if have != need:
         raise FileFormatError(f"{path}: raw file has {have} bytes, shape {shp} of {dt.name} "

@@ -12,7 +12,8 @@ import difflib
 import math
 import os
 import re
-from dataclasses import dataclass, field
+import threading
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -157,9 +158,14 @@ def parse(text: str, file: str = "<string>", base_dir: Path | str | None = None)
     if base_dir is None:
         base_dir = Path(file).parent if file and not file.startswith("<") else Path.cwd()
     base_dir = Path(base_dir)
+    if text.startswith("\ufeff"):  # a UTF-8 byte-order mark (Windows editors write one)
+        text = text[1:]
     if "\x00" in text:
         ln = text[: text.index("\x00")].count("\n") + 1
         raise ScriptError("the script holds a NUL character (is it a binary file?)", file, ln)
+    fast = _parse_by_lines(text, file, base_dir)
+    if fast is not None:
+        return fast
     lines = text.splitlines()
     try:
         tree = _lark().parse(text + "\n")
@@ -194,12 +200,150 @@ def parse(text: str, file: str = "<string>", base_dir: Path | str | None = None)
     return [_Builder(text, file, base_dir).command(st) for st in tree.children]
 
 
+# ---------------------------------------------------------- the line cache
+# Lark costs ~0.3 ms a line, 60 s for a 200k-line script. Every statement is one line, and
+# the tree of a line depends only on its sequence of tokens with numbers and strings
+# abstracted (identifiers by their lower-case text, which is what decides how lark lexes
+# them). So each line is tokenized here, the first line of each shape is parsed by lark
+# alone, and later lines of that shape reuse its tree with their own token values and
+# positions. Anything the tokenizer does not know, and every line lark refuses, sends the
+# whole script through the full parse above, so errors are found and worded as before.
+_TOKEN = re.compile(r'(?P<ws>[ \t\f\r]+)|(?P<comment>#[^\n]*)'
+                    r'|(?P<num>[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?(?![A-Za-z_0-9.]))'
+                    r'|(?P<word>[A-Za-z_][A-Za-z0-9_]*)|(?P<string>"[^"\n]*")|(?P<eq>=)')
+_TEMPLATES: dict[tuple, tuple] = {}
+_MAX_TEMPLATES = 4096
+_TEMPLATE_LOCK = threading.Lock()
+
+
+def _tokens(line: str):
+    """[(kind, text, column from 0)] of one line, or None if it holds an unknown character."""
+    out = []
+    at = 0
+    n = len(line)
+    while at < n:
+        m = _TOKEN.match(line, at)
+        if m is None:
+            return None
+        kind = m.lastgroup
+        if kind not in ("ws", "comment"):
+            out.append((kind, m.group(), at))
+        at = m.end()
+    return out
+
+
+def _template(line: str, toks, key):
+    """The template of a line shape, parsed by lark from its first line, or None: (the
+    statement tree, {start column: token index}, its leaves as (children list, position,
+    template token), its subtrees children first)."""
+    from lark import Token
+    from lark.exceptions import UnexpectedInput
+
+    entry = _TEMPLATES.get(key)
+    if entry is None:
+        try:
+            tree = _lark().parse(line + "\n")
+        except UnexpectedInput:
+            return None
+        if len(tree.children) != 1:
+            return None
+        st = tree.children[0]
+        leaves, trees = [], []
+
+        def walk(node):
+            for i, c in enumerate(node.children):
+                if isinstance(c, Token):
+                    leaves.append((node.children, i, c))
+                else:
+                    walk(c)
+            trees.append(node)
+
+        walk(st)
+        if len(_TEMPLATES) >= _MAX_TEMPLATES:
+            _TEMPLATES.clear()
+        entry = _TEMPLATES[key] = (st, {t[2]: i for i, t in enumerate(toks)}, leaves, trees)
+    return entry
+
+
+def _instantiate(entry, toks, line: int, offset: int, Token):
+    """The template's tree, in place, with the tokens and positions of another line."""
+    st, index, leaves, trees = entry
+    for children, i, tt in leaves:
+        _, value, col = toks[index[tt.start_pos]]
+        tok = str.__new__(Token, value)  # lark's Token, without its costly constructor
+        tok.type, tok.value = tt.type, value
+        tok.start_pos = offset + col
+        tok.line = tok.end_line = line
+        tok.column = col + 1
+        tok.end_column = col + 1 + len(value)
+        tok.end_pos = tok.start_pos + len(value)
+        children[i] = tok
+    for tree in trees:  # children first: each span runs from its first to its last leaf
+        first, last = tree.children[0], tree.children[-1]
+        first = first if isinstance(first, Token) else first.meta
+        last = last if isinstance(last, Token) else last.meta
+        m = tree.meta
+        m.line, m.column, m.start_pos = first.line, first.column, first.start_pos
+        m.end_line, m.end_column, m.end_pos = last.end_line, last.end_column, last.end_pos
+    return st
+
+
+def _parse_by_lines(text: str, file: str, base_dir: Path) -> list[Command] | None:
+    """``parse`` through the line cache; None when the full parse must decide."""
+    with _TEMPLATE_LOCK:  # templates are filled in place
+        return _by_lines(text, file, base_dir)
+
+
+def _by_lines(text: str, file: str, base_dir: Path) -> list[Command] | None:
+    from lark import Token
+
+    builder = _Builder(text, file, base_dir)
+    commands = []
+    first_error = None
+    offset = 0
+    same: dict[str, Command] = {}  # a line repeated verbatim builds the same Command
+    for number, line in enumerate(text.split("\n"), 1):
+        start, offset = offset, offset + len(line) + 1
+        seen = same.get(line)
+        if seen is not None:
+            if first_error is None:
+                commands.append(replace(seen, line=number))
+            continue
+        toks = _tokens(line)
+        if toks is None:
+            return None
+        if not toks:
+            continue
+        key = tuple(t[1].lower() if t[0] == "word" else t[0] for t in toks)
+        entry = _template(line, toks, key)
+        if entry is None:
+            return None
+        if first_error is not None:
+            continue  # a later syntax error would be reported first: keep checking
+        try:
+            cmd = builder.command(_instantiate(entry, toks, number, start, Token))
+        except ScriptError as exc:
+            first_error = exc
+            continue
+        commands.append(cmd)
+        same[line] = cmd
+    if first_error is not None:
+        raise first_error
+    return commands
+
+
 def parse_file(path: Path | str, display: str | None = None) -> list[Command]:
     """Read and parse a script file; relative names in it resolve against its folder."""
+    from ..errors import FileFormatError
+    from ..io.paths import regular_file
+
     path = Path(path)
     shown = display or str(path)
-    if not path.is_file():
-        raise ScriptError("no such script file" if not path.exists() else "not a file", shown)
+    try:
+        regular_file(path, "script")
+    except FileFormatError as exc:
+        why = str(exc).split(": ", 1)[1]
+        raise ScriptError("no such script file" if why == "no such file" else why, shown) from None
     try:
         text = path.read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
@@ -240,6 +384,8 @@ class _Builder:
         tok = self._tok(tree)
         if not re.fullmatch(r"[+-]?\d+", str(tok)):
             raise self._err(tok, f"{what} must be a whole number, got {str(tok)!r}")
+        if len(str(tok).lstrip("+-").lstrip("0")) > 18:
+            raise self._err(tok, f"{what}: {str(tok)[:24]}... is out of range (at most 18 digits)")
         value = int(str(tok))
         if minimum is not None and value < minimum:
             raise self._err(tok, f"{what} must be >= {minimum}, got {value}")
@@ -468,7 +614,11 @@ class _Builder:
     def _ext_value(self, tree):
         if tree.data == "num":
             tok = self._tok(tree)
-            return int(str(tok)) if re.fullmatch(r"[+-]?\d+", str(tok)) else self.num(tree, "number")
+            if re.fullmatch(r"[+-]?\d+", str(tok)):
+                if len(str(tok).lstrip("+-").lstrip("0")) > 18:
+                    raise self._err(tok, f"{str(tok)[:24]}... is out of range (at most 18 digits)")
+                return int(str(tok))
+            return self.num(tree, "number")
         if tree.data == "string":
             return str(self._tok(tree))[1:-1]
         return str(self._tok(tree))
