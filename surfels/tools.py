@@ -43,10 +43,16 @@ from .edit import (cool_selection, delete_selection, heat_selection, highlight, 
 from .growth import (Interpolation, free_slots, grow, interpolation_hook,  # noqa: F401
                      interpolation_of, stretch, sync_interpolation)
 from .physics.neighbors import neighbor_pairs
-from .system import ParticleSystem, natural_spacing, rotation_matrix
+from .system import (COORDINATE_LIMIT, SIZE_RANGE, ParticleSystem, natural_spacing,
+                     rotation_matrix)
 
 
 # ------------------------------------------------------------------ helpers
+MAX_SUBSTEPS = 100_000
+"""Most kinematic substeps one tool move may take (a move through the particles that
+needs more is refused: give it more STEPS)."""
+
+
 def _vec3(name: str, value) -> np.ndarray:
     try:
         v = np.asarray(value, dtype=np.float64).reshape(-1)
@@ -54,17 +60,36 @@ def _vec3(name: str, value) -> np.ndarray:
         raise ValidationError(f"{name} must be three numbers, got {value!r}") from exc
     if v.shape != (3,) or not np.all(np.isfinite(v)):
         raise ValidationError(f"{name} must be three finite numbers, got {value!r}")
+    if np.max(np.abs(v)) > COORDINATE_LIMIT:
+        raise ValidationError(f"{name} {v.tolist()} lies beyond the coordinate limit of "
+                              f"+-{COORDINATE_LIMIT:g}")
     return v
 
 
-def _positive(name: str, value) -> float:
+def _positive(name: str, value, limit: float = COORDINATE_LIMIT) -> float:
     try:
         v = float(value)
     except (TypeError, ValueError) as exc:
         raise ValidationError(f"{name} must be a number, got {value!r}") from exc
-    if not (math.isfinite(v) and v > 0):
-        raise ValidationError(f"{name} must be finite and > 0, got {value!r}")
+    if not (math.isfinite(v) and 0 < v <= limit):
+        raise ValidationError(f"{name} must be > 0 and at most {limit:g}, got {value!r}")
     return v
+
+
+def _segment_in_box(start: np.ndarray, delta: np.ndarray, lo: np.ndarray, hi: np.ndarray):
+    """(t0, t1) with start + t delta inside the box lo..hi for t in [t0, t1] within [0, 1],
+    or None when the segment misses the box (slab clipping)."""
+    t0, t1 = 0.0, 1.0
+    for a in range(3):
+        if delta[a] == 0.0:
+            if not lo[a] <= start[a] <= hi[a]:
+                return None
+            continue
+        ta, tb = (lo[a] - start[a]) / delta[a], (hi[a] - start[a]) / delta[a]
+        t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
+        if t0 > t1:
+            return None
+    return t0, t1
 
 
 def _system_of(target) -> ParticleSystem:
@@ -266,7 +291,10 @@ class PushSphere:
         self.center = _vec3("push sphere center", self.center)
         self.radius = _positive("push sphere radius", self.radius)
         if self.grow_size is not None:
-            self.grow_size = _positive("grow sphere particle size", self.grow_size)
+            self.grow_size = _positive("grow sphere particle size", self.grow_size, SIZE_RANGE[1])
+            if self.grow_size < SIZE_RANGE[0]:
+                raise ValidationError(f"grow sphere particle size must be within [{SIZE_RANGE[0]:g}, "
+                                      f"{SIZE_RANGE[1]:g}], got {self.grow_size:g}")
         self.max_substep = _positive("max_substep", self.max_substep)
 
     def apply(self, target, direction) -> np.ndarray:
@@ -289,15 +317,30 @@ class PushSphere:
         s = _system_of(target)
         to = _vec3("push sphere target", to)
         delta = to - self.center
-        length = float(np.linalg.norm(delta))
-        unit = float(np.min(s.radii)) if s.n else 1.0
-        k = max(1, int(math.ceil(length / (self.max_substep * unit))))
         touched = np.zeros(s.n, dtype=bool)
         start = self.center.copy()
+        # only the part of the path within reach of a particle needs substeps: a sphere
+        # coming from 1e20 away takes as many as one starting at the particles
+        reach = self.radius + (float(np.max(s.radii)) if s.n else 0.0)
+        span = (_segment_in_box(start, delta, s.positions.min(axis=0) - reach,
+                                s.positions.max(axis=0) + reach) if s.n else None)
+        if span is None:
+            self.center = start + delta
+            return touched
+        t0, t1 = span
+        length = float(np.linalg.norm(delta)) * (t1 - t0)
+        unit = float(np.min(s.radii))
+        k = max(1, int(math.ceil(length / (self.max_substep * unit))))
+        if k > MAX_SUBSTEPS:
+            raise ValidationError(f"the push sphere would move {length:.3g} through the particles "
+                                  f"in one step: {k:,} substeps of {self.max_substep:g} x the "
+                                  f"smallest radius, more than {MAX_SUBSTEPS:,}; give the move "
+                                  "more steps")
         for j in range(1, k + 1):
-            self.center = start + delta * (j / k)
+            self.center = start + delta * (t0 + (t1 - t0) * j / k)
             m = self.apply(s, delta)
             touched = np.concatenate([touched, np.zeros(m.size - touched.size, bool)]) | m
+        self.center = start + delta
         if touched.any() and not isinstance(target, ParticleSystem):
             touch(target, touched)
         return touched

@@ -312,3 +312,42 @@ def test_stretch_stays_bounded_while_tools_crumple_the_sheet():
     assert s.n < 1.3 * 256
     sim.step(100)
     assert s.n < 1.3 * 256
+
+
+# ---------------------------------------------------------------- hardening (issue 21)
+def test_a_move_from_far_away_takes_substeps_only_near_the_particles():
+    # issue 21: PUSH_SPHERE 1e20 ... TO 0 -1.3 1.35 STEPS 4 split the move into 1e20 / 0.2
+    # substeps; coordinates beyond 1e12 are refused, and a move from 1e11 away is
+    # substepped only where it can touch a particle
+    calls = []
+    s = surfels.plane(10, 10)
+    far = PushSphere([1e11, -1.56, 3.49], 1.33)
+    real_apply = far.apply
+    far.apply = lambda target, d: calls.append(1) or real_apply(target, d)
+    far.move_to(s, [0.0, -1.3, 1.35])
+    assert 0 < len(calls) < 200
+    assert np.allclose(far.center, [0.0, -1.3, 1.35])
+    near = PushSphere([0.0, -1.56, 3.49], 1.33)
+    near.move_to(s.copy(), [0.0, -1.3, 1.35])  # inside the box: the old substeps exactly
+    miss = PushSphere([50.0, 50.0, 50.0], 1.0)
+    assert not miss.move_to(s, [60.0, 60.0, 60.0]).any()
+    with pytest.raises(ValidationError, match="coordinate limit"):
+        PushSphere([1e20, -1.56, 3.49], 1.33)
+
+
+@pytest.mark.parametrize("text,match", [
+    ("GROW_SPHERE 0 0 3 RADIUS 2 TO -1e308 0 0 STEPS 3 s=1", "coordinate limit"),  # OverflowError
+    ("GROW_SPHERE 0 0 3 RADIUS 2 TO 0 0 1 STEPS 3 s=1e-320", "within"),  # ValueError
+    ("PUSH_SPHERE 1e20 -1.56 3.49 RADIUS 1.33 TO 0 -1.3 1.35 STEPS 4", "coordinate limit"),
+    ("PUSH_SPHERE 0 0 3 RADIUS 1e300 TO 0 0 1 STEPS 2", "at most"),
+])
+def test_tool_commands_refuse_out_of_range_numbers(text, match):
+    from surfels.errors import ScriptError
+    from surfels.session import Session
+
+    s = Session()
+    s.run_string("DEFAULT s=1")
+    before = s.snapshot()
+    with pytest.raises(ScriptError, match=match):
+        s.run_string(text)
+    assert s.snapshot() == before
