@@ -12,6 +12,12 @@ import os as _os
 _os.environ.setdefault("NUMBA_THREADING_LAYER", "default")
 _os.environ.setdefault("NUMBA_THREADING_LAYER_PRIORITY", "tbb workqueue omp")
 
+# numba's kernel cache: a user cache folder where the package cannot be written, and one
+# line on stderr from the process that has to compile the kernels (surfels/_cache.py).
+from . import _cache
+
+_cache.install()
+
 from .errors import FileFormatError, NotBuiltError, ScriptError, SurfelsError, ValidationError
 from .io import load, save
 from .params import Params
