@@ -8,31 +8,49 @@ One pass over the current particle list, in order:
   only itself as neighbour, i goes unchanged to the future list.
 - Otherwise R grows by 1.25 while the deviation stays below the threshold; the last
   collection that satisfied it is marked SAME and replaced in the future list by one
-  conglomerate particle with radius R (the last valid radius) and the mean normal.
+  conglomerate particle with the mean normal.
 
 Passes repeat on the future list until one changes nothing. The result keeps the
 system's ``scale``.
 
+Coverage is the invariant of the merge (issue 16). Every particle stands for a
+*footprint*: the input particles it was made of (an input particle's footprint is its own
+position). A collection is valid only if, besides the std-dev test, its conglomerate
+disc covers the footprints of all its members:
+
+- laterally: every footprint point within ``cover`` x rad of the disc's centre, measured
+  in the disc's plane;
+- off the plane: every footprint point within ``flatness`` x r(1,1) of the plane, where
+  r(1,1) is the natural spacing of the input's smallest particle. This bounds the disc's
+  sagitta over the surface it replaces, so the size follows the local curvature;
+- sizes stay graded: the conglomerate is at most ``max_ratio`` times the size of every
+  particle that would touch it (centre distance < 1.3 (rad_a + rad_b)).
+
 Choices where the thesis is silent (documented, named arguments):
+
 - The deviation is sqrt(sum w |n_j - m|^2 / sum w) with m = sum w n_j / sum w and
   weights w = s_j^2 (disc areas; the thesis' plain mean for equal sizes): a large particle
   counts as the small ones it was made of (§5.3.2).
-- The conglomerate sits at the weighted mean of the SAME positions. The thesis gives it
-  the last valid R. Taken literally that overlaps: the next particle just outside the
-  ball grows its own ball, whose disc covers half the first one, and settling then
-  pushes the crowded discs off the surface. So by default the radius is also capped
-  so the disc area equals the sum of the members' (sqrt(sum rad_j^2), §5.3.2: "the
-  number of smaller particles which can cover a larger particle is equal to the area
-  of the large particle divided by the area of the small particle"); for a full ball
-  that is 0.95 R, for the leftovers at a region's edge less. ``radius="thesis"`` keeps
-  the literal rule. Either way the radius is never more than the collection's extent
-  (max |p_j - c| + rad_j), so a region that never stops being flat (a plane) is not
-  covered by a particle larger than itself.
-- Only UNMARKED particles take part in a collection (a particle is merged once).
+- The centre (``centre="surface"``) is on the surface: the footprint's area-weighted
+  mean c, moved along the mean normal m to h0 of the least-squares fit
+  h = h0 + kappa rho^2 of the footprint's heights h over the plane (c, m) against
+  their squared lateral distance rho^2. On a curved surface the mean lies inside it (by
+  about half the sagitta); ``centre="mean"`` keeps the members' weighted mean.
+- The thesis gives the conglomerate the last valid search radius R. Taken literally
+  (``radius="thesis"``) that overlaps: the next particle just outside the ball grows
+  its own ball, whose disc covers half the first one, and settling pushes the crowded
+  discs off the surface. By default (``radius="area"``) the radius is capped so the disc
+  area equals the sum of the members' (sqrt(sum rad_j^2), §5.3.2: "the number of
+  smaller particles which can cover a larger particle is equal to the area of the large
+  particle divided by the area of the small particle"); for a full ball that is 0.95 R,
+  which with ``cover`` = 1.16 still reaches the ball's rim. Either way the radius is
+  never more than the collection's extent (max |p_j - c| + rad_j).
+- Only UNMARKED particles take part in a collection (a particle is merged once per pass).
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
@@ -45,12 +63,24 @@ except ImportError:  # before neighbors.py exported its cell table
     from .physics.neighbors import _bucket, _build_table
 from .system import R11, ParticleSystem
 
+COVER = 1.16
+"""A conglomerate's disc must reach every footprint point within this many radii."""
+FLATNESS = 0.25
+"""... and every footprint point must lie within this x r(1,1) of the disc's plane."""
+MAX_RATIO = 3.0
+"""Largest size ratio between a conglomerate and a particle touching it."""
+TOUCH = 1.3
+"""Two particles touch when their centres are closer than this x (rad_a + rad_b)."""
+_RADIUS_MODES = {"thesis": 0, "area": 1, "touch": 2}
+
 
 @njit(cache=True)
-def _gather(i, radius, pos, alive, cells, start, order, h, mask, buf):
-    """Write into buf the alive particles within ``radius`` of particle i; return count."""
+def _gather(px, py, pz, radius, pos, use, cells, start, order, h, mask, buf):
+    """Write into buf the particles j with use[j] within ``radius`` of (px, py, pz)."""
     span = np.int64(np.ceil(radius / h))
-    cx, cy, cz = cells[i, 0], cells[i, 1], cells[i, 2]
+    cx = np.int64(np.floor(px / h))
+    cy = np.int64(np.floor(py / h))
+    cz = np.int64(np.floor(pz / h))
     r2 = radius * radius
     k = 0
     for dx in range(-span, span + 1):
@@ -60,13 +90,13 @@ def _gather(i, radius, pos, alive, cells, start, order, h, mask, buf):
                 b = _bucket(qx, qy, qz, mask)
                 for t in range(start[b], start[b + 1]):
                     j = order[t]
-                    if not alive[j]:
+                    if not use[j]:
                         continue
                     if cells[j, 0] != qx or cells[j, 1] != qy or cells[j, 2] != qz:
                         continue
-                    ex = pos[j, 0] - pos[i, 0]
-                    ey = pos[j, 1] - pos[i, 1]
-                    ez = pos[j, 2] - pos[i, 2]
+                    ex = pos[j, 0] - px
+                    ey = pos[j, 1] - py
+                    ez = pos[j, 2] - pz
                     if ex * ex + ey * ey + ez * ez < r2:
                         buf[k] = j
                         k += 1
@@ -92,10 +122,126 @@ def _deviation(idx, k, nrm, w):
 
 
 @njit(cache=True)
-def _pass(pos, nrm, sizes, threshold, start_factor, growth, r11, max_size, diameter,
-          area_radius):
-    """One §7.1 pass. Returns (group (N,) int64 id of each particle's future particle,
-    new positions (G,3), normals (G,3), sizes (G,), merged (G,) bool)."""
+def _place(idx, k, mx, my, mz, fpts, fw, fstart, forder, surface_centre):
+    """Centre and unit normal of the disc that would replace particles idx[:k].
+
+    The normal is the members' mean normal m; the centre the area-weighted mean c of
+    their footprint, moved along m to h0 of the fit h = h0 + kappa rho^2 of the
+    footprint's heights over the plane (c, m) when ``surface_centre``.
+    """
+    nn = np.sqrt(mx * mx + my * my + mz * mz)
+    nx, ny, nz = mx / nn, my / nn, mz / nn
+    cx = 0.0
+    cy = 0.0
+    cz = 0.0
+    sw = 0.0
+    for t in range(k):
+        j = idx[t]
+        for u in range(fstart[j], fstart[j + 1]):
+            o = forder[u]
+            cx += fw[o] * fpts[o, 0]
+            cy += fw[o] * fpts[o, 1]
+            cz += fw[o] * fpts[o, 2]
+            sw += fw[o]
+    cx /= sw
+    cy /= sw
+    cz /= sw
+    if surface_centre:
+        s1 = 0.0
+        s2 = 0.0
+        s4 = 0.0
+        sh = 0.0
+        sh2 = 0.0
+        for t in range(k):
+            j = idx[t]
+            for u in range(fstart[j], fstart[j + 1]):
+                o = forder[u]
+                ex = fpts[o, 0] - cx
+                ey = fpts[o, 1] - cy
+                ez = fpts[o, 2] - cz
+                hh = ex * nx + ey * ny + ez * nz
+                rho2 = max(ex * ex + ey * ey + ez * ez - hh * hh, 0.0)
+                s1 += fw[o]
+                s2 += fw[o] * rho2
+                s4 += fw[o] * rho2 * rho2
+                sh += fw[o] * hh
+                sh2 += fw[o] * hh * rho2
+        det = s1 * s4 - s2 * s2
+        if det > 1e-9 * max(s2 * s2, 1e-300):
+            h0 = (sh * s4 - sh2 * s2) / det
+            cx += h0 * nx
+            cy += h0 * ny
+            cz += h0 * nz
+    return cx, cy, cz, nx, ny, nz
+
+
+@njit(cache=True)
+def _covers(idx, k, cx, cy, cz, nx, ny, nz, rad, fpts, fnrm, fstart, forder, tol, cover):
+    """True when every footprint point of idx[:k] lies on the disc (within cover x rad of
+    the centre along its plane, within tol of the plane) and the centre lies within tol
+    of the tangent plane of the footprint point nearest to it (on the surface)."""
+    lat2 = (cover * rad) ** 2
+    best = np.inf
+    near = -1
+    for t in range(k):
+        j = idx[t]
+        for u in range(fstart[j], fstart[j + 1]):
+            o = forder[u]
+            ex = fpts[o, 0] - cx
+            ey = fpts[o, 1] - cy
+            ez = fpts[o, 2] - cz
+            hh = ex * nx + ey * ny + ez * nz
+            d2 = ex * ex + ey * ey + ez * ez
+            if abs(hh) > tol or d2 - hh * hh > lat2:
+                return False
+            if d2 < best:
+                best = d2
+                near = o
+    off = ((cx - fpts[near, 0]) * fnrm[near, 0] + (cy - fpts[near, 1]) * fnrm[near, 1]
+           + (cz - fpts[near, 2]) * fnrm[near, 2])
+    return abs(off) <= tol
+
+
+@njit(cache=True)
+def _ring(cx, cy, cz, reach, pos, sizes, stamp, tag, group, new_p, new_s, cells, start, order,
+          h, mask, buf, use, r11, overlap):
+    """The particles around a candidate disc (members carry ``stamp == tag``).
+
+    For each non-member within ``reach`` of the centre: its gap e = d - rad (a particle
+    merged earlier in this pass stands for its conglomerate: d to that centre, its rad).
+
+    Returns:
+        (m, gaps (in buf order, first m of the returned array), sizes of those particles).
+    """
+    m = _gather(cx, cy, cz, reach, pos, use, cells, start, order, h, mask, buf)
+    gaps = np.empty(m)
+    nsz = np.empty(m)
+    q = 0
+    for t in range(m):
+        j = buf[t]
+        if stamp[j] == tag:
+            continue
+        g = group[j]
+        if g >= 0 and g < new_s.shape[0] and new_s[g] > 0.0:
+            d = np.sqrt((new_p[g, 0] - cx) ** 2 + (new_p[g, 1] - cy) ** 2
+                        + (new_p[g, 2] - cz) ** 2)
+            gaps[q] = d - (1.0 - overlap) * 0.5 * r11 * new_s[g]
+            nsz[q] = new_s[g]
+        else:
+            d = np.sqrt((pos[j, 0] - cx) ** 2 + (pos[j, 1] - cy) ** 2 + (pos[j, 2] - cz) ** 2)
+            gaps[q] = d - (1.0 - overlap) * 0.5 * r11 * sizes[j]
+            nsz[q] = sizes[j]
+        q += 1
+    return q, gaps, nsz
+
+
+@njit(cache=True)
+def _pass(pos, nrm, sizes, fpts, fnrm, fw, fstart, forder, threshold, start_factor, growth, r11,
+          max_size, diameter, mode, surface_centre, cover, tol, max_ratio, touch, overlap,
+          min_members):
+    """One §7.1 pass with the coverage invariant. Returns (group (N,) int64 id of each
+    particle's future particle, new positions (G,3), normals (G,3), sizes (G,),
+    merged (G,) bool). ``mode``: 0 thesis radius, 1 area radius, 2 touching radius."""
     n = pos.shape[0]
     smin = sizes.min()
     h = start_factor * r11 * smin
@@ -105,120 +251,267 @@ def _pass(pos, nrm, sizes, threshold, start_factor, growth, r11, max_size, diame
     cells, start, order = _build_table(pos, h, nb)
     mask = np.int64(nb - 1)
     w = sizes * sizes
+    rad_max = 0.5 * r11 * sizes.max()                     # largest radius, new conglomerates included
     alive = np.ones(n, dtype=np.bool_)              # UNMARKED
+    everyone = np.ones(n, dtype=np.bool_)
+    stamp = np.full(n, -1, dtype=np.int64)
     group = np.full(n, -1, dtype=np.int64)
     out_p = np.empty((n, 3))
     out_n = np.empty((n, 3))
-    out_s = np.empty(n)
+    out_s = np.zeros(n)
     out_m = np.zeros(n, dtype=np.bool_)
     buf = np.empty(n, dtype=np.int64)
+    nbuf = np.empty(n, dtype=np.int64)
     valid = np.empty(n, dtype=np.int64)
     g = 0
+    tag = 0
     for i in range(n):
         if not alive[i]:
             continue
+        kv = 0
+        best = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         radius = start_factor * r11 * sizes[i]
-        k = _gather(i, radius, pos, alive, cells, start, order, h, mask, buf)
-        dev, mx, my, mz = _deviation(buf, k, nrm, w)
-        too_big = max_size > 0 and 2.0 * radius / r11 > max_size
-        if k <= 1 or dev >= threshold or too_big:
-            alive[i] = False
-            group[i] = g
-            out_p[g] = pos[i]
-            out_n[g] = nrm[i]
-            out_s[g] = sizes[i]
-            g += 1
-            continue
-        kv = k
-        for t in range(k):
-            valid[t] = buf[t]
-        rv = radius
-        vx, vy, vz = mx, my, mz
         while True:
-            if rv > diameter or (max_size > 0 and 2.0 * rv * growth / r11 > max_size):
+            if kv > 0 and radius > growth * diameter:
                 break
-            radius = rv * growth
-            k = _gather(i, radius, pos, alive, cells, start, order, h, mask, buf)
+            k = _gather(pos[i, 0], pos[i, 1], pos[i, 2], radius, pos, alive, cells, start,
+                        order, h, mask, buf)
+            if k < min_members:
+                break
             dev, mx, my, mz = _deviation(buf, k, nrm, w)
             if dev >= threshold:
+                break
+            cx, cy, cz, nx, ny, nz = _place(buf, k, mx, my, mz, fpts, fw, fstart, forder,
+                                            surface_centre)
+            # radius: the search radius, capped by the collection's extent, and by the
+            # members' area or by the gap to the nearest particle around
+            extent = 0.0
+            sa = 0.0
+            for t in range(k):
+                j = buf[t]
+                d = np.sqrt((pos[j, 0] - cx) ** 2 + (pos[j, 1] - cy) ** 2
+                            + (pos[j, 2] - cz) ** 2) + 0.5 * r11 * sizes[j]
+                extent = max(extent, d)
+                sa += sizes[j] ** 2
+            rad = min(radius, extent)
+            if mode == 1:
+                rad = min(rad, 0.5 * r11 * np.sqrt(sa))
+            tag += 1
+            for t in range(k):
+                stamp[buf[t]] = tag
+            reach = touch * (rad + rad_max)
+            q, gaps, nsz = _ring(cx, cy, cz, reach, pos, sizes, stamp, tag, group, out_p,
+                                 out_s[:g], cells, start, order, h, mask, nbuf, everyone, r11,
+                                 overlap)
+            if mode == 2 and q > 0:
+                rad = min(rad, gaps[:q].min())
+            ok = rad > 0.0 and _covers(buf, k, cx, cy, cz, nx, ny, nz, rad, fpts, fnrm, fstart,
+                                       forder, tol, cover)
+            if ok and max_size > 0 and 2.0 * rad / r11 > max_size * (1.0 + 1e-12):
+                ok = False
+            if ok and max_ratio > 0.0:
+                size = 2.0 * rad / r11
+                for t in range(q):
+                    if gaps[t] < touch * rad + (touch - 1.0 + overlap) * 0.5 * r11 * nsz[t] \
+                            and size > max_ratio * nsz[t] * (1.0 + 1e-9):
+                        ok = False
+                        break
+            if not ok:
                 break
             kv = k
             for t in range(k):
                 valid[t] = buf[t]
-            rv = radius
-            vx, vy, vz = mx, my, mz
-        # conglomerate: weighted mean position, mean normal, last valid radius
-        cxp = 0.0
-        cyp = 0.0
-        czp = 0.0
-        sw = 0.0
+            best = (cx, cy, cz, nx, ny, nz, rad)
+            radius *= growth
+        if kv <= 1:
+            alive[i] = False
+            group[i] = g
+            out_p[g] = pos[i]
+            out_n[g] = nrm[i]
+            out_s[g] = 0.0                    # not a conglomerate: _ring reads the particle
+            g += 1
+            continue
         for t in range(kv):
             j = valid[t]
-            cxp += w[j] * pos[j, 0]
-            cyp += w[j] * pos[j, 1]
-            czp += w[j] * pos[j, 2]
-            sw += w[j]
             alive[j] = False
             group[j] = g
-        cxp /= sw
-        cyp /= sw
-        czp /= sw
-        extent = 0.0
-        for t in range(kv):
-            j = valid[t]
-            d = np.sqrt((pos[j, 0] - cxp) ** 2 + (pos[j, 1] - cyp) ** 2
-                        + (pos[j, 2] - czp) ** 2) + 0.5 * r11 * sizes[j]
-            extent = max(extent, d)
-        if area_radius:
-            # disc area conserved: pi rad^2 = sum of the members' pi rad_j^2
-            sa = 0.0
-            for t in range(kv):
-                sa += sizes[valid[t]] ** 2
-            rad = min(rv, extent, 0.5 * r11 * np.sqrt(sa))
-        else:
-            rad = min(rv, extent)
-        nn = np.sqrt(vx * vx + vy * vy + vz * vz)
-        out_p[g, 0] = cxp
-        out_p[g, 1] = cyp
-        out_p[g, 2] = czp
-        out_n[g, 0] = vx / nn
-        out_n[g, 1] = vy / nn
-        out_n[g, 2] = vz / nn
-        out_s[g] = 2.0 * rad / r11
+        out_p[g, 0] = best[0]
+        out_p[g, 1] = best[1]
+        out_p[g, 2] = best[2]
+        out_n[g, 0] = best[3]
+        out_n[g, 1] = best[4]
+        out_n[g, 2] = best[5]
+        out_s[g] = 2.0 * best[6] / r11
         out_m[g] = True
+        rad_max = max(rad_max, best[6])
         g += 1
-    return group, out_p[:g].copy(), out_n[:g].copy(), out_s[:g].copy(), out_m[:g].copy()
+    sz = np.where(out_m[:g], out_s[:g], 0.0)
+    for j in range(n):
+        if not out_m[group[j]]:
+            sz[group[j]] = sizes[j]
+    return group, out_p[:g].copy(), out_n[:g].copy(), sz, out_m[:g].copy()
 
 
-def heterogenize_pass(system: ParticleSystem, threshold: float, *, start: float = 1.5,
-                      growth: float = 1.25, max_size: float | None = None,
-                      radius: str = "area") -> tuple[ParticleSystem, np.ndarray]:
-    """One pass of §7.1 (see the module docstring).
+def _footprint_table(owner: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """CSR of footprint points by current particle: (start (n+1,), order (M,))."""
+    order = np.argsort(owner, kind="stable").astype(np.int64)
+    start = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(np.bincount(owner, minlength=n), out=start[1:])
+    return start, order
+
+
+@dataclass(frozen=True)
+class Rules:
+    """How a collection may merge (module docstring); every field has a thesis value.
+
+    Attributes:
+        start: first search radius as a multiple of r(s_i, s_i) (thesis: 1.5).
+        growth: factor the radius grows by while the region is flat (thesis: 1.25).
+        max_size: cap on the size of a conglomerate (None: unbounded, the thesis).
+        radius: ``"area"`` (default): the disc's area is the sum of its members'
+            (§5.3.2); ``"touch"``: the gap to the nearest particle around (it rests
+            touching it); ``"thesis"``: the last valid search radius (§7.1). All are
+            capped by the search radius and the collection's extent.
+        centre: ``"surface"`` (default) on the surface the footprint samples, ``"mean"``
+            at the weighted mean (thesis).
+        cover: every footprint point within cover x rad of the centre along the plane
+            (``np.inf``: no test, the thesis).
+        flatness: ... and within flatness x r(1,1) of the plane, and the centre within it
+            of the tangent plane of its nearest footprint point (``np.inf``: no test).
+        max_ratio: largest size ratio between a conglomerate and a touching particle
+            (None: no grading, the thesis).
+        overlap: with ``radius="touch"``, how far (in the neighbour's radii) the disc may
+            reach into its nearest neighbour.
+        min_members: fewest particles a collection needs (thesis: 2, any neighbour; two
+            points do not fix a plane, and their midpoint disc overlaps the particles
+            beside them).
+    """
+
+    start: float = 1.5
+    growth: float = 1.25
+    max_size: float | None = None
+    radius: str = "area"
+    centre: str = "surface"
+    cover: float = COVER
+    flatness: float = FLATNESS
+    max_ratio: float | None = MAX_RATIO
+    overlap: float = 0.0
+    min_members: int = 3
+
+    def __post_init__(self):
+        for name, lo in (("start", 0.0), ("growth", 1.0)):
+            v = getattr(self, name)
+            if not _is_number(v) or not np.isfinite(v) or v <= lo:
+                raise ValidationError(f"heterogenize: {name} must be a finite number > {lo:g}, "
+                                      f"got {v!r}")
+        for name in ("cover", "flatness"):
+            v = getattr(self, name)
+            if not _is_number(v) or np.isnan(v) or v <= 0:
+                raise ValidationError(f"heterogenize: {name} must be a number > 0 (inf: no "
+                                      f"test), got {v!r}")
+        if self.max_size is not None and (not _is_number(self.max_size)
+                                          or not np.isfinite(self.max_size)
+                                          or self.max_size <= 0):
+            raise ValidationError(f"heterogenize: max_size must be > 0 or None, "
+                                  f"got {self.max_size!r}")
+        if self.max_ratio is not None and (not _is_number(self.max_ratio)
+                                           or not np.isfinite(self.max_ratio)
+                                           or self.max_ratio < 1):
+            raise ValidationError(f"heterogenize: max_ratio must be >= 1 or None, "
+                                  f"got {self.max_ratio!r}")
+        if not _is_number(self.overlap) or not 0 <= self.overlap <= 1:
+            raise ValidationError(f"heterogenize: overlap must be in [0, 1], got {self.overlap!r}")
+        if isinstance(self.min_members, bool) or not isinstance(self.min_members, (int, np.integer)) \
+                or self.min_members < 2:
+            raise ValidationError(f"heterogenize: min_members must be an integer >= 2, "
+                                  f"got {self.min_members!r}")
+        if self.radius not in _RADIUS_MODES:
+            raise ValidationError(f"heterogenize: radius must be one of "
+                                  f"{', '.join(_RADIUS_MODES)}, got {self.radius!r}")
+        if self.centre not in ("surface", "mean"):
+            raise ValidationError(f"heterogenize: centre must be 'surface' or 'mean', "
+                                  f"got {self.centre!r}")
+
+    @classmethod
+    def thesis(cls) -> "Rules":
+        """§7.1 as written: no coverage, flatness or grading test, the search radius, the mean."""
+        return cls(radius="thesis", centre="mean", cover=np.inf, flatness=np.inf,
+                   max_ratio=None, min_members=2)
+
+
+@dataclass(frozen=True)
+class Footprint:
+    """The input particles each current particle stands for (model units of the input).
+
+    Attributes:
+        points: (M, 3) positions. normals: (M, 3) unit normals. weights: (M,) areas (s^2).
+        owner: (M,) int64 index of the current particle each point belongs to.
+        unit: r(1,1) of the smallest input particle (the flatness unit).
+    """
+
+    points: np.ndarray
+    normals: np.ndarray
+    weights: np.ndarray
+    owner: np.ndarray
+    unit: float
+
+    @classmethod
+    def of(cls, system: ParticleSystem) -> "Footprint":
+        """Each particle of ``system`` is its own footprint."""
+        return cls(system.positions.copy(), system.normals.copy(), system.sizes ** 2,
+                   np.arange(system.n, dtype=np.int64),
+                   R11 * float(system.sizes.min()) if system.n else R11)
+
+    def regrouped(self, group: np.ndarray) -> "Footprint":
+        """The footprint after a pass that sent particle i to ``group[i]``."""
+        return Footprint(self.points, self.normals, self.weights, group[self.owner], self.unit)
+
+
+def _is_number(v) -> bool:
+    return not isinstance(v, bool) and isinstance(v, (int, float, np.number))
+
+
+def _check_threshold(threshold) -> float:
+    if not _is_number(threshold) or not np.isfinite(threshold) or threshold <= 0:
+        raise ValidationError(f"heterogenize: threshold must be a finite number > 0, "
+                              f"got {threshold!r}")
+    return float(threshold)
+
+
+def heterogenize_pass(system: ParticleSystem, threshold: float, rules: Rules | None = None,
+                      footprint: Footprint | None = None
+                      ) -> tuple[ParticleSystem, np.ndarray]:
+    """One pass of §7.1 with the coverage invariant (see the module docstring).
 
     Args:
         system: any ParticleSystem (not edited).
         threshold: allowed standard deviation of the normals (the thesis used 0.1-0.25).
-        start: first search radius as a multiple of r(s_i, s_i) (thesis: 1.5).
-        growth: factor the radius grows by while the region is flat (thesis: 1.25).
-        max_size: no conglomerate grows beyond this size (None: unbounded).
-        radius: ``"area"`` (default) caps the conglomerate's radius so its disc area is the
-            sum of its members' (§5.3.2: a large particle is a conglomeration of small
-            ones); ``"thesis"`` gives it the last valid search radius as §7.1 says.
+        rules: the merge rules (None: ``Rules()``).
+        footprint: what each particle of ``system`` stands for (None: itself).
 
     Returns:
         (the future system, group (N,) int64: index of the future particle that each
         input particle became or joined).
     """
-    threshold, start, growth, max_size = _check(threshold, start, growth, max_size)
-    if radius not in ("area", "thesis"):
-        raise ValidationError(f"heterogenize: radius must be 'area' or 'thesis', got {radius!r}")
+    threshold = _check_threshold(threshold)
+    rules = Rules() if rules is None else rules
     if system.n == 0:
         return system.copy(), np.zeros(0, dtype=np.int64)
+    fp = Footprint.of(system) if footprint is None else footprint
+    if len(fp.owner) and (fp.owner.min() < 0 or fp.owner.max() >= system.n):
+        raise ValidationError("heterogenize: footprint owners must index the system's particles")
+    fstart, forder = _footprint_table(fp.owner, system.n)
+    tol = rules.flatness * fp.unit if np.isfinite(rules.flatness) else np.inf
     span = system.positions.max(axis=0) - system.positions.min(axis=0)
     diameter = float(np.linalg.norm(span)) + float(system.radii.max()) * 2.0
-    group, p, n, s, merged = _pass(system.positions, system.normals, system.sizes,
-                                   threshold, start, growth, R11, max_size or 0.0, diameter,
-                                   radius == "area")
+    group, p, n, s, merged = _pass(
+        system.positions, system.normals, system.sizes,
+        np.ascontiguousarray(fp.points, dtype=np.float64),
+        np.ascontiguousarray(fp.normals, dtype=np.float64),
+        np.ascontiguousarray(fp.weights, dtype=np.float64), fstart, forder, threshold,
+        rules.start, rules.growth, R11, rules.max_size or 0.0, diameter,
+        _RADIUS_MODES[rules.radius], rules.centre == "surface", float(rules.cover), tol,
+        rules.max_ratio or 0.0, TOUCH, float(rules.overlap), int(rules.min_members))
     # flags: a single particle keeps its own; a conglomerate is active and oriented if
     # any of its members was, and selected only if all were
     first = np.full(len(s), -1, dtype=np.int64)
@@ -236,54 +529,111 @@ def heterogenize_pass(system: ParticleSystem, threshold: float, *, start: float 
     return out, group
 
 
-def heterogenize(system: ParticleSystem, threshold: float, *, start: float = 1.5,
-                 growth: float = 1.25, max_size: float | None = None, radius: str = "area",
-                 max_passes: int = 100,
-                 progress: Callable[[str, int, int], None] | None = None) -> ParticleSystem:
-    """Merge flat regions into larger particles until a pass changes nothing (§7.1).
-
-    Works on any ParticleSystem (homogeneous or not); the input is not edited.
-
-    Args:
-        system: the particles.
-        threshold: allowed standard deviation of the normals in a merged region,
-            sqrt(1 - |mean normal|^2) in [0, 1) (thesis: 0.1, 0.15, 0.25).
-        start: first search radius as a multiple of r(s_i, s_i) (thesis: 1.5).
-        growth: factor the radius grows by while the region is flat (thesis: 1.25).
-        max_size: cap on the size of a conglomerate (None: unbounded).
-        radius: ``"area"`` or ``"thesis"``, see :func:`heterogenize_pass`.
-        max_passes: stop after this many passes even if the last one changed something.
-        progress: progress(stage, done, total) called after each pass.
-
-    Returns:
-        A new ParticleSystem with the same ``scale``.
-    """
+def heterogenize_groups(system: ParticleSystem, threshold: float, *, max_passes: int = 100,
+                        progress: Callable[[str, int, int], None] | None = None,
+                        **rules) -> tuple[ParticleSystem, np.ndarray]:
+    """:func:`heterogenize`, also returning owner (N,) int64: the output particle each
+    input particle ended in (so input particle i lies on output disc owner[i])."""
     if not isinstance(system, ParticleSystem):
         raise ValidationError(f"heterogenize needs a ParticleSystem, got {type(system).__name__}")
     if isinstance(max_passes, bool) or int(max_passes) != max_passes or max_passes < 1:
         raise ValidationError(f"max_passes must be an integer >= 1, got {max_passes!r}")
-    _check(threshold, start, growth, max_size)
+    threshold = _check_threshold(threshold)
+    rules = Rules(**rules)
+    fp = Footprint.of(system)
+    if system.n == 0:
+        return system.copy(), fp.owner
     cur = system
     for k in range(int(max_passes)):
-        nxt, _ = heterogenize_pass(cur, threshold, start=start, growth=growth,
-                                   max_size=max_size, radius=radius)
+        nxt, group = heterogenize_pass(cur, threshold, rules, fp)
+        fp = fp.regrouped(group)
         if progress is not None:
             progress("heterogeneous pass", k + 1, int(max_passes))
         changed = nxt.n != cur.n
         cur = nxt
         if not changed:
             break
-    return cur if cur is not system else system.copy()
+    return (cur if cur is not system else system.copy()), fp.owner
 
 
-def _check(threshold, start, growth, max_size):
-    for name, v, lo in (("threshold", threshold, 0.0), ("start", start, 0.0),
-                        ("growth", growth, 1.0)):
-        if isinstance(v, bool) or not isinstance(v, (int, float, np.number)) \
-                or not np.isfinite(v) or v <= lo:
-            raise ValidationError(f"heterogenize: {name} must be a finite number > {lo:g}, "
-                                  f"got {v!r}")
-    if max_size is not None and (not np.isfinite(max_size) or max_size <= 0):
-        raise ValidationError(f"heterogenize: max_size must be > 0 or None, got {max_size!r}")
-    return float(threshold), float(start), float(growth), (None if max_size is None
-                                                           else float(max_size))
+def heterogenize(system: ParticleSystem, threshold: float, *, max_passes: int = 100,
+                 progress: Callable[[str, int, int], None] | None = None,
+                 **rules) -> ParticleSystem:
+    """Merge flat regions into larger particles until a pass changes nothing (§7.1).
+
+    Works on any ParticleSystem (homogeneous or not); the input is not edited. Every
+    conglomerate covers the input particles it replaces (module docstring).
+
+    Args:
+        system: the particles.
+        threshold: allowed standard deviation of the normals in a merged region,
+            sqrt(1 - |mean normal|^2) in [0, 1) (thesis: 0.1, 0.15, 0.25).
+        max_passes: stop after this many passes even if the last one changed something.
+        progress: progress(stage, done, total) called after each pass.
+        **rules: the fields of :class:`Rules` (start, growth, max_size, radius, centre,
+            cover, flatness, max_ratio, overlap); ``**dataclasses.asdict(Rules.thesis())`` is §7.1
+            as written.
+
+    Returns:
+        A new ParticleSystem with the same ``scale``.
+    """
+    return heterogenize_groups(system, threshold, max_passes=max_passes, progress=progress,
+                               **rules)[0]
+
+
+def heterogeneous_stage(system: ParticleSystem, threshold: float, iterations: int, *,
+                        params=None, progress: Callable[[str, int, int], None] | None = None,
+                        constraint: Callable | None = None, keep_coverage: bool = True,
+                        **rules) -> ParticleSystem:
+    """The heterogeneous half of sampling (§7.0 step 4, §7.1): merge, then settle.
+
+    ``system`` (the settled homogeneous particles) is merged by :func:`heterogenize`,
+    rescaled so the smallest size is 1 and settled ``iterations`` steps. With
+    ``keep_coverage`` the settling runs under a
+    :class:`~surfels.coverage.CoverageConstraint`: every disc stays where it covers the
+    input particles it stands for, so settling opens no gap (issue 16); the physics
+    moves the particles within that slack.
+
+    Args:
+        system: the homogeneous particles (not edited).
+        threshold: the normal std-dev threshold of §7.1.
+        iterations: settling steps after the merge.
+        params: physics constants.
+        progress: progress(stage, done, total).
+        constraint: a surface hook (iso-surface or mesh) run before the coverage hook.
+        keep_coverage: hold the coverage while settling (False: free, the thesis).
+        **rules: :class:`Rules` fields.
+
+    Returns:
+        The heterogeneous ParticleSystem (smallest size 1).
+    """
+    from .coverage import CoverageConstraint
+    from .volume import normalize_scale, settle
+
+    het, owner = heterogenize_groups(system, threshold, progress=progress, **rules)
+    normalize_scale(het)
+    hooks = [] if constraint is None else [constraint]
+    keep = None
+    if keep_coverage and iterations and het.n:
+        keep = CoverageConstraint(het, system.positions * system.scale, owner,
+                                  R11 * float(system.sizes.min()) * float(system.scale),
+                                  normals=system.normals)
+        hooks.append(keep)
+    settle(het, iterations, params, progress, stage="settle (hetero)", constraint=hooks)
+    if keep is not None:
+        keep.apply(het)            # the hooks ran before each step: undo the last one's excess
+    return het
+
+
+def touching_size_ratio(system: ParticleSystem, touch: float = TOUCH) -> float:
+    """Largest size ratio between two touching particles (centres closer than
+    touch x (rad_a + rad_b)); 1 for fewer than two particles or no touching pair."""
+    from .physics.neighbors import neighbor_pairs
+
+    if system.n < 2:
+        return 1.0
+    pairs = neighbor_pairs(system.positions, system.sizes, touch)   # d < touch r(s_a, s_b)
+    if len(pairs) == 0:
+        return 1.0
+    a, b = system.sizes[pairs[:, 0]], system.sizes[pairs[:, 1]]
+    return float(np.max(np.maximum(a, b) / np.minimum(a, b)))

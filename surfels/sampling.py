@@ -20,7 +20,7 @@ from typing import Callable
 import numpy as np
 
 from .errors import FileFormatError, ValidationError
-from .hetero import heterogenize
+from .hetero import heterogeneous_stage, heterogenize
 from .io.meshes import read_mesh, read_points
 from .io.volumes import Volume, read_volume
 from .params import Params
@@ -100,7 +100,8 @@ def mesh_particles(mesh, size: float, params: Params | None = None, seed: int = 
 def sample_mesh(mesh_or_path, size: float = 1.0, iterations: int = 10,
                 hetero: float | None = None, *, attach: bool = True,
                 params: Params | None = None, progress: Progress | None = None,
-                seed: int = 0) -> ParticleSystem:
+                seed: int = 0, keep_coverage: bool = True,
+                rules: dict | None = None) -> ParticleSystem:
     """Sample a triangle mesh into oriented particles.
 
     Args:
@@ -112,6 +113,8 @@ def sample_mesh(mesh_or_path, size: float = 1.0, iterations: int = 10,
         params: physics constants for settling.
         progress: progress(stage, done, total) callback.
         seed: random seed of the surface sampling.
+        keep_coverage, rules: as in :func:`surfels.sample_volume` (the heterogeneous
+            settle under the coverage constraint; the merge rules).
 
     Returns:
         ParticleSystem in model units (smallest size 1); mesh = positions x ``scale``.
@@ -128,7 +131,7 @@ def sample_mesh(mesh_or_path, size: float = 1.0, iterations: int = 10,
         progress("sample", 1, 1)
     system = normalize_scale(ParticleSystem(pos, nrm, np.full(len(pos), size)))
     hook = MeshConstraint(mesh, len(pos), seed) if attach and iterations else None
-    return _finish(system, iterations, hetero, params, progress, hook)
+    return _finish(system, iterations, hetero, params, progress, hook, keep_coverage, rules)
 
 
 def sample_points(positions, normals=None, size: float | None = None, iterations: int = 10,
@@ -176,14 +179,15 @@ def sample_points(positions, normals=None, size: float | None = None, iterations
     return _finish(system, iterations, hetero, params, progress, None)
 
 
-def _finish(system, iterations, hetero, params, progress, hook) -> ParticleSystem:
+def _finish(system, iterations, hetero, params, progress, hook, keep_coverage=True,
+            rules=None) -> ParticleSystem:
+    if hetero is not None and (not np.isfinite(hetero) or hetero <= 0):
+        raise ValidationError(f"hetero threshold must be > 0 (or None), got {hetero!r}")
     settle(system, iterations, params, progress, constraint=hook)
     if hetero is not None:
-        if not np.isfinite(hetero) or hetero <= 0:
-            raise ValidationError(f"hetero threshold must be > 0 (or None), got {hetero!r}")
-        system = heterogenize(system, float(hetero), progress=progress)
-        normalize_scale(system)
-        settle(system, iterations, params, progress, stage="settle (hetero)", constraint=hook)
+        system = heterogeneous_stage(system, float(hetero), iterations, params=params,
+                                     progress=progress, constraint=hook,
+                                     keep_coverage=keep_coverage, **(rules or {}))
     return system
 
 

@@ -23,7 +23,7 @@ volume's (the NIfTI affine, or the voxel spacing given).
 
 from __future__ import annotations
 
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 from numba import njit
@@ -343,19 +343,22 @@ class IsoSurfaceConstraint(SurfaceConstraint):
 
 def settle(system: ParticleSystem, iterations: int, params: Params | None = None,
            progress: Progress | None = None, stage: str = "settle",
-           constraint: Callable | None = None) -> ParticleSystem:
+           constraint: Callable | Sequence[Callable] | None = None) -> ParticleSystem:
     """Run ``iterations`` steps of :class:`surfels.Simulation` on ``system`` (in place).
 
     Args:
-        constraint: an optional hook run each step (e.g. IsoSurfaceConstraint).
+        constraint: an optional hook run each step (e.g. IsoSurfaceConstraint), or a
+            sequence of hooks run in order.
     """
     from .physics.simulation import Simulation
 
     iterations = _check_iterations(iterations)
     if iterations and system.n:
         sim = Simulation(system, params)
-        if constraint is not None:
+        if callable(constraint):
             sim.hooks.append(constraint)
+        elif constraint is not None:
+            sim.hooks.extend(constraint)
         cb = None if progress is None else (lambda d, t: progress(stage, d, t))
         sim.step(iterations, callback=cb, every=10)
         system.velocities[:] = 0.0
@@ -367,7 +370,7 @@ def sample_volume(volume_or_path, size: float = 1.0, hetero: float | None = None
                   iterations: int = 10, iso: float | None = None, *, inside: str = "auto",
                   spacing=None, fill_nan: float | None = None, params: Params | None = None,
                   cube: float | None = None, supersample: int | None = None,
-                  attach: bool = True,
+                  attach: bool = True, keep_coverage: bool = True, rules: dict | None = None,
                   progress: Progress | None = None, **read_kw) -> ParticleSystem:
     """Sample a volume into oriented particles (thesis §7.0, §7.1).
 
@@ -393,6 +396,10 @@ def sample_volume(volume_or_path, size: float = 1.0, hetero: float | None = None
             smaller than the voxels (``supersample_for``); 1 is the thesis' behaviour.
         attach: keep particles on the iso-surface while settling
             (``IsoSurfaceConstraint``); False lets the physics alone smooth them (thesis).
+        keep_coverage: settle the heterogeneous system under the coverage constraint
+            (``surfels.coverage.CoverageConstraint``); False: free, as the thesis.
+        rules: the heterogeneous merge rules (``surfels.hetero.Rules`` fields), e.g.
+            ``{"flatness": 0.5}``.
         progress: progress(stage, done, total) callback.
 
     Returns:
@@ -432,11 +439,11 @@ def sample_volume(volume_or_path, size: float = 1.0, hetero: float | None = None
     hook = IsoSurfaceConstraint(vol, surf["iso"]) if attach else None
     settle(system, iterations, params, progress, constraint=hook)
     if hetero is not None:
-        from .hetero import heterogenize
+        from .hetero import heterogeneous_stage
 
-        system = heterogenize(system, float(hetero), progress=progress)
-        normalize_scale(system)
-        settle(system, iterations, params, progress, stage="settle (hetero)", constraint=hook)
+        system = heterogeneous_stage(system, float(hetero), iterations, params=params,
+                                     progress=progress, constraint=hook,
+                                     keep_coverage=keep_coverage, **(rules or {}))
     return system
 
 

@@ -138,3 +138,21 @@ def test_script_volume_and_mesh_commands(tmp_path):
     with pytest.raises(ScriptError, match="no such file"):
         session.run_string(f'VOLUME "{tmp_path / "nope.npy"}" s=1 0 0 5\n')
     assert session.systems[2].n == m.n                       # left as it was
+
+
+def test_scanned_bone_heterogeneous_keeps_the_surface_covered():
+    """Issue 16 on a real scanned mesh (pymeshlab's bone), sampled with hetero=0.25."""
+    pytest.importorskip("pymeshlab")
+    from surfels import datasets
+    from surfels.coverage import coverage
+    from surfels.hetero import touching_size_ratio
+
+    mesh = surfels.read_mesh(datasets.scanned_mesh("bone"))
+    homo = surfels.sample_mesh(mesh, size=0.008, iterations=20)
+    het = surfels.sample_mesh(mesh, size=0.008, hetero=0.25, iterations=20)
+    c = coverage(homo, het)
+    assert c.fraction >= 0.99
+    assert c.max_centre_distance <= 0.5
+    assert homo.n >= 2 * het.n                                 # README table: 3.98x
+    assert het.sizes.max() > 2.5
+    assert touching_size_ratio(het) <= 4.5                     # graded (3 at the merge)
