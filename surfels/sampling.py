@@ -25,8 +25,8 @@ from .io.meshes import read_mesh, read_points
 from .io.volumes import Volume, read_volume
 from .params import Params
 from .system import ParticleSystem, natural_spacing
-from .volume import (Progress, SurfaceConstraint, _check_iterations, _check_size, normalize_scale,
-                     sample_volume, settle, spacing_filter)
+from .volume import (Progress, SurfaceConstraint, _check_iterations, _check_size, check_enough,
+                     normalize_scale, sample_volume, settle, spacing_filter)
 
 
 class MeshConstraint(SurfaceConstraint):
@@ -129,6 +129,8 @@ def sample_mesh(mesh_or_path, size: float = 1.0, iterations: int = 10,
     pos, nrm = mesh_particles(mesh, size, params, seed)
     if progress:
         progress("sample", 1, 1)
+    check_enough(ParticleSystem(pos, nrm, np.full(len(pos), size)),
+                 f"the mesh (area {mesh.area:.3g})", f"{size:g}")
     system = normalize_scale(ParticleSystem(pos, nrm, np.full(len(pos), size)))
     hook = MeshConstraint(mesh, len(pos), seed) if attach and iterations else None
     return _finish(system, iterations, hetero, params, progress, hook, keep_coverage, rules)

@@ -255,6 +255,20 @@ def as_volume(volume_or_path, spacing=None, fill_nan: float | None = None, **rea
     return read_volume(volume_or_path, spacing=spacing, fill_nan=fill_nan, **read_kw)
 
 
+MIN_PARTICLES = 4
+"""Fewest particles a sampled surface may have (a tetrahedron's corners: fewer span no
+surface); below it sampling raises instead of returning a degenerate system."""
+
+
+def check_enough(system: ParticleSystem, what: str, size: str) -> ParticleSystem:
+    """Raise a ValidationError naming ``what`` when ``system`` has under MIN_PARTICLES."""
+    if system.n < MIN_PARTICLES:
+        raise ValidationError(f"{what} holds only {system.n} particle(s) of size {size} "
+                              f"(at least {MIN_PARTICLES} needed): use a smaller size or a "
+                              f"larger input")
+    return system
+
+
 def _check_size(size) -> float:
     if isinstance(size, bool) or not isinstance(size, (int, float, np.number)) \
             or not np.isfinite(size) or size <= 0:
@@ -433,6 +447,8 @@ def sample_volume(volume_or_path, size: float = 1.0, hetero: float | None = None
             raise ValidationError(f"cube must be > 0 (a multiple of r(s, s)), got {cube!r}")
         keep = spacing_filter(cen, float(cube) * float(natural_spacing(s_world)))
     system = ParticleSystem(cen[keep], nrm[keep], np.full(int(keep.sum()), s_world))
+    check_enough(system, f"{vol.source}: the surface at iso {surf['iso']:g} "
+                         f"(area {surf['area'] / unit ** 2:.3g} voxels^2)", f"{size:g} voxels")
     if progress:
         progress("filter", 1, 1)
     normalize_scale(system)

@@ -156,3 +156,21 @@ def test_scanned_bone_heterogeneous_keeps_the_surface_covered():
     assert homo.n >= 2 * het.n                                 # README table: 3.98x
     assert het.sizes.max() > 2.5
     assert touching_size_ratio(het) <= 4.5                     # graded (3 at the merge)
+
+
+def test_cli_sample_of_a_tiny_volume_refuses_and_leaves_the_output(tmp_path):
+    """Hardening (issue 21, item 4): a 2x2x2 volume has no surface worth sampling."""
+    from typer.testing import CliRunner
+
+    from surfels.cli import app
+
+    np.save(tmp_path / "tiny.npy", np.arange(8.0).reshape(2, 2, 2))
+    out = tmp_path / "out.ply"
+    surfels.save(surfels.sphere(3.0), out)
+    before = out.read_bytes()
+    res = CliRunner().invoke(app, ["sample", str(tmp_path / "tiny.npy"), str(out)])
+    assert res.exit_code == 1
+    assert "at least 4" in res.output and "Traceback" not in res.output
+    assert out.read_bytes() == before
+    with pytest.raises(ValidationError, match="smaller size"):
+        surfels.sample_mesh(trimesh.creation.box((0.5, 0.5, 0.5)), size=1.0, iterations=0)

@@ -212,3 +212,9 @@ def test_anatomical_nii_heterogeneous_keeps_the_surface_covered(attach):
     bare = surfels.sample_volume(vol, size=0.5, hetero=0.25, iterations=10, attach=attach,
                                  keep_coverage=False)
     assert coverage(homo, bare).fraction < c.fraction
+
+
+def test_tiny_volumes_raise_before_any_particle_is_made():
+    for data in (np.arange(8.0).reshape(2, 2, 2), np.zeros((2, 2, 2)) + np.eye(2)[:, :, None]):
+        with pytest.raises(ValidationError, match="at least 4"):
+            surfels.sample_volume(data, hetero=0.25)
