@@ -9,11 +9,14 @@ import typer
 from . import app
 
 
-@app.command()
+@app.command(short_help="Triangulate a particle file and print the mesh quality report.")
 def mesh(
-    input: Path = typer.Argument(..., help="particle file (.ply: x y z nx ny nz size)"),
-    output: Path = typer.Argument(..., help="mesh to write: .obj, .ply, .stl or .off"),
-    max_hole_edges: int = typer.Option(16, help="fill holes bounded by up to this many edges"),
+    input: Path = typer.Argument(..., metavar="INPUT",
+                                 help="particle file (.ply: x y z nx ny nz size)"),
+    output: Path = typer.Argument(..., metavar="OUTPUT",
+                                  help="mesh to write: .obj, .ply, .stl or .off"),
+    max_hole_edges: int = typer.Option(16, min=0,
+                                       help="fill holes bounded by up to this many edges"),
     no_close: bool = typer.Option(False, "--no-close",
                                   help="the thesis' two passes only (no manifold/closing)"),
     model_units: bool = typer.Option(False, "--model-units",
@@ -22,23 +25,25 @@ def mesh(
     """Triangulate the particles of INPUT (thesis 8.1 + closing) and write the mesh to OUTPUT.
 
     The format follows OUTPUT's extension. Prints the mesh quality report (boundary and
-    non-manifold edges, components, Euler characteristic, genus per component).
+    non-manifold edges, components, Euler characteristic, genus per component). OUTPUT is
+    written only when the triangulation has faces.
     """
-    from rich.console import Console
-
     from ..errors import SurfelsError
     from ..io import load
     from ..mesh import mesh_format, save_mesh, triangulate
 
-    console = Console()
+    mesh_format(output)
+    system = load(input)
+    if system.n < 3:
+        raise SurfelsError(f"{input}: {system.n} particle(s); a mesh needs at least 3")
     try:
-        mesh_format(output)
-        system = load(input)
         m = triangulate(system, close=not no_close, max_hole_edges=max_hole_edges)
-        save_mesh(m, output, world=not model_units)
-    except SurfelsError as exc:
-        Console(stderr=True).print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(1) from exc
-    console.print(f"wrote {output}: {m.n_vertices} vertices, {m.n_faces} faces "
-                  f"from {system.n} particles")
-    console.print(str(m.quality()), highlight=False)
+    except (ValueError, ArithmeticError) as exc:  # degenerate input the triangulator chokes on
+        raise SurfelsError(f"{input}: cannot triangulate these {system.n} particles "
+                           f"({type(exc).__name__}: {exc})") from exc
+    if m.n_faces == 0:
+        raise SurfelsError(f"{input}: the {system.n} particles make no triangle (coincident, "
+                           f"collinear or too far apart); {output} was not written")
+    save_mesh(m, output, world=not model_units)
+    print(f"wrote {output}: {m.n_vertices} vertices, {m.n_faces} faces from {system.n} particles")
+    print(str(m.quality()))

@@ -2,12 +2,27 @@
 
 from __future__ import annotations
 
+from enum import Enum
 from pathlib import Path
 from typing import List, Optional
 
 import typer
 
 from . import app
+
+COLOR_NAMES = ("system", "size", "selection", "active", "curvature", "normal")
+"""The --color attributes (the pair colormap needs correspondence ids: Python only)."""
+
+
+class MeshMode(str, Enum):
+    shaded = "shaded"
+    wireframe = "wireframe"
+    both = "both"
+
+
+class Projection(str, Enum):
+    perspective = "perspective"
+    orthographic = "orthographic"
 
 
 def _view(text: Optional[str]):
@@ -21,25 +36,59 @@ def _view(text: Optional[str]):
     return az, el
 
 
-@app.command()
+def _size(text: str):
+    from ..errors import SurfelsError
+    from ..render.frame import parse_size
+
+    try:
+        return parse_size(text)
+    except SurfelsError as exc:
+        raise typer.BadParameter(str(exc)) from None
+
+
+def _color(text: str):
+    """An attribute name, or R,G,B (commas or spaces) with each channel in [0, 1]."""
+    name = text.strip().lower()
+    if name in COLOR_NAMES:
+        return name
+    parts = text.replace(",", " ").split()
+    try:
+        rgb = tuple(float(p) for p in parts)
+    except ValueError:
+        rgb = ()
+    if len(rgb) == 3 and all(0.0 <= c <= 1.0 for c in rgb):
+        return rgb
+    why = (" (the pair colormap needs correspondence ids: render_frame(..., pairs=) in Python)"
+           if name == "pair" else "")
+    raise typer.BadParameter(f"unknown color {text!r}{why}: use one of {', '.join(COLOR_NAMES)} "
+                             "or R,G,B (three numbers in [0, 1], e.g. 1,0.5,0)")
+
+
+@app.command(short_help="Render particles and meshes offscreen to a PNG, GIF or MP4.")
 def render(
-    inputs: List[str] = typer.Argument(..., help="PLY particle files, meshes (.obj .stl .off, "
-                                       ".ply with faces) or frame patterns like "
-                                       "'frames/base_*.ply' (quote them)"),
+    inputs: List[str] = typer.Argument(..., metavar="INPUT...",
+                                       help="PLY particle files, meshes (.obj .stl .off, .ply "
+                                       "with faces) or frame patterns like 'frames/base_*.ply' "
+                                       "(quote them)"),
     out: Path = typer.Option(..., "--out", "-o", help="output: .png, .gif or .mp4"),
     mesh: bool = typer.Option(False, "--mesh", help="triangulate the particles (thesis 8.1) "
                               "and draw the mesh instead of the discs"),
-    mesh_mode: str = typer.Option("shaded", help="meshes: shaded, wireframe or both"),
-    color: str = typer.Option("system", "--color", "-c", help="particle color: system, size, "
-                              "selection, active, curvature, normal"),
-    size: str = typer.Option("800x600", "--size", "-s", help="image size WxH in pixels"),
-    view: Optional[str] = typer.Option(None, "--view", help="camera AZIMUTH,ELEVATION in "
-                                       "degrees [default: 30,25]"),
-    projection: str = typer.Option("perspective", help="perspective or orthographic"),
+    mesh_mode: MeshMode = typer.Option(MeshMode.shaded, help="how meshes are drawn"),
+    color: str = typer.Option("system", "--color", "-c", callback=_color,
+                              help=f"particle color: {', '.join(COLOR_NAMES)}, or R,G,B in "
+                                   "[0, 1] (e.g. 1,0,0)"),
+    size: str = typer.Option("800x600", "--size", "-s", callback=_size,
+                             help="image size WxH in pixels"),
+    view: Optional[str] = typer.Option(None, "--view", show_default="30,25",
+                                       help="camera AZIMUTH,ELEVATION in degrees"),
+    projection: Projection = typer.Option(Projection.perspective, help="camera projection"),
     supersample: int = typer.Option(1, "--supersample", min=1, max=8,
                                     help="samples per pixel side (anti-aliasing)"),
-    fps: float = typer.Option(24.0, help="frames per second of a GIF or MP4"),
-    disc_scale: float = typer.Option(1.0, help="octagon radius / particle radius"),
+    fps: float = typer.Option(24.0, min=0.01, max=1000.0,
+                              help="frames per second of a GIF or MP4"),
+    disc_scale: float = typer.Option(1.0, min=0.01, max=100.0,
+                                     help="octagon radius / particle radius"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
 ) -> None:
     """Render particle systems and meshes offscreen to a PNG, a GIF or an MP4.
 
@@ -48,54 +97,40 @@ def render(
     .mp4 OUT, each file is one frame, in the order given (patterns in natural order),
     all seen through one camera fitted to every frame.
     """
-    from rich.console import Console
-
     from ..errors import SurfelsError
     from ..render.animate import (_GLOB, expand_inputs, load_scene_file, render_animation,
                                   write_png)
-    from ..render.frame import parse_size, render_buffers
+    from ..render.frame import render_buffers
+    from ..system import ParticleSystem
+    from .progress import stage_bars
 
-    console = Console()
-    try:
-        w, h = parse_size(size)
-        az_el = _view(view)
-        suffix = out.suffix.lower()
-        if suffix not in (".png", ".gif", ".mp4"):
-            raise SurfelsError(f"--out must end in .png, .gif or .mp4, got {out.name!r}")
-        files = expand_inputs(inputs)
-        items = [load_scene_file(f) for f in files]
-        if mesh:
-            from ..mesh import triangulate
-            from ..system import ParticleSystem
+    w, h = size
+    az_el = _view(view)
+    suffix = out.suffix.lower()
+    if suffix not in (".png", ".gif", ".mp4"):
+        raise SurfelsError(f"--out must end in .png, .gif or .mp4, got {out.name!r}")
+    files = expand_inputs(inputs)
+    items = [load_scene_file(f) for f in files]
+    if mesh:
+        from ..mesh import triangulate
 
-            items = [triangulate(x) if isinstance(x, ParticleSystem) else x for x in items]
-        kw = dict(color=color, mesh_mode=mesh_mode, supersample=supersample, view=az_el,
-                  projection=projection, disc_scale=disc_scale)
-        sequence = suffix != ".png" or (any(_GLOB.search(i) for i in inputs) and len(files) > 1)
-        if not sequence:
-            from ..system import ParticleSystem
-
-            systems = [x for x in items if isinstance(x, ParticleSystem)]
-            meshes = [x for x in items if not isinstance(x, ParticleSystem)]
-            res = render_buffers(systems, None, (w, h), mesh=meshes or None, **kw)
-            write_png(res.image, out)
-            console.print(f"wrote {out}: {w}x{h}, {sum(s.n for s in systems)} particles, "
-                          f"{sum(len(m.faces) for m in meshes)} triangles")
-            return
-        from rich.progress import BarColumn, Progress, TextColumn
-
-        with Progress(TextColumn("rendering"), BarColumn(),
-                      TextColumn("{task.completed}/{task.total} frames"),
-                      console=Console(stderr=True), transient=True) as bar:
-            task = bar.add_task("render", total=len(items))
-            written = render_animation(items, out, size=(w, h), fps=fps,
-                                       progress=lambda d, n: bar.update(task, completed=d),
-                                       **kw)
-    except SurfelsError as exc:
-        Console(stderr=True).print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(1) from exc
+        items = [triangulate(x) if isinstance(x, ParticleSystem) else x for x in items]
+    kw = dict(color=color, mesh_mode=mesh_mode.value, supersample=supersample, view=az_el,
+              projection=projection.value, disc_scale=disc_scale)
+    sequence = suffix != ".png" or (any(_GLOB.search(i) for i in inputs) and len(files) > 1)
+    if not sequence:
+        systems = [x for x in items if isinstance(x, ParticleSystem)]
+        meshes = [x for x in items if not isinstance(x, ParticleSystem)]
+        res = render_buffers(systems, None, (w, h), mesh=meshes or None, **kw)
+        write_png(res.image, out)
+        print(f"wrote {out}: {w}x{h}, {sum(s.n for s in systems)} particles, "
+              f"{sum(len(m.faces) for m in meshes)} triangles")
+        return
+    with stage_bars(quiet) as update:
+        written = render_animation(items, out, size=(w, h), fps=fps,
+                                   progress=lambda d, n: update(0, "rendering frames", d, n), **kw)
     if isinstance(written, list):
-        console.print(f"wrote {len(written)} PNG frames {written[0]} ... {written[-1]}: {w}x{h}")
+        print(f"wrote {len(written)} PNG frames {written[0]} ... {written[-1]}: {w}x{h}")
     else:
-        console.print(f"wrote {written}: {len(items)} frames, {w}x{h}"
-                      + (f", {fps:g} fps" if suffix != ".png" else ""))
+        print(f"wrote {written}: {len(items)} frames, {w}x{h}"
+              + (f", {fps:g} fps" if suffix != ".png" else ""))

@@ -33,9 +33,10 @@ def _rich_progress(console):
     return factory
 
 
-@app.command()
+@app.command(short_help="Run a script of the Appendix A language.")
 def run(
-    script: Path = typer.Argument(..., help="script file in the Appendix A language (.surf)"),
+    script: Path = typer.Argument(..., metavar="SCRIPT",
+                                  help="script file in the Appendix A language (.surf)"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bars"),
 ) -> None:
     """Run a script. Relative file names in it resolve against the script's folder.
@@ -47,27 +48,15 @@ def run(
     """
     from rich.console import Console
 
-    from ..errors import SurfelsError
     from ..session import Session
 
-    err = Console(stderr=True)
-    progress = None if quiet else _rich_progress(err)
+    progress = None if quiet else _rich_progress(Console(stderr=True))
     session = Session(stdout=sys.stdout, progress=progress)
     try:
-        try:
-            session.run_script(script)
-        except BaseException:
-            _close_ui(session)
-            raise
-    except SurfelsError as exc:
-        print(f"error: {exc}".replace("\n", " "), file=sys.stderr)
-        raise typer.Exit(1) from None
-    except Exception as exc:  # a bug: say where, in one line, and exit 2
-        where = next((n[len("surfels: while running "):] for n in getattr(exc, "__notes__", ())
-                      if n.startswith("surfels: while running ")), str(script))
-        print(f"error: {where}: internal error {type(exc).__name__}: {exc} "
-              "(please report it)".replace("\n", " "), file=sys.stderr)
-        raise typer.Exit(2) from None
+        session.run_script(script)
+    except BaseException:
+        _close_ui(session)
+        raise  # the command group prints it as one line
     ui = session.ui
     if ui is None:
         return
@@ -87,21 +76,16 @@ def _close_ui(session) -> None:
         ui.close()
 
 
-@app.command()
+@app.command(short_help="Count, size range and bounds of a particle file.")
 def info(
-    file: Path = typer.Argument(..., help="a particle file (PLY)"),
+    file: Path = typer.Argument(..., metavar="FILE", help="a particle file (PLY)"),
 ) -> None:
     """Print the particle count, the size range and the bounding box of a particle file."""
-    from ..errors import SurfelsError
+    from ..io.paths import regular_file
     from ..session import reader_for
 
-    try:
-        if not file.is_file():
-            raise SurfelsError(f"{file}: no such file")
-        system = reader_for(file)(file)
-    except SurfelsError as exc:
-        print(f"error: {exc}".replace("\n", " "), file=sys.stderr)
-        raise typer.Exit(1) from None
+    regular_file(file, "particle file")
+    system = reader_for(file)(file)
     print(f"{file}: {system.n} particles")
     if system.n == 0:
         return

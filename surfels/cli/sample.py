@@ -8,82 +8,80 @@ from typing import Optional
 import typer
 
 from . import app
+from .progress import stage_bars
 
 
-def _shape(text: Optional[str]):
-    if text is None:
-        return None
-    try:
-        return tuple(int(x) for x in text.replace("x", ",").split(","))
-    except ValueError as exc:
-        raise typer.BadParameter(f"shape must look like 64,64,64, got {text!r}") from exc
+def _numbers(kind, what: str, example: str, count=None):
+    """A typer callback parsing 'a,b,c' (or 'axbxc') into a tuple of ``kind``."""
+    def parse(text: Optional[str]):
+        if text is None:
+            return None
+        try:
+            values = tuple(kind(x) for x in text.replace("x", ",").split(","))
+        except ValueError:
+            values = ()
+        if not values or (count is not None and len(values) not in count):
+            raise typer.BadParameter(f"{what} must look like {example}, got {text!r}")
+        return values
+    return parse
 
 
-@app.command()
+@app.command(short_help="Sample a volume, mesh or point set into a particle file.")
 def sample(
-    input: Path = typer.Argument(..., help="volume (.nii .nii.gz .npy .npz .tif .raw), mesh "
-                                           "(.obj .ply .stl .off) or point set (.xyz .ply)"),
-    output: Path = typer.Argument(..., help="particle file to write (.ply)"),
-    size: Optional[float] = typer.Option(None, "--size", "-s", help="particle size: voxels for "
-                                         "volumes, file units for meshes [default: 1; "
-                                         "estimated for point sets]"),
+    input: Path = typer.Argument(..., metavar="INPUT",
+                                 help="volume (.nii .nii.gz .npy .npz .tif .raw), mesh "
+                                      "(.obj .ply .stl .off) or point set (.xyz .ply)"),
+    output: Path = typer.Argument(..., metavar="OUTPUT", help="particle file to write (.ply)"),
+    size: Optional[float] = typer.Option(None, "--size", "-s", show_default="1; estimated for "
+                                         "point sets", help="particle size: voxels for volumes, "
+                                         "file units for meshes"),
     hetero: Optional[float] = typer.Option(None, "--hetero", help="make a heterogeneous system "
                                            "with this normal std-dev threshold (thesis 7.1: "
                                            "0.1-0.25)"),
     iterations: int = typer.Option(10, "--iterations", "-k", min=0, help="settling iterations"),
-    iso: Optional[float] = typer.Option(None, "--iso", help="iso level of a volume "
-                                        "[default: Otsu's threshold]"),
-    shape: Optional[str] = typer.Option(None, help="raw volumes: I,J,K"),
+    iso: Optional[float] = typer.Option(None, "--iso", show_default="Otsu's threshold",
+                                        help="iso level of a volume"),
+    shape: Optional[str] = typer.Option(None, help="raw volumes: I,J,K",
+                                        callback=_numbers(int, "--shape", "64,64,64", (3,))),
     dtype: Optional[str] = typer.Option(None, help="raw volumes: dtype, e.g. uint8"),
-    spacing: Optional[str] = typer.Option(None, help="voxel spacing, one or three numbers"),
+    spacing: Optional[str] = typer.Option(None, help="voxel spacing, one or three numbers",
+                                          callback=_numbers(float, "--spacing", "0.5 or "
+                                                            "0.5,0.5,1", (1, 3))),
     fill_nan: Optional[float] = typer.Option(None, "--fill-nan", help="volumes: replace NaN "
                                              "voxels by this value"),
     ascii: bool = typer.Option(False, "--ascii", help="write an ASCII PLY"),
+    quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bars"),
 ) -> None:
     """Sample INPUT into oriented particles and write them to OUTPUT (a PLY file).
 
     Positions are in model units (smallest particle size 1); the file records the scale
-    (a 'surfels scale' comment) that maps them back to the input's units.
+    (a 'surfels scale' comment) that maps them back to the input's units. OUTPUT is
+    written only when sampling produced particles (an existing file is left alone
+    otherwise).
     """
-    from rich.console import Console
-    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
-
     from ..errors import SurfelsError
     from ..io import save
     from ..sampling import input_kind, sample_file
 
-    console = Console(stderr=True)
+    if output.suffix.lower() != ".ply":
+        raise typer.BadParameter(f"OUTPUT must be a .ply particle file, got {output.name!r} "
+                                 "(to make a mesh: surfels sample IN OUT.ply, then surfels mesh "
+                                 "OUT.ply MESH.obj)")
+    kind = input_kind(input)
     kw = {}
-    try:
-        kind = input_kind(input)
-        if kind == "volume":
-            kw = {"shape": _shape(shape), "dtype": dtype, "fill_nan": fill_nan}
-            if spacing is not None:
-                kw["spacing"] = [float(x) for x in spacing.split(",")]
-            kw = {k: v for k, v in kw.items() if v is not None}
-        elif shape or dtype or spacing or fill_nan is not None:
-            raise typer.BadParameter("--shape, --dtype, --spacing and --fill-nan apply to "
-                                     "volumes only")
-        with Progress(TextColumn("{task.description:<22}"), BarColumn(),
-                      TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(),
-                      console=console, transient=False) as bar:
-            tasks: dict[str, int] = {}
-
-            def progress(stage: str, done: int, total: int) -> None:
-                if stage not in tasks:
-                    tasks[stage] = bar.add_task(stage, total=total)
-                bar.update(tasks[stage], completed=done, total=total)
-
-            system = sample_file(input, size=size, hetero=hetero, iterations=iterations,
-                                 iso=iso, progress=progress, **kw)
-            if hetero is not None and "heterogeneous pass" in tasks:
-                t = tasks["heterogeneous pass"]
-                bar.update(t, total=bar.tasks[t].completed)
-        save(system, output, ascii=ascii)
-    except (SurfelsError, ValueError) as exc:
-        if isinstance(exc, typer.BadParameter):
-            raise
-        console.print(f"[red]error:[/red] {exc}")
-        raise typer.Exit(1) from exc
-    console.print(f"wrote {output}: {system.n} particles, sizes {system.sizes.min():g}.."
-                  f"{system.sizes.max():g}, scale {system.scale:g} ({kind})")
+    if kind == "volume":
+        kw = {"shape": shape, "dtype": dtype, "fill_nan": fill_nan,
+              "spacing": list(spacing) if spacing is not None else None}
+        kw = {k: v for k, v in kw.items() if v is not None}
+    elif shape or dtype or spacing or fill_nan is not None:
+        raise typer.BadParameter("--shape, --dtype, --spacing and --fill-nan apply to volumes only")
+    with stage_bars(quiet, transient=False) as update:
+        system = sample_file(input, size=size, hetero=hetero, iterations=iterations, iso=iso,
+                             progress=lambda stage, done, total: update(stage, stage, done, total),
+                             **kw)
+    if system.n == 0:
+        raise SurfelsError(f"{input}: sampling produced no particles (is the iso level inside "
+                           f"the data's range, the size not too large?); {output} was not written")
+    save(system, output, ascii=ascii)
+    print(f"wrote {output}: {system.n} particles, sizes {system.sizes.min():g}.."
+          f"{system.sizes.max():g}, scale {system.scale:g} ({kind})")

@@ -10,25 +10,25 @@ import typer
 from . import app
 
 
-@app.command()
+@app.command(short_help="The interactive web UI (viser), on 127.0.0.1 by default.")
 def ui(
-    script: Optional[Path] = typer.Argument(None, help="script to run first (.surf)"),
+    script: Optional[Path] = typer.Argument(None, metavar="[SCRIPT]",
+                                            help="script to run first (.surf)"),
     host: str = typer.Option("127.0.0.1", "--host", help="interface to bind (0.0.0.0: every one)"),
-    port: int = typer.Option(8080, "--port", help="TCP port (0: a free one)"),
+    port: int = typer.Option(8080, "--port", min=0, max=65535, help="TCP port (0: a free one)"),
 ) -> None:
     """Open the interactive environment in the browser: menus, mouse picking, tools, morph."""
-    if script is not None and not script.is_file():
-        typer.echo(f"surfels ui: {script}: no such script file", err=True)
-        raise typer.Exit(2)
-    if not 0 <= port <= 65535:
-        typer.echo(f"surfels ui: port must be 0..65535, got {port}", err=True)
-        raise typer.Exit(2)
+    from ..errors import SurfelsError
+
+    if script is not None:
+        from ..io.paths import regular_file
+
+        regular_file(script, "script")
     from ..ui import serve
 
     try:
         server = serve(script, host=host, port=port)
     except OSError as exc:
-        typer.echo(f"surfels ui: cannot listen on {host}:{port}: {exc.strerror or exc}", err=True)
-        raise typer.Exit(2) from None
-    typer.echo(f"surfels ui: serving {server.url}  (Ctrl-C stops)", err=False)
+        raise SurfelsError(f"cannot listen on {host}:{port}: {exc.strerror or exc}") from None
+    print(f"surfels ui: serving {server.url}  (Ctrl-C stops)", flush=True)
     server.serve_forever()

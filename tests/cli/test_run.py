@@ -152,6 +152,6 @@ def test_a_bug_in_a_handler_is_one_line_with_its_location(tmp_path, monkeypatch)
     commands.register_command("BROKEN", broken)
     (tmp_path / "b.surf").write_text("DEFAULT s=1\n\n  BROKEN 3\n")
     r = _invoke(["run", "b.surf"], tmp_path)
-    assert r.exit_code == 2
+    assert r.exit_code == 1  # a failure like any other (2 is for usage errors)
     err = _stderr(r).strip().splitlines()
     assert err == ["error: b.surf:3:3: BROKEN 3: internal error ZeroDivisionError: oops (please report it)"]
