@@ -16,8 +16,10 @@ from __future__ import annotations
 
 import sys
 
+import re
+
 import typer
-from typer.core import TyperGroup
+from typer.core import TyperCommand, TyperGroup
 
 try:  # typer >= 0.20 vendors its own click; its exceptions are not click's
     from typer import _click as click
@@ -92,6 +94,20 @@ class SurfelsGroup(TyperGroup):
         return code
 
 
+class SurfelsCommand(TyperCommand):
+    """A command whose usage line names its arguments the usual way (``INPUT OUTPUT``,
+    ``[SCRIPT]``, ``INPUT...``), not typer's ``{INPUT} {OUTPUT}``."""
+
+    def collect_usage_pieces(self, ctx) -> list[str]:
+        return [re.sub(r"^\{(.*)\}(\.\.\.)?$", r"\1\2", piece)
+                for piece in super().collect_usage_pieces(ctx)]
+
+
+class _Typer(typer.Typer):
+    def command(self, *args, cls=None, **kwargs):
+        return super().command(*args, cls=cls or SurfelsCommand, **kwargs)
+
+
 def _version(value: bool) -> None:
     if value:
         from importlib.metadata import PackageNotFoundError, version
@@ -104,7 +120,7 @@ def _version(value: bool) -> None:
         raise typer.Exit(0)
 
 
-app = typer.Typer(
+app = _Typer(
     name="surfels",
     cls=SurfelsGroup,
     help="Topology-free 3D surface modeling and morphing with oriented particles.",

@@ -66,7 +66,7 @@ def _color(text: str):
 
 @app.command(short_help="Render particles and meshes offscreen to a PNG, GIF or MP4.")
 def render(
-    inputs: List[str] = typer.Argument(..., metavar="INPUT...",
+    inputs: List[str] = typer.Argument(..., metavar="INPUT",
                                        help="PLY particle files, meshes (.obj .stl .off, .ply "
                                        "with faces) or frame patterns like 'frames/base_*.ply' "
                                        "(quote them)"),

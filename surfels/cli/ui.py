@@ -12,7 +12,7 @@ from . import app
 
 @app.command(short_help="The interactive web UI (viser), on 127.0.0.1 by default.")
 def ui(
-    script: Optional[Path] = typer.Argument(None, metavar="[SCRIPT]",
+    script: Optional[Path] = typer.Argument(None, metavar="SCRIPT",
                                             help="script to run first (.surf)"),
     host: str = typer.Option("127.0.0.1", "--host", help="interface to bind (0.0.0.0: every one)"),
     port: int = typer.Option(8080, "--port", min=0, max=65535, help="TCP port (0: a free one)"),

@@ -1,0 +1,200 @@
+"""CLI conventions (issue 20 item 4-5, issue 21 items 6-7): -h, --version, help that shows
+flags as flags and defaults, --quiet, one-line errors with exit 2 (usage) / 1 (failure) /
+3 (a morph that did not converge), --color R,G,B."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+import surfels
+from surfels.cli import EXIT_FAILURE, EXIT_NOT_CONVERGED, EXIT_USAGE, app
+from surfels.cli.morph import estimated_total
+
+runner = CliRunner()
+COMMANDS = ["bench", "sample", "run", "info", "mesh", "render", "morph", "demo", "ui"]
+LONG = ["sample", "run", "render", "morph", "demo"]
+
+
+def _err_lines(r):
+    return [ln for ln in (r.stderr or "").splitlines() if ln.strip()]
+
+
+def one_line_failure(r, code, *needles):
+    """The result failed with ``code``, printed exactly one line on stderr, no traceback."""
+    assert r.exit_code == code, (r.exit_code, r.output)
+    err = _err_lines(r)
+    assert len(err) == 1 and err[0].startswith("error: "), err
+    assert "Traceback" not in r.output
+    for n in needles:
+        assert n in err[0], (n, err[0])
+    return err[0]
+
+
+@pytest.mark.parametrize("cmd", COMMANDS)
+def test_every_command_has_h_with_flags_and_defaults(cmd):
+    r = runner.invoke(app, [cmd, "-h"])
+    assert r.exit_code == 0, r.output
+    assert r.output.startswith(f"Usage: surfels {cmd}")
+    assert "<bool>" not in r.output and "{" not in r.output.splitlines()[0]
+    assert "-h, --help" in r.output
+    if cmd in LONG:
+        assert "-q, --quiet" in r.output
+
+
+def test_help_shows_defaults_and_flags_and_complete_short_help():
+    r = runner.invoke(app, ["sample", "-h"])
+    assert "[default: 10; x>=0]" in r.output and "Usage: surfels sample [OPTIONS] INPUT OUTPUT" in r.output
+    assert "  --ascii " in r.output  # a flag, no value
+    top = runner.invoke(app, ["-h"]).output
+    for cmd in COMMANDS:
+        line = next(ln for ln in top.splitlines() if ln.strip().startswith(cmd + " "))
+        assert not line.rstrip().endswith("..."), line  # no description cut mid-sentence
+
+
+def test_version():
+    r = runner.invoke(app, ["--version"])
+    assert r.exit_code == 0 and r.output.startswith("surfels ")
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["render", "x.ply", "--out", "y.png", "--view", "30"], "AZIMUTH,ELEVATION"),
+    (["render", "x.ply", "--out", "y.png", "--size", "800"], "WxH"),
+    (["render", "x.ply", "--out", "y.png", "--color", "pair"], "correspondence ids"),
+    (["render", "x.ply", "--out", "y.png", "--color", "2,0,0"], "R,G,B"),
+    (["sample", "a.npy", "b.ply", "-k", "-1"], "--iterations"),
+    (["sample", "a.npy", "b.ply", "--shape", "1,2"], "--shape"),
+    (["sample", "a.npy", "b.obj"], ".ply"),
+    (["morph", "sphere:radius=3", "sphere:radius=3", "--out", "o", "--macro", "bogus"], "--macro"),
+    (["nope"], "No such command"),
+    (["info"], "Missing argument"),
+    (["info", "x.ply", "--bogus"], "--bogus"),
+    (["bench", "--sizes", "ten"], "--sizes"),
+])
+def test_usage_errors_are_one_line_and_exit_2(args, needle, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    line = one_line_failure(runner.invoke(app, args), EXIT_USAGE, needle)
+    assert line.endswith("-h')")  # says where the help is
+
+
+@pytest.fixture
+def files(tmp_path):
+    sphere = surfels.sphere(3.0)
+    surfels.save(sphere, tmp_path / "s.ply")
+    # x as a list property: plyfile reads it, the loader must refuse it (issue 21 item 7)
+    (tmp_path / "list.ply").write_text(
+        "ply\nformat ascii 1.0\nelement vertex 2\nproperty list uchar float x\nproperty float y\n"
+        "property float z\nend_header\n2 1 2 0 0\n1 3 0 0\n")
+    surfels.save(surfels.ParticleSystem(np.zeros((0, 3)), np.zeros((0, 3))), tmp_path / "p0.ply")
+    surfels.save(surfels.ParticleSystem([[0.0, 0, 0]], [[0, 0, 1.0]]), tmp_path / "p1.ply")
+    n = 6
+    surfels.save(surfels.ParticleSystem(np.zeros((n, 3)), np.tile([0, 0, 1.0], (n, 1))),
+                 tmp_path / "same.ply")
+    x = np.linspace(0, 8, n)
+    surfels.save(surfels.ParticleSystem(np.stack([x, 0 * x, 0 * x], 1), np.tile([0, 0, 1.0], (n, 1))),
+                 tmp_path / "line.ply")
+    return tmp_path
+
+
+@pytest.mark.parametrize("args,needle", [
+    (["info", "missing.ply"], "no such file"),
+    (["info", "."], "is a folder"),
+    (["info", "list.ply"], "is a list"),
+    (["mesh", "list.ply", "m.obj"], "is a list"),
+    (["render", "list.ply", "--out", "r.png"], "is a list"),
+    (["mesh", "p0.ply", "m.obj"], "at least 3"),
+    (["mesh", "p1.ply", "m.obj"], "at least 3"),
+    (["mesh", "same.ply", "m.obj"], "no triangle"),
+    (["mesh", "line.ply", "m.obj"], "no triangle"),
+    (["morph", "sphere:radius=1e308", "sphere:radius=3", "--out", "o"], "out of range"),
+    (["render", "s.ply", "--out", "r.jpg"], ".png, .gif or .mp4"),
+])
+def test_failures_are_one_line_and_exit_1(args, needle, files, monkeypatch):
+    monkeypatch.chdir(files)
+    one_line_failure(runner.invoke(app, args), EXIT_FAILURE, needle)
+    assert not (files / "m.obj").exists() and not (files / "r.png").exists()
+
+
+def test_info_refuses_a_fifo_before_reading(tmp_path, monkeypatch):
+    os.mkfifo(tmp_path / "pipe.ply")  # reading it would block forever
+    monkeypatch.chdir(tmp_path)
+    one_line_failure(runner.invoke(app, ["info", "pipe.ply"]), EXIT_FAILURE, "named pipe")
+
+
+def test_color_takes_an_rgb_triple(files):
+    for spec in ("1,0,0", "1 0 0"):
+        out = files / f"red{spec[1]}.png"
+        r = runner.invoke(app, ["render", str(files / "s.ply"), "--out", str(out), "--size",
+                                "64x48", "--color", spec])
+        assert r.exit_code == 0, r.output
+        import imageio.v3 as iio
+
+        img = iio.imread(out).astype(int)
+        red = (img[..., 0] - img[..., 2] > 60) & (img[..., 0] - img[..., 1] > 60)
+        assert red.sum() > 50
+
+
+def test_estimated_total_follows_the_residual_decay():
+    tol = 0.1
+    res = [2.0 * np.exp(-0.01 * k) for k in range(200)]  # crosses tol at k = 300
+    assert estimated_total(res, tol, 199, 5000) == pytest.approx(300, abs=3)
+    assert estimated_total([1.0] * 100, tol, 99, 5000) == 5000  # a stall: the cap
+    assert estimated_total(res[:1], tol, 0, 5000) == 5000
+    assert estimated_total(res, tol, 199, 250) == 250  # never beyond the cap
+
+
+def test_morph_exit_status_says_whether_it_converged(tmp_path):
+    r = runner.invoke(app, ["morph", "sphere:radius=3", "sphere:radius=3.3", "--out",
+                            str(tmp_path / "a"), "--every", "200", "--max-iterations", "20", "-q"])
+    assert r.exit_code == EXIT_NOT_CONVERGED, r.output
+    last = r.stdout.strip().splitlines()[-1]
+    assert last.startswith("not converged") and "residual" in last and "exit status 3" in last
+    assert (tmp_path / "a" / "final.ply").exists()  # the frames are kept
+    r = runner.invoke(app, ["morph", "sphere:radius=3", "sphere:radius=3.3", "--out",
+                            str(tmp_path / "b"), "--every", "200", "--max-iterations", "3000",
+                            "-q"])
+    assert r.exit_code == 0, r.output
+    assert r.stdout.strip().splitlines()[-1].startswith("converged")
+
+
+def _cli(args, cwd, extra="", env=None):
+    code = ("import resource, signal, sys\nfrom surfels.cli import app\n" + extra + "app()\n")
+    return subprocess.run([sys.executable, "-c", code] + args, cwd=cwd, capture_output=True,
+                          text=True, timeout=600, env=env)
+
+
+@pytest.mark.parametrize("cmd", ["sample", "mesh", "morph", "render"])
+def test_a_full_disk_is_one_line_and_leaves_no_file(cmd, files):
+    # a file-size limit makes every write past 4 KiB fail with an OSError, as a full disk does
+    np.save(files / "ball.npy", (np.linalg.norm(np.mgrid[:16, :16, :16] - 7.5, axis=0) < 5)
+            .astype(float))
+    args = {"sample": ["sample", "ball.npy", "out.ply", "--iso", "0.5", "-q"],
+            "mesh": ["mesh", "s.ply", "out.obj"],
+            "morph": ["morph", "sphere:radius=8", "sphere:radius=8.5", "--out", "mo", "-q",
+                      "--max-iterations", "2"],
+            "render": ["render", "s.ply", "--out", "out.png", "--size", "640x480", "-q"]}[cmd]
+    limit = ("signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
+             "resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))\n")
+    p = _cli(args, files, limit)
+    err = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    assert p.returncode == EXIT_FAILURE, (p.returncode, p.stderr)
+    assert len(err) == 1 and err[0].startswith("error: ") and "Traceback" not in p.stderr, err
+    assert "File too large" in err[0] or "No space" in err[0]
+    left = [f.name for f in files.rglob("*") if ".surfels-" in f.name]
+    assert left == []  # the temp file went with the error
+    assert not any((files / f).exists() for f in ("out.ply", "out.obj", "out.png"))
+
+
+def test_quiet_silences_the_progress_bars(tmp_path):
+    np.save(tmp_path / "ball.npy", (np.linalg.norm(np.mgrid[:16, :16, :16] - 7.5, axis=0) < 5)
+            .astype(float))
+    env = dict(os.environ, COLUMNS="100", FORCE_COLOR="1", TTY_COMPATIBLE="1", TTY_INTERACTIVE="1")
+    loud = _cli(["sample", "ball.npy", "a.ply", "--iso", "0.5"], tmp_path, env=env)
+    quiet = _cli(["sample", "ball.npy", "b.ply", "--iso", "0.5", "--quiet"], tmp_path, env=env)
+    assert loud.returncode == 0 and quiet.returncode == 0, (loud.stderr, quiet.stderr)
+    assert "settle" in loud.stderr and "settle" not in quiet.stderr
