@@ -1,0 +1,155 @@
+"""The script runner under bad or big input (issue 21): a BOM, deep nesting, huge integers,
+the line cache agreeing with lark, undo at the cost of what a command changes."""
+
+from __future__ import annotations
+
+import io
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from surfels.errors import ScriptError
+from surfels.script.parser import _Builder, _lark, parse
+from surfels.session import MAX_SCRIPT_DEPTH, Session
+
+
+def _full(text: str, file: str = "<s>"):
+    """The commands of the full lark parse (what the line cache must reproduce)."""
+    tree = _lark().parse(text + "\n")
+    builder = _Builder(text, file, Path.cwd())
+    return [builder.command(st) for st in tree.children]
+
+
+def test_a_utf8_bom_is_accepted(tmp_path):
+    # issue 21: "unknown command '\ufeffDEFAULT'"
+    (tmp_path / "b.surf").write_bytes("\ufeffDEFAULT s=1\nPARTICLE NUMBER\n".encode("utf-8"))
+    out = io.StringIO()
+    s = Session(stdout=out)
+    s.run_script(tmp_path / "b.surf")
+    assert s.particle_count() == 100 and out.getvalue().split() == ["100"]
+
+
+def test_nesting_deeper_than_the_limit_is_an_error_not_a_recursion_error(tmp_path):
+    # issue 21: 243 nested SCRIPTs raised RecursionError
+    for k in range(250):
+        (tmp_path / f"s{k}.surf").write_text(f'SCRIPT "s{k + 1}.surf"\n' if k < 249 else
+                                             "DEFAULT s=1\n")
+    s = Session()
+    with pytest.raises(ScriptError, match=f"deeper than {MAX_SCRIPT_DEPTH}") as e:
+        s.run_script(tmp_path / "s0.surf")
+    assert e.value.line == 1 and s.systems == {}  # the whole chain was undone
+    for k in range(MAX_SCRIPT_DEPTH - 1):  # one level short of the limit runs
+        (tmp_path / f"t{k}.surf").write_text(f'SCRIPT "t{k + 1}.surf"\n')
+    (tmp_path / f"t{MAX_SCRIPT_DEPTH - 1}.surf").write_text("DEFAULT s=1\n")
+    s.run_script(tmp_path / "t0.surf")
+    assert s.particle_count() == 100
+
+
+def test_a_folder_given_to_script_or_load_is_named_a_folder(tmp_path):
+    # issue 21: a directory passed to LOAD / SCRIPT reported "no such file"
+    (tmp_path / "d.ply").mkdir()
+    (tmp_path / "d.surf").mkdir()
+    s = Session()
+    s.base_dir = tmp_path
+    for text in ('LOAD "d.ply"', 'SCRIPT "d.surf"'):
+        with pytest.raises(ScriptError, match="is a folder"):
+            s.run_string(text)
+
+
+@pytest.mark.parametrize("text", ["FOCUS " + "9" * 5000, "ANIMATE " + "1" * 19,
+                                  "PARTICLE NUMBER\nGROW_PARTICLES " + "7" * 30])
+def test_integers_beyond_18_digits_are_out_of_range(text):
+    # issue 21: FOCUS with a 5,000-digit integer raised ValueError
+    with pytest.raises(ScriptError, match="out of range"):
+        parse(text)
+
+
+SCRIPTS = [
+    "DEFAULT s=1\nPARTICLE 1 2 3 s=0.5\nparticle 1 2.5 -3e2 0 0 1 S = 2\n# c\n\nFOCUS 2",
+    'MAKE_SPHERE 1 2 3 s =0.5 RADIUS_EQUAL 4\nSAVE "a b.ply"\nLOAD "a b.ply"\nQUIT',
+    "PHYSICS damping = 1.5 dt=0.02\nHIGHLIGHT 0 0 0 SIZE = 1\n\tCORRESPOND EPS .05\r\n",
+    "PUSH_SPHERE 0 0 4 RADIUS 3 TO 0 0 1.5 STEPS 50\nCUT 0.3 -20 0 TO 0.3 20 0 GAP 1\nSELECT ALL",
+    "MAKE_TORUS 4 1 SIZE = 1\nMAKE_TORUS 4 1 2 3 4 SIZE = 1\nROTATE AXIS 0 0 1 ANGLE 90 CENTER 1 2 3",
+]
+
+
+@pytest.mark.parametrize("text", SCRIPTS)
+def test_the_line_cache_builds_what_lark_builds(text):
+    assert parse(text, "<s>", Path.cwd()) == _full(text)
+    assert parse(text, "<s>", Path.cwd()) == _full(text)  # and again, from the cache
+
+
+@pytest.mark.parametrize("text,where", [
+    ("DEFAULT s=1\nMAKE_SPHERE s=1 RADIUS 4\nFOCUS 0", "2:17"),    # syntax error first
+    ("FOCUS 0\nDEFAULT s=1\nMAKE_SPHERE s=1 RADIUS 4", "3:17"),    # ... even after a value error
+    ("DEFAULT s=1\nFOCUS 0\nFOCUS -1", "2:7"),                      # the first value error
+    ("DEFAULT s=1\nBOGUS 3", "2:1"), ("DEFAULT s=1\nPARTICLE 1 2 3 s=1.2.3", "2:"),
+])
+def test_errors_through_the_line_cache_are_those_of_the_full_parse(text, where):
+    with pytest.raises(ScriptError) as fast:
+        parse(text, "x.surf")
+    assert f"x.surf:{where}" in str(fast.value)
+    try:
+        _full(text, "x.surf")
+    except Exception as exc:  # noqa: BLE001 - lark's own error or the builder's
+        if isinstance(exc, ScriptError):
+            assert str(exc) == str(fast.value)
+
+
+def test_a_failing_cheap_command_restores_exactly_and_cheaply():
+    s = Session()
+    s.run_string("DEFAULT s=1\nFOCUS 2\nMAKE_SPHERE s=1 RADIUS_EQUAL 3\nHIGHLIGHT ALL")
+    before = s.snapshot()
+    arrays = s.systems[2].positions
+    for bad in ("PARTICLE 1e13 0 0 s=1", "PARTICLE 0 0 0 s=1e-9", 'LOAD "nope.ply"',
+                "PHYSICS dt = 5", "MAKE_SPHERE s=1e-5 RADIUS_EQUAL 0.1"):
+        with pytest.raises(ScriptError):
+            s.run_string(bad)
+        assert s.snapshot() == before
+    assert s.systems[2].positions is arrays  # undone by reference: nothing was copied
+
+
+def test_appends_after_an_undone_append_keep_every_row_right():
+    s = Session()
+    s.run_string("PARTICLE 0 0 0 0 0 1 s=1\nPARTICLE 1 0 0 0 0 1 s=1")
+    with pytest.raises(ScriptError):
+        s.run_string("PARTICLE 2 0 0 0 0 1 s=1\nPARTICLE 3 0 0 0 0 1 s=1e-9")  # 2nd fails
+    s.run_string("PARTICLE 5 0 0 0 0 1 s=1")
+    assert s.system.positions[:, 0].tolist() == [0.0, 1.0, 2.0, 5.0]
+    assert s.history[-1] == "PARTICLE 5 0 0 0 0 1 s=1" and len(s.history) == 4
+
+
+def test_runner_cost_per_line_does_not_grow_with_the_script():
+    # the runner was quadratic (a full snapshot per command); count what a command copies
+    import surfels.session as session_module
+
+    copied = []
+    real = Session._snapshot
+
+    def spy(self, owned, camera=True):
+        copied.append(sum(s.n for s in self.systems.values()) if owned else 0)
+        return real(self, owned, camera)
+
+    session_module.Session._snapshot = spy
+    try:
+        s = Session(stdout=io.StringIO())
+        s.run_string("\n".join(f"PARTICLE {i} 0 0 0 0 1 s=1\nPARTICLE NUMBER\nFOCUS 1"
+                               for i in range(2000)))
+    finally:
+        session_module.Session._snapshot = real
+    assert s.particle_count() == 2000 and sum(copied) == 0
+
+
+def test_extend_appends_in_place_and_keeps_old_arrays():
+    from surfels.system import ParticleSystem
+
+    s = ParticleSystem.empty()
+    views = []
+    for i in range(300):
+        s.add([[float(i), 0, 0]], [[0, 0, 1.0]])
+        views.append(s.positions)
+    assert s.positions[:, 0].tolist() == list(map(float, range(300)))
+    assert views[10].shape == (11, 3) and views[10][-1, 0] == 10.0  # old views unchanged
+    assert len({id(v.base) for v in views}) < 20  # the rows went into a few doubling buffers
+    assert np.shares_memory(views[-1], views[-2])
