@@ -514,6 +514,9 @@ class Session:
         if self.focus not in self.systems:
             raise ValidationError(f"system {self.focus} does not exist yet: nothing to save "
                                   "(make particles first, e.g. DEFAULT s=1)")
+        if self.systems[self.focus].n == 0 and path.suffix.lower() != ".ply":
+            raise ValidationError(f"system {self.focus} has no particles: nothing to write as "
+                                  f"{path.suffix} ({path.name} was not written)")
         fn(self.systems[self.focus], path)
         return path
 

@@ -464,6 +464,9 @@ class _Builder:
     def _correspond_seed(self, st):
         nums = self._sub(st, "num")
         vecs = self._sub(st, "vec3")
+        for v in vecs:
+            if not any(self.vec3(v, "sweep vector")):
+                raise self._err(v, "sweep vector must not be 0 0 0")
         args = {"source": self.integer(nums[0], "source particle index", 0),
                 "destination": self.integer(nums[1], "destination particle index", 0),
                 "sweep_source": self.vec3(vecs[0], "sweep vector") if vecs else None,

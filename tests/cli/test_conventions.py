@@ -95,6 +95,9 @@ def files(tmp_path):
     n = 6
     surfels.save(surfels.ParticleSystem(np.zeros((n, 3)), np.tile([0, 0, 1.0], (n, 1))),
                  tmp_path / "same.ply")
+    (tmp_path / "huge.ply").write_text(
+        "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
+        "property float z\nend_header\n3e38 0 0\n0 1 0\n1 0 0\n")  # 'negative dimensions'
     x = np.linspace(0, 8, n)
     surfels.save(surfels.ParticleSystem(np.stack([x, 0 * x, 0 * x], 1), np.tile([0, 0, 1.0], (n, 1))),
                  tmp_path / "line.ply")
@@ -110,6 +113,8 @@ def files(tmp_path):
     (["mesh", "p0.ply", "m.obj"], "at least 3"),
     (["mesh", "p1.ply", "m.obj"], "at least 3"),
     (["mesh", "same.ply", "m.obj"], "no triangle"),
+    (["mesh", "huge.ply", "m.obj"], "coordinate limit"),
+    (["sample", "missing.nii", "m.ply"], "no such file"),
     (["mesh", "line.ply", "m.obj"], "no triangle"),
     (["morph", "sphere:radius=1e308", "sphere:radius=3", "--out", "o"], "out of range"),
     (["render", "s.ply", "--out", "r.jpg"], ".png, .gif or .mp4"),
@@ -198,3 +203,14 @@ def test_quiet_silences_the_progress_bars(tmp_path):
     quiet = _cli(["sample", "ball.npy", "b.ply", "--iso", "0.5", "--quiet"], tmp_path, env=env)
     assert loud.returncode == 0 and quiet.returncode == 0, (loud.stderr, quiet.stderr)
     assert "settle" in loud.stderr and "settle" not in quiet.stderr
+
+
+def test_sample_leaves_an_existing_output_alone_when_nothing_comes_out(tmp_path):
+    # issue 21: a sample that made 0 particles replaced a 117-particle out.ply, then crashed
+    surfels.save(surfels.sphere(3.0), tmp_path / "out.ply")
+    before = (tmp_path / "out.ply").read_bytes()
+    np.save(tmp_path / "flat.npy", np.zeros((4, 4, 4)))  # nothing crosses any iso level
+    r = runner.invoke(app, ["sample", str(tmp_path / "flat.npy"), str(tmp_path / "out.ply"),
+                            "--iso", "0.5", "-q"])
+    one_line_failure(r, EXIT_FAILURE)
+    assert (tmp_path / "out.ply").read_bytes() == before

@@ -123,3 +123,12 @@ def test_separation_leaves_distinct_particles_alone_bit_for_bit():
     sim._checked_set = (t.version, t.n, id(t.positions))  # as if already checked
     sim.step(5)
     assert np.array_equal(s.positions, t.positions)
+
+
+def test_a_far_particle_set_in_place_is_refused_not_a_segfault():
+    # issue 21: a 73-particle sphere with positions[0] = [1e20, 0, 0]: Simulation.step(1)
+    s = sf.sphere(4.0)
+    s.positions[0] = [1e20, 0, 0]
+    for run in (lambda sim: sim.step(1), lambda sim: sim.step(5)):
+        with pytest.raises(sf.ValidationError, match="particle 0 .* too far from the origin"):
+            run(sf.Simulation(s))

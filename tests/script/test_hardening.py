@@ -153,3 +153,46 @@ def test_extend_appends_in_place_and_keeps_old_arrays():
     assert views[10].shape == (11, 3) and views[10][-1, 0] == 10.0  # old views unchanged
     assert len({id(v.base) for v in views}) < 20  # the rows went into a few doubling buffers
     assert np.shares_memory(views[-1], views[-2])
+
+
+# ------------------------------------------------------ the issue's reproducers, as scripts
+def _far_ply(path, x, size=1.0):
+    path.write_text("ply\nformat ascii 1.0\nelement vertex 2\nproperty float x\nproperty float y\n"
+                    f"property float z\nproperty float size\nend_header\n{x} 0 0 {size}\n0 0 0 1\n")
+
+
+@pytest.mark.timeout(300)
+@pytest.mark.parametrize("text,match", [
+    ("PARTICLE 1e308 0 0 s=1e308\nHIGHLIGHT ALL\nHEAT", "coordinate limit"),  # was a segfault
+    ('LOAD "far.ply"\nANIMATE 1', "coordinate limit"),                         # 1e20: segfault
+    ('LOAD "tiny.ply"\nANIMATE 1', "sizes must be"),                           # 1e-38 sizes
+    ("MAKE_SPHERE s=1 RADIUS_EQUAL 4\nPHYSICS c_lj = 1e308\nANIMATE 20", r"c_lj = 1e\+308"),
+    ("MAKE_SPHERE s=1 RADIUS_EQUAL 4\nPHYSICS c_p = 1e308", r"c_p = 1e\+308"),
+    ("MAKE_SPHERE s=1 RADIUS_EQUAL 4\nPHYSICS lj_depth = 1e308", r"lj_depth = 1e\+308"),
+    ("MAKE_SPHERE s=1 RADIUS_EQUAL 4\nPHYSICS dt = 1", r"allowed \(0, 0.1\]"),
+    ('FOCUS 3\nSAVE "x.obj"', "no particles"),                                 # trimesh error
+    ('MESH "zero.ply"', "character device"),                                    # 5 GB
+    ("DEFAULT s=1\nPARTICLE 0 0 0 s=1e-5", "ratio of 1e\\+05"),
+    ("DEFAULT s=1\nCORRESPOND SEED 1 2 SWEEP 0 0 0 1 0 0", "sweep vector must not be 0 0 0"),
+])
+def test_issue_21_reproducers_are_clear_errors(text, match, tmp_path):
+    import os
+
+    _far_ply(tmp_path / "far.ply", 1e20)
+    _far_ply(tmp_path / "tiny.ply", 0.0, 1e-38)
+    os.symlink("/dev/zero", tmp_path / "zero.ply")
+    s = Session(stdout=io.StringIO())
+    s.base_dir = tmp_path
+    with pytest.raises(ScriptError, match=match):
+        s.run_string(text)
+    assert not (tmp_path / "x.obj").exists()
+    for system in s.systems.values():  # nothing non-finite was left to save
+        assert np.isfinite(system.positions).all()
+
+
+@pytest.mark.timeout(300)
+def test_sizes_at_the_ratio_limit_animate_in_bounded_time():
+    # issue 21: DEFAULT s=1, PARTICLE 0 0 0 s=1e-4, ANIMATE 1 ran for more than 60 s
+    s = Session(stdout=io.StringIO())
+    s.run_string("DEFAULT s=1\nPARTICLE 0 0 0 s=1e-4\nANIMATE 1\nPARTICLE NUMBER")
+    assert s.particle_count() == 101 and np.isfinite(s.system.positions).all()
