@@ -4,6 +4,8 @@ analytic destination surface (issue 6 acceptance). Prints a Markdown table.
     NUMBA_NUM_THREADS=1 python benchmarks/bench_morph.py            # README sizes (>= 2000)
     NUMBA_NUM_THREADS=1 python benchmarks/bench_morph.py --scale 0.5
     NUMBA_NUM_THREADS=2 python benchmarks/bench_morph.py --perturb 1e-12  # robustness
+    python benchmarks/bench_morph.py --real                          # real shapes (>= 8k)
+    python benchmarks/bench_morph.py --real --real-scale 0.3 --only 1
 
 Columns: destination particles, iterations, wall seconds, final mean / max distance to
 the analytic surface and the largest hole (all in r(1,1)), count error, components
@@ -69,6 +71,36 @@ def run_case(src_spec: str, dst_spec: str, every: int = 10, max_iterations: int 
     return rep
 
 
+def run_real(src_name: str, dst_name: str, scale: float = 1.0, every: int = 50,
+             max_iterations: int = 3000, **overrides) -> dict:
+    """One real-shape morph (``specs.real_cases``), measured frame by frame."""
+    from surfels.morph.metrics import measure_morph
+    from surfels.morph.specs import real_shape, sphere_for
+
+    shapes = {n: real_shape(n, scale) for n in {src_name, dst_name} - {"sphere"}}
+    real = next(iter(shapes.values()))
+    shapes.setdefault("sphere", sphere_for(real))
+    m = Morph(shapes[src_name], shapes[dst_name], **overrides)
+    return measure_morph(m, every=every, max_iterations=max_iterations)
+
+
+def real_table(results: list[tuple[str, dict]]) -> str:
+    head = ("| morph | src → dst particles | iterations | converged | wall s | mean | max | hole | "
+            "count err | flipped | worst loose (dst) | worst pieces (dst) | worst back faces (dst) "
+            "| largest jump | path |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    rows = []
+    for name, r in results:
+        rows.append(
+            f"| {name} | {r['src_n']} → {r['dst_n']} | {r['iterations']} | "
+            f"{'yes' if r['converged'] else 'no'} | {r['seconds']:.0f} | {r['mean']:.3f} | "
+            f"{r['max']:.2f} | {r['hole']:.2f} | {100 * r['count_error']:.1f} % | "
+            f"{100 * r['flipped']:.2f} % | {100 * r['worst_loose']:.1f} % ({100 * r['dst_loose']:.1f} %) | "
+            f"{r['worst_pieces']} ({r['dst_pieces']}) | {100 * r['worst_backface']:.1f} % "
+            f"({100 * r['dst_backface']:.1f} %) | {100 * r['jump']:.1f} % | {r['path']:.2f} |")
+    return head + "\n" + "\n".join(rows)
+
+
 def table(results: list[tuple[str, dict]]) -> str:
     head = ("| morph | src → dst particles | iterations | wall s | mean dist | max dist | hole | "
             "count err | components | sparse frames | max move | monotone |\n"
@@ -91,7 +123,26 @@ def main() -> None:
     ap.add_argument("--max-iterations", type=int, default=4000)
     ap.add_argument("--perturb", type=float, default=0.0,
                     help="move every source coordinate by up to this much (seeded), e.g. 1e-12")
+    ap.add_argument("--real", action="store_true", help="the real-shape morphs instead")
+    ap.add_argument("--real-scale", type=float, default=1.0,
+                    help="particle count of the real shapes relative to the README's (~8-9k)")
+    ap.add_argument("--every", type=int, default=50, help="frame spacing of the real morphs")
     a = ap.parse_args()
+    if a.real:
+        from surfels.morph.specs import real_cases
+
+        chosen = [int(x) for x in a.only.split(",") if x] or list(range(1, len(real_cases()) + 1))
+        results = []
+        for k, (name, s, d) in enumerate(real_cases(), 1):
+            if k not in chosen:
+                continue
+            r = run_real(s, d, a.real_scale, a.every, min(a.max_iterations, 3000))
+            results.append((name, r))
+            print(name, {key: (round(v, 4) if isinstance(v, float) else v) for key, v in r.items()},
+                  flush=True)
+        print()
+        print(real_table(results))
+        return
     chosen = [int(x) for x in a.only.split(",") if x] or list(range(1, 7))
     results = []
     for k, (name, s, d) in enumerate(cases(a.scale), 1):

@@ -31,14 +31,25 @@ from ..physics.neighbors import neighbor_pairs
 from ..system import ParticleSystem
 
 
-def full_neighbors(positions: np.ndarray, sizes: np.ndarray, radius_r: float):
+def full_neighbors(positions: np.ndarray, sizes: np.ndarray, radius_r: float,
+                   normals: np.ndarray | None = None):
     """Symmetric CSR neighbor list within radius_r x r(s_a, s_b) (from neighbor_pairs).
+
+    Args:
+        positions: (N, 3).
+        sizes: (N,).
+        radius_r: reach in natural spacings.
+        normals: (N, 3) unit normals, or None. Given, only neighbors of the same sheet
+            count: a pair whose normals point opposite ways (n_i . n_j < 0) is two sheets
+            meeting (the walls of a fold, a neck closing), not one surface's neighbors.
 
     Returns:
         (offsets (N+1,), neighbors (2M,)) int64.
     """
     n = positions.shape[0]
     pairs = neighbor_pairs(positions, sizes, cutoff=radius_r)
+    if normals is not None and len(pairs):
+        pairs = pairs[np.einsum("ij,ij->i", normals[pairs[:, 0]], normals[pairs[:, 1]]) >= 0.0]
     a = np.concatenate([pairs[:, 0], pairs[:, 1]])
     b = np.concatenate([pairs[:, 1], pairs[:, 0]])
     order = np.argsort(a, kind="stable")
@@ -377,8 +388,9 @@ def correspond(source: ParticleSystem, destination: ParticleSystem, seeds,
             raise ValidationError(
                 f"seed destination particle {s.destination} out of range 0..{destination.n - 1}")
     sp = source.positions if source_positions is None else np.ascontiguousarray(source_positions, dtype=np.float64)
-    sso, ssn = full_neighbors(sp, source.sizes, neighbor_r)
-    dso, dsn = full_neighbors(destination.positions, destination.sizes, neighbor_r)
+    sso, ssn = full_neighbors(sp, source.sizes, neighbor_r, source.normals)
+    dso, dsn = full_neighbors(destination.positions, destination.sizes, neighbor_r,
+                              destination.normals)
     seed_s = np.array([int(s.source) for s in seeds], dtype=np.int64)
     seed_d = np.array([int(s.destination) for s in seeds], dtype=np.int64)
     seed_ss = np.array([np.asarray(s.source_sweep, dtype=np.float64).reshape(3) for s in seeds])
@@ -391,6 +403,64 @@ def correspond(source: ParticleSystem, destination: ParticleSystem, seeds,
         np.ascontiguousarray(sp), sn, sso, ssn, destination.positions, destination.normals,
         dso, dsn, seed_s, seed_d, seed_ss, seed_ds, int(wedges), bool(resolve_orphans))
     return Correspondence(src_pair, dst_pair, orphan, ss, ds, rounds, seeds)
+
+
+def tangent_sweeps(normals: np.ndarray) -> np.ndarray:
+    """(P, 3) unit sweep lines in the planes of ``normals`` (P, 3): the projection of the
+    x axis, or of y where the normal is near x (neighboring sets get nearly equal lines)."""
+    ref = np.where(np.abs(normals[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
+    t = ref - np.sum(ref * normals, axis=1, keepdims=True) * normals
+    ln = np.linalg.norm(t, axis=1, keepdims=True)
+    return np.where(ln > 1e-12, t / np.maximum(ln, 1e-12), ref)
+
+
+def nearest_correspond(source: ParticleSystem, destination: ParticleSystem,
+                       source_positions: np.ndarray | None = None) -> Correspondence:
+    """Correspondence by nearest particles (beyond the thesis; for real, folded shapes).
+
+    Every destination particle joins the set of its nearest source particle (in the
+    common, macro-aligned frame), so each source particle gets the patch of destination
+    surface closest to it (a Voronoi cell) and neighbouring source particles get
+    neighbouring patches: the targets form a continuous field over the sheet, however
+    much larger or more folded the destination is. A source particle nearest to no
+    destination particle joins the set of its nearest destination particle as an
+    orphan (§4.2.3), for death and balance to thin. The wedge growth of §4.2.2 matches
+    one particle per wedge step on both sides, so from a sparser source it reaches only
+    as many destination particles as the source has and leaves the rest unmatched,
+    and its patches jump where two wave fronts meet; this map has neither problem.
+
+    Returns:
+        Correspondence (no seeds; sweep lines from :func:`tangent_sweeps`).
+    """
+    from scipy.spatial import cKDTree
+
+    sp = source.positions if source_positions is None else np.asarray(source_positions, dtype=np.float64)
+    dp = destination.positions
+    near_src = cKDTree(sp).query(dp)[1]
+    # a destination particle facing away from its nearest source particle lies on another
+    # sheet (a cavity's wall, the far side of a fold): it stays unmatched for births
+    # and fill to reach, rather than pulling a set's center between two sheets
+    facing = np.einsum("ij,ij->i", destination.normals, source.normals[near_src]) > 0.0
+    has = np.zeros(source.n, dtype=bool)
+    has[near_src[facing]] = True
+    pair_id = -np.ones(source.n, dtype=np.int64)
+    pair_id[has] = np.arange(int(has.sum()))
+    dst_pair = np.where(facing, pair_id[near_src], -1)
+    src_pair = pair_id.copy()
+    orphan = ~has
+    if orphan.any():
+        matched = np.flatnonzero(dst_pair >= 0)
+        near_dst = matched[cKDTree(dp[matched]).query(sp[orphan])[1]]
+        src_pair[orphan] = dst_pair[near_dst]
+    n_pairs = int(has.sum())
+    ok = dst_pair >= 0
+    cnt = np.bincount(dst_pair[ok], minlength=n_pairs).astype(np.float64)
+    nrm = np.stack([np.bincount(dst_pair[ok], weights=destination.normals[ok, a], minlength=n_pairs)
+                    for a in range(3)], axis=1) / cnt[:, None]
+    ln = np.linalg.norm(nrm, axis=1, keepdims=True)
+    nrm = np.where(ln > 1e-12, nrm / np.maximum(ln, 1e-12), source.normals[has])
+    sweep = tangent_sweeps(nrm)
+    return Correspondence(src_pair, dst_pair, orphan, sweep.copy(), sweep, 0, [])
 
 
 def components(positions: np.ndarray, sizes=None, link_r: float = 1.5) -> np.ndarray:

@@ -11,7 +11,7 @@ rotations (flip the first two axes' signs in pairs; the third follows as their c
 product), and ``eigen_align`` takes the one whose rotated source lies closest to the
 destination: the symmetric mean nearest-neighbour distance, on up to 2,000 points of
 each. Where two choices fit within 1 %, the third moment (skewness) along each axis
-decides, which turns with the object, so a rotated copy yields exactly the rotation
+decides (else the smaller turn), which turns with the object, so a rotated copy yields exactly the rotation
 that made it; for objects symmetric along an axis (skew ~ 0) a fixed rule (largest
 component of the axis positive) keeps it deterministic. The result is always a proper
 rotation (det +1). A destination that is a mirror image of the source is reported:
@@ -185,15 +185,15 @@ def eigen_align(source, destination) -> MacroTransform:
     cd, ed, _ = principal_axes(pd)
     xs, xd = ps - cs, pd - cd
     skew_rule = ed @ es.T
-    best = None
+    choices = []
     for sa, sb in ((1, 1), (-1, -1), (1, -1), (-1, 1)):
-        flip = np.diag([sa, sb, sa * sb]).astype(np.float64)
-        rot = ed @ flip @ es.T
-        res = fit_residual(xs @ rot.T, xd)
-        key = (res, 0 if np.allclose(rot, skew_rule) else 1)
-        if best is None or key[0] < 0.99 * best[0][0] or (key[0] <= 1.01 * best[0][0] and key < best[0]):
-            best = (key, rot)
-    (res, _), rot = best
+        rot = ed @ np.diag([sa, sb, sa * sb]).astype(np.float64) @ es.T
+        choices.append((fit_residual(xs @ rot.T, xd), rot))
+    least = min(c[0] for c in choices)
+    close = [c for c in choices if c[0] <= 1.01 * least + 1e-12]
+    by_skew = [c for c in close if np.allclose(c[1], skew_rule)]
+    # equal fits (a symmetric destination): the skew rule, else the smallest turn
+    res, rot = by_skew[0] if by_skew else min(close, key=lambda c: (np.trace(c[1]) * -1.0, c[0]))
     out = MacroTransform(rot, cs, cd, residual=res)
     # a mirror: some reflection (an improper sign choice) fits far better than any rotation
     mirror = min(fit_residual(xs @ (ed @ np.diag(d).astype(np.float64) @ es.T).T, xd)

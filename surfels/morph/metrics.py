@@ -136,3 +136,183 @@ def surface_report(system: ParticleSystem, surface, destination_count: int | Non
     if destination_components is not None:
         rep["components_ok"] = rep["components"] == destination_components
     return rep
+
+
+# --------------------------------------------------------------------------- real shapes
+#: view directions of the back-face test: the six axis directions and the eight diagonals
+_VIEWS = np.concatenate([np.vstack([np.eye(3), -np.eye(3)]),
+                         np.array([[x, y, z] for x in (-1, 1) for y in (-1, 1) for z in (-1, 1)])
+                         / np.sqrt(3.0)])
+
+
+def backface_fraction(system: ParticleSystem, size: int = 160, views=None,
+                      facing: float = -0.5, disc_scale: float = 1.6) -> float:
+    """Share of the visible disc pixels that show a disc from behind, over 14 views.
+
+    Each view is an orthographic picture along one of the six axis or eight diagonal
+    directions; a pixel shows its disc from behind when the disc's normal points away
+    from the viewer, n . v < ``facing`` (-0.5: more than 30 degrees past edge-on). The
+    threshold ignores the silhouette: discs just past the horizon of a round surface
+    poke out beyond the front ones (on a sphere of radius R, those within ~2 rad / R
+    radians of the horizon, 16 % of the pixels of a radius-10 sphere at n . v < 0). A
+    closed sheet with outward normals scores 0; a region turned inside out shows as its
+    share of the picture (the renderer tints those pixels dark red). Discs are drawn
+    ``disc_scale`` times their radius so that a settled sheet hides what lies behind it
+    (touching discs leave 10 % gaps, through which the far side would show).
+
+    Args:
+        system: the frame.
+        size: picture edge, pixels.
+        views: (V, 3) directions from the object towards the viewer (default the 14).
+
+    Returns:
+        back-facing pixels / disc pixels, summed over the views (0 for an empty system).
+    """
+    from ..render.camera import Camera
+    from ..render.frame import render_buffers
+
+    if system.n == 0:
+        return 0.0
+    views = _VIEWS if views is None else np.asarray(views, dtype=np.float64)
+    back = shown = 0
+    c = system.positions.mean(axis=0)
+    for v in views:
+        up = (0.0, 0.0, 1.0) if abs(v[2]) < 0.9 else (0.0, 1.0, 0.0)
+        cam = Camera(eye=c + 10.0 * v, target=c, up=up, projection="orthographic")
+        cam.fit(system.positions, system.radii)
+        res = render_buffers(system, cam, size=(size, size), disc_scale=disc_scale)
+        idx = res.index[res.kind == 1]
+        shown += idx.size
+        back += int(np.count_nonzero(system.normals[idx] @ v < facing))
+    return back / shown if shown else 0.0
+
+
+def opposite_pairs(system: ParticleSystem, link_r: float = 1.5) -> float:
+    """Share of neighbor pairs (within link_r x r(s_a, s_b)) whose normals point opposite ways."""
+    if system.n < 2:
+        return 0.0
+    pairs = neighbor_pairs(system.positions, system.sizes, cutoff=link_r)
+    if len(pairs) == 0:
+        return 0.0
+    dots = np.sum(system.normals[pairs[:, 0]] * system.normals[pairs[:, 1]], axis=1)
+    return float(np.mean(dots < 0))
+
+
+def flipped_fraction(system: ParticleSystem, destination: ParticleSystem) -> float:
+    """Share of particles whose normal is opposite to their nearest destination particle's."""
+    from scipy.spatial import cKDTree
+
+    if system.n == 0:
+        return 0.0
+    _, j = cKDTree(destination.positions).query(system.positions)
+    return float(np.mean(np.sum(system.normals * destination.normals[j], axis=1) < 0))
+
+
+def particle_surface_report(system: ParticleSystem, destination: ParticleSystem) -> dict:
+    """Acceptance figures of a final frame against a destination given only as particles.
+
+    Distances are in r(1,1) units of the destination's smallest size: *mean* / *max* of
+    each particle to the tangent plane of its nearest destination particle (the sheet
+    the destination's discs make), *hole* the largest distance of a destination particle
+    to the nearest particle, *count_error* the relative count difference, *flipped* the
+    share of normals opposite to the nearest destination particle's, and the component
+    counts (1.5 r links) of both.
+    """
+    from scipy.spatial import cKDTree
+
+    unit = R11 * float(destination.sizes.min())
+    d, j = cKDTree(destination.positions).query(system.positions)
+    off = system.positions - destination.positions[j]
+    plane = np.abs(np.sum(off * destination.normals[j], axis=1))
+    lateral = np.sqrt(np.maximum(d * d - plane * plane, 0.0))
+    # beyond a disc's rim the distance to the sheet is the distance to that rim
+    rim = np.maximum(lateral - destination.radii[j], 0.0)
+    dist = np.hypot(plane, rim) / unit
+    hole = float(cKDTree(system.positions).query(destination.positions)[0].max() / unit)
+    return {"mean": float(dist.mean()), "max": float(dist.max()), "hole": hole, "count": system.n,
+            "count_error": abs(system.n - destination.n) / destination.n,
+            "flipped": flipped_fraction(system, destination),
+            "components": component_count(system), "dst_components": component_count(destination)}
+
+
+def frame_figures(system: ParticleSystem, backface: bool = True) -> dict:
+    """Figures of one in-between frame: loose share, pieces, opposite pairs, back faces, centroid."""
+    return {"loose": sparse_fraction(system), "pieces": component_count(system),
+            "opposite": opposite_pairs(system),
+            "backface": backface_fraction(system) if backface else float("nan"),
+            "centroid": system.positions.mean(axis=0) if system.n else np.zeros(3)}
+
+
+def path_figures(centroids: np.ndarray, start: np.ndarray, end: np.ndarray) -> dict:
+    """Largest frame-to-frame centroid jump and path length, relative to the straight line.
+
+    Args:
+        centroids: (F, 3) centroid of every written frame, in order (the first the source).
+        start, end: (3,) the source's and the destination's centroids.
+
+    Returns:
+        dict with *distance* (|end - start|), *jump* (largest step / distance) and *path*
+        (the polyline length through start, the frames and end, / distance); both nan
+        when the two centroids coincide.
+    """
+    pts = np.vstack([start, np.asarray(centroids).reshape(-1, 3), end])
+    steps = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+    dist = float(np.linalg.norm(np.asarray(end) - np.asarray(start)))
+    if dist < 1e-9:
+        return {"distance": dist, "jump": float("nan"), "path": float("nan")}
+    return {"distance": dist, "jump": float(steps.max() / dist), "path": float(steps.sum() / dist)}
+
+
+def measure_morph(morph, every: int = 50, max_iterations: int = 3000, backface: bool = True,
+                  callback=None) -> dict:
+    """Run a Morph to convergence (or max_iterations) and measure every written frame.
+
+    A frame is taken every ``every`` iterations, as ``surfels morph --every`` writes them,
+    and the last one at the end. The figures of the real-shape morph (README):
+
+    - final (``particle_surface_report`` against the destination): mean, max, hole,
+      count error, flipped;
+    - every frame: the worst *loose* share (fewer than 3 neighbors within 1.5 r), the most
+      *pieces* (1.5 r links), the worst *backface* share of the picture and *opposite*
+      neighbor pairs, each beside the destination's own;
+    - the centroid path (``path_figures``): largest frame-to-frame *jump* and *path*
+      length, relative to the source-to-destination distance.
+
+    Args:
+        morph: a fresh ``Morph``.
+        every: frame spacing, iterations.
+        max_iterations: hard stop.
+        backface: measure back faces (14 small renders per frame).
+        callback: callback(morph, figures) after each frame.
+
+    Returns:
+        dict of the figures (plus iterations, seconds, converged, counts).
+    """
+    import time
+
+    dst = morph.destination
+    src_centroid = morph.frame().positions.mean(axis=0)
+    own = frame_figures(dst, backface=backface)
+    t0 = time.perf_counter()
+    worst = {"loose": 0.0, "pieces": 0, "backface": 0.0, "opposite": 0.0}
+    cents = []
+    while morph.iteration < max_iterations:
+        morph.step(min(every, max_iterations - morph.iteration))
+        fr = morph.frame()
+        fig = frame_figures(fr, backface=backface)
+        cents.append(fig["centroid"])
+        for k in worst:
+            worst[k] = max(worst[k], fig[k])
+        if callback is not None:
+            callback(morph, fig)
+        if morph.converged:
+            break
+    seconds = time.perf_counter() - t0
+    rep = particle_surface_report(morph.frame(), dst)
+    rep.update(path_figures(np.asarray(cents), src_centroid, dst.positions.mean(axis=0)))
+    rep.update({f"worst_{k}": v for k, v in worst.items()})
+    rep.update({f"dst_{k}": own[k] for k in ("loose", "pieces", "backface", "opposite")})
+    rep.update(iterations=morph.iteration, seconds=seconds, converged=bool(morph.converged),
+               src_n=int(morph.record.count[0]) if morph.record.count else morph.system.n,
+               dst_n=dst.n, frames=len(cents))
+    return rep

@@ -88,6 +88,25 @@ def morph_forces(positions, normals, sizes, pair_of, dst_center, dst_normal, eps
     step[over] *= (cap[over] / ln[over])[:, None]
     f[ok] = gain * step
     g[ok] = gain * eps * dn[k]
+    # a particle facing away from its set's destination normal: EQ 4's linear blend has
+    # no tangent part at 180 degrees (the normal would never turn) and little near it;
+    # turn it along the great circle by eps of the angle instead (beyond the thesis)
+    nt = dst_normal[k]
+    ni = normals[ok]
+    cos = np.einsum("ij,ij->i", ni, nt)
+    away = cos < 0.0
+    if away.any():
+        ni, nt, cos = ni[away], nt[away], cos[away]
+        t = nt - cos[:, None] * ni
+        tl = np.linalg.norm(t, axis=1)
+        flat = tl < 1e-6
+        if flat.any():  # exactly opposite: any tangent direction will do
+            ax = np.eye(3)[np.argmin(np.abs(ni[flat]), axis=1)]
+            t[flat] = np.cross(ni[flat], ax)
+            tl[flat] = np.linalg.norm(t[flat], axis=1)
+        ang = np.arccos(np.clip(cos, -1.0, 1.0))
+        rows = np.flatnonzero(ok)[away]
+        g[rows] = gain * eps * (ang / tl)[:, None] * t
     return f, g, resid, src_c, src_n
 
 
@@ -402,7 +421,7 @@ def births(src_pos, src_nrm, src_size, pair_of, n_pairs, dst, dst_pair, src_swee
 
     s_head, s_next = linked_sets(pair_of, n_pairs)
     d_head, d_next = linked_sets(dst_pair, n_pairs)
-    soff, snbr = full_neighbors(src_pos, src_size, params.neighbor_r)
+    soff, snbr = full_neighbors(src_pos, src_size, params.neighbor_r, src_nrm)
     woff, wnbr = full_neighbors(src_pos, src_size, 2.6)
     doff, dnbr = dst.neighbor_csr
     if max_births is None:

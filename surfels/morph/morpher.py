@@ -21,13 +21,15 @@ from pathlib import Path
 from typing import Callable
 
 import numpy as np
+from numba import njit
 
 from ..errors import ValidationError
 from ..params import Params
 from ..physics.simulation import Simulation
 from ..system import R11, ParticleSystem
 from ..physics.neighbors import neighbor_pairs
-from .correspond import Correspondence, auto_seeds, components, correspond, full_neighbors
+from .correspond import (Correspondence, auto_seeds, components, correspond, full_neighbors,
+                         nearest_correspond)
 from .macro import MacroTransform, eigen_align, rigid_align
 from .micro import births, deaths, morph_forces, set_means, update_sweeps
 from .params import MorphParams
@@ -82,13 +84,57 @@ class MorphResult:
                 f"eps {r.eps[-1] if r.eps else float('nan'):.3g}")
 
 
+@njit(cache=True)
+def _claim_nearest(dst_pair, dst_pos, sets, guess, n_pairs):
+    """For each request b (in order), the unclaimed destination particle of set sets[b]
+    nearest to guess[b]; -1 when the set has no destination particle left but one (a set
+    keeps one). Returns (B,) int64."""
+    nd = dst_pair.shape[0]
+    count = np.zeros(n_pairs + 1, dtype=np.int64)
+    for j in range(nd):
+        if dst_pair[j] >= 0:
+            count[dst_pair[j] + 1] += 1
+    start = np.cumsum(count)
+    members = np.empty(start[-1], dtype=np.int64)
+    fill = start[:-1].copy()
+    for j in range(nd):
+        k = dst_pair[j]
+        if k >= 0:
+            members[fill[k]] = j
+            fill[k] += 1
+    left = count[1:].copy()
+    taken = np.zeros(nd, dtype=np.bool_)
+    out = -np.ones(guess.shape[0], dtype=np.int64)
+    for b in range(guess.shape[0]):
+        k = sets[b]
+        if left[k] <= 1:
+            continue
+        best = -1
+        bd = 1e300
+        for q in range(start[k], start[k + 1]):
+            j = members[q]
+            if taken[j]:
+                continue
+            d = 0.0
+            for a in range(3):
+                d += (dst_pos[j, a] - guess[b, a]) ** 2
+            if d < bd:
+                bd = d
+                best = j
+        if best >= 0:
+            taken[best] = True
+            left[k] -= 1
+            out[b] = best
+    return out
+
+
 class _Destination:
     def __init__(self, system: ParticleSystem, neighbor_r: float):
         self.positions = np.ascontiguousarray(system.positions)
         self.normals = np.ascontiguousarray(system.normals)
         self.sizes = np.ascontiguousarray(system.sizes)
         self.n = system.n
-        self.neighbor_csr = full_neighbors(self.positions, self.sizes, neighbor_r)
+        self.neighbor_csr = full_neighbors(self.positions, self.sizes, neighbor_r, self.normals)
 
 
 class Morph:
@@ -128,12 +174,15 @@ class Morph:
         if p.macro == "eigen":
             self.macro = eigen_align(source, destination)
         elif p.macro == "rigid":
-            if macro_particles is None:
-                raise ValidationError("RIGID macro alignment needs macro_particles=(i, j)")
-            self.macro = rigid_align(source, destination, *macro_particles)
+            self.macro = rigid_align(source, destination, *(macro_particles or (None, None)))
         else:
             self.macro = MacroTransform.identity(source.centroid)
             self.macro.dst_centroid = self.macro.src_centroid.copy()
+        # a macro transform that moves nothing visible (under half a spacing, 1 degree)
+        # is done at once: it neither paces the frames nor delays convergence
+        travel = float(np.linalg.norm(self.macro.dst_centroid - self.macro.src_centroid))
+        self._macro_trivial = (travel < 0.5 * R11 * float(source.sizes.min())
+                               and self.macro.angle_deg < 1.0)
         sys_ = source.copy()
         sys_.positions = self.macro.apply(sys_.positions)
         rot = self.macro.rotation
@@ -143,10 +192,18 @@ class Morph:
         sys_.active[:] = True
         self.system = sys_
         # ---- correspondence (§4.2.1-4.2.3)
-        if seeds is None:
-            seeds = auto_seeds(sys_, self.destination)
-        self.correspondence: Correspondence = correspond(
-            sys_, self.destination, seeds, wedges=p.wedges, neighbor_r=p.neighbor_r)
+        if p.correspondence == "nearest" and seeds is None:
+            self.correspondence: Correspondence = nearest_correspond(sys_, self.destination)
+        else:
+            auto = seeds is None
+            if auto:
+                seeds = auto_seeds(sys_, self.destination)
+            self.correspondence = correspond(sys_, self.destination, seeds, wedges=p.wedges,
+                                             neighbor_r=p.neighbor_r)
+            unmatched = float(np.mean(self.correspondence.dst_pair < 0))
+            if auto and p.correspondence == "auto" and unmatched > p.auto_unmatched:
+                self.correspondence = nearest_correspond(sys_, self.destination)
+        self._nearest = not self.correspondence.seeds
         c = self.correspondence
         self.pair_of = c.src_pair.copy()
         self.orphan = c.orphan.copy()
@@ -173,12 +230,17 @@ class Morph:
         self._born_at = np.full(sys_.n, -10 ** 9, dtype=np.int64)
         self._stray_debt = 0
         lab = components(self._dst.positions, self._dst.sizes)
-        self._dst_min_component = int(np.bincount(lab).min())
+        pieces = np.bincount(lab)
+        self._dst_min_component = int(pieces.min())
+        self._dst_max_component = int(pieces.max())
         self._dst_closed = False
         if self.params.stray_r > 0:
+            # a destination whose particles nearly all sit in a sheet (3+ neighbors): real
+            # data has a few loose particles and specks, a corner of an open sheet many
             dpairs = neighbor_pairs(self._dst.positions, self._dst.sizes, cutoff=self.params.stray_r)
-            self._dst_closed = bool(np.bincount(dpairs.ravel(), minlength=self._dst.n).min()
-                                    >= self.params.stray_neighbors)
+            dcount = np.bincount(dpairs.ravel(), minlength=self._dst.n)
+            self._dst_closed = bool(np.mean(dcount < self.params.stray_neighbors)
+                                    <= self.params.stray_dst_loose)
         self._resid = np.zeros(0)
 
     # ------------------------------------------------------------------ state
@@ -202,13 +264,14 @@ class Morph:
     @property
     def macro_fraction(self) -> float:
         mf = self.params.macro_frames
-        return 1.0 if mf == 0 else min(1.0, self.iteration / mf)
+        return 1.0 if mf == 0 or self._macro_trivial else min(1.0, self.iteration / mf)
 
     def frame(self) -> ParticleSystem:
         """The current frame as shown: micro state placed at the current macro fraction."""
         s = self.system.copy()
         f = self.macro_fraction
-        s.positions = self.macro.display(s.positions, f)
+        center = s.positions.mean(axis=0) if s.n else None
+        s.positions = self.macro.display(s.positions, f, center=center)
         s.normals = self.macro.display_vectors(s.normals, f)
         s.velocities = self.macro.display_vectors(s.velocities, f)
         s.normal_velocities = self.macro.display_vectors(s.normal_velocities, f)
@@ -237,10 +300,85 @@ class Morph:
         self._resid = np.concatenate([self._resid, np.full(len(pos), np.inf)])
         return len(pos)
 
+    def _add_to_sets(self, pos, nrm, sz, pair) -> int:
+        """Append source particles to existing pairs ``pair`` (B,) (not orphans)."""
+        if len(pos) == 0:
+            return 0
+        self.system.add(pos, nrm, sz)
+        self.pair_of = np.concatenate([self.pair_of, np.asarray(pair, dtype=self.pair_of.dtype)])
+        self.orphan = np.concatenate([self.orphan, np.zeros(len(pos), bool)])
+        self._born_at = np.concatenate([self._born_at, np.full(len(pos), self.iteration)])
+        if self._last_pos is not None:
+            self._last_pos = np.concatenate([self._last_pos, pos])
+        return len(pos)
+
+    def _stretch_births(self) -> int:
+        """Keep a spreading source sheet dense (MorphParams.stretch_lower); returns births."""
+        from ..growth import crowding, free_slots, stretch_candidates
+
+        p = self.params
+        s = self.system
+        if p.stretch_lower <= 0 or s.n < 2:
+            return 0
+        pairs = stretch_candidates(s, lower=p.stretch_lower, upper=p.stretch_upper,
+                                   max_angle=60.0, max_tilt=30.0)
+        if pairs.shape[0] == 0:
+            return 0
+        cnt_s = np.bincount(self.pair_of[self.pair_of >= 0], minlength=self.n_pairs)
+        deficit = self.dst_count - cnt_s
+        a, b = pairs[:, 0], pairs[:, 1]
+        pa, pb = self.pair_of[a], self.pair_of[b]
+        da = np.where(pa >= 0, deficit[np.maximum(pa, 0)], -np.inf)
+        db = np.where(pb >= 0, deficit[np.maximum(pb, 0)], -np.inf)
+        target = np.where(da >= db, pa, pb)
+        room = np.maximum(da, db)
+        keep = room >= 1
+        if not keep.any():
+            return 0
+        a, b, target, room = a[keep], b[keep], target[keep], room[keep]
+        pos, nrm = s.positions, s.normals
+        mid = 0.5 * (pos[a] + pos[b])
+        nm = nrm[a] + nrm[b]
+        nm /= np.linalg.norm(nm, axis=1)[:, None]
+        sz = 0.5 * (s.sizes[a] + s.sizes[b])
+        gap = np.linalg.norm(pos[b] - pos[a], axis=1) / (R11 * sz)
+        order = np.lexsort((-gap, -room))     # the sets that lack most, widest openings first
+        ok = free_slots(s, mid, sz, p.stretch_clearance_r, order)
+        if ok.any():
+            ok &= crowding(s, mid, sz, 1.5) <= 8
+        idx = np.flatnonzero(ok)
+        if idx.size == 0:
+            return 0
+        # no set takes more than it lacks; widest openings first within a set
+        idx = idx[np.argsort(order.argsort()[idx], kind="stable")]
+        rank = np.zeros(idx.size, dtype=np.int64)
+        srt = np.lexsort((np.arange(idx.size), target[idx]))
+        t_sorted = target[idx][srt]
+        start = np.r_[0, np.flatnonzero(np.diff(t_sorted)) + 1]
+        runs = np.diff(np.r_[start, t_sorted.size])
+        rank[srt] = np.arange(t_sorted.size) - np.repeat(start, runs)
+        idx = idx[rank < room[idx]]
+        cap = max(1, int(p.stretch_max_fraction * s.n))
+        idx = idx[:cap]
+        # each newborn takes one destination particle of its set as a pair of its own, the
+        # one nearest to where it would land if the set moved rigidly, so the set's patch is
+        # shared out over its growing source particles instead of pulling them to one center
+        k = target[idx]
+        cnt, src_c = set_means(self.pair_of, s.positions, self.n_pairs)
+        # where the newborn sits in its set's source patch, scaled to the destination
+        # patch (its area is dst_count / src_count times larger)
+        grow = np.sqrt(np.maximum(self.dst_count[k], 1.0) / np.maximum(cnt[k], 1.0))
+        guess = self.dst_center[k] + grow[:, None] * (mid[idx] - src_c[k])
+        dj = _claim_nearest(self.dst_pair, self._dst.positions, k, guess, self.n_pairs)
+        got = dj >= 0
+        idx, k, dj = idx[got], k[got], dj[got]
+        return self._add_particles(mid[idx], nm[idx], sz[idx], k, dj)
+
     def _remove_particles(self, dead: np.ndarray) -> int:
         """Remove particles; a pair left without source particles frees its destination set."""
         if not dead.any():
             return 0
+        self._uncovered = -1   # unknown until the next event pass measures it
         self.system.remove(dead)
         keep = ~dead
         self.pair_of = self.pair_of[keep]
@@ -266,7 +404,7 @@ class Morph:
         """
         p = self.params
         s = self.system
-        if p.stray_r <= 0 or s.n < 2 or self._dst_min_component <= 4 * p.stray_component:
+        if p.stray_r <= 0 or s.n < 2 or self._dst_max_component <= 4 * p.stray_component:
             return 0
         # over budget only the sparse-particle test pauses; detached specks still go (a
         # speck is no part of the surface, and left standing it flickers the piece count)
@@ -430,7 +568,9 @@ class Morph:
             a = np.repeat(np.arange(self._dst.n), np.diff(off))
             arrived = np.concatenate([arrived, np.zeros(self.n_pairs - arrived.size, bool)])
             ok = unmatched[a] & want[a] & (self.dst_pair[nbr] >= 0)
-            ok[ok] &= arrived[self.dst_pair[nbr[ok]]]
+            # (a place freed by a stray, on a nearest-particle map, joins a neighbor's set
+            # at once, arrived or not: its set grows it back by stretching as it spreads)
+            ok[ok] &= arrived[self.dst_pair[nbr[ok]]] | (self._nearest & self._freed[a[ok]])
             if ok.any():
                 a, b = a[ok], nbr[ok]
                 first = np.unique(a, return_index=True)[1]
@@ -439,7 +579,10 @@ class Morph:
         # fill (beyond the thesis, after §4.2.5): once the morph has nearly arrived, a
         # destination particle with no particle near it for fill_after iterations faces an
         # empty source region, and one is born at its place
-        born += self._fill(late)
+        born += self._fill(late or self.eps >= p.eps_max)
+        # stretching (beyond the thesis, §5.6.2): a spreading sheet stays dense
+        self._refresh_destination_sets()
+        born += self._stretch_births()
         self._refresh_destination_sets()
         return born, died
 
@@ -576,7 +719,7 @@ class Morph:
         r.max_move.append(move)
         # eps schedule (beyond §4.3): raise eps when the residual stopped falling
         w = p.stall_window
-        if sim.iteration >= p.macro_frames and len(r.residual_mean) > w and sim.iteration % w == 0:
+        if sim.iteration >= p.schedule_after and len(r.residual_mean) > w and sim.iteration % w == 0:
             now = r.residual_mean[-1]
             before = r.residual_mean[-1 - w]
             if now > p.stall_ratio * before and not self._converged_now():
@@ -585,7 +728,7 @@ class Morph:
     def _converged_now(self) -> bool:
         p = self.params
         r = self.record
-        if not r.residual_mean or self.iteration < p.macro_frames + p.min_iterations:
+        if not r.residual_mean or self.macro_fraction < 1.0 or self.iteration < p.min_iterations:
             return False
         if not p.micro:
             return True

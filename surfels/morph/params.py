@@ -8,6 +8,7 @@ from dataclasses import dataclass, fields, replace
 from ..errors import ValidationError
 
 MACRO_MODES = ("eigen", "rigid", "none")
+CORRESPONDENCE_MODES = ("auto", "wedge", "nearest")
 
 
 @dataclass(frozen=True)
@@ -26,12 +27,24 @@ class MorphParams:
     neighbor_r: float = 1.4
     """Neighbors of a set for partitions: within neighbor_r x r(s_a, s_b) (the first ring
     of a settled sheet; §4.2.2 says "neighbors" without a radius)."""
+    correspondence: str = "auto"
+    """How pairs are formed: 'wedge' grows seed pairs by wedge partitions (§4.2.1-4.2.3),
+    'nearest' gives every destination particle to its nearest source particle
+    (``correspond.nearest_correspond``), 'auto' takes the wedge correspondence unless it
+    leaves more than auto_unmatched of the destination unmatched (a sparser or very
+    differently shaped source: a real shape), then the nearest one."""
+    auto_unmatched: float = 0.25
+    """See correspondence."""
     macro: str = "eigen"
     """Macro alignment (§4.1): 'eigen' (§4.1.2), 'rigid' (§4.1.1) or 'none'."""
     micro: bool = True
     """Run the micro morph (§4.2); False moves the source rigidly only (MOPS_MACRO)."""
-    macro_frames: int = 100
-    """Iterations over which the macro transform is applied incrementally (§4.1.1)."""
+    macro_frames: int = 600
+    """Iterations over which the macro transform is applied incrementally (§4.1.1, §4.0):
+    frame i shows the object carried min(1, i / macro_frames) of the way, its centroid on
+    the straight line (``MacroTransform.display`` with the micro state's centroid), so a
+    frame written every k iterations moves it k / macro_frames of the distance (10 % at
+    k = 50). The morph does not converge before it."""
     birth: bool = True
     """Grow particles during the morph (§4.2.5; script INTERPOLATION GROW)."""
     birth_search_rad: float = 2.2
@@ -66,6 +79,10 @@ class MorphParams:
     and are grown back at the edge of the surface. 0 turns it off."""
     stray_neighbors: int = 3
     """See stray_r."""
+    stray_dst_loose: float = 0.02
+    """The sparse-particle test of stray_r applies when at most this share of the
+    destination's own particles has fewer than stray_neighbors neighbors (a real
+    surface has a few such particles and some specks; an open sheet's rim many)."""
     stray_component: int = 4
     """See stray_r."""
     stray_piece: float = 0.05
@@ -123,6 +140,20 @@ class MorphParams:
     places other sets' particles hold is bookkeeping, not a hole). 0 turns it off."""
     fill_after: int = 50
     """See fill_r."""
+    stretch_lower: float = 1.6
+    """Beyond the thesis (§5.6.2's stretching, applied to the morph): while the source
+    sheet spreads over a larger destination, two neighbors farther apart than
+    stretch_lower x r(s_a, s_b) (and closer than stretch_upper) whose normals agree get a
+    particle at their midpoint, in the set of whichever of the two lacks more source
+    particles against its destination set (none if neither lacks any), so the sheet
+    keeps its density and holds together instead of tearing (at 1.5 r the loose test of
+    the acceptance, 3 neighbors within 1.5 r, starts failing). 0 turns it off."""
+    stretch_upper: float = 2.6
+    """See stretch_lower (a wider opening is a tear, for the births of §4.2.5)."""
+    stretch_clearance_r: float = 0.78
+    """A stretch birth is refused within stretch_clearance_r x r(s_a, s_b) of a particle."""
+    stretch_max_fraction: float = 0.5
+    """At most this fraction of the particles is born by stretching per event check."""
     balance_clearance_r: float = 0.35
     """A balance birth is refused within balance_clearance_r x r(1,1) s of a particle."""
     event_every: int = 5
@@ -133,6 +164,8 @@ class MorphParams:
     max_step_r: float = 0.25
     """Cap of the morph force: it alone moves a particle at most max_step_r x r(1,1) s per
     iteration (the acceptance bound is one r(1,1))."""
+    schedule_after: int = 100
+    """The eps schedule starts judging progress after this many iterations."""
     eps_growth: float = 1.5
     """eps schedule (beyond §4.3): eps *= eps_growth when progress stalls."""
     eps_max: float = 0.3
@@ -149,7 +182,7 @@ class MorphParams:
     spacing off, swapped with a neighbor), with every destination particle matched (and
     covered, see fill_r) and no birth or death in the last 4 checks."""
     min_iterations: int = 0
-    """Do not stop before this many iterations (beyond macro_frames)."""
+    """Do not stop before this many iterations (nor before the macro is done)."""
     max_iterations: int = 5000
     """Hard stop."""
 
@@ -159,6 +192,11 @@ class MorphParams:
             if f.name == "macro":
                 if v not in MACRO_MODES:
                     raise ValidationError(f"MorphParams.macro must be one of {MACRO_MODES}, got {v!r}")
+                continue
+            if f.name == "correspondence":
+                if v not in CORRESPONDENCE_MODES:
+                    raise ValidationError(f"MorphParams.correspondence must be one of "
+                                          f"{CORRESPONDENCE_MODES}, got {v!r}")
                 continue
             if isinstance(v, bool) and f.name in ("birth", "balance", "micro", "refine"):
                 continue
@@ -173,7 +211,7 @@ class MorphParams:
         if int(self.wedges) != self.wedges or self.wedges < 2:
             raise ValidationError(f"wedges must be an integer >= 2, got {self.wedges}")
         for name in ("macro_frames", "event_every", "stall_window", "max_iterations",
-                     "death_count", "min_iterations", "fill_after", "stray_component", "stray_neighbors", "birth_min_links", "stray_grace"):
+                     "death_count", "min_iterations", "schedule_after", "fill_after", "stray_component", "stray_neighbors", "birth_min_links", "stray_grace"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ValidationError(f"MorphParams.{name} must be an integer")
         if self.event_every < 1 or self.stall_window < 1:

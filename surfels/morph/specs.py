@@ -146,3 +146,53 @@ def primitive_cases(scale: float = 1.0) -> list[tuple[str, str, str]]:
         ("torus -> two spheres", tor, two),
         ("small sphere -> bigger torus", f"sphere:radius={f(12)}", tor),
     ]
+
+
+def real_shape(name: str, scale: float = 1.0):
+    """A real surface as particles: ``"brain"`` (nilearn's MNI152 brain at 2 mm, iso 0.5),
+    ``"anatomical"`` (nibabel's anatomical.nii, Otsu iso) or a scanned mesh of
+    :data:`surfels.datasets.SCANNED_MESHES` (``"bunny"``, ``"bone"``, ``"cow"``).
+
+    At scale 1 the brain has ~9,000 particles (size 1.2 voxels) and the bunny ~8,000;
+    the particle size grows as 1 / sqrt(scale) so the count follows ``scale``. Volumes
+    settle 10 steps on their iso-surface, meshes 20 on the mesh.
+
+    Returns:
+        ParticleSystem (model units, smallest size 1).
+    """
+    from .. import datasets
+    from ..sampling import sample_mesh
+    from ..volume import sample_volume
+
+    if not (np.isfinite(scale) and scale > 0):
+        raise ValidationError(f"scale must be > 0, got {scale}")
+    k = 1.0 / np.sqrt(scale)
+    if name == "brain":
+        return sample_volume(datasets.mni_brain(2.0), size=1.2 * k, iterations=10, iso=0.5)
+    if name == "anatomical":
+        return sample_volume(datasets.anatomical(), size=0.55 * k, iterations=10)
+    sizes = {"bunny": 0.163, "bone": 0.008, "cow": 0.012}
+    if name not in sizes:
+        raise ValidationError(f"unknown real shape {name!r}; use brain, anatomical, "
+                              f"{', '.join(sizes)}")
+    return sample_mesh(datasets.scanned_mesh(name), size=sizes[name] * k, iterations=20)
+
+
+def real_cases() -> list[tuple[str, str, str]]:
+    """(name, source, destination) of the real-shape morphs: a name of :func:`real_shape`
+    or a primitive spec sized to the real shape (``"sphere"``: radius 0.6 x the shape's
+    RMS radius about its centroid, centered at the origin)."""
+    return [
+        ("sphere -> MNI brain", "sphere", "brain"),
+        ("MNI brain -> sphere", "brain", "sphere"),
+        ("sphere -> bunny (scan)", "sphere", "bunny"),
+        ("anatomical.nii -> bunny", "anatomical", "bunny"),
+    ]
+
+
+def sphere_for(system: ParticleSystem, factor: float = 0.6) -> ParticleSystem:
+    """A sphere at the origin of radius ``factor`` x the RMS radius of ``system``."""
+    from .. import shapes
+
+    x = system.positions - system.positions.mean(axis=0)
+    return shapes.sphere(factor * float(np.sqrt(np.mean(np.sum(x * x, axis=1)))))

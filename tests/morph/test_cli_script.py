@@ -28,7 +28,8 @@ def test_cli_morph_writes_frames_and_final(tmp_path):
     out = tmp_path / "run"
     r = CliRunner().invoke(app, ["morph", "sphere:radius=4", "torus:major=4,minor=1.6",
                                  "--out", str(out), "--every", "50", "--max-iterations", "200"])
-    assert r.exit_code == 0, r.output
+    # 200 iterations are too few to converge: frames and final are written, exit status 3
+    assert r.exit_code == 3 and "not converged" in r.output, r.output
     names = sorted(p.name for p in out.iterdir())
     assert names[0] == "final.ply" and "frame_0000.ply" in names and "frame_0004.ply" in names
     assert "iterations" in r.output
@@ -36,7 +37,8 @@ def test_cli_morph_writes_frames_and_final(tmp_path):
     surfels.save(surfels.sphere(3.0), src_file)
     r = CliRunner().invoke(app, ["morph", str(src_file), "sphere:radius=3.5", "--out",
                                  str(tmp_path / "b"), "--max-iterations", "30"])
-    assert r.exit_code == 0, r.output
+    assert r.exit_code == 3, r.output
+    assert (tmp_path / "b" / "final.ply").exists()
 
 
 def test_cli_morph_bad_spec_fails_cleanly(tmp_path):
@@ -74,8 +76,9 @@ def test_script_morph_n_steps_and_errors(tmp_path):
     s = surfels.Session()
     s.run_string("MAKE_SPHERE 0 0 0 s=1 RADIUS_EQUAL 3\nFOCUS 2\nMAKE_SPHERE 20 0 0 s=1 RADIUS_EQUAL 3\nFOCUS 1\n"
                  "CORRESPOND MOPS_MACRO\nMORPH 50")
-    # macro only: rigid motion halfway (macro_frames = 100)
-    assert np.allclose(s.systems[1].centroid, [10.0, 0, 0], atol=0.5)
+    # macro only: rigid motion 50 / macro_frames of the way
+    frac = 50 / surfels.MorphParams().macro_frames
+    assert np.allclose(s.systems[1].centroid, [20.0 * frac, 0, 0], atol=0.5)
     s2 = surfels.Session()
     with pytest.raises(surfels.SurfelsError):
         s2.run_string("MAKE_SPHERE 0 0 0 s=1 RADIUS_EQUAL 3\nMORPH 10")

@@ -1,0 +1,91 @@
+"""Morphing onto real and much larger shapes (README "Real shapes"): the sheet holds.
+
+The destinations here are sparser-source cases the thesis' wedge correspondence cannot
+cover (a source of a quarter or a sixth of the destination's particles) and a real
+scanned mesh; every written frame is measured as ``surfels morph --every 50`` writes it.
+"""
+
+import numpy as np
+import pytest
+
+import surfels
+from surfels.morph import Morph
+from surfels.morph.correspond import auto_seeds, correspond, nearest_correspond
+from surfels.morph.metrics import (backface_fraction, flipped_fraction, measure_morph,
+                                   opposite_pairs)
+from surfels.morph.micro import morph_forces
+from surfels.physics.neighbors import neighbor_pairs
+
+
+def _target_stretch(m: Morph) -> np.ndarray:
+    """Distance of neighbouring source particles' targets over their own distance."""
+    s = m.system
+    pr = neighbor_pairs(s.positions, s.sizes, cutoff=1.2)
+    d0 = np.linalg.norm(s.positions[pr[:, 0]] - s.positions[pr[:, 1]], axis=1)
+    c = m.dst_center[m.pair_of]
+    return np.linalg.norm(c[pr[:, 0]] - c[pr[:, 1]], axis=1) / d0
+
+
+def test_nearest_correspondence_covers_a_larger_destination_continuously():
+    src, dst = surfels.sphere(6.0), surfels.sphere(12.0)       # 4x the area
+    wedge = correspond(src, dst, auto_seeds(src, dst))
+    assert np.mean(wedge.dst_pair < 0) > 0.25                  # the thesis' map leaves most bare
+    near = nearest_correspond(src, dst)
+    assert np.all(near.dst_pair >= 0) and np.all(near.src_pair >= 0)
+    m = Morph(src, dst)                                         # auto picks the nearest map
+    assert np.all(m.dst_pair >= 0)
+    ratio = _target_stretch(m)
+    # a continuous field: neighbours' targets lie about the area ratio (2x) apart, never 10x
+    assert np.percentile(ratio, 99) < 3.0 and np.median(ratio) < 2.5
+
+
+def test_nearest_correspondence_leaves_a_facing_away_sheet_unmatched():
+    src = surfels.sphere(8.0)
+    outer, inner = surfels.sphere(10.0), surfels.sphere(5.0)
+    inner.normals = -inner.normals                              # a cavity: its wall faces in
+    dst = surfels.ParticleSystem.concatenate([outer, inner])
+    c = nearest_correspond(src, dst)
+    assert np.all(c.dst_pair[: outer.n] >= 0)
+    assert np.all(c.dst_pair[outer.n:] < 0)
+
+
+def test_a_normal_facing_away_from_its_target_turns():
+    pos = np.zeros((1, 3))
+    nrm = np.array([[0.0, 0.0, 1.0]])
+    f, g, *_ = morph_forces(pos, nrm, np.ones(1), np.zeros(1, dtype=np.int64), np.zeros((1, 3)),
+                            np.array([[0.0, 0.0, -1.0]]), 0.03, 40.0, np.full(1, 1.0))
+    assert abs(g[0] @ nrm[0]) < 1e-12 and np.linalg.norm(g[0]) > 0.03 * 40.0 * 3.0   # eps x pi
+
+
+def test_a_sphere_growing_into_one_four_times_larger_stays_one_sheet():
+    src, dst = surfels.sphere(6.0), surfels.sphere(12.0)
+    r = measure_morph(Morph(src, dst), every=50, max_iterations=1500, backface=False)
+    assert r["worst_pieces"] <= r["dst_pieces"] + 3 and r["worst_pieces"] == 1
+    assert r["worst_loose"] <= r["dst_loose"] + 0.01, r
+    assert r["count_error"] <= 0.03 and r["flipped"] <= 0.002, r
+    assert r["mean"] <= 0.1 and r["max"] <= 0.75 and r["hole"] <= 1.0, r
+
+
+def test_a_sphere_travels_onto_a_scanned_bone_and_lands_on_it():
+    """Figures that hold on a real scan (README "Real shapes"; the loose share of its
+    in-between frames, 3.5 % at worst, and their back faces are the open gaps)."""
+    pytest.importorskip("pymeshlab")
+    from surfels.morph.specs import real_shape, sphere_for
+
+    dst = real_shape("bone", 0.25)
+    src = sphere_for(dst)
+    src.translate(dst.positions.mean(0) + [40.0, 0.0, 0.0])     # it has to travel
+    r = measure_morph(Morph(src, dst), every=50, max_iterations=2000, backface=False)
+    assert r["jump"] <= 0.10 and r["path"] <= 1.5, r            # carried, not jumped
+    assert r["worst_pieces"] <= r["dst_pieces"] + 3, r
+    assert r["flipped"] <= 0.002 and r["count_error"] <= 0.03, r
+    assert r["mean"] <= 0.1 and r["max"] <= 0.75 and r["hole"] <= 1.0, r
+
+
+def test_measures_see_an_inside_out_region():
+    s = surfels.sphere(10.0)
+    assert backface_fraction(s) < 0.005 and opposite_pairs(s) == 0.0
+    top = s.positions[:, 2] > 5.0
+    s.normals[top] *= -1.0
+    assert backface_fraction(s) > 0.05 and opposite_pairs(s) > 0.01
+    assert np.isclose(flipped_fraction(s, surfels.sphere(10.0)), top.mean())
