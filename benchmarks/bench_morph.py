@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from surfels.morph import Morph
-from surfels.morph.metrics import component_count, sparse_fraction, surface_report
+from surfels.morph.metrics import component_count, flipped_fraction, sparse_fraction, surface_report
 from surfels.morph.specs import parse_shape, primitive_cases as cases
 from surfels.system import R11
 
@@ -52,6 +52,7 @@ def run_case(src_spec: str, dst_spec: str, every: int = 10, max_iterations: int 
     seconds = time.perf_counter() - t0
     final = m.frame()
     rep = surface_report(final, surface, dst.n, component_count(dst))
+    rep["flipped"] = flipped_fraction(final, dst)
     comps = np.asarray(comps)
     changes = np.flatnonzero(np.diff(comps) != 0) + 1
     steps = np.sign(np.diff(comps))
@@ -103,14 +104,14 @@ def real_table(results: list[tuple[str, dict]]) -> str:
 
 def table(results: list[tuple[str, dict]]) -> str:
     head = ("| morph | src → dst particles | iterations | wall s | mean dist | max dist | hole | "
-            "count err | components | sparse frames | max move | monotone |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|---|")
+            "count err | flipped | components | sparse frames | max move | monotone |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for name, r in results:
         rows.append(
             f"| {name} | {r['src_n']} → {r['dst_n']} | {r['iterations']} | {r['seconds']:.0f} | "
             f"{r['mean']:.3f} | {r['max']:.2f} | {r['hole']:.2f} | {100 * r['count_error']:.1f} % | "
-            f"{r['components']} ({'ok' if r['components_ok'] else 'WRONG'}) | "
+            f"{100 * r['flipped']:.2f} % | {r['components']} ({'ok' if r['components_ok'] else 'WRONG'}) | "
             f"{100 * r['sparse_frac_frames']:.0f} % | {r['max_move']:.2f} | "
             f"{'yes' if r['monotone'] and r['never_zero'] else 'no'} |")
     return head + "\n" + "\n".join(rows)
@@ -153,7 +154,7 @@ def main() -> None:
         print(f"{name}: {r['iterations']} it, {r['seconds']:.1f} s, mean {r['mean']:.3f} max {r['max']:.2f} "
               f"hole {r['hole']:.2f} count {r['count']}/{r['dst_n']} comps {r['components']} "
               f"seq {np.unique(r['components_seq']).tolist()} sparse {r['sparse_worst']:.3f} "
-              f"move {r['max_move']:.2f} eps {r['eps_final']:.3g} conv {r['converged']}", flush=True)
+              f"move {r['max_move']:.2f} eps {r['eps_final']:.3g} flipped {r['flipped']:.4f} conv {r['converged']}", flush=True)
     print()
     print(table(results))
 

@@ -1,7 +1,8 @@
 """``surfels demo``: the thesis' two showcase morphs, end to end (thesis §4.4, §9).
 
-A sphere becomes a torus (genus 0 -> 1) and a torus becomes two spheres (one piece ->
-two), with no user input: automatic macro alignment and seeds. For each morph the
+A sphere becomes a torus (genus 0 -> 1), a torus becomes two spheres (one piece ->
+two) and a sphere becomes the surface of nibabel's bundled brain MR (real data, README
+"Real shapes"), with no user input: automatic macro alignment and seeds. For each morph the
 demo writes the particle frames, the final mesh (OBJ, thesis §8.1) and an MP4 seen
 through one camera fitted to every frame, and reports how close the final frame is
 to the analytic destination surface.
@@ -28,7 +29,25 @@ def demo_morphs(scale: float = DEFAULT_SCALE) -> list[tuple[str, str, str]]:
     two = f"sphere:radius={f(15)},center=-{gap}/0/0+sphere:radius={f(15)},center={gap}/0/0"
     tor = f"torus:major={f(18)},minor={f(8)}"
     return [("sphere_to_torus", f"sphere:radius={f(21.3)}", tor),
-            ("torus_to_two_spheres", tor, two)]
+            ("torus_to_two_spheres", tor, two),
+            ("sphere_to_mr_brain", "sphere", "real:anatomical")]
+
+
+def _shapes(src_spec: str, dst_spec: str, scale: float):
+    """Source, destination and analytic surface (None for a real shape) of a demo morph.
+
+    ``real:NAME`` is :func:`surfels.morph.specs.real_shape` at ~1,000 particles for the
+    default scale (growing with scale^2, as the primitives do); its source ``sphere`` is
+    ``specs.sphere_for`` the real shape.
+    """
+    from .morph.specs import parse_shape, real_shape, sphere_for
+
+    if dst_spec.startswith("real:"):
+        dst = real_shape(dst_spec[5:], 0.1 * (scale / DEFAULT_SCALE) ** 2)
+        return sphere_for(dst), dst, None
+    src, _ = parse_shape(src_spec)
+    dst, surface = parse_shape(dst_spec)
+    return src, dst, surface
 
 
 @dataclass
@@ -41,8 +60,9 @@ class DemoMorph:
         source_n, destination_n, final_n: particle counts.
         iterations: iterations run; converged: whether the convergence test passed.
         seconds: wall time of the morph, rendering, meshing and writing.
-        mean, max, hole: final frame vs the analytic destination surface, in r(1,1):
-            mean / max distance of the particles to it, largest gap on it.
+        mean, max, hole: final frame vs the analytic destination surface (vs the
+            destination's particles for the real shape), in r(1,1): mean / max distance
+            of the particles to it, largest gap on it.
         components, destination_components: connected pieces of the final frame and of
             the destination.
         frames: the particle frames written (frame 0 is the source).
@@ -78,7 +98,8 @@ class DemoMorph:
                 f"{' (converged)' if self.converged else ''}, mean distance {self.mean:.3f} "
                 f"max {self.max:.2f} hole {self.hole:.2f} r(1,1), {self.components} piece(s) "
                 f"(destination {self.destination_components}), mesh {self.mesh_faces} faces "
-                f"genus {' '.join(f'{g:g}' for g in self.mesh_genus)}, {self.seconds:.1f} s")
+                f"genus {' '.join('-' if g != g else f'{g:g}' for g in self.mesh_genus)}, "
+                f"{self.seconds:.1f} s")
 
 
 def run_demo(out_dir="surfels-demo", scale: float = DEFAULT_SCALE, every: int = 10,
@@ -104,8 +125,7 @@ def run_demo(out_dir="surfels-demo", scale: float = DEFAULT_SCALE, every: int = 
     """
     from .mesh import save_mesh, triangulate
     from .morph import Morph
-    from .morph.metrics import component_count, surface_report
-    from .morph.specs import parse_shape
+    from .morph.metrics import component_count, particle_surface_report, surface_report
     from .render import render_animation
 
     if not (scale > 0):
@@ -119,8 +139,7 @@ def run_demo(out_dir="surfels-demo", scale: float = DEFAULT_SCALE, every: int = 
     results = []
     for name, src_spec, dst_spec in demo_morphs(scale):
         t0 = time.perf_counter()
-        src, _ = parse_shape(src_spec)
-        dst, surface = parse_shape(dst_spec)
+        src, dst, surface = _shapes(src_spec, dst_spec, scale)
         m = Morph(src, dst, max_iterations=max_iterations)
         cb = None
         if progress is not None:
@@ -128,7 +147,8 @@ def run_demo(out_dir="surfels-demo", scale: float = DEFAULT_SCALE, every: int = 
                 progress(name, "morph", k, max_iterations)
         res = m.run(max_iterations=max_iterations, every=int(every), out_dir=out / name,
                     base="frame", callback=cb)
-        rep = surface_report(res.final, surface, dst.n, component_count(dst))
+        rep = (surface_report(res.final, surface, dst.n, component_count(dst)) if surface is not None
+               else particle_surface_report(res.final, dst))
         mesh = triangulate(res.final)
         mesh_path = save_mesh(mesh, out / f"{name}.obj")
         rcb = None
