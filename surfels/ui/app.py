@@ -28,7 +28,7 @@ import numpy as np
 
 from ..errors import SurfelsError
 from ..session import Session
-from ..system import ParticleSystem
+from ..system import R11, ParticleSystem
 from .console import Console
 from .picking import pick_in_systems, ray_plane
 
@@ -65,14 +65,44 @@ def normals_to_wxyz(normals: np.ndarray) -> np.ndarray:
     return (q / norm[:, None]).astype(np.float32)
 
 
-def _fmt(x: float) -> str:
-    """A number as script text that parses back to the same float."""
-    x = float(x)
-    return repr(0.0 if x == 0 else x)
+#: Significant digits of the numbers the page writes into commands.
+DIGITS = 6
 
 
-def _vec(v) -> str:
-    return " ".join(_fmt(c) for c in np.asarray(v, dtype=np.float64).reshape(3))
+def _round(x: float, digits: int = DIGITS) -> float:
+    """``x`` to ``digits`` significant digits (never -0.0)."""
+    x = float(f"{float(x):.{digits}g}")
+    return 0.0 if x == 0 else x
+
+
+def _fmt(x: float, digits: int = DIGITS) -> str:
+    """A number as script text, rounded to ``digits`` significant digits ("1.5",
+    "-0.25", "1e-05"; never "-0.0" or 17 digits)."""
+    return f"{_round(x, digits):.{digits}g}"
+
+
+def _vec(v, digits: int = DIGITS) -> str:
+    return " ".join(_fmt(c, digits) for c in np.asarray(v, dtype=np.float64).reshape(3))
+
+
+def _rounded(v, digits: int = DIGITS) -> np.ndarray:
+    """(3,) ``v`` as the commands write it (what a replayed history sees)."""
+    return np.array([_round(c, digits) for c in np.asarray(v, dtype=np.float64).reshape(3)])
+
+
+#: Commands after which the camera frames the scene (they bring new geometry).
+FRAMING_WORDS = ("LOAD", "VOLUME", "MESH", "SCRIPT", "DEFAULT", "MAKE_SPHERE", "MAKE_TORUS",
+                 "VISUALIZE")
+
+
+class UIClosed(SurfelsError):
+    """A long command was interrupted because the UI is closing."""
+
+
+def _frames_scene(text: str) -> bool:
+    """Whether a command line brings new geometry (the camera then frames the scene)."""
+    return any(line.split()[0].upper() in FRAMING_WORDS
+               for line in str(text).splitlines() if line.split())
 
 
 class _LiveProgress:
@@ -90,15 +120,24 @@ class _LiveProgress:
         return False
 
     def update(self, done: int) -> None:
-        """Called by the session after each step (in the worker thread, lock held)."""
+        """Called by the session after each step (in the worker thread, lock held):
+        runs what the page sent meanwhile (STOP / GO, camera and view actions), waits
+        while paused, redraws at most ``max_rate`` times a second."""
         app = self.app
-        app._run_interrupts()
+        app.progress_done = done
+        app._run_interrupts(live=self.description)
         if app.session.paused:
+            app.pause_events.append(("paused", done, time.perf_counter()))
             app.redraw(live=self.description)
             app._set_progress(f"{self.description} (paused: GO resumes)", done, self.total)
-        while app.session.paused and not app._closing:
-            time.sleep(0.05)
-            app._run_interrupts()
+            app.panels.show_paused(True)
+            while app.session.paused and not app._closing:
+                time.sleep(0.02)
+                app._run_interrupts(live=self.description)
+            app.panels.show_paused(False)
+            app._set_progress(self.description, done, self.total)
+        if app._closing:
+            raise UIClosed("the UI is closing: command interrupted")
         now = time.perf_counter()
         if now - app._last_live >= 1.0 / app.max_rate:
             app._last_live = now
@@ -118,6 +157,9 @@ class UIApp:
     Attributes:
         session, lock, console, server: the pieces; ``url`` the page.
         redraws: how many scene redraws happened (``redraw_times`` their times).
+        fits: how many times the camera framed the scene.
+        pause_events: ("asked", step, time) when a STOP reached a running command and
+            ("paused", step, time) when it took effect.
         last_error: message of the last failed command ('' if none since).
     """
 
@@ -147,6 +189,10 @@ class UIApp:
         self.server.scene.add_light_directional("/sun", intensity=2.0, wxyz=(1.0, 0.0, 0.0, 0.0))
         self.server.scene.add_light_ambient("/ambient", intensity=0.6)
         self.redraws = 0
+        self.fits = 0
+        self.progress_done = 0            # the running command's last reported step
+        self.pause_events: list[tuple[str, int, float]] = []   # (asked|paused, step, time)
+        self.fov_deg = 75.0               # viser's vertical field of view
         self.redraw_times: list[float] = []
         self.last_error = ""
         self._last_ok = True
@@ -191,14 +237,17 @@ class UIApp:
 
     # ------------------------------------------------------------ commands
     def submit(self, text: str) -> None:
-        """Run script text through the session (queued; STOP / GO act at once)."""
+        """Run script text through the session (queued; STOP / GO and CAMERA RESET act
+        at once, between two steps of a running command)."""
         text = str(text).strip()
         if not text:
             return
-        word = text.split()[0].upper() if text.split() else ""
-        if word in ("STOP", "GO") and len(text.split()) == 1 and self._running_command:
+        words = text.upper().split()
+        if words in (["STOP"], ["GO"], ["CAMERA", "RESET"]) and self.busy:
+            if words == ["STOP"]:
+                self.pause_events.append(("asked", self.progress_done, time.perf_counter()))
             self.console.log(f"> {text}")
-            self._interrupts.put(text)
+            self.interject(text)
             return
         self._jobs.put(("text", text))
 
@@ -206,6 +255,16 @@ class UIApp:
         """Run ``fn()`` in the worker (under the lock, after the queued commands)."""
         self._jobs.put(("call", fn))
 
+    def interject(self, item) -> None:
+        """Run ``item`` (script text or a callable) in the worker at once: between two
+        steps of the command that is running (also while it is paused), or, when none
+        runs, as the next job. For what may act during a long command: STOP, GO, the
+        camera and the view."""
+        if not self.busy:
+            self._jobs.put(("text", item) if isinstance(item, str) else ("call", item))
+            return
+        self._interrupts.put(item)
+        self.call(lambda: None)  # if the running job ended meanwhile, the next one drains
     def wait_idle(self, timeout: float = 60.0) -> bool:
         """Wait until every queued job has run; False on timeout."""
         end = time.monotonic() + timeout
@@ -228,13 +287,17 @@ class UIApp:
                     return
                 with self.lock:
                     was_empty = not any(s.n for s in self.session.systems.values())
+                    ok = True
                     if kind == "text":
-                        self._run_text(payload)
+                        ok = self._run_text(payload)
                     else:
                         payload()
+                    self._run_interrupts()
                     self.redraw()
                     self.panels.sync()
-                    if was_empty and any(s.n for s in self.session.systems.values()):
+                    has = any(s.n for s in self.session.systems.values())
+                    framing = kind == "text" and ok and _frames_scene(payload)
+                    if has and (was_empty or framing):
                         self.fit_camera()
             except Exception as exc:  # a bug must not kill the worker: show it
                 self._error(f"internal error: {type(exc).__name__}: {exc}")
@@ -245,9 +308,12 @@ class UIApp:
         """Echo and run ``text`` (worker thread, lock held); errors go to the page."""
         self.console.log(f"> {text}")
         self._running_command = True
+        before = len(self.console.lines)
+        t0 = time.perf_counter()
         try:
             self.session.run_string(text, file="<ui>")
             self._last_ok = True
+            self._morph_summary(text, before, time.perf_counter() - t0)
             return True
         except SurfelsError as exc:
             self._last_ok = False
@@ -255,19 +321,44 @@ class UIApp:
             return False
         finally:
             self._running_command = False
-            while not self._interrupts.empty():      # STOP/GO that came too late: apply now
-                self._interrupts.get_nowait()
 
-    def _run_interrupts(self) -> None:
+    def _morph_summary(self, text: str, log_before: int, seconds: float) -> None:
+        """``MORPH n`` prints where the morph stands when the command itself printed no
+        ``morph:`` line (MORPH "base" n prints its own)."""
+        words = text.split()
+        if len(words) != 2 or words[0].upper() != "MORPH" or not words[1].isdigit():
+            return
+        if any(line.startswith("morph:") for line in list(self.console.lines)[log_before:]):
+            return
+        run = getattr(self.session, "morph_run", None)
+        if not run:
+            return
+        m = run[0]
+        r = m.record
+        residual = r.residual_mean[-1] / R11 if r.residual_mean else float("nan")
+        done = m.converged
+        state = "converged" if (done() if callable(done) else done) else "not converged"
+        self.session.echo(f"morph: {words[1]} iterations in {seconds:.1f} s ({m.iteration} in all), "
+                          f"{state}: {m.system.n} particles, residual {residual:.3f} r(1,1)")
+
+    def _run_interrupts(self, live: str | None = None) -> None:
+        """Run what ``interject`` queued (worker thread, lock held)."""
+        ran = False
         while True:
             try:
-                text = self._interrupts.get_nowait()
+                item = self._interrupts.get_nowait()
             except queue.Empty:
-                return
+                break
+            ran = True
             try:
-                self.session.execute(text)
+                if isinstance(item, str):
+                    self.session.execute(item)
+                else:
+                    item()
             except SurfelsError as exc:
                 self._error(str(exc))
+        if ran and live is not None:
+            self.redraw(live=live)
 
     def _error(self, message: str) -> None:
         self.last_error = message
@@ -365,34 +456,71 @@ class UIApp:
         self.show = show
         if wireframe is not None:
             self.wireframe = bool(wireframe)
-        with self.lock:
-            self.redraw()
+        if not self._running_command:  # during one, its next live frame shows it
+            with self.lock:
+                self.redraw()
 
     # -------------------------------------------------------------- camera
     def _bounds(self) -> tuple[np.ndarray, float]:
+        """(centre (3,), radius) of the sphere around every particle disc (10 when empty)."""
         pts = [s.positions for s in self.session.systems.values() if s.n]
         if not pts:
             return np.zeros(3), 10.0
         p = np.concatenate(pts)
+        rad = float(max(s.radii.max() for s in self.session.systems.values() if s.n))
         lo, hi = p.min(axis=0), p.max(axis=0)
-        return (lo + hi) / 2, float(max(np.linalg.norm(hi - lo), 4.0))
+        return (lo + hi) / 2, float(max(np.linalg.norm(hi - lo) / 2 + rad, 2.0))
+
+    def camera_pose(self) -> tuple[np.ndarray, np.ndarray, float]:
+        """Where the framing camera stands: (position, look_at, far plane); it looks at
+        the scene's centre from above (+z) and a little in front, far enough that the
+        scene's bounding sphere fills about two thirds of the narrower view angle."""
+        center, radius = self._bounds()
+        direction = np.array([0.0, -0.35, 1.0]) / np.linalg.norm([0.0, -0.35, 1.0])
+        half = math.radians(self.fov_deg) / 2
+        distance = radius / math.sin(half * 0.66)
+        return center + direction * distance, center, float(max(1000.0, 4 * (distance + radius)))
 
     def fit_camera(self, client=None) -> None:
-        """Point the page's camera at the scene: from above (+z), a little in front."""
-        center, extent = self._bounds()
+        """Frame the scene: every page's camera (or ``client``'s) and the camera a new or
+        reloaded page starts with (viser's initial camera)."""
+        position, look_at, far = self.camera_pose()
+        init = self.server.initial_camera
+        init.up = (0.0, 0.0, 1.0)
+        init.position = tuple(position)
+        init.look_at = tuple(look_at)
+        init.far = far
         clients = [client] if client is not None else list(self.server.get_clients().values())
-        direction = np.array([0.0, -0.35, 1.0]) / np.linalg.norm([0.0, -0.35, 1.0])
         for c in clients:
-            c.camera.up_direction = (0.0, 0.0, 1.0)
-            c.camera.look_at = tuple(center)
-            c.camera.position = tuple(center + direction * extent * 1.3)
+            if c.camera._state.update_timestamp == 0.0:
+                continue  # it has not reported a camera yet: _on_connect frames it
+            self._aim(c, position, look_at, far)
+        self.fits += 1
+
+    @staticmethod
+    def _aim(client, position, look_at, far) -> None:
+        cam = client.camera
+        cam.up_direction = (0.0, 0.0, 1.0)
+        cam.far = far
+        # viser moves look_at along with position: position first, then look_at
+        cam.position = tuple(position)
+        cam.look_at = tuple(look_at)
 
     def _on_connect(self, client) -> None:
-        # the page applies camera messages only once its view is up: fit a moment later
+        """A new (or reloaded) page starts at the initial camera; once it has reported
+        its own camera it is framed again, in case the scene changed meanwhile."""
         def later() -> None:
-            with self.lock:
-                self.fit_camera(client)
-        threading.Timer(0.5, later).start()
+            end = time.monotonic() + 20.0
+            while client.camera._state.update_timestamp == 0.0 and time.monotonic() < end:
+                if self._closing:
+                    return
+                time.sleep(0.05)
+            position, look_at, far = self.camera_pose()
+            try:
+                self._aim(client, position, look_at, far)
+            except Exception:  # noqa: BLE001 - the page went away meanwhile
+                pass
+        threading.Thread(target=later, name="surfels-ui-frame", daemon=True).start()
 
     # --------------------------------------------------------------- mouse
     def _on_click(self, event, add: bool) -> None:
@@ -411,14 +539,21 @@ class UIApp:
             if not add:
                 self._run_text("HIGHLIGHT NONE")
             return
-        p = s.systems[k].positions[i]
-        # a sphere far smaller than the particle around its center: exactly that one
-        tiny = _fmt(1e-3 * float(s.systems[k].radii[i]))
+        system = s.systems[k]
+        p = system.positions[i]
+        # a sphere a quarter of the particle's radius around its (rounded) centre: that
+        # one particle; more digits where rounding would pick none or another too
+        r = _round(0.25 * float(system.radii[i]))
+        for digits in (DIGITS, 9, 12, 17):
+            d = np.linalg.norm(system.positions - _rounded(p, digits), axis=1)
+            if d[i] < r and np.count_nonzero(d < r) == 1:
+                break
+        at = _vec(p, digits)
         lines = [] if k == s.focus else [f"FOCUS {k}"]
         if add:
-            lines.append(f"SELECT_SPHERE {_vec(p)} RADIUS {tiny}")
+            lines.append(f"SELECT_SPHERE {at} RADIUS {_fmt(r)}")
         else:
-            lines.append(f"HIGHLIGHT {_vec(p)} SIZE = {tiny}")
+            lines.append(f"HIGHLIGHT {at} SIZE = {_fmt(r)}")
         self._run_text("\n".join(lines))
 
     # ---------------------------------------------------------- seed picks
@@ -497,7 +632,7 @@ class UIApp:
                 extent = float(np.ptp(s.positions @ up)) / 2
             r = self.tool_radius
             start = center if tool == "knife" else center + up * (extent + r + 1.0)
-            self.tool_pos = np.asarray(start, dtype=np.float64)
+            self.tool_pos = _rounded(start)
             self._gizmo = self.server.scene.add_transform_controls(
                 "/tool/gizmo", scale=max(2.0, r), disable_rotations=True,
                 position=tuple(self.tool_pos))
@@ -536,7 +671,7 @@ class UIApp:
             "knife": f"CUT {_vec(a)} TO {_vec(to)}",
         }[self.tool]
         self._run_text(text)
-        self.tool_pos = to.copy()
+        self.tool_pos = _rounded(to)
         self.panels.tool_position(self.tool_pos)
 
     def set_tool_radius(self, r: float) -> None:
@@ -581,12 +716,16 @@ class UIApp:
 
     # ------------------------------------------------------------- history
     def save_history(self, path) -> Path:
-        """Write the session's history as a script (atomic); it replays to the same state."""
+        """Write the session's history as a script (atomic, its folder created if need
+        be); it replays to the same state."""
         from ..io.atomic import atomic_path
 
         path = self.session._resolve(path)
-        if not path.parent.is_dir():
-            raise SurfelsError(f"{path.parent}: no such folder")
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise SurfelsError(f"{path.parent}: cannot create the folder "
+                               f"({exc.strerror or exc})") from exc
         with atomic_path(path) as tmp:
             Path(tmp).write_text("\n".join(self.session.history) + "\n")
         return path

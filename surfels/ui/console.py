@@ -2,7 +2,10 @@
 
 Every command the UI runs (typed here or issued by a menu, a click or a tool) is
 echoed as ``> TEXT``; what the session prints (PARTICLE NUMBER, morph summaries) and
-errors follow it. ``Console`` is also the file-like ``stdout`` of the UI's Session.
+errors follow it. Enter in the input line runs it as the button does (the line sits in
+a viser form, whose submit is Enter) and empties it; the log sits above the input line,
+its newest line last, right over the input, so it is in view whenever the input is. ``Console`` is also the file-like ``stdout`` of the UI's
+Session.
 """
 
 from __future__ import annotations
@@ -58,21 +61,28 @@ class Console:
 
     def build(self, gui, submit: Callable[[str], None]) -> None:
         """Add the console's elements to ``gui`` (a viser GuiApi or folder context)."""
-        self._input = gui.add_text("Command", initial_value="", hint="a script line, e.g. ANIMATE 50")
-        run = gui.add_button("Run command")
         self._view = gui.add_markdown(self._markdown())
+        with gui.add_form(None) as form:
+            self._input = gui.add_text("Command", initial_value="",
+                                       hint="a script line, e.g. ANIMATE 50; Enter runs it")
+        run = gui.add_button("Run command")
 
-        @run.on_click
-        def _(event) -> None:
-            text = str(self._input.value).strip()
+        def go(_event) -> None:
+            with self._lock:                 # Enter and a click at once: one run
+                text = str(self._input.value).strip()
+                if text:
+                    self._input.value = ""
             if text:
                 submit(text)
+
+        run.on_click(go)
+        form.on_submit(go)
 
     def _markdown(self) -> str:
         with self._lock:
             tail = list(self.lines)[-self.shown:]
-        body = "\n".join(line.replace("```", "'''") for line in tail) or "(no commands yet)"
-        return f"```\n{body}\n```"
+        body = "\n".join(line.replace("```", "'''") for line in tail)
+        return f"```\n{body or '(no commands yet)'}\n```"
 
     def _render(self) -> None:
         if self._view is not None:

@@ -9,6 +9,8 @@ replay it. Values the server pushes back into inputs (``Panels.sync``) arrive wi
 
 from __future__ import annotations
 
+import inspect
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..params import Params
@@ -16,7 +18,7 @@ from ..params import Params
 if TYPE_CHECKING:  # pragma: no cover
     from .app import UIApp
 
-__all__ = ["EPS_LABEL", "Panels", "build_panels", "quote_path"]
+__all__ = ["EPS_LABEL", "Panels", "build_panels", "quote_path", "settle_default"]
 
 WEIGHTS = {"c_lj": "LJ weight (c_lj)", "c_p": "co-planarity weight (c_p)",
            "c_n": "co-normality weight (c_n)", "c_c": "co-circularity weight (c_c)",
@@ -33,6 +35,20 @@ def quote_path(path: str) -> str:
     if '"' in p or "\n" in p:
         raise ValueError(f"a file name may not contain a double quote or a newline: {p!r}")
     return f'"{p}"'
+
+
+def settle_default() -> int:
+    """Settling steps of a sampled volume when none are given: ``sample_volume``'s own
+    default, the one the CLI's ``surfels sample --iterations`` uses too."""
+    from ..volume import sample_volume
+
+    return int(inspect.signature(sample_volume).parameters["iterations"].default)
+
+
+def _fmt(x) -> str:
+    from .app import _fmt as fmt
+
+    return fmt(x)
 
 
 def _user(event) -> bool:
@@ -58,13 +74,23 @@ class Panels:
             app.console.build(gui, app.submit)
 
     # ---------------------------------------------------------------- File
-    def _path_command(self, template: str) -> None:
+    def _path_command(self, template: str, output: bool = False) -> None:
         try:
             q = quote_path(self.path.value)
         except ValueError as exc:
             self.app._error(str(exc))
             return
+        if output:
+            self._make_folder(self.path.value)
         self.app.submit(template.format(path=q))
+
+    def _make_folder(self, path: str) -> None:
+        """Create the folder an output path names (relative paths: the session's folder)."""
+        folder = self.app.session._resolve(str(path).strip()).parent
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            self.app._error(f"cannot create the folder {folder}: {exc.strerror or exc}")
 
     def _build_file(self, gui) -> None:
         app = self.app
@@ -73,15 +99,15 @@ class Panels:
             b_open = gui.add_button("Open")
             b_save = gui.add_button("Save")
             self.vol_size = gui.add_number("Volume particle size", 1.0, min=1e-6, step=0.1)
-            self.vol_iters = gui.add_number("Volume settle steps", 50, min=0, step=1)
+            self.vol_iters = gui.add_number("Volume settle steps", settle_default(), min=0, step=1)
             b_vol = gui.add_button("Sample volume")
             b_script = gui.add_button("Run script")
             b_hist = gui.add_button("Save history")
         b_open.on_click(lambda e: self._path_command("LOAD {path}"))
-        b_save.on_click(lambda e: self._path_command("SAVE {path}"))
+        b_save.on_click(lambda e: self._path_command("SAVE {path}", output=True))
         b_script.on_click(lambda e: self._path_command("SCRIPT {path}"))
         b_vol.on_click(lambda e: self._path_command(
-            "VOLUME {path} s=" + repr(float(self.vol_size.value)) + f" 0 0 {int(self.vol_iters.value)}"))
+            "VOLUME {path} s=" + _fmt(self.vol_size.value) + f" 0 0 {int(self.vol_iters.value)}"))
 
         def save_history(_e) -> None:
             def job() -> None:
@@ -114,7 +140,7 @@ class Panels:
             self.dynamics = gui.add_checkbox("Dynamics", app.session.dynamics)
             self.iters = gui.add_number("Animate steps", 50, min=1, step=1)
             b_anim = gui.add_button("Animate")
-        b_default.on_click(lambda e: app.submit(f"DEFAULT s={float(self.size.value)!r}"))
+        b_default.on_click(lambda e: app.submit(f"DEFAULT s={_fmt(self.size.value)}"))
         b_heat.on_click(lambda e: app.submit("HEAT"))
         b_cool.on_click(lambda e: app.submit("COOL"))
         b_delete.on_click(lambda e: app.submit("PARTICLE DELETE"))
@@ -171,7 +197,7 @@ class Panels:
                 h = gui.add_number(label, float(getattr(p, name)), step=0.01)
                 self.weights[name] = h
                 h.on_update(lambda e, n=name, h=h: _user(e) and app.submit(
-                    f"PHYSICS {n} = {float(h.value)!r}"))
+                    f"PHYSICS {n} = {_fmt(h.value)}"))
             self.count = gui.add_markdown("particles: 0")
 
     # ----------------------------------------------------- Rendering/Camera
@@ -180,19 +206,20 @@ class Panels:
         with gui.add_folder("Rendering", expand_by_default=False):
             self.show = gui.add_dropdown("Show", ("particles", "surface", "all"), initial_value="particles")
             self.style = gui.add_dropdown("Surface", ("shaded", "wireframe"), initial_value="shaded")
-        with gui.add_folder("Camera", expand_by_default=False):
+        with gui.add_folder("Camera", expand_by_default=True):
             b_reset = gui.add_button("Reset camera")
 
-        def rendering(e) -> None:
+        def rendering(e) -> None:  # acts at once, also during a long command
             if _user(e):
-                app.call(lambda: app.set_show(str(self.show.value), self.style.value == "wireframe"))
+                app.interject(lambda: app.set_show(str(self.show.value),
+                                                   self.style.value == "wireframe"))
 
         self.show.on_update(rendering)
         self.style.on_update(rendering)
 
         def reset(_e) -> None:
             app.submit("CAMERA RESET")
-            app.call(app.fit_camera)
+            app.interject(app.fit_camera)
 
         b_reset.on_click(reset)
 
@@ -216,13 +243,14 @@ class Panels:
             b_run = gui.add_button("Run morph")
             b_stop = gui.add_button("STOP")
             b_go = gui.add_button("GO")
+            self.paused = gui.add_markdown("**paused** (GO resumes)", visible=False)
             self.bar = gui.add_progress_bar(0.0, visible=False)
             self.bar_text = gui.add_markdown("")
         self.mode.on_update(lambda e: _user(e) and app.submit(f"CORRESPOND {self.mode.value}"))
         self.submode.on_update(lambda e: _user(e) and app.submit(
             f"CORRESPOND PARAMETERS MOPS_MACRO {self.submode.value}"))
         self.eps.on_update(lambda e: _user(e) and app.submit(
-            f"CORRESPOND EPS {float(self.eps.value)!r}"))
+            f"CORRESPOND EPS {_fmt(self.eps.value)}"))
         b_seed.on_click(lambda e: app.call(app.start_seed_pick))
         b_corr.on_click(lambda e: app.submit("COMPUTE CORRESPONDENCE"))
 
@@ -234,6 +262,7 @@ class Panels:
                 except ValueError as exc:
                     app._error(str(exc))
                     return
+                self._make_folder(base)
                 app.submit(f"MORPH {q} {int(self.every.value)}")
             else:
                 app.submit(f"MORPH {int(self.morph_iters.value)}")
@@ -241,6 +270,11 @@ class Panels:
         b_run.on_click(run)
         b_stop.on_click(lambda e: app.submit("STOP"))
         b_go.on_click(lambda e: app.submit("GO"))
+
+    def show_paused(self, paused: bool) -> None:
+        """Show (or hide) the paused state of STOP."""
+        if self.paused.visible != bool(paused):
+            self.paused.visible = bool(paused)
 
     def seed_status(self, text: str) -> None:
         """Where seed picking stands."""
@@ -265,6 +299,7 @@ class Panels:
         parts = [f"system {k}{' (focus)' if k == s.focus else ''}: {n} particles, {sel[k]} selected"
                  for k, n in counts.items()]
         self.status.content = "**surfels** — " + ("; ".join(parts) if parts else "no particles yet")
+        self.show_paused(s.paused)
         self.count.content = f"particles: {s.particle_count()} (focused system {s.focus})"
         if self.app._last_ok:
             self.error.content = ""

@@ -73,8 +73,8 @@ class UI:
         self.page.get_by_role("option", name=option, exact=True).click()
 
     def console(self, text: str) -> None:
+        """Type a console line and press Enter (which runs it)."""
         self.fill("Command", text)
-        self.button("Run command")
 
     def click_canvas(self, dx: float = 0.0, dy: float = 0.0, shift: bool = False) -> None:
         self.page.locator("canvas[data-engine]").click(

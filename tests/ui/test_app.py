@@ -21,7 +21,7 @@ def test_page_loads_and_scene_renders(ui):
 
     _default_surface(ui)
     assert ui.app.session.system.n == 100
-    assert "> DEFAULT s=1.0" in ui.app.console.text()
+    assert "> DEFAULT s=1" in ui.app.console.text().splitlines()
     deadline = time.monotonic() + 20
     while True:                                             # the page renders in its own time
         img = iio.imread(ui.shot("default-surface"))[:, :850, :3].astype(int)  # left of the panel
