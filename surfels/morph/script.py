@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ValidationError
-from ..system import ParticleSystem
+from ..system import R11, ParticleSystem
 from .correspond import Seed
 from .morpher import Morph
 from .params import MorphParams
@@ -147,13 +147,19 @@ def morph(session, command) -> None:
                 m.step(1)
                 bar.update(k + 1)
         _show(session, m, src)
+        r = m.record
+        resid = r.residual_mean[-1] / R11 if r.residual_mean else float("nan")
+        session.echo(f"morph: {n} iterations (iteration {m.iteration}), {m.system.n} particles, "
+                     f"residual {resid:.3f} r(1,1), eps {m.eps:.3g}"
+                     f"{', converged' if m.converged else ''}")
         return
     base = command.path()
     out_dir, stem = base.parent, base.name
     if stem.lower().endswith(".ply"):
         stem = stem[:-4]
-    if not out_dir.is_dir():
-        raise command.error(f"folder {out_dir} does not exist")
+    if out_dir.exists() and not out_dir.is_dir():
+        raise command.error(f"{out_dir} exists and is not a folder")
+    out_dir.mkdir(parents=True, exist_ok=True)   # Morph.run creates it too; say it here
     total = m.params.max_iterations
     with session.progress("morph", total) as bar:
         res = m.run(every=n, out_dir=out_dir, base=stem, callback=lambda k, _m: bar.update(k),

@@ -82,3 +82,15 @@ def test_script_morph_n_steps_and_errors(tmp_path):
     s2 = surfels.Session()
     with pytest.raises(surfels.SurfelsError):
         s2.run_string("MAKE_SPHERE 0 0 0 s=1 RADIUS_EQUAL 3\nMORPH 10")
+
+
+def test_script_morph_n_prints_a_summary_and_morph_base_creates_its_folder(tmp_path):
+    s = surfels.Session()
+    out = []
+    s.echo = out.append
+    s.run_string("MAKE_SPHERE 0 0 0 s=1 RADIUS_EQUAL 3\nFOCUS 2\nMAKE_SPHERE 0 0 0 s=1 RADIUS_EQUAL 3.5\n"
+                 "FOCUS 1\nMORPH 20")
+    assert any(line.startswith("morph: 20 iterations") and "residual" in line for line in out), out
+    base = tmp_path / "new" / "deeper" / "m"
+    s.run_string(f'MORPH "{base}" 50')
+    assert (tmp_path / "new" / "deeper" / "m_0000.ply").exists()
