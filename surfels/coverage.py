@@ -29,6 +29,8 @@ LATERAL = 1.16
 """Default lateral reach of a disc, in its radii (hexagonal sheet: 2 / sqrt(3) = 1.155)."""
 OFF_PLANE = 0.5
 """Default reach off a disc's plane, in r(1,1) of the reference."""
+MAX_MOVE = 0.5
+"""Farthest a centre may move from its anchor under CoverageConstraint, in r(1,1)."""
 
 
 @dataclass(frozen=True)
@@ -145,7 +147,8 @@ class CoverageConstraint:
     by the triangle inequality: with F = max |q - a_g| over g's footprint and H the
     largest height max |(q - a_g) . m_g|, the slack S = off_plane - H is split in two:
 
-    - the centre moves at most lateral x rad_g - F from a_g, and at most S / 2 along m_g;
+    - the centre moves at most lateral x rad_g - F from a_g (and at most ``max_move``
+      r(1,1)), and at most S / 2 along m_g;
     - the normal tilts from m_g at most asin(S / (2 (rho + move))), rho the footprint's
       largest distance from a_g along the plane and move the centre's slack above.
 
@@ -161,11 +164,14 @@ class CoverageConstraint:
         unit: r(1,1) of the reference in world units (``off_plane`` is in this unit).
         lateral, off_plane: the reach of a disc, as in :func:`coverage`.
         normals: (M, 3) unit normals of the footprint points (None: no surface clamp).
+        max_move: no centre moves further than this (in r(1,1)) from its anchor: on a
+            curved surface a longer slide would leave the reference surface's tangent
+            planes by more than the off-plane slack allows.
     """
 
     def __init__(self, system: ParticleSystem, points: np.ndarray, owner: np.ndarray,
                  unit: float, lateral: float = LATERAL, off_plane: float = OFF_PLANE,
-                 normals: np.ndarray | None = None):
+                 normals: np.ndarray | None = None, max_move: float = MAX_MOVE):
         owner = np.asarray(owner, dtype=np.int64)
         pts = np.asarray(points, dtype=np.float64)
         if pts.shape != (len(owner), 3) or (len(owner) and (owner.min() < 0
@@ -184,7 +190,7 @@ class CoverageConstraint:
         np.maximum.at(rho, owner, lat)
         rad = system.radii * system.scale
         half = np.maximum(off_plane * unit - high, 0.0) / 2.0
-        self.move_slack = np.maximum(lateral * rad * (1.0 - 1e-9) - far, 0.0)
+        self.move_slack = np.clip(lateral * rad * (1.0 - 1e-9) - far, 0.0, max_move * unit)
         self.height_slack = half
         reach = rho + self.move_slack               # footprint's farthest lateral reach
         self.tilt_slack = np.where(reach > half,
@@ -198,11 +204,11 @@ class CoverageConstraint:
             self._surface = (cKDTree(pts), pts, np.asarray(normals, dtype=np.float64),
                              0.5 * off_plane * unit)
 
-    def project(self, world: np.ndarray) -> np.ndarray:
+    def project(self, world: np.ndarray, rounds: int = 1) -> np.ndarray:
         """(N, 3) world centres moved back into their slack around the anchors (and, with
-        normals given, near the reference surface: two rounds of both clamps, the slack
-        last, so coverage holds exactly)."""
-        for _ in range(2 if self._surface is not None else 1):
+        normals given, near the reference surface first: ``rounds`` rounds of both
+        clamps, the slack last, so coverage holds exactly)."""
+        for _ in range(rounds if self._surface is not None else 1):
             if self._surface is not None:
                 tree, pts, nrm, lim = self._surface
                 _, idx = tree.query(world)
@@ -231,15 +237,17 @@ class CoverageConstraint:
         out[over] = np.cos(th) * m[over] + np.sin(th) * t
         return out
 
-    def apply(self, system: ParticleSystem) -> None:
-        """Hold ``system`` (the one it was made for) within the slack, in place."""
+    def apply(self, system: ParticleSystem, rounds: int = 4) -> None:
+        """Hold ``system`` (the one it was made for) within the slack, in place; more
+        rounds bring the centres nearer the reference surface (each step uses one)."""
         if system.n != self.n:
             raise ValidationError("CoverageConstraint: the particle set changed while settling")
-        system.positions[:] = self.project(system.positions * system.scale) / system.scale
+        system.positions[:] = self.project(system.positions * system.scale,
+                                           rounds) / system.scale
         system.normals[:] = self.turn(system.normals)
 
     def __call__(self, sim) -> None:
-        self.apply(sim.system)
+        self.apply(sim.system, rounds=1)
 
 
 def _any_perpendicular(m: np.ndarray) -> np.ndarray:

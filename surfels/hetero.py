@@ -18,8 +18,8 @@ Coverage is the invariant of the merge (issue 16). Every particle stands for a
 position). A collection is valid only if, besides the std-dev test, its conglomerate
 disc covers the footprints of all its members:
 
-- laterally: every footprint point within ``cover`` x rad of the disc's centre, measured
-  in the disc's plane;
+- laterally: every footprint point within ``cover`` x rad of the disc's centre (the 3-D
+  distance, so it stays true if the disc tilts);
 - off the plane: every footprint point within ``flatness`` x r(1,1) of the plane, where
   r(1,1) is the natural spacing of the input's smallest particle. This bounds the disc's
   sagitta over the surface it replaces, so the size follows the local curvature;
@@ -178,8 +178,9 @@ def _place(idx, k, mx, my, mz, fpts, fw, fstart, forder, surface_centre):
 @njit(cache=True)
 def _covers(idx, k, cx, cy, cz, nx, ny, nz, rad, fpts, fnrm, fstart, forder, tol, cover):
     """True when every footprint point of idx[:k] lies on the disc (within cover x rad of
-    the centre along its plane, within tol of the plane) and the centre lies within tol
-    of the tangent plane of the footprint point nearest to it (on the surface)."""
+    the centre, within tol of the plane) and the centre lies within tol of the tangent
+    plane of the footprint point nearest to it (on the surface). The reach is measured
+    in 3-D, so a tilt of the disc cannot carry a point out of it."""
     lat2 = (cover * rad) ** 2
     best = np.inf
     near = -1
@@ -192,7 +193,7 @@ def _covers(idx, k, cx, cy, cz, nx, ny, nz, rad, fpts, fnrm, fstart, forder, tol
             ez = fpts[o, 2] - cz
             hh = ex * nx + ey * ny + ez * nz
             d2 = ex * ex + ey * ey + ez * ez
-            if abs(hh) > tol or d2 - hh * hh > lat2:
+            if abs(hh) > tol or d2 > lat2:      # 3-D distance: holds whatever the tilt
                 return False
             if d2 < best:
                 best = d2
@@ -236,35 +237,161 @@ def _ring(cx, cy, cz, reach, pos, sizes, stamp, tag, group, new_p, new_s, cells,
 
 
 @njit(cache=True)
-def _pass(pos, nrm, sizes, fpts, fnrm, fw, fstart, forder, threshold, start_factor, growth, r11,
-          max_size, diameter, mode, surface_centre, cover, tol, max_ratio, touch, overlap,
-          min_members):
+def _evaluate(idx, k, radius, mx, my, mz, geo, cfg, scratch, group, out_p, out_s, rad_max):
+    """The conglomerate that would replace particles idx[:k], gathered with search radius
+    ``radius`` and mean normal m: (ok, cx, cy, cz, nx, ny, nz, rad), ok when it passes
+    the coverage, flatness, size and grading tests (module docstring).
+
+    geo: (pos, sizes, fpts, fnrm, fw, fstart, forder, cells, start, order, h, mask);
+    cfg: (r11, max_size, mode, surface_centre, cover, tol, max_ratio, touch, overlap);
+    scratch: (stamp, tag array of one, nbuf, everyone)."""
+    pos, sizes, fpts, fnrm, fw, fstart, forder, cells, start, order, h, mask = geo
+    r11, max_size, mode, surface_centre, cover, tol, max_ratio, touch, overlap = cfg
+    stamp, tag, nbuf, everyone = scratch
+    cx, cy, cz, nx, ny, nz = _place(idx, k, mx, my, mz, fpts, fw, fstart, forder,
+                                    surface_centre)
+    # radius: the search radius, capped by the collection's extent, and by the members'
+    # area or by the gap to the nearest particle around
+    extent = 0.0
+    sa = 0.0
+    for t in range(k):
+        j = idx[t]
+        d = np.sqrt((pos[j, 0] - cx) ** 2 + (pos[j, 1] - cy) ** 2
+                    + (pos[j, 2] - cz) ** 2) + 0.5 * r11 * sizes[j]
+        extent = max(extent, d)
+        sa += sizes[j] ** 2
+    rad = min(radius, extent)
+    if mode == 1:
+        rad = min(rad, 0.5 * r11 * np.sqrt(sa))
+    tag[0] += 1
+    for t in range(k):
+        stamp[idx[t]] = tag[0]
+    q, gaps, nsz = _ring(cx, cy, cz, touch * (rad + rad_max), pos, sizes, stamp, tag[0],
+                         group, out_p, out_s, cells, start, order, h, mask, nbuf, everyone,
+                         r11, overlap)
+    if mode == 2 and q > 0:
+        rad = min(rad, gaps[:q].min())
+    ok = rad > 0.0 and _covers(idx, k, cx, cy, cz, nx, ny, nz, rad, fpts, fnrm, fstart, forder,
+                               tol, cover)
+    if ok and max_size > 0 and 2.0 * rad / r11 > max_size * (1.0 + 1e-12):
+        ok = False
+    if ok and max_ratio > 0.0:
+        size = 2.0 * rad / r11
+        for t in range(q):
+            if gaps[t] < touch * rad + (touch - 1.0 + overlap) * 0.5 * r11 * nsz[t] \
+                    and size > max_ratio * nsz[t] * (1.0 + 1e-9):
+                ok = False
+                break
+    return ok, cx, cy, cz, nx, ny, nz, rad
+
+
+@njit(cache=True)
+def _absorb(nrm, w, geo, cfg, scratch, threshold, group, out_p, out_n, out_s, out_m, g,
+            rad_max, buf):
+    """Join each particle left alone by the pass (all its neighbours merged) to a touching
+    conglomerate, when the grown conglomerate still passes every test.
+
+    Returns (dead (g,) bool: output slots emptied, rad_max)."""
+    pos, sizes = geo[0], geo[1]
+    cells, start, order, h, mask = geo[7], geo[8], geo[9], geo[10], geo[11]
+    r11, touch = cfg[0], cfg[7]
+    stamp, everyone = scratch[0], scratch[3]
+    n = pos.shape[0]
+    # members of every output slot, as linked lists
+    head = np.full(g, -1, dtype=np.int64)
+    nxt = np.full(n, -1, dtype=np.int64)
+    count = np.zeros(g, dtype=np.int64)
+    for j in range(n - 1, -1, -1):
+        nxt[j] = head[group[j]]
+        head[group[j]] = j
+        count[group[j]] += 1
+    dead = np.zeros(g, dtype=np.bool_)
+    idx = np.empty(n, dtype=np.int64)
+    seen = np.full(g, -1, dtype=np.int64)
+    for i in range(n):
+        gi = group[i]
+        if out_m[gi] or count[gi] != 1:
+            continue
+        m = _gather(pos[i, 0], pos[i, 1], pos[i, 2], touch * (0.5 * r11 * sizes[i] + rad_max),
+                    pos, everyone, cells, start, order, h, mask, buf)
+        best_g = -1
+        best_gap = np.inf
+        for t in range(m):                       # the touching conglomerate with least gap
+            c = group[buf[t]]
+            if not out_m[c] or seen[c] == i:
+                continue
+            seen[c] = i
+            d = np.sqrt((out_p[c, 0] - pos[i, 0]) ** 2 + (out_p[c, 1] - pos[i, 1]) ** 2
+                        + (out_p[c, 2] - pos[i, 2]) ** 2)
+            gap = d - 0.5 * r11 * (out_s[c] + sizes[i])
+            if d < touch * 0.5 * r11 * (out_s[c] + sizes[i]) and gap < best_gap:
+                best_gap = gap
+                best_g = c
+        if best_g < 0:
+            continue
+        k = 0
+        j = head[best_g]
+        while j >= 0:
+            idx[k] = j
+            k += 1
+            j = nxt[j]
+        idx[k] = i
+        k += 1
+        dev, mx, my, mz = _deviation(idx, k, nrm, w)
+        if dev >= threshold:
+            continue
+        # the grown disc may reach as far as the old one plus the newcomer's diameter
+        reach = 0.5 * r11 * out_s[best_g] + r11 * sizes[i]
+        ok, cx, cy, cz, nx, ny, nz, rad = _evaluate(idx, k, reach, mx, my, mz, geo, cfg,
+                                                    scratch, group, out_p, out_s, rad_max)
+        if not ok or rad < 0.5 * r11 * out_s[best_g]:
+            continue
+        dead[gi] = True
+        group[i] = best_g
+        nxt[i] = head[best_g]
+        head[best_g] = i
+        count[best_g] += 1
+        count[gi] = 0
+        out_p[best_g, 0] = cx
+        out_p[best_g, 1] = cy
+        out_p[best_g, 2] = cz
+        out_n[best_g, 0] = nx
+        out_n[best_g, 1] = ny
+        out_n[best_g, 2] = nz
+        out_s[best_g] = 2.0 * rad / r11
+        rad_max = max(rad_max, rad)
+    return dead, rad_max
+
+
+@njit(cache=True)
+def _pass(pos, nrm, sizes, fpts, fnrm, fw, fstart, forder, threshold, start_factor, growth,
+          diameter, cfg, min_members, absorb):
     """One §7.1 pass with the coverage invariant. Returns (group (N,) int64 id of each
     particle's future particle, new positions (G,3), normals (G,3), sizes (G,),
-    merged (G,) bool). ``mode``: 0 thesis radius, 1 area radius, 2 touching radius."""
+    merged (G,) bool). cfg as in :func:`_evaluate`; ``mode``: 0 thesis radius, 1 area,
+    2 touching radius."""
     n = pos.shape[0]
-    smin = sizes.min()
-    h = start_factor * r11 * smin
+    r11 = cfg[0]
+    h = start_factor * r11 * sizes.min()
     nb = 16
     while nb < 2 * n:
         nb *= 2
     cells, start, order = _build_table(pos, h, nb)
     mask = np.int64(nb - 1)
+    geo = (pos, sizes, fpts, fnrm, fw, fstart, forder, cells, start, order, h, mask)
     w = sizes * sizes
-    rad_max = 0.5 * r11 * sizes.max()                     # largest radius, new conglomerates included
+    rad_max = 0.5 * r11 * sizes.max()             # largest radius, new conglomerates included
     alive = np.ones(n, dtype=np.bool_)              # UNMARKED
-    everyone = np.ones(n, dtype=np.bool_)
-    stamp = np.full(n, -1, dtype=np.int64)
+    scratch = (np.full(n, -1, dtype=np.int64), np.zeros(1, dtype=np.int64),
+               np.empty(n, dtype=np.int64), np.ones(n, dtype=np.bool_))
     group = np.full(n, -1, dtype=np.int64)
     out_p = np.empty((n, 3))
     out_n = np.empty((n, 3))
-    out_s = np.zeros(n)
+    out_s = np.zeros(n)                             # 0: not a conglomerate (read the particle)
     out_m = np.zeros(n, dtype=np.bool_)
     buf = np.empty(n, dtype=np.int64)
-    nbuf = np.empty(n, dtype=np.int64)
     valid = np.empty(n, dtype=np.int64)
     g = 0
-    tag = 0
     for i in range(n):
         if not alive[i]:
             continue
@@ -281,41 +408,9 @@ def _pass(pos, nrm, sizes, fpts, fnrm, fw, fstart, forder, threshold, start_fact
             dev, mx, my, mz = _deviation(buf, k, nrm, w)
             if dev >= threshold:
                 break
-            cx, cy, cz, nx, ny, nz = _place(buf, k, mx, my, mz, fpts, fw, fstart, forder,
-                                            surface_centre)
-            # radius: the search radius, capped by the collection's extent, and by the
-            # members' area or by the gap to the nearest particle around
-            extent = 0.0
-            sa = 0.0
-            for t in range(k):
-                j = buf[t]
-                d = np.sqrt((pos[j, 0] - cx) ** 2 + (pos[j, 1] - cy) ** 2
-                            + (pos[j, 2] - cz) ** 2) + 0.5 * r11 * sizes[j]
-                extent = max(extent, d)
-                sa += sizes[j] ** 2
-            rad = min(radius, extent)
-            if mode == 1:
-                rad = min(rad, 0.5 * r11 * np.sqrt(sa))
-            tag += 1
-            for t in range(k):
-                stamp[buf[t]] = tag
-            reach = touch * (rad + rad_max)
-            q, gaps, nsz = _ring(cx, cy, cz, reach, pos, sizes, stamp, tag, group, out_p,
-                                 out_s[:g], cells, start, order, h, mask, nbuf, everyone, r11,
-                                 overlap)
-            if mode == 2 and q > 0:
-                rad = min(rad, gaps[:q].min())
-            ok = rad > 0.0 and _covers(buf, k, cx, cy, cz, nx, ny, nz, rad, fpts, fnrm, fstart,
-                                       forder, tol, cover)
-            if ok and max_size > 0 and 2.0 * rad / r11 > max_size * (1.0 + 1e-12):
-                ok = False
-            if ok and max_ratio > 0.0:
-                size = 2.0 * rad / r11
-                for t in range(q):
-                    if gaps[t] < touch * rad + (touch - 1.0 + overlap) * 0.5 * r11 * nsz[t] \
-                            and size > max_ratio * nsz[t] * (1.0 + 1e-9):
-                        ok = False
-                        break
+            ok, cx, cy, cz, nx, ny, nz, rad = _evaluate(buf, k, radius, mx, my, mz, geo, cfg,
+                                                        scratch, group, out_p, out_s[:g],
+                                                        rad_max)
             if not ok:
                 break
             kv = k
@@ -328,7 +423,6 @@ def _pass(pos, nrm, sizes, fpts, fnrm, fw, fstart, forder, threshold, start_fact
             group[i] = g
             out_p[g] = pos[i]
             out_n[g] = nrm[i]
-            out_s[g] = 0.0                    # not a conglomerate: _ring reads the particle
             g += 1
             continue
         for t in range(kv):
@@ -345,11 +439,32 @@ def _pass(pos, nrm, sizes, fpts, fnrm, fw, fstart, forder, threshold, start_fact
         out_m[g] = True
         rad_max = max(rad_max, best[6])
         g += 1
-    sz = np.where(out_m[:g], out_s[:g], 0.0)
+    dead = np.zeros(g, dtype=np.bool_)
+    if absorb:
+        dead, rad_max = _absorb(nrm, w, geo, cfg, scratch, threshold, group, out_p[:g],
+                                out_n[:g], out_s[:g], out_m[:g], g, rad_max, buf)
+    # compact: drop the emptied slots, renumber the groups
+    new_id = np.full(g, -1, dtype=np.int64)
+    G = 0
+    for c in range(g):
+        if not dead[c]:
+            new_id[c] = G
+            G += 1
+    p_out = np.empty((G, 3))
+    n_out = np.empty((G, 3))
+    s_out = np.zeros(G)
+    m_out = np.zeros(G, dtype=np.bool_)
+    for c in range(g):
+        if not dead[c]:
+            p_out[new_id[c]] = out_p[c]
+            n_out[new_id[c]] = out_n[c]
+            s_out[new_id[c]] = out_s[c]
+            m_out[new_id[c]] = out_m[c]
     for j in range(n):
-        if not out_m[group[j]]:
-            sz[group[j]] = sizes[j]
-    return group, out_p[:g].copy(), out_n[:g].copy(), sz, out_m[:g].copy()
+        group[j] = new_id[group[j]]
+        if not m_out[group[j]]:
+            s_out[group[j]] = sizes[j]
+    return group, p_out, n_out, s_out, m_out
 
 
 def _footprint_table(owner: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -385,6 +500,9 @@ class Rules:
         min_members: fewest particles a collection needs (thesis: 2, any neighbour; two
             points do not fix a plane, and their midpoint disc overlaps the particles
             beside them).
+        absorb: after each pass, a particle left alone (every neighbour taken) joins the
+            touching conglomerate nearest to it if the grown one passes every test
+            (False: the thesis, it stays alone for good).
     """
 
     start: float = 1.5
@@ -397,6 +515,7 @@ class Rules:
     max_ratio: float | None = MAX_RATIO
     overlap: float = 0.0
     min_members: int = 3
+    absorb: bool = True
 
     def __post_init__(self):
         for name, lo in (("start", 0.0), ("growth", 1.0)):
@@ -436,7 +555,7 @@ class Rules:
     def thesis(cls) -> "Rules":
         """§7.1 as written: no coverage, flatness or grading test, the search radius, the mean."""
         return cls(radius="thesis", centre="mean", cover=np.inf, flatness=np.inf,
-                   max_ratio=None, min_members=2)
+                   max_ratio=None, min_members=2, absorb=False)
 
 
 @dataclass(frozen=True)
@@ -504,14 +623,16 @@ def heterogenize_pass(system: ParticleSystem, threshold: float, rules: Rules | N
     tol = rules.flatness * fp.unit if np.isfinite(rules.flatness) else np.inf
     span = system.positions.max(axis=0) - system.positions.min(axis=0)
     diameter = float(np.linalg.norm(span)) + float(system.radii.max()) * 2.0
+    cfg = (R11, float(rules.max_size or 0.0), _RADIUS_MODES[rules.radius],
+           rules.centre == "surface", float(rules.cover), float(tol),
+           float(rules.max_ratio or 0.0), TOUCH, float(rules.overlap))
     group, p, n, s, merged = _pass(
         system.positions, system.normals, system.sizes,
         np.ascontiguousarray(fp.points, dtype=np.float64),
         np.ascontiguousarray(fp.normals, dtype=np.float64),
         np.ascontiguousarray(fp.weights, dtype=np.float64), fstart, forder, threshold,
-        rules.start, rules.growth, R11, rules.max_size or 0.0, diameter,
-        _RADIUS_MODES[rules.radius], rules.centre == "surface", float(rules.cover), tol,
-        rules.max_ratio or 0.0, TOUCH, float(rules.overlap), int(rules.min_members))
+        float(rules.start), float(rules.growth), diameter, cfg, int(rules.min_members),
+        bool(rules.absorb))
     # flags: a single particle keeps its own; a conglomerate is active and oriented if
     # any of its members was, and selected only if all were
     first = np.full(len(s), -1, dtype=np.int64)

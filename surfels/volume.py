@@ -131,7 +131,8 @@ def surface_polygons(volume: Volume, iso: float | None = None, inside: str = "au
     Returns:
         dict with ``centroids`` (P, 3) world, ``normals`` (P, 3) unit world (out of the
         object), ``iso`` (the level used), ``area`` (world area of the surface), ``verts``
-        (V, 3) world and ``faces`` (F, 3). Polygons come in marching-cubes (scan) order.
+        (V, 3) world, ``faces`` (F, 3) and ``high`` (whether the object is the high side).
+        Polygons come in marching-cubes (scan) order.
 
     Raises:
         ValidationError: constant volume, or an iso level outside the data range.
@@ -188,7 +189,7 @@ def surface_polygons(volume: Volume, iso: float | None = None, inside: str = "au
                                                tri_w[:, 2] - tri_w[:, 0]), axis=1).sum())
     return {"centroids": volume.to_world(cen[scan] * to_voxel),
             "normals": volume.normals_to_world(nrm[scan] / to_voxel),
-            "iso": iso, "area": area, "verts": verts_w, "faces": faces}
+            "iso": iso, "area": area, "verts": verts_w, "faces": faces, "high": high}
 
 
 def tiling_filter(points: np.ndarray, area: float, size: float,
@@ -325,34 +326,77 @@ class IsoSurfaceConstraint(SurfaceConstraint):
     whole surface off the data (beyond the thesis, whose 5-10 smoothing steps drift too
     little to matter; settled longer, a sphere drifts by most of a voxel).
 
+    With ``outward`` (+1: the object is where values are low, -1: where they are high)
+    each active particle's normal is also set to the surface's, outward: the unit
+    gradient there. Left to the physics, particles on the two banks of a narrow fold (a
+    brain's sulcus, a few voxels wide) see each other as neighbours and the co-planarity
+    term turns their normals towards the gap (on MNI's brain at 2 mm: 13 degrees median,
+    60 at the 99th percentile, in 20 steps; flipped after 100).
+
     Args:
         volume: the Volume the particles came from.
         iso: the iso level.
         max_step: longest move per step, in voxels.
+        outward: None (normals left to the physics), +1 or -1 (see above).
     """
 
-    def __init__(self, volume: Volume, iso: float, max_step: float = 0.5):
+    def __init__(self, volume: Volume, iso: float, max_step: float = 0.5,
+                 outward: float | None = None):
         self.volume = volume
         self.iso = float(iso)
         self.max_step = float(max_step)
+        self.outward = None if outward is None else float(np.sign(outward))
         self._grad = np.stack(np.gradient(volume.data), axis=0)
         self._inv = np.linalg.inv(volume.affine)
 
-    def project(self, world: np.ndarray) -> np.ndarray:
-        """(N, 3) world points moved one Newton step towards the iso-surface."""
+    def _sample(self, world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(f (N,), grad f (N, 3) in voxel coordinates) at world points."""
         from scipy.ndimage import map_coordinates
 
-        ijk = world @ self._inv[:3, :3].T + self._inv[:3, 3]
-        coords = ijk.T
+        coords = (world @ self._inv[:3, :3].T + self._inv[:3, 3]).T
         f = map_coordinates(self.volume.data, coords, order=1, mode="nearest")
         g = np.stack([map_coordinates(self._grad[a], coords, order=1, mode="nearest")
                       for a in range(3)], axis=1)
+        return f, g
+
+    def _step(self, f: np.ndarray, g: np.ndarray) -> np.ndarray:
+        """The capped Newton step (N, 3) in world units for samples f, grad f."""
         g2 = np.maximum(np.sum(g * g, axis=1), 1e-12)
         step = -((f - self.iso) / g2)[:, None] * g              # voxel coordinates
         norm = np.linalg.norm(step, axis=1)
         over = norm > self.max_step
         step[over] *= (self.max_step / norm[over])[:, None]
-        return world + step @ self.volume.affine[:3, :3].T
+        return step @ self.volume.affine[:3, :3].T
+
+    def _normals(self, g: np.ndarray) -> np.ndarray:
+        """Unit outward normals for gradients g (rows of zeros where g = 0)."""
+        n = self.volume.normals_to_world(g) * (self.outward or 1.0)
+        n[np.sum(g * g, axis=1) < 1e-24] = 0.0
+        return n
+
+    def project(self, world: np.ndarray) -> np.ndarray:
+        """(N, 3) world points moved one Newton step towards the iso-surface."""
+        return world + self._step(*self._sample(world))
+
+    def surface_normals(self, world: np.ndarray) -> np.ndarray:
+        """(N, 3) unit outward surface normals at world points (rows of zeros where the
+        gradient vanishes)."""
+        return self._normals(self._sample(world)[1])
+
+    def __call__(self, sim) -> None:
+        s = sim.system
+        on = s.active
+        if s.n == 0 or not on.any():
+            return
+        world = s.positions[on] * s.scale
+        f, g = self._sample(world)                 # one sample serves both
+        s.positions[on] = (world + self._step(f, g)) / s.scale
+        if self.outward is None:
+            return
+        turn = s.oriented[on]
+        n = self._normals(g[turn])
+        ok = np.any(n != 0.0, axis=1)
+        s.normals[np.flatnonzero(on)[turn][ok]] = n[ok]
 
 
 def settle(system: ParticleSystem, iterations: int, params: Params | None = None,
@@ -384,7 +428,8 @@ def sample_volume(volume_or_path, size: float = 1.0, hetero: float | None = None
                   iterations: int = 10, iso: float | None = None, *, inside: str = "auto",
                   spacing=None, fill_nan: float | None = None, params: Params | None = None,
                   cube: float | None = None, supersample: int | None = None,
-                  attach: bool = True, keep_coverage: bool = True, rules: dict | None = None,
+                  attach: bool = True, orient: bool = True, keep_coverage: bool = True,
+                  rules: dict | None = None,
                   progress: Progress | None = None, **read_kw) -> ParticleSystem:
     """Sample a volume into oriented particles (thesis §7.0, §7.1).
 
@@ -410,6 +455,8 @@ def sample_volume(volume_or_path, size: float = 1.0, hetero: float | None = None
             smaller than the voxels (``supersample_for``); 1 is the thesis' behaviour.
         attach: keep particles on the iso-surface while settling
             (``IsoSurfaceConstraint``); False lets the physics alone smooth them (thesis).
+        orient: with ``attach``, also hold each normal to the iso-surface's (outward
+            unit gradient); False leaves the normals to the physics.
         keep_coverage: settle the heterogeneous system under the coverage constraint
             (``surfels.coverage.CoverageConstraint``); False: free, as the thesis.
         rules: the heterogeneous merge rules (``surfels.hetero.Rules`` fields), e.g.
@@ -452,7 +499,10 @@ def sample_volume(volume_or_path, size: float = 1.0, hetero: float | None = None
     if progress:
         progress("filter", 1, 1)
     normalize_scale(system)
-    hook = IsoSurfaceConstraint(vol, surf["iso"]) if attach else None
+    hook = None
+    if attach:
+        hook = IsoSurfaceConstraint(vol, surf["iso"],
+                                    outward=(-1.0 if surf["high"] else 1.0) if orient else None)
     settle(system, iterations, params, progress, constraint=hook)
     if hetero is not None:
         from .hetero import heterogeneous_stage
