@@ -63,6 +63,7 @@ def load(path) -> ParticleSystem:
     from plyfile import PlyData
 
     path = regular_file(path, "PLY file")
+    _check_header(path)
     try:
         data = PlyData.read(str(path))
     except Exception as exc:  # plyfile raises many types on bad input
@@ -107,6 +108,36 @@ def load(path) -> ParticleSystem:
         return ParticleSystem(pos, nrm, sizes, scale=scale)
     except SurfelsError as exc:
         raise FileFormatError(f"{path}: {exc}") from exc
+
+
+def _check_header(path: Path) -> None:
+    """Refuse element declarations plyfile would pass on to numpy unchecked: a negative or
+    non-integer count, or a non-empty element without properties (numpy's memmap then
+    dies of a floating-point exception, taking the process with it)."""
+    with open(path, "rb") as fh:
+        head = fh.read(1 << 16)
+    end = head.find(b"end_header")
+    if not head.startswith(b"ply") or end < 0:
+        return  # plyfile refuses it in its own words
+    elements: list[list] = []  # [name, count, properties]
+    for line in head[:end].split(b"\n"):
+        parts = line.split()
+        if len(parts) >= 2 and parts[0] == b"element":
+            name = parts[1].decode(errors="replace")
+            try:
+                count = int(parts[2]) if len(parts) == 3 else -1
+            except ValueError:
+                count = -1
+            if count < 0:
+                raise FileFormatError(f"{path}: element {name!r} declares {b' '.join(parts[2:])!r} "
+                                      "elements; a count is a whole number >= 0")
+            elements.append([name, count, 0])
+        elif parts[:1] == [b"property"] and elements:
+            elements[-1][2] += 1
+    for name, count, props in elements:
+        if count > 0 and props == 0:
+            raise FileFormatError(f"{path}: element {name!r} declares {count} elements but "
+                                  "no property")
 
 
 def _check_body(path: Path, data) -> None:
