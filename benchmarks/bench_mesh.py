@@ -8,8 +8,17 @@ ratio, and the same-process reference: scipy's
 ConvexHull (qhull) on the same points, which for points on a sphere is their Delaunay
 surface triangulation.
 
+``--real`` instead triangulates real data (``surfels.datasets``): nibabel's
+anatomical.nii sampled as the README says (size 0.5, 10 settling steps; its Otsu surface
+is cut open by the slab's faces), the same volume padded by one background voxel (a
+closed surface), nilearn's MNI152 brain at 2 mm (iso 0.5), pymeshlab's scanned bone,
+cow and bunny (size = diagonal / 100) and a sharp-edged annulus (trimesh's, 5 / 10 / 4,
+size 0.5), and prints vertices, faces, components, boundary edges (all / on pieces of
+>= 50 faces / of the largest piece), genus of the closed pieces and the time.
+
 Usage:
     python benchmarks/bench_mesh.py [--sizes 10000,30000,100000] [--threads 1] [--repeat 3]
+    python benchmarks/bench_mesh.py --real [--threads 1]
 """
 
 from __future__ import annotations
@@ -79,12 +88,71 @@ def run(sizes, threads: int, repeat: int) -> dict:
     return rows
 
 
+def real_data():
+    """name -> sampled ParticleSystem of the real-data table (see the module)."""
+    import trimesh
+    from skimage.filters import threshold_otsu
+
+    import surfels
+    from surfels import datasets
+
+    out = {}
+    out["anatomical.nii"] = surfels.sample_volume(datasets.anatomical(), size=0.5, iterations=10)
+    v = surfels.read_volume(datasets.anatomical())
+    affine = v.affine.copy()
+    affine[:3, 3] -= affine[:3, :3] @ np.ones(3)
+    padded = surfels.Volume(np.pad(v.data, 1, constant_values=v.data.min()), affine, "padded")
+    out["anatomical.nii, padded"] = surfels.sample_volume(padded, size=0.5, iterations=10,
+                                                          iso=float(threshold_otsu(v.data)))
+    out["MNI152 brain, 2 mm"] = surfels.sample_volume(datasets.mni_brain(2.0), iso=0.5,
+                                                      size=1.0, iterations=10)
+    for name in ("bone", "cow", "bunny"):
+        scan = surfels.read_mesh(datasets.scanned_mesh(name))
+        out[f"scanned {name}"] = surfels.sample_mesh(
+            scan, size=float(np.linalg.norm(scan.extents)) / 100, iterations=10)
+    out["annulus 5/10/4"] = surfels.sample_mesh(trimesh.creation.annulus(5.0, 10.0, 4.0),
+                                                size=0.5, iterations=10)
+    return out
+
+
+def run_real(threads: int) -> None:
+    import math
+
+    import numba
+
+    import surfels
+    from surfels.mesh.quality import SMALL_COMPONENT_FACES
+
+    numba.set_num_threads(threads)
+    surfels.triangulate(sphere_of(500))
+    print(f"real data, {threads} thread(s); boundary edges: all / on pieces of >= "
+          f"{SMALL_COMPONENT_FACES} faces / of the largest piece")
+    print(f"{'data':<24} {'particles':>9} {'vertices':>8} {'faces':>7} {'pieces':>6} "
+          f"{'small':>5} {'boundary':>16} {'genus (closed)':>14} {'s':>6}")
+    for name, s in real_data().items():
+        t0 = time.perf_counter()
+        mesh = surfels.triangulate(s)
+        dt = time.perf_counter() - t0
+        q = mesh.quality()
+        big = sum(b for f, b in zip(q.faces_per_component, q.boundary_edges_per_component)
+                  if f >= SMALL_COMPONENT_FACES)
+        genus = ",".join(f"{g:g}" for g, f in zip(q.genus_per_component, q.faces_per_component)
+                         if not math.isnan(g) and f >= SMALL_COMPONENT_FACES) or "-"
+        b = f"{q.boundary_edges} / {big} / {q.boundary_edges_per_component[0]}"
+        print(f"{name:<24} {s.n:>9} {q.vertices:>8} {q.faces:>7} {q.components:>6} "
+              f"{q.small_components:>5} {b:>16} {genus:>14} {dt:>6.2f}")
+
+
 def main(argv=None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", default="10000,30000,100000")
     ap.add_argument("--threads", type=int, default=1)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--real", action="store_true", help="the real-data table instead")
     a = ap.parse_args(argv)
+    if a.real:
+        run_real(a.threads)
+        return
     run([int(x) for x in a.sizes.split(",")], a.threads, a.repeat)
 
 

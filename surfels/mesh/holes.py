@@ -1,21 +1,27 @@
-"""Closing the holes the §8.1 passes leave where the particle sheet itself is closed.
+"""Closing the holes the §8.1 passes leave where the particle sheet itself goes on.
 
 On real data (an MR surface folded into sulci, a scanned mesh with sharp creases) the
 thesis' candidates leave boundary loops that are neither planar nor short: strips
-along a crease, folds where the empty-circumsphere test failed. Two pieces close them:
+along a crease, crumpled folds where the empty-circumsphere test failed. Two pieces
+close them:
 
 - :func:`sheet_rim` tells, from the particles alone, where the sheet really ends: a
-  particle is on the rim when its neighbors within ``reach`` natural spacings, seen in
-  its tangent plane, leave an angular gap wider than ``rim_gap`` degrees (inside a
-  settled hexagonal sheet the widest gap is 60 degrees; at a straight rim it is 180).
-- :func:`fill_holes` fills every boundary loop whose vertices are not rim particles
-  with the minimum-weight triangulation of the loop (Liepa's dynamic programme,
-  O(m^3) for a loop of m edges): the weight of a triangle is its sum of squared sides,
-  times a penalty growing with the angle between its normal and its corners' particle
-  normals; a chord longer than ``max_side`` radii, a chord that is already an edge of
-  the mesh, or a face turned more than ``max_normal_angle`` from a corner's normal
-  is refused, so the patch never creates a non-manifold edge and never spans a
-  tunnel. Loops that visit a vertex twice are split there first.
+  particle is on the rim when its neighbors within ``reach`` natural spacings, seen
+  along the mean normal of the particle and its neighbors, leave an angular gap wider
+  than ``rim_gap`` degrees (inside a settled hexagonal sheet the widest gap is 60
+  degrees; at a straight rim 180). Neighbors facing the other way (the far wall of a
+  fold) do not count. A boundary loop made mostly (``MAX_RIM``) of rim particles is
+  where the sheet ends, and stays open.
+- :func:`fill_holes` fills each other loop with its minimum-weight triangulation
+  (Liepa's dynamic programme, O(m^3) for a loop of m edges): a face weighs its sum of
+  squared sides plus a penalty for the dihedral angle to each face it adjoins (the
+  mesh face on a loop edge, or the neighboring face of the patch); a face bent more
+  than ``max_dihedral`` from such a neighbor, a chord longer than ``max_side`` radii,
+  and a chord that is already an edge of the mesh are refused, so a patch never makes
+  a non-manifold edge, never folds back over the mesh (the mirror image of the faces
+  along an open rim is bent 180 degrees) and never spans a tunnel. Loops that visit a
+  vertex twice are split there first. :func:`close_loops` runs it in tiers, smooth
+  patches first, and drops small open pieces hanging from the surface before.
 
 All kernels are numba, over flat arrays.
 """
@@ -332,7 +338,7 @@ def fill_holes(faces: np.ndarray, positions: np.ndarray, normals: np.ndarray, si
     pos = np.ascontiguousarray(positions, dtype=np.float64)
     nrm = np.ascontiguousarray(normals, dtype=np.float64)
     n = pos.shape[0]
-    he = boundary_half_edges(faces, n)
+    he, hface = boundary_half_edges(faces, n, return_faces=True)
     if he.shape[0] < 3:
         return faces
     if rim is None:
@@ -346,7 +352,6 @@ def fill_holes(faces: np.ndarray, positions: np.ndarray, normals: np.ndarray, si
         return faces
     fn = np.cross(pos[faces[:, 1]] - pos[faces[:, 0]], pos[faces[:, 2]] - pos[faces[:, 0]])
     fn /= np.maximum(np.linalg.norm(fn, axis=1, keepdims=True), 1e-300)
-    he, hface = boundary_half_edges(faces, n, return_faces=True)
     add, _ = _fill_all(faces, np.ascontiguousarray(fn), he, hface, loff, lverts,
                        np.ascontiguousarray(rim, dtype=np.bool_), pos, nrm, max_side2,
                        math.cos(math.radians(max_dihedral)),

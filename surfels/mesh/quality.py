@@ -27,9 +27,12 @@ class MeshQuality:
         non_manifold_vertices: vertices whose faces form more than one fan.
         inconsistent_edges: two-face edges that both faces run the same way.
         degenerate_faces: faces of zero area or with a repeated vertex.
-        components: connected components (through shared vertices).
+        components: pieces of faces joined through shared edges (two closed surfaces
+            touching at one vertex are two components).
         euler: V - E + F of the whole mesh (used vertices).
-        euler_per_component: V - E + F of each component (largest first).
+        euler_per_component: V - E + F of each component (largest first), a vertex
+            counted once per fan of the component's faces around it (so a surface
+            pinched at a vertex keeps an integer genus).
         genus_per_component: (2 - chi) / 2 of each closed component; NaN for a
             component with a boundary (an open piece has no genus of its own).
         signed_volume_per_component: enclosed volume (> 0: normals point outwards;
@@ -166,49 +169,54 @@ def mesh_quality(mesh: Mesh) -> MeshQuality:
     repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
     degenerate = int(np.sum(repeated | (area2 <= 1e-14)))
 
-    # components through shared vertices, over the vertices faces use
+    # components: pieces of faces joined through shared edges (two pieces touching at a
+    # vertex are two); their Euler characteristics count a vertex once per fan of
+    # faces around it in the piece, so a pinched vertex does not make a genus fractional
     used = np.zeros(nv, dtype=bool)
     used[a] = True
     n_isolated = int(nv - used.sum())
-    if nv:
-        _, raw = _components(nv, a, b)
-        # number the components faces touch 0..ncomp-1; isolated vertices get -1
-        ids = np.unique(raw[used])
-        ncomp = int(ids.size)
-        remap = np.full(int(raw.max()) + 1, -1, dtype=np.int64)
-        remap[ids] = np.arange(ncomp)
-        label = remap[raw]
+    nm_vertices, corner_fan = _fans(f, inv, per_half, fid, nv)
+    if nf:
+        from .closing import face_components
+
+        flabel = face_components(f, int(n))
+        ncomp = int(flabel.max()) + 1
     else:
-        ncomp, label = 0, np.zeros(0, dtype=np.int64)
-    # boundary loops: components of the boundary-edge graph
+        flabel, ncomp = np.zeros(0, dtype=np.int64), 0
+    fc = np.bincount(flabel, minlength=ncomp)
+    edge_face = np.zeros(ne, dtype=np.int64)
+    edge_face[inv] = fid                       # one face of each edge
+    ec = np.bincount(flabel[edge_face], minlength=ncomp) if ne else np.zeros(ncomp, np.int64)
+    fans = np.unique(corner_fan)               # every fan once; its piece is its face's
+    first_corner = np.zeros(fans.size, dtype=np.int64)
+    if fans.size:
+        order_c = np.argsort(corner_fan, kind="stable")
+        first_corner = order_c[np.searchsorted(corner_fan[order_c], fans)]
+    vc = np.bincount(flabel[first_corner // 3], minlength=ncomp) if fans.size else fc * 0
+    chi = vc - ec + fc
+    # boundary loops: components of the boundary-edge graph, each in its edge's piece
     be = uniq[boundary]
-    ba, bb = be // n, be % n
+    ba = be // n
     loops_of = np.zeros(ncomp, dtype=np.int64)
+    bc = np.bincount(flabel[edge_face[boundary]], minlength=ncomp) if be.size else fc * 0
     n_loops = 0
     if be.size:
+        bb = be % n
         bverts, binv = np.unique(np.concatenate([ba, bb]), return_inverse=True)
         nl, blabel = _components(bverts.size, binv[:be.size], binv[be.size:])
         n_loops = int(nl)
-        loop_comp = np.zeros(nl, dtype=np.int64)
-        loop_comp[blabel] = label[bverts]
-        np.add.at(loops_of, loop_comp, 1)
-    # Euler characteristic per component
-    vc = np.bincount(label[used], minlength=ncomp) if nv else np.zeros(0, dtype=np.int64)
-    fc = np.bincount(label[f[:, 0]], minlength=ncomp) if nf else np.zeros(ncomp, dtype=np.int64)
-    ec = np.bincount(label[uniq // n], minlength=ncomp) if ne else np.zeros(ncomp, dtype=np.int64)
-    chi = vc - ec + fc
+        loop_piece = np.zeros(nl, dtype=np.int64)
+        loop_piece[blabel[binv[:be.size]]] = flabel[edge_face[boundary]]
+        np.add.at(loops_of, loop_piece, 1)
     genus = np.where(loops_of == 0, (2 - chi) / 2.0, np.nan)
-    bc = (np.bincount(label[ba], minlength=ncomp) if be.size
-          else np.zeros(ncomp, dtype=np.int64))
     # signed volume per component (divergence theorem)
     if nf:
         vol_f = np.einsum("ij,ij->i", v[f[:, 0]], np.cross(v[f[:, 1]], v[f[:, 2]])) / 6.0
-        vol = np.bincount(label[f[:, 0]], weights=vol_f, minlength=ncomp)
+        vol = np.bincount(flabel, weights=vol_f, minlength=ncomp)
     else:
         vol = np.zeros(ncomp)
     order = np.lexsort((-vc, -fc))  # largest component first
-    # non-manifold vertices: corners around a vertex linked through shared edges
-    nm_vertices = _non_manifold_vertices(f, inv, per_half, fid, nv)
+    euler = int(used.sum()) - int(ne) + int(nf)
     # normal deviation
     dev = float("nan")
     if mesh.vertex_normals is not None and nf:
@@ -223,7 +231,7 @@ def mesh_quality(mesh: Mesh) -> MeshQuality:
         boundary_edges=n_boundary,
         boundary_loops=n_loops, non_manifold_edges=n_nonmanifold,
         non_manifold_vertices=nm_vertices, inconsistent_edges=inconsistent,
-        degenerate_faces=degenerate, components=int(ncomp), euler=int(chi.sum()),
+        degenerate_faces=degenerate, components=int(ncomp), euler=euler,
         euler_per_component=tuple(int(x) for x in chi[order]),
         genus_per_component=tuple(float(x) for x in genus[order]),
         signed_volume_per_component=tuple(float(x) for x in vol[order]),
@@ -235,12 +243,16 @@ def mesh_quality(mesh: Mesh) -> MeshQuality:
         small_component_faces=int(fc[fc < SMALL_COMPONENT_FACES].sum()))
 
 
-def _non_manifold_vertices(f, inv, per_half, fid, nv) -> int:
-    """Vertices whose incident faces, linked through the edges they share at that
-    vertex, fall into more than one fan."""
+def _fans(f, inv, per_half, fid, nv) -> tuple[int, np.ndarray]:
+    """The fans of faces around each vertex (corners at a vertex linked through the
+    two-face edges they share there).
+
+    Returns:
+        (vertices with more than one fan, (3F,) fan label of each corner).
+    """
     nf = f.shape[0]
     if nf == 0:
-        return 0
+        return 0, np.zeros(0, dtype=np.int64)
     # corner id (face, slot) = 3 * face + slot; half-edge h = 3 * face + slot runs
     # f[slot] -> f[slot + 1], touching corners (face, slot) and (face, slot + 1)
     h = np.arange(3 * nf)
@@ -263,4 +275,4 @@ def _non_manifold_vertices(f, inv, per_half, fid, nv) -> int:
     corner_vertex = f.ravel()
     pairs = np.unique(corner_vertex.astype(np.int64) * np.int64(ncomp) + label)
     fans = np.bincount(pairs // np.int64(ncomp), minlength=nv)
-    return int(np.sum(fans > 1))
+    return int(np.sum(fans > 1)), label.astype(np.int64)

@@ -81,3 +81,17 @@ def test_degenerate_faces_and_report_text():
 def test_empty_mesh():
     q = mesh_quality(Mesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=int)))
     assert q.faces == 0 and q.components == 0 and not q.watertight
+
+
+def test_pinched_vertices_keep_an_integer_genus():
+    v2 = np.vstack([TET_V, -TET_V[1:]])                      # two tetrahedra, vertex 0 shared
+    f2 = np.vstack([TET_F, [[0, 5, 4], [0, 4, 6], [0, 6, 5], [4, 5, 6]]])
+    q = mesh_quality(Mesh(v2, f2))
+    assert q.components == 2 and q.genus_per_component == (0.0, 0.0)
+    assert q.euler == 3 and q.euler_per_component == (2, 2)  # V - E + F, and per piece
+    ico = trimesh.creation.icosphere(1)
+    far = int(np.argmax(np.linalg.norm(ico.vertices - ico.vertices[0], axis=1)))
+    faces = np.where(ico.faces == far, 0, ico.faces)         # the far vertex merged into 0
+    q = mesh_quality(Mesh(ico.vertices, faces))
+    assert q.non_manifold_vertices == 1 and q.components == 1 and q.watertight
+    assert q.euler_per_component == (2,) and q.genus_per_component == (0.0,)
