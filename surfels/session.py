@@ -412,7 +412,11 @@ class Session:
             factor = new.scale / s.scale if s is not None and s.n else 1.0
             lo, hi = float(new.sizes.min()) * factor, float(new.sizes.max()) * factor
             if s is not None and s.n:
-                lo, hi = min(lo, float(s.sizes.min())), max(hi, float(s.sizes.max()))
+                have = s.size_range()  # kept by extend; sizes edited in place may make it
+                if max(hi, have[1]) > MAX_SIZE_RATIO * min(lo, have[0]):  # stale: recount
+                    s._size_bounds = None
+                    have = s.size_range()
+                lo, hi = min(lo, have[0]), max(hi, have[1])
             if hi > MAX_SIZE_RATIO * lo:
                 raise ValidationError(
                     f"system {self.focus} would hold sizes from {lo:.3g} to {hi:.3g}, a ratio of "

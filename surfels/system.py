@@ -169,6 +169,18 @@ class ParticleSystem:
         """(N,) particle radii rad = r(1,1) s / 2 (EQ 32)."""
         return radius(self.sizes)
 
+    def size_range(self) -> tuple[float, float]:
+        """(smallest, largest) size; O(1) after ``extend`` (it keeps them up to date),
+        O(N) after any other change of ``sizes``."""
+        cached = getattr(self, "_size_bounds", None)
+        if cached is not None and cached[0] is self.sizes:
+            return cached[1], cached[2]
+        if self.n == 0:
+            return float("inf"), float("-inf")
+        lo, hi = float(self.sizes.min()), float(self.sizes.max())
+        self._size_bounds = (self.sizes, lo, hi)
+        return lo, hi
+
     @property
     def centroid(self) -> np.ndarray:
         """(3,) mean position (zeros for an empty system)."""
@@ -244,6 +256,10 @@ class ParticleSystem:
             moved = other.positions * factor
             check_coordinates("positions", moved)
             check_sizes("sizes", other.sizes * factor)
+        lo, hi = self.size_range()
+        if other.n:
+            lo = min(lo, float(other.sizes.min()) * factor)
+            hi = max(hi, float(other.sizes.max()) * factor)
         buffers = getattr(self, "_buffers", None)
         if buffers is None:
             buffers = self._buffers = {}
@@ -261,6 +277,7 @@ class ParticleSystem:
             view = buf[:total]
             buffers[k] = (buf, view)
             setattr(self, k, view)
+        self._size_bounds = (self.sizes, lo, hi)
         self.version += 1
         return np.arange(start, self.n)
 
