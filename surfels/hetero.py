@@ -65,7 +65,7 @@ from .system import R11, ParticleSystem
 
 COVER = 1.16
 """A conglomerate's disc must reach every footprint point within this many radii."""
-FLATNESS = 0.25
+FLATNESS = 0.35
 """... and every footprint point must lie within this x r(1,1) of the disc's plane."""
 MAX_RATIO = 3.0
 """Largest size ratio between a conglomerate and a particle touching it."""

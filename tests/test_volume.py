@@ -206,7 +206,7 @@ def test_anatomical_nii_heterogeneous_keeps_the_surface_covered(attach):
     c = coverage(homo, het)
     assert c.fraction >= 0.99
     assert c.max_centre_distance <= 0.5
-    assert homo.n >= 1.35 * het.n                              # README table: 1.61x / 1.42x
+    assert homo.n >= (2.0 if attach else 1.6) * het.n          # measured: 2.17x / 1.73x
     assert het.sizes.min() == pytest.approx(1.0) and het.sizes.max() > 2.5
     # the same merge settled without the coverage constraint opens gaps
     bare = surfels.sample_volume(vol, size=0.5, hetero=0.25, iterations=10, attach=attach,
