@@ -66,6 +66,30 @@ def _angle(pos, e1, e2, v, u):
 
 
 @njit(cache=True, inline="always")
+def plane_frame(mx, my, mz):
+    """(u, v) unit vectors with u x v = m: a plane frame counter-clockwise about the unit
+    normal m, as six floats."""
+    if abs(mx) < 0.9:
+        hx, hy, hz = 1.0, 0.0, 0.0
+    else:
+        hx, hy, hz = 0.0, 1.0, 0.0
+    d = hx * mx + hy * my + hz * mz
+    ux, uy, uz = hx - d * mx, hy - d * my, hz - d * mz
+    lu = math.sqrt(ux * ux + uy * uy + uz * uz)
+    ux, uy, uz = ux / lu, uy / lu, uz / lu
+    return ux, uy, uz, my * uz - mz * uy, mz * ux - mx * uz, mx * uy - my * ux
+
+
+@njit(cache=True, inline="always")
+def dist2(pos, a, b):
+    """Squared distance between points a and b of ``pos``."""
+    dx = pos[a, 0] - pos[b, 0]
+    dy = pos[a, 1] - pos[b, 1]
+    dz = pos[a, 2] - pos[b, 2]
+    return dx * dx + dy * dy + dz * dz
+
+
+@njit(cache=True, inline="always")
 def _wrap(a):
     a = a % TWO_PI
     return a if a >= 0.0 else a + TWO_PI
@@ -401,16 +425,7 @@ def _project_hole(loop, pos, nrm):
     if ln < 0.5 * m:
         return x, y, False
     mx, my, mz = mx / ln, my / ln, mz / ln
-    # plane frame, counter-clockwise about the mean normal
-    if abs(mx) < 0.9:
-        hx, hy, hz = 1.0, 0.0, 0.0
-    else:
-        hx, hy, hz = 0.0, 1.0, 0.0
-    d = hx * mx + hy * my + hz * mz
-    ux, uy, uz = hx - d * mx, hy - d * my, hz - d * mz
-    lu = math.sqrt(ux * ux + uy * uy + uz * uz)
-    ux, uy, uz = ux / lu, uy / lu, uz / lu
-    vx, vy, vz = my * uz - mz * uy, mz * ux - mx * uz, mx * uy - my * ux
+    ux, uy, uz, vx, vy, vz = plane_frame(mx, my, mz)
     for i in range(m):
         px = pos[loop[i], 0] - pos[loop[0], 0]
         py = pos[loop[i], 1] - pos[loop[0], 1]

@@ -35,7 +35,8 @@ from numba import njit, types
 from numba.typed import Dict
 
 from ..system import R11
-from .closing import _csr, _key, _trace_loops, boundary_half_edges, tangent_frames
+from .closing import (_csr, _key, _trace_loops, boundary_half_edges, dist2, plane_frame,
+                      tangent_frames)
 from .quality import SMALL_COMPONENT_FACES
 
 #: A particle whose neighbors leave a wider angular gap (degrees) is on the sheet's rim.
@@ -65,16 +66,7 @@ def _max_gaps(pos, nrm, off, adj, opposite):
                 my += nrm[j, 1]
                 mz += nrm[j, 2]
         ln = math.sqrt(mx * mx + my * my + mz * mz)
-        mx, my, mz = mx / ln, my / ln, mz / ln
-        if abs(mx) < 0.9:
-            hx, hy, hz = 1.0, 0.0, 0.0
-        else:
-            hx, hy, hz = 0.0, 1.0, 0.0
-        d = hx * mx + hy * my + hz * mz
-        ux, uy, uz = hx - d * mx, hy - d * my, hz - d * mz
-        lu = math.sqrt(ux * ux + uy * uy + uz * uz)
-        ux, uy, uz = ux / lu, uy / lu, uz / lu
-        vx, vy, vz = my * uz - mz * uy, mz * ux - mx * uz, mx * uy - my * ux
+        ux, uy, uz, vx, vy, vz = plane_frame(mx / ln, my / ln, mz / ln)
         ang = np.empty(m)
         c = 0
         for s in range(off[i], off[i + 1]):
@@ -168,14 +160,6 @@ def _unit_normal(pos, a, b, c):
     return fx / lf, fy / lf, fz / lf, lf
 
 
-@njit(cache=True, inline="always")
-def _d2(pos, a, b):
-    dx = pos[a, 0] - pos[b, 0]
-    dy = pos[a, 1] - pos[b, 1]
-    dz = pos[a, 2] - pos[b, 2]
-    return dx * dx + dy * dy + dz * dz
-
-
 @njit(cache=True)
 def _fill_dp(loop, side_n, pos, nrm, edges, n, max_side2, cos_dihedral, cos_corner, out):
     """Minimum-weight triangulation of one simple loop (v0 -> v1 -> ... boundary
@@ -200,7 +184,7 @@ def _fill_dp(loop, side_n, pos, nrm, edges, n, max_side2, cos_dihedral, cos_corn
                 ok[i, j] = True       # the loop's closing edge
                 continue
             a, b = loop[i], loop[j]
-            if _d2(pos, a, b) > max_side2[a] + max_side2[b]:
+            if dist2(pos, a, b) > max_side2[a] + max_side2[b]:
                 continue
             if _key(a, b, n) in edges:
                 continue
@@ -237,9 +221,9 @@ def _fill_dp(loop, side_n, pos, nrm, edges, n, max_side2, cos_dihedral, cos_corn
                 cr = fx * top[k, j, 0] + fy * top[k, j, 1] + fz * top[k, j, 2]
                 if cl < cos_dihedral or cr < cos_dihedral:
                     continue
-                dak = _d2(pos, a, c)
-                dkb = _d2(pos, c, b)
-                dab = _d2(pos, a, b)
+                dak = dist2(pos, a, c)
+                dkb = dist2(pos, c, b)
+                dab = dist2(pos, a, b)
                 t = dak + dkb + dab + 4.0 * ((1.0 - cl) * dak + (1.0 - cr) * dkb)
                 if span == m - 1:     # the closing edge's mesh face
                     ce = fx * side_n[m - 1, 0] + fy * side_n[m - 1, 1] + fz * side_n[m - 1, 2]

@@ -37,7 +37,7 @@ from numba import njit, prange
 from ..errors import ValidationError
 from ..physics.neighbors import half_list
 from ..system import R11, ParticleSystem
-from .closing import (boundary_half_edges, close_holes, drop_islands, fill_three_cycles,
+from .closing import (boundary_half_edges, close_holes, dist2, drop_islands, fill_three_cycles,
                       select_manifold)
 from .holes import close_loops
 from .types import Mesh
@@ -115,14 +115,6 @@ def spatial_order(positions: np.ndarray, cell: float) -> np.ndarray:
 
 
 @njit(cache=True, inline="always")
-def _dist2(pos, a, b):
-    dx = pos[a, 0] - pos[b, 0]
-    dy = pos[a, 1] - pos[b, 1]
-    dz = pos[a, 2] - pos[b, 2]
-    return dx * dx + dy * dy + dz * dz
-
-
-@njit(cache=True, inline="always")
 def _natural_angle(ra, rb, rc):
     """Angle at corner a of the rest triangle of radii (ra, rb, rc): sides r(a,b) etc."""
     b_ = ra + rc
@@ -138,7 +130,7 @@ def _triangle(i, j, k, pos, nrm, rad, off, adj, side_factor, min_angle, cos_max,
     # heterogeneous side limit: side_factor x mean radius of the end particles
     for (a, b) in ((i, j), (j, k), (k, i)):
         lim = side_factor * 0.5 * (rad[a] + rad[b])
-        if _dist2(pos, a, b) > lim * lim:
+        if dist2(pos, a, b) > lim * lim:
             return 0
     ax = pos[j, 0] - pos[i, 0]
     ay = pos[j, 1] - pos[i, 1]
@@ -256,7 +248,7 @@ def _side_graph(pos, rad, off, adj, side_factor):
         for s in range(off[i], off[i + 1]):
             j = adj[s]
             lim = side_factor * 0.5 * (rad[i] + rad[j])
-            if _dist2(pos, i, j) <= lim * lim:
+            if dist2(pos, i, j) <= lim * lim:
                 keep[s] = True
                 c += 1
         soff[i + 1] = soff[i] + c
