@@ -21,10 +21,18 @@ disc covers the footprints of all its members:
 - laterally: every footprint point within ``cover`` x rad of the disc's centre (the 3-D
   distance, so it stays true if the disc tilts);
 - off the plane: every footprint point within ``flatness`` x r(1,1) of the plane, where
-  r(1,1) is the natural spacing of the input's smallest particle. This bounds the disc's
+  r(1,1) is the natural spacing of the input's smallest particle, and the centre within
+  it of the tangent plane of its nearest footprint point. This bounds the disc's
   sagitta over the surface it replaces, so the size follows the local curvature;
 - sizes stay graded: the conglomerate is at most ``max_ratio`` times the size of every
-  particle that would touch it (centre distance < 1.3 (rad_a + rad_b)).
+  particle that would touch it (centre distance < 1.3 (rad_a + rad_b));
+- a collection needs ``min_members`` (3) particles: two points fix no plane.
+
+After each pass a particle left alone (all its neighbours taken) joins the touching
+conglomerate nearest to it if the grown disc passes the same tests (``absorb``).
+:class:`Rules` holds these switches; ``Rules.thesis()`` is §7.1 as written. The
+README's "Sampling volumes and meshes" gives each default with its reason and the
+figures on real data.
 
 Choices where the thesis is silent (documented, named arguments):
 
