@@ -140,16 +140,22 @@ def test_script_volume_and_mesh_commands(tmp_path):
     assert session.systems[2].n == m.n                       # left as it was
 
 
-def test_scanned_bone_heterogeneous_keeps_the_surface_covered():
-    """Issue 16 on a real scanned mesh (pymeshlab's bone), sampled with hetero=0.25."""
+def test_scanned_bone_heterogeneous_keeps_the_surface_covered(tmp_path):
+    """Issue 16 on a real scanned mesh: pymeshlab's bone, `surfels sample --hetero 0.25`."""
     pytest.importorskip("pymeshlab")
+    from typer.testing import CliRunner
+
     from surfels import datasets
+    from surfels.cli import app
     from surfels.coverage import coverage
     from surfels.hetero import touching_size_ratio
 
-    mesh = surfels.read_mesh(datasets.scanned_mesh("bone"))
-    homo = surfels.sample_mesh(mesh, size=0.008, iterations=20)
-    het = surfels.sample_mesh(mesh, size=0.008, hetero=0.25, iterations=20)
+    path = datasets.scanned_mesh("bone")
+    homo = surfels.sample_mesh(path, size=0.008, iterations=20)
+    res = CliRunner().invoke(app, ["sample", path, str(tmp_path / "bone.ply"), "--size", "0.008",
+                                   "--hetero", "0.25", "-k", "20"])
+    assert res.exit_code == 0, res.output
+    het = surfels.load(tmp_path / "bone.ply")
     c = coverage(homo, het)
     assert c.fraction >= 0.99
     assert c.max_centre_distance <= 0.5
