@@ -13,8 +13,9 @@ The pipeline of §7.0:
    in ``ParticleSystem.scale`` (world = model x scale), so files and meshes made from
    it can be put back into the volume's own units.
 5. K settling iterations with :class:`surfels.Simulation`.
-6. Optionally the heterogeneous pass of §7.1 (:func:`surfels.heterogenize`), then
-   K more settling iterations.
+6. Optionally the heterogeneous pass of §7.1 (:func:`surfels.heterogenize`, coverage its
+   invariant), then K more settling iterations under the coverage constraint
+   (:func:`surfels.hetero.heterogeneous_stage`).
 
 Units: ``size`` is measured in voxels (edges of the smallest voxel), as in the thesis
 (a size-0.5 particle on its 30^3 head is 0.866 voxels apart). World coordinates are the
