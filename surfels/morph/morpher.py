@@ -234,13 +234,14 @@ class Morph:
         self._dst_min_component = int(pieces.min())
         self._dst_max_component = int(pieces.max())
         self._dst_closed = False
+        self._dst_sparse = np.zeros(self._dst.n, dtype=bool)
         if self.params.stray_r > 0:
             # a destination whose particles nearly all sit in a sheet (3+ neighbors): real
             # data has a few loose particles and specks, a corner of an open sheet many
             dpairs = neighbor_pairs(self._dst.positions, self._dst.sizes, cutoff=self.params.stray_r)
             dcount = np.bincount(dpairs.ravel(), minlength=self._dst.n)
-            self._dst_closed = bool(np.mean(dcount < self.params.stray_neighbors)
-                                    <= self.params.stray_dst_loose)
+            self._dst_sparse = dcount < self.params.stray_neighbors
+            self._dst_closed = bool(np.mean(self._dst_sparse) <= self.params.stray_dst_loose)
         self._resid = np.zeros(0)
 
     # ------------------------------------------------------------------ state
@@ -414,6 +415,14 @@ class Morph:
         pairs = neighbor_pairs(s.positions, s.sizes, cutoff=p.stray_r)
         cnt = np.bincount(pairs.ravel(), minlength=s.n)
         dead = cnt < (p.stray_neighbors if self._dst_closed else 1)
+        if self._dst_closed and self._dst_sparse.any():
+            # a particle headed for a sparse destination place (a sheet's corner, a loose
+            # particle of real data) may be that sparse itself
+            ok = self.dst_pair >= 0
+            sparse_set = np.bincount(self.dst_pair[ok], weights=self._dst_sparse[ok],
+                                     minlength=self.n_pairs) > 0
+            has = self.pair_of >= 0
+            dead[has] &= ~sparse_set[self.pair_of[has]] | (cnt[has] == 0)
         young = self.iteration - self._born_at < p.stray_grace
         dead &= ~young | (cnt == 0)
         if paused:
