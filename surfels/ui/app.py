@@ -28,7 +28,7 @@ import numpy as np
 
 from ..errors import SurfelsError
 from ..session import Session
-from ..system import R11, ParticleSystem
+from ..system import ParticleSystem
 from .console import Console
 from .picking import pick_in_systems, ray_plane
 
@@ -308,12 +308,9 @@ class UIApp:
         """Echo and run ``text`` (worker thread, lock held); errors go to the page."""
         self.console.log(f"> {text}")
         self._running_command = True
-        before = len(self.console.lines)
-        t0 = time.perf_counter()
         try:
             self.session.run_string(text, file="<ui>")
             self._last_ok = True
-            self._morph_summary(text, before, time.perf_counter() - t0)
             return True
         except SurfelsError as exc:
             self._last_ok = False
@@ -321,25 +318,6 @@ class UIApp:
             return False
         finally:
             self._running_command = False
-
-    def _morph_summary(self, text: str, log_before: int, seconds: float) -> None:
-        """``MORPH n`` prints where the morph stands when the command itself printed no
-        ``morph:`` line (MORPH "base" n prints its own)."""
-        words = text.split()
-        if len(words) != 2 or words[0].upper() != "MORPH" or not words[1].isdigit():
-            return
-        if any(line.startswith("morph:") for line in list(self.console.lines)[log_before:]):
-            return
-        run = getattr(self.session, "morph_run", None)
-        if not run:
-            return
-        m = run[0]
-        r = m.record
-        residual = r.residual_mean[-1] / R11 if r.residual_mean else float("nan")
-        done = m.converged
-        state = "converged" if (done() if callable(done) else done) else "not converged"
-        self.session.echo(f"morph: {words[1]} iterations in {seconds:.1f} s ({m.iteration} in all), "
-                          f"{state}: {m.system.n} particles, residual {residual:.3f} r(1,1)")
 
     def _run_interrupts(self, live: str | None = None) -> None:
         """Run what ``interject`` queued (worker thread, lock held)."""

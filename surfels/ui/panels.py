@@ -10,7 +10,6 @@ replay it. Values the server pushes back into inputs (``Panels.sync``) arrive wi
 from __future__ import annotations
 
 import inspect
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 from ..params import Params
@@ -262,8 +261,7 @@ class Panels:
                 except ValueError as exc:
                     app._error(str(exc))
                     return
-                self._make_folder(base)
-                app.submit(f"MORPH {q} {int(self.every.value)}")
+                app.submit(f"MORPH {q} {int(self.every.value)}")   # it creates the folder
             else:
                 app.submit(f"MORPH {int(self.morph_iters.value)}")
 

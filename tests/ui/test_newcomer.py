@@ -13,7 +13,6 @@ import re
 import time
 
 import numpy as np
-import pytest
 
 import surfels
 
