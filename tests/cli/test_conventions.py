@@ -98,6 +98,7 @@ def files(tmp_path):
     (tmp_path / "huge.ply").write_text(
         "ply\nformat ascii 1.0\nelement vertex 3\nproperty float x\nproperty float y\n"
         "property float z\nend_header\n3e38 0 0\n0 1 0\n1 0 0\n")  # 'negative dimensions'
+    os.symlink("/dev/zero", tmp_path / "zero.ply")
     x = np.linspace(0, 8, n)
     surfels.save(surfels.ParticleSystem(np.stack([x, 0 * x, 0 * x], 1), np.tile([0, 0, 1.0], (n, 1))),
                  tmp_path / "line.ply")
@@ -115,6 +116,7 @@ def files(tmp_path):
     (["mesh", "same.ply", "m.obj"], "no triangle"),
     (["mesh", "huge.ply", "m.obj"], "coordinate limit"),
     (["sample", "missing.nii", "m.ply"], "no such file"),
+    (["sample", "zero.ply", "m.ply"], "character device"),  # grew to 3-5 GB
     (["mesh", "line.ply", "m.obj"], "no triangle"),
     (["morph", "sphere:radius=1e308", "sphere:radius=3", "--out", "o"], "out of range"),
     (["render", "s.ply", "--out", "r.jpg"], ".png, .gif or .mp4"),
@@ -122,7 +124,7 @@ def files(tmp_path):
 def test_failures_are_one_line_and_exit_1(args, needle, files, monkeypatch):
     monkeypatch.chdir(files)
     one_line_failure(runner.invoke(app, args), EXIT_FAILURE, needle)
-    assert not (files / "m.obj").exists() and not (files / "r.png").exists()
+    assert not any((files / f).exists() for f in ("m.obj", "r.png", "m.ply"))
 
 
 def test_info_refuses_a_fifo_before_reading(tmp_path, monkeypatch):
