@@ -7,8 +7,8 @@ comes out; a failure leaves every existing file as it was and no temporary file 
 A script that fails a command leaves the session as it was, and the line cache parses
 every generated script as lark does.
 
-The default (CI) mode runs about 300 cases. The long mode runs the same checks on
-``LONG_EXAMPLES`` cases (>= 10^4) and is opt-in::
+The default (CI) mode runs 310 cases. The long mode runs the same checks on
+``LONG_EXAMPLES`` cases (11,500) and is opt-in::
 
     SURFELS_FUZZ_LONG=1 python -m pytest -m fuzz_long tests/test_fuzz.py --hypothesis-show-statistics
 """
@@ -31,7 +31,7 @@ from surfels.errors import ScriptError, SurfelsError
 
 LONG = os.environ.get("SURFELS_FUZZ_LONG") == "1"
 CI_EXAMPLES = {"scripts": 80, "ply": 100, "volumes": 30, "params": 60, "cli": 40}
-LONG_EXAMPLES = {"scripts": 4000, "ply": 3000, "volumes": 1000, "params": 1500, "cli": 1000}
+LONG_EXAMPLES = {"scripts": 2500, "ply": 5000, "volumes": 1000, "params": 2000, "cli": 1000}
 DEADLINE = datetime.timedelta(seconds=30)  # one case running longer is a hang
 
 
@@ -47,6 +47,7 @@ def _fuzz(name: str, strategy, check):
         check(case)
 
     @pytest.mark.fuzz_long
+    @pytest.mark.timeout(6 * 3600)  # the whole run; each case is bounded by DEADLINE
     @pytest.mark.skipif(not LONG, reason="the long fuzz run: SURFELS_FUZZ_LONG=1 -m fuzz_long")
     @settings(max_examples=LONG_EXAMPLES[name], **common)
     @given(strategy)
@@ -72,12 +73,19 @@ def _digest(folder: Path) -> dict:
             if p.is_file() and not p.is_symlink() and p.stat().st_size < 10_000_000}
 
 
+_FILES: dict[str, bytes] = {}
+
+
 def _workdir() -> Path:
     import tempfile
 
     d = Path(tempfile.mkdtemp(prefix="surfels-fuzz-"))
-    surfels.save(surfels.sphere(2.5), d / "a.ply")
-    surfels.save(surfels.plane(4, 4), d / "keep.ply")
+    if not _FILES:  # made once: a sphere takes a second to relax
+        surfels.save(surfels.sphere(2.5), d / "a.ply")
+        surfels.save(surfels.plane(4, 4), d / "keep.ply")
+        _FILES.update({n: (d / n).read_bytes() for n in ("a.ply", "keep.ply")})
+    for name, data in _FILES.items():
+        (d / name).write_bytes(data)
     (d / "inc.surf").write_text("DEFAULT s=1\nFOCUS 2\nMAKE_SPHERE s=1 RADIUS_EQUAL 2\n")
     (d / "bad.surf").write_text("DEFAULT s=1\nLOAD \"nope.ply\"\n")
     (d / "self.surf").write_text("SCRIPT \"self.surf\"\n")
@@ -140,11 +148,26 @@ LINE = st.one_of(
 )
 
 
-def check_script(lines: list[str]) -> None:
+def _in_workdir(check):
+    """Run check(case, folder) in a fresh work folder, removed afterwards."""
+    import functools
+    import shutil
+
+    @functools.wraps(check)
+    def run(case):
+        d = _workdir()
+        try:
+            check(case, d)
+        finally:
+            shutil.rmtree(d, ignore_errors=True)
+    return run
+
+
+@_in_workdir
+def check_script(lines: list[str], d: Path) -> None:
     from surfels.script.parser import _Builder, _lark, parse
     from surfels.session import Session
 
-    d = _workdir()
     before = _digest(d)
     text = "\n".join(lines)
     try:
@@ -350,13 +373,13 @@ OPTIONS = st.lists(st.tuples(st.sampled_from(["--size", "-s", "--color", "--view
                              opt_value), max_size=3)
 
 
-def check_cli(case) -> None:
+@_in_workdir
+def check_cli(case, d: Path) -> None:
     from typer.testing import CliRunner
 
     from surfels.cli import app
 
     (head, args), options = case
-    d = _workdir()
     before = _digest(d)
     argv = head + [a.strip("'") for a in args] + [x for pair in options for x in pair]
     if head[0] == "morph" and "--out" not in argv and "-o" not in argv:
