@@ -558,8 +558,9 @@ def _box(pos):
 
 
 def _validate(positions, sizes):
-    """(positions (N,3), sizes (N,), lo, hi): contiguous float64 copies where needed and
-    the bounding box corners (zeros for no particles); bad input raises ValidationError."""
+    """(positions (N,3), sizes (N,), lo, hi, size ratio): contiguous float64 copies where
+    needed, the bounding box corners (zeros for no particles) and the largest size over the
+    smallest; bad input raises ValidationError."""
     pos = np.ascontiguousarray(positions, dtype=np.float64)
     if pos.ndim != 2 or pos.shape[1] != 3:
         raise ValidationError(f"positions must have shape (N, 3), got {pos.shape}")
@@ -571,14 +572,15 @@ def _validate(positions, sizes):
     lo, hi = _box(pos) if pos.shape[0] else (np.zeros(3), np.zeros(3))
     if not (np.all(np.isfinite(lo)) and np.all(np.isfinite(sz))):
         raise ValidationError("positions and sizes must be finite")
-    if np.any(sz <= 0):
+    smin, smax = (float(sz.min()), float(sz.max())) if sz.size else (1.0, 1.0)
+    if smin <= 0:
         raise ValidationError("sizes must be > 0")
-    if sz.size and sz.max() > MAX_SIZE_RATIO * sz.min():
+    if smax > MAX_SIZE_RATIO * smin:
         a, b = int(np.argmin(sz)), int(np.argmax(sz))
         raise ValidationError(f"particle sizes span {sz[a]:.3g} (particle {a}) to {sz[b]:.3g} "
                               f"(particle {b}), a ratio of {sz[b] / sz[a]:.3g}; at most "
                               f"{MAX_SIZE_RATIO:g} is supported")
-    return pos, sz, lo, hi
+    return pos, sz, lo, hi, smax / smin
 
 
 def _check_extent(pos, lo, hi, h):
@@ -615,7 +617,7 @@ def sorted_half_list(positions, sizes, cutoff: float, skin: float = 0.0,
             the grid, a pile of more than ``CELL_LIMIT`` particles in one cell, or more
             pairs than the pair limit (see the module docstring).
     """
-    pos, sz, lo, hi = _validate(positions, sizes)
+    pos, sz, lo, hi, ratio = _validate(positions, sizes)
     n = pos.shape[0]
     if n >= 2 ** 31:
         raise ValidationError(f"{n} particles: neighbor lists hold int32 indices (< 2^31 particles)")
@@ -627,7 +629,7 @@ def sorted_half_list(positions, sizes, cutoff: float, skin: float = 0.0,
     h = 2.0 * reach.min() / _SUBDIV
     _check_extent(pos, lo, hi, h)
     limit = max(PAIRS_PER_PARTICLE * n, MIN_PAIR_LIMIT)
-    if sz.max() > _CLASS_RATIO * sz.min():
+    if ratio > _CLASS_RATIO:
         return _classed_csr(pos, sz, reach, limit)
     cells = np.floor((hi - lo) / h) + 1.0  # float: a far outlier must not overflow
     if not force_hash and float(np.prod(cells)) <= max(8.0 * _SUBDIV ** 3 * n, 65536.0):
@@ -638,7 +640,8 @@ def sorted_half_list(positions, sizes, cutoff: float, skin: float = 0.0,
             pos, reach, h, lo, int(dims[0]), int(dims[1]), int(dims[2]), scratch, 8 * limit)
         if status:
             _crowded(pos, int(status), 8 * limit, h)
-        _check_pairs(offsets[-1], np.diff(offsets), perm, limit)
+        if offsets[-1] > limit:
+            _check_pairs(offsets[-1], np.diff(offsets), perm, limit)
         return perm, offsets, nbr
     return _sorted_csr(pos, reach, limit)
 
