@@ -437,6 +437,7 @@ class Session:
         """MAKE_SPHERE: add a sphere of ``radius`` covered by ``size`` particles."""
         from .shapes import rest_spacing, sphere
 
+        _check_shape_numbers("MAKE_SPHERE", size, radius=radius)
         if np.isfinite(radius) and np.isfinite(size) and size > 0:
             a = rest_spacing(size, self._params)
             self._check_count(4 * np.pi * radius ** 2 / (np.sqrt(3) / 2 * a * a), "MAKE_SPHERE")
@@ -447,6 +448,7 @@ class Session:
         """MAKE_TORUS: add a torus about the z axis (tube ``minor`` around circle ``major``)."""
         from .shapes import rest_spacing, torus
 
+        _check_shape_numbers("MAKE_TORUS", size, major=major, minor=minor)
         if all(np.isfinite(v) for v in (major, minor, size)) and size > 0:
             a = rest_spacing(size, self._params)
             rings = max(3.0, 2 * np.pi * abs(minor) / (np.sqrt(3) / 2 * a))
@@ -821,6 +823,20 @@ class Session:
             if self.quit_requested:
                 break
             self.execute(cmd)
+
+
+def _check_shape_numbers(what: str, size: float, **lengths: float) -> None:
+    """A MAKE_* command's size within ``SIZE_RANGE`` and its lengths within the coordinate
+    limit, before any count is estimated from them (1e-320 would divide by zero)."""
+    from .system import COORDINATE_LIMIT, SIZE_RANGE
+
+    lo, hi = SIZE_RANGE
+    if not (np.isfinite(size) and lo <= size <= hi):
+        raise ValidationError(f"particle size {size:g} is out of range [{lo:g}, {hi:g}]")
+    for name, v in lengths.items():
+        if not (np.isfinite(v) and abs(v) <= COORDINATE_LIMIT):
+            raise ValidationError(f"{what.lower().split('_')[1]} {name} {v:g} is beyond the "
+                                  f"coordinate limit of +-{COORDINATE_LIMIT:g}")
 
 
 class ScriptNotBuiltError(ScriptError, NotBuiltError):

@@ -335,8 +335,13 @@ class ParticleSystem:
 def rotation_matrix(axis, angle_deg: float) -> np.ndarray:
     """3x3 right-handed rotation by ``angle_deg`` degrees about ``axis`` (Rodrigues)."""
     axis = np.asarray(axis, dtype=np.float64).reshape(3)
+    big = float(np.max(np.abs(axis)))
+    if not (np.isfinite(big) and big > 0):
+        raise ValidationError(f"rotation axis must be a non-zero finite vector, got {axis.tolist()}")
+    if big > 1e150:  # |axis| would overflow: only the direction matters
+        axis = axis / big
     norm = np.linalg.norm(axis)
-    if not np.isfinite(norm) or norm < 1e-12:
+    if norm < 1e-12:
         raise ValidationError(f"rotation axis must be a non-zero finite vector, got {axis.tolist()}")
     if not np.isfinite(angle_deg):
         raise ValidationError("rotation angle must be finite")

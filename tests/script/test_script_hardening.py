@@ -196,3 +196,20 @@ def test_sizes_at_the_ratio_limit_animate_in_bounded_time():
     s = Session(stdout=io.StringIO())
     s.run_string("DEFAULT s=1\nPARTICLE 0 0 0 s=1e-4\nANIMATE 1\nPARTICLE NUMBER")
     assert s.particle_count() == 101 and np.isfinite(s.system.positions).all()
+
+
+def test_make_and_rotate_with_extreme_numbers_warn_nothing():
+    import warnings
+
+    s = Session()
+    s.run_string("DEFAULT s=1")
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # 1e-320 divided by zero, 1e308 overflowed in a norm
+        with pytest.raises(ScriptError, match=r"size 9.99989e-321 is out of range"):
+            s.run_string("MAKE_SPHERE s=1e-320 RADIUS_EQUAL 4")
+        with pytest.raises(ScriptError, match="torus major 1e\\+300 is beyond the coordinate"):
+            s.run_string("MAKE_TORUS 1e300 1 SIZE = 1")
+        before = s.system.positions.copy()
+        s.run_string("ROTATE AXIS 1e308 1e308 0 ANGLE 90")
+        s.run_string("ROTATE AXIS 1 1 0 ANGLE -90")
+    assert np.allclose(s.system.positions, before, atol=1e-9)
