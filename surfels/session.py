@@ -431,6 +431,7 @@ class Session:
         """
         from .shapes import plane
 
+        _check_shape_numbers("DEFAULT", size)
         return self.add_particles(plane(10, 10, size, params=self._params))
 
     def make_sphere(self, radius: float, size: float = 1.0, center=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -520,9 +521,10 @@ class Session:
         if self.focus not in self.systems:
             raise ValidationError(f"system {self.focus} does not exist yet: nothing to save "
                                   "(make particles first, e.g. DEFAULT s=1)")
-        if self.systems[self.focus].n == 0 and path.suffix.lower() != ".ply":
-            raise ValidationError(f"system {self.focus} has no particles: nothing to write as "
-                                  f"{path.suffix} ({path.name} was not written)")
+        n = self.systems[self.focus].n
+        if n < 3 and path.suffix.lower() != ".ply":  # the other formats are meshes
+            raise ValidationError(f"system {self.focus} has {n} particle(s): a mesh needs at "
+                                  f"least 3 ({path.name} was not written)")
         fn(self.systems[self.focus], path)
         return path
 
@@ -583,6 +585,9 @@ class Session:
         p = np.asarray(point, dtype=np.float64).reshape(-1)
         if p.shape != (3,) or not np.all(np.isfinite(p)):
             raise ValidationError(f"HIGHLIGHT point must be three finite numbers, got {point!r}")
+        from .system import check_coordinates
+
+        check_coordinates("HIGHLIGHT point", p.reshape(1, 3))
         if not np.isfinite(radius) or radius < 0:
             raise ValidationError(f"HIGHLIGHT size must be finite and >= 0, got {radius}")
         s = self.systems.get(self.focus)

@@ -96,6 +96,9 @@ def normalize_rows(v: np.ndarray, name: str = "normals", tol: float = 0.0) -> np
     Rows whose length is already within ``tol`` of 1 are returned unchanged (so float32
     data read from a file keeps its exact values and saves back bit for bit).
     """
+    big = np.max(np.abs(v), axis=1) if v.size else np.zeros(0)
+    if np.any(big > 1e150):  # |v| would overflow: scale those rows (only directions matter)
+        v = np.where((big > 1e150)[:, None], v / np.where(big > 1e150, big, 1.0)[:, None], v)
     norm = np.linalg.norm(v, axis=1)
     if np.any(norm < 1e-12):
         bad = int(np.argmax(norm < 1e-12))

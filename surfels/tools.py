@@ -85,7 +85,8 @@ def _segment_in_box(start: np.ndarray, delta: np.ndarray, lo: np.ndarray, hi: np
             if not lo[a] <= start[a] <= hi[a]:
                 return None
             continue
-        ta, tb = (lo[a] - start[a]) / delta[a], (hi[a] - start[a]) / delta[a]
+        with np.errstate(over="ignore", divide="ignore"):  # a tiny step: t = +-inf is right
+            ta, tb = (lo[a] - start[a]) / delta[a], (hi[a] - start[a]) / delta[a]
         t0, t1 = max(t0, min(ta, tb)), min(t1, max(ta, tb))
         if t0 > t1:
             return None

@@ -110,41 +110,69 @@ def _finite(system) -> None:
 EXTREME = ["0", "-0", "1", "-1", "2", "3.5", "-7", "0.5", "1e308", "-1e308", "1e-320", "1e13",
            "1e-12", "5e-5", "1e4", "99999999999999999999", "1e999", "nan", "+2", ".25"]
 SMALL = ["0", "1", "2", "3", "-1", "0.5", "2.5", "4", "-2.5", "1.5"]
-num = st.one_of(st.sampled_from(SMALL), st.sampled_from(EXTREME),
-                st.floats(-60, 60, allow_nan=False).map(lambda x: f"{x:.4g}"))
-count = st.sampled_from(["0", "1", "2", "3", "5", "10", "-1", "2.5", "1" * 20])
-vec = st.tuples(num, num, num).map(" ".join)
-size = st.tuples(st.sampled_from(["s=", "SIZE = ", "s = "]), num).map("".join)
-fname = st.sampled_from(['"a.ply"', '"out.ply"', '"keep.ply"', '"inc.surf"', '"bad.surf"',
-                         '"self.surf"', '"nope.ply"', '"dir.ply"', '"zero.ply"', '"x.obj"',
-                         '"sub/x.ply"', '""'])
-field = st.sampled_from(["dt", "c_lj", "c_p", "c_n", "c_c", "sigma", "damping", "cutoff",
-                         "skin", "lj_n", "lj_m", "lj_depth", "force_cap", "heat_radius", "bogus"])
-LINE = st.one_of(
-    st.builds("DEFAULT {}".format, size),
-    st.builds("MAKE_SPHERE {} {} RADIUS_EQUAL {}".format, vec, size, num),
-    st.builds("MAKE_TORUS {} {} {}".format, num, num, size),
-    st.builds("PARTICLE {} {}".format, vec, size),
-    st.builds("PARTICLE {} {} {}".format, vec, vec, size),
-    st.builds("ANIMATE {}".format, count),
-    st.builds("PHYSICS {} = {}".format, field, num),
-    st.builds("HIGHLIGHT {} SIZE = {}".format, vec, num),
-    st.builds("FOCUS {}".format, count),
-    st.builds("ROTATE AXIS {} ANGLE {}".format, vec, num),
-    st.builds("SAVE {}".format, fname), st.builds("LOAD {}".format, fname),
-    st.builds("SCRIPT {}".format, fname),
-    st.builds("PUSH_SPHERE {} RADIUS {} TO {} STEPS {}".format, vec, num, vec, count),
-    st.builds("GROW_SPHERE {} RADIUS {} TO {} STEPS {} s={}".format, vec, num, vec, count, num),
-    st.builds("SELECT_SPHERE {} RADIUS {}".format, vec, num),
-    st.builds("CUT {} TO {}".format, vec, vec),
-    st.builds("DRAG {} STEPS {}".format, vec, count),
-    st.builds("HEAT SPREAD {}".format, num),
-    st.builds("GROW_PARTICLES {}".format, count), st.builds("STRETCH_PARTICLES {}".format, count),
-    st.sampled_from(["HIGHLIGHT ALL", "HIGHLIGHT NONE", "PARTICLE NUMBER", "PARTICLE DELETE",
-                     "HEAT", "COOL ALL", "SELECT ALL", "UNORIENT", "ORIENT", "RELEASE",
-                     "INTERPOLATION GROW MOPS_ON", "INTERPOLATION STRETCH MOPS_ON",
-                     "DYNAMICS MOPS_OFF", "DYNAMICS MOPS_ON", "CAMERA RESET", "QUIT", "# c", ""]),
-    st.text(max_size=30),  # garbage
+UNPARSED = {"1e999", "nan", "99999999999999999999"}  # refused by the parser: whole script out
+
+
+def _lines(extreme: bool):
+    """A strategy for one script line; ``extreme`` draws from every number (some of which
+    the parser refuses, and with them the whole script) and adds garbage lines."""
+    pool = EXTREME if extreme else [x for x in EXTREME if x not in UNPARSED]
+    num = st.one_of(st.sampled_from(SMALL), st.sampled_from(pool),
+                    st.floats(-60, 60, allow_nan=False).map(lambda x: f"{x:.4g}"))
+    # numbers the parser takes where it checks them (sizes, radii > 0, counts >= 0) unless
+    # extreme: a refused line stops the whole script before it runs
+    positive = num if extreme else st.one_of(
+        st.sampled_from([x for x in pool + SMALL if float(x) > 0]),
+        st.floats(0.01, 60).map(lambda x: f"{x:.4g}")).filter(lambda x: float(x) > 0)
+    count = st.sampled_from(["0", "1", "2", "3", "5", "10"]
+                            + (["-1", "2.5", "1" * 20] if extreme else []))
+    vec = st.tuples(num, num, num).map(" ".join)
+    size = st.tuples(st.sampled_from(["s=", "SIZE = ", "s = "]), positive).map("".join)
+    fname = st.sampled_from(['"a.ply"', '"out.ply"', '"keep.ply"', '"inc.surf"', '"bad.surf"',
+                             '"self.surf"', '"nope.ply"', '"dir.ply"', '"zero.ply"', '"x.obj"',
+                             '"sub/x.ply"'] + (['""'] if extreme else []))
+    field = st.sampled_from(["dt", "c_lj", "c_p", "c_n", "c_c", "sigma", "damping", "cutoff",
+                             "skin", "lj_n", "lj_m", "lj_depth", "force_cap", "heat_radius"]
+                            + (["bogus"] if extreme else []))
+    lines = [
+        st.builds("DEFAULT {}".format, size),
+        st.builds("MAKE_SPHERE {} {} RADIUS_EQUAL {}".format, vec, size, positive),
+        st.builds("MAKE_TORUS {} {} {}".format, positive, positive, size),
+        st.builds("PARTICLE {} {}".format, vec, size),
+        st.builds("PARTICLE {} {} {}".format, vec, vec, size),
+        st.builds("ANIMATE {}".format, count),
+        st.builds("PHYSICS {} = {}".format, field, num),
+        st.builds("HIGHLIGHT {} SIZE = {}".format, vec, positive),
+        st.builds("FOCUS {}".format, count.filter(lambda x: x != "0")),
+        st.builds("ROTATE AXIS {} ANGLE {}".format, vec, num),
+        st.builds("SAVE {}".format, fname), st.builds("LOAD {}".format, fname),
+        st.builds("SCRIPT {}".format, fname),
+        st.builds("PUSH_SPHERE {} RADIUS {} TO {} STEPS {}".format, vec, num, vec, count),
+        st.builds("GROW_SPHERE {} RADIUS {} TO {} STEPS {} s={}".format, vec, num, vec, count,
+                  num),
+        st.builds("SELECT_SPHERE {} RADIUS {}".format, vec, num),
+        st.builds("CUT {} TO {}".format, vec, vec),
+        st.builds("DRAG {} STEPS {}".format, vec, count),
+        st.builds("HEAT SPREAD {}".format, num),
+        st.builds("GROW_PARTICLES {}".format, count),
+        st.builds("STRETCH_PARTICLES {}".format, count),
+        st.sampled_from(["HIGHLIGHT ALL", "HIGHLIGHT NONE", "PARTICLE NUMBER", "PARTICLE DELETE",
+                         "HEAT", "COOL ALL", "SELECT ALL", "UNORIENT", "ORIENT", "RELEASE",
+                         "INTERPOLATION GROW MOPS_ON", "INTERPOLATION STRETCH MOPS_ON",
+                         "DYNAMICS MOPS_OFF", "DYNAMICS MOPS_ON", "CAMERA RESET", "QUIT", "# c",
+                         ""]),
+    ]
+    if extreme:
+        lines.append(st.text(max_size=30))  # garbage
+    return st.one_of(*lines)
+
+
+START = st.sampled_from(["DEFAULT s=1", "MAKE_SPHERE s=1 RADIUS_EQUAL 3", "LOAD \"a.ply\"",
+                         "MAKE_TORUS 4 1.5 SIZE = 1", "PARTICLE 0 0 0 s=1"])
+SCRIPTS = st.one_of(
+    st.tuples(START, st.lists(_lines(False), min_size=1, max_size=8)).map(lambda t: [t[0], *t[1]]),
+    st.lists(_lines(False), min_size=1, max_size=8),
+    st.lists(_lines(True), min_size=1, max_size=8),
 )
 
 
@@ -210,7 +238,7 @@ def check_script(lines: list[str], d: Path) -> None:
             _finite(surfels.load(p))  # every file written is complete and finite
 
 
-_fuzz("scripts", st.lists(LINE, min_size=1, max_size=8), check_script)
+_fuzz("scripts", SCRIPTS, check_script)
 
 
 # -------------------------------------------------------------- PLY files
