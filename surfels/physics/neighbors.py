@@ -586,12 +586,12 @@ def _validate(positions, sizes):
 def _check_extent(pos, lo, hi, h):
     """Refuse coordinates whose cell index floor(x / h) could overflow an int64."""
     far = max(float(np.max(np.abs(lo))), float(np.max(np.abs(hi))))
-    if far > _MAX_CELLS * h:
+    if far > _MAX_CELLS * float(h):  # Python floats: a huge h gives inf, not a warning
         i = int(np.argmax(np.max(np.abs(pos), axis=1)))
         p = pos[i]
         raise ValidationError(f"particle {i} at ({p[0]:.6g}, {p[1]:.6g}, {p[2]:.6g}) is too far "
                               f"from the origin for particles this small: coordinates must stay "
-                              f"within {_MAX_CELLS * h:.3g} (2^50 neighbor cells)")
+                              f"within {_MAX_CELLS * float(h):.3g} (2^50 neighbor cells)")
 
 
 def sorted_half_list(positions, sizes, cutoff: float, skin: float = 0.0,
