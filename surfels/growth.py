@@ -182,6 +182,42 @@ def stretch_candidates(system: ParticleSystem, lower: float = STRETCH_LOWER,
     return pairs
 
 
+def stretch_sites(system: ParticleSystem, lower: float = STRETCH_LOWER,
+                  upper: float = STRETCH_UPPER, max_angle: float = STRETCH_MAX_ANGLE,
+                  clearance: float = STRETCH_CLEARANCE, exclude: PairFilter | None = None,
+                  max_tilt: float | None = STRETCH_MAX_TILT,
+                  max_crowd: int | None = STRETCH_MAX_CROWD,
+                  priority: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None):
+    """The openings one stretching pass (§5.6.2) fills, without adding anything.
+
+    Args: as :func:`stretch`, and
+        priority: callable(pairs (M, 2), gap (M,)) -> (M,) order in which candidates
+            claim their slot (default: widest openings first); gap is the pair's
+            distance over r(s_a, s_b).
+
+    Returns:
+        (pairs (K, 2), midpoints (K, 3), mean unit normals (K, 3), mean sizes (K,),
+        gaps (K,)) of the accepted openings, in candidate order.
+    """
+    _check_stretch(lower, upper, max_angle, clearance)
+    if max_tilt is not None and not (math.isfinite(max_tilt) and 0 < max_tilt <= 90):
+        raise ValidationError(f"stretch: max_tilt is in degrees (0..90], got {max_tilt!r}")
+    pairs = stretch_candidates(system, lower, upper, max_angle, exclude, max_tilt)
+    a, b = pairs[:, 0], pairs[:, 1]
+    pos, nrm = system.positions, system.normals
+    mid = 0.5 * (pos[a] + pos[b])
+    nmean = nrm[a] + nrm[b]
+    if pairs.shape[0]:
+        nmean /= np.linalg.norm(nmean, axis=1)[:, None]
+    sz = 0.5 * (system.sizes[a] + system.sizes[b])
+    gap = np.linalg.norm(pos[b] - pos[a], axis=1) / natural_spacing(system.sizes[a], system.sizes[b])
+    order = np.argsort(-gap, kind="stable") if priority is None else priority(pairs, gap)
+    ok = free_slots(system, mid, sz, clearance, order)
+    if max_crowd is not None and ok.any():
+        ok &= crowding(system, mid, sz, STRETCH_CROWD_REACH) <= max_crowd
+    return pairs[ok], mid[ok], nmean[ok], sz[ok], gap[ok]
+
+
 def stretch(system: ParticleSystem, lower: float = STRETCH_LOWER, upper: float = STRETCH_UPPER,
             max_angle: float = STRETCH_MAX_ANGLE, clearance: float = STRETCH_CLEARANCE,
             exclude: PairFilter | None = None, max_tilt: float | None = STRETCH_MAX_TILT,
@@ -206,28 +242,14 @@ def stretch(system: ParticleSystem, lower: float = STRETCH_LOWER, upper: float =
     Returns:
         (K,) indices of the created particles.
     """
-    _check_stretch(lower, upper, max_angle, clearance)
-    if max_tilt is not None and not (math.isfinite(max_tilt) and 0 < max_tilt <= 90):
-        raise ValidationError(f"stretch: max_tilt is in degrees (0..90], got {max_tilt!r}")
-    pairs = stretch_candidates(system, lower, upper, max_angle, exclude, max_tilt)
+    pairs, mid, nmean, sz, _ = stretch_sites(system, lower, upper, max_angle, clearance,
+                                             exclude, max_tilt, max_crowd)
     if pairs.shape[0] == 0:
         return np.zeros(0, dtype=np.int64)
     a, b = pairs[:, 0], pairs[:, 1]
-    pos, nrm, vel = system.positions, system.normals, system.velocities
-    mid = 0.5 * (pos[a] + pos[b])
-    nmean = nrm[a] + nrm[b]
-    nmean /= np.linalg.norm(nmean, axis=1)[:, None]
-    sz = 0.5 * (system.sizes[a] + system.sizes[b])
-    gap = np.linalg.norm(pos[b] - pos[a], axis=1) / natural_spacing(system.sizes[a], system.sizes[b])
-    order = np.argsort(-gap, kind="stable")  # widest openings first
-    ok = free_slots(system, mid, sz, clearance, order)
-    if max_crowd is not None and ok.any():
-        ok &= crowding(system, mid, sz, STRETCH_CROWD_REACH) <= max_crowd
-    if not ok.any():
-        return np.zeros(0, dtype=np.int64)
-    new_vel = 0.5 * (vel[a[ok]] + vel[b[ok]])
-    oriented = system.oriented[a[ok]] & system.oriented[b[ok]]
-    idx = system.add(mid[ok], nmean[ok], sz[ok], active=True, oriented=oriented)
+    new_vel = 0.5 * (system.velocities[a] + system.velocities[b])
+    oriented = system.oriented[a] & system.oriented[b]
+    idx = system.add(mid, nmean, sz, active=True, oriented=oriented)
     system.velocities[idx] = new_vel
     return idx
 

@@ -192,7 +192,8 @@ class Morph:
         sys_.active[:] = True
         self.system = sys_
         # ---- correspondence (§4.2.1-4.2.3)
-        if p.correspondence == "nearest" and seeds is None:
+        self._nearest = p.correspondence == "nearest" and seeds is None
+        if self._nearest:
             self.correspondence: Correspondence = nearest_correspond(sys_, self.destination)
         else:
             auto = seeds is None
@@ -203,7 +204,7 @@ class Morph:
             unmatched = float(np.mean(self.correspondence.dst_pair < 0))
             if auto and p.correspondence == "auto" and unmatched > p.auto_unmatched:
                 self.correspondence = nearest_correspond(sys_, self.destination)
-        self._nearest = not self.correspondence.seeds
+                self._nearest = True
         c = self.correspondence
         self.pair_of = c.src_pair.copy()
         self.orphan = c.orphan.copy()
@@ -301,73 +302,46 @@ class Morph:
         self._resid = np.concatenate([self._resid, np.full(len(pos), np.inf)])
         return len(pos)
 
-    def _add_to_sets(self, pos, nrm, sz, pair) -> int:
-        """Append source particles to existing pairs ``pair`` (B,) (not orphans)."""
-        if len(pos) == 0:
-            return 0
-        self.system.add(pos, nrm, sz)
-        self.pair_of = np.concatenate([self.pair_of, np.asarray(pair, dtype=self.pair_of.dtype)])
-        self.orphan = np.concatenate([self.orphan, np.zeros(len(pos), bool)])
-        self._born_at = np.concatenate([self._born_at, np.full(len(pos), self.iteration)])
-        if self._last_pos is not None:
-            self._last_pos = np.concatenate([self._last_pos, pos])
-        return len(pos)
-
     def _stretch_births(self) -> int:
         """Keep a spreading source sheet dense (MorphParams.stretch_lower); returns births."""
-        from ..growth import crowding, free_slots, stretch_candidates
+        from ..growth import stretch_sites
 
         p = self.params
         s = self.system
         if p.stretch_lower <= 0 or s.n < 2:
             return 0
-        pairs = stretch_candidates(s, lower=p.stretch_lower, upper=p.stretch_upper,
-                                   max_angle=60.0, max_tilt=30.0)
-        if pairs.shape[0] == 0:
-            return 0
         cnt_s = np.bincount(self.pair_of[self.pair_of >= 0], minlength=self.n_pairs)
         deficit = self.dst_count - cnt_s
-        a, b = pairs[:, 0], pairs[:, 1]
-        pa, pb = self.pair_of[a], self.pair_of[b]
-        da = np.where(pa >= 0, deficit[np.maximum(pa, 0)], -np.inf)
-        db = np.where(pb >= 0, deficit[np.maximum(pb, 0)], -np.inf)
-        target = np.where(da >= db, pa, pb)
-        room = np.maximum(da, db)
-        keep = room >= 1
-        if not keep.any():
+
+        def lack(pairs):
+            """(M,) the larger deficit of the two ends' sets, and that set."""
+            pa, pb = self.pair_of[pairs[:, 0]], self.pair_of[pairs[:, 1]]
+            da = np.where(pa >= 0, deficit[np.maximum(pa, 0)], -np.inf)
+            db = np.where(pb >= 0, deficit[np.maximum(pb, 0)], -np.inf)
+            return np.maximum(da, db), np.where(da >= db, pa, pb)
+
+        def rank(pairs, gap):   # the sets that lack most, widest openings first
+            return np.lexsort((-gap, -lack(pairs)[0]))
+
+        pairs, mid, nm, sz, gap = stretch_sites(
+            s, p.stretch_lower, p.stretch_upper, max_angle=60.0,
+            clearance=p.stretch_clearance_r, exclude=lambda pr: lack(pr)[0] < 1, priority=rank)
+        if pairs.shape[0] == 0:
             return 0
-        a, b, target, room = a[keep], b[keep], target[keep], room[keep]
-        pos, nrm = s.positions, s.normals
-        mid = 0.5 * (pos[a] + pos[b])
-        nm = nrm[a] + nrm[b]
-        nm /= np.linalg.norm(nm, axis=1)[:, None]
-        sz = 0.5 * (s.sizes[a] + s.sizes[b])
-        gap = np.linalg.norm(pos[b] - pos[a], axis=1) / (R11 * sz)
-        order = np.lexsort((-gap, -room))     # the sets that lack most, widest openings first
-        ok = free_slots(s, mid, sz, p.stretch_clearance_r, order)
-        if ok.any():
-            ok &= crowding(s, mid, sz, 1.5) <= 8
-        idx = np.flatnonzero(ok)
-        if idx.size == 0:
-            return 0
-        # no set takes more than it lacks; widest openings first within a set
-        idx = idx[np.argsort(order.argsort()[idx], kind="stable")]
-        rank = np.zeros(idx.size, dtype=np.int64)
-        srt = np.lexsort((np.arange(idx.size), target[idx]))
-        t_sorted = target[idx][srt]
-        start = np.r_[0, np.flatnonzero(np.diff(t_sorted)) + 1]
-        runs = np.diff(np.r_[start, t_sorted.size])
-        rank[srt] = np.arange(t_sorted.size) - np.repeat(start, runs)
-        idx = idx[rank < room[idx]]
-        cap = max(1, int(p.stretch_max_fraction * s.n))
-        idx = idx[:cap]
+        room, target = lack(pairs)
+        idx = rank(pairs, gap)
+        # no set takes more than it lacks (rank within its set, in priority order)
+        t = target[idx]
+        srt = np.argsort(t, kind="stable")
+        within = np.empty(t.size, dtype=np.int64)
+        within[srt] = np.arange(t.size) - np.searchsorted(t[srt], t[srt])
+        idx = idx[within < room[idx]][:max(1, int(p.stretch_max_fraction * s.n))]
         # each newborn takes one destination particle of its set as a pair of its own, the
-        # one nearest to where it would land if the set moved rigidly, so the set's patch is
-        # shared out over its growing source particles instead of pulling them to one center
+        # one nearest to where it would land: its offset in the set's source patch, scaled
+        # to the destination patch (dst_count / src_count times the area), so the patch is
+        # shared out over the growing source particles instead of pulling them to one center
         k = target[idx]
         cnt, src_c = set_means(self.pair_of, s.positions, self.n_pairs)
-        # where the newborn sits in its set's source patch, scaled to the destination
-        # patch (its area is dst_count / src_count times larger)
         grow = np.sqrt(np.maximum(self.dst_count[k], 1.0) / np.maximum(cnt[k], 1.0))
         guess = self.dst_center[k] + grow[:, None] * (mid[idx] - src_c[k])
         dj = _claim_nearest(self.dst_pair, self._dst.positions, k, guess, self.n_pairs)
