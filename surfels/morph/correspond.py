@@ -452,11 +452,10 @@ def nearest_correspond(source: ParticleSystem, destination: ParticleSystem,
         matched = np.flatnonzero(dst_pair >= 0)
         near_dst = matched[cKDTree(dp[matched]).query(sp[orphan])[1]]
         src_pair[orphan] = dst_pair[near_dst]
+    from .micro import set_means
+
     n_pairs = int(has.sum())
-    ok = dst_pair >= 0
-    cnt = np.bincount(dst_pair[ok], minlength=n_pairs).astype(np.float64)
-    nrm = np.stack([np.bincount(dst_pair[ok], weights=destination.normals[ok, a], minlength=n_pairs)
-                    for a in range(3)], axis=1) / cnt[:, None]
+    _, nrm = set_means(dst_pair, destination.normals, n_pairs)
     ln = np.linalg.norm(nrm, axis=1, keepdims=True)
     nrm = np.where(ln > 1e-12, nrm / np.maximum(ln, 1e-12), source.normals[has])
     sweep = tangent_sweeps(nrm)

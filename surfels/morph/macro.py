@@ -159,12 +159,23 @@ def _subsample(pos: np.ndarray, k: int = 2000) -> np.ndarray:
     return pos[np.linspace(0, len(pos) - 1, k).astype(np.int64)]
 
 
-def fit_residual(source_points: np.ndarray, destination_points: np.ndarray) -> float:
-    """Symmetric mean nearest-neighbour distance between two point sets (length units)."""
+def _fit_to(destination_points: np.ndarray):
+    """fit_residual against one destination, its subsample and tree built once."""
     from scipy.spatial import cKDTree
 
-    a, b = _subsample(source_points), _subsample(destination_points)
-    return 0.5 * float(cKDTree(b).query(a)[0].mean() + cKDTree(a).query(b)[0].mean())
+    b = _subsample(destination_points)
+    tree_b = cKDTree(b)
+
+    def residual(source_points: np.ndarray) -> float:
+        a = _subsample(source_points)
+        return 0.5 * float(tree_b.query(a)[0].mean() + cKDTree(a).query(b)[0].mean())
+
+    return residual
+
+
+def fit_residual(source_points: np.ndarray, destination_points: np.ndarray) -> float:
+    """Symmetric mean nearest-neighbour distance between two point sets (length units)."""
+    return _fit_to(destination_points)(source_points)
 
 
 def eigen_align(source, destination) -> MacroTransform:
@@ -185,10 +196,11 @@ def eigen_align(source, destination) -> MacroTransform:
     cd, ed, _ = principal_axes(pd)
     xs, xd = ps - cs, pd - cd
     skew_rule = ed @ es.T
+    fit = _fit_to(xd)
     choices = []
     for sa, sb in ((1, 1), (-1, -1), (1, -1), (-1, 1)):
         rot = ed @ np.diag([sa, sb, sa * sb]).astype(np.float64) @ es.T
-        choices.append((fit_residual(xs @ rot.T, xd), rot))
+        choices.append((fit(xs @ rot.T), rot))
     least = min(c[0] for c in choices)
     close = [c for c in choices if c[0] <= 1.01 * least + 1e-12]
     by_skew = [c for c in close if np.allclose(c[1], skew_rule)]
@@ -196,7 +208,7 @@ def eigen_align(source, destination) -> MacroTransform:
     res, rot = by_skew[0] if by_skew else min(close, key=lambda c: (np.trace(c[1]) * -1.0, c[0]))
     out = MacroTransform(rot, cs, cd, residual=res)
     # a mirror: some reflection (an improper sign choice) fits far better than any rotation
-    mirror = min(fit_residual(xs @ (ed @ np.diag(d).astype(np.float64) @ es.T).T, xd)
+    mirror = min(fit(xs @ (ed @ np.diag(d).astype(np.float64) @ es.T).T)
                  for d in ((1, 1, -1), (1, -1, 1), (-1, 1, 1), (-1, -1, -1)))
     scale = float(np.sqrt(np.mean(np.sum(xd * xd, axis=1)))) or 1.0
     if mirror < 0.5 * res and res > 0.02 * scale:

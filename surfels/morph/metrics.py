@@ -291,6 +291,7 @@ def measure_morph(morph, every: int = 50, max_iterations: int = 3000, backface: 
     import time
 
     dst = morph.destination
+    src_n = morph.system.n
     src_centroid = morph.frame().positions.mean(axis=0)
     own = frame_figures(dst, backface=backface)
     t0 = time.perf_counter()
@@ -313,6 +314,6 @@ def measure_morph(morph, every: int = 50, max_iterations: int = 3000, backface: 
     rep.update({f"worst_{k}": v for k, v in worst.items()})
     rep.update({f"dst_{k}": own[k] for k in ("loose", "pieces", "backface", "opposite")})
     rep.update(iterations=morph.iteration, seconds=seconds, converged=bool(morph.converged),
-               src_n=int(morph.record.count[0]) if morph.record.count else morph.system.n,
+               src_n=src_n,
                dst_n=dst.n, frames=len(cents))
     return rep
