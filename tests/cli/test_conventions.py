@@ -13,6 +13,7 @@ import pytest
 from typer.testing import CliRunner
 
 import surfels
+from surfels._cache import MESSAGE as CACHE_MESSAGE
 from surfels.cli import EXIT_FAILURE, EXIT_NOT_CONVERGED, EXIT_USAGE, app
 from surfels.cli.morph import estimated_total
 
@@ -188,7 +189,8 @@ def test_a_full_disk_is_one_line_and_leaves_no_file(cmd, files):
     limit = ("signal.signal(signal.SIGXFSZ, signal.SIG_IGN)\n"
              "resource.setrlimit(resource.RLIMIT_FSIZE, (4096, 4096))\n")
     p = _cli(args, files, limit)
-    err = [ln for ln in p.stderr.splitlines() if ln.strip()]
+    # a cold kernel cache (a clean clone) adds the one-time compile notice, which is no error
+    err = [ln for ln in p.stderr.splitlines() if ln.strip() and ln != CACHE_MESSAGE]
     assert p.returncode == EXIT_FAILURE, (p.returncode, p.stderr)
     assert len(err) == 1 and err[0].startswith("error: ") and "Traceback" not in p.stderr, err
     assert "File too large" in err[0] or "No space" in err[0]
