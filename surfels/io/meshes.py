@@ -108,8 +108,10 @@ def read_points(path) -> tuple[np.ndarray, np.ndarray]:
             (x y z) or 6 (x y z nx ny nz) numbers per row; ``#`` starts a comment.
 
     Returns:
-        (positions (N, 3), normals (N, 3)) float64; missing or zero normals are estimated
-        from the neighbors and oriented consistently (``surfels.io.ply.estimate_normals``).
+        (positions (N, 3), normals (N, 3)) float64 in the file's world units (a surfels
+        particle file's positions x its scale, whatever its layout); missing or zero
+        normals are estimated from the neighbors and oriented consistently
+        (``surfels.io.ply.estimate_normals``).
 
     Raises:
         FileFormatError: missing, unreadable or malformed file.
@@ -119,7 +121,7 @@ def read_points(path) -> tuple[np.ndarray, np.ndarray]:
     path = _check_path(path)
     if path.suffix.lower() == ".ply":
         system = load(path)
-        return system.positions, system.normals
+        return system.positions * system.scale, system.normals
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as exc:

@@ -1,7 +1,20 @@
 """PLY particle files (DESIGN §6): vertex x y z nx ny nz size as float32.
 
-Binary little-endian by default, ASCII on request; readable by MeshLab, CloudCompare
-and Open3D. Reading tolerates a missing ``size`` (1.0) and missing normals (estimated
+Binary little-endian by default, ASCII on request; readable by MeshLab, CloudCompare,
+Open3D, trimesh and plyfile. The file is in **world units** (the source data's: the
+volume's millimetres, the mesh's units): x y z and size are the model values times
+``ParticleSystem.scale``, so a particle file lines up with the mesh ``surfels mesh``
+writes from it and with the volume or mesh it was sampled from. The header keeps the
+scale for the round trip, ``comment surfels units world scale S``; reading divides by
+S, giving back the model units the physics works in (smallest size 1 after sampling).
+
+Layouts read:
+
+- ``surfels units world scale S`` (written since issue 20): world units, scale S;
+- ``surfels scale S`` (the old layout): model units, scale S, taken as they are;
+- no surfels comment (another tool's file): its units, scale 1.
+
+Reading tolerates a missing ``size`` (1.0 in file units) and missing normals (estimated
 from the neighbors and oriented consistently, see ``estimate_normals``).
 """
 
@@ -11,36 +24,58 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import FileFormatError, SurfelsError
+from ..errors import FileFormatError, SurfelsError, ValidationError
 from ..system import ParticleSystem
 from .atomic import atomic_path
 from .paths import regular_file
 
+WORLD = "world"
+"""Layout of files written now: world units, ``comment surfels units world scale S``."""
+MODEL = "model"
+"""The old layout: model units, ``comment surfels scale S`` (omitted when S was 1)."""
+FOREIGN = "foreign"
+"""No surfels comment: another tool's file, in its own units, scale 1."""
+_F32 = np.finfo(np.float32)
+
 
 def save(system: ParticleSystem, path, ascii: bool = False) -> Path:
-    """Write ``system`` to a PLY file atomically.
+    """Write ``system`` to a PLY file atomically, in world units.
 
     Args:
-        system: the particles.
+        system: the particles (model units; ``system.scale`` is one model unit in world
+            units).
         path: target file (``.ply``).
         ascii: write ASCII instead of binary little-endian.
 
     Returns:
         The path written.
+
+    Raises:
+        ValidationError: world positions or sizes (model x scale) that float32 cannot
+            hold (beyond +-3.4e38, or sizes below 1.2e-38).
     """
     from plyfile import PlyData, PlyElement
 
     if not isinstance(system, ParticleSystem):
         raise SurfelsError(f"save needs a ParticleSystem, got {type(system).__name__}")
+    scale = float(system.scale)
+    world = system.positions * scale
+    sizes = system.sizes * scale
+    if system.n and not (np.max(np.abs(world)) <= _F32.max and np.max(sizes) <= _F32.max
+                         and np.min(sizes) >= _F32.tiny):
+        raise ValidationError(f"{Path(path).name}: positions and sizes x the scale {scale:g} "
+                              f"(world units, |x| up to {np.max(np.abs(world)):.3g}, sizes "
+                              f"{np.min(sizes):.3g}..{np.max(sizes):.3g}) do not fit the "
+                              "file's float32")
     dtype = [(k, "<f4") for k in ("x", "y", "z", "nx", "ny", "nz", "size")]
     v = np.empty(system.n, dtype=dtype)
-    for k, col in zip(("x", "y", "z"), system.positions.T):
+    for k, col in zip(("x", "y", "z"), world.T):
         v[k] = col
     for k, col in zip(("nx", "ny", "nz"), system.normals.T):
         v[k] = col
-    v["size"] = system.sizes
+    v["size"] = sizes
     el = PlyElement.describe(v, "vertex")
-    comments = [f"surfels scale {system.scale!r}"] if system.scale != 1.0 else []
+    comments = [f"surfels units {WORLD} scale {scale!r}"]
     data = PlyData([el], text=ascii, byte_order="<", comments=comments)
     with atomic_path(path) as tmp:
         data.write(str(tmp))
@@ -48,14 +83,15 @@ def save(system: ParticleSystem, path, ascii: bool = False) -> Path:
 
 
 def load(path) -> ParticleSystem:
-    """Read a PLY particle file.
+    """Read a PLY particle file, in any of the layouts of the module docstring.
 
     Args:
         path: a PLY file with a ``vertex`` element holding x, y, z (and optionally
             nx, ny, nz and size).
 
     Returns:
-        The ParticleSystem (float64).
+        The ParticleSystem (float64) in model units, with the file's scale: a file
+        written by :func:`save` gives back the system saved (to float32 precision).
 
     Raises:
         FileFormatError: missing, unreadable or malformed file.
@@ -79,12 +115,19 @@ def load(path) -> ParticleSystem:
     for k in ("x", "y", "z", "nx", "ny", "nz", "size"):
         if k in names and v.dtype[k].kind not in "biuf":
             raise FileFormatError(f"{path}: vertex property {k!r} is a list, not a number")
+    layout, scale = units(data.comments, path)
     pos = np.stack([np.asarray(v[k], dtype=np.float64) for k in ("x", "y", "z")], axis=1)
     if not np.all(np.isfinite(pos)):
         raise FileFormatError(f"{path}: vertex positions hold NaN or infinite values")
     sizes = np.asarray(v["size"], dtype=np.float64) if "size" in names else np.ones(len(pos))
     if not np.all(np.isfinite(sizes)) or np.any(sizes <= 0):
         raise FileFormatError(f"{path}: sizes must be finite and > 0")
+    if layout == WORLD:  # back to model units
+        pos /= scale
+        sizes /= scale
+        if not (np.all(np.isfinite(pos)) and np.all(np.isfinite(sizes)) and np.all(sizes > 0)):
+            raise FileFormatError(f"{path}: positions or sizes / the scale {scale:g} leave "
+                                  "the float64 range (a scale too small for the file)")
     if all(k in names for k in ("nx", "ny", "nz")):
         nrm = np.stack([np.asarray(v[k], dtype=np.float64) for k in ("nx", "ny", "nz")], axis=1)
         norm = np.linalg.norm(nrm, axis=1)
@@ -96,18 +139,59 @@ def load(path) -> ParticleSystem:
                 nrm[bad] = estimate_normals(pos)[bad]
     else:
         nrm = estimate_normals(pos)
-    scale = 1.0
-    for c in data.comments:
-        parts = c.split()
-        if len(parts) == 3 and parts[:2] == ["surfels", "scale"]:
-            try:
-                scale = float(parts[2])
-            except ValueError:
-                pass
     try:
         return ParticleSystem(pos, nrm, sizes, scale=scale)
     except SurfelsError as exc:
         raise FileFormatError(f"{path}: {exc}") from exc
+
+
+def units(comments, path="<PLY>") -> tuple[str, float]:
+    """The layout and scale a PLY header's comments declare.
+
+    Args:
+        comments: the header's comment lines (without ``comment``).
+        path: the file, for messages.
+
+    Returns:
+        (``WORLD``, S) for ``surfels units world scale S``; (``MODEL``, S) for the old
+        ``surfels scale S`` (an unreadable S there is 1, as the old reader took it);
+        (``FOREIGN``, 1.0) without a surfels comment.
+
+    Raises:
+        FileFormatError: a world-layout scale that is not a finite number > 0 (the
+            coordinates cannot be brought back to model units without it).
+    """
+    for c in comments:
+        parts = str(c).split()
+        if parts[:4] == ["surfels", "units", WORLD, "scale"]:
+            try:
+                scale = float(parts[4]) if len(parts) == 5 else float("nan")
+            except ValueError:
+                scale = float("nan")
+            if not (np.isfinite(scale) and scale > 0):
+                raise FileFormatError(f"{path}: the header's 'comment {c}' needs one finite "
+                                      "scale > 0 (the length of one model unit in the file's "
+                                      "units)")
+            return WORLD, scale
+    for c in comments:
+        parts = str(c).split()
+        if len(parts) == 3 and parts[:2] == ["surfels", "scale"]:
+            try:
+                return MODEL, float(parts[2])
+            except ValueError:
+                return MODEL, 1.0
+    return FOREIGN, 1.0
+
+
+def file_units(path) -> tuple[str, float]:
+    """:func:`units` of a PLY file, from its header alone (``surfels info``)."""
+    path = regular_file(path, "PLY file")
+    with open(path, "rb") as fh:
+        head = fh.read(1 << 16)
+    end = head.find(b"end_header")
+    lines = head[:end if end >= 0 else len(head)].split(b"\n")
+    return units([ln.split(None, 1)[1].decode(errors="replace") if len(ln.split()) > 1 else ""
+                  for ln in lines if ln.split()[:1] == [b"comment"]], path)
 
 
 def _check_header(path: Path) -> None:
