@@ -148,6 +148,7 @@ def _main(
 from . import bench  # noqa: E402,F401
 from . import sample  # noqa: E402,F401
 from . import run  # noqa: E402,F401
+from . import info  # noqa: E402,F401
 from . import mesh  # noqa: E402,F401
 from . import render  # noqa: E402,F401
 from . import morph  # noqa: E402,F401

@@ -78,6 +78,9 @@ def morph(
     """Morph SOURCE into DESTINATION, writing OUT/frame_NNNN.ply (frame 0 is the source)
     and OUT/final.ply.
 
+    The morph works in model units (the particle sizes); every frame is written in
+    DESTINATION's units (its scale), so final.ply lines up with DESTINATION.
+
     The last line says whether the morph converged and its residual. A morph stopped by
     --max-iterations before converging keeps its frames and exits with status 3.
     """
@@ -91,6 +94,9 @@ def morph(
 
     src, dst = (_shape(parse_shape, spec, what) for spec, what in
                 ((source, "SOURCE"), (destination, "DESTINATION")))
+    # The morph works in model units and ends in the destination's shape: its frames are
+    # written in the destination's units (final.ply lines up with DESTINATION's file).
+    src.scale = dst.scale
     if out.exists() and not out.is_dir():
         raise SurfelsError(f"--out {out} exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)

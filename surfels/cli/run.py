@@ -1,4 +1,4 @@
-"""``surfels run SCRIPT`` (the Appendix A script language) and ``surfels info FILE``."""
+"""``surfels run SCRIPT``: the Appendix A script language (``surfels info`` is in info.py)."""
 
 from __future__ import annotations
 
@@ -74,27 +74,3 @@ def _close_ui(session) -> None:
     if ui is not None:
         session.ui = None
         ui.close()
-
-
-@app.command(short_help="Count, size range and bounds of a particle file.")
-def info(
-    file: Path = typer.Argument(..., metavar="FILE", help="a particle file (PLY)"),
-) -> None:
-    """Print the particle count, the size range and the bounding box of a particle file."""
-    from ..io.paths import regular_file
-    from ..session import reader_for
-
-    regular_file(file, "particle file")
-    system = reader_for(file)(file)
-    print(f"{file}: {system.n} particles")
-    if system.n == 0:
-        return
-    lo, hi = system.positions.min(axis=0), system.positions.max(axis=0)
-    print(f"sizes: {system.sizes.min():.6g} .. {system.sizes.max():.6g}"
-          f" (mean {system.sizes.mean():.6g})")
-    for axis, a, b in zip("xyz", lo, hi):
-        print(f"{axis}: {a:.6g} .. {b:.6g}")
-    c = system.centroid
-    print(f"centroid: {c[0]:.6g} {c[1]:.6g} {c[2]:.6g}")
-    if system.scale != 1.0:
-        print(f"scale: {system.scale:.6g}")

@@ -54,10 +54,12 @@ def sample(
 ) -> None:
     """Sample INPUT into oriented particles and write them to OUTPUT (a PLY file).
 
-    Positions are in model units (smallest particle size 1); the file records the scale
-    (a 'surfels scale' comment) that maps them back to the input's units. OUTPUT is
-    written only when sampling produced particles (an existing file is left alone
-    otherwise).
+    The file is in the input's units (world units: the volume's spacing or affine, the
+    mesh's coordinates), so it lines up with INPUT and with the mesh 'surfels mesh'
+    makes of it; its header keeps the scale (one model unit, the smallest particle
+    size) for reading it back. OUTPUT must end in .ply: a mesh is made from the particle
+    file by 'surfels mesh'. OUTPUT is written only when sampling produced particles (an
+    existing file is left alone otherwise).
     """
     from ..errors import SurfelsError
     from ..io import save
@@ -83,5 +85,6 @@ def sample(
         raise SurfelsError(f"{input}: sampling produced no particles (is the iso level inside "
                            f"the data's range, the size not too large?); {output} was not written")
     save(system, output, ascii=ascii)
-    print(f"wrote {output}: {system.n} particles, sizes {system.sizes.min():g}.."
-          f"{system.sizes.max():g}, scale {system.scale:g} ({kind})")
+    world = system.sizes * system.scale
+    print(f"wrote {output}: {system.n} particles ({kind}), sizes {world.min():g}.."
+          f"{world.max():g} in the input's units, scale {system.scale:g}")

@@ -1,0 +1,121 @@
+"""``surfels info FILE``: what a particle file, a mesh or a point set holds.
+
+A particle file (PLY without faces) prints its count, sizes, bounds and centroid in
+world units (what the file holds and other tools see) and its layout and scale; a mesh
+(OBJ, STL, OFF, glTF, or a PLY with faces) prints that it is a mesh and its vertices,
+faces, bodies, closedness and genus; a point set (.xyz .pts .txt) its count and bounds.
+Nothing is sampled.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import typer
+
+from . import app
+
+POINT_SUFFIXES = (".xyz", ".pts", ".txt")
+"""Text point sets info reads (as ``surfels sample`` does)."""
+
+
+def _bounds(points: np.ndarray) -> list[str]:
+    """Lines ``x: lo .. hi`` per axis and the centroid of (N, 3) points."""
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    lines = [f"{axis}: {a:.6g} .. {b:.6g}" for axis, a, b in zip("xyz", lo, hi)]
+    c = points.mean(axis=0)
+    c = np.where(np.abs(c) <= 1e-12 * float(np.max(hi - lo)), 0.0, c) + 0.0  # no -0, 1e-17
+    return lines + [f"centroid: {c[0]:.6g} {c[1]:.6g} {c[2]:.6g}"]
+
+
+def particle_lines(path: Path) -> list[str]:
+    """The report of a PLY particle file, in world units (positions and sizes x scale)."""
+    from ..io import load
+    from ..io.ply import MODEL, WORLD, file_units
+
+    layout, _ = file_units(path)
+    system = load(path)
+    s = system.scale
+    if layout == WORLD:
+        units = f"units: world; scale {s:.6g} (one model unit is {s:.6g} world units)"
+    elif layout == MODEL:
+        units = (f"units: model (the old layout; shown here x the scale, in world units; "
+                 f"saving it again writes world units); scale {s:.6g}")
+    else:
+        units = "units: the file's own (no surfels scale: scale 1)"
+    lines = [f"{path}: {system.n} particles (particle file)", units]
+    if system.n == 0:
+        return lines
+    sizes = system.sizes * s
+    lines.append(f"sizes: {sizes.min():.6g} .. {sizes.max():.6g} (mean {sizes.mean():.6g})")
+    return lines + _bounds(system.positions * s)
+
+
+def mesh_lines(path: Path) -> list[str]:
+    """The report of a triangle mesh file: vertices, faces, bodies, closedness, genus."""
+    from ..mesh import load_mesh, mesh_quality
+
+    mesh = load_mesh(path)
+    q = mesh_quality(mesh)
+    kind = "PLY with faces" if path.suffix.lower() == ".ply" else path.suffix.lstrip(".").upper()
+    closed = [b == 0 for b in q.boundary_edges_per_component]
+    genus = [f"{g:g}" for g in q.genus_per_component if not math.isnan(g)]
+    if q.watertight:
+        closedness = "closed: yes (every edge in two faces)"
+    else:
+        closedness = (f"closed: no ({q.boundary_edges} boundary edges in {q.boundary_loops} "
+                      f"loops, {q.non_manifold_edges} non-manifold edges)")
+    return [f"{path}: a triangle mesh ({kind}), not a particle file",
+            f"vertices: {q.vertices}", f"faces: {q.faces}",
+            f"bodies: {q.components} ({sum(closed)} closed)", closedness,
+            "genus (closed bodies, largest first): " + (" ".join(genus) if genus else "-"),
+            *_bounds(mesh.vertices[np.unique(mesh.faces)])]
+
+
+def point_lines(path: Path) -> list[str]:
+    """The report of a text point set (count and bounds, file units)."""
+    from ..io.meshes import read_points
+
+    pos, _ = read_points(path)
+    return [f"{path}: {len(pos)} points (point set)", *_bounds(pos)]
+
+
+def report(path) -> list[str]:
+    """The lines ``surfels info`` prints for ``path``.
+
+    Raises:
+        FileFormatError: a missing or unreadable file, or one info does not read.
+    """
+    from ..errors import FileFormatError
+    from ..io.meshes import MESH_SUFFIXES, ply_has_faces
+    from ..io.paths import regular_file
+
+    path = regular_file(path, "particle file, mesh or point set")
+    suffix = path.suffix.lower()
+    if suffix == ".ply":
+        return mesh_lines(path) if ply_has_faces(path) else particle_lines(path)
+    if suffix in MESH_SUFFIXES:
+        return mesh_lines(path)
+    if suffix in POINT_SUFFIXES:
+        return point_lines(path)
+    raise FileFormatError(f"{path}: info reads particle files (.ply), meshes "
+                          f"({' '.join(s for s in MESH_SUFFIXES if s != '.ply')}, .ply with "
+                          f"faces) and point sets ({' '.join(POINT_SUFFIXES)}), not "
+                          f"{suffix or 'a file without suffix'!r}")
+
+
+@app.command(short_help="What a particle file or mesh holds: counts, sizes, bounds, topology.")
+def info(
+    file: Path = typer.Argument(..., metavar="FILE",
+                                help="a particle file (.ply), a mesh (.obj .stl .off, .ply "
+                                     "with faces) or a point set (.xyz)"),
+) -> None:
+    """Print what FILE holds, without sampling it.
+
+    A particle file: count, layout and scale, sizes, bounds and centroid, in world units
+    (the file's coordinates). A mesh: vertices, faces, bodies (pieces joined through
+    edges), whether it is closed, the genus of each closed body, bounds.
+    """
+    print("\n".join(report(file)))

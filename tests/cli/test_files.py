@@ -1,0 +1,172 @@
+"""Files line up with other tools (issue 20 item 3): particle files in world units, morph
+frames in the destination's units, output formats by extension, info on meshes."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from plyfile import PlyData
+from typer.testing import CliRunner
+
+import surfels
+from surfels.cli import EXIT_USAGE, app
+from surfels.io.ply import WORLD, file_units
+from surfels.system import R11
+
+runner = CliRunner()
+
+
+def _ok(args, cwd, monkeypatch):
+    monkeypatch.chdir(cwd)
+    r = runner.invoke(app, args)
+    assert r.exit_code == 0, (r.exit_code, r.output)
+    return r.stdout
+
+
+def _ply_points(path) -> np.ndarray:
+    v = PlyData.read(str(path))["vertex"].data
+    return np.stack([v["x"], v["y"], v["z"]], axis=1).astype(np.float64)
+
+
+def test_sample_mesh_then_mesh_line_up_in_trimesh(tmp_path, monkeypatch):
+    """surfels sample mesh.obj out.ply; surfels mesh out.ply out.obj: trimesh sees the
+    source mesh, the particle file and the mesh with the same bounds, within one particle
+    spacing (the acceptance check)."""
+    size = 0.3
+    src = trimesh.creation.capsule(height=4.0, radius=1.5)
+    src.apply_translation([10.0, -4.0, 2.0])
+    src.export(tmp_path / "capsule.obj")
+    _ok(["sample", "capsule.obj", "out.ply", "--size", str(size), "-q"], tmp_path, monkeypatch)
+    assert file_units(tmp_path / "out.ply") == (WORLD, pytest.approx(size))
+    _ok(["mesh", "out.ply", "out.obj"], tmp_path, monkeypatch)
+    spacing = R11 * size
+    cloud = trimesh.load(tmp_path / "out.ply")
+    mesh = trimesh.load(tmp_path / "out.obj")
+    assert len(mesh.faces) > 0 and len(cloud.vertices) > 100
+    np.testing.assert_allclose(cloud.bounds, src.bounds, atol=spacing)
+    np.testing.assert_allclose(mesh.bounds, src.bounds, atol=spacing)
+    np.testing.assert_allclose(mesh.bounds, cloud.bounds, atol=spacing)
+    # the particles lie on the source's surface in its own coordinates: distance 1.5 from
+    # the capsule's axis segment, z in -2..2 about the translated centre
+    p = _ply_points(tmp_path / "out.ply") - [10.0, -4.0, 2.0]
+    axis = np.column_stack([0 * p[:, 0], 0 * p[:, 0], np.clip(p[:, 2], -2.0, 2.0)])
+    dist = np.abs(np.linalg.norm(p - axis, axis=1) - 1.5)
+    assert dist.max() < 0.5 * spacing
+
+
+def test_sampled_volume_file_is_in_the_volumes_world_coordinates(tmp_path, monkeypatch):
+    """A ball of radius 10 voxels sampled at spacing 0.5: plyfile reads points at the
+    world radius 5 about the world centre, whatever the model units are."""
+    n, centre, radius = 32, 15.5, 10.0
+    ijk = np.mgrid[:n, :n, :n]
+    np.save(tmp_path / "ball.npy", (np.linalg.norm(ijk - centre, axis=0) < radius).astype(float))
+    _ok(["sample", "ball.npy", "ball.ply", "--spacing", "0.5", "--iso", "0.5", "-q"], tmp_path,
+        monkeypatch)
+    world = _ply_points(tmp_path / "ball.ply")
+    r = np.linalg.norm(world - 0.5 * centre, axis=1)
+    assert abs(np.median(r) - 0.5 * radius) < 0.25 and r.max() - r.min() < 1.0
+    system = surfels.load(tmp_path / "ball.ply")
+    assert system.scale == pytest.approx(0.5) and np.allclose(system.sizes.min(), 1.0)
+    np.testing.assert_allclose(system.positions * system.scale, world, rtol=1e-6, atol=1e-5)
+
+
+def test_morph_frames_are_in_the_destinations_units(tmp_path, monkeypatch):
+    """SOURCE at scale 0.5 into DESTINATION at scale 4: every frame carries the
+    destination's scale, so final.ply's world size is the destination's (it was 8x too
+    small with the source's scale)."""
+    a = surfels.sphere(3.0)
+    a.scale = 0.5
+    surfels.save(a, tmp_path / "src.ply")
+    b = surfels.sphere(3.3)
+    b.scale = 4.0
+    surfels.save(b, tmp_path / "dst.ply")
+    monkeypatch.chdir(tmp_path)
+    r = runner.invoke(app, ["morph", "src.ply", "dst.ply", "--out", "mo", "--every", "10",
+                            "--max-iterations", "20", "-q"])
+    assert r.exit_code in (0, 3), r.output
+    frames = sorted((tmp_path / "mo").glob("*.ply"))
+    assert len(frames) >= 3
+    for f in frames:
+        assert file_units(f) == (WORLD, 4.0), f
+    final = _ply_points(tmp_path / "mo" / "final.ply")
+    dst = _ply_points(tmp_path / "dst.ply")
+    r_final = np.linalg.norm(final - final.mean(0), axis=1).mean()
+    r_dst = np.linalg.norm(dst - dst.mean(0), axis=1).mean()
+    assert r_final == pytest.approx(r_dst, rel=0.2)
+
+
+@pytest.mark.parametrize("out", ["x.obj", "x.stl", "x.OBJ"])
+def test_sample_into_a_mesh_format_is_an_error_naming_ply(tmp_path, monkeypatch, out):
+    trimesh.creation.capsule(height=4.0, radius=1.5).export(tmp_path / "capsule.obj")
+    monkeypatch.chdir(tmp_path)
+    r = runner.invoke(app, ["sample", "capsule.obj", out, "-q"])
+    assert r.exit_code == EXIT_USAGE, r.output
+    err = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(err) == 1 and ".ply" in err[0] and "surfels mesh" in err[0], err
+    assert not (tmp_path / out).exists()
+
+
+def _field(out: str, name: str) -> str:
+    return next(ln.split(":", 1)[1].strip() for ln in out.splitlines()
+                if ln.startswith(name + ":"))
+
+
+@pytest.mark.parametrize("suffix", [".obj", ".stl", ".off", ".ply"])
+def test_info_on_a_closed_mesh_prints_mesh_facts(tmp_path, monkeypatch, suffix):
+    torus = trimesh.creation.torus(major_radius=3.0, minor_radius=1.0)
+    sphere = trimesh.creation.icosphere(subdivisions=2, radius=1.0)
+    sphere.apply_translation([10.0, 0, 0])
+    both = trimesh.util.concatenate([torus, sphere])
+    both.export(tmp_path / f"m{suffix}")
+    out = _ok(["info", f"m{suffix}"], tmp_path, monkeypatch)
+    assert "a triangle mesh" in out.splitlines()[0] and "particles" not in out
+    assert int(_field(out, "vertices")) == len(both.vertices)
+    assert int(_field(out, "faces")) == len(both.faces)
+    assert _field(out, "bodies") == "2 (2 closed)"
+    assert _field(out, "closed").startswith("yes")
+    assert _field(out, "genus (closed bodies, largest first)").split() == ["1", "0"]
+    lo, hi = both.bounds
+    for axis, a, b in zip("xyz", lo, hi):
+        got = [float(t) for t in _field(out, axis).split(" .. ")]
+        assert got == pytest.approx([a, b], abs=1e-4)
+
+
+def test_info_on_an_open_mesh_says_so_and_prints_no_genus(tmp_path, monkeypatch):
+    box = trimesh.creation.box()
+    box.update_faces(np.arange(len(box.faces)) >= 2)  # one square side taken away
+    box.export(tmp_path / "open.obj")
+    out = _ok(["info", "open.obj"], tmp_path, monkeypatch)
+    assert _field(out, "faces") == "10" and _field(out, "bodies") == "1 (0 closed)"
+    assert _field(out, "closed").startswith("no (4 boundary edges in 1 loops")
+    assert _field(out, "genus (closed bodies, largest first)") == "-"
+
+
+def test_info_on_a_particle_file_prints_world_units_for_both_layouts(tmp_path, monkeypatch):
+    s = surfels.sphere(3.0, 0.5, (1, 2, 3))
+    s.scale = 2.0
+    surfels.save(s, tmp_path / "new.ply")
+    rows = "\n".join(" ".join(f"{x:.9g}" for x in row)
+                     for row in np.column_stack([s.positions, s.normals, s.sizes]))
+    props = "".join(f"property float {k}\n" for k in ("x", "y", "z", "nx", "ny", "nz", "size"))
+    (tmp_path / "old.ply").write_text(  # as surfels wrote it before: model units
+        f"ply\nformat ascii 1.0\ncomment surfels scale 2.0\nelement vertex {s.n}\n{props}"
+        f"end_header\n{rows}\n")
+    for name, layout in (("new.ply", "world"), ("old.ply", "model (the old layout")):
+        out = _ok(["info", name], tmp_path, monkeypatch)
+        assert out.splitlines()[0] == f"{name}: {s.n} particles (particle file)"
+        assert _field(out, "units").startswith(layout) and "scale 2" in _field(out, "units")
+        assert _field(out, "sizes").startswith("1 .. 1")  # 0.5 model x scale 2
+        lo, hi = (s.positions * 2.0).min(0), (s.positions * 2.0).max(0)
+        for axis, a, b in zip("xyz", lo, hi):
+            got = [float(t) for t in _field(out, axis).split(" .. ")]
+            assert got == pytest.approx([a, b], abs=1e-4)
+
+
+def test_info_refuses_a_volume_in_one_line(tmp_path, monkeypatch):
+    np.save(tmp_path / "v.npy", np.zeros((4, 4, 4)))
+    monkeypatch.chdir(tmp_path)
+    r = runner.invoke(app, ["info", "v.npy"])
+    assert r.exit_code == 1
+    err = [ln for ln in r.stderr.splitlines() if ln.strip()]
+    assert len(err) == 1 and "info reads particle files (.ply), meshes" in err[0]
