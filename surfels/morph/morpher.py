@@ -236,6 +236,7 @@ class Morph:
         self._dst_max_component = int(pieces.max())
         self._dst_closed = False
         self._dst_sparse = np.zeros(self._dst.n, dtype=bool)
+        self._speck_tree = None
         if self.params.stray_r > 0:
             # a destination whose particles nearly all sit in a sheet (3+ neighbors): real
             # data has a few loose particles and specks, a corner of an open sheet many
@@ -243,6 +244,14 @@ class Morph:
             dcount = np.bincount(dpairs.ravel(), minlength=self._dst.n)
             self._dst_sparse = dcount < self.params.stray_neighbors
             self._dst_closed = bool(np.mean(self._dst_sparse) <= self.params.stray_dst_loose)
+            # the destination's own specks (pieces the small-piece rule would remove) and
+            # lone particles: a source particle standing on one is where it should be
+            speck = (pieces[lab] < self._small_piece_limit()) | (dcount == 0)
+            if speck.any():
+                from scipy.spatial import cKDTree
+
+                self._speck_tree = cKDTree(self._dst.positions[speck])
+                self._speck_size = float(self._dst.sizes[speck].max())
         self._resid = np.zeros(0)
 
     # ------------------------------------------------------------------ state
@@ -271,6 +280,7 @@ class Morph:
     def frame(self) -> ParticleSystem:
         """The current frame as shown: micro state placed at the current macro fraction."""
         s = self.system.copy()
+        s.scale = self.destination.scale   # shown in the destination's units
         f = self.macro_fraction
         center = s.positions.mean(axis=0) if s.n else None
         s.positions = self.macro.display(s.positions, f, center=center)
@@ -374,8 +384,11 @@ class Morph:
         is no part of a surface (when every destination particle has that many; else one
         with no neighbor at all);
         with ``small_components``, so is every piece of fewer than stray_component
-        particles (when the destination has no piece that small). Their destination
-        particles become unmatched and are grown back where the surface is (adoption).
+        particles (at least stray_piece x the destination's smallest piece). A particle
+        within fill_r x r(1,1) of one of the destination's own specks (a piece that small)
+        or lone particles (no neighbor within stray_r) is where it should be and stays.
+        Their destination particles become unmatched and are grown back where the
+        surface is (adoption).
         """
         p = self.params
         s = self.system
@@ -404,9 +417,14 @@ class Morph:
         if small_components and p.stray_component > 1:
             lab = components(s.positions, s.sizes, p.stray_r)
             piece = np.bincount(lab)
-            limit = max(p.stray_component, p.stray_piece * self._dst_min_component)
-            dead |= piece[lab] < limit
-        if dead.all():
+            dead |= piece[lab] < self._small_piece_limit()
+        if self._speck_tree is not None and dead.any():
+            # a particle on one of the destination's own specks or lone particles stays
+            idx = np.flatnonzero(dead)
+            d = self._speck_tree.query(s.positions[idx], distance_upper_bound=(
+                p.fill_r * R11 * self._speck_size))[0]
+            dead[idx[np.isfinite(d)]] = False
+        if dead.all() or not dead.any():
             return 0
         cap = max(1, int(p.stray_max_fraction * s.n))
         if dead.sum() > cap:
@@ -422,6 +440,11 @@ class Morph:
             self._freed |= freed & (self.dst_pair < 0)
             return n
         return 0
+
+    def _small_piece_limit(self) -> float:
+        """Pieces of fewer particles than this are specks to the small-piece stray rule."""
+        p = self.params
+        return max(p.stray_component, p.stray_piece * self._dst_min_component)
 
     def _refine(self, arrived: np.ndarray) -> int:
         """Split arrived multi-particle sets into 1:1 pairs (nearest assignment); returns splits."""
@@ -706,7 +729,8 @@ class Morph:
             now = r.residual_mean[-1]
             before = r.residual_mean[-1 - w]
             if now > p.stall_ratio * before and not self._converged_now():
-                self.eps = min(p.eps_max, self.eps * p.eps_growth)
+                cap = max(p.eps_final, p.eps_max) if now < p.final_r * R11 else p.eps_max
+                self.eps = max(self.eps, min(cap, self.eps * p.eps_growth))
 
     def _converged_now(self) -> bool:
         p = self.params

@@ -169,7 +169,16 @@ class MorphParams:
     eps_growth: float = 1.5
     """eps schedule (beyond §4.3): eps *= eps_growth when progress stalls."""
     eps_max: float = 0.3
-    """Largest eps the schedule reaches."""
+    """Largest eps the schedule reaches while the shape is still on its way."""
+    eps_final: float = 1.0
+    """Largest eps once the shape has arrived (mean residual under final_r): what then
+    holds particles off their places is the uneasy equilibrium of §4.3 between the morph
+    forces and the sheet's own, typically a destination whose particles are not at rest
+    spacing (a volume or mesh sample settled a few steps); the thesis breaks it by raising
+    eps. At 1 the morph force alone would move a particle onto its place in one iteration.
+    (An eps_max above it wins.)"""
+    final_r: float = 0.3
+    """See eps_final (x r(1,1))."""
     stall_window: int = 60
     """Iterations over which progress is judged."""
     stall_ratio: float = 0.97
@@ -208,6 +217,8 @@ class MorphParams:
             raise ValidationError(f"epsilon must be in (0, 1], got {self.epsilon}")
         if self.eps_max < self.epsilon:
             raise ValidationError(f"eps_max ({self.eps_max}) must be >= epsilon ({self.epsilon})")
+        if not (math.isfinite(self.eps_final) and self.eps_final > 0):
+            raise ValidationError(f"eps_final must be > 0, got {self.eps_final}")
         if int(self.wedges) != self.wedges or self.wedges < 2:
             raise ValidationError(f"wedges must be an integer >= 2, got {self.wedges}")
         for name in ("macro_frames", "event_every", "stall_window", "max_iterations",

@@ -89,3 +89,35 @@ def test_measures_see_an_inside_out_region():
     s.normals[top] *= -1.0
     assert backface_fraction(s) > 0.05 and opposite_pairs(s) > 0.01
     assert np.isclose(flipped_fraction(s, surfels.sphere(10.0)), top.mean())
+
+
+def test_particles_on_the_destinations_own_specks_are_not_strays():
+    # real data has specks (a piece of 1-3 particles) and lone particles; a source particle
+    # standing on one is where it should be: the small-piece and sparse stray rules keep it
+    main = surfels.sphere(6.0)
+    specks = np.array([[20.0, 0, 0], [21.7, 0, 0], [0, 20.0, 0]])   # a pair and a lone one
+    dst = surfels.ParticleSystem(np.vstack([main.positions, specks]),
+                                 np.vstack([main.normals, np.tile([0, 0, 1.0], (3, 1))]),
+                                 np.ones(main.n + 3))
+    m = Morph(dst.copy(), dst, macro="none")
+    m.step(40)
+    near = np.min(np.linalg.norm(m.system.positions[:, None] - specks[None], axis=2), axis=0)
+    assert np.all(near < 0.5), near
+    # a speck of the source that the destination does not have still goes
+    src = surfels.ParticleSystem(np.vstack([main.positions, [[0, 0, 25.0]]]),
+                                 np.vstack([main.normals, [[0, 0, 1.0]]]), np.ones(main.n + 1))
+    m = Morph(src, main.copy(), macro="none")
+    m.step(40)
+    assert np.min(np.linalg.norm(m.system.positions - [0, 0, 25.0], axis=1)) > 3.0
+
+
+def test_eps_rises_past_eps_max_only_once_the_shape_has_arrived():
+    # stall_ratio 0: every window counts as a stall, so only the cap decides
+    kw = dict(macro="none", epsilon=0.05, eps_max=0.1, stall_ratio=0.0, schedule_after=0,
+              min_iterations=10 ** 6)
+    far = Morph(surfels.sphere(3.0), surfels.sphere(9.0), final_r=1e-9, **kw)
+    far.step(400)
+    assert far.eps == pytest.approx(0.1)   # never arrived: the cap stays eps_max
+    near = Morph(surfels.sphere(6.0), surfels.sphere(6.0), final_r=10.0, **kw)
+    near.step(400)
+    assert 0.1 < near.eps <= near.params.eps_final   # arrived and stalled: eps went on
