@@ -30,6 +30,8 @@ from numba import njit
 
 from .errors import ValidationError
 from .physics.neighbors import neighbor_pairs
+from .surface_fit import (fit_patches, neighbourhood, patch_points,  # noqa: F401
+                          tangent_frames)
 from .system import ParticleSystem, natural_spacing
 
 STRETCH_LOWER = 1.8
@@ -47,6 +49,17 @@ STRETCH_CLEARANCE = 0.8
 """No particle may lie within this x r of the new particle (§5.6.2)."""
 GROW_CLEARANCE = 0.9
 """A growth slot is taken when an existing particle lies within this x r(s_g, s_c)."""
+GROW_MIN_OPENING = 100.0
+"""A slot must see an opening of at least this many degrees between its neighbours within
+1.5 r (beyond the thesis): a site inside a covered sheet sees 60°, a hole's next site 120°
+or more, so a covered (or noisy) surface does not breed."""
+GROW_MAX_NOISE = 0.15
+"""A parent whose surface fit leaves its neighbours an RMS height residual above this
+x r(s_a, s_a) is in a noisy area and does not grow (a settled sphere: 0.02, a settled
+torus 8/3: 0.10 at most, positions jittered by 0.1 r: 0.08 median, by 0.2 r: 0.17)."""
+GROW_MIN_SUPPORT = 2
+"""The Interpolation hook grows only around particles with this many neighbours in their
+surface fit (a stray particle thrown off a surface is no sparse area of it)."""
 
 PairFilter = Callable[[np.ndarray], np.ndarray]
 """Maps (M, 2) index pairs to an (M,) bool mask of pairs that must not be bridged."""
@@ -266,16 +279,21 @@ def _check_stretch(lower, upper, max_angle, clearance):
 
 
 # ---------------------------------------------------------------------- grow
-def tangent_frames(normals: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two unit tangents (u, v), each (N, 3), with (u, v, n) right-handed and orthonormal."""
-    n = np.asarray(normals, dtype=np.float64)
-    helper = np.zeros_like(n)
-    axis = np.argmin(np.abs(n), axis=1)
-    helper[np.arange(n.shape[0]), axis] = 1.0
-    u = np.cross(n, helper)
-    u /= np.linalg.norm(u, axis=1)[:, None]
-    v = np.cross(n, u)
-    return u, v
+def _ring(system: ParticleSystem, parents: np.ndarray, size: float | None,
+          phase: np.ndarray | float):
+    """The slots around each parent, as angles: (row (K,) into parents, theta (K,) radians,
+    dist (K,) = r(s_a, s_g), growth sizes (K,))."""
+    sa = system.sizes[parents]
+    sg = sa.copy() if size is None else np.full(parents.size, float(size))
+    # circumference of the slot circle, radius rad(a) + rad(g), over the growth diameter
+    count = np.maximum(1, np.floor(np.pi * (sa + sg) / sg + 1e-9).astype(np.int64))
+    row = np.repeat(np.arange(parents.size), count)
+    first = np.repeat(np.cumsum(count) - count, count)
+    slot = np.arange(row.size) - first
+    per = np.repeat(count, count)
+    phase = np.broadcast_to(np.asarray(phase, dtype=np.float64), parents.shape)
+    theta = np.repeat(phase, count) + 2.0 * np.pi * slot / per
+    return row, theta, np.repeat(natural_spacing(sa, sg), count), np.repeat(sg, count)
 
 
 def grow_slots(system: ParticleSystem, parents: np.ndarray, size: float | None = None,
@@ -299,24 +317,13 @@ def grow_slots(system: ParticleSystem, parents: np.ndarray, size: float | None =
         plane bent onto the osculating circle of the given curvature.
     """
     parents = np.asarray(parents, dtype=np.int64)
-    sa = system.sizes[parents]
-    sg = sa.copy() if size is None else np.full(parents.size, float(size))
-    # circumference of the slot circle, radius rad(a) + rad(g), over the growth diameter
-    count = np.maximum(1, np.floor(np.pi * (sa + sg) / sg + 1e-9).astype(np.int64))
-    parent = np.repeat(parents, count)
-    first = np.repeat(np.cumsum(count) - count, count)
-    slot = np.arange(parent.size) - first
-    per = np.repeat(count, count)
-    phase = np.broadcast_to(np.asarray(phase, dtype=np.float64), parents.shape)
-    theta = np.repeat(phase, count) + 2.0 * np.pi * slot / per
+    row, theta, dist, sg = _ring(system, parents, size, phase)
+    parent = parents[row]
     n = system.normals[parent]
     u, v = tangent_frames(n)
     t = np.cos(theta)[:, None] * u + np.sin(theta)[:, None] * v
-    dist = np.repeat(natural_spacing(sa, sg), count)
-    if curvature is None:
-        kappa = np.zeros(parent.size)
-    else:
-        kappa = np.repeat(np.asarray(curvature, dtype=np.float64).reshape(-1), count)
+    kappa = (np.zeros(parent.size) if curvature is None
+             else np.asarray(curvature, dtype=np.float64).reshape(-1)[row])
     # the slot sits on the parent's osculating circle of curvature kappa (co-circular
     # with it, thesis EQ 10): chord d at angle alpha below the tangent plane,
     # sin(alpha) = d kappa / 2, and the normal turns by 2 alpha
@@ -325,7 +332,7 @@ def grow_slots(system: ParticleSystem, parents: np.ndarray, size: float | None =
     pts = system.positions[parent] + dist[:, None] * (np.cos(alpha)[:, None] * t
                                                        - sin_a[:, None] * n)
     nrm = np.cos(2 * alpha)[:, None] * n + np.sin(2 * alpha)[:, None] * t
-    return pts, nrm, np.repeat(sg, count), parent
+    return pts, nrm, sg, parent
 
 
 def local_geometry(system: ParticleSystem, index, reach: float = 1.6):
@@ -374,27 +381,47 @@ def local_geometry(system: ParticleSystem, index, reach: float = 1.6):
 def grow(system: ParticleSystem, mask=None, size: float | None = None,
          clearance: float = GROW_CLEARANCE, select_new: bool = False,
          within: tuple | None = None, rng: np.random.Generator | None = None,
-         follow_curvature: bool = True) -> np.ndarray:
+         follow_curvature: bool = True, max_angle: float = STRETCH_MAX_ANGLE,
+         max_tilt: float | None = STRETCH_MAX_TILT,
+         max_crowd: int | None = STRETCH_MAX_CROWD,
+         min_opening: float | None = GROW_MIN_OPENING, max_noise: float | None = GROW_MAX_NOISE,
+         min_support: int = 0) -> np.ndarray:
     """One growing pass (§5.6.1) around the highlighted particles, in place.
 
     Args:
-        system: edited in place; new particles are active, take the parent's normal,
-            orientation flag and velocity.
+        system: edited in place; new particles are active, take the parent's orientation
+            flag and velocity, and the fitted surface's normal.
         mask: particles to grow around (default: the selected ones).
         size: uniform growth size (only parents with size >= it grow), or None to give
             each growth particle its parent's size.
         clearance: a slot is free when no particle (old or created in this pass) lies
             within clearance x r(s_g, s_c); 0.9 keeps every pair above 0.8 r.
         select_new: select the new particles too, so repeated passes spread the growth
-            over a sparse region. Bound it with ``within``: growth in tangent planes
-            leaves a curved surface, and unbounded it would spread without end.
+            over a sparse region (they join the growth). Bound it with ``within``
+            (``growth_region`` of the selection): an open sheet's rim is sparse forever.
         within: (center (3,), radius) ball; slots outside it are not used (the
             region of a ``HIGHLIGHT x y z SIZE = r``).
         rng: random starting angle for parents without a neighbor (default 0); the
             others start at their nearest neighbor's direction.
-        follow_curvature: bend each ring onto the surface's local curvature (estimated
-            from the parent's neighbors) instead of the flat tangent plane, so growth on
-            a sphere stays on it (beyond the thesis; False gives §5.6.1 exactly).
+        follow_curvature: put each slot on the local surface fit through the parent's
+            neighbours (``surface_fit.fit_patches``: a quadric of their positions and
+            normals, a plane where they cannot fix one) at chord r(s_a, s_g) from the
+            parent, with the fit's normal (beyond the thesis; False gives §5.6.1
+            exactly: the flat tangent plane and the parent's normal).
+        max_angle: the stretch heuristic's noise guard: the fitted normal at the slot
+            must lie within this many degrees of the parent's (neighbours further off do
+            not enter the fit).
+        max_tilt: the chord from the parent to the slot must lie within this many
+            degrees of the parent's tangent plane (None: no check).
+        max_crowd: at most this many particles within 1.5 r of a slot (None: no limit).
+        min_opening: the slot's neighbours within 1.5 r must leave an opening of at
+            least this many degrees around it, and so must the parent's (the area stays
+            sparse around it; None: no check); with the clearance and the crowd limit
+            this keeps a covered or noisy surface from breeding.
+        max_noise: parents whose surface fit has an RMS height residual above this
+            x r(s_a, s_a) do not grow (None: no check; needs ``follow_curvature``).
+        min_support: parents with fewer neighbours in their surface fit do not grow
+            (0: the thesis; needs ``follow_curvature``).
 
     Returns:
         (K,) indices of the created particles.
@@ -411,17 +438,51 @@ def grow(system: ParticleSystem, mask=None, size: float | None = None,
     parents = np.flatnonzero(sel)
     if parents.size == 0:
         return np.zeros(0, dtype=np.int64)
-    kappa, phase = local_geometry(system, parents)
+    if within is not None:
+        center, rad = _ball(within)
+    if follow_curvature:
+        patches = fit_patches(system, parents, max_angle=max_angle, min_opening=min_opening)
+        # the area stays sparse around a parent while it sees an opening; a noisy
+        # or unsupported parent is no sparse area of a surface
+        quiet = patches.count >= min_support
+        if max_noise is not None:
+            quiet &= patches.rms <= max_noise
+        if min_opening is not None:
+            quiet &= patches.opening >= math.radians(min_opening)
+        if not quiet.all():
+            parents, patches = parents[quiet], patches.take(quiet)
+            if parents.size == 0:
+                return np.zeros(0, dtype=np.int64)
+        phase = patches.phase
+    else:
+        phase = local_geometry(system, parents)[1]
     # the "arbitrary starting point" is the nearest neighbor's direction, so that on a
     # hexagonal sheet every slot falls on a lattice site (a random one where it has none)
     lone = np.isnan(phase)
     phase[lone] = 0.0 if rng is None else rng.uniform(0, 2 * np.pi, int(lone.sum()))
-    pts, nrm, sz, parent = grow_slots(system, parents, size, phase,
-                                      kappa if follow_curvature else None)
+    if follow_curvature:
+        row, theta, dist, sz = _ring(system, parents, size, phase)
+        pts, nrm, tilt = patch_points(patches, row, theta, dist)
+        parent = parents[row]
+        cos = np.einsum("ij,ij->i", nrm, system.normals[parent])
+        keep = cos > math.cos(math.radians(max_angle))
+        if max_tilt is not None:
+            keep &= tilt < math.radians(max_tilt)
+    else:
+        pts, nrm, sz, parent = grow_slots(system, parents, size, phase)
+        keep = np.ones(parent.size, dtype=bool)
     if within is not None:
-        center, rad = _ball(within)
-        inside = np.linalg.norm(pts - center, axis=1) <= rad
-        pts, nrm, sz, parent = pts[inside], nrm[inside], sz[inside], parent[inside]
+        keep &= np.linalg.norm(pts - center, axis=1) <= rad
+    if keep.any() and (max_crowd is not None or min_opening is not None):
+        crowd, opening = neighbourhood(system, pts[keep], nrm[keep], sz[keep],
+                                       STRETCH_CROWD_REACH)
+        sparse = np.ones(crowd.size, dtype=bool)
+        if max_crowd is not None:
+            sparse &= crowd <= max_crowd
+        if min_opening is not None:
+            sparse &= opening >= math.radians(min_opening)
+        keep[keep] = sparse
+    pts, nrm, sz, parent = pts[keep], nrm[keep], sz[keep], parent[keep]
     ok = free_slots(system, pts, sz, clearance)
     if not ok.any():
         return np.zeros(0, dtype=np.int64)
@@ -430,6 +491,27 @@ def grow(system: ParticleSystem, mask=None, size: float | None = None,
                      oriented=system.oriented[par], selected=select_new)
     system.velocities[idx] = system.velocities[par]
     return idx
+
+
+def growth_region(system: ParticleSystem, size: float | None = None):
+    """The ball a spreading growth stays in: the selection's bounding ball, padded.
+
+    Centre: the middle of the selected particles' bounding box; radius: the farthest
+    selected centre from it plus the largest slot distance r(s_a, s_g), so every slot of
+    the highlighted particles themselves is inside (a single §5.6.1 pass is never cut).
+    A hole ringed by the highlighted particles lies inside it.
+
+    Returns:
+        (center (3,), radius) or None when nothing is selected.
+    """
+    sel = np.flatnonzero(system.selected)
+    if sel.size == 0:
+        return None
+    p = system.positions[sel]
+    center = 0.5 * (p.min(axis=0) + p.max(axis=0))
+    sa = system.sizes[sel]
+    pad = float(np.max(natural_spacing(sa, sa if size is None else np.full(sa.size, size))))
+    return center, float(np.max(np.linalg.norm(p - center, axis=1))) + pad
 
 
 def _ball(within):
@@ -467,8 +549,12 @@ class Interpolation:
         grow: run the growing pass around the selected particles.
         grow_size: uniform growth size, or None for the parents' sizes.
         grow_select_new: new grown particles join the selection, so the growth
-            spreads; only with ``grow_within`` set (else it would never stop).
-        grow_within: (center, radius) ball bounding the growth, or None.
+            spreads from pass to pass (§5.6.1: they grow in turn while the area is
+            sparse) until no slot is free; within ``grow_within``.
+        grow_within: (center, radius) ball bounding the growth, or None: the
+            ``growth_region`` of the selection the user made (taken when the hook first
+            sees that selection and kept while only its own passes change it; an open
+            sheet's rim is sparse forever, so spreading growth always has a bound).
         every: run at the steps whose ``sim.iteration`` is a multiple of this (1 = each
             step, as in the thesis).
         created: particles created so far by this hook.
@@ -477,7 +563,7 @@ class Interpolation:
     stretch: bool = False
     grow: bool = False
     grow_size: float | None = None
-    grow_select_new: bool = False
+    grow_select_new: bool = True
     grow_within: tuple | None = None
     every: int = 1
     lower: float = STRETCH_LOWER
@@ -487,9 +573,14 @@ class Interpolation:
     max_crowd: int | None = STRETCH_MAX_CROWD
     clearance: float = STRETCH_CLEARANCE
     grow_clearance: float = GROW_CLEARANCE
+    grow_min_opening: float | None = GROW_MIN_OPENING
+    grow_max_noise: float | None = GROW_MAX_NOISE
+    grow_min_support: int = GROW_MIN_SUPPORT
     seed: int = 0
     created: int = 0
     _rng: np.random.Generator | None = field(default=None, repr=False)
+    _region: tuple | None = field(default=None, repr=False)
+    _grown_selection: np.ndarray | None = field(default=None, repr=False)
 
     def __post_init__(self):
         if not (isinstance(self.every, (int, np.integer)) and self.every >= 1):
@@ -509,9 +600,31 @@ class Interpolation:
         if self.grow:
             if self._rng is None:
                 self._rng = np.random.default_rng(self.seed)
-            spread = self.grow_select_new and self.grow_within is not None
-            self.created += grow(s, None, self.grow_size, self.grow_clearance, spread,
-                                 self.grow_within, self._rng).size
+            within = self.grow_within
+            if self.grow_select_new and within is None:
+                within = self._region_of(s)
+            self.created += grow(s, None, self.grow_size, self.grow_clearance,
+                                 self.grow_select_new, within, self._rng, True,
+                                 self.max_angle, self.max_tilt, self.max_crowd,
+                                 self.grow_min_opening, self.grow_max_noise,
+                                 self.grow_min_support).size
+            if self.grow_select_new:
+                self._grown_selection = s.selected.copy()
+
+    def _region_of(self, system: ParticleSystem):
+        """The growth region: kept while the selection is the one this hook's passes left."""
+        last = self._grown_selection
+        if (self._region is None or last is None or system.n < last.size
+                or not np.array_equal(system.selected[:last.size], last)
+                or system.selected[last.size:].any()):
+            self._region = growth_region(system, self.grow_size)
+        return self._region
+
+    def on_remove(self, keep: np.ndarray) -> None:
+        """Follow a deletion (``surfels.edit``): the selection this hook left, renumbered."""
+        keep = np.asarray(keep, dtype=bool)
+        if self._grown_selection is not None and keep.shape[0] == self._grown_selection.size:
+            self._grown_selection = self._grown_selection[keep]
 
 
 def interpolation_hook(stretch: bool = False, grow: bool = False, **options) -> Interpolation:
