@@ -40,8 +40,8 @@ import numpy as np
 from .errors import ValidationError
 from .edit import (cool_selection, delete_selection, heat_selection, highlight,  # noqa: F401
                    orient_selection, select_all, select_none, unorient_selection)
-from .growth import (Interpolation, free_slots, grow, interpolation_hook,  # noqa: F401
-                     interpolation_of, stretch, sync_interpolation)
+from .growth import (Interpolation, free_slots, grow, growth_region,  # noqa: F401
+                     interpolation_hook, interpolation_of, stretch, sync_interpolation)
 from .physics.neighbors import neighbor_pairs
 from .system import (COORDINATE_LIMIT, SIZE_RANGE, ParticleSystem, natural_spacing,
                      rotation_matrix)
@@ -881,8 +881,8 @@ _TOOL_HELP = {
     "UNORIENT": "UNORIENT: only Lennard-Jones acts on the selection (a crease)",
     "ORIENT": "ORIENT: the orientation potentials act on the selection again",
     "SELECT": "SELECT ALL|NONE: select every particle / clear the selection",
-    "GROW_PARTICLES": "GROW_PARTICLES [n] [s=<size>]: n growing passes around the selection "
-                      "(size: the parents' when omitted)",
+    "GROW_PARTICLES": "GROW_PARTICLES [n] [s=<size>]: n growing passes around the selection, "
+                      "the grown particles joining it (size: the parents' when omitted)",
     "STRETCH_PARTICLES": "STRETCH_PARTICLES [n]: n stretching passes over the active particles",
     "GROW_SIZE": "GROW_SIZE s=<size> | GROW_SIZE PARENT: particle size INTERPOLATION GROW uses",
 }
@@ -1072,8 +1072,10 @@ def _grow_command(session, command):
                           "name": command.name, "error": command.error})
     _, found = _parse_args(fake, 0, {})
     size = found.get("S", [None])[0]
+    system = session.system
+    region = growth_region(system, size)  # the grown particles join the selection
     for _ in range(n):
-        if grow(session.system, size=size).size == 0:
+        if grow(system, size=size, select_new=True, within=region).size == 0:
             break
 
 

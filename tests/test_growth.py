@@ -6,8 +6,10 @@ from scipy.spatial import cKDTree
 
 import surfels
 from surfels.errors import ValidationError
-from surfels.growth import (Interpolation, free_slots, grow, grow_slots, interpolation_of,
-                            local_geometry, stretch, sync_interpolation)
+from surfels.growth import (GROW_MAX_NOISE, Interpolation, free_slots, grow, grow_slots,
+                            growth_region, interpolation_of, local_geometry, stretch,
+                            sync_interpolation)
+from surfels.surface_fit import fit_patches
 from surfels.system import R11, ParticleSystem, rotation_matrix
 
 
@@ -194,6 +196,139 @@ def test_grow_on_a_sparse_sphere_patch_fills_it():
     assert count >= 0.8 * n_cap
     gap_off, count_off = run(sparse, False)
     assert gap_off > 1.2 and count_off < 0.5 * n_cap
+
+
+# ------------------------------------------------------- issue 17: GROW fills holes
+HOLE_SCRIPT = """MAKE_SPHERE s=1 RADIUS_EQUAL 10
+HIGHLIGHT 0 0 10 SIZE = 4
+PARTICLE DELETE
+HIGHLIGHT 0 0 10 SIZE = 7
+"""
+
+
+def _sphere_points(radius, n=20000, seed=0):
+    g = np.random.default_rng(seed).normal(size=(n, 3))
+    return radius * g / np.linalg.norm(g, axis=1)[:, None]
+
+
+def _coverage_gap(system, radius=10.0):
+    """Largest distance from a point of the original sphere to a particle, in r(1,1)."""
+    return cKDTree(system.positions).query(_sphere_points(radius))[0].max() / R11
+
+
+def _closest_pair(system):
+    """Smallest |p_a - p_b| / r(s_a, s_b)."""
+    pairs = surfels.neighbor_pairs(system.positions, system.sizes, cutoff=1.0)
+    if pairs.shape[0] == 0:
+        return np.inf
+    d = np.linalg.norm(system.positions[pairs[:, 0]] - system.positions[pairs[:, 1]], axis=1)
+    return (d / surfels.natural_spacing(system.sizes[pairs[:, 0]], system.sizes[pairs[:, 1]])).min()
+
+
+def test_grow_script_closes_the_hole_on_the_sphere():
+    """Acceptance (issue 17): INTERPOLATION GROW + ANIMATE 300 closes the deleted cap."""
+    ses = surfels.Session()
+    ses.run_string(HOLE_SCRIPT)
+    s = ses.system
+    n0 = s.n
+    assert _coverage_gap(s) > 2.0  # the hole
+    born = {}
+
+    def at_birth(sim):  # runs after the Interpolation hook, before the step integrates
+        for i in range(n0 + len(born), sim.system.n):
+            born[i] = np.linalg.norm(sim.system.positions[i])
+
+    ses.run_string("INTERPOLATION GROW MOPS_ON")
+    ses.simulation().hooks.append(at_birth)
+    ses.run_string("ANIMATE 300")
+    s = ses.system
+    assert len(born) == s.n - n0 >= 15  # the cap held 21
+    assert _coverage_gap(s) < 1.2
+    assert _closest_pair(s) >= 0.8
+    # grown particles are born on the sphere (the local fit), not in the slot's tangent plane
+    assert max(abs(r - 10.0) for r in born.values()) < 0.25 * R11
+    # and end no further off it than the physics takes the untouched sphere (issue 17
+    # item 2: a settled sphere facets; its pole particles drift 0.6 r in 300 steps)
+    grown_off = np.abs(np.linalg.norm(s.positions[n0:], axis=1) - 10.0).max()
+    whole = surfels.Session()
+    whole.run_string("MAKE_SPHERE s=1 RADIUS_EQUAL 10\nANIMATE 300")
+    assert grown_off <= np.abs(np.linalg.norm(whole.system.positions, axis=1) - 10.0).max()
+    assert s.selected[n0:].all()  # the grown particles joined the growth
+
+
+def test_grow_particles_passes_close_the_hole_on_the_sphere():
+    """GROW_PARTICLES n without physics: each pass grows around the last one's particles."""
+    ses = surfels.Session()
+    ses.run_string(HOLE_SCRIPT + "GROW_PARTICLES 10")
+    s = ses.system
+    n0 = 483 - 21
+    assert _coverage_gap(s) < 1.2
+    assert _closest_pair(s) >= 0.8
+    assert np.abs(np.linalg.norm(s.positions[n0:], axis=1) - 10.0).max() < 0.25 * R11
+    # the fitted normals are the sphere's
+    cos = np.einsum("ij,ij->i", s.normals[n0:], s.positions[n0:] / 10.0)
+    assert cos.min() > np.cos(np.radians(3.0))
+    one = surfels.Session()
+    one.run_string(HOLE_SCRIPT + "GROW_PARTICLES 1")
+    assert one.system.n < s.n  # one pass is one ring
+
+
+@pytest.mark.parametrize("prep", ["fresh", "settled", "jittered"])
+def test_grow_on_a_covered_sphere_adds_at_most_one_percent(prep):
+    """Acceptance (issue 17): HIGHLIGHT ALL + INTERPOLATION GROW on a covered sphere."""
+    ses = surfels.Session()
+    settle = "\nANIMATE 300" if prep == "settled" else ""
+    ses.run_string("MAKE_SPHERE s=1 RADIUS_EQUAL 10" + settle)
+    if prep == "jittered":
+        rng = np.random.default_rng(2)
+        ses.system.positions += rng.normal(0, 0.1 * R11, ses.system.positions.shape)
+    n0 = ses.system.n
+    ses.run_string("HIGHLIGHT ALL\nINTERPOLATION GROW MOPS_ON\nANIMATE 300")
+    assert ses.system.n - n0 <= 0.01 * n0
+
+
+def test_grow_skips_noisy_and_stray_parents():
+    rng = np.random.default_rng(0)
+    p = surfels.plane(8, 8)
+    hole = np.linalg.norm(p.positions[:, :2], axis=1) < 2.6
+    noisy = p.subset(~hole)
+    noisy.positions[:, 2] += rng.normal(0, 0.3 * R11, noisy.n)
+    noisy.selected[:] = True
+    noisy.velocities[:, 0] = np.arange(noisy.n)  # a grown particle takes its parent's
+    rms = fit_patches(noisy, np.arange(noisy.n)).rms
+    assert (rms > GROW_MAX_NOISE).sum() > noisy.n // 2
+    free = noisy.copy()
+    new = grow(free, max_noise=None)
+    assert (rms[free.velocities[new, 0].astype(int)] > GROW_MAX_NOISE).any()
+    new = grow(noisy)
+    assert new.size > 0 and np.all(rms[noisy.velocities[new, 0].astype(int)] <= GROW_MAX_NOISE)
+    # a lone particle is no surface: the hook does not grow around it, one pass does
+    lone = surfels.particle([0.0, 0, 0])
+    lone.selected[:] = True
+    sim = surfels.Simulation(lone)
+    sim.dynamics = False
+    sync_interpolation(sim, grow=True, stretch=False)
+    sim.step(3)
+    assert lone.n == 1
+    assert grow(lone).size == 6
+
+
+def test_spreading_growth_stays_in_the_selections_region():
+    """Grown particles join the selection, but the region is the one the user selected:
+    an open sheet's rim (sparse for ever) grows into that ball only."""
+    s = surfels.plane(12, 12)
+    s.selected[:] = np.linalg.norm(s.positions[:, :2] - s.positions[0, :2], axis=1) < 3.0
+    center, rad = growth_region(s)
+    sim = surfels.Simulation(s)
+    sim.dynamics = False
+    hook = sync_interpolation(sim, grow=True, stretch=False)
+    sim.step(40)
+    assert hook.created > 0 and s.selected.sum() > hook.created
+    assert np.linalg.norm(s.positions[-hook.created:] - center, axis=1).max() <= rad + 1e-9
+    assert _closest_pair(s) >= 0.8
+    before = s.n
+    sim.step(20)
+    assert s.n == before  # the ball is full: growth has stopped
 
 
 # --------------------------------------------------------------- acceptance
