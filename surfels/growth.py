@@ -430,6 +430,7 @@ def grow(system: ParticleSystem, mask=None, size: float | None = None,
         raise ValidationError(f"grow: growth size must be finite and > 0, got {size!r}")
     if not (np.isfinite(clearance) and 0 < clearance):
         raise ValidationError(f"grow: clearance must be > 0, got {clearance!r}")
+    _check_grow_guards(max_angle, max_tilt, max_crowd, min_opening, max_noise, min_support)
     sel = system.selected if mask is None else np.zeros(system.n, bool)
     if mask is not None:
         sel[system._index(mask)] = True
@@ -491,6 +492,28 @@ def grow(system: ParticleSystem, mask=None, size: float | None = None,
                      oriented=system.oriented[par], selected=select_new)
     system.velocities[idx] = system.velocities[par]
     return idx
+
+
+def _check_grow_guards(max_angle, max_tilt, max_crowd, min_opening, max_noise, min_support):
+    """Raise a ValidationError naming the first out-of-range noise-guard setting."""
+    def number(v):
+        return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) \
+            and math.isfinite(v)
+
+    checks = (("max_angle", max_angle, False, lambda v: 0 < v <= 180, "in degrees (0..180]"),
+              ("max_tilt", max_tilt, True, lambda v: 0 < v <= 90, "in degrees (0..90] or None"),
+              ("max_crowd", max_crowd, True, lambda v: v >= 0 and v == int(v),
+               "a whole number >= 0 or None"),
+              ("min_opening", min_opening, True, lambda v: 0 <= v <= 360,
+               "in degrees [0..360] or None"),
+              ("max_noise", max_noise, True, lambda v: v > 0, "> 0 (x r) or None"),
+              ("min_support", min_support, False, lambda v: v >= 0 and v == int(v),
+               "a whole number >= 0"))
+    for name, v, optional, ok, what in checks:
+        if v is None and optional:
+            continue
+        if not (number(v) and ok(v)):
+            raise ValidationError(f"grow: {name} must be {what}, got {v!r}")
 
 
 def growth_region(system: ParticleSystem, size: float | None = None):
@@ -588,6 +611,8 @@ class Interpolation:
         _check_stretch(self.lower, self.upper, self.max_angle, self.clearance)
         if self.grow_size is not None and not (np.isfinite(self.grow_size) and self.grow_size > 0):
             raise ValidationError(f"Interpolation.grow_size must be > 0, got {self.grow_size!r}")
+        _check_grow_guards(self.max_angle, self.max_tilt, self.max_crowd, self.grow_min_opening,
+                           self.grow_max_noise, self.grow_min_support)
 
     def __call__(self, sim) -> None:
         if sim.iteration % self.every or not (self.stretch or self.grow):

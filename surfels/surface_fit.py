@@ -24,6 +24,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 from numba import njit
 
+from .errors import ValidationError
 from .physics.neighbors import neighbor_pairs
 from .system import R11, ParticleSystem, natural_spacing
 
@@ -213,7 +214,8 @@ def _fit_kernel(pos, nrm, sizes, index, u, v, start, nbr, reach, cos_max, ridge,
             c = coef[k]
             for t in range(m):
                 x, y = xs[t], ys[t]
-                res = c[0] + c[1] * x + c[2] * y + c[3] * x * x + c[4] * x * y + c[5] * y * y - zs[t]
+                res = (c[0] + c[1] * x + c[2] * y + c[3] * x * x + c[4] * x * y + c[5] * y * y
+                       - zs[t])
                 sw += ws[t]
                 sr += ws[t] * res * res
             if sw > 0:
@@ -241,6 +243,10 @@ def fit_patches(system: ParticleSystem, index, reach: float = FIT_REACH,
     Returns:
         The :class:`Patches`.
     """
+    for name, val in (("reach", reach), ("max_angle", max_angle), ("ridge", ridge)):
+        if not (isinstance(val, (int, float, np.integer, np.floating)) and math.isfinite(val)
+                and val > 0):
+            raise ValidationError(f"fit_patches: {name} must be a finite number > 0, got {val!r}")
     index = system._index(index)
     p = index.size
     pos, nrm = system.positions, system.normals

@@ -159,6 +159,12 @@ def test_grow_uniform_size_only_around_larger_parents():
     assert np.all(s.sizes[new] == 1.5)
     with pytest.raises(ValidationError):
         grow(s, size=-1.0)
+    for bad in (dict(max_angle=0), dict(max_tilt=float("nan")), dict(max_crowd=1.5),
+                dict(min_opening=400), dict(max_noise=0), dict(min_support=-1)):
+        with pytest.raises(ValidationError, match=next(iter(bad))):
+            grow(s, **bad)
+    with pytest.raises(ValidationError, match="min_opening"):
+        Interpolation(grow_min_opening=-1)
 
 
 def test_grow_on_a_sparse_sphere_patch_fills_it():
