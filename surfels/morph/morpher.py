@@ -227,6 +227,7 @@ class Morph:
         self._freed = np.zeros(self._dst.n, dtype=bool)
         self._unmatched_since = np.zeros(self._dst.n, dtype=np.int64)
         self._covered_at = np.zeros(self._dst.n, dtype=np.int64)
+        self._covered_from = np.full(self._dst.n, np.iinfo(np.int64).max, dtype=np.int64)
         self._uncovered = 0
         self._born_at = np.full(sys_.n, -10 ** 9, dtype=np.int64)
         self._stray_debt = 0
@@ -412,6 +413,13 @@ class Morph:
             dead[has] &= ~sparse_set[self.pair_of[has]] | (cnt[has] == 0)
         young = self.iteration - self._born_at < p.stray_grace
         dead &= ~young | (cnt == 0)
+        if (dead.any() and p.fill_front_after > 0 and self.macro_fraction >= 1.0
+                and self.dst_center.shape[0] == self.n_pairs):
+            # once the macro is done, a particle with two neighbors standing on its own
+            # destination place is on the surface: a fold's wall the sheet grows into
+            idx = np.flatnonzero(dead & (self.pair_of >= 0) & (cnt >= 2))
+            off = np.linalg.norm(s.positions[idx] - self.dst_center[self.pair_of[idx]], axis=1)
+            dead[idx[off < p.fill_r * R11 * s.sizes[idx]]] = False
         if paused:
             dead[:] = False
         if small_components and p.stray_component > 1:
@@ -585,14 +593,14 @@ class Morph:
         # fill (beyond the thesis, after §4.2.5): once the morph has nearly arrived, a
         # destination particle with no particle near it for fill_after iterations faces an
         # empty source region, and one is born at its place
-        born += self._fill(late or self.eps >= p.eps_max)
+        born += self._fill(late, self.eps >= p.eps_max)
         # stretching (beyond the thesis, §5.6.2): a spreading sheet stays dense
         self._refresh_destination_sets()
         born += self._stretch_births()
         self._refresh_destination_sets()
         return born, died
 
-    def _fill(self, late: bool) -> int:
+    def _fill(self, late: bool, stalled: bool = False) -> int:
         """Grow a particle at every destination place left uncovered late in the morph.
 
         A destination particle j is uncovered when no source particle lies within
@@ -611,7 +619,8 @@ class Morph:
         p = self.params
         s = self.system
         it = self.iteration
-        if p.fill_r <= 0 or s.n == 0 or not late:
+        front = p.fill_front_after > 0 and self.macro_fraction >= 1.0
+        if p.fill_r <= 0 or s.n == 0 or not (late or stalled or front):
             self._covered_at[:] = it
             self._uncovered = 0
             return 0
@@ -619,9 +628,32 @@ class Morph:
         tree = cKDTree(s.positions)
         d, nearest = tree.query(dpos)
         unc = d > p.fill_r * R11 * self._dst.sizes
+        never = np.iinfo(np.int64).max
+        self._covered_from[unc] = never
+        self._covered_from[~unc & (self._covered_from == never)] = it
         self._covered_at[~unc] = it
         self._uncovered = int(unc.sum())
-        due = np.flatnonzero(unc & (it - self._covered_at >= p.fill_after))
+        cap = max(1, int(p.fill_front_max_fraction * s.n))
+        if stalled and not late:
+            # eps at its maximum and still far: every long-uncovered place, a few per event
+            due = np.flatnonzero(unc & (it - self._covered_at >= p.fill_after))
+            if due.size > cap:
+                due = due[np.argsort(d[due], kind="stable")[:cap]]
+        elif not late:
+            # the front: long uncovered beside a place long covered (fill_front_after)
+            off, nbr = self._dst.neighbor_csr
+            held = (self._covered_from != never) & (it - self._covered_from >= p.fill_front_after)
+            beside = np.zeros(self._dst.n, dtype=bool)
+            beside[np.repeat(np.arange(self._dst.n), np.diff(off))[held[nbr]]] = True
+            due = np.flatnonzero(unc & beside & (it - self._covered_at >= p.fill_front_after))
+            if due.size:   # a front birth joins the sheet: it has a sheet's neighbors at once
+                near = tree.query_ball_point(dpos[due], p.stray_r * R11 * self._dst.sizes[due],
+                                             return_length=True)
+                due = due[near >= p.stray_neighbors]
+            if due.size > cap:
+                due = due[np.argsort(d[due], kind="stable")[:cap]]
+        else:
+            due = np.flatnonzero(unc & (it - self._covered_at >= p.fill_after))
         if due.size == 0:
             return 0
         # two uncovered neighbors in one hole both get a particle (they are a spacing

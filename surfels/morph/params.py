@@ -140,6 +140,19 @@ class MorphParams:
     places other sets' particles hold is bookkeeping, not a hole). 0 turns it off."""
     fill_after: int = 50
     """See fill_r."""
+    fill_front_after: int = 100
+    """Once the macro is done, a destination place uncovered (fill_r) for fill_front_after
+    iterations next to a destination neighbor covered for as long, with stray_neighbors
+    source particles within stray_r of it, is one the sheet does not reach by bending (a
+    fold tighter than the sheet bends: the walls of a brain's sulcus face each other
+    closer than 1.5 r(1,1)); it gets a particle, so the sheet grows into the fold ring by
+    ring instead of all at once late. Then a particle standing on its own place with two
+    neighbors is no stray (0: off)."""
+    fill_front_max_fraction: float = 0.02
+    """At most this fraction of the particles (at least one) is born per event by the front
+    fill, and by the fill that runs once eps is at eps_max before the morph has nearly
+    arrived; the places nearest the sheet first (so the count, and the centroid, do not
+    jump in one frame)."""
     stretch_lower: float = 1.6
     """Beyond the thesis (§5.6.2's stretching, applied to the morph): while the source
     sheet spreads over a larger destination, two neighbors farther apart than
@@ -222,7 +235,7 @@ class MorphParams:
         if int(self.wedges) != self.wedges or self.wedges < 2:
             raise ValidationError(f"wedges must be an integer >= 2, got {self.wedges}")
         for name in ("macro_frames", "event_every", "stall_window", "max_iterations",
-                     "death_count", "min_iterations", "schedule_after", "fill_after", "stray_component", "stray_neighbors", "birth_min_links", "stray_grace"):
+                     "death_count", "min_iterations", "schedule_after", "fill_after", "fill_front_after", "stray_component", "stray_neighbors", "birth_min_links", "stray_grace"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ValidationError(f"MorphParams.{name} must be an integer")
         if self.event_every < 1 or self.stall_window < 1:

@@ -121,3 +121,34 @@ def test_eps_rises_past_eps_max_only_once_the_shape_has_arrived():
     near = Morph(surfels.sphere(6.0), surfels.sphere(6.0), final_r=10.0, **kw)
     near.step(400)
     assert 0.1 < near.eps <= near.params.eps_final   # arrived and stalled: eps went on
+
+
+def _holed(front_after):
+    # the morph force holds the sheet on its places, the residual never counts as nearly
+    # arrived (tiny tolerance) and eps stays under eps_max: the late fill never runs, and
+    # with balance and stretch births off only the front fill can close the cut hole
+    dst = surfels.sphere(8.0)
+    src = dst.copy()
+    cap = src.positions[:, 2] > 6.5
+    src.remove(cap)
+    m = Morph(src, dst, macro="none", epsilon=0.3, eps_max=0.5, stall_window=10 ** 6,
+              tolerance_r=1e-6, fill_front_after=front_after, stretch_lower=0.0, balance=False)
+    return m, dst.positions[cap]
+
+
+def test_the_front_fill_closes_a_hole_the_sheet_does_not_reach_ring_by_ring():
+    from scipy.spatial import cKDTree
+
+    m, places = _holed(30)
+    n0 = m.system.n
+    counts = []
+    for _ in range(12):
+        m.step(25)
+        counts.append(m.system.n)
+    gap = cKDTree(m.system.positions).query(places)[0].max()
+    assert gap < 0.6 * surfels.R11, gap            # every place of the hole is covered
+    assert m.system.n - n0 <= 1.1 * len(places)    # one particle per place, no more
+    assert len(set(counts)) > 2                    # it grew over several events
+    off, _ = _holed(0)
+    off.step(300)
+    assert cKDTree(off.system.positions).query(places)[0].max() > 2 * surfels.R11
