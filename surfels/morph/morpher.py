@@ -601,7 +601,12 @@ class Morph:
         return born, died
 
     def _fill(self, late: bool, stalled: bool = False) -> int:
-        """Grow a particle at every destination place left uncovered late in the morph.
+        """Grow a particle at destination places the sheet leaves uncovered.
+
+        Late (or ``stalled``: eps at eps_max) every place uncovered for fill_after
+        iterations is due; otherwise, once the macro is done, the front fill's places
+        (``MorphParams.fill_front_after``). Before the morph is late at most
+        fill_front_max_fraction of the count is born per event, nearest the sheet first.
 
         A destination particle j is uncovered when no source particle lies within
         fill_r x r(1,1) s_j of it. Late in the morph (mean residual under twice the
@@ -633,13 +638,9 @@ class Morph:
         self._covered_from[~unc & (self._covered_from == never)] = it
         self._covered_at[~unc] = it
         self._uncovered = int(unc.sum())
-        cap = max(1, int(p.fill_front_max_fraction * s.n))
-        if stalled and not late:
-            # eps at its maximum and still far: every long-uncovered place, a few per event
+        if late or stalled:
             due = np.flatnonzero(unc & (it - self._covered_at >= p.fill_after))
-            if due.size > cap:
-                due = due[np.argsort(d[due], kind="stable")[:cap]]
-        elif not late:
+        else:
             # the front: long uncovered beside a place long covered (fill_front_after)
             off, nbr = self._dst.neighbor_csr
             held = (self._covered_from != never) & (it - self._covered_from >= p.fill_front_after)
@@ -650,10 +651,9 @@ class Morph:
                 near = tree.query_ball_point(dpos[due], p.stray_r * R11 * self._dst.sizes[due],
                                              return_length=True)
                 due = due[near >= p.stray_neighbors]
-            if due.size > cap:
-                due = due[np.argsort(d[due], kind="stable")[:cap]]
-        else:
-            due = np.flatnonzero(unc & (it - self._covered_at >= p.fill_after))
+        cap = max(1, int(p.fill_front_max_fraction * s.n))
+        if not late and due.size > cap:   # still far from arrived: a few per event, nearest first
+            due = due[np.argsort(d[due], kind="stable")[:cap]]
         if due.size == 0:
             return 0
         # two uncovered neighbors in one hole both get a particle (they are a spacing
