@@ -119,7 +119,8 @@ class MacroTransform:
         rf = Rotation.from_rotvec(f * rv).as_matrix()
         return rf, self.src_centroid + f * (self.dst_centroid - self.src_centroid)
 
-    def display(self, points: np.ndarray, fraction: float, center=None) -> np.ndarray:
+    def display(self, points: np.ndarray, fraction: float, center=None,
+                drift: float = 1.0) -> np.ndarray:
         """Points of the aligned (destination) frame shown at ``fraction`` of the macro morph.
 
         The micro morph runs in the aligned frame; frame i is shown after i/n of the
@@ -131,15 +132,17 @@ class MacroTransform:
             fraction: 0..1 of the macro transform.
             center: (3,) the micro state's own centroid, or None. Given, the object is
                 carried about it: its centroid is shown at c_src + f (c_dst - c_src)
-                plus f of its offset from the destination's centroid, so the centroid
-                travels the straight line at the macro's pace while the shape changes
-                about it, and fraction 1 is still the identity.
+                plus f x drift of its offset from the destination's centroid, so the
+                centroid travels the straight line at the macro's pace while the shape
+                changes about it, and fraction 1 with drift 1 is the identity.
+            drift: 0..1, how much of that offset shows (0: the centroid is held on the
+                line; ``Morph.frame`` raises it to 1 as the shape arrives).
         """
         rf, cf = self.partial(fraction)
         pivot = self.dst_centroid
         if center is not None:
-            f = float(np.clip(fraction, 0.0, 1.0))
-            pivot = self.dst_centroid + (1.0 - f) * (np.asarray(center, dtype=np.float64) - self.dst_centroid)
+            a = float(np.clip(fraction, 0.0, 1.0)) * float(np.clip(drift, 0.0, 1.0))
+            pivot = self.dst_centroid + (1.0 - a) * (np.asarray(center, dtype=np.float64) - self.dst_centroid)
         return (np.asarray(points) - pivot) @ (rf @ self.rotation.T).T + cf
 
     def display_vectors(self, vectors: np.ndarray, fraction: float) -> np.ndarray:

@@ -309,7 +309,7 @@ def measure_morph(morph, every: int = 50, max_iterations: int = 3000, backface: 
         if morph.converged:
             break
     seconds = time.perf_counter() - t0
-    rep = particle_surface_report(morph.frame(), dst)
+    rep = particle_surface_report(morph.frame(drift=1.0), dst)
     rep.update(path_figures(np.asarray(cents), src_centroid, dst.positions.mean(axis=0)))
     rep.update({f"worst_{k}": v for k, v in worst.items()})
     rep.update({f"dst_{k}": own[k] for k in ("loose", "pieces", "backface", "opposite")})

@@ -254,6 +254,7 @@ class Morph:
                 self._speck_tree = cKDTree(self._dst.positions[speck])
                 self._speck_size = float(self._dst.sizes[speck].max())
         self._resid = np.zeros(0)
+        self._arrival = 0.0 if self.params.micro else 1.0
 
     # ------------------------------------------------------------------ state
     @property
@@ -278,13 +279,45 @@ class Morph:
         mf = self.params.macro_frames
         return 1.0 if mf == 0 or self._macro_trivial else min(1.0, self.iteration / mf)
 
-    def frame(self) -> ParticleSystem:
-        """The current frame as shown: micro state placed at the current macro fraction."""
+    @property
+    def arrival(self) -> float:
+        """0..1: how far the shape has arrived, by its mean residual (never falls).
+
+        0 until the macro is done and the mean pair residual is under final_r x r(1,1),
+        1 once it is under the tolerance; linear between.
+        """
+        return self._arrival
+
+    def _update_arrival(self) -> None:
+        p = self.params
+        r = self.record
+        if self.macro_fraction < 1.0 or not r.residual_mean or not p.micro:
+            if not p.micro:
+                self._arrival = 1.0
+            return
+        span = max(p.final_r - p.tolerance_r, 1e-9)
+        a = (p.final_r - r.residual_mean[-1] / R11) / span
+        self._arrival = max(self._arrival, float(np.clip(a, 0.0, 1.0)))
+
+    def frame(self, drift: float | None = None) -> ParticleSystem:
+        """The current frame as shown: micro state placed at the current macro fraction.
+
+        The macro transform carries the object (§4.0): its centroid is shown on the
+        straight line from the source's to the destination's, at the macro's pace, and
+        held there while the micro morph reshapes it about that centroid, so the frames
+        do not jump as particles are born or removed on one side. Its own centroid's
+        offset from the destination's shows as the shape arrives (``arrival``), so the
+        converged frame is the micro state itself.
+
+        Args:
+            drift: override of that share (1: the micro state's own centroid).
+        """
         s = self.system.copy()
         s.scale = self.destination.scale   # shown in the destination's units
         f = self.macro_fraction
         center = s.positions.mean(axis=0) if s.n else None
-        s.positions = self.macro.display(s.positions, f, center=center)
+        s.positions = self.macro.display(s.positions, f, center=center,
+                                         drift=self._arrival if drift is None else drift)
         s.normals = self.macro.display_vectors(s.normals, f)
         s.velocities = self.macro.display_vectors(s.velocities, f)
         s.normal_velocities = self.macro.display_vectors(s.normal_velocities, f)
@@ -397,7 +430,10 @@ class Morph:
             return 0
         # over budget only the sparse-particle test pauses; detached specks still go (a
         # speck is no part of the surface, and left standing it flickers the piece count)
-        paused = self._stray_debt > p.stray_budget * s.n
+        # (a system with more particles than the destination by over the budget has
+        # particles to spare: a shrinking morph never pauses)
+        paused = (self._stray_debt > p.stray_budget * s.n
+                  and s.n <= (1.0 + p.stray_budget) * self._dst.n)
         if paused and not small_components:
             return 0
         pairs = neighbor_pairs(s.positions, s.sizes, cutoff=p.stray_r)
@@ -426,6 +462,10 @@ class Morph:
             lab = components(s.positions, s.sizes, p.stray_r)
             piece = np.bincount(lab)
             dead |= piece[lab] < self._small_piece_limit()
+        if dead.any() and self._late() and self.macro_fraction >= 1.0:
+            # once the morph has nearly arrived, a particle on its own destination place is
+            # where the destination has a particle, however few neighbors both have there
+            dead &= ~self._on_own_place()
         if self._speck_tree is not None and dead.any():
             # a particle on one of the destination's own specks or lone particles stays
             idx = np.flatnonzero(dead)
@@ -448,6 +488,22 @@ class Morph:
             self._freed |= freed & (self.dst_pair < 0)
             return n
         return 0
+
+    def _late(self) -> bool:
+        """The morph has nearly arrived: mean residual under twice the tolerance."""
+        r = self.record
+        return bool(r.residual_mean) and r.residual_mean[-1] < 2 * self.params.tolerance_r * R11
+
+    def _on_own_place(self) -> np.ndarray:
+        """(N,) bool: a particle within fill_r x r(1,1) s of its set's destination center."""
+        s = self.system
+        out = np.zeros(s.n, dtype=bool)
+        if self.dst_center.shape[0] != self.n_pairs:
+            return out
+        idx = np.flatnonzero(self.pair_of >= 0)
+        off = np.linalg.norm(s.positions[idx] - self.dst_center[self.pair_of[idx]], axis=1)
+        out[idx] = off < self.params.fill_r * R11 * s.sizes[idx]
+        return out
 
     def _small_piece_limit(self) -> float:
         """Pieces of fewer particles than this are specks to the small-piece stray rule."""
@@ -522,7 +578,7 @@ class Morph:
                 dead[idx[d < 0.5 * R11 * s.sizes[idx]]] = True
                 died += self._remove_particles(dead)
         # balance (beyond the thesis): arrived sets take the size of their destination set
-        late = bool(r.residual_mean) and r.residual_mean[-1] < 2 * p.tolerance_r * R11
+        late = self._late()
         grow_ok = arrived | (late & (np.nan_to_num(resid, nan=np.inf) < p.birth_parent_r * R11))
         if p.balance and grow_ok.any():
             cnt_s, src_c = set_means(self.pair_of, s.positions, self.n_pairs)
@@ -589,6 +645,15 @@ class Morph:
                 a, b = a[ok], nbr[ok]
                 first = np.unique(a, return_index=True)[1]
                 self.dst_pair[a[first]] = self.dst_pair[b[first]]
+            # a lone destination particle (no neighbor within neighbor_r) has no neighbor
+            # set to join: it joins the arrived set of its nearest source particle
+            lone = np.flatnonzero((self.dst_pair < 0) & want & (np.diff(off) == 0))
+            if lone.size and s.n:
+                near = cKDTree(s.positions).query(self._dst.positions[lone])[1]
+                k = self.pair_of[near]
+                ok = k >= 0
+                ok[ok] &= arrived[k[ok]]
+                self.dst_pair[lone[ok]] = k[ok]
             self._freed &= self.dst_pair < 0
         # fill (beyond the thesis, after §4.2.5): once the morph has nearly arrived, a
         # destination particle with no particle near it for fill_after iterations faces an
@@ -755,6 +820,7 @@ class Morph:
         r.births.append(born)
         r.deaths.append(died)
         r.max_move.append(move)
+        self._update_arrival()
         # eps schedule (beyond §4.3): raise eps when the residual stopped falling
         w = p.stall_window
         if sim.iteration >= p.schedule_after and len(r.residual_mean) > w and sim.iteration % w == 0:
@@ -843,7 +909,7 @@ class Morph:
         last_emit = [-1]
 
         def emit(final: bool = False):
-            fr = self.frame()
+            fr = self.frame(drift=1.0 if final else None)   # the last one: the state itself
             if final and last_emit[0] == self.iteration and out is not None and frames:
                 if final_name:
                     save(fr, out / final_name)
@@ -876,7 +942,7 @@ class Morph:
             elif components_every and k % components_every == 0:
                 fr = self.frame()
                 comps.append(int(components(fr.positions, fr.sizes).max() + 1))
-        final = emit(final=True) if (out is not None or every > 0) else self.frame()
+        final = emit(final=True) if (out is not None or every > 0) else self.frame(drift=1.0)
         if not (out is not None or every > 0):
             comps.append(int(components(final.positions, final.sizes).max() + 1))
         return MorphResult(final, self.iteration - start, converged, frames, self.record, comps,

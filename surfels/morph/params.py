@@ -100,7 +100,10 @@ class MorphParams:
     dissolves; detached specks (pieces under stray_component / stray_piece) still go.
     10 %: torus -> sphere squeezes ~5 % of the torus out by iteration 75 (its inner
     ring); at 5 % removal paused there and the loose particles stood as specks and
-    sparse particles (component count 1, 5, 2, 1 over iterations 70-150)."""
+    sparse particles (component count 1, 5, 2, 1 over iterations 70-150). A system with
+    more than (1 + stray_budget) x the destination's particles has particles to spare
+    and never pauses: MNI brain (8.9k) -> sphere (1.5k) paused from the start and its
+    loose share rose to 6 % of its frames' particles as it shrank."""
     stray_grace: int = 1
     """Iterations a newborn may have fewer than stray_neighbors neighbors (not none).
     1: a birth (§4.2.5 or balance) that did not land in the sheet after its first
@@ -183,12 +186,15 @@ class MorphParams:
     """eps schedule (beyond §4.3): eps *= eps_growth when progress stalls."""
     eps_max: float = 0.3
     """Largest eps the schedule reaches while the shape is still on its way."""
-    eps_final: float = 1.0
+    eps_final: float = 2.0
     """Largest eps once the shape has arrived (mean residual under final_r): what then
     holds particles off their places is the uneasy equilibrium of §4.3 between the morph
     forces and the sheet's own, typically a destination whose particles are not at rest
     spacing (a volume or mesh sample settled a few steps); the thesis breaks it by raising
-    eps. At 1 the morph force alone would move a particle onto its place in one iteration.
+    eps. The residual left is the sheet's force over eps times the gain: on a sphere ->
+    MNI brain morph (8.9k) it stood at 0.096 r(1,1) at eps 1 and 0.072 at 2 (tolerance
+    0.08). The morph force is a damped spring (stiffness gain x eps on a particle of mass
+    3 pi s^2 / 4): stable up to eps of about 90 at dt 0.05, so 2 keeps a wide margin.
     (An eps_max above it wins.)"""
     final_r: float = 0.3
     """See eps_final (x r(1,1))."""

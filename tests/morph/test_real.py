@@ -152,3 +152,63 @@ def test_the_front_fill_closes_a_hole_the_sheet_does_not_reach_ring_by_ring():
     off, _ = _holed(0)
     off.step(300)
     assert cKDTree(off.system.positions).query(places)[0].max() > 2 * surfels.R11
+
+
+def test_a_piece_the_source_lacks_is_filled_once_and_the_morph_converges():
+    # a separate piece of five in a row (its ends have one neighbor): late, the fill puts a
+    # particle on each place, and a particle on its own place is no stray, however few
+    # neighbors it has there (they were removed as strays and born again, for ever)
+    main = surfels.sphere(6.0)
+    chain = np.array([[15.0 + surfels.R11 * k, 0, 0] for k in range(5)])
+    dst = surfels.ParticleSystem(np.vstack([main.positions, chain]),
+                                 np.vstack([main.normals, np.tile([0, 0, 1.0], (5, 1))]),
+                                 np.ones(main.n + 5))
+    r = Morph(main.copy(), dst, macro="none").run(max_iterations=600)
+    assert r.converged, r.summary()
+    near = np.min(np.linalg.norm(r.final.positions[:, None] - chain[None], axis=2), axis=0)
+    assert np.all(near < 0.3 * surfels.R11), near
+    assert int(np.sum(r.record.births)) <= 30, r.summary()   # no birth-and-removal cycle
+
+
+def test_a_lone_destination_particle_joins_the_set_of_its_nearest_source_particle():
+    # a destination particle with no neighbor within neighbor_r (a fold's wall facing the
+    # other way, a lone particle) has no neighbor set to be adopted by; freed by a stray,
+    # it joins the arrived set of the source particle nearest to it
+    dst = surfels.sphere(6.0)
+    lone = dst.n
+    out = dst.positions[0] * (1.0 + 0.5 * surfels.R11 / np.linalg.norm(dst.positions[0]))
+    dst = surfels.ParticleSystem(np.vstack([dst.positions, out]),
+                                 np.vstack([dst.normals, -dst.normals[:1]]), np.ones(dst.n + 1))
+    m = Morph(surfels.sphere(6.0), dst, macro="none")
+    assert m._dst.neighbor_csr[0][lone + 1] == m._dst.neighbor_csr[0][lone]   # no neighbor
+    m.step(10)
+    m.dst_pair[lone] = -1
+    m._freed[lone] = True
+    nearest = int(np.argmin(np.linalg.norm(m.system.positions - out, axis=1)))
+    m._events(m.simulation)
+    assert m.dst_pair[lone] == m.pair_of[nearest]
+
+
+def test_frames_carry_the_centroid_on_the_line_until_the_shape_arrives():
+    # the micro state grows lopsided (a sphere onto a sphere with a second one beside it):
+    # the frames show its centroid on the straight line, its own offset only as it arrives
+    src = surfels.sphere(5.0)
+    src.translate([40.0, 0.0, 0.0])
+    big, side = surfels.sphere(6.0), surfels.sphere(3.0)
+    side.translate([12.0, 0.0, 0.0])
+    dst = big.copy()
+    dst.add(side.positions, side.normals, side.sizes)
+    m = Morph(src, dst, macro_frames=200)
+    c0, c1 = src.positions.mean(0), dst.positions.mean(0)
+    for _ in range(8):
+        m.step(25)
+        f = m.macro_fraction
+        line = c0 + f * (c1 - c0)
+        shown = m.frame().positions.mean(0)
+        own = m.system.positions.mean(0)
+        lag = np.linalg.norm(shown - line)
+        assert lag <= f * m.arrival * np.linalg.norm(own - c1) + 1e-9, (m.iteration, lag)
+    assert np.allclose(m.frame(drift=1.0).positions, m.system.positions)   # macro done
+    r = m.run(max_iterations=1500)
+    assert r.converged and m.arrival == 1.0
+    assert np.allclose(r.final.positions, m.system.positions)
