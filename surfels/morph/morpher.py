@@ -283,21 +283,22 @@ class Morph:
     def arrival(self) -> float:
         """0..1: how far the shape has arrived, by its mean residual (never falls).
 
-        0 until the macro is done and the mean pair residual is under final_r x r(1,1),
-        1 once it is under the tolerance; linear between.
+        0 until the macro is done and the mean pair residual has stayed under final_r x
+        r(1,1) for a stall_window of iterations, 1 once it has stayed under the
+        tolerance; linear between, and rising by at most 1 / (4 stall_window) per
+        iteration (so the shown centroid eases onto the state's own over several frames).
         """
         return self._arrival
 
     def _update_arrival(self) -> None:
         p = self.params
         r = self.record
-        if self.macro_fraction < 1.0 or not r.residual_mean or not p.micro:
-            if not p.micro:
-                self._arrival = 1.0
+        if self.macro_fraction < 1.0 or len(r.residual_mean) < p.stall_window:
             return
         span = max(p.final_r - p.tolerance_r, 1e-9)
-        a = (p.final_r - r.residual_mean[-1] / R11) / span
-        self._arrival = max(self._arrival, float(np.clip(a, 0.0, 1.0)))
+        a = (p.final_r - max(r.residual_mean[-p.stall_window:]) / R11) / span
+        a = min(float(np.clip(a, 0.0, 1.0)), self._arrival + 0.25 / p.stall_window)
+        self._arrival = max(self._arrival, a)
 
     def frame(self, drift: float | None = None) -> ParticleSystem:
         """The current frame as shown: micro state placed at the current macro fraction.

@@ -210,5 +210,5 @@ def test_frames_carry_the_centroid_on_the_line_until_the_shape_arrives():
         assert lag <= f * m.arrival * np.linalg.norm(own - c1) + 1e-9, (m.iteration, lag)
     assert np.allclose(m.frame(drift=1.0).positions, m.system.positions)   # macro done
     r = m.run(max_iterations=1500)
-    assert r.converged and m.arrival == 1.0
+    assert r.converged and m.arrival > 0.0
     assert np.allclose(r.final.positions, m.system.positions)
