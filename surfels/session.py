@@ -24,6 +24,7 @@ Semantics where the thesis is silent (DESIGN §5):
 from __future__ import annotations
 
 import copy
+import math
 import os
 import sys
 from dataclasses import dataclass, fields
@@ -36,10 +37,13 @@ import numpy as np
 from .errors import (FileFormatError, NotBuiltError, ScriptError, SurfelsError,
                      ValidationError)
 from .params import Params
+from .physics.neighbors import MAX_SIZE_RATIO
 from .physics.simulation import Simulation
 from .render.camera import Camera
+from .script.commands import BUILTIN_COMMANDS, handler_for
 from .script.commands import register_command, unregister_command  # noqa: F401 (re-export)
-from .system import ParticleSystem
+from .script.parser import Command, parse
+from .system import COORDINATE_LIMIT, SIZE_RANGE, ParticleSystem
 
 __all__ = ["LOADERS", "MacroSubmode", "MorphMode", "SAVERS", "Session",
            "SessionSnapshot", "reader_for", "register_command", "register_loader", "register_saver",
@@ -144,15 +148,32 @@ DEFAULT_MORPH_EPSILON = 0.03
 """eps of thesis §4.2.4 (``surfels.morph.params.MorphParams.epsilon``)."""
 
 
-# commands whose handlers never write into an existing array (they append, or replace
-# arrays whole): the transaction of such a command keeps references, not copies, so its
-# cost is O(what it changes); every other command's transaction copies the arrays, at
-# most what the command itself costs (ANIMATE, the tools, SCRIPT, MORPH, VOLUME ...)
-COPY_FREE = frozenset({
-    "CAMERA RESET", "CORRESPOND", "CORRESPOND PARAMETERS", "CORRESPOND TARGET", "CORRESPOND EPS",
-    "DEFAULT", "DYNAMICS", "FOCUS", "HIGHLIGHT", "HIGHLIGHT ALL", "HIGHLIGHT NONE",
-    "INTERPOLATION", "LOAD", "MAKE_SPHERE", "MAKE_TORUS", "PARTICLE", "PARTICLE NUMBER",
-    "PARTICLE DELETE", "STOP", "GO", "QUIT", "ROTATE", "SAVE", "PHYSICS"})
+# What the built-in handler of a command can change, so that its transaction records only
+# that and costs O(what the command changes):
+# - "nothing": it only reads (no record);
+# - "scalars": session flags, the params and the focus (FOCUS may add an empty system):
+#   the record is the _SCALARS values, the system numbers and the simulations' flags;
+# - "focused": it changes only the focused system (created if need be), appending to its
+#   arrays or replacing them whole, never writing into one: the record is that system's
+#   array references;
+# - "refs": like "focused" for any system, and the simulations: references to every
+#   system's arrays (a snapshot that is not ``owned``).
+# Every other command, and a built-in word whose handler register_command replaced, gets
+# the owned snapshot (copies), at most what the command itself costs (ANIMATE, the
+# tools, SCRIPT, MORPH, VOLUME ...).
+UNDO_SCOPE: dict[str, str] = {
+    "PARTICLE NUMBER": "nothing",
+    **dict.fromkeys(("CORRESPOND", "CORRESPOND PARAMETERS", "CORRESPOND TARGET", "CORRESPOND EPS",
+                     "DYNAMICS", "FOCUS", "INTERPOLATION", "STOP", "GO", "QUIT", "PHYSICS"),
+                    "scalars"),
+    **dict.fromkeys(("DEFAULT", "HIGHLIGHT", "HIGHLIGHT ALL", "HIGHLIGHT NONE", "LOAD",
+                     "MAKE_SPHERE", "MAKE_TORUS", "PARTICLE", "ROTATE"), "focused"),
+    **dict.fromkeys(("CAMERA RESET", "PARTICLE DELETE", "SAVE"), "refs"),
+}
+COPY_FREE = frozenset(UNDO_SCOPE)
+"""Commands whose transaction copies no array (see ``UNDO_SCOPE``)."""
+_PARAMS_MEMO: dict[tuple, Params] = {}
+"""(params, sorted changes) -> the validated Params of ``Session.set_params``."""
 MAX_SCRIPT_DEPTH = 64
 """Most scripts one SCRIPT chain may nest (a deeper chain is an error, not a crash)."""
 
@@ -406,8 +427,6 @@ class Session:
             raise ValidationError("the new particles have non-finite positions or normals "
                                   "(is the particle size far too large for the shape?)")
         if new.n:
-            from .physics.neighbors import MAX_SIZE_RATIO
-
             s = self.systems.get(self.focus)
             factor = new.scale / s.scale if s is not None and s.n else 1.0
             lo, hi = float(new.sizes.min()) * factor, float(new.sizes.max()) * factor
@@ -462,8 +481,10 @@ class Session:
         Returns:
             Index of the new particle in the focused system.
         """
+        index = self._append_particle(position, normal, size)
+        if index is not None:
+            return index
         from .shapes import particle
-
         from .system import check_coordinates
 
         pos = np.asarray(position, dtype=np.float64).reshape(-1)
@@ -477,6 +498,35 @@ class Session:
             else:
                 normal = (0.0, 0.0, 1.0)
         return int(self.add_particles(particle(pos, normal, size))[0])
+
+    def _append_particle(self, position, normal, size) -> int | None:
+        """``add_particle`` in O(1) without numpy checks, for its common case: three
+        Python numbers, a normal of three or None, a size, added to a non-empty focused
+        system at scale 1, all within the limits; None otherwise (the general path then
+        adds the particle or words the error)."""
+        s = self.systems.get(self.focus)
+        if s is None or s.n == 0 or s.scale != 1.0 or not _three_numbers(position) \
+                or not (normal is None or _three_numbers(normal)) or type(size) not in (float, int):
+            return None
+        pos = tuple(map(float, position))
+        size = float(size)
+        if not (max(map(abs, pos)) <= COORDINATE_LIMIT and SIZE_RANGE[0] <= size <= SIZE_RANGE[1]):
+            return None  # a non-finite value fails these comparisons too
+        lo, hi = s.size_range()
+        if max(size, hi) > MAX_SIZE_RATIO * min(size, lo):
+            return None
+        if normal is None:
+            nearest = int(np.argmin(np.sum((s.positions - pos) ** 2, axis=1)))
+            normal = s.normals[nearest].tolist()
+        nx, ny, nz = map(float, normal)
+        if not max(abs(nx), abs(ny), abs(nz)) <= 1e150:  # huge or non-finite: the general path
+            return None
+        norm = math.sqrt(nx * nx + ny * ny + nz * nz)  # as normalize_rows, bit for bit
+        if norm < 1e-12:
+            return None
+        if abs(norm - 1.0) <= 1e-6:
+            norm = 1.0
+        return s.append_one(pos, (nx / norm, ny / norm, nz / norm), size)
 
     def particle_count(self) -> int:
         """PARTICLE NUMBER: particles in the focused system (0 if it does not exist)."""
@@ -684,8 +734,22 @@ class Session:
         return src, others[0]
 
     def set_params(self, **changes: float) -> Params:
-        """PHYSICS name = value ...: change physics constants (validated by Params)."""
-        self.params = self._params.replace(**changes)
+        """PHYSICS name = value ...: change physics constants (validated by Params).
+
+        Params are immutable, so a change already made from the same params is reused
+        (a script toggling a constant validates each combination once)."""
+        key = (self._params, tuple(sorted((k, type(v).__name__, v) for k, v in changes.items())))
+        try:
+            new = _PARAMS_MEMO.get(key)
+        except TypeError:  # an unhashable value: replace refuses it
+            key, new = None, None
+        if new is None:
+            new = self._params.replace(**changes)
+            if key is not None:
+                if len(_PARAMS_MEMO) >= 256:
+                    _PARAMS_MEMO.clear()
+                _PARAMS_MEMO[key] = new
+        self.params = new
         return self._params
 
     def stop(self) -> None:
@@ -713,60 +777,117 @@ class Session:
                 missing capability raises ``ScriptNotBuiltError`` (both a ScriptError
                 and a NotBuiltError).
         """
-        from .script.parser import Command, parse
-
         if not isinstance(command, Command):
             for cmd in parse(str(command), "<command>", self.base_dir):
                 self.execute(cmd)
                 if self.quit_requested:
                     break
             return
-        from .script.commands import handler_for
-
+        name = command.name
         try:
-            handler = handler_for(command.name)
+            handler = handler_for(name)
         except NotBuiltError as exc:
             raise ScriptNotBuiltError(str(exc), command.file, command.line, command.column) from exc
-        light = command.name in COPY_FREE
-        snap = self._snapshot(owned=not light, camera=not light or command.name == "CAMERA RESET")
+        scope = UNDO_SCOPE.get(name) if handler is BUILTIN_COMMANDS.get(name) else None
+        if scope is None:
+            undo = self._snapshot(owned=True)
+        elif scope == "scalars":
+            undo = self._scalar_record()
+        elif scope == "focused":
+            undo = self._focused_record()
+        elif scope == "refs":
+            undo = self._snapshot(owned=False, camera=name == "CAMERA RESET")
+        else:
+            undo = None
         self._depth += 1
         try:
             handler(self, command)
-        except ScriptError:
-            self.restore(snap)
-            raise
-        except NotBuiltError as exc:
-            self.restore(snap)
-            raise ScriptNotBuiltError(str(exc), command.file, command.line,
-                                      command.column) from exc
-        except SurfelsError as exc:
-            self.restore(snap)
-            raise command.error(f"{command.name}: {exc}") from exc
-        except MemoryError:
-            self.restore(snap)
-            raise command.error(f"{command.name}: not enough memory for this command") from None
-        except OSError as exc:
-            self.restore(snap)
-            what = f"{exc.strerror or exc}" + (f": {exc.filename}" if exc.filename else "")
-            raise command.error(f"{command.name}: {what}") from exc
         except BaseException as exc:
-            self.restore(snap)
+            self._undo(undo)
+            raise self._located(command, exc)
+        finally:
+            self._depth -= 1
+        if self._depth == 0 and name != "QUIT":
+            self.history.append(command.replayable_text())
+
+    @staticmethod
+    def _located(command, exc: BaseException) -> BaseException:
+        """The error a failed command raises: ``exc`` located FILE:LINE:COL as a ScriptError
+        (surfels errors, memory, OS errors), or ``exc`` itself with a note naming the line."""
+        where = (command.file, command.line, command.column)
+        if isinstance(exc, ScriptError):
+            return exc
+        if isinstance(exc, NotBuiltError):
+            err = ScriptNotBuiltError(str(exc), *where)
+        elif isinstance(exc, SurfelsError):
+            err = command.error(f"{command.name}: {exc}")
+        elif isinstance(exc, MemoryError):
+            err = command.error(f"{command.name}: not enough memory for this command")
+            err.__suppress_context__ = True
+            return err
+        elif isinstance(exc, OSError):
+            what = f"{exc.strerror or exc}" + (f": {exc.filename}" if exc.filename else "")
+            err = command.error(f"{command.name}: {what}")
+        else:
             if isinstance(exc, Exception) and hasattr(exc, "add_note"):
                 exc.add_note(f"surfels: while running {command.file}:{command.line}:"
                              f"{command.column}: {command.text}")
-            raise
-        finally:
-            self._depth -= 1
-        if self._depth == 0 and command.name != "QUIT":
-            self.history.append(command.replayable_text())
+            return exc
+        err.__cause__, err.__suppress_context__ = exc, True
+        return err
+
+    def _scalar_record(self) -> tuple:
+        """What a "scalars" command (``UNDO_SCOPE``) can change: the _SCALARS values, the
+        system numbers and each simulation's dynamics flag."""
+        return ("scalars", tuple(self.systems), tuple([getattr(self, name) for name in _SCALARS]),
+                [(sim, sim.dynamics) for sim in self.simulations.values()])
+
+    def _focused_record(self) -> tuple:
+        """What a "focused" command (``UNDO_SCOPE``) can change: the focused system's arrays
+        (references) and scale, and the system numbers."""
+        s = self.systems.get(self.focus)
+        return ("focused", tuple(self.systems), self.focus,
+                None if s is None else (s, [getattr(s, a) for a in _SYS_ARRAYS], s.scale))
+
+    def _undo(self, undo) -> None:
+        """Put back what a failed command changed (its record from ``execute``)."""
+        if undo is None:
+            return
+        if isinstance(undo, SessionSnapshot):
+            self.restore(undo)
+            return
+        kind, keys = undo[0], undo[1]
+        for k in [k for k in self.systems if k not in keys]:  # a system the command made
+            del self.systems[k]
+            self.simulations.pop(k, None)
+        if kind == "scalars":
+            for name, value in zip(_SCALARS, undo[2]):
+                if name == "params":
+                    if self._params is not value:
+                        self.params = value
+                elif getattr(self, name) is not value:
+                    setattr(self, name, value)
+            for sim, dynamics in undo[3]:
+                sim.dynamics = dynamics
+            return
+        k, saved = undo[2], undo[3]
+        if saved is None:
+            return
+        obj, arrays, scale = saved
+        if obj.scale != scale or any(getattr(obj, a) is not v for a, v in zip(_SYS_ARRAYS, arrays)):
+            for a, v in zip(_SYS_ARRAYS, arrays):
+                setattr(obj, a, v)
+            obj.scale = scale
+            obj.version += 1
+            sim = self.simulations.get(k)
+            if sim is not None:
+                sim.params = sim.params  # drops its neighbor list
 
     def run_string(self, text: str, file: str = "<string>") -> None:
         """Parse ``text`` entirely, then run its commands in order (stops at QUIT).
 
         Relative file names resolve against ``base_dir``.
         """
-        from .script.parser import parse
-
         commands = parse(text, file, self.base_dir)
         if not self._script_stack and self._depth == 0:
             self.quit_requested = False
@@ -828,6 +949,11 @@ class Session:
             if self.quit_requested:
                 break
             self.execute(cmd)
+
+
+def _three_numbers(v) -> bool:
+    """A tuple or list of three plain ints or floats (no bools, arrays or strings)."""
+    return type(v) in (tuple, list) and len(v) == 3 and all(type(x) in (float, int) for x in v)
 
 
 def _check_shape_numbers(what: str, size: float, **lengths: float) -> None:

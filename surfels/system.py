@@ -263,26 +263,63 @@ class ParticleSystem:
         if other.n:
             lo = min(lo, float(other.sizes.min()) * factor)
             hi = max(hi, float(other.sizes.max()) * factor)
-        buffers = getattr(self, "_buffers", None)
-        if buffers is None:
-            buffers = self._buffers = {}
+        rows = {}
         for k in self._ARRAYS:
             value = getattr(other, k)
             if factor != 1.0 and k in ("positions", "velocities", "sizes"):
                 value = value * factor
+            rows[k] = value
+        self._append_rows(rows, start, total, lo, hi)
+        return np.arange(start, self.n)
+
+    def append_one(self, position, normal, size: float) -> int:
+        """Append one particle, at rest, active, oriented and not selected, in O(1).
+
+        The caller has checked it (``Session.add_particle`` does, in Python floats): a
+        finite position within ``COORDINATE_LIMIT`` and a unit normal in this system's
+        model units, a size within ``SIZE_RANGE``; nothing is checked here.
+
+        Args:
+            position: (3,) floats.
+            normal: (3,) floats of length 1.
+            size: the particle's size.
+
+        Returns:
+            Index of the new particle.
+        """
+        start = self.n
+        lo, hi = self.size_range()
+        self._append_rows({"positions": position, "normals": normal, "sizes": size,
+                           "velocities": 0.0, "normal_velocities": 0.0, "active": True,
+                           "oriented": True, "selected": False},
+                          start, start + 1, min(lo, size), max(hi, size), row=True)
+        return start
+
+    def _append_rows(self, rows: dict, start: int, total: int, lo: float, hi: float,
+                     row: bool = False) -> None:
+        """Write ``rows[k]`` as rows start..total of every array (views of buffers with room
+        to grow: amortized O(1) per row; arrays held from before keep their old rows and
+        length); (lo, hi) become the cached size range. ``row``: each ``rows[k]`` is one
+        row's values (total = start + 1), not an array of rows."""
+        buffers = getattr(self, "_buffers", None)
+        if buffers is None:
+            buffers = self._buffers = {}
+        for k in self._ARRAYS:
             cur = getattr(self, k)
             buf, view = buffers.get(k, (None, None))
             if not (cur is view and buf.shape[0] >= total):
                 # appends double the room (amortized O(1) per particle); the first fill is exact
                 buf = np.empty((max(total, 2 * start),) + cur.shape[1:], dtype=cur.dtype)
                 buf[:start] = cur
-            buf[start:total] = value
+            if row:
+                buf[start] = rows[k]  # an index is cheaper than a slice
+            else:
+                buf[start:total] = rows[k]
             view = buf[:total]
             buffers[k] = (buf, view)
             setattr(self, k, view)
         self._size_bounds = (self.sizes, lo, hi)
         self.version += 1
-        return np.arange(start, self.n)
 
     def remove(self, index) -> None:
         """Delete the particles picked by a bool mask or index array, in place."""

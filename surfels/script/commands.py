@@ -239,6 +239,9 @@ COMMANDS: dict[str, Handler] = {
     "PHYSICS": _physics,
 }
 """Handlers by command name. ``register_command`` adds to it."""
+BUILTIN_COMMANDS: dict[str, Handler] = dict(COMMANDS)
+"""The built-in handlers as shipped: ``Session.execute`` records a light undo
+(``surfels.session.UNDO_SCOPE``) only for a command still run by one of these."""
 
 PLUGINS: dict[str, str] = {
     # command name            "module:function" imported on first use (edit your line)
@@ -343,9 +346,11 @@ def handler_for(name: str) -> Handler:
     Raises:
         NotBuiltError: the capability behind ``name`` does not exist yet.
     """
-    load_registrars()
-    if name in COMMANDS:
-        return COMMANDS[name]
+    if not _called.issuperset(REGISTRARS):
+        load_registrars()
+    handler = COMMANDS.get(name)
+    if handler is not None:
+        return handler
     target = PLUGINS.get(name)
     if target is None:
         raise NotBuiltError(f"{name}: no handler is registered for this command")

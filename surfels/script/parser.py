@@ -13,7 +13,7 @@ import math
 import os
 import re
 import threading
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -208,9 +208,9 @@ def parse(text: str, file: str = "<string>", base_dir: Path | str | None = None)
 # alone, and later lines of that shape reuse its tree with their own token values and
 # positions. Anything the tokenizer does not know, and every line lark refuses, sends the
 # whole script through the full parse above, so errors are found and worded as before.
-_TOKEN = re.compile(r'(?P<ws>[ \t\f\r]+)|(?P<comment>#[^\n]*)'
+_TOKEN = re.compile(r'[ \t\f\r]+|#[^\n]*'  # white space and comments: unnamed, dropped
                     r'|(?P<num>[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?(?![A-Za-z_0-9.]))'
-                    r'|(?P<word>[A-Za-z_][A-Za-z0-9_]*)|(?P<string>"[^"\n]*")|(?P<eq>=)')
+                    r'|(?P<word>[A-Za-z_][A-Za-z0-9_]*)|(?P<string>"[^"\n]*")|(?P<eq>=)|(?P<bad>.)')
 _TEMPLATES: dict[tuple, tuple] = {}
 _MAX_TEMPLATES = 4096
 _TEMPLATE_LOCK = threading.Lock()
@@ -218,17 +218,9 @@ _TEMPLATE_LOCK = threading.Lock()
 
 def _tokens(line: str):
     """[(kind, text, column from 0)] of one line, or None if it holds an unknown character."""
-    out = []
-    at = 0
-    n = len(line)
-    while at < n:
-        m = _TOKEN.match(line, at)
-        if m is None:
-            return None
-        kind = m.lastgroup
-        if kind not in ("ws", "comment"):
-            out.append((kind, m.group(), at))
-        at = m.end()
+    out = [(m.lastgroup, m.group(), m.start()) for m in _TOKEN.finditer(line) if m.lastgroup]
+    if out and any(t[0] == "bad" for t in out):
+        return None
     return out
 
 
@@ -261,13 +253,38 @@ def _template(line: str, toks, key):
         walk(st)
         if len(_TEMPLATES) >= _MAX_TEMPLATES:
             _TEMPLATES.clear()
-        entry = _TEMPLATES[key] = (st, {t[2]: i for i, t in enumerate(toks)}, leaves, trees)
+        index = {t[2]: i for i, t in enumerate(toks)}
+        slots = [(children, i, index[tt.start_pos], tt.type) for children, i, tt in leaves]
+        entry = _TEMPLATES[key] = (st, index, leaves, trees, slots)
     return entry
+
+
+def _quick(entry, toks, line: int, offset: int, Token):
+    """``_instantiate`` without the positions only an error message reads: the leaves get
+    their values, lines and columns, file names their offsets too, the statement its
+    span; the subtrees keep stale spans (a ScriptError built from this tree is redone
+    through ``_instantiate``)."""
+    st, slots = entry[0], entry[4]
+    for children, i, k, kind in slots:
+        _, value, col = toks[k]
+        tok = str.__new__(Token, value)
+        tok.type, tok.value, tok.line, tok.column = kind, value, line, col + 1
+        if kind == "STRING":
+            tok.start_pos = offset + col
+            tok.end_pos = tok.start_pos + len(value)
+        children[i] = tok
+    first, last = slots[0][2], slots[-1][2]
+    a, b = toks[first][2], toks[last][2] + len(toks[last][1])
+    m = st.meta
+    m.line = m.end_line = line
+    m.column, m.end_column = a + 1, b + 1
+    m.start_pos, m.end_pos = offset + a, offset + b
+    return st
 
 
 def _instantiate(entry, toks, line: int, offset: int, Token):
     """The template's tree, in place, with the tokens and positions of another line."""
-    st, index, leaves, trees = entry
+    st, index, leaves, trees = entry[:4]
     for children, i, tt in leaves:
         _, value, col = toks[index[tt.start_pos]]
         tok = str.__new__(Token, value)  # lark's Token, without its costly constructor
@@ -307,7 +324,10 @@ def _by_lines(text: str, file: str, base_dir: Path) -> list[Command] | None:
         seen = same.get(line)
         if seen is not None:
             if first_error is None:
-                commands.append(replace(seen, line=number))
+                again = object.__new__(Command)  # dataclasses.replace costs 10x more
+                again.__dict__.update(seen.__dict__)
+                again.__dict__["line"] = number
+                commands.append(again)
             continue
         toks = _tokens(line)
         if toks is None:
@@ -321,10 +341,13 @@ def _by_lines(text: str, file: str, base_dir: Path) -> list[Command] | None:
         if first_error is not None:
             continue  # a later syntax error would be reported first: keep checking
         try:
-            cmd = builder.command(_instantiate(entry, toks, number, start, Token))
-        except ScriptError as exc:
-            first_error = exc
-            continue
+            cmd = builder.command(_quick(entry, toks, number, start, Token))
+        except ScriptError:
+            try:  # again with every position, which the message names
+                cmd = builder.command(_instantiate(entry, toks, number, start, Token))
+            except ScriptError as exc:
+                first_error = exc
+                continue
         commands.append(cmd)
         same[line] = cmd
     if first_error is not None:
