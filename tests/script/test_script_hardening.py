@@ -141,6 +141,87 @@ def test_runner_cost_per_line_does_not_grow_with_the_script():
     assert s.particle_count() == 2000 and sum(copied) == 0
 
 
+def test_the_o1_particle_path_adds_what_the_general_path_adds():
+    # PARTICLE in a non-empty system checks in Python floats and appends one row; a
+    # ParticleSystem built from the same rows (numpy checks, normalize_rows) must match
+    from surfels.system import ParticleSystem
+
+    rows = [((0.0, 0.0, 0.0), (0.0, 0.0, 1.0), 1.0), ((1.5, -2, 3e2), (1, 2, 3), 0.5),
+            ((1e-3, 4.0, 0.25), (0.0, 0.0, 1.0000005), 2.0), ((7, 7, 7), (3e-5, -2e-7, 0), 1.0),
+            ((2.0, 2.0, 0.0), None, 1.0), ((9.0, 0.0, 1.0), (1e149, 1e149, 0), 1e-3)]
+    s = Session(stdout=io.StringIO())
+    for pos, normal, size in rows:
+        s.add_particle(pos, normal, size)
+    placed = np.array([r[0] for r in rows[:4]], dtype=float)
+    nearest = int(np.argmin(((placed - rows[4][0]) ** 2).sum(1)))  # whose normal row 4 takes
+    normals = [n if n is not None else rows[nearest][1] for _, n, _ in rows]
+    expect = ParticleSystem([r[0] for r in rows], normals, [r[2] for r in rows])
+    for name in ParticleSystem._ARRAYS:
+        assert np.array_equal(getattr(s.system, name), getattr(expect, name)), name
+    assert s.system.size_range() == (1e-3, 2.0)
+
+
+@pytest.mark.parametrize("bad", ["PARTICLE 0 0 0 0 0 1 s=1e-5", "PARTICLE 1e13 0 0 0 0 1 s=1",
+                                 "PARTICLE 0 0 0 1e-13 0 0 s=1"])
+def test_the_o1_particle_path_leaves_refusals_to_the_general_path(bad):
+    s = Session()
+    s.run_string("PARTICLE 0 0 0 0 0 1 s=1")
+    with pytest.raises(ScriptError, match="ratio of 1e\\+05|coordinate limit|no direction"):
+        s.run_string(bad)
+    assert s.particle_count() == 1
+
+
+def test_an_interrupted_scalar_command_puts_its_flags_and_new_system_back(monkeypatch):
+    s = Session()
+    s.run_string("DEFAULT s=1\nANIMATE 1")
+    before = s.snapshot()
+
+    def interrupted(self, *args, real=Session.focus_system):
+        real(self, *args)
+        self.grow = self.dynamics = False
+        self.simulations[1].dynamics = False
+        self._params = self._params.replace(damping=3.0)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Session, "focus_system", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        s.run_string("FOCUS 7")
+    assert 7 not in s.systems and s.snapshot() == before
+    assert s.simulations[1].dynamics and s.params.damping == 2.0
+
+
+def test_a_builtin_word_given_another_handler_gets_a_full_undo():
+    # the light undo of HIGHLIGHT ALL trusts the built-in handler not to write into arrays
+    from surfels.session import register_command
+    from surfels.script.commands import BUILTIN_COMMANDS
+
+    def writes_then_fails(session, command):
+        session.system.positions[:] = 0.0
+        raise command.error("failed on purpose")
+
+    s = Session()
+    s.run_string("DEFAULT s=1")
+    before = s.snapshot()
+    register_command("HIGHLIGHT ALL", writes_then_fails)
+    try:
+        with pytest.raises(ScriptError, match="on purpose"):
+            s.run_string("HIGHLIGHT ALL")
+    finally:
+        register_command("HIGHLIGHT ALL", BUILTIN_COMMANDS["HIGHLIGHT ALL"])
+    assert s.snapshot() == before
+
+
+def test_physics_reuses_a_validated_params_only_for_the_same_change():
+    s = Session()
+    s.run_string("PHYSICS damping = 1.5\nPHYSICS damping = 2\nPHYSICS damping = 1.5")
+    assert s.params.damping == 1.5
+    with pytest.raises(Exception, match="damping"):
+        s.set_params(damping=True)  # equal to 1 as a key, but not a number Params takes
+    s.set_params(damping=1)
+    with pytest.raises(Exception, match="damping"):
+        s.set_params(damping=True)
+
+
 def test_extend_appends_in_place_and_keeps_old_arrays():
     from surfels.system import ParticleSystem
 
