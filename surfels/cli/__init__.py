@@ -154,3 +154,4 @@ from . import render  # noqa: E402,F401
 from . import morph  # noqa: E402,F401
 from . import demo  # noqa: E402,F401
 from . import ui  # noqa: E402,F401
+from . import batch  # noqa: E402,F401
