@@ -47,7 +47,7 @@ INPUT_PARAMS = {"sample": ("input",), "mesh": ("input",), "morph": ("source", "d
 OUTPUT_PARAMS = {"sample": ("output",), "mesh": ("output",), "morph": ("out",),
                  "render": ("out",), "run": ()}
 #: Options of the CLI commands a job may not use (the batch is the cluster already).
-FORBIDDEN = ("--workers", "--scheduler")
+FORBIDDEN = ("--workers", "-w", "--scheduler")
 _NAME = re.compile(r"^[A-Za-z0-9][A-Za-z0-9_.-]{0,99}$")
 _GLOB = re.compile(r"[*?\[]")
 

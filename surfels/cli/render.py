@@ -89,13 +89,23 @@ def render(
     disc_scale: float = typer.Option(1.0, min=0.01, max=100.0,
                                      help="octagon radius / particle radius"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
+    workers: Optional[int] = typer.Option(None, "--workers", "-w", min=1,
+                                          help="render the frames of an animation on this "
+                                               "many local Dask worker processes "
+                                               "(surfels[batch])"),
+    scheduler: Optional[str] = typer.Option(None, "--scheduler",
+                                            help="render the frames on a running Dask "
+                                                 "scheduler, tcp://HOST:PORT (the files must "
+                                                 "be on shared folders)"),
 ) -> None:
     """Render particle systems and meshes offscreen to a PNG, a GIF or an MP4.
 
     With a .png OUT, every INPUT is drawn together in one picture; a frame pattern
     matching several files writes one PNG per frame (OUT_0000.png, ...). With a .gif or
     .mp4 OUT, each file is one frame, in the order given (patterns in natural order),
-    all seen through one camera fitted to every frame.
+    all seen through one camera fitted to every frame. With --workers or --scheduler
+    the frames are loaded and rendered in parallel on Dask workers (the same camera,
+    the same images) and encoded in order.
     """
     from ..errors import SurfelsError
     from ..render.animate import (_GLOB, expand_inputs, load_scene_file, render_animation,
@@ -110,14 +120,26 @@ def render(
     if suffix not in (".png", ".gif", ".mp4"):
         raise SurfelsError(f"--out must end in .png, .gif or .mp4, got {out.name!r}")
     files = expand_inputs(inputs)
+    sequence = suffix != ".png" or (any(_GLOB.search(i) for i in inputs) and len(files) > 1)
+    kw = dict(color=color, mesh_mode=mesh_mode.value, supersample=supersample, view=az_el,
+              projection=projection.value, disc_scale=disc_scale)
+    if workers is not None and scheduler:
+        raise typer.BadParameter("give --workers (a local cluster) or --scheduler, not both")
+    if sequence and (workers is not None or scheduler):
+        from ..batch.cluster import client
+        from ..batch.frames import render_parallel
+
+        with client(workers, scheduler) as c, stage_bars(quiet) as update:
+            written = render_parallel(c, files, out, size=(w, h), fps=fps, mesh=mesh,
+                                      progress=lambda d, n: update(0, "rendering frames", d, n),
+                                      **kw)
+        _wrote(written, len(files), w, h, fps, suffix)
+        return
     items = [load_scene_file(f) for f in files]
     if mesh:
         from ..mesh import triangulate
 
         items = [triangulate(x) if isinstance(x, ParticleSystem) else x for x in items]
-    kw = dict(color=color, mesh_mode=mesh_mode.value, supersample=supersample, view=az_el,
-              projection=projection.value, disc_scale=disc_scale)
-    sequence = suffix != ".png" or (any(_GLOB.search(i) for i in inputs) and len(files) > 1)
     if not sequence:
         systems = [x for x in items if isinstance(x, ParticleSystem)]
         meshes = [x for x in items if not isinstance(x, ParticleSystem)]
@@ -129,8 +151,13 @@ def render(
     with stage_bars(quiet) as update:
         written = render_animation(items, out, size=(w, h), fps=fps,
                                    progress=lambda d, n: update(0, "rendering frames", d, n), **kw)
+    _wrote(written, len(items), w, h, fps, suffix)
+
+
+def _wrote(written, n: int, w: int, h: int, fps: float, suffix: str) -> None:
+    """The last line of an animation: what was written."""
     if isinstance(written, list):
         print(f"wrote {len(written)} PNG frames {written[0]} ... {written[-1]}: {w}x{h}")
     else:
-        print(f"wrote {written}: {len(items)} frames, {w}x{h}"
+        print(f"wrote {written}: {n} frames, {w}x{h}"
               + (f", {fps:g} fps" if suffix != ".png" else ""))

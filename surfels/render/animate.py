@@ -229,12 +229,31 @@ def render_animation(frames, path, camera: Camera | None = None, size=(800, 600)
             if progress is not None:
                 progress(k + 1, n)
 
+    return encode(images(), path, n, fps, background)
+
+
+def encode(images, path, n: int, fps: float = 24.0, background=(1.0, 1.0, 1.0)):
+    """Write ``n`` images, given in order, as a PNG sequence, a GIF or an MP4 (the
+    format of ``path``'s suffix, as ``render_animation`` writes them).
+
+    Args:
+        images: an iterable of (H, W, 3) uint8 images, frame 0 first.
+        path: the output file (see ``render_animation``).
+        n: how many images there are.
+        fps: frames per second (GIF, MP4).
+        background: the RGB padding an odd-sized MP4 frame gets.
+
+    Returns:
+        The written Path (GIF, MP4) or the list of written PNG paths.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
     if suffix == ".png":
-        return [write_png(img, p) for img, p in zip(images(), _png_paths(path, n))]
+        return [write_png(img, p) for img, p in zip(images, _png_paths(path, n))]
     if suffix == ".gif":
         import imageio.v3 as iio
 
-        stack = np.stack(list(images()))
+        stack = np.stack(list(images))
         with atomic_path(path) as tmp:
             iio.imwrite(tmp, stack, extension=".gif", duration=int(round(1000.0 / fps)),
                         loop=0)
@@ -244,7 +263,7 @@ def render_animation(frames, path, camera: Camera | None = None, size=(800, 600)
     with atomic_path(path) as tmp:
         writer = None
         try:
-            for img in images():
+            for img in images:
                 img = _even(img, background)
                 if writer is None:
                     writer = imageio_ffmpeg.write_frames(

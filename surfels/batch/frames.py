@@ -1,0 +1,123 @@
+"""Animation frames rendered on Dask workers, encoded in order on the client.
+
+The frames stay where the workers loaded them (and triangulated them, for ``--mesh``);
+the client gathers only what one camera and one colormap need: each frame's bounding
+box and scalar range, then its largest distance from the common center. So the camera
+is the one ``render_animation`` fits to every frame (``bounding_sphere`` of all their
+points, computed as exact min/max reductions: the images are the same as a serial
+render's, bit for bit).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+
+def _load(path, mesh: bool, color):
+    """On a worker: one frame file -> (systems, meshes, color values)."""
+    from ..render.animate import _split, load_scene_file
+    from ..render.colors import attribute_values
+    from ..system import ParticleSystem
+
+    item = load_scene_file(path)
+    if mesh and isinstance(item, ParticleSystem):
+        from ..mesh import triangulate
+
+        item = triangulate(item)
+    systems, meshes = _split(item)
+    return systems, meshes, attribute_values(systems, color, None)
+
+
+def _extent(frame, disc_scale: float):
+    """(lo (3,), hi (3,)) of the frame's points grown by their radii (None: no points),
+    and (vmin, vmax) of its scalar color values (None: none)."""
+    from ..render.colors import scalar_range
+    from ..render.frame import scene_points
+
+    systems, meshes, values = frame
+    pts, rad = scene_points(systems, meshes, disc_scale)
+    box = None if pts.shape[0] == 0 else ((pts - rad[:, None]).min(axis=0),
+                                          (pts + rad[:, None]).max(axis=0))
+    return box, scalar_range(values)
+
+
+def _reach(frame, center, disc_scale: float) -> float:
+    """The frame's largest distance from ``center``, radii included (-inf: no points)."""
+    from ..render.frame import scene_points
+
+    pts, rad = scene_points(frame[0], frame[1], disc_scale)
+    if pts.shape[0] == 0:
+        return float("-inf")
+    return float(np.max(np.linalg.norm(pts - center, axis=1) + rad))
+
+
+def _image(frame, camera, size, color, vrange, kw: dict) -> np.ndarray:
+    """On a worker: the frame's image through ``camera`` (as ``render_animation``)."""
+    from ..render.colors import colorize
+    from ..render.frame import render_buffers
+
+    systems, meshes, values = frame
+    return render_buffers(systems, camera, size, color, meshes or None,
+                          colors=colorize(values, vrange), **kw).image
+
+
+def render_parallel(c, files, out, size=(800, 600), fps: float = 24.0, color="system",
+                    mesh: bool = False, view=None, projection: str = "perspective",
+                    progress=None, **kw):
+    """Render frame files on the workers of client ``c``; encode them in order.
+
+    Args:
+        c: a ``distributed.Client``.
+        files: the frame files in order (PLY particles or meshes).
+        out: .png (a sequence), .gif or .mp4 (see ``render_animation``).
+        size: (width, height) pixels.
+        fps: frames per second.
+        color: as ``render_animation``'s.
+        mesh: triangulate particle frames (on the workers) and draw the meshes.
+        view, projection: of the camera fitted to every frame.
+        progress: callable(done, total) after each frame is encoded.
+        **kw: passed to ``render_buffers`` (supersample, mesh_mode, disc_scale, ...).
+
+    Returns:
+        What ``encode`` returns: the written path, or the list of PNG paths.
+    """
+    from ..errors import ValidationError
+    from ..render.animate import encode
+    from ..render.camera import Camera
+
+    files = [str(f) for f in files]
+    if not files:
+        raise ValidationError("no frames to render")
+    w, h = size
+    disc_scale = kw.get("disc_scale", 1.0)
+    frames = c.map(_load, files, mesh=mesh, color=color, pure=False)
+    extents = c.gather(c.map(_extent, frames, disc_scale=disc_scale, pure=False))
+    boxes = [b for b, _ in extents if b is not None]
+    ranges = [r for _, r in extents if r is not None]
+    vrange = (min(r[0] for r in ranges), max(r[1] for r in ranges)) if ranges else None
+    cam = Camera.from_view(projection=projection, **({} if view is None else
+                                                   {"azimuth": float(view[0]),
+                                                    "elevation": float(view[1])}))
+    if boxes:
+        center = (np.min([b[0] for b in boxes], axis=0) + np.max([b[1] for b in boxes],
+                                                                 axis=0)) / 2.0
+        reach = max(c.gather(c.map(_reach, frames, center=center, disc_scale=disc_scale,
+                                   pure=False)))
+        cam.fit_sphere(center, max(reach, 1e-9), aspect=w / h)
+    else:
+        cam.fit_sphere(np.zeros(3), 1.0, aspect=w / h)
+    images = c.map(_image, frames, camera=cam, size=(w, h), color=color, vrange=vrange,
+                   kw=kw, pure=False)
+    del frames  # each frame is released once its image is made
+
+    def ordered():
+        for k in range(len(images)):
+            img = images[k].result()
+            images[k].release()
+            yield img
+            if progress is not None:
+                progress(k + 1, len(images))
+
+    return encode(ordered(), Path(out), len(files), fps, kw.get("background", (1.0, 1.0, 1.0)))
