@@ -25,8 +25,8 @@ from .io.meshes import read_mesh, read_points
 from .io.volumes import Volume, read_volume
 from .params import Params
 from .system import ParticleSystem, natural_spacing
-from .volume import (Progress, SurfaceConstraint, _check_iterations, _check_size, check_enough,
-                     normalize_scale, sample_volume, settle, spacing_filter)
+from .volume import (Progress, SurfaceConstraint, _check_iterations, _check_size, check_count,
+                     check_enough, normalize_scale, sample_volume, settle, spacing_filter)
 
 
 class MeshConstraint(SurfaceConstraint):
@@ -80,8 +80,9 @@ def mesh_particles(mesh, size: float, params: Params | None = None, seed: int = 
 
     from .shapes import rest_spacing
 
+    count = max(1, int(round(check_count(mesh.area, size, f"the mesh (area {mesh.area:.3g})",
+                                         f"{size:g}", params))))
     a = rest_spacing(size, params)
-    count = max(1, int(round(mesh.area / (np.sqrt(3.0) / 2.0 * a * a))))
     radius = 0.6 * a
     log = logging.getLogger("trimesh")
     level = log.level

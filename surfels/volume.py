@@ -262,6 +262,43 @@ MIN_PARTICLES = 4
 surface); below it sampling raises instead of returning a degenerate system."""
 
 
+MAX_SAMPLED_PARTICLES = 5_000_000
+"""Most particles one sampling may make (``Session.max_particles``' default): a size so
+small that the surface needs more is refused before anything is allocated for them."""
+
+
+def check_count(area: float, size: float, what: str, size_text: str,
+                params: Params | None = None) -> float:
+    """The particles a surface of ``area`` needs at ``size``, refused above the limit.
+
+    The estimate is area / (sqrt(3)/2 a^2), a triangular sheet at the rest spacing a of
+    ``size`` (what ``tiling_filter`` aims at and ``mesh_particles`` samples).
+
+    Args:
+        area: the surface's area (length units squared).
+        size: particle size (the same length units).
+        what: the surface, for the message (e.g. "ball.npy: the surface at iso 0.5").
+        size_text: the size as the user gave it (e.g. "0.001 voxels").
+
+    Returns:
+        The estimated count.
+
+    Raises:
+        ValidationError: the estimate exceeds ``MAX_SAMPLED_PARTICLES``; it names both.
+    """
+    from .shapes import rest_spacing
+
+    a = rest_spacing(size, params)
+    with np.errstate(over="ignore", divide="ignore", invalid="ignore"):
+        n = float(area) / (np.sqrt(3.0) / 2.0 * a * a) if a * a > 0 else float("inf")
+    if not n <= MAX_SAMPLED_PARTICLES:
+        about = f"about {n:.3g}" if np.isfinite(n) else "more than 1e308"
+        raise ValidationError(f"{what}: size {size_text} needs {about} particles (area / particle "
+                              f"area), more than the limit of {MAX_SAMPLED_PARTICLES:,}; use a "
+                              f"larger size")
+    return n
+
+
 def check_enough(system: ParticleSystem, what: str, size: str) -> ParticleSystem:
     """Raise a ValidationError naming ``what`` when ``system`` has under MIN_PARTICLES."""
     if system.n < MIN_PARTICLES:
@@ -480,6 +517,8 @@ def sample_volume(volume_or_path, size: float = 1.0, hetero: float | None = None
     surf = surface_polygons(vol, iso, inside)
     unit = float(vol.spacing.min())                       # world length of one voxel
     s_world = size * unit
+    check_count(surf["area"], s_world, f"{vol.source}: the surface at iso {surf['iso']:g} (area "
+                f"{surf['area'] / unit ** 2:.3g} voxels^2)", f"{size:g} voxels", params)
     if supersample is None:
         supersample = supersample_for(len(surf["centroids"]), surf["area"], s_world,
                                       int(np.prod(vol.shape)))

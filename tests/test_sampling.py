@@ -180,3 +180,41 @@ def test_cli_sample_of_a_tiny_volume_refuses_and_leaves_the_output(tmp_path):
     assert out.read_bytes() == before
     with pytest.raises(ValidationError, match="smaller size"):
         surfels.sample_mesh(trimesh.creation.box((0.5, 0.5, 0.5)), size=1.0, iterations=0)
+
+
+@pytest.mark.timeout(120)
+def test_a_tiny_size_is_refused_up_front_naming_the_estimate_and_the_limit(tmp_path):
+    """Issue 21: a tiny size on a volume or mesh allocated for minutes."""
+    from surfels.volume import MAX_SAMPLED_PARTICLES, check_count
+
+    _ball_volume(tmp_path / "ball.npy")
+    with pytest.raises(ValidationError) as e:
+        surfels.sample_volume(tmp_path / "ball.npy", size=1e-3, iso=0.5, iterations=0)
+    msg = str(e.value)
+    assert f"{MAX_SAMPLED_PARTICLES:,}" in msg and "0.001 voxels" in msg and "\n" not in msg
+    # the estimate: a ball of radius 9 has area 4 pi 81 ~ 1018 voxels^2
+    n = float(msg.split("needs about ")[1].split(" particles")[0])
+    a = surfels.rest_spacing(1e-3)
+    assert n == pytest.approx(4 * np.pi * 81 / (np.sqrt(3) / 2 * a * a), rel=0.05)
+    # and it is the count sampling makes at a size it allows
+    s = surfels.sample_volume(tmp_path / "ball.npy", size=1.0, iso=0.5, iterations=0)
+    area = 4 * np.pi * 81
+    assert s.n == pytest.approx(check_count(area, 1.0, "ball", "1"), rel=0.15)
+    with pytest.raises(ValidationError, match=r"more than the limit of 5,000,000"):
+        surfels.sample_mesh(trimesh.creation.icosphere(radius=12.0), size=1e-3, iterations=0)
+    with pytest.raises(ValidationError, match=r"needs more than 1e308 particles"):
+        check_count(1.0, 1e-300, "a surface", "1e-300")
+
+
+def test_cli_sample_with_a_tiny_size_prints_one_line(tmp_path):
+    from typer.testing import CliRunner
+
+    from surfels.cli import app
+
+    _ball_volume(tmp_path / "ball.npy")
+    res = CliRunner().invoke(app, ["sample", str(tmp_path / "ball.npy"), str(tmp_path / "o.ply"),
+                                   "--size", "0.0001", "--iso", "0.5", "--quiet"])
+    assert res.exit_code == 1 and "Traceback" not in res.output
+    lines = [ln for ln in res.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and "limit of 5,000,000" in lines[0], res.output
+    assert not (tmp_path / "o.ply").exists()
