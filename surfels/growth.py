@@ -335,10 +335,16 @@ def grow_slots(system: ParticleSystem, parents: np.ndarray, size: float | None =
     return pts, nrm, sg, parent
 
 
+COINCIDENT = 1e-3
+"""Neighbors closer than this x r(s_a, s_b) count as on top of each other in
+``local_geometry`` (no direction, no curvature)."""
+
+
 def local_geometry(system: ParticleSystem, index, reach: float = 1.6):
     """Normal curvature and nearest-neighbor direction at each indexed particle.
 
-    For neighbors b of a within reach x r(s_a, s_b),
+    For neighbors b of a within reach x r(s_a, s_b), not on top of a (closer than
+    ``COINCIDENT`` x r(s_a, s_b), as on two coincident sheets),
     kappa_a = mean of (n_b - n_a) . (p_b - p_a) / |p_b - p_a|^2, which is exactly 1/rho
     on a sphere of radius rho with outward normals (negative with inward normals, 0 on
     a plane and for a particle with no neighbor).
@@ -356,8 +362,13 @@ def local_geometry(system: ParticleSystem, index, reach: float = 1.6):
     a = np.concatenate([pairs[:, 0], pairs[:, 1]])
     b = np.concatenate([pairs[:, 1], pairs[:, 0]])
     dp = system.positions[b] - system.positions[a]
-    dn = system.normals[b] - system.normals[a]
     d2 = np.einsum("ij,ij->i", dp, dp)
+    # a neighbor (nearly) on top of a (two coincident sheets) has no direction and would
+    # divide by zero: pairs closer than COINCIDENT x r(s_a, s_b) are left out
+    apart = d2 > (COINCIDENT * natural_spacing(system.sizes[a], system.sizes[b])) ** 2
+    if not apart.all():
+        a, b, dp, d2 = a[apart], b[apart], dp[apart], d2[apart]
+    dn = system.normals[b] - system.normals[a]
     k = np.einsum("ij,ij->i", dn, dp) / d2
     total = np.bincount(a, k, system.n)
     cnt = np.bincount(a, None, system.n)

@@ -417,3 +417,27 @@ def test_interpolation_toggles_and_every():
     assert s.n == 3 and h.created == 1
     with pytest.raises(ValidationError):
         sync_interpolation(sim, True, True, no_such_option=1)
+
+
+def test_local_geometry_and_growth_on_two_coincident_sheets_stay_finite():
+    # issue 21: local_geometry divided by zero on two coincident sheets
+    import warnings
+
+    sheet = surfels.plane(6, 6, 1.0)
+    twice = ParticleSystem.concatenate([sheet, sheet.copy()])
+    tilted = twice.copy()
+    tilted.normals[sheet.n:] = rotation_matrix((1, 0, 0), 10.0) @ np.array([0, 0, 1.0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")           # 0/0 and x/0 warned and gave NaN / inf
+        for system in (twice, tilted):
+            kappa, phase = local_geometry(system, np.arange(system.n))
+            assert np.isfinite(kappa).all() and np.isfinite(phase).all()
+        kappa, _ = local_geometry(twice, np.arange(twice.n))
+        assert np.abs(kappa).max() < 1e-12        # a plane, twice, is still flat
+        # the nearest neighbor named is a real one, not the copy underneath
+        _, phase = local_geometry(twice, [0])
+        _, alone = local_geometry(sheet, [0])
+        assert phase[0] == pytest.approx(alone[0])
+        twice.selected[:] = True
+        grow(twice)
+        assert np.isfinite(twice.positions).all() and np.isfinite(twice.normals).all()
