@@ -1,0 +1,142 @@
+"""``surfels batch`` on real Dask clusters of 2 worker processes (issue 19's acceptance):
+six jobs, one of them malformed; a re-run; a worker killed in the middle of a job."""
+
+from __future__ import annotations
+
+import csv
+import os
+import re
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+import trimesh
+
+import surfels
+
+distributed = pytest.importorskip("distributed")
+
+from surfels.batch import load_jobs, run_batch, summary_table  # noqa: E402
+from surfels.batch.cluster import cores  # noqa: E402
+from surfels.batch.execute import RECORD, WORK_TAG, read_record  # noqa: E402
+
+#: Small morphs that converge in a few seconds (about 600 iterations).
+MORPHS = ("sphere:radius=3 torus:major=3,minor=1.5 -e 0.3",
+          "sphere:radius=3 sphere:radius=3.5 -e 0.3")
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """An existing cluster (what --scheduler points at): 2 one-thread worker processes."""
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None, silence_logs=50,
+                                  env={"NUMBA_NUM_THREADS": "1"}) as c:
+        yield c
+
+
+def _inputs(folder):
+    trimesh.creation.icosphere(2, radius=5.0).export(folder / "ball.obj")
+    i, j, k = np.ogrid[:24, :24, :24]
+    np.save(folder / "blob.npy", (((i - 12) ** 2 + (j - 12) ** 2 + (k - 12) ** 2) < 64)
+            .astype(np.float32))
+    surfels.save(surfels.sphere(4.0), folder / "ball.ply")
+    (folder / "broken.ply").write_text("ply\nformat ascii 1.0\nelement vertex 3\nend_header\n1 2\n")
+
+
+def _six_jobs(folder):
+    _inputs(folder)
+    text = (
+        '[[job]]\nname = "mesh-ball"\nkind = "sample"\nargs = "ball.obj ball.ply -s 1 -q"\n'
+        '[[job]]\nname = "volume-blob"\nkind = "sample"\nargs = "blob.npy blob.ply -k 2 -q"\n'
+        f'[[job]]\nname = "to-torus"\nkind = "morph"\nargs = "{MORPHS[0]} --out fr -n 200 -q"\n'
+        f'[[job]]\nname = "to-sphere"\nkind = "morph"\nargs = "{MORPHS[1]} --out fr -n 200 -q"\n'
+        '[[job]]\nname = "picture"\nkind = "render"\nargs = "ball.ply --out ball.png -s 80x60"\n'
+        '[[job]]\nname = "broken"\nkind = "sample"\nargs = "broken.ply b.ply"\n')
+    (folder / "jobs.toml").write_text(text)
+    return folder / "jobs.toml"
+
+
+def _no_work_folders(root):
+    return not [p for p in root.rglob("*") if WORK_TAG in p.name or ".old-" in p.name]
+
+
+def test_six_jobs_five_done_one_failed_then_a_rerun_skips_the_five(tmp_path, cluster):
+    jobs_file = _six_jobs(tmp_path)
+    res = run_batch(jobs_file, scheduler=cluster.scheduler_address)
+    by = {r["name"]: r for r in res.records}
+    assert [r["status"] for r in res.records] == ["done"] * 5 + ["failed"]
+    err = by["broken"]["error"]
+    assert err.startswith("error: ") and "broken.ply" in err and "\n" not in err
+    root = tmp_path / "jobs"
+    rows = list(csv.DictReader(open(res.summary)))
+    assert res.summary == root / "summary.csv" and len(rows) == 6
+    assert {r["name"]: r["status"] for r in rows}["broken"] == "failed"
+    assert [r["error"] for r in rows if r["name"] == "broken"] == [err]
+    # outputs in each job's folder, the figures are what the files hold
+    for name, out in (("mesh-ball", "ball.ply"), ("volume-blob", "blob.ply")):
+        n = surfels.load(root / name / out).n
+        assert n > 20 and by[name]["figures"]["particles"] == n
+    for name in ("to-torus", "to-sphere"):
+        frames = sorted((root / name / "fr").glob("frame_*.ply"))
+        assert by[name]["figures"]["converged"] is True
+        assert by[name]["figures"]["frames"] == len(frames) >= 2
+        assert surfels.load(root / name / "fr" / "final.ply").n == by[name]["figures"]["particles"]
+    assert (root / "picture" / "ball.png").stat().st_size > 0
+    assert by["picture"]["figures"]["particles"] == surfels.load(tmp_path / "ball.ply").n
+    assert [p.name for p in (root / "broken").iterdir()] == [RECORD]
+    for r in res.records:
+        assert r["surfels"] == surfels.__version__ and r["seconds"] > 0 and len(r["key"]) == 64
+        assert r["numba_threads"] == max(1, cores() // 2)       # 2 workers share the cores
+    assert by["mesh-ball"]["input_files"] == [str(tmp_path / "ball.obj")]
+    assert _no_work_folders(tmp_path)
+    table = summary_table(res)
+    assert table.row_count == 6
+
+    # a re-run (on a LocalCluster of its own) skips the five, retries the failed one
+    stamps = {p: p.stat().st_mtime_ns for p in root.rglob("*") if p.is_file()
+              and "broken" not in str(p) and p.name != "summary.csv"}
+    again = run_batch(jobs_file, workers=2)
+    assert [r["status"] for r in again.records] == ["skipped"] * 5 + ["failed"]
+    assert {p: p.stat().st_mtime_ns for p in stamps} == stamps     # nothing rewritten
+    assert again.records[-1]["error"] == err
+
+    # --force redoes them; a changed input redoes its job only
+    st = os.stat(tmp_path / "ball.ply")
+    os.utime(tmp_path / "ball.ply", ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
+    third = run_batch(load_jobs(jobs_file)[4:5], scheduler=cluster.scheduler_address)
+    assert [r["status"] for r in third.records] == ["done"]
+    assert read_record(root / "picture")["key"] != by["picture"]["key"]
+
+
+def test_a_worker_killed_mid_job_reruns_it_and_leaves_no_partial_files(tmp_path, cluster):
+    (tmp_path / "jobs.toml").write_text(
+        f'[[job]]\nname = "victim"\nkind = "morph"\nargs = "{MORPHS[0]} --out fr -n 20 -q"\n')
+    root = tmp_path / "jobs"
+    killed, seen = [], []
+
+    def kill_first_attempt():
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and not killed:
+            for p in (root.glob(f".victim{WORK_TAG}*") if root.is_dir() else []):
+                frames = list(p.glob("fr/frame_*.ply"))
+                if frames:       # the job is writing its frames: kill its worker
+                    seen.append(p)
+                    pid = int(re.search(r"-(\d+)-[0-9a-f]{6}$", p.name).group(1))
+                    os.kill(pid, signal.SIGKILL)
+                    killed.append(pid)
+                    return
+            time.sleep(0.02)
+
+    watcher = threading.Thread(target=kill_first_attempt, daemon=True)
+    watcher.start()
+    res = run_batch(tmp_path / "jobs.toml", scheduler=cluster.scheduler_address, retries=2)
+    watcher.join(5)
+    assert killed, "the job was never seen running"
+    rec = res.records[0]
+    assert rec["status"] == "done" and rec["pid"] != killed[0]      # rerun elsewhere
+    frames = sorted((root / "victim" / "fr").glob("frame_*.ply"))
+    assert rec["figures"]["frames"] == len(frames) and (root / "victim" / "fr" / "final.ply").exists()
+    assert sorted(p.name for p in (root / "victim").iterdir()) == ["fr", RECORD]
+    assert not seen[0].exists() and _no_work_folders(tmp_path)      # the killed attempt's went
