@@ -140,3 +140,33 @@ def test_a_worker_killed_mid_job_reruns_it_and_leaves_no_partial_files(tmp_path,
     assert rec["figures"]["frames"] == len(frames) and (root / "victim" / "fr" / "final.ply").exists()
     assert sorted(p.name for p in (root / "victim").iterdir()) == ["fr", RECORD]
     assert not seen[0].exists() and _no_work_folders(tmp_path)      # the killed attempt's went
+
+
+def test_parallel_frames_are_the_serial_render_and_in_order(tmp_path, cluster):
+    from typer.testing import CliRunner
+
+    from surfels.cli import app
+
+    (tmp_path / "fr").mkdir()
+    for k in range(5):   # growing, moving spheres: one camera must hold them all
+        surfels.save(surfels.sphere(3.0 + k, center=(2.0 * k, 0, 0)),
+                     tmp_path / "fr" / f"frame_{k}.ply")
+    pattern = str(tmp_path / "fr" / "frame_*.ply")
+    common = ["--size", "96x72", "-c", "curvature", "-q"]
+    serial = CliRunner().invoke(app, ["render", pattern, "--out", str(tmp_path / "s.png"), *common])
+    par = CliRunner().invoke(app, ["render", pattern, "--out", str(tmp_path / "p.png"), *common,
+                                   "--scheduler", cluster.scheduler_address])
+    assert serial.exit_code == 0 and par.exit_code == 0, par.output
+    for k in range(5):
+        assert (tmp_path / f"s_{k:04d}.png").read_bytes() == (tmp_path / f"p_{k:04d}.png").read_bytes()
+    import imageio.v3 as iio
+
+    sizes = [np.count_nonzero(iio.imread(tmp_path / f"p_{k:04d}.png").min(axis=2) < 250)
+             for k in range(5)]
+    assert sizes == sorted(sizes) and sizes[0] < sizes[-1]     # encoded in frame order
+    movie = CliRunner().invoke(app, ["render", pattern, "--out", str(tmp_path / "m.mp4"), *common,
+                                     "--scheduler", cluster.scheduler_address, "--mesh"])
+    assert movie.exit_code == 0 and "5 frames" in movie.output
+    import imageio_ffmpeg
+
+    assert imageio_ffmpeg.count_frames_and_secs(str(tmp_path / "m.mp4"))[0] == 5
