@@ -53,7 +53,59 @@ def _parse_one(text: str) -> tuple[str, dict]:
     if missing:
         raise ValidationError(f"{kind} needs {', '.join(missing)} (e.g. {kind}:"
                               + ",".join(f"{k}=5" for k in _REQUIRED[kind]) + ")")
+    _check_ranges(kind, args)
     return kind, args
+
+
+def _check_ranges(kind: str, args: dict) -> None:
+    """Every number of a spec within what the generators and the physics take: a size in
+    ``SIZE_RANGE``, lengths and center coordinates finite and within the coordinate
+    limit, plane counts from 1 to the particle limit (before any of them is used)."""
+    from ..system import COORDINATE_LIMIT, SIZE_RANGE
+    from ..volume import MAX_SAMPLED_PARTICLES
+
+    for key, value in args.items():
+        name = f"{key} component" if isinstance(value, tuple) else key
+        for v in (value if isinstance(value, tuple) else (value,)):
+            if key == "size":
+                lo, hi = SIZE_RANGE
+                if not lo <= v <= hi:  # NaN fails too
+                    raise ValidationError(f"{kind}: size={v:g} is out of range: particle sizes are "
+                                          f"finite and within [{lo:g}, {hi:g}]")
+            elif key in ("nx", "ny"):
+                if not 1 <= v <= MAX_SAMPLED_PARTICLES:
+                    raise ValidationError(f"{kind}: {key}={v} is out of range: from 1 to "
+                                          f"{MAX_SAMPLED_PARTICLES:,}")
+            elif not abs(v) <= COORDINATE_LIMIT:
+                raise ValidationError(f"{kind}: {name} {v:g} is out of range: lengths and "
+                                      f"coordinates are finite and within +-{COORDINATE_LIMIT:g} "
+                                      f"(the coordinate limit)")
+
+
+def _estimate(kind: str, args: dict) -> float:
+    """About how many particles a parsed spec makes (its area over a particle's, at the
+    sheet's rest spacing a; a plane's nx x ny)."""
+    from ..shapes import rest_spacing
+
+    if kind == "plane":
+        return float(args.get("nx", 10)) * float(args.get("ny", 10))
+    a = rest_spacing(args.get("size", 1.0))
+    tile = np.sqrt(3.0) / 2.0 * a * a
+    if kind == "sphere":
+        return 4 * np.pi * args["radius"] ** 2 / tile
+    if kind == "torus":
+        return 4 * np.pi ** 2 * abs(args["major"] * args["minor"]) / tile
+    return (abs(args["height"]) / (a * np.sqrt(3) / 2) + 1) * max(3.0, 2 * np.pi * abs(args["radius"]) / a)
+
+
+def _check_count(specs: list[tuple[str, dict]], text: str) -> None:
+    """Refuse a spec whose shapes together would make more than the particle limit."""
+    from ..volume import MAX_SAMPLED_PARTICLES
+
+    n = sum(_estimate(kind, args) for kind, args in specs)
+    if not n <= MAX_SAMPLED_PARTICLES:
+        raise ValidationError(f"{text!r} would make about {n:.3g} particles, more than the limit "
+                              f"of {MAX_SAMPLED_PARTICLES:,}; use a larger size= or smaller lengths")
 
 
 def cylinder(radius: float, height: float, size: float = 1.0, center=(0.0, 0.0, 0.0),
@@ -115,7 +167,9 @@ def parse_shape(text: str):
             raise ValidationError(f"{text!r} is neither a shape spec (e.g. sphere:radius=10) "
                                   "nor an existing PLY file")
         return load(text), None
-    parts = [_build(*_parse_one(t)) for t in text.split("+")]
+    specs = [_parse_one(t) for t in text.split("+")]
+    _check_count(specs, text)
+    parts = [_build(*spec) for spec in specs]
     system = ParticleSystem.concatenate([p[0] for p in parts])
     surfaces = [p[1] for p in parts]
     if any(s is None for s in surfaces):

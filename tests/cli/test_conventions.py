@@ -119,13 +119,46 @@ def files(tmp_path):
     (["sample", "missing.nii", "m.ply"], "no such file"),
     (["sample", "zero.ply", "m.ply"], "character device"),  # grew to 3-5 GB
     (["mesh", "line.ply", "m.obj"], "no triangle"),
-    (["morph", "sphere:radius=1e308", "sphere:radius=3", "--out", "o"], "out of range"),
+    (["morph", "sphere:radius=1e308", "sphere:radius=3", "--out", "o"], "radius 1e+308 is out of range"),
+    (["morph", "sphere:radius=3", "plane:nx=100000000", "--out", "o"], "from 1 to 5,000,000"),  # hung
+    (["morph", "sphere:radius=3000,size=0.01", "sphere:radius=3", "--out", "o"], "4.44e+11 particles"),
     (["render", "s.ply", "--out", "r.jpg"], ".png, .gif or .mp4"),
 ])
 def test_failures_are_one_line_and_exit_1(args, needle, files, monkeypatch):
     monkeypatch.chdir(files)
     one_line_failure(runner.invoke(app, args), EXIT_FAILURE, needle)
     assert not any((files / f).exists() for f in ("m.obj", "r.png", "m.ply"))
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("spec,needle", [
+    ("sphere:radius=1e308", "radius 1e+308 is out of range"),          # OverflowError
+    ("sphere:radius=inf", "radius inf is out of range"),
+    ("torus:major=1e200,minor=1", "major 1e+200 is out of range"),       # numpy 'size exceeded'
+    ("sphere:radius=3,size=1e-300", "size=1e-300 is out of range"),     # int(inf)
+    ("sphere:radius=3,center=1e300/0/0", "center component 1e+300"),
+    ("cylinder:radius=5,height=5,bump=1e308", "bump 1e+308"),
+    ("plane:nx=100000000", "nx=100000000 is out of range"),             # ran for minutes
+    ("plane:nx=0", "nx=0 is out of range"),
+    ("cylinder:radius=1e8,height=1e8", "more than the limit of 5,000,000"),  # MemoryError
+    ("sphere:radius=2000+sphere:radius=2000,center=5000/0/0", "more than the limit"),
+])
+def test_shape_specs_bound_their_numbers_before_building(spec, needle):
+    from surfels.errors import ValidationError
+    from surfels.morph.specs import parse_shape
+
+    with pytest.raises(ValidationError) as e:
+        parse_shape(spec)
+    assert needle in str(e.value) and "\n" not in str(e.value)
+
+
+def test_shape_specs_within_the_bounds_still_build():
+    from surfels.morph.specs import parse_shape
+
+    for spec in ("sphere:radius=5,size=0.5,center=1e3/0/-1e3", "plane:nx=1,ny=3", "torus:major=8,minor=3",
+                 "cylinder:radius=5,height=20,bump=2"):
+        system, _ = parse_shape(spec)
+        assert system.n >= 3 and np.isfinite(system.positions).all()
 
 
 def test_info_refuses_a_fifo_before_reading(tmp_path, monkeypatch):
