@@ -123,11 +123,14 @@ def files(tmp_path):
     (["morph", "sphere:radius=3", "plane:nx=100000000", "--out", "o"], "from 1 to 5,000,000"),  # hung
     (["morph", "sphere:radius=3000,size=0.01", "sphere:radius=3", "--out", "o"], "4.44e+11 particles"),
     (["render", "s.ply", "--out", "r.jpg"], ".png, .gif or .mp4"),
+    (["mesh", "s.ply", "nodir/m.obj"], "folder nodir does not exist"),
+    (["render", "s.ply", "--out", "nodir/r.png"], "folder nodir does not exist"),
+    (["sample", "s.ply", "nodir/m.ply", "-q"], "folder nodir does not exist"),
 ])
 def test_failures_are_one_line_and_exit_1(args, needle, files, monkeypatch):
     monkeypatch.chdir(files)
     one_line_failure(runner.invoke(app, args), EXIT_FAILURE, needle)
-    assert not any((files / f).exists() for f in ("m.obj", "r.png", "m.ply"))
+    assert not any((files / f).exists() for f in ("m.obj", "r.png", "m.ply", "nodir"))
 
 
 @pytest.mark.timeout(60)

@@ -295,3 +295,31 @@ def test_make_and_rotate_with_extreme_numbers_warn_nothing():
         s.run_string("ROTATE AXIS 1e308 1e308 0 ANGLE 90")
         s.run_string("ROTATE AXIS 1 1 0 ANGLE -90")
     assert np.allclose(s.system.positions, before, atol=1e-9)
+
+
+def test_save_into_a_missing_folder_is_one_clear_line_and_writes_nothing(tmp_path):
+    # issue 21 (outside the UI): no traceback, no partial or temporary file
+    import subprocess
+    import sys
+
+    (tmp_path / "a.surf").write_text('DEFAULT s=1\nSAVE "nodir/x.ply"\nPARTICLE NUMBER\n')
+    r = subprocess.run([sys.executable, "-c", "from surfels.cli import app; app()", "run", "a.surf",
+                        "--quiet"],
+                       cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    from surfels._cache import MESSAGE
+
+    err = [ln for ln in r.stderr.splitlines() if ln.strip() and ln != MESSAGE]
+    assert r.returncode == 1 and len(err) == 1 and "Traceback" not in r.stderr, r.stderr
+    assert err[0] == (f"error: a.surf:2:1: SAVE: cannot write {tmp_path}/nodir/x.ply: "
+                      f"folder {tmp_path}/nodir does not exist")
+    assert r.stdout.strip() == ""                       # the script stopped at SAVE
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.surf"]
+    s = Session()
+    s.base_dir = tmp_path
+    s.run_string("DEFAULT s=1")
+    before = s.snapshot()
+    for name in ("nodir/x.ply", "nodir/x.obj", "a.surf/x.ply"):
+        with pytest.raises(ScriptError, match="does not exist"):
+            s.run_string(f'SAVE "{name}"')
+        assert s.snapshot() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.surf"]
