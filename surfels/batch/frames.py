@@ -15,52 +15,61 @@ from pathlib import Path
 import numpy as np
 
 
-def _load(path, mesh: bool, color):
-    """On a worker: one frame file -> (systems, meshes, color values)."""
+CHUNK_MAX = 8
+"""Most frames one task handles (fewer, larger tasks: a task's round trip costs
+milliseconds on a loaded host; several chunks per worker keep the load balanced)."""
+
+
+def _load(paths, mesh: bool, color) -> list:
+    """On a worker: frame files -> [(systems, meshes, color values)] per file."""
     from ..render.animate import _split, load_scene_file
     from ..render.colors import attribute_values
     from ..system import ParticleSystem
 
-    item = load_scene_file(path)
-    if mesh and isinstance(item, ParticleSystem):
-        from ..mesh import triangulate
+    out = []
+    for path in paths:
+        item = load_scene_file(path)
+        if mesh and isinstance(item, ParticleSystem):
+            from ..mesh import triangulate
 
-        item = triangulate(item)
-    systems, meshes = _split(item)
-    return systems, meshes, attribute_values(systems, color, None)
+            item = triangulate(item)
+        systems, meshes = _split(item)
+        out.append((systems, meshes, attribute_values(systems, color, None)))
+    return out
 
 
-def _extent(frame, disc_scale: float):
-    """(lo (3,), hi (3,)) of the frame's points grown by their radii (None: no points),
-    and (vmin, vmax) of its scalar color values (None: none)."""
+def _extent(frames, disc_scale: float):
+    """Over a chunk of frames: (lo (3,), hi (3,)) of their points grown by their radii
+    (None: no points) and (vmin, vmax) of their scalar color values (None: none)."""
     from ..render.colors import scalar_range
     from ..render.frame import scene_points
 
-    systems, meshes, values = frame
-    pts, rad = scene_points(systems, meshes, disc_scale)
+    pts, rad = scene_points([s for f in frames for s in f[0]],
+                            [m for f in frames for m in f[1]], disc_scale)
     box = None if pts.shape[0] == 0 else ((pts - rad[:, None]).min(axis=0),
                                           (pts + rad[:, None]).max(axis=0))
-    return box, scalar_range(values)
+    return box, scalar_range([v for f in frames for v in f[2]])
 
 
-def _reach(frame, center, disc_scale: float) -> float:
-    """The frame's largest distance from ``center``, radii included (-inf: no points)."""
+def _reach(frames, center, disc_scale: float) -> float:
+    """The chunk's largest distance from ``center``, radii included (-inf: no points)."""
     from ..render.frame import scene_points
 
-    pts, rad = scene_points(frame[0], frame[1], disc_scale)
+    pts, rad = scene_points([s for f in frames for s in f[0]],
+                            [m for f in frames for m in f[1]], disc_scale)
     if pts.shape[0] == 0:
         return float("-inf")
     return float(np.max(np.linalg.norm(pts - center, axis=1) + rad))
 
 
-def _image(frame, camera, size, color, vrange, kw: dict) -> np.ndarray:
-    """On a worker: the frame's image through ``camera`` (as ``render_animation``)."""
+def _images(frames, camera, size, color, vrange, kw: dict) -> list:
+    """On a worker: each frame's image through ``camera`` (as ``render_animation``)."""
     from ..render.colors import colorize
     from ..render.frame import render_buffers
 
-    systems, meshes, values = frame
-    return render_buffers(systems, camera, size, color, meshes or None,
-                          colors=colorize(values, vrange), **kw).image
+    return [render_buffers(systems, camera, size, color, meshes or None,
+                           colors=colorize(values, vrange), **kw).image
+            for systems, meshes, values in frames]
 
 
 def render_parallel(c, files, out, size=(800, 600), fps: float = 24.0, color="system",
@@ -92,7 +101,10 @@ def render_parallel(c, files, out, size=(800, 600), fps: float = 24.0, color="sy
         raise ValidationError("no frames to render")
     w, h = size
     disc_scale = kw.get("disc_scale", 1.0)
-    frames = c.map(_load, files, mesh=mesh, color=color, pure=False)
+    workers = max(1, len(c.scheduler_info(n_workers=-1)["workers"]))
+    step = max(1, min(CHUNK_MAX, len(files) // (4 * workers)))
+    chunks = [files[i:i + step] for i in range(0, len(files), step)]
+    frames = c.map(_load, chunks, mesh=mesh, color=color, pure=False)
     extents = c.gather(c.map(_extent, frames, disc_scale=disc_scale, pure=False))
     boxes = [b for b, _ in extents if b is not None]
     ranges = [r for _, r in extents if r is not None]
@@ -108,16 +120,19 @@ def render_parallel(c, files, out, size=(800, 600), fps: float = 24.0, color="sy
         cam.fit_sphere(center, max(reach, 1e-9), aspect=w / h)
     else:
         cam.fit_sphere(np.zeros(3), 1.0, aspect=w / h)
-    images = c.map(_image, frames, camera=cam, size=(w, h), color=color, vrange=vrange,
+    images = c.map(_images, frames, camera=cam, size=(w, h), color=color, vrange=vrange,
                    kw=kw, pure=False)
-    del frames  # each frame is released once its image is made
+    del frames  # each chunk of frames is released once its images are made
 
     def ordered():
+        done = 0
         for k in range(len(images)):
-            img = images[k].result()
+            chunk = images[k].result()
             images[k].release()
-            yield img
-            if progress is not None:
-                progress(k + 1, len(images))
+            for img in chunk:
+                yield img
+                done += 1
+                if progress is not None:
+                    progress(done, len(files))
 
     return encode(ordered(), Path(out), len(files), fps, kw.get("background", (1.0, 1.0, 1.0)))
