@@ -8,29 +8,7 @@ from pathlib import Path
 import typer
 
 from . import app
-
-
-def _rich_progress(console):
-    """A progress factory for Session: one rich bar per long command, on stderr."""
-    import contextlib
-
-    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                               TimeElapsedColumn, TimeRemainingColumn)
-
-    @contextlib.contextmanager
-    def factory(description: str, total: int):
-        with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TimeElapsedColumn(), TimeRemainingColumn(), console=console,
-                      transient=True) as progress:
-            task = progress.add_task(description, total=total)
-
-            class _Bar:
-                def update(self, done: int) -> None:
-                    progress.update(task, completed=done)
-
-            yield _Bar()
-
-    return factory
+from .progress import command_bars
 
 
 @app.command(short_help="Run a script of the Appendix A language.")
@@ -50,7 +28,10 @@ def run(
 
     from ..session import Session
 
-    progress = None if quiet else _rich_progress(Console(stderr=True))
+    def limited() -> int:  # particle-steps the displacement limiter held back so far
+        return sum(sim.limited_total for sim in session.simulations.values())
+
+    progress = None if quiet else command_bars(Console(stderr=True), limited)
     session = Session(stdout=sys.stdout, progress=progress)
     try:
         session.run_script(script)
