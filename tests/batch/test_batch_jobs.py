@@ -138,3 +138,24 @@ def test_batch_without_distributed_says_how_to_install(tmp_path, monkeypatch):
                                    str(tmp_path / "m.mp4"), "--workers", "2"])
     assert res.exit_code == 1 and "pip install 'surfels[batch]'" in res.output
     assert not (tmp_path / "m.mp4").exists()
+
+
+def test_a_run_job_writes_into_its_folder_and_reads_its_listed_inputs(tmp_path):
+    surfels.save(surfels.sphere(4.0), tmp_path / "ball.ply")
+    (tmp_path / "scripts").mkdir()
+    (tmp_path / "scripts" / "copy.surf").write_text('LOAD "ball.ply"\nPARTICLE NUMBER\n'
+                                                    'SAVE "copy.ply"\n')
+    job = load_jobs(_toml(tmp_path, '[[job]]\nname = "s"\nkind = "run"\n'
+                                    'args = "scripts/copy.surf -q"\ninputs = ["ball.ply"]\n'))[0]
+    key, _ = prepare(job, "v")
+    rec = run_job(job, key, "v")
+    assert rec["status"] == "done", rec["error"]
+    assert sorted(p.name for p in job.folder.iterdir()) == ["copy.ply", "copy.surf", RECORD]
+    assert surfels.load(job.folder / "copy.ply").n == surfels.load(tmp_path / "ball.ply").n
+    assert not (tmp_path / "scripts" / "copy.ply").exists()      # not beside the original
+    assert rec["input_files"] == [str(tmp_path / "scripts" / "copy.surf"),
+                                  str(tmp_path / "ball.ply")]
+    # without its input listed the script fails at its LOAD line, in one line
+    job.inputs = []
+    rec = run_job(job, prepare(job, "v")[0], "v")
+    assert rec["status"] == "failed" and "copy.surf:1" in rec["error"] and "\n" not in rec["error"]

@@ -170,3 +170,22 @@ def test_parallel_frames_are_the_serial_render_and_in_order(tmp_path, cluster):
     import imageio_ffmpeg
 
     assert imageio_ffmpeg.count_frames_and_secs(str(tmp_path / "m.mp4"))[0] == 5
+
+
+def test_the_cli_prints_the_summary_and_exits_1_when_a_job_failed(tmp_path, cluster):
+    from typer.testing import CliRunner
+
+    from surfels.cli import app
+
+    surfels.save(surfels.sphere(4.0), tmp_path / "ball.ply")
+    (tmp_path / "j.csv").write_text('name,kind,args\npic,render,"ball.ply --out b.png -s 40x30"\n'
+                                    'nope,mesh,"absent.ply m.obj"\n')
+    args = ["batch", str(tmp_path / "j.csv"), "--scheduler", cluster.scheduler_address, "-q"]
+    res = CliRunner().invoke(app, args)
+    assert res.exit_code == 1
+    assert "1 of 2 jobs failed" in res.output and "1 done" in res.output
+    rows = {r["name"]: r for r in csv.DictReader(open(tmp_path / "j" / "summary.csv"))}
+    assert rows["nope"]["status"] == "failed" and "absent.ply: no such file" in rows["nope"]["error"]
+    assert (tmp_path / "j" / "pic" / "b.png").is_file() and rows["pic"]["status"] == "done"
+    res = CliRunner().invoke(app, args[:2] + ["--workers", "2", "--scheduler", "tcp://x:1"])
+    assert res.exit_code == 2 and "not both" in res.output
