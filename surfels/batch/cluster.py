@@ -61,8 +61,7 @@ def client(workers: int | None = None, scheduler: str | None = None, retries: in
     if n < 1:
         raise SurfelsError(f"--workers must be >= 1, got {n}")
     share = max(1, cores() // n)
-    with dask.config.set({"distributed.scheduler.allowed-failures": max(0, int(retries)),
-                          "distributed.worker.daemon": False}):
+    with dask.config.set({"distributed.scheduler.allowed-failures": max(0, int(retries))}):
         cluster = dd.LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                   dashboard_address=":0", env={"NUMBA_NUM_THREADS": str(share)},
                                   silence_logs=50)

@@ -16,6 +16,7 @@ import io
 import json
 import os
 import re
+import shlex
 import shutil
 import socket
 import time
@@ -191,7 +192,7 @@ def run_job(job: Job, key: str, version: str, threads: int | None = None) -> dic
                      for p in work.rglob("*") if p.is_file())
     record = {
         "name": job.name, "kind": job.kind, "args": job.args, "inputs": job.inputs,
-        "command": f"surfels {job.kind} " + " ".join(job.args), "key": key,
+        "command": shlex.join(["surfels", job.kind, *job.args]), "key": key,
         "surfels": version, "status": status, "exit_code": code, "error": error,
         "figures": headline(stdout) if status != "failed" else {},
         "outputs": [{"path": p, "bytes": b} for p, b in outputs],

@@ -1,8 +1,9 @@
 """Animation frames rendered on Dask workers, encoded in order on the client.
 
-The frames stay where the workers loaded them (and triangulated them, for ``--mesh``);
-the client gathers only what one camera and one colormap need: each frame's bounding
-box and scalar range, then its largest distance from the common center. So the camera
+The frames stay where the workers loaded them (and triangulated them, for ``--mesh``),
+in chunks of up to ``CHUNK_MAX``; the client gathers only what one camera and one
+colormap need: each chunk's bounding box and scalar range, then its largest distance
+from the common center. So the camera
 is the one ``render_animation`` fits to every frame (``bounding_sphere`` of all their
 points, computed as exact min/max reductions: the images are the same as a serial
 render's, bit for bit).
@@ -38,14 +39,20 @@ def _load(paths, mesh: bool, color) -> list:
     return out
 
 
+def _points(frames, disc_scale: float):
+    """Every point of a chunk of frames that must stay in view (N, 3), and its radius."""
+    from ..render.frame import scene_points
+
+    return scene_points([s for f in frames for s in f[0]], [m for f in frames for m in f[1]],
+                        disc_scale)
+
+
 def _extent(frames, disc_scale: float):
     """Over a chunk of frames: (lo (3,), hi (3,)) of their points grown by their radii
     (None: no points) and (vmin, vmax) of their scalar color values (None: none)."""
     from ..render.colors import scalar_range
-    from ..render.frame import scene_points
 
-    pts, rad = scene_points([s for f in frames for s in f[0]],
-                            [m for f in frames for m in f[1]], disc_scale)
+    pts, rad = _points(frames, disc_scale)
     box = None if pts.shape[0] == 0 else ((pts - rad[:, None]).min(axis=0),
                                           (pts + rad[:, None]).max(axis=0))
     return box, scalar_range([v for f in frames for v in f[2]])
@@ -53,10 +60,7 @@ def _extent(frames, disc_scale: float):
 
 def _reach(frames, center, disc_scale: float) -> float:
     """The chunk's largest distance from ``center``, radii included (-inf: no points)."""
-    from ..render.frame import scene_points
-
-    pts, rad = scene_points([s for f in frames for s in f[0]],
-                            [m for f in frames for m in f[1]], disc_scale)
+    pts, rad = _points(frames, disc_scale)
     if pts.shape[0] == 0:
         return float("-inf")
     return float(np.max(np.linalg.norm(pts - center, axis=1) + rad))
