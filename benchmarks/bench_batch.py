@@ -43,6 +43,14 @@ def make_frames(folder: Path, n: int, source: str, destination: str) -> list[str
     return out
 
 
+def _cpu() -> float:
+    """CPU seconds of this process and its finished children (ffmpeg)."""
+    import resource
+
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=200)
@@ -70,10 +78,11 @@ def main() -> None:
           f"{size[0]}x{size[1]}, {os.cpu_count()} cores, load average "
           f"{os.getloadavg()[0]:.2f}")
     render_animation(files[:3], args.out, size=size)           # warm this process
-    t = time.perf_counter()
+    t, mine = time.perf_counter(), _cpu()
     render_animation(files, args.out, size=size)
     serial = time.perf_counter() - t
-    print(f"serial render_animation: {serial:.2f} s, {serial / len(files) * 1000:.1f} ms/frame")
+    print(f"serial render_animation: {serial:.2f} s, {serial / len(files) * 1000:.1f} ms/frame, "
+          f"CPU {(_cpu() - mine) / len(files) * 1000:.1f} ms/frame (with ffmpeg)")
     rows = []
     for w in args.workers:
         t = time.perf_counter()
@@ -84,13 +93,17 @@ def main() -> None:
                 distributed.Client(cl) as c:
             start = time.perf_counter() - t
             render_parallel(c, files[: 2 * w], args.out, size=size)  # warm every worker
+            before, mine = c.run(_cpu), _cpu()
             t = time.perf_counter()
             render_parallel(c, files, args.out, size=size)
             wall = time.perf_counter() - t
+            worker_cpu = sum(c.run(_cpu).values()) - sum(before.values())
+            client_cpu = _cpu() - mine
         rows.append((w, start, wall))
         print(f"{w} worker(s): start-up {start:.1f} s, render {wall:.2f} s, "
-              f"{wall / len(files) * 1000:.1f} ms/frame, {len(files) / wall:.1f} frames/s",
-              flush=True)
+              f"{wall / len(files) * 1000:.1f} ms/frame, {len(files) / wall:.1f} frames/s; "
+              f"CPU per frame: workers {worker_cpu / len(files) * 1000:.1f} ms, client "
+              f"(gather + ffmpeg) {client_cpu / len(files) * 1000:.1f} ms", flush=True)
     base = rows[0][2]
     print("\n| workers | render s | ms / frame | speed-up vs 1 worker |\n|---|---|---|---|")
     for w, _, wall in rows:
