@@ -212,3 +212,13 @@ def test_frames_carry_the_centroid_on_the_line_until_the_shape_arrives():
     r = m.run(max_iterations=1500)
     assert r.converged and m.arrival > 0.0
     assert np.allclose(r.final.positions, m.system.positions)
+
+
+def test_a_sphere_shrinking_into_one_a_fifth_its_area_sheds_no_cloud():
+    # most of the source must go; while the system has particles to spare the sparse-stray
+    # removal never pauses (it paused at once before: 9.3 % loose at worst, now 1.7 %)
+    src, dst = surfels.sphere(14.0), surfels.sphere(6.0)
+    r = measure_morph(Morph(src, dst), every=50, max_iterations=2000, backface=False)
+    assert r["converged"] and r["worst_pieces"] <= 2, r
+    assert r["worst_loose"] <= r["dst_loose"] + 0.02, r
+    assert r["count_error"] <= 0.03 and r["hole"] <= 1.0 and r["max"] <= 0.75, r
