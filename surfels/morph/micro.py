@@ -53,7 +53,7 @@ def _unit_rows(v: np.ndarray) -> np.ndarray:
 
 
 def morph_forces(positions, normals, sizes, pair_of, dst_center, dst_normal, eps,
-                 gain, max_step):
+                 gain, max_step, eps_normal=None):
     """Vectorised EQ 2-4 forces for one iteration.
 
     Args:
@@ -64,11 +64,15 @@ def morph_forces(positions, normals, sizes, pair_of, dst_center, dst_normal, eps
         eps: the morph coefficient.
         gain: force per unit of per-iteration displacement (beta / dt).
         max_step: (N,) largest morph displacement per iteration.
+        eps_normal: eps of the normal forces (default min(eps, 1): a normal turned by
+            more than its remaining angle per iteration would overshoot and flip).
 
     Returns:
         f_pos (N, 3), f_normal (N, 3), residual (P,) |dc| per pair (nan for empty sets),
         src_center (P, 3), src_normal (P, 3).
     """
+    if eps_normal is None:
+        eps_normal = min(eps, 1.0)
     n_sets = dst_center.shape[0]
     cnt, src_c = set_means(pair_of, positions, n_sets)
     _, src_n = set_means(pair_of, normals, n_sets)
@@ -87,7 +91,7 @@ def morph_forces(positions, normals, sizes, pair_of, dst_center, dst_normal, eps
     over = ln > cap
     step[over] *= (cap[over] / ln[over])[:, None]
     f[ok] = gain * step
-    g[ok] = gain * eps * dn[k]
+    g[ok] = gain * eps_normal * dn[k]
     # a particle facing away from its set's destination normal: EQ 4's linear blend has
     # no tangent part at 180 degrees (the normal would never turn) and little near it;
     # turn it along the great circle by eps of the angle instead (beyond the thesis)
@@ -106,7 +110,7 @@ def morph_forces(positions, normals, sizes, pair_of, dst_center, dst_normal, eps
             tl[flat] = np.linalg.norm(t[flat], axis=1)
         ang = np.arccos(np.clip(cos, -1.0, 1.0))
         rows = np.flatnonzero(ok)[away]
-        g[rows] = gain * eps * (ang / tl)[:, None] * t
+        g[rows] = gain * eps_normal * (ang / tl)[:, None] * t
     return f, g, resid, src_c, src_n
 
 

@@ -799,7 +799,8 @@ class Morph:
                                             gain, max_step)
         # add_force takes user length units and scales by the unit length
         sim.add_force(f / (u * u), g)
-        self.src_sweep = update_sweeps(self.src_sweep, self.dst_sweep, src_n, self.eps)
+        # (a sweep line moved by more than its remaining difference would be reflected)
+        self.src_sweep = update_sweeps(self.src_sweep, self.dst_sweep, src_n, min(self.eps, 1.0))
         if self._hetero:
             ok = self.pair_of >= 0
             target = self.dst_size[self.pair_of[ok]]
