@@ -135,6 +135,7 @@ class _Destination:
         self.sizes = np.ascontiguousarray(system.sizes)
         self.n = system.n
         self.neighbor_csr = full_neighbors(self.positions, self.sizes, neighbor_r, self.normals)
+        self.tree = None   # a cKDTree of the positions, built when first needed
 
 
 class Morph:
@@ -578,6 +579,17 @@ class Morph:
                 dead = np.zeros(s.n, dtype=bool)
                 dead[idx[d < 0.5 * R11 * s.sizes[idx]]] = True
                 died += self._remove_particles(dead)
+            # inverted (beyond the thesis): a particle that this late still faces away from
+            # the destination particle nearest to it is on a patch its neighbours'
+            # alignment holds inside out (or one left in no pair, which no morph force
+            # turns); it leaves, and balance or fill grows the place back with the
+            # destination's normal
+            if self._dst.tree is None:
+                self._dst.tree = cKDTree(self._dst.positions)
+            j = self._dst.tree.query(s.positions)[1]
+            inv = np.einsum("ij,ij->i", s.normals, self._dst.normals[j]) < 0.0
+            if inv.any() and not inv.all():
+                died += self._remove_particles(inv)
         # balance (beyond the thesis): arrived sets take the size of their destination set
         late = self._late()
         grow_ok = arrived | (late & (np.nan_to_num(resid, nan=np.inf) < p.birth_parent_r * R11))

@@ -222,3 +222,17 @@ def test_a_sphere_shrinking_into_one_a_fifth_its_area_sheds_no_cloud():
     assert r["converged"] and r["worst_pieces"] <= 2, r
     assert r["worst_loose"] <= r["dst_loose"] + 0.02, r
     assert r["count_error"] <= 0.03 and r["hole"] <= 1.0 and r["max"] <= 0.75, r
+
+
+def test_an_inside_out_patch_is_regrown_facing_out():
+    # a patch of the source faces inwards: the nearest map leaves it in no pair (no morph
+    # force turns it) and its own alignment holds it; late in the morph a particle facing
+    # away from its nearest destination particle leaves and its place is grown back
+    dst = surfels.sphere(8.0)
+    src = dst.copy()
+    cap = src.positions[:, 2] > 6.0
+    src.normals[cap] *= -1.0
+    r = Morph(src, dst, macro="none").run(max_iterations=600)
+    assert r.converged, r.summary()
+    assert flipped_fraction(r.final, dst) == 0.0
+    assert abs(r.final.n - dst.n) <= 0.03 * dst.n
