@@ -658,9 +658,12 @@ class Morph:
                 a, b = a[ok], nbr[ok]
                 first = np.unique(a, return_index=True)[1]
                 self.dst_pair[a[first]] = self.dst_pair[b[first]]
-            # a lone destination particle (no neighbor within neighbor_r) has no neighbor
-            # set to join: it joins the arrived set of its nearest source particle
-            lone = np.flatnonzero((self.dst_pair < 0) & want & (np.diff(off) == 0))
+            # a destination particle with no matched neighbor within neighbor_r (a lone
+            # one, or a pair of places only each other's neighbors) has no neighbor set
+            # to join: it joins the arrived set of its nearest source particle
+            a_all = np.repeat(np.arange(self._dst.n), np.diff(off))
+            matched_nbrs = np.bincount(a_all[self.dst_pair[nbr] >= 0], minlength=self._dst.n)
+            lone = np.flatnonzero((self.dst_pair < 0) & want & (matched_nbrs == 0))
             if lone.size and s.n:
                 near = cKDTree(s.positions).query(self._dst.positions[lone])[1]
                 k = self.pair_of[near]
