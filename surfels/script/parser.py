@@ -208,16 +208,48 @@ def parse(text: str, file: str = "<string>", base_dir: Path | str | None = None)
 # alone, and later lines of that shape reuse its tree with their own token values and
 # positions. Anything the tokenizer does not know, and every line lark refuses, sends the
 # whole script through the full parse above, so errors are found and worded as before.
+_NUMBER = r'[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?'
 _TOKEN = re.compile(r'[ \t\f\r]+|#[^\n]*'  # white space and comments: unnamed, dropped
-                    r'|(?P<num>[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?(?![A-Za-z_0-9.]))'
+                    rf'|(?P<num>{_NUMBER}(?![A-Za-z_0-9.]))'
                     r'|(?P<word>[A-Za-z_][A-Za-z0-9_]*)|(?P<string>"[^"\n]*")|(?P<eq>=)|(?P<bad>.)')
 _TEMPLATES: dict[tuple, tuple] = {}
 _MAX_TEMPLATES = 4096
 _TEMPLATE_LOCK = threading.Lock()
 
 
+_PLAIN = re.compile(r"[ -!$-~]*")  # printable ASCII and spaces, no '"' (strings) or '#' (comments)
+_NUM = re.compile(_NUMBER)
+_WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
 def _tokens(line: str):
-    """[(kind, text, column from 0)] of one line, or None if it holds an unknown character."""
+    """[(kind, text, column from 0)] of one line, or None if it holds an unknown character.
+
+    A line of space-separated words and numbers (the common case) is cut at its spaces
+    and each piece matched whole (a number or a word; anything else, such as ``s=1``,
+    through ``_TOKEN``); this is what ``_TOKEN`` makes of the whole line, since a space
+    ends every token, at several times its speed."""
+    if not _PLAIN.fullmatch(line):
+        return _regex_tokens(line)
+    out = []
+    col = 0
+    for piece in line.split(" "):
+        if piece:
+            if _NUM.fullmatch(piece):
+                out.append(("num", piece, col))
+            elif _WORD.fullmatch(piece):
+                out.append(("word", piece, col))
+            else:
+                sub = _regex_tokens(piece)
+                if sub is None:
+                    return None
+                out.extend((kind, text, col + at) for kind, text, at in sub)
+        col += len(piece) + 1
+    return out
+
+
+def _regex_tokens(line: str):
+    """``_tokens`` through ``_TOKEN`` alone."""
     out = [(m.lastgroup, m.group(), m.start()) for m in _TOKEN.finditer(line) if m.lastgroup]
     if out and any(t[0] == "bad" for t in out):
         return None

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from surfels.errors import ScriptError
 from surfels.script.parser import _Builder, _lark, parse
@@ -323,3 +325,11 @@ def test_save_into_a_missing_folder_is_one_clear_line_and_writes_nothing(tmp_pat
             s.run_string(f'SAVE "{name}"')
         assert s.snapshot() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.surf"]
+
+
+@settings(max_examples=3000, deadline=None)
+@given(st.text(alphabet=' .+-eE0123456789aZ_=sx\t"#$', max_size=16))
+def test_the_space_cut_tokenizer_finds_what_the_token_regex_finds(line):
+    from surfels.script.parser import _regex_tokens, _tokens
+
+    assert _tokens(line) == _regex_tokens(line)
