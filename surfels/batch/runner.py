@@ -121,13 +121,21 @@ def _wait(c, futures: dict, records: list, jobs: list[Job], skipped: int, quiet:
             for f in finished:
                 k = futures[f]
                 records[k] = _outcome(f, jobs[k])
-            running = sum(x in keys for v in c.processing().values() for x in v)
+            running = _running(c, keys)
             done = sum(r is not None and r["status"] in DONE for r in records)
             failed = sum(r is not None and r["status"] == "failed" for r in records)
             bar.update(task, completed=skipped + done + failed,
                        info=f"done {done}, failed {failed}, running {running}, "
                             f"skipped {skipped}")
             pending = set(pending)
+
+
+def _running(c, keys: set) -> int:
+    """How many of ``keys`` run now: those the scheduler gave to a worker, at most as many
+    per worker as it has threads (it hands a worker a little more than it can run)."""
+    threads = c.nthreads()
+    return sum(min(sum(k in keys for k in ks), threads.get(w, 1))
+               for w, ks in c.processing().items())
 
 
 def _outcome(future, job: Job) -> dict:

@@ -189,3 +189,17 @@ def test_the_cli_prints_the_summary_and_exits_1_when_a_job_failed(tmp_path, clus
     assert (tmp_path / "j" / "pic" / "b.png").is_file() and rows["pic"]["status"] == "done"
     res = CliRunner().invoke(app, args[:2] + ["--workers", "2", "--scheduler", "tcp://x:1"])
     assert res.exit_code == 2 and "not both" in res.output
+
+
+def test_running_counts_what_the_workers_run_not_what_they_queue(cluster):
+    from surfels.batch.runner import _running
+
+    with distributed.Client(cluster) as c:
+        fs = [c.submit(time.sleep, 1.5, key=f"nap-{k}", pure=False) for k in range(3)]
+        deadline = time.monotonic() + 30
+        while sum(len(v) for v in c.processing().values()) < 3 and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert _running(c, {f.key for f in fs}) == 2            # 2 one-thread workers
+        assert _running(c, {"other"}) == 0
+        distributed.wait(fs)
+        assert _running(c, {f.key for f in fs}) == 0
