@@ -480,9 +480,12 @@ class _Builder:
         span = None
         if self._span is not None:
             span = (self._span[0] - start, self._span[1] - start)
-        return Command(name=name, args=args, text=self.text[start:end], file=self.file,
-                       line=st.meta.line, column=st.meta.column, base_dir=self.base_dir,
-                       file_span=span)
+        # every field given: the frozen dataclass's __init__ (a setattr per field) costs 4x this
+        cmd = object.__new__(Command)
+        cmd.__dict__.update(name=name, args=args, text=self.text[start:end], file=self.file,
+                            line=st.meta.line, column=st.meta.column, base_dir=self.base_dir,
+                            file_span=span)
+        return cmd
 
     def _animate(self, st):
         return "ANIMATE", {"iterations": self.integer(st.children[1], "ANIMATE iterations", 0)}

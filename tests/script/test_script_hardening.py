@@ -333,3 +333,16 @@ def test_the_space_cut_tokenizer_finds_what_the_token_regex_finds(line):
     from surfels.script.parser import _regex_tokens, _tokens
 
     assert _tokens(line) == _regex_tokens(line)
+
+
+def test_commands_built_without_init_carry_every_field():
+    # the builder and the repeated-line copy fill Command.__dict__ directly (its frozen
+    # __init__ costs 4x): a field added to Command must be filled there too
+    import dataclasses
+
+    from surfels.script.parser import Command
+
+    names = {f.name for f in dataclasses.fields(Command)}
+    for cmd in parse('PARTICLE 1 2 3 s=1\nSAVE "a.ply"\nPARTICLE 1 2 3 s=1\nFOCUS 2'):
+        assert set(vars(cmd)) == names
+        assert cmd == Command(**vars(cmd))
