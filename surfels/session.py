@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import copy
 import math
+import operator
 import os
 import sys
 from dataclasses import dataclass, fields
@@ -140,6 +141,8 @@ _SYS_ARRAYS = ParticleSystem._ARRAYS
 _SCALARS = ("focus", "morph_mode", "macro_submode", "morph_target", "morph_epsilon", "grow",
             "stretch", "dynamics", "params", "paused", "quit_requested", "max_particles",
             "morph_run")
+_get_scalars = operator.attrgetter(*_SCALARS)  # one C call for the tuple of values
+_get_arrays = operator.attrgetter(*_SYS_ARRAYS)
 # containers a command replaces or fills: snapshot keeps shallow copies (their items,
 # seeds, frames and meshes, are never edited in place), so a failing command that added
 # a seed, a frame list or a mesh leaves them as they were
@@ -839,15 +842,15 @@ class Session:
     def _scalar_record(self) -> tuple:
         """What a "scalars" command (``UNDO_SCOPE``) can change: the _SCALARS values, the
         system numbers and each simulation's dynamics flag."""
-        return ("scalars", tuple(self.systems), tuple([getattr(self, name) for name in _SCALARS]),
-                [(sim, sim.dynamics) for sim in self.simulations.values()])
+        return ("scalars", tuple(self.systems), _get_scalars(self),
+                [(sim, sim.dynamics) for sim in self.simulations.values()] if self.simulations else ())
 
     def _focused_record(self) -> tuple:
         """What a "focused" command (``UNDO_SCOPE``) can change: the focused system's arrays
         (references) and scale, and the system numbers."""
         s = self.systems.get(self.focus)
         return ("focused", tuple(self.systems), self.focus,
-                None if s is None else (s, [getattr(s, a) for a in _SYS_ARRAYS], s.scale))
+                None if s is None else (s, _get_arrays(s), s.scale))
 
     def _undo(self, undo) -> None:
         """Put back what a failed command changed (its record from ``execute``)."""
