@@ -178,6 +178,7 @@ def run_job(job: Job, key: str, version: str, threads: int | None = None) -> dic
             with contextlib.suppress(OSError):
                 link.unlink()
     lines = [ln for ln in stderr.splitlines() if ln.strip()]
+    files, parameters = _parsed(job)
     status = ("done" if code == 0 else "not converged" if code == EXIT_NOT_CONVERGED
               else "failed")
     if status == "failed":
@@ -196,7 +197,7 @@ def run_job(job: Job, key: str, version: str, threads: int | None = None) -> dic
         "surfels": version, "status": status, "exit_code": code, "error": error,
         "figures": headline(stdout) if status != "failed" else {},
         "outputs": [{"path": p, "bytes": b} for p, b in outputs],
-        "input_files": [str(f) for f in _inputs_or_none(job)],
+        "input_files": [str(f) for f in files], "parameters": parameters,
         "stdout": stdout[-4000:], "host": socket.gethostname(), "pid": os.getpid(),
         "numba_threads": numba_threads, "started": started,
         "seconds": round(time.perf_counter() - t0, 3),
@@ -206,21 +207,36 @@ def run_job(job: Job, key: str, version: str, threads: int | None = None) -> dic
     return record
 
 
-def _inputs_or_none(job: Job) -> list[Path]:
+def _parsed(job: Job) -> tuple[list[Path], dict]:
+    """The job's input files and its command's parameters, defaults included (JSON
+    values); nothing when its arguments do not parse (its own error says why)."""
     if job.error is not None:
-        return []
+        return [], {}
     try:
         _, ctx = parse_args(job)
     except Exception:  # noqa: BLE001 - the job's own error says why
-        return []
-    return input_files(job, ctx)
+        return [], {}
+    return input_files(job, ctx), {k: _json(v) for k, v in sorted(ctx.params.items())}
+
+
+def _json(value):
+    """A parsed CLI value as JSON: numbers, flags and None as they are, enums by value,
+    tuples as lists, paths as text."""
+    from enum import Enum
+
+    if value is None or isinstance(value, (bool, int, float)):
+        return value
+    if isinstance(value, Enum):
+        return value.value
+    if isinstance(value, (list, tuple)):
+        return [_json(v) for v in value]
+    return str(value)
 
 
 def prepare(job: Job, version: str) -> tuple[str, dict | None]:
     """The job's key and, when its folder holds a committed record with that key, the
     record (the job is then skipped)."""
-    files = _inputs_or_none(job)
-    key = job_key(job, files, version)
+    key = job_key(job, _parsed(job)[0], version)
     record = read_record(job.folder)
     if record is not None and record.get("key") == key and record.get("status") in DONE:
         return key, record

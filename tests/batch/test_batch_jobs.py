@@ -106,6 +106,9 @@ def test_one_job_in_process_commits_its_folder_and_a_rerun_is_skipped(tmp_path):
     assert json.loads((good.folder / RECORD).read_text())["key"] == key
     assert rec["figures"]["particles"] == surfels.load(tmp_path / "ball.ply").n
     assert rec["input_files"] == [str(tmp_path / "ball.ply")] and rec["numba_threads"] == 1
+    params = rec["parameters"]    # every parameter of the command, defaults included
+    assert params["size"] == [64, 48] and params["out"] == "pic.png" and params["fps"] == 24.0
+    assert params["mesh_mode"] == "shaded" and params["inputs"] == [str(tmp_path / "ball.ply")]
     assert prepare(good, "v")[1] is not None          # same key, committed: skipped
     assert prepare(good, "v2")[1] is None             # another version: redone
     (tmp_path / "ball.ply").write_bytes((tmp_path / "ball.ply").read_bytes())
