@@ -4,6 +4,13 @@ A particle has a position p (3,), a unit normal n (3,), a size s (scalar, the
 thesis' §5.3.2 "size"; its radius is rad = r(1,1) s / 2), a linear velocity, a
 normal velocity, and three flags: ``active`` (heated: it moves), ``oriented``
 (the orientation potentials act on it) and ``selected`` (highlighted).
+
+A system may also carry per-particle looks (issue 23): ``colors``, (N, 3) float64 RGB
+in [0, 1] (uint8 input is divided by 255), and ``attributes``, named (N,) float64
+arrays (a volume's intensity or label, ...). Both are optional (``None`` / ``{}``): a
+system without them costs nothing extra anywhere. Every operation that adds, removes,
+reorders or copies particles carries them (``copy``, ``subset``, ``remove``, ``add``,
+``extend``, ``append_one``, ``concatenate``); see ``add`` for what new particles take.
 """
 
 from __future__ import annotations
@@ -90,6 +97,80 @@ def _as_vector(name: str, value, n: int, default, dtype) -> np.ndarray:
     return arr
 
 
+def as_colors(value, n: int | None = None, name: str = "colors") -> np.ndarray:
+    """(N, 3) float64 RGB in [0, 1] from floats in [0, 1] or uint8 (0..255).
+
+    Integer arrays are read as 0..255 and divided by 255; float arrays must already lie in
+    [0, 1]. An (N, 4) RGBA array drops its alpha. A single (3,) color is one row.
+
+    Raises:
+        ValidationError: wrong shape, non-finite values or values out of range.
+    """
+    arr = np.asarray(value)
+    if arr.ndim == 1 and arr.shape[0] in (3, 4) and n in (None, 1):
+        arr = arr.reshape(1, -1)
+    if arr.ndim != 2 or arr.shape[1] not in (3, 4):
+        raise ValidationError(f"{name} must have shape (N, 3) RGB, got {arr.shape}")
+    arr = arr[:, :3]
+    if n is not None and arr.shape[0] != n:
+        raise ValidationError(f"{name} has {arr.shape[0]} rows, expected {n}")
+    if arr.dtype.kind in "biu":
+        if arr.size and (arr.min() < 0 or arr.max() > 255):
+            raise ValidationError(f"{name}: integer colors must lie in 0..255")
+        return np.ascontiguousarray(arr, dtype=np.float64) / 255.0
+    try:
+        arr = np.array(arr, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValidationError(f"{name} must be numeric RGB") from exc
+    if arr.size and not (np.min(arr) >= 0.0 and np.max(arr) <= 1.0):
+        raise ValidationError(f"{name}: float colors must be finite and within [0, 1] "
+                              "(pass uint8 for 0..255)")
+    return np.ascontiguousarray(arr)
+
+
+def as_attributes(value, n: int) -> dict[str, np.ndarray]:
+    """``{name: (N,) float64}`` from a mapping of names to length-N arrays (or scalars).
+
+    Raises:
+        ValidationError: a name that is not an identifier, a wrong length or NaN/inf.
+    """
+    if value is None:
+        return {}
+    if not isinstance(value, dict):
+        raise ValidationError(f"attributes must be a dict name -> (N,) array, got "
+                              f"{type(value).__name__}")
+    out = {}
+    for key, col in value.items():
+        if not (isinstance(key, str) and key.isidentifier()) or key in _RESERVED:
+            raise ValidationError(f"attribute name {key!r} must be an identifier other than "
+                                  f"{', '.join(_RESERVED)}")
+        try:
+            arr = np.array(col, dtype=np.float64)
+        except (TypeError, ValueError) as exc:
+            raise ValidationError(f"attribute {key!r} must be numeric") from exc
+        if arr.ndim == 0:
+            arr = np.full(n, float(arr))
+        if arr.shape != (n,):
+            raise ValidationError(f"attribute {key!r} must have shape ({n},), got {arr.shape}")
+        if not np.all(np.isfinite(arr)):
+            raise ValidationError(f"attribute {key!r} holds a non-finite value")
+        out[key] = arr
+    return out
+
+
+_RESERVED = ("x", "y", "z", "nx", "ny", "nz", "size", "red", "green", "blue", "alpha")
+"""Names an attribute may not take (the PLY particle file's own properties)."""
+
+
+def nearest_rows(points: np.ndarray, new: np.ndarray) -> np.ndarray:
+    """(K,) index of the nearest of ``points`` (N, 3) to each row of ``new`` (K, 3)."""
+    from scipy.spatial import cKDTree
+
+    if len(new) == 0:
+        return np.zeros(0, dtype=np.int64)
+    return cKDTree(points).query(new, k=1)[1].astype(np.int64)
+
+
 def normalize_rows(v: np.ndarray, name: str = "normals", tol: float = 0.0) -> np.ndarray:
     """Return unit rows of v (N,3); raise if a row is (near) zero.
 
@@ -120,6 +201,8 @@ class ParticleSystem:
         active: (N,) bool, heated particles that move.
         oriented: (N,) bool, particles the orientation potentials act on.
         selected: (N,) bool, highlighted particles.
+        colors: (N, 3) float64 RGB in [0, 1], or None (the system has no colors).
+        attributes: named (N,) float64 arrays (empty when none).
     """
 
     positions: np.ndarray
@@ -134,6 +217,8 @@ class ParticleSystem:
     """Length of one model unit in the source data's units (volume sampling records it)."""
     version: int = field(default=0, compare=False)
     """Bumped on every change of the particle set (add/remove), so caches know to rebuild."""
+    colors: np.ndarray | None = None
+    attributes: dict | None = None
 
     def __post_init__(self):
         self.positions = _as_matrix("positions", self.positions, None)
@@ -153,6 +238,9 @@ class ParticleSystem:
         self.selected = _as_vector("selected", self.selected, n, False, bool)
         if not (np.isfinite(self.scale) and self.scale > 0):
             raise ValidationError(f"scale must be finite and > 0, got {self.scale}")
+        if self.colors is not None:
+            self.colors = as_colors(self.colors, n)
+        self.attributes = as_attributes(self.attributes, n)
         self._buffers: dict[str, tuple] = {}  # extend's (buffer, view handed out) by array
 
     # ------------------------------------------------------------------ basics
@@ -195,15 +283,54 @@ class ParticleSystem:
         return cls(np.zeros((0, 3)), np.zeros((0, 3)))
 
     def copy(self) -> "ParticleSystem":
-        """Deep copy."""
+        """Deep copy (colors and attributes included)."""
         return ParticleSystem(**{k: getattr(self, k).copy() for k in self._ARRAYS},
-                              scale=self.scale)
+                              scale=self.scale, **self._looks(slice(None)))
 
     def subset(self, index) -> "ParticleSystem":
-        """A new system holding the particles picked by a bool mask or index array."""
+        """A new system holding the particles picked by a bool mask or index array (in
+        that order, with their colors and attributes)."""
         index = self._index(index)
         return ParticleSystem(**{k: getattr(self, k)[index].copy() for k in self._ARRAYS},
-                              scale=self.scale)
+                              scale=self.scale, **self._looks(index))
+
+    @property
+    def has_looks(self) -> bool:
+        """Whether the system carries colors or named attributes."""
+        return self.colors is not None or bool(self.attributes)
+
+    def _looks(self, index) -> dict:
+        """``colors`` and ``attributes`` keyword arguments for the rows ``index``."""
+        return {"colors": None if self.colors is None else self.colors[index].copy(),
+                "attributes": {k: v[index].copy() for k, v in self.attributes.items()}}
+
+    def looks_state(self) -> dict:
+        """The colors and attributes by reference, for a snapshot: ``{"colors": array or
+        None, "attributes": {name: array}}``; ``set_looks_state`` puts them back."""
+        return {"colors": self.colors, "attributes": dict(self.attributes)}
+
+    def set_looks_state(self, state: dict) -> None:
+        """Put back what ``looks_state`` returned (no copy, no check)."""
+        self.colors = state["colors"]
+        self.attributes = dict(state["attributes"])
+
+    def set_colors(self, colors) -> None:
+        """Give every particle a color: (N, 3) floats in [0, 1], uint8, or one (3,) color
+        for all; ``None`` drops the colors."""
+        if colors is None:
+            self.colors = None
+            return
+        arr = np.asarray(colors)
+        if arr.ndim == 1:
+            arr = np.broadcast_to(as_colors(arr, 1), (self.n, 3))
+        self.colors = np.array(as_colors(arr, self.n))
+
+    def set_attribute(self, name: str, values) -> None:
+        """Set (or, with ``values`` None, drop) the named float attribute (N,)."""
+        if values is None:
+            self.attributes.pop(name, None)
+            return
+        self.attributes.update(as_attributes({name: values}, self.n))
 
     def _index(self, index) -> np.ndarray:
         index = np.asarray(index)
@@ -218,24 +345,52 @@ class ParticleSystem:
 
     # ------------------------------------------------------------- editing
     def add(self, positions, normals, sizes=None, active=True, oriented=True,
-            selected=False) -> np.ndarray:
+            selected=False, colors=None, attributes=None, parents=None) -> np.ndarray:
         """Append particles in place.
+
+        Colors and attributes of the new particles, in this order of precedence: the
+        ``colors`` / ``attributes`` given; else, with ``parents``, the parents' values
+        (a birth takes its parent's look); else, when this system has colors or
+        attributes, the value of the **nearest existing particle** to each new position
+        (so that an edit never leaves the system half colored). A value given for a
+        system without colors gives the existing particles mid grey (0.5) and this
+        attribute 0.
 
         Args:
             positions: (K, 3) centers.
             normals: (K, 3) normals (normalized here).
             sizes: (K,) or scalar sizes, default 1.
             active, oriented, selected: flags, scalar or (K,).
+            colors: (K, 3) RGB (floats in [0, 1] or uint8) or one (3,) color, optional.
+            attributes: {name: (K,) or scalar}, optional (missing names are filled as
+                for omitted colors).
+            parents: (K,) indices of existing particles the new ones are born from.
 
         Returns:
             (K,) indices of the new particles.
         """
         positions = _as_matrix("positions", positions, None)
         k = positions.shape[0]
+        if colors is not None:
+            colors = as_colors(colors)
+            if colors.shape[0] == 1 and k != 1:
+                colors = np.repeat(colors, k, axis=0)
+        attributes = dict(attributes or {})
+        if self.n and (self.colors is not None and colors is None
+                       or any(a not in attributes for a in self.attributes)):
+            src = (self._index(parents) if parents is not None
+                   else nearest_rows(self.positions, positions))
+            if src.shape != (k,):
+                raise ValidationError(f"parents must have shape ({k},), got {src.shape}")
+            if self.colors is not None and colors is None:
+                colors = self.colors[src]
+            for a, v in self.attributes.items():
+                attributes.setdefault(a, v[src])
         other = ParticleSystem(positions, normals, sizes,
                                active=np.broadcast_to(active, (k,)).copy(),
                                oriented=np.broadcast_to(oriented, (k,)).copy(),
-                               selected=np.broadcast_to(selected, (k,)).copy(), scale=self.scale)
+                               selected=np.broadcast_to(selected, (k,)).copy(), scale=self.scale,
+                               colors=colors, attributes=attributes)
         return self.extend(other)
 
     def extend(self, other: "ParticleSystem") -> np.ndarray:
@@ -269,8 +424,41 @@ class ParticleSystem:
             if factor != 1.0 and k in ("positions", "velocities", "sizes"):
                 value = value * factor
             rows[k] = value
+        self._append_looks(other, start, total)
         self._append_rows(rows, start, total, lo, hi)
         return np.arange(start, self.n)
+
+    def _append_looks(self, other: "ParticleSystem", start: int, total: int) -> None:
+        """Append ``other``'s colors and attributes as rows start..total (before the
+        arrays grow). A look one side lacks is filled: colors mid grey (0.5), attributes 0,
+        unless this system is empty (then it just takes ``other``'s)."""
+        if not (self.has_looks or other.has_looks):
+            return
+        grow = self._grow
+        if self.colors is not None or other.colors is not None:
+            mine = self.colors if self.colors is not None else np.full((start, 3), 0.5)
+            theirs = other.colors if other.colors is not None else np.full((other.n, 3), 0.5)
+            self.colors = grow("colors", mine, theirs, start, total)
+        for a in set(self.attributes) | set(other.attributes):
+            mine = self.attributes.get(a)
+            mine = np.zeros(start) if mine is None else mine
+            theirs = other.attributes.get(a)
+            theirs = np.zeros(other.n) if theirs is None else theirs
+            self.attributes[a] = grow("attr:" + a, mine, theirs, start, total)
+
+    def _grow(self, key: str, cur: np.ndarray, rows, start: int, total: int) -> np.ndarray:
+        """``cur`` with ``rows`` written at start..total, in a buffer with room to grow."""
+        buffers = getattr(self, "_buffers", None)
+        if buffers is None:
+            buffers = self._buffers = {}
+        buf, view = buffers.get(key, (None, None))
+        if not (cur is view and buf.shape[0] >= total):
+            buf = np.empty((max(total, 2 * start),) + cur.shape[1:], dtype=cur.dtype)
+            buf[:start] = cur
+        buf[start:total] = rows
+        view = buf[:total]
+        buffers[key] = (buf, view)
+        return view
 
     def append_one(self, position, normal, size: float) -> int:
         """Append one particle, at rest, active, oriented and not selected, in O(1).
@@ -289,6 +477,12 @@ class ParticleSystem:
         """
         start = self.n
         lo, hi = self.size_range()
+        if self.has_looks:  # the nearest particle's look (see ``add``)
+            src = int(np.argmin(np.sum((self.positions - np.asarray(position)) ** 2, axis=1)))
+            if self.colors is not None:
+                self.colors = self._grow("colors", self.colors, self.colors[src], start, start + 1)
+            for a, v in self.attributes.items():
+                self.attributes[a] = self._grow("attr:" + a, v, v[src], start, start + 1)
         self._append_rows({"positions": position, "normals": normal, "sizes": size,
                            "velocities": 0.0, "normal_velocities": 0.0, "active": True,
                            "oriented": True, "selected": False},
@@ -327,6 +521,9 @@ class ParticleSystem:
         keep[self._index(index)] = False
         for k in self._ARRAYS:
             setattr(self, k, getattr(self, k)[keep])
+        if self.colors is not None:
+            self.colors = self.colors[keep]
+        self.attributes = {a: v[keep] for a, v in self.attributes.items()}
         self.version += 1
 
     @staticmethod
@@ -335,8 +532,17 @@ class ParticleSystem:
         systems = list(systems)
         if not systems:
             return ParticleSystem.empty()
+        looks = {"colors": None, "attributes": {}}
+        if any(s.has_looks for s in systems):  # a look some systems lack is filled as in extend
+            if any(s.colors is not None for s in systems):
+                looks["colors"] = np.concatenate([np.full((s.n, 3), 0.5) if s.colors is None
+                                                  else s.colors for s in systems])
+            names = sorted(set().union(*(s.attributes for s in systems)))
+            looks["attributes"] = {a: np.concatenate([s.attributes.get(a, np.zeros(s.n))
+                                                      for s in systems]) for a in names}
         return ParticleSystem(**{k: np.concatenate([getattr(s, k) for s in systems])
-                                 for k in ParticleSystem._ARRAYS}, scale=systems[0].scale)
+                                 for k in ParticleSystem._ARRAYS}, scale=systems[0].scale,
+                              **looks)
 
     # ---------------------------------------------------------- transforms
     def translate(self, offset) -> None:
