@@ -64,3 +64,68 @@ def test_rotation_matrix_is_orthonormal():
     r = sf.rotation_matrix([1, 2, 3], 71)
     np.testing.assert_allclose(r @ r.T, np.eye(3), atol=1e-12)
     assert np.linalg.det(r) == pytest.approx(1.0)
+
+
+# ---------------------------------------------------------------- colors and attributes
+def colored(n=6):
+    rng = np.random.default_rng(3)
+    pos = rng.uniform(-5, 5, (n, 3))
+    cols = rng.integers(0, 256, (n, 3)).astype(np.uint8)
+    return sf.ParticleSystem(pos, np.tile([0.0, 0, 1], (n, 1)), colors=cols,
+                             attributes={"label": np.arange(n, dtype=float)})
+
+
+def test_colors_uint8_become_unit_floats_and_bad_colors_raise():
+    s = colored()
+    assert s.colors.dtype == np.float64 and 0 <= s.colors.min() and s.colors.max() <= 1
+    assert sf.ParticleSystem(np.zeros((0, 3)), np.zeros((0, 3))).colors is None
+    for bad, words in [(np.full((6, 3), 1.5), r"\[0, 1\]"), (np.zeros((5, 3)), "rows"),
+                       (np.zeros((6, 2)), "shape")]:
+        with pytest.raises(sf.ValidationError, match=words):
+            sf.ParticleSystem(s.positions, s.normals, colors=bad)
+    with pytest.raises(sf.ValidationError, match="identifier"):
+        sf.ParticleSystem(s.positions, s.normals, attributes={"red": np.zeros(6)})
+    with pytest.raises(sf.ValidationError, match="shape"):
+        sf.ParticleSystem(s.positions, s.normals, attributes={"t": np.zeros(5)})
+
+
+def test_looks_follow_their_particles_through_every_edit():
+    s = colored()
+    key = s.attributes["label"].astype(int)  # row -> original particle
+    ref_col = s.colors.copy()
+    s.remove([1, 4])
+    key = s.attributes["label"].astype(int)
+    np.testing.assert_array_equal(s.colors, ref_col[key])
+    sub = s.subset([3, 0])
+    np.testing.assert_array_equal(sub.colors, ref_col[sub.attributes["label"].astype(int)])
+    c = s.copy()
+    c.colors[0] = 0.0
+    assert s.colors[0].tolist() == ref_col[key[0]].tolist()
+    both = sf.ParticleSystem.concatenate([s, sub])
+    np.testing.assert_array_equal(both.colors, ref_col[both.attributes["label"].astype(int)])
+
+
+def test_add_takes_given_parents_or_nearest_look():
+    s = colored()
+    near = s.positions[2] + 0.01
+    s.add([near], [[0, 0, 1]])  # no look given: the nearest particle's
+    np.testing.assert_array_equal(s.colors[-1], s.colors[2])
+    assert s.attributes["label"][-1] == 2.0
+    s.add([[50, 50, 50]], [[0, 0, 1]], parents=[4])  # a birth: the parent's
+    np.testing.assert_array_equal(s.colors[-1], s.colors[4])
+    assert s.attributes["label"][-1] == 4.0
+    s.add([[0, 0, 0]], [[0, 0, 1]], colors=[255, 0, 0], attributes={"label": 9.0})
+    assert s.colors[-1].tolist() == [1.0, 0.0, 0.0] and s.attributes["label"][-1] == 9.0
+    i = s.append_one(s.positions[0] + 0.001, np.array([0, 0, 1.0]), 1.0)
+    np.testing.assert_array_equal(s.colors[i], s.colors[0])
+    assert s.colors.shape == (s.n, 3) and s.attributes["label"].shape == (s.n,)
+
+
+def test_system_without_looks_stays_without():
+    s = make(5)
+    s.add([[9, 9, 9]], [[0, 1, 0]])
+    s.remove([0])
+    assert s.colors is None and s.attributes == {} and not s.has_looks
+    s.add([[1, 1, 1]], [[0, 1, 0]], colors=[0, 255, 0])  # a colored arrival: the rest grey
+    assert s.colors.shape == (s.n, 3) and s.colors[0].tolist() == [0.5] * 3
+    assert s.colors[-1].tolist() == [0.0, 1.0, 0.0]
