@@ -14,6 +14,12 @@ Layouts read:
 - ``surfels scale S`` (the old layout): model units, scale S, taken as they are;
 - no surfels comment (another tool's file): its units, scale 1.
 
+Colors (issue 23) are the standard ``red green blue`` uchar vertex properties (what
+MeshLab, CloudCompare, Open3D and trimesh write and read); a named attribute of the
+system is one more float32 vertex property of that name. Reading takes ``red green
+blue`` as uchar 0..255, or as floats in [0, 1] (Open3D's float layout), and every other
+numeric vertex property that is not x y z nx ny nz size alpha as a named attribute.
+
 Reading tolerates a missing ``size`` (1.0 in file units) and missing normals (estimated
 from the neighbors and oriented consistently, see ``estimate_normals``).
 """
@@ -68,12 +74,20 @@ def save(system: ParticleSystem, path, ascii: bool = False) -> Path:
                               f"{np.min(sizes):.3g}..{np.max(sizes):.3g}) do not fit the "
                               "file's float32")
     dtype = [(k, "<f4") for k in ("x", "y", "z", "nx", "ny", "nz", "size")]
+    if system.colors is not None:
+        dtype += [(k, "u1") for k in ("red", "green", "blue")]
+    dtype += [(k, "<f4") for k in system.attributes]
     v = np.empty(system.n, dtype=dtype)
     for k, col in zip(("x", "y", "z"), world.T):
         v[k] = col
     for k, col in zip(("nx", "ny", "nz"), system.normals.T):
         v[k] = col
     v["size"] = sizes
+    if system.colors is not None:
+        for k, col in zip(("red", "green", "blue"), to_uint8(system.colors).T):
+            v[k] = col
+    for k, col in system.attributes.items():
+        v[k] = col
     el = PlyElement.describe(v, "vertex")
     comments = [f"surfels units {WORLD} scale {scale!r}"]
     data = PlyData([el], text=ascii, byte_order="<", comments=comments)
@@ -139,10 +153,60 @@ def load(path) -> ParticleSystem:
                 nrm[bad] = estimate_normals(pos)[bad]
     else:
         nrm = estimate_normals(pos)
+    colors, attributes = read_looks(v, path)
     try:
-        return ParticleSystem(pos, nrm, sizes, scale=scale)
+        return ParticleSystem(pos, nrm, sizes, scale=scale, colors=colors, attributes=attributes)
     except SurfelsError as exc:
         raise FileFormatError(f"{path}: {exc}") from exc
+
+
+_OWN = frozenset(("x", "y", "z", "nx", "ny", "nz", "size", "red", "green", "blue", "alpha"))
+
+
+def to_uint8(colors: np.ndarray) -> np.ndarray:
+    """(N, 3) uint8 0..255 of (N, 3) float colors in [0, 1] (rounded)."""
+    return np.clip(np.rint(np.asarray(colors) * 255.0), 0, 255).astype(np.uint8)
+
+
+def read_looks(v, path="<PLY>") -> tuple[np.ndarray | None, dict[str, np.ndarray]]:
+    """Colors and named attributes of a PLY vertex record array.
+
+    Args:
+        v: numpy structured array of the vertex element.
+        path: the file, for messages.
+
+    Returns:
+        ((N, 3) float colors in [0, 1] or None, {name: (N,) float64}): ``red green blue``
+        as integers 0..255 (any integer type) or floats in [0, 1] (a float property above
+        1 is read as 0..255); every other scalar numeric property that is not a particle
+        field (x y z nx ny nz size alpha) as an attribute.
+
+    Raises:
+        FileFormatError: colors out of their range or NaN; attributes with NaN/inf.
+    """
+    names = v.dtype.names or ()
+    colors = None
+    if all(k in names for k in ("red", "green", "blue")):
+        cols = np.stack([np.asarray(v[k], dtype=np.float64) for k in ("red", "green", "blue")],
+                        axis=1)
+        ints = all(v.dtype[k].kind in "biu" for k in ("red", "green", "blue"))
+        if not ints and cols.size and np.nanmax(cols) <= 1.0:
+            pass  # floats in [0, 1]
+        else:
+            cols = cols / 255.0
+        if cols.size and not (np.min(cols) >= 0 and np.max(cols) <= 1):
+            raise FileFormatError(f"{path}: vertex colors must be 0..255 (or floats in [0, 1])")
+        colors = cols
+    attributes = {}
+    for k in names:
+        if k in _OWN or not k.isidentifier() or v.dtype[k].kind not in "biuf" \
+                or v.dtype[k].shape != ():
+            continue
+        col = np.asarray(v[k], dtype=np.float64)
+        if not np.all(np.isfinite(col)):
+            raise FileFormatError(f"{path}: vertex property {k!r} holds NaN or infinite values")
+        attributes[k] = col
+    return colors, attributes
 
 
 def units(comments, path="<PLY>") -> tuple[str, float]:
