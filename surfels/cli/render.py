@@ -10,8 +10,10 @@ import typer
 
 from . import app
 
-COLOR_NAMES = ("system", "size", "selection", "active", "curvature", "normal")
-"""The --color attributes (the pair colormap needs correspondence ids: Python only)."""
+COLOR_NAMES = ("auto", "rgb", "system", "size", "selection", "active", "curvature", "normal")
+"""The --color attributes (the pair colormap needs correspondence ids: Python only);
+``auto`` is ``rgb`` (the particles' own colors) when the input has colors, else ``system``;
+``attr:NAME`` draws the named attribute NAME through the colormap."""
 
 
 class MeshMode(str, Enum):
@@ -51,6 +53,8 @@ def _color(text: str):
     name = text.strip().lower()
     if name in COLOR_NAMES:
         return name
+    if name.startswith("attr:") and text.strip()[5:].isidentifier():
+        return text.strip()[5:]
     parts = text.replace(",", " ").split()
     try:
         rgb = tuple(float(p) for p in parts)
@@ -60,8 +64,8 @@ def _color(text: str):
         return rgb
     why = (" (the pair colormap needs correspondence ids: render_frame(..., pairs=) in Python)"
            if name == "pair" else "")
-    raise typer.BadParameter(f"unknown color {text!r}{why}: use one of {', '.join(COLOR_NAMES)} "
-                             "or R,G,B (three numbers in [0, 1], e.g. 1,0.5,0)")
+    raise typer.BadParameter(f"unknown color {text!r}{why}: use one of {', '.join(COLOR_NAMES)}, "
+                             "attr:NAME or R,G,B (three numbers in [0, 1], e.g. 1,0.5,0)")
 
 
 @app.command(short_help="Render particles and meshes offscreen to a PNG, GIF or MP4.")
@@ -74,9 +78,10 @@ def render(
     mesh: bool = typer.Option(False, "--mesh", help="triangulate the particles (thesis 8.1) "
                               "and draw the mesh instead of the discs"),
     mesh_mode: MeshMode = typer.Option(MeshMode.shaded, help="how meshes are drawn"),
-    color: str = typer.Option("system", "--color", "-c", callback=_color,
-                              help=f"particle color: {', '.join(COLOR_NAMES)}, or R,G,B in "
-                                   "[0, 1] (e.g. 1,0,0)"),
+    color: str = typer.Option("auto", "--color", "-c", callback=_color,
+                              help=f"particle color: {', '.join(COLOR_NAMES)} (auto: the "
+                                   "particles' own colors when they have some, else system), "
+                                   "attr:NAME (a named attribute), or R,G,B in [0, 1] (e.g. 1,0,0)"),
     size: str = typer.Option("800x600", "--size", "-s", callback=_size,
                              help="image size WxH in pixels"),
     view: Optional[str] = typer.Option(None, "--view", show_default="30,25",

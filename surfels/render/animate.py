@@ -20,7 +20,7 @@ from ..io.atomic import atomic_path
 from ..io.meshes import ply_has_faces
 from ..system import ParticleSystem
 from .camera import Camera
-from .colors import attribute_values, colorize, scalar_range
+from .colors import attribute_values, colorize, resolve_color, scalar_range
 from .frame import MeshArrays, as_mesh, default_camera, parse_size, render_buffers, scene_points
 
 MESH_SUFFIXES = (".obj", ".stl", ".off")
@@ -162,7 +162,7 @@ def _even(img: np.ndarray, background) -> np.ndarray:
 
 
 def render_animation(frames, path, camera: Camera | None = None, size=(800, 600),
-                     fps: float = 24.0, color="system", mesh=None, pairs=None,
+                     fps: float = 24.0, color=None, mesh=None, pairs=None,
                      progress=None, **kw):
     """Render frames to a PNG sequence, a GIF or an MP4 through one fitted camera.
 
@@ -214,6 +214,7 @@ def render_animation(frames, path, camera: Camera | None = None, size=(800, 600)
     if camera is None:
         camera = fit_camera(loaded, (w, h), None, view, projection, disc_scale)
     # color values first, so that a colormap means the same thing in every frame
+    color = resolve_color([x for systems, _ in loaded for x in systems], color)
     values = [attribute_values(s, color, None if pairs is None else pairs[k])
               for k, (s, _) in enumerate(loaded)]
     vrange = kw.pop("vrange", None)

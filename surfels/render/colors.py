@@ -13,6 +13,10 @@ Attributes (the ``color`` argument of the renderer):
 - ``"curvature"``: the local standard deviation of normals (thesis EQ 5, §4.2.5; §10
   suggests it to set curved regions apart from flat ones) through the colormap.
 - ``"normal"``: the normal as RGB (0.5 + 0.5 n).
+- ``"rgb"``: the particles' own colors (``ParticleSystem.colors``, issue 23; a system
+  without colors is drawn neutral). ``None`` / ``"auto"`` (the renderer's default) is
+  ``"rgb"`` when some system has colors, else ``"system"``.
+- the name of a named attribute (``ParticleSystem.attributes``) through the colormap.
 - an RGB triple (components in [0, 1]) for one uniform color;
 - per system, an (N,) array of scalars (colormap) or an (N, 3) array of RGB.
 """
@@ -26,7 +30,7 @@ import numpy as np
 from ..errors import ValidationError
 from ..physics.neighbors import neighbor_pairs
 
-ATTRIBUTES = ("system", "size", "selection", "active", "pair", "curvature", "normal")
+ATTRIBUTES = ("system", "size", "selection", "active", "pair", "curvature", "normal", "rgb")
 """The named color attributes."""
 SCALAR_ATTRIBUTES = ("size", "curvature")
 """Attributes drawn through the colormap (their range matters across frames)."""
@@ -56,12 +60,49 @@ _VIRIDIS = np.array([
     (0.993248, 0.906157, 0.143936)])
 
 
-def colormap(values, vmin: float | None = None, vmax: float | None = None) -> np.ndarray:
+# the other named maps, as control points evenly spaced over [0, 1]
+COLORMAPS = {
+    "viridis": _VIRIDIS,
+    "gray": np.array([(0.0, 0.0, 0.0), (1.0, 1.0, 1.0)]),
+    "hot": np.array([(0.0416, 0.0, 0.0), (1.0, 0.0, 0.0), (1.0, 1.0, 0.0), (1.0, 1.0, 1.0)]),
+    "bone": np.array([(0.0, 0.0, 0.0), (0.319, 0.319, 0.444), (0.652, 0.777, 0.777),
+                      (1.0, 1.0, 1.0)]),
+    "coolwarm": np.array([(0.230, 0.299, 0.754), (0.865, 0.865, 0.865), (0.706, 0.016, 0.150)]),
+}
+"""Named colormaps (matplotlib-like, piecewise linear); ``"labels"`` is the categorical
+palette of integer values (``categorical``)."""
+COLORMAP_NAMES = tuple(COLORMAPS) + ("labels",)
+
+
+def named_colormap(values, name: str = "viridis", vmin: float | None = None,
+                   vmax: float | None = None) -> np.ndarray:
+    """Scalars (N,) -> RGB (N, 3) float32 through the colormap ``name``.
+
+    Args:
+        values: (N,) scalars.
+        name: one of ``COLORMAP_NAMES``; ``"labels"`` rounds the values to integer ids
+            and gives each its palette color (0 too: label 0 is the first color).
+        vmin, vmax: the range mapped to the two ends (defaults: the values' range).
+
+    Raises:
+        ValidationError: an unknown name.
+    """
+    key = str(name).lower()
+    if key == "labels":
+        return categorical(np.rint(np.nan_to_num(np.asarray(values, np.float64))).astype(np.int64))
+    if key not in COLORMAPS:
+        raise ValidationError(f"unknown colormap {name!r}; known: {', '.join(COLORMAP_NAMES)}")
+    return colormap(values, vmin, vmax, COLORMAPS[key])
+
+
+def colormap(values, vmin: float | None = None, vmax: float | None = None,
+             table: np.ndarray = _VIRIDIS) -> np.ndarray:
     """Scalars (N,) -> RGB (N, 3) float32 through a viridis-like map.
 
     Args:
         values: (N,) scalars.
         vmin, vmax: the range mapped to the two ends (defaults: the values' range).
+        table: (M, 3) control colors evenly spaced over [0, 1] (viridis by default).
     """
     v = np.asarray(values, dtype=np.float64).reshape(-1)
     if v.size == 0:
@@ -71,10 +112,10 @@ def colormap(values, vmin: float | None = None, vmax: float | None = None) -> np
     span = hi - lo
     t = np.zeros_like(v) if span <= 1e-12 else np.clip((v - lo) / span, 0.0, 1.0)
     t = np.nan_to_num(t, nan=0.0)
-    x = t * (len(_VIRIDIS) - 1)
-    k = np.minimum(x.astype(np.int64), len(_VIRIDIS) - 2)
+    x = t * (len(table) - 1)
+    k = np.minimum(x.astype(np.int64), len(table) - 2)
     w = (x - k)[:, None]
-    return ((1 - w) * _VIRIDIS[k] + w * _VIRIDIS[k + 1]).astype(np.float32)
+    return ((1 - w) * table[k] + w * table[k + 1]).astype(np.float32)
 
 
 def categorical(ids) -> np.ndarray:
@@ -163,11 +204,19 @@ def attribute_values(systems, color, pairs=None) -> list:
         color: an attribute name, an RGB triple, or a list of per-system arrays.
         pairs: for ``"pair"``: one (N,) int array of pair ids per system (-1 unpaired).
     """
+    color = resolve_color(systems, color)
     if isinstance(color, str):
         name = color.lower()
         if name not in ATTRIBUTES:
+            if any(color in s.attributes for s in systems):
+                return [np.asarray(s.attributes.get(color, np.zeros(s.n)), np.float64)
+                        for s in systems]
             raise ValidationError(f"unknown color attribute {color!r}; use one of "
-                                  f"{', '.join(ATTRIBUTES)}, an RGB triple or arrays")
+                                  f"{', '.join(ATTRIBUTES)}, a named attribute of the "
+                                  "particles, an RGB triple or arrays")
+        if name == "rgb":
+            return [np.tile(np.float32(NEUTRAL), (s.n, 1)) if s.colors is None
+                    else s.colors.astype(np.float32) for s in systems]
         if name == "system":
             return [np.full(s.n, k, np.int64) for k, s in enumerate(systems)]
         if name == "size":
@@ -218,6 +267,14 @@ def attribute_values(systems, color, pairs=None) -> list:
     return out
 
 
+def resolve_color(systems, color):
+    """The color choice ``None`` / ``"auto"`` stands for: ``"rgb"`` when some system has
+    colors, else ``"system"``; any other choice as it is."""
+    if color is None or (isinstance(color, str) and color.lower() == "auto"):
+        return "rgb" if any(getattr(s, "colors", None) is not None for s in systems) else "system"
+    return color
+
+
 def scalar_range(values: list) -> tuple[float, float] | None:
     """(min, max) over every float (N,) array in ``values`` (None if there are none)."""
     found = [v for v in values if v.ndim == 1 and v.dtype.kind == "f" and v.size]
@@ -248,6 +305,6 @@ def colorize(values: list, vrange: tuple[float, float] | None = None) -> list:
     return out
 
 
-def particle_colors(systems, color="system", pairs=None, vrange=None) -> list:
+def particle_colors(systems, color=None, pairs=None, vrange=None) -> list:
     """RGB (N, 3) float32 per system for a color choice (see module docstring)."""
     return colorize(attribute_values(systems, color, pairs), vrange)

@@ -256,7 +256,7 @@ def default_camera(systems, meshes, size, view=None, projection="perspective",
 
 
 def render_buffers(scene=None, camera: Camera | None = None, size=(800, 600),
-                   color="system", mesh=None, *, particles: bool = True,
+                   color=None, mesh=None, *, particles: bool = True,
                    mesh_mode: str = "shaded", mesh_color=DEFAULT_MESH_COLOR,
                    smooth: bool = True, wire_color=(0.08, 0.08, 0.1), wire_width: float = 1.0,
                    supersample: int = 1, background=(1.0, 1.0, 1.0), light=DEFAULT_LIGHT,
@@ -328,7 +328,7 @@ def render_buffers(scene=None, camera: Camera | None = None, size=(800, 600),
     return RenderResult(image, depth, kind, index, camera, ss)
 
 
-def render_frame(scene=None, camera: Camera | None = None, size=(800, 600), color="system",
+def render_frame(scene=None, camera: Camera | None = None, size=(800, 600), color=None,
                  mesh=None, **kw) -> np.ndarray:
     """Render particle systems and/or meshes offscreen to an RGB image.
 
@@ -339,8 +339,10 @@ def render_frame(scene=None, camera: Camera | None = None, size=(800, 600), colo
         scene: a ParticleSystem, a list of them, or None (meshes only).
         camera: a ``Camera``; None fits a new one (azimuth/elevation ``view``) to the scene.
         size: (width, height) pixels, or 'WxH'.
-        color: attribute name (system, size, selection, active, pair, curvature, normal),
-            an RGB triple, or per-system arrays; see ``surfels.render.colors``.
+        color: attribute name (system, size, selection, active, pair, curvature, normal,
+            rgb: the particles' own colors), a named attribute of the particles, an RGB
+            triple, or per-system arrays; see ``surfels.render.colors``. None (default):
+            ``"rgb"`` when some system has colors, else ``"system"``.
         mesh: a mesh (trimesh.Trimesh, (V, F) or (V, F, N)) or a list of them.
         **kw: particles (draw the discs, default True), mesh_mode ('shaded',
             'wireframe', 'both'), mesh_color, smooth (vertex normals), wire_color,
