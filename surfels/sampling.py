@@ -23,6 +23,7 @@ from .errors import FileFormatError, ValidationError
 from .hetero import heterogeneous_stage, heterogenize
 from .io.meshes import read_mesh, read_points
 from .io.volumes import Volume, read_volume
+from .looks import paint_from_mesh
 from .params import Params
 from .system import ParticleSystem, natural_spacing
 from .volume import (Progress, SurfaceConstraint, _check_iterations, _check_size, check_count,
@@ -119,6 +120,8 @@ def sample_mesh(mesh_or_path, size: float = 1.0, iterations: int = 10,
 
     Returns:
         ParticleSystem in model units (smallest size 1); mesh = positions x ``scale``.
+        A mesh with vertex colors, face colors or a texture gives the particles its
+        colors at their settled positions (``surfels.looks.mesh_colors``).
     """
     import trimesh
 
@@ -134,7 +137,8 @@ def sample_mesh(mesh_or_path, size: float = 1.0, iterations: int = 10,
                  f"the mesh (area {mesh.area:.3g})", f"{size:g}")
     system = normalize_scale(ParticleSystem(pos, nrm, np.full(len(pos), size)))
     hook = MeshConstraint(mesh, len(pos), seed) if attach and iterations else None
-    return _finish(system, iterations, hetero, params, progress, hook, keep_coverage, rules)
+    system = _finish(system, iterations, hetero, params, progress, hook, keep_coverage, rules)
+    return paint_from_mesh(system, mesh)  # colors at the settled positions (issue 23)
 
 
 def sample_points(positions, normals=None, size: float | None = None, iterations: int = 10,
