@@ -67,6 +67,25 @@ class Command:
         return f'{self.text[:a]}"{self.path().resolve()}"{self.text[b:]}'
 
 
+_set = object.__setattr__
+
+
+def _command(name, args, text, file, line, column, base_dir, file_span) -> Command:
+    """``Command(...)`` without the frozen dataclass's keyword __init__ (a quarter of a
+    line's parse); every field set in their order, so the object keeps its compact
+    layout (a field added to Command must be added here: a test checks)."""
+    cmd = object.__new__(Command)
+    _set(cmd, "name", name)
+    _set(cmd, "args", args)
+    _set(cmd, "text", text)
+    _set(cmd, "file", file)
+    _set(cmd, "line", line)
+    _set(cmd, "column", column)
+    _set(cmd, "base_dir", base_dir)
+    _set(cmd, "file_span", file_span)
+    return cmd
+
+
 # ------------------------------------------------------------------ the parser
 @lru_cache(maxsize=1)
 def _grammar() -> tuple[str, dict[str, str]]:
@@ -355,11 +374,9 @@ def _by_lines(text: str, file: str, base_dir: Path) -> list[Command] | None:
         start, offset = offset, offset + len(line) + 1
         seen = same.get(line)
         if seen is not None:
-            if first_error is None:
-                again = object.__new__(Command)  # dataclasses.replace costs 10x more
-                again.__dict__.update(seen.__dict__)
-                again.__dict__["line"] = number
-                commands.append(again)
+            if first_error is None:  # dataclasses.replace costs 10x more
+                commands.append(_command(seen.name, seen.args, seen.text, seen.file, number,
+                                         seen.column, seen.base_dir, seen.file_span))
             continue
         toks = _tokens(line)
         if toks is None:
@@ -480,12 +497,8 @@ class _Builder:
         span = None
         if self._span is not None:
             span = (self._span[0] - start, self._span[1] - start)
-        # every field given: the frozen dataclass's __init__ (a setattr per field) costs 4x this
-        cmd = object.__new__(Command)
-        cmd.__dict__.update(name=name, args=args, text=self.text[start:end], file=self.file,
-                            line=st.meta.line, column=st.meta.column, base_dir=self.base_dir,
-                            file_span=span)
-        return cmd
+        return _command(name, args, self.text[start:end], self.file, st.meta.line,
+                        st.meta.column, self.base_dir, span)
 
     def _animate(self, st):
         return "ANIMATE", {"iterations": self.integer(st.children[1], "ANIMATE iterations", 0)}

@@ -336,8 +336,8 @@ def test_the_space_cut_tokenizer_finds_what_the_token_regex_finds(line):
 
 
 def test_commands_built_without_init_carry_every_field():
-    # the builder and the repeated-line copy fill Command.__dict__ directly (its frozen
-    # __init__ costs 4x): a field added to Command must be filled there too
+    # the builder and the repeated-line copy set Command's fields one by one (parser._command,
+    # cheaper than its frozen keyword __init__): a field added to Command must be set there too
     import dataclasses
 
     from surfels.script.parser import Command
