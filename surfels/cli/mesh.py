@@ -28,22 +28,14 @@ def mesh(
     non-manifold edges, components, Euler characteristic, genus per component). OUTPUT is
     written only when the triangulation has faces.
     """
-    from ..errors import SurfelsError
     from ..io import load
-    from ..mesh import mesh_format, save_mesh, triangulate
+    from ..mesh import mesh_format, save_mesh
+    from ..mesh.script import mesh_to_write
 
     mesh_format(output)
     system = load(input)
-    if system.n < 3:
-        raise SurfelsError(f"{input}: {system.n} particle(s); a mesh needs at least 3")
-    try:
-        m = triangulate(system, close=not no_close, max_hole_edges=max_hole_edges)
-    except (ValueError, ArithmeticError) as exc:  # degenerate input the triangulator chokes on
-        raise SurfelsError(f"{input}: cannot triangulate these {system.n} particles "
-                           f"({type(exc).__name__}: {exc})") from exc
-    if m.n_faces == 0:
-        raise SurfelsError(f"{input}: the {system.n} particles make no triangle (coincident, "
-                           f"collinear or too far apart); {output} was not written")
+    m = mesh_to_write(system, str(input), output, close=not no_close,
+                      max_hole_edges=max_hole_edges)
     save_mesh(m, output, world=not model_units)
     print(f"wrote {output}: {m.n_vertices} vertices, {m.n_faces} faces from {system.n} particles")
     print(str(m.quality()))

@@ -35,8 +35,37 @@ def triangulate_command(session, command) -> None:
                  "(- for an open piece)")
 
 
+def mesh_to_write(system, what: str, output, **kw):
+    """The triangulation of ``system`` to write into ``output``, or a one-line error.
+
+    Args:
+        system: the particles (at least 3).
+        what: the particles' name in messages (an input file, "system 2").
+        output: the mesh file that is not written when this raises.
+        **kw: passed to ``triangulate``.
+
+    Raises:
+        SurfelsError: fewer than 3 particles, a degenerate set the triangulator chokes on,
+            or a triangulation without faces (coincident, collinear or far apart points;
+            trimesh's own error on an empty mesh was the fuzzer's find).
+    """
+    from ..errors import SurfelsError
+
+    if system.n < 3:
+        raise SurfelsError(f"{what}: {system.n} particle(s); a mesh needs at least 3")
+    try:
+        m = triangulate(system, **kw)
+    except (ValueError, ArithmeticError) as exc:  # degenerate input the triangulator chokes on
+        raise SurfelsError(f"{what}: cannot triangulate these {system.n} particles "
+                           f"({type(exc).__name__}: {exc})") from exc
+    if m.n_faces == 0:
+        raise SurfelsError(f"{what}: the {system.n} particles make no triangle (coincident, "
+                           f"collinear or too far apart); {output} was not written")
+    return m
+
+
 def _save_mesh_of(system, path: Path) -> None:
-    save_mesh(triangulate(system), path)
+    save_mesh(mesh_to_write(system, Path(path).name, Path(path).name), path)
 
 
 def register_script_commands() -> None:
