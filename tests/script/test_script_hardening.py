@@ -122,25 +122,34 @@ def test_appends_after_an_undone_append_keep_every_row_right():
     assert s.history[-1] == "PARTICLE 5 0 0 0 0 1 s=1" and len(s.history) == 4
 
 
-def test_runner_cost_per_line_does_not_grow_with_the_script():
-    # the runner was quadratic (a full snapshot per command); count what a command copies
-    import surfels.session as session_module
+def test_runner_cost_per_line_does_not_grow_with_the_script(monkeypatch):
+    # the runner was quadratic (a full snapshot per command): count what each command records
+    records = {"owned": 0, "refs": 0, "scalars": 0, "focused": 0}
+    real = {name: getattr(Session, name) for name in ("_snapshot", "_scalar_record", "_focused_record")}
 
-    copied = []
-    real = Session._snapshot
+    def snapshot(self, owned, camera=True):
+        records["owned" if owned else "refs"] += 1
+        return real["_snapshot"](self, owned, camera)
 
-    def spy(self, owned, camera=True):
-        copied.append(sum(s.n for s in self.systems.values()) if owned else 0)
-        return real(self, owned, camera)
+    def scalars(self):
+        records["scalars"] += 1
+        return real["_scalar_record"](self)
 
-    session_module.Session._snapshot = spy
-    try:
-        s = Session(stdout=io.StringIO())
-        s.run_string("\n".join(f"PARTICLE {i} 0 0 0 0 1 s=1\nPARTICLE NUMBER\nFOCUS 1"
-                               for i in range(2000)))
-    finally:
-        session_module.Session._snapshot = real
-    assert s.particle_count() == 2000 and sum(copied) == 0
+    def focused(self):
+        records["focused"] += 1
+        return real["_focused_record"](self)
+
+    monkeypatch.setattr(Session, "_snapshot", snapshot)
+    monkeypatch.setattr(Session, "_scalar_record", scalars)
+    monkeypatch.setattr(Session, "_focused_record", focused)
+    s = Session(stdout=io.StringIO())
+    s.run_string("\n".join(f"PARTICLE {i} 0 0 0 0 1 s=1\nPARTICLE NUMBER\nFOCUS 1" for i in range(2000)))
+    assert s.particle_count() == 2000
+    # PARTICLE records the focused system's array references, FOCUS the flags, PARTICLE
+    # NUMBER nothing: none of them copies an array or looks at another system
+    assert records == {"owned": 0, "refs": 0, "scalars": 2000, "focused": 2000}
+    s.run_string("ANIMATE 1")
+    assert records["owned"] == 1
 
 
 def test_the_o1_particle_path_adds_what_the_general_path_adds():
