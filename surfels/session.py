@@ -7,8 +7,10 @@ the physics Params, the STOP/GO flag and a history of executed command lines.
 
 Every script command is one Session method call (surfels/script/commands.py maps
 them). ``execute`` runs a parsed command as a transaction: when it fails the session
-is restored exactly as it was before (``snapshot`` / ``restore``); files it already
-wrote stay written (every write is atomic, so they are complete).
+is restored exactly as it was before, from a record of what the command can change
+(``UNDO_SCOPE``: nothing, the flags, the focused system's array references) or else a
+``snapshot`` (``restore``); files it already wrote stay written (every write is atomic,
+so they are complete).
 
 Semantics where the thesis is silent (DESIGN §5):
 - Commands that make particles add them to the focused system (system 1 at start),
