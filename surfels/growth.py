@@ -262,7 +262,8 @@ def stretch(system: ParticleSystem, lower: float = STRETCH_LOWER, upper: float =
     a, b = pairs[:, 0], pairs[:, 1]
     new_vel = 0.5 * (system.velocities[a] + system.velocities[b])
     oriented = system.oriented[a] & system.oriented[b]
-    idx = system.add(mid, nmean, sz, active=True, oriented=oriented)
+    idx = system.add(mid, nmean, sz, active=True, oriented=oriented,
+                     **system.blend_looks(a, b))  # colors: the parents' mean
     system.velocities[idx] = new_vel
     return idx
 
@@ -500,7 +501,8 @@ def grow(system: ParticleSystem, mask=None, size: float | None = None,
         return np.zeros(0, dtype=np.int64)
     par = parent[ok]
     idx = system.add(pts[ok], nrm[ok], sz[ok], active=True,
-                     oriented=system.oriented[par], selected=select_new)
+                     oriented=system.oriented[par], selected=select_new,
+                     parents=par)  # colors and attributes: the parent's
     system.velocities[idx] = system.velocities[par]
     return idx
 

@@ -654,8 +654,40 @@ def heterogenize_pass(system: ParticleSystem, threshold: float, rules: Rules | N
     vel = np.where(merged[:, None], 0.0, system.velocities[first])
     nvel = np.where(merged[:, None], 0.0, system.normal_velocities[first])
     out = ParticleSystem(p, n, s, velocities=vel, normal_velocities=nvel, active=act,
-                         oriented=ori, selected=sel, scale=system.scale)
+                         oriented=ori, selected=sel, scale=system.scale,
+                         **merged_looks(system, group, len(s),
+                                        np.bincount(fp.owner, weights=fp.weights,
+                                                    minlength=system.n)))
     return out, group
+
+
+def merged_looks(system: ParticleSystem, group: np.ndarray, n_out: int,
+                 weights: np.ndarray) -> dict:
+    """Colors and attributes of merged particles: the ``weights``-weighted mean of their
+    members' (the members' areas: a conglomerate's look is its footprint's area-weighted
+    mean colour, and a label becomes the mean label, a fraction between labels).
+
+    Args:
+        system: the input particles (N).
+        group: (N,) int64 output particle of each input particle.
+        n_out: number of output particles.
+        weights: (N,) >= 0 area each input particle stands for.
+
+    Returns:
+        ``colors`` and ``attributes`` keyword arguments of ``ParticleSystem`` (N_out rows).
+    """
+    if not system.has_looks:
+        return {}
+    total = np.bincount(group, weights=weights, minlength=n_out)
+    total = np.where(total > 0, total, 1.0)
+
+    def mean(v):
+        return np.bincount(group, weights=weights * v, minlength=n_out) / total
+
+    out = {"attributes": {k: mean(v) for k, v in system.attributes.items()}}
+    if system.colors is not None:
+        out["colors"] = np.clip(np.stack([mean(c) for c in system.colors.T], axis=1), 0.0, 1.0)
+    return out
 
 
 def heterogenize_groups(system: ParticleSystem, threshold: float, *, max_passes: int = 100,

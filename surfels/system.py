@@ -314,6 +314,20 @@ class ParticleSystem:
         self.colors = state["colors"]
         self.attributes = dict(state["attributes"])
 
+    def blend_looks(self, a, b, t=0.5) -> dict:
+        """Looks between particles ``a`` and ``b`` (index arrays (K,)): (1 - t) x a's +
+        t x b's, as ``colors`` / ``attributes`` keyword arguments of ``add`` (empty for a
+        system without looks). ``t``: scalar or (K,) in [0, 1]."""
+        if not self.has_looks:
+            return {}
+        a, b = self._index(a), self._index(b)
+        t = np.clip(np.asarray(t, dtype=np.float64), 0.0, 1.0)
+        out = {"attributes": {k: (1 - t) * v[a] + t * v[b] for k, v in self.attributes.items()}}
+        if self.colors is not None:
+            tt = t[..., None] if t.ndim else t
+            out["colors"] = np.clip((1 - tt) * self.colors[a] + tt * self.colors[b], 0.0, 1.0)
+        return out
+
     def set_colors(self, colors) -> None:
         """Give every particle a color: (N, 3) floats in [0, 1], uint8, or one (3,) color
         for all; ``None`` drops the colors."""

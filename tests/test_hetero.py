@@ -214,3 +214,30 @@ def test_validation():
             surfels.heterogenize(s, 0.1, **{name: bad})
     with pytest.raises(TypeError):
         surfels.heterogenize(s, 0.1, colour="red")
+
+
+def test_merged_colors_and_attributes_are_area_weighted_means_of_the_inputs():
+    src = bump_plane()
+    rng = np.random.default_rng(5)
+    src.sizes[:] = rng.choice([1.0, 1.2], src.n)  # unequal areas: weights matter
+    src.set_colors(rng.uniform(0, 1, (src.n, 3)))
+    src.set_attribute("heat", rng.normal(size=src.n))
+    out, owner = heterogenize_groups(src, 0.1)
+    assert out.n < 0.5 * src.n and out.colors.shape == (out.n, 3)
+    w = src.sizes ** 2
+    total = np.bincount(owner, weights=w, minlength=out.n)
+    want = np.stack([np.bincount(owner, weights=w * c, minlength=out.n) for c in src.colors.T],
+                    axis=1) / total[:, None]
+    np.testing.assert_allclose(out.colors, want, atol=1e-12)
+    np.testing.assert_allclose(out.attributes["heat"],
+                               np.bincount(owner, weights=w * src.attributes["heat"],
+                                           minlength=out.n) / total, atol=1e-12)
+    plain = np.bincount(owner, weights=src.attributes["heat"], minlength=out.n) / np.bincount(
+        owner, minlength=out.n)
+    assert np.abs(plain - out.attributes["heat"]).max() > 1e-3  # not the plain mean
+    # a particle left alone keeps its own look exactly
+    alone = np.bincount(owner, minlength=out.n) == 1
+    assert alone.any()
+    member = np.full(out.n, -1)
+    member[owner] = np.arange(src.n)
+    np.testing.assert_allclose(out.colors[alone], src.colors[member[alone]], atol=1e-15)

@@ -129,3 +129,47 @@ def test_system_without_looks_stays_without():
     s.add([[1, 1, 1]], [[0, 1, 0]], colors=[0, 255, 0])  # a colored arrival: the rest grey
     assert s.colors.shape == (s.n, 3) and s.colors[0].tolist() == [0.5] * 3
     assert s.colors[-1].tolist() == [0.0, 1.0, 0.0]
+
+
+def test_grow_births_take_the_parents_colors_and_stretch_the_pairs_mean():
+    from scipy.spatial import cKDTree
+
+    from surfels.growth import grow, stretch
+
+    full = sf.plane(8, 8)
+    left = full.positions[:, 0] < 0
+    full.set_colors(np.where(left[:, None], [1.0, 0, 0], [0, 0, 1.0]))
+    full.set_attribute("side", left.astype(float))
+    hole = np.linalg.norm(full.positions[:, :2], axis=1) < 2.6
+    s = full.subset(~hole)
+    s.selected[:] = np.linalg.norm(s.positions[:, :2], axis=1) < 4.5
+    n0 = s.n
+    parents_tree = cKDTree(s.positions.copy())
+    old = s.colors.copy()
+    new = grow(s, select_new=True, within=(np.zeros(3), 4.5))
+    assert len(new) > 0 and s.colors.shape == (s.n, 3)
+    # every newborn is red or blue (a parent's colour), never a blend, and its side
+    # attribute agrees with its colour
+    assert set(map(tuple, s.colors[n0:])) <= {(1.0, 0.0, 0.0), (0.0, 0.0, 1.0)}
+    np.testing.assert_array_equal(s.attributes["side"][n0:], s.colors[n0:, 0])
+    # ... and a parent is near: some old particle within r(1,1) has the same colour
+    near = parents_tree.query_ball_point(s.positions[n0:], 1.1 * sf.system.R11)
+    assert all(any((old[j] == s.colors[n0 + k]).all() for j in js) for k, js in enumerate(near))
+    pair = sf.ParticleSystem([[0, 0, 0], [2.0 * sf.system.R11, 0, 0]], [[0, 0, 1], [0, 0, 1]],
+                             colors=[[1.0, 0, 0], [0, 0, 1.0]], attributes={"t": [0.0, 4.0]})
+    assert stretch(pair).tolist() == [2]
+    np.testing.assert_allclose(pair.colors[2], [0.5, 0, 0.5])
+    assert pair.attributes["t"][2] == 2.0
+
+
+def test_removal_keeps_looks_in_step_with_the_particles():
+    from surfels.edit import delete_selection
+
+    s = colored(10)
+    s.selected[[2, 5, 7]] = True
+    label_before = s.attributes["label"].copy()
+    col_before = s.colors.copy()
+    assert delete_selection(s) == 3
+    keep = np.setdiff1d(np.arange(10), [2, 5, 7])
+    np.testing.assert_array_equal(s.attributes["label"], label_before[keep])
+    np.testing.assert_array_equal(s.colors, col_before[keep])
