@@ -370,7 +370,8 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
     if system.n < 3:
         return Mesh.from_particles(system.positions, np.zeros((0, 3), dtype=np.int64),
                                    system.normals, keep_unused=keep_unused,
-                                   info={"candidates": 0}, scale=system.scale)
+                                   info={"candidates": 0}, scale=system.scale,
+                                   colors=system.colors)
     # work in Z-curve order (cache-friendly for any input order), map back at the end
     perm = spatial_order(system.positions, 2.0 * R11 * float(system.sizes.min()))
     pos = np.ascontiguousarray(system.positions[perm])
@@ -405,4 +406,5 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
         faces = fill_three_cycles(tri, pos, nrm, manifold=False)
         info["three_cycle_fills"] = int(faces.shape[0] - tri.shape[0])
     return Mesh.from_particles(system.positions, perm[faces].reshape(-1, 3), system.normals,
-                               keep_unused=keep_unused, info=info, scale=system.scale)
+                               keep_unused=keep_unused, info=info, scale=system.scale,
+                               colors=system.colors)

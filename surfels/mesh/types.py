@@ -26,6 +26,9 @@ class Mesh:
             system); :func:`save_mesh` writes vertices x scale.
         info: free-form facts about how the mesh was made (e.g. triangulate's face
             counts per pass).
+        vertex_colors: (V, 3) float64 RGB in [0, 1] (the particles' colors), or None;
+            :func:`save_mesh` writes them to PLY (red green blue uchar) and OBJ
+            (``v x y z r g b``).
     """
 
     vertices: np.ndarray
@@ -34,6 +37,7 @@ class Mesh:
     particle_index: np.ndarray | None = field(default=None)
     scale: float = 1.0
     info: dict = field(default_factory=dict, compare=False)
+    vertex_colors: np.ndarray | None = None
 
     def __post_init__(self):
         v = np.ascontiguousarray(np.asarray(self.vertices, dtype=np.float64))
@@ -70,25 +74,30 @@ class Mesh:
         if not (np.isfinite(self.scale) and self.scale > 0):
             raise ValidationError(f"Mesh scale must be finite and > 0, got {self.scale}")
         self.scale = float(self.scale)
+        if self.vertex_colors is not None:
+            from ..system import as_colors
+
+            self.vertex_colors = as_colors(self.vertex_colors, v.shape[0], "Mesh vertex_colors")
         self.vertices, self.faces, self.vertex_normals, self.particle_index = v, f, nrm, pid
 
     @classmethod
     def from_particles(cls, positions: np.ndarray, faces: np.ndarray, normals: np.ndarray,
                        keep_unused: bool = False, info: dict | None = None,
-                       scale: float = 1.0) -> "Mesh":
-        """Mesh over particle centres; drops particles no face uses unless keep_unused."""
+                       scale: float = 1.0, colors: np.ndarray | None = None) -> "Mesh":
+        """Mesh over particle centres; drops particles no face uses unless keep_unused.
+        ``colors``: the particles' (N, 3) colors, carried to their vertices."""
         faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
         n = positions.shape[0]
         if keep_unused:
             return cls(positions.copy(), faces, normals.copy(), np.arange(n, dtype=np.int64),
-                       scale, dict(info or {}))
+                       scale, dict(info or {}), None if colors is None else colors.copy())
         used = np.zeros(n, dtype=bool)
         used[faces.ravel()] = True
         idx = np.flatnonzero(used)
         remap = np.full(n, -1, dtype=np.int64)
         remap[idx] = np.arange(idx.size)
         return cls(positions[idx], remap[faces], normals[idx], idx.astype(np.int64), scale,
-                   dict(info or {}))
+                   dict(info or {}), None if colors is None else colors[idx])
 
     @property
     def n_vertices(self) -> int:
@@ -123,6 +132,10 @@ class Mesh:
         kw = {}
         if self.vertex_normals is not None:
             kw["vertex_normals"] = self.vertex_normals
+        if self.vertex_colors is not None:
+            from ..io.ply import to_uint8
+
+            kw["vertex_colors"] = to_uint8(self.vertex_colors)
         v = self.vertices * self.scale if world else self.vertices
         return trimesh.Trimesh(vertices=v, faces=self.faces, process=False, validate=False, **kw)
 
@@ -143,7 +156,7 @@ def mesh_format(path) -> str:
 def save_mesh(mesh: Mesh, path, world: bool = True) -> Path:
     """Write a mesh atomically; the extension chooses OBJ, PLY (binary), STL (binary) or OFF.
 
-    OBJ and PLY carry the vertex normals; STL and OFF hold only geometry.
+    OBJ and PLY carry the vertex normals and colors; STL and OFF hold only geometry.
 
     Args:
         mesh: the mesh.
@@ -183,5 +196,6 @@ def load_mesh(path) -> Mesh:
     from ..io.meshes import read_mesh
 
     tm = read_mesh(path)
+    colors = (np.asarray(tm.visual.vertex_colors)[:, :3] if tm.visual.kind == "vertex" else None)
     return Mesh(np.asarray(tm.vertices), np.asarray(tm.faces),
-                np.asarray(tm.vertex_normals, dtype=np.float64))
+                np.asarray(tm.vertex_normals, dtype=np.float64), vertex_colors=colors)
