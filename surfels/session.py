@@ -515,7 +515,7 @@ class Session:
             return None
         pos = tuple(map(float, position))
         size = float(size)
-        if not (max(map(abs, pos)) <= COORDINATE_LIMIT and SIZE_RANGE[0] <= size <= SIZE_RANGE[1]):
+        if not (all(abs(v) <= COORDINATE_LIMIT for v in pos) and SIZE_RANGE[0] <= size <= SIZE_RANGE[1]):
             return None  # a non-finite value fails these comparisons too
         lo, hi = s.size_range()
         if max(size, hi) > MAX_SIZE_RATIO * min(size, lo):
@@ -524,8 +524,8 @@ class Session:
             nearest = int(np.argmin(np.sum((s.positions - pos) ** 2, axis=1)))
             normal = s.normals[nearest].tolist()
         nx, ny, nz = map(float, normal)
-        if not max(abs(nx), abs(ny), abs(nz)) <= 1e150:  # huge or non-finite: the general path
-            return None
+        if not (abs(nx) <= 1e150 and abs(ny) <= 1e150 and abs(nz) <= 1e150):
+            return None  # huge or non-finite: the general path
         norm = math.sqrt(nx * nx + ny * ny + nz * nz)  # as normalize_rows, bit for bit
         if norm < 1e-12:
             return None

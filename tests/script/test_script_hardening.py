@@ -180,6 +180,14 @@ def test_the_o1_particle_path_leaves_refusals_to_the_general_path(bad):
     with pytest.raises(ScriptError, match="ratio of 1e\\+05|coordinate limit|no direction"):
         s.run_string(bad)
     assert s.particle_count() == 1
+    from surfels.errors import ValidationError
+
+    nan = float("nan")
+    for pos, normal, size in [((0, nan, 0), None, 1.0), ((0, 1, 2), (0, 1, nan), 1.0),
+                              ((0, 1, 2), None, nan), ((1, 2, float("inf")), (0, 0, 1), 1.0)]:
+        with pytest.raises(ValidationError):  # the Python API: NaN after the first place too
+            s.add_particle(pos, normal, size)
+    assert s.particle_count() == 1 and np.isfinite(s.system.positions).all()
 
 
 def test_an_interrupted_scalar_command_puts_its_flags_and_new_system_back(monkeypatch):
