@@ -213,3 +213,51 @@ def paint_from_mesh(system: ParticleSystem, mesh) -> ParticleSystem:
     if cols is not None:
         system.set_colors(cols)
     return system
+
+
+def paint_volume(system: ParticleSystem, shape_volume=None, *, colormap: str | None = None,
+                 color_volume=None, labels: bool = False, **read_kw) -> ParticleSystem:
+    """Color particles sampled from a volume (the ``surfels sample`` options).
+
+    Args:
+        system: particles sampled from ``shape_volume`` (edited in place).
+        shape_volume: the volume they were sampled from (a ``Volume``, array or path);
+            its affine places an RGB ``color_volume``, its intensities are mapped when
+            no ``color_volume`` is given.
+        colormap: the colormap of intensities (``COLORMAP_NAMES``; default ``"gray"``).
+        color_volume: None; a path or array of a scalar volume in the same world frame
+            (intensity or, with ``labels``, labels); or an RGB volume, an (I, J, K, 3)
+            array or ``.npy`` file over the shape volume's grid.
+        labels: read the values at the nearest voxel and give each label its color.
+        **read_kw: reader keywords (``spacing``, ``shape``, ``dtype``, ...) for paths.
+
+    Returns:
+        ``system``.
+    """
+    from pathlib import Path
+
+    from .io.volumes import Volume, read_volume
+
+    def volume(v):
+        if isinstance(v, Volume):
+            return v
+        if isinstance(v, (str, Path)):
+            return read_volume(v, **read_kw)
+        spacing = read_kw.get("spacing")
+        aff = np.diag(list(np.broadcast_to(1.0 if spacing is None else spacing, 3)) + [1.0])
+        return Volume(np.asarray(v, dtype=np.float64), aff)
+
+    if color_volume is not None:
+        arr = color_volume
+        if isinstance(arr, (str, Path)) and str(arr).lower().endswith(".npy"):
+            arr = np.load(arr, allow_pickle=False)
+        if isinstance(arr, np.ndarray) and arr.ndim == 4:
+            if shape_volume is None:
+                raise ValidationError("an RGB color volume needs the shape volume (its grid)")
+            system.set_colors(rgb_volume_colors(arr, volume(shape_volume).affine,
+                                                system.positions * system.scale))
+            return system
+        return paint_from_volume(system, volume(arr), colormap or "gray", labels=labels)
+    if shape_volume is None:
+        raise ValidationError("paint_volume needs the shape volume or a color volume")
+    return paint_from_volume(system, volume(shape_volume), colormap or "gray", labels=labels)

@@ -229,6 +229,7 @@ def input_kind(path) -> str:
 def sample_file(path, size: float | None = None, hetero: float | None = None,
                 iterations: int = 10, iso: float | None = None,
                 progress: Callable[[str, int, int], None] | None = None,
+                colormap: str | None = None, color_volume=None, labels: bool = False,
                 **kw) -> ParticleSystem:
     """Sample any supported file: a volume, a mesh or an oriented point set.
 
@@ -240,12 +241,27 @@ def sample_file(path, size: float | None = None, hetero: float | None = None,
         iterations: settling steps.
         iso: iso level for volumes (None: Otsu).
         progress: progress(stage, done, total).
+        colormap, color_volume, labels: volumes only, how to color the particles
+            (``surfels.looks.paint_volume``): intensities through the named colormap, or
+            the values of a color volume beside the shape volume (intensity, labels, or
+            RGB); none of them: no colors. Meshes bring their own colors.
         **kw: passed to the volume reader (``shape``, ``dtype``, ``spacing``, ...).
     """
     kind = input_kind(path)
     if kind == "volume":
-        return sample_volume(path, 1.0 if size is None else size, hetero, iterations, iso,
-                             progress=progress, **kw)
+        system = sample_volume(path, 1.0 if size is None else size, hetero, iterations, iso,
+                               progress=progress, **kw)
+        if colormap is not None or color_volume is not None or labels:
+            from .looks import paint_volume
+
+            read_kw = {k: v for k, v in kw.items() if k in ("shape", "dtype", "spacing",
+                                                            "fill_nan", "key")}
+            paint_volume(system, path, colormap=colormap, color_volume=color_volume,
+                         labels=labels, **read_kw)
+        return system
+    if colormap is not None or color_volume is not None or labels:
+        raise ValidationError(f"{path}: colormap, color_volume and labels apply to volumes "
+                              "only (a mesh brings its own colors)")
     if iso is not None:
         raise ValidationError(f"{path}: iso applies to volumes only")
     if kind == "mesh":

@@ -116,3 +116,37 @@ def test_rgb_volume_colors_nearest_voxel():
     assert cols.tolist() == [[1.0, 0, 0], [0, 0, 0]]
     with pytest.raises(sf.ValidationError, match="shape"):
         rgb_volume_colors(rgb[..., 0], np.eye(4), [[0, 0, 0]])
+
+
+def test_surfels_sample_keeps_a_textured_obj_look_and_colors_volumes(tmp_path):
+    from typer.testing import CliRunner
+
+    from surfels.cli import app
+
+    checker_plane().export(tmp_path / "c.obj")  # writes c.obj, material.mtl, a PNG
+    res = CliRunner().invoke(app, ["sample", str(tmp_path / "c.obj"), str(tmp_path / "c.ply"),
+                                   "-s", "0.2", "-k", "2", "-q"])
+    assert res.exit_code == 0, res.output
+    assert "with colors" in res.output
+    s = sf.load(tmp_path / "c.ply")
+    w = s.positions * s.scale
+    even = (np.floor(w[:, 0]) + np.floor(w[:, 1])) % 2 == 0
+    fx, fy = w[:, 0] % 1.0, w[:, 1] % 1.0
+    away = (np.minimum(fx, 1 - fx) > 0.15) & (np.minimum(fy, 1 - fy) > 0.15)
+    want = np.where(even[:, None], RED, BLUE)
+    assert np.abs(np.rint(s.colors * 255) - want)[away].mean() <= 8
+    g, r = _ball()
+    np.save(tmp_path / "ball.npy", (r < 8).astype(np.float32))
+    np.save(tmp_path / "lab.npy", np.where(g[..., 2] > 0, 2.0, 1.0))
+    res = CliRunner().invoke(app, ["sample", str(tmp_path / "ball.npy"), str(tmp_path / "b.ply"),
+                                   "-k", "0", "-q", "--color-volume", str(tmp_path / "lab.npy"),
+                                   "--labels"])
+    assert res.exit_code == 0, res.output
+    b = sf.load(tmp_path / "b.ply")
+    z = b.positions[:, 2] * b.scale - 0.5 * b.normals[:, 2]  # where the label was read
+    top, bottom = z > 11.55, z < 11.45
+    assert set(b.attributes["label"][top]) == {2.0} and set(b.attributes["label"][bottom]) == {1.0}
+    assert len(np.unique(b.colors, axis=0)) == 2
+    res = CliRunner().invoke(app, ["sample", str(tmp_path / "c.obj"), str(tmp_path / "x.ply"),
+                                   "--colormap", "hot"])
+    assert res.exit_code != 0 and "volumes only" in res.output

@@ -49,6 +49,15 @@ def sample(
                                                             "0.5,0.5,1", (1, 3))),
     fill_nan: Optional[float] = typer.Option(None, "--fill-nan", help="volumes: replace NaN "
                                              "voxels by this value"),
+    colormap: Optional[str] = typer.Option(None, "--colormap", help="volumes: color the "
+                                           "particles by intensity through this colormap "
+                                           "(gray, viridis, hot, bone, coolwarm, labels)"),
+    color_volume: Optional[Path] = typer.Option(None, "--color-volume", help="volumes: read "
+                                                "the colors from this volume beside INPUT (same "
+                                                "world frame): intensities (--colormap), labels "
+                                                "(--labels) or RGB (.npy of shape I,J,K,3)"),
+    labels: bool = typer.Option(False, "--labels", help="the color volume (or INPUT) holds "
+                                "labels: each label gets its own color"),
     ascii: bool = typer.Option(False, "--ascii", help="write an ASCII PLY"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bars"),
 ) -> None:
@@ -77,6 +86,19 @@ def sample(
         kw = {k: v for k, v in kw.items() if v is not None}
     elif shape or dtype or spacing or fill_nan is not None:
         raise typer.BadParameter("--shape, --dtype, --spacing and --fill-nan apply to volumes only")
+    if kind != "volume" and (colormap or color_volume or labels):
+        raise typer.BadParameter("--colormap, --color-volume and --labels apply to volumes only "
+                                 "(a mesh brings its own colors)")
+    if colormap is not None:
+        from ..render.colors import COLORMAP_NAMES
+
+        if colormap.lower() not in COLORMAP_NAMES:
+            raise typer.BadParameter(f"unknown --colormap {colormap!r}; known: "
+                                     f"{', '.join(COLORMAP_NAMES)}")
+    kw.update({k: v for k, v in (("colormap", colormap), ("color_volume", color_volume))
+               if v is not None})
+    if labels:
+        kw["labels"] = True
     with stage_bars(quiet, transient=False) as update:
         system = sample_file(input, size=size, hetero=hetero, iterations=iterations, iso=iso,
                              progress=lambda stage, done, total: update(stage, stage, done, total),
@@ -86,5 +108,6 @@ def sample(
                            f"the data's range, the size not too large?); {output} was not written")
     save(system, output, ascii=ascii)
     world = system.sizes * system.scale
-    print(f"wrote {output}: {system.n} particles ({kind}), sizes {world.min():g}.."
+    looks = "" if system.colors is None else ", with colors"
+    print(f"wrote {output}: {system.n} particles ({kind}{looks}), sizes {world.min():g}.."
           f"{world.max():g} in the input's units, scale {system.scale:g}")
