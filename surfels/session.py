@@ -210,7 +210,7 @@ class SessionSnapshot:
             _, o_arrays, o_scale = other.systems[k]
             if scale != o_scale or any(
                     arrays[a].shape != o_arrays[a].shape or not np.array_equal(arrays[a], o_arrays[a])
-                    for a in _SYS_ARRAYS):
+                    for a in _SYS_ARRAYS) or not _same_looks(arrays["looks"], o_arrays["looks"]):
                 return False
         # hooks are compared by kind: their own state is not comparable by value
         sims = {k: (v[1], [type(h).__name__ for h in v[2]], v[3]) for k, v in self.sims.items()}
@@ -361,8 +361,10 @@ class Session:
         """The state; with ``owned`` False the arrays and history are not copied (the
         transaction of a ``COPY_FREE`` command), without ``camera`` not the camera."""
         return SessionSnapshot(
-            systems={k: (s, {a: getattr(s, a).copy() if owned else getattr(s, a)
-                             for a in _SYS_ARRAYS}, s.scale)
+            systems={k: (s, {**{a: getattr(s, a).copy() if owned else getattr(s, a)
+                                for a in _SYS_ARRAYS},
+                             "looks": _copy_looks(s.looks_state()) if owned else s.looks_state()},
+                         s.scale)
                      for k, s in self.systems.items()},
             sims={k: (sim, sim.iteration, list(sim.hooks), sim.dynamics)
                   for k, sim in self.simulations.items()},
@@ -383,6 +385,7 @@ class Session:
                 for a in _SYS_ARRAYS)
             for a in _SYS_ARRAYS:
                 setattr(obj, a, arrays[a].copy() if snap.owned else arrays[a])
+            obj.set_looks_state(_copy_looks(arrays["looks"]) if snap.owned else arrays["looks"])
             obj.scale = scale
             if changed:  # an untouched system keeps its version (a running morph goes on)
                 obj.version += 1
@@ -852,7 +855,7 @@ class Session:
         (references) and scale, and the system numbers."""
         s = self.systems.get(self.focus)
         return ("focused", tuple(self.systems), self.focus,
-                None if s is None else (s, _get_arrays(s), s.scale))
+                None if s is None else (s, _get_arrays(s), s.scale, s.looks_state()))
 
     def _undo(self, undo) -> None:
         """Put back what a failed command changed (its record from ``execute``)."""
@@ -878,7 +881,8 @@ class Session:
         k, saved = undo[2], undo[3]
         if saved is None:
             return
-        obj, arrays, scale = saved
+        obj, arrays, scale, looks = saved
+        obj.set_looks_state(looks)
         if obj.scale != scale or any(getattr(obj, a) is not v for a, v in zip(_SYS_ARRAYS, arrays)):
             for a, v in zip(_SYS_ARRAYS, arrays):
                 setattr(obj, a, v)
@@ -954,6 +958,20 @@ class Session:
             if self.quit_requested:
                 break
             self.execute(cmd)
+
+
+def _copy_looks(state: dict) -> dict:
+    """A copy of ``ParticleSystem.looks_state()`` (the arrays copied)."""
+    return {"colors": None if state["colors"] is None else state["colors"].copy(),
+            "attributes": {k: v.copy() for k, v in state["attributes"].items()}}
+
+
+def _same_looks(a: dict, b: dict) -> bool:
+    """Whether two ``looks_state()`` hold equal colors and attributes."""
+    if (a["colors"] is None) != (b["colors"] is None) or a["attributes"].keys() != b["attributes"].keys():
+        return False
+    return ((a["colors"] is None or np.array_equal(a["colors"], b["colors"]))
+            and all(np.array_equal(v, b["attributes"][k]) for k, v in a["attributes"].items()))
 
 
 def _three_numbers(v) -> bool:

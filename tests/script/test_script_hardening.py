@@ -365,3 +365,25 @@ def test_commands_built_without_init_carry_every_field():
     for cmd in parse('PARTICLE 1 2 3 s=1\nSAVE "a.ply"\nPARTICLE 1 2 3 s=1\nFOCUS 2'):
         assert set(vars(cmd)) == names
         assert cmd == Command(**vars(cmd))
+
+
+def test_undo_puts_colors_and_attributes_back(monkeypatch):
+    # the light records and the snapshot carry the looks (issue 23) of the systems
+    s = Session(stdout=io.StringIO())
+    s.run_string("DEFAULT s=1")
+    s.system.set_colors((1.0, 0.0, 0.0))
+    s.system.set_attribute("t", np.arange(100.0))
+    before = s.snapshot()
+    real = Session.add_particle
+
+    def append_then_interrupt(self, *args):
+        real(self, *args)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Session, "add_particle", append_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        s.run_string("PARTICLE 1 1 0 0 0 1 s=1")  # the focused record
+    assert s.system.colors.shape == (100, 3) and s.system.attributes["t"].shape == (100,)
+    assert s.snapshot() == before
+    s.system.colors[:] = 0.25  # a snapshot compares them by value
+    assert s.snapshot() != before
