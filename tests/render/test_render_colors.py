@@ -93,3 +93,37 @@ def test_array_and_rgb_colors():
     assert np.allclose(c, rgb, atol=1e-6)
     with pytest.raises(surfels.ValidationError):
         particle_colors([s], [np.zeros(s.n + 1)])
+
+
+def test_rgb_draws_the_particles_own_colors_and_is_the_default_when_they_have_some():
+    from surfels.render.colors import named_colormap
+
+    s = surfels.sphere(5.0)
+    s.set_colors(np.where(s.positions[:, 2:3] > 0, [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]))
+    bare = surfels.plane(3, 3)
+    rgb = particle_colors([s, bare], "rgb")
+    np.testing.assert_allclose(rgb[0], s.colors, atol=1e-7)
+    np.testing.assert_allclose(rgb[1], np.tile(NEUTRAL, (bare.n, 1)), atol=1e-7)
+    for default in (None, "auto"):
+        np.testing.assert_array_equal(particle_colors([s, bare], default)[0], rgb[0])
+        np.testing.assert_array_equal(particle_colors([bare], default)[0],
+                                      particle_colors([bare], "system")[0])
+    s.set_attribute("height", s.positions[:, 2])
+    np.testing.assert_allclose(particle_colors([s], "height")[0], colormap(s.positions[:, 2]))
+    gray = named_colormap([0.0, 0.5, 1.0], "gray")
+    np.testing.assert_allclose(gray, [[0, 0, 0], [0.5, 0.5, 0.5], [1, 1, 1]], atol=1e-7)
+    with pytest.raises(surfels.ValidationError, match="colormap"):
+        named_colormap([0.0], "jet")
+
+
+def test_rendered_frame_shows_the_colors():
+    from surfels.render.frame import render_frame
+
+    s = surfels.sphere(5.0)
+    top = s.positions[:, 2] > 0  # z is up in the fitted view
+    s.set_colors(np.where(top[:, None], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]))
+    img = render_frame(s, size=(120, 120), view=(0, 0)).astype(int)  # default: rgb
+    upper, lower = img[20:55, 40:80].reshape(-1, 3), img[65:100, 40:80].reshape(-1, 3)
+    red = (upper[:, 0] > 2 * upper[:, 2] + 20).mean()
+    blue = (lower[:, 2] > 2 * lower[:, 0] + 20).mean()
+    assert red > 0.8 and blue > 0.8, (red, blue)
