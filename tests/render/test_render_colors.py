@@ -124,6 +124,7 @@ def test_rendered_frame_shows_the_colors():
     s.set_colors(np.where(top[:, None], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]))
     img = render_frame(s, size=(120, 120), view=(0, 0)).astype(int)  # default: rgb
     upper, lower = img[20:55, 40:80].reshape(-1, 3), img[65:100, 40:80].reshape(-1, 3)
+    upper, lower = upper[upper.min(axis=1) < 200], lower[lower.min(axis=1) < 200]  # no bg
     red = (upper[:, 0] > 2 * upper[:, 2] + 20).mean()
     blue = (lower[:, 2] > 2 * lower[:, 0] + 20).mean()
     assert red > 0.8 and blue > 0.8, (red, blue)
