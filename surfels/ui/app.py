@@ -10,7 +10,9 @@ Session's progress factory; the UI's factory redraws the scene from inside the w
 STOP / GO, which the page sends while a command runs (they bypass the queue).
 
 The scene: each system is one batched mesh of discs (a 16-gon, oriented by the
-normals, scaled by the radii), colored by system, the selection in yellow; the
+normals, scaled by the radii), colored by the particles' own colors when the system has
+some (``ParticleSystem.colors``; Rendering > Colors picks "own" or "system" instead of
+"auto"), else by system, the selection in yellow; the
 triangulated surface (``surfels.triangulate``) shaded or as wireframe when the
 Rendering folder says so.
 """
@@ -32,7 +34,7 @@ from ..system import ParticleSystem
 from .console import Console
 from .picking import pick_in_systems, ray_plane
 
-__all__ = ["UIApp", "disc_geometry", "normals_to_wxyz", "SYSTEM_COLORS"]
+__all__ = ["UIApp", "disc_geometry", "display_colors", "normals_to_wxyz", "SYSTEM_COLORS"]
 
 # the page shows instance colors brightened (sRGB): these are dark on purpose
 SYSTEM_COLORS = np.array([[10, 50, 200], [200, 40, 10], [20, 140, 30], [110, 20, 160],
@@ -41,6 +43,28 @@ SYSTEM_COLORS = np.array([[10, 50, 200], [200, 40, 10], [20, 140, 30], [110, 20,
 SELECTED_COLOR = np.array([255, 200, 0], dtype=np.uint8)
 SPHERE_TOOLS = ("push sphere", "select sphere", "grow sphere", "clamp")
 TOOLS = ("none",) + SPHERE_TOOLS + ("knife",)
+COLOR_MODES = ("auto", "own", "system")
+"""Rendering > Colors: the particles' own colors when they have some (auto), always the
+own colors (grey without), or one color per system."""
+
+
+def display_colors(k: int, system: ParticleSystem, mode: str = "auto") -> np.ndarray:
+    """(N, 3) uint8 instance colors of system ``k``'s discs, selection in yellow.
+
+    The page shows instance colors sRGB-encoded (brightened), so own colors (sRGB, as in
+    files and images) are handed over linearized: the page shows them as they are.
+    """
+    if mode not in COLOR_MODES:
+        raise ValueError(f"color mode must be one of {', '.join(COLOR_MODES)}, got {mode!r}")
+    if system.colors is not None and mode in ("auto", "own") or mode == "own":
+        c = system.colors if system.colors is not None else np.full((system.n, 3), 0.5)
+        lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
+        colors = np.rint(lin * 255).astype(np.uint8)
+    else:
+        colors = np.empty((system.n, 3), dtype=np.uint8)
+        colors[:] = SYSTEM_COLORS[(k - 1) % len(SYSTEM_COLORS)]
+    colors[system.selected] = SELECTED_COLOR
+    return colors
 
 
 def disc_geometry(segments: int = 16) -> tuple[np.ndarray, np.ndarray]:
@@ -198,6 +222,7 @@ class UIApp:
         self._last_ok = True
         self.show = "particles"          # particles | surface | all
         self.wireframe = False
+        self.color_mode = "auto"         # COLOR_MODES
         self._handles: dict[int, tuple] = {}
         self._surfaces: dict[int, tuple] = {}
         self._last_live = 0.0
@@ -374,9 +399,7 @@ class UIApp:
         pos = np.ascontiguousarray(s.positions, dtype=np.float32)
         wxyz = normals_to_wxyz(s.normals)
         scales = np.ascontiguousarray(s.radii * 0.95, dtype=np.float32)
-        colors = np.empty((s.n, 3), dtype=np.uint8)
-        colors[:] = SYSTEM_COLORS[(k - 1) % len(SYSTEM_COLORS)]
-        colors[s.selected] = SELECTED_COLOR
+        colors = display_colors(k, s, self.color_mode)
         visible = self.show in ("particles", "all")
         old = self._handles.get(k)
         if old is not None and old[1] == s.n:
@@ -427,13 +450,19 @@ class UIApp:
                 flat_shading=False)
             self._surfaces[k] = (h, key, now)
 
-    def set_show(self, show: str, wireframe: bool | None = None) -> None:
-        """Rendering: show "particles", "surface" or "all"; the surface as wireframe or shaded."""
+    def set_show(self, show: str, wireframe: bool | None = None,
+                 colors: str | None = None) -> None:
+        """Rendering: show "particles", "surface" or "all"; the surface as wireframe or
+        shaded; the discs' ``colors`` (``COLOR_MODES``)."""
         if show not in ("particles", "surface", "all"):
             raise ValueError(f"show must be particles, surface or all, got {show!r}")
+        if colors is not None and colors not in COLOR_MODES:
+            raise ValueError(f"colors must be one of {', '.join(COLOR_MODES)}, got {colors!r}")
         self.show = show
         if wireframe is not None:
             self.wireframe = bool(wireframe)
+        if colors is not None:
+            self.color_mode = colors
         if not self._running_command:  # during one, its next live frame shows it
             with self.lock:
                 self.redraw()

@@ -201,20 +201,25 @@ class Panels:
 
     # ----------------------------------------------------- Rendering/Camera
     def _build_rendering(self, gui) -> None:
+        from .app import COLOR_MODES
+
         app = self.app
         with gui.add_folder("Rendering", expand_by_default=False):
             self.show = gui.add_dropdown("Show", ("particles", "surface", "all"), initial_value="particles")
             self.style = gui.add_dropdown("Surface", ("shaded", "wireframe"), initial_value="shaded")
+            self.colors = gui.add_dropdown("Colors", COLOR_MODES, initial_value="auto")
         with gui.add_folder("Camera", expand_by_default=True):
             b_reset = gui.add_button("Reset camera")
 
         def rendering(e) -> None:  # acts at once, also during a long command
             if _user(e):
                 app.interject(lambda: app.set_show(str(self.show.value),
-                                                   self.style.value == "wireframe"))
+                                                   self.style.value == "wireframe",
+                                                   str(self.colors.value)))
 
         self.show.on_update(rendering)
         self.style.on_update(rendering)
+        self.colors.on_update(rendering)
 
         def reset(_e) -> None:
             app.submit("CAMERA RESET")
