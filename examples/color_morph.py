@@ -91,7 +91,7 @@ def main() -> None:
     res = surfels.Morph(src, dst).run(max_iterations=args.iterations, every=args.every,
                                       out_dir=args.out / "frames")
     print(res.summary())
-    frames = sorted((args.out / "frames").glob("frame_*.ply"))
+    frames = [Path(f) for f in res.frames]  # this run's (not older files in the folder)
     final = surfels.load(frames[-1])
     if final.colors is None:
         print("the frames carry no colors (the morph dropped them)")
