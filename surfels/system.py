@@ -328,6 +328,17 @@ class ParticleSystem:
             out["colors"] = np.clip((1 - tt) * self.colors[a] + tt * self.colors[b], 0.0, 1.0)
         return out
 
+    def assign(self, other: "ParticleSystem") -> None:
+        """Make this system (the same object) hold copies of ``other``'s particles: every
+        array, the colors and attributes, the scale; bumps ``version``."""
+        for k in self._ARRAYS:
+            setattr(self, k, getattr(other, k).copy())
+        self.colors = None if other.colors is None else other.colors.copy()
+        self.attributes = {k: v.copy() for k, v in other.attributes.items()}
+        self.scale = other.scale
+        self._size_bounds = None
+        self.version += 1
+
     def set_colors(self, colors) -> None:
         """Give every particle a color: (N, 3) floats in [0, 1], uint8, or one (3,) color
         for all; ``None`` drops the colors."""

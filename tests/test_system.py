@@ -173,3 +173,15 @@ def test_removal_keeps_looks_in_step_with_the_particles():
     keep = np.setdiff1d(np.arange(10), [2, 5, 7])
     np.testing.assert_array_equal(s.attributes["label"], label_before[keep])
     np.testing.assert_array_equal(s.colors, col_before[keep])
+
+
+def test_assign_copies_every_array_and_the_looks_into_the_same_object():
+    s, frame = make(3), colored(5)
+    same = s
+    v = s.version
+    s.assign(frame)
+    assert same is s and s.n == 5 and s.version == v + 1
+    np.testing.assert_array_equal(s.colors, frame.colors)
+    frame.colors[0] = 0.0
+    frame.attributes["label"][0] = -1
+    assert s.colors[0].tolist() != [0.0, 0.0, 0.0] and s.attributes["label"][0] == 0.0
