@@ -486,7 +486,8 @@ class ParticleSystem:
         return view
 
     def append_one(self, position, normal, size: float) -> int:
-        """Append one particle, at rest, active, oriented and not selected, in O(1).
+        """Append one particle, at rest, active, oriented and not selected, in O(1) (O(N)
+        for a system with colors or attributes: it takes the nearest particle's, see ``add``).
 
         The caller has checked it (``Session.add_particle`` does, in Python floats): a
         finite position within ``COORDINATE_LIMIT`` and a unit normal in this system's
