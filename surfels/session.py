@@ -7,8 +7,10 @@ the physics Params, the STOP/GO flag and a history of executed command lines.
 
 Every script command is one Session method call (surfels/script/commands.py maps
 them). ``execute`` runs a parsed command as a transaction: when it fails the session
-is restored exactly as it was before (``snapshot`` / ``restore``); files it already
-wrote stay written (every write is atomic, so they are complete).
+is restored exactly as it was before, from a record of what the command can change
+(``UNDO_SCOPE``: nothing, the flags, the focused system's array references) or else a
+``snapshot`` (``restore``); files it already wrote stay written (every write is atomic,
+so they are complete).
 
 Semantics where the thesis is silent (DESIGN §5):
 - Commands that make particles add them to the focused system (system 1 at start),
@@ -25,6 +27,7 @@ from __future__ import annotations
 
 import copy
 import math
+import operator
 import os
 import sys
 from dataclasses import dataclass, fields
@@ -140,6 +143,8 @@ _SYS_ARRAYS = ParticleSystem._ARRAYS
 _SCALARS = ("focus", "morph_mode", "macro_submode", "morph_target", "morph_epsilon", "grow",
             "stretch", "dynamics", "params", "paused", "quit_requested", "max_particles",
             "morph_run")
+_get_scalars = operator.attrgetter(*_SCALARS)  # one C call for the tuple of values
+_get_arrays = operator.attrgetter(*_SYS_ARRAYS)
 # containers a command replaces or fills: snapshot keeps shallow copies (their items,
 # seeds, frames and meshes, are never edited in place), so a failing command that added
 # a seed, a frame list or a mesh leaves them as they were
@@ -205,7 +210,7 @@ class SessionSnapshot:
             _, o_arrays, o_scale = other.systems[k]
             if scale != o_scale or any(
                     arrays[a].shape != o_arrays[a].shape or not np.array_equal(arrays[a], o_arrays[a])
-                    for a in _SYS_ARRAYS):
+                    for a in _SYS_ARRAYS) or not _same_looks(arrays["looks"], o_arrays["looks"]):
                 return False
         # hooks are compared by kind: their own state is not comparable by value
         sims = {k: (v[1], [type(h).__name__ for h in v[2]], v[3]) for k, v in self.sims.items()}
@@ -356,8 +361,10 @@ class Session:
         """The state; with ``owned`` False the arrays and history are not copied (the
         transaction of a ``COPY_FREE`` command), without ``camera`` not the camera."""
         return SessionSnapshot(
-            systems={k: (s, {a: getattr(s, a).copy() if owned else getattr(s, a)
-                             for a in _SYS_ARRAYS}, s.scale)
+            systems={k: (s, {**{a: getattr(s, a).copy() if owned else getattr(s, a)
+                                for a in _SYS_ARRAYS},
+                             "looks": _copy_looks(s.looks_state()) if owned else s.looks_state()},
+                         s.scale)
                      for k, s in self.systems.items()},
             sims={k: (sim, sim.iteration, list(sim.hooks), sim.dynamics)
                   for k, sim in self.simulations.items()},
@@ -378,6 +385,7 @@ class Session:
                 for a in _SYS_ARRAYS)
             for a in _SYS_ARRAYS:
                 setattr(obj, a, arrays[a].copy() if snap.owned else arrays[a])
+            obj.set_looks_state(_copy_looks(arrays["looks"]) if snap.owned else arrays["looks"])
             obj.scale = scale
             if changed:  # an untouched system keeps its version (a running morph goes on)
                 obj.version += 1
@@ -510,7 +518,7 @@ class Session:
             return None
         pos = tuple(map(float, position))
         size = float(size)
-        if not (max(map(abs, pos)) <= COORDINATE_LIMIT and SIZE_RANGE[0] <= size <= SIZE_RANGE[1]):
+        if not (all(abs(v) <= COORDINATE_LIMIT for v in pos) and SIZE_RANGE[0] <= size <= SIZE_RANGE[1]):
             return None  # a non-finite value fails these comparisons too
         lo, hi = s.size_range()
         if max(size, hi) > MAX_SIZE_RATIO * min(size, lo):
@@ -519,8 +527,8 @@ class Session:
             nearest = int(np.argmin(np.sum((s.positions - pos) ** 2, axis=1)))
             normal = s.normals[nearest].tolist()
         nx, ny, nz = map(float, normal)
-        if not max(abs(nx), abs(ny), abs(nz)) <= 1e150:  # huge or non-finite: the general path
-            return None
+        if not (abs(nx) <= 1e150 and abs(ny) <= 1e150 and abs(nz) <= 1e150):
+            return None  # huge or non-finite: the general path
         norm = math.sqrt(nx * nx + ny * ny + nz * nz)  # as normalize_rows, bit for bit
         if norm < 1e-12:
             return None
@@ -839,15 +847,15 @@ class Session:
     def _scalar_record(self) -> tuple:
         """What a "scalars" command (``UNDO_SCOPE``) can change: the _SCALARS values, the
         system numbers and each simulation's dynamics flag."""
-        return ("scalars", tuple(self.systems), tuple([getattr(self, name) for name in _SCALARS]),
-                [(sim, sim.dynamics) for sim in self.simulations.values()])
+        return ("scalars", tuple(self.systems), _get_scalars(self),
+                [(sim, sim.dynamics) for sim in self.simulations.values()] if self.simulations else ())
 
     def _focused_record(self) -> tuple:
         """What a "focused" command (``UNDO_SCOPE``) can change: the focused system's arrays
         (references) and scale, and the system numbers."""
         s = self.systems.get(self.focus)
         return ("focused", tuple(self.systems), self.focus,
-                None if s is None else (s, [getattr(s, a) for a in _SYS_ARRAYS], s.scale))
+                None if s is None else (s, _get_arrays(s), s.scale, s.looks_state()))
 
     def _undo(self, undo) -> None:
         """Put back what a failed command changed (its record from ``execute``)."""
@@ -873,7 +881,8 @@ class Session:
         k, saved = undo[2], undo[3]
         if saved is None:
             return
-        obj, arrays, scale = saved
+        obj, arrays, scale, looks = saved
+        obj.set_looks_state(looks)
         if obj.scale != scale or any(getattr(obj, a) is not v for a, v in zip(_SYS_ARRAYS, arrays)):
             for a, v in zip(_SYS_ARRAYS, arrays):
                 setattr(obj, a, v)
@@ -949,6 +958,20 @@ class Session:
             if self.quit_requested:
                 break
             self.execute(cmd)
+
+
+def _copy_looks(state: dict) -> dict:
+    """A copy of ``ParticleSystem.looks_state()`` (the arrays copied)."""
+    return {"colors": None if state["colors"] is None else state["colors"].copy(),
+            "attributes": {k: v.copy() for k, v in state["attributes"].items()}}
+
+
+def _same_looks(a: dict, b: dict) -> bool:
+    """Whether two ``looks_state()`` hold equal colors and attributes."""
+    if (a["colors"] is None) != (b["colors"] is None) or a["attributes"].keys() != b["attributes"].keys():
+        return False
+    return ((a["colors"] is None or np.array_equal(a["colors"], b["colors"]))
+            and all(np.array_equal(v, b["attributes"][k]) for k, v in a["attributes"].items()))
 
 
 def _three_numbers(v) -> bool:

@@ -67,6 +67,25 @@ class Command:
         return f'{self.text[:a]}"{self.path().resolve()}"{self.text[b:]}'
 
 
+_set = object.__setattr__
+
+
+def _command(name, args, text, file, line, column, base_dir, file_span) -> Command:
+    """``Command(...)`` without the frozen dataclass's keyword __init__ (a quarter of a
+    line's parse); every field set in their order, so the object keeps its compact
+    layout (a field added to Command must be added here: a test checks)."""
+    cmd = object.__new__(Command)
+    _set(cmd, "name", name)
+    _set(cmd, "args", args)
+    _set(cmd, "text", text)
+    _set(cmd, "file", file)
+    _set(cmd, "line", line)
+    _set(cmd, "column", column)
+    _set(cmd, "base_dir", base_dir)
+    _set(cmd, "file_span", file_span)
+    return cmd
+
+
 # ------------------------------------------------------------------ the parser
 @lru_cache(maxsize=1)
 def _grammar() -> tuple[str, dict[str, str]]:
@@ -208,16 +227,48 @@ def parse(text: str, file: str = "<string>", base_dir: Path | str | None = None)
 # alone, and later lines of that shape reuse its tree with their own token values and
 # positions. Anything the tokenizer does not know, and every line lark refuses, sends the
 # whole script through the full parse above, so errors are found and worded as before.
+_NUMBER = r'[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?'
 _TOKEN = re.compile(r'[ \t\f\r]+|#[^\n]*'  # white space and comments: unnamed, dropped
-                    r'|(?P<num>[+-]?(?:\d+(?:\.\d*)?|\.\d+)(?:[eE][+-]?\d+)?(?![A-Za-z_0-9.]))'
+                    rf'|(?P<num>{_NUMBER}(?![A-Za-z_0-9.]))'
                     r'|(?P<word>[A-Za-z_][A-Za-z0-9_]*)|(?P<string>"[^"\n]*")|(?P<eq>=)|(?P<bad>.)')
 _TEMPLATES: dict[tuple, tuple] = {}
 _MAX_TEMPLATES = 4096
 _TEMPLATE_LOCK = threading.Lock()
 
 
+_PLAIN = re.compile(r"[ -!$-~]*")  # printable ASCII and spaces, no '"' (strings) or '#' (comments)
+_NUM = re.compile(_NUMBER)
+_WORD = re.compile(r"[A-Za-z_][A-Za-z0-9_]*")
+
+
 def _tokens(line: str):
-    """[(kind, text, column from 0)] of one line, or None if it holds an unknown character."""
+    """[(kind, text, column from 0)] of one line, or None if it holds an unknown character.
+
+    A line of space-separated words and numbers (the common case) is cut at its spaces
+    and each piece matched whole (a number or a word; anything else, such as ``s=1``,
+    through ``_TOKEN``); this is what ``_TOKEN`` makes of the whole line, since a space
+    ends every token, at several times its speed."""
+    if not _PLAIN.fullmatch(line):
+        return _regex_tokens(line)
+    out = []
+    col = 0
+    for piece in line.split(" "):
+        if piece:
+            if _NUM.fullmatch(piece):
+                out.append(("num", piece, col))
+            elif _WORD.fullmatch(piece):
+                out.append(("word", piece, col))
+            else:
+                sub = _regex_tokens(piece)
+                if sub is None:
+                    return None
+                out.extend((kind, text, col + at) for kind, text, at in sub)
+        col += len(piece) + 1
+    return out
+
+
+def _regex_tokens(line: str):
+    """``_tokens`` through ``_TOKEN`` alone."""
     out = [(m.lastgroup, m.group(), m.start()) for m in _TOKEN.finditer(line) if m.lastgroup]
     if out and any(t[0] == "bad" for t in out):
         return None
@@ -323,11 +374,9 @@ def _by_lines(text: str, file: str, base_dir: Path) -> list[Command] | None:
         start, offset = offset, offset + len(line) + 1
         seen = same.get(line)
         if seen is not None:
-            if first_error is None:
-                again = object.__new__(Command)  # dataclasses.replace costs 10x more
-                again.__dict__.update(seen.__dict__)
-                again.__dict__["line"] = number
-                commands.append(again)
+            if first_error is None:  # dataclasses.replace costs 10x more
+                commands.append(_command(seen.name, seen.args, seen.text, seen.file, number,
+                                         seen.column, seen.base_dir, seen.file_span))
             continue
         toks = _tokens(line)
         if toks is None:
@@ -448,9 +497,8 @@ class _Builder:
         span = None
         if self._span is not None:
             span = (self._span[0] - start, self._span[1] - start)
-        return Command(name=name, args=args, text=self.text[start:end], file=self.file,
-                       line=st.meta.line, column=st.meta.column, base_dir=self.base_dir,
-                       file_span=span)
+        return _command(name, args, self.text[start:end], self.file, st.meta.line,
+                        st.meta.column, self.base_dir, span)
 
     def _animate(self, st):
         return "ANIMATE", {"iterations": self.integer(st.children[1], "ANIMATE iterations", 0)}

@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from surfels.errors import ScriptError
 from surfels.script.parser import _Builder, _lark, parse
@@ -120,25 +122,34 @@ def test_appends_after_an_undone_append_keep_every_row_right():
     assert s.history[-1] == "PARTICLE 5 0 0 0 0 1 s=1" and len(s.history) == 4
 
 
-def test_runner_cost_per_line_does_not_grow_with_the_script():
-    # the runner was quadratic (a full snapshot per command); count what a command copies
-    import surfels.session as session_module
+def test_runner_cost_per_line_does_not_grow_with_the_script(monkeypatch):
+    # the runner was quadratic (a full snapshot per command): count what each command records
+    records = {"owned": 0, "refs": 0, "scalars": 0, "focused": 0}
+    real = {name: getattr(Session, name) for name in ("_snapshot", "_scalar_record", "_focused_record")}
 
-    copied = []
-    real = Session._snapshot
+    def snapshot(self, owned, camera=True):
+        records["owned" if owned else "refs"] += 1
+        return real["_snapshot"](self, owned, camera)
 
-    def spy(self, owned, camera=True):
-        copied.append(sum(s.n for s in self.systems.values()) if owned else 0)
-        return real(self, owned, camera)
+    def scalars(self):
+        records["scalars"] += 1
+        return real["_scalar_record"](self)
 
-    session_module.Session._snapshot = spy
-    try:
-        s = Session(stdout=io.StringIO())
-        s.run_string("\n".join(f"PARTICLE {i} 0 0 0 0 1 s=1\nPARTICLE NUMBER\nFOCUS 1"
-                               for i in range(2000)))
-    finally:
-        session_module.Session._snapshot = real
-    assert s.particle_count() == 2000 and sum(copied) == 0
+    def focused(self):
+        records["focused"] += 1
+        return real["_focused_record"](self)
+
+    monkeypatch.setattr(Session, "_snapshot", snapshot)
+    monkeypatch.setattr(Session, "_scalar_record", scalars)
+    monkeypatch.setattr(Session, "_focused_record", focused)
+    s = Session(stdout=io.StringIO())
+    s.run_string("\n".join(f"PARTICLE {i} 0 0 0 0 1 s=1\nPARTICLE NUMBER\nFOCUS 1" for i in range(2000)))
+    assert s.particle_count() == 2000
+    # PARTICLE records the focused system's array references, FOCUS the flags, PARTICLE
+    # NUMBER nothing: none of them copies an array or looks at another system
+    assert records == {"owned": 0, "refs": 0, "scalars": 2000, "focused": 2000}
+    s.run_string("ANIMATE 1")
+    assert records["owned"] == 1
 
 
 def test_the_o1_particle_path_adds_what_the_general_path_adds():
@@ -169,6 +180,14 @@ def test_the_o1_particle_path_leaves_refusals_to_the_general_path(bad):
     with pytest.raises(ScriptError, match="ratio of 1e\\+05|coordinate limit|no direction"):
         s.run_string(bad)
     assert s.particle_count() == 1
+    from surfels.errors import ValidationError
+
+    nan = float("nan")
+    for pos, normal, size in [((0, nan, 0), None, 1.0), ((0, 1, 2), (0, 1, nan), 1.0),
+                              ((0, 1, 2), None, nan), ((1, 2, float("inf")), (0, 0, 1), 1.0)]:
+        with pytest.raises(ValidationError):  # the Python API: NaN after the first place too
+            s.add_particle(pos, normal, size)
+    assert s.particle_count() == 1 and np.isfinite(s.system.positions).all()
 
 
 def test_an_interrupted_scalar_command_puts_its_flags_and_new_system_back(monkeypatch):
@@ -253,6 +272,8 @@ def _far_ply(path, x, size=1.0):
     ("MAKE_SPHERE s=1 RADIUS_EQUAL 4\nPHYSICS dt = 1", r"allowed \(0, 0.1\]"),
     ('FOCUS 3\nSAVE "x.obj"', "0 particle"),                                   # trimesh error
     ('PARTICLE 0 0 0 s=1\nSAVE "x.obj"', "1 particle"),                         # found by fuzzing
+    ('PARTICLE 0 0 0 s=1\nMAKE_SPHERE 0 0 0 s=1 RADIUS_EQUAL 1\nSAVE "x.obj"',
+     "6 particles make no triangle"),                    # the long fuzz run: trimesh ValueError
     ('MESH "zero.ply"', "character device"),                                    # 5 GB
     ("DEFAULT s=1\nPARTICLE 0 0 0 s=1e-5", "ratio of 1e\\+05"),
     ("DEFAULT s=1\nCORRESPOND SEED 1 2 SWEEP 0 0 0 1 0 0", "sweep vector must not be 0 0 0"),
@@ -323,3 +344,46 @@ def test_save_into_a_missing_folder_is_one_clear_line_and_writes_nothing(tmp_pat
             s.run_string(f'SAVE "{name}"')
         assert s.snapshot() == before
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.surf"]
+
+
+@settings(max_examples=3000, deadline=None)
+@given(st.text(alphabet=' .+-eE0123456789aZ_=sx\t"#$', max_size=16))
+def test_the_space_cut_tokenizer_finds_what_the_token_regex_finds(line):
+    from surfels.script.parser import _regex_tokens, _tokens
+
+    assert _tokens(line) == _regex_tokens(line)
+
+
+def test_commands_built_without_init_carry_every_field():
+    # the builder and the repeated-line copy set Command's fields one by one (parser._command,
+    # cheaper than its frozen keyword __init__): a field added to Command must be set there too
+    import dataclasses
+
+    from surfels.script.parser import Command
+
+    names = {f.name for f in dataclasses.fields(Command)}
+    for cmd in parse('PARTICLE 1 2 3 s=1\nSAVE "a.ply"\nPARTICLE 1 2 3 s=1\nFOCUS 2'):
+        assert set(vars(cmd)) == names
+        assert cmd == Command(**vars(cmd))
+
+
+def test_undo_puts_colors_and_attributes_back(monkeypatch):
+    # the light records and the snapshot carry the looks (issue 23) of the systems
+    s = Session(stdout=io.StringIO())
+    s.run_string("DEFAULT s=1")
+    s.system.set_colors((1.0, 0.0, 0.0))
+    s.system.set_attribute("t", np.arange(100.0))
+    before = s.snapshot()
+    real = Session.add_particle
+
+    def append_then_interrupt(self, *args):
+        real(self, *args)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(Session, "add_particle", append_then_interrupt)
+    with pytest.raises(KeyboardInterrupt):
+        s.run_string("PARTICLE 1 1 0 0 0 1 s=1")  # the focused record
+    assert s.system.colors.shape == (100, 3) and s.system.attributes["t"].shape == (100,)
+    assert s.snapshot() == before
+    s.system.colors[:] = 0.25  # a snapshot compares them by value
+    assert s.snapshot() != before
