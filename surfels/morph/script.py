@@ -102,13 +102,19 @@ def _current(session) -> Morph:
     return _build(session)
 
 
-def _show(session, m: Morph, src: int) -> None:
-    """Put the morph's current frame into the source system (the same object)."""
+def _put(target: ParticleSystem, frame: ParticleSystem) -> None:
+    """``target`` (the same object) takes the frame's particles, colors and attributes; it
+    keeps its own scale."""
+    scale = target.scale
+    target.assign(frame)
+    target.scale = scale
+
+
+def _show(session, m: Morph, src: int, final: bool = False) -> None:
+    """Put the morph's current frame into the source system (the same object); ``final``:
+    the morph's own state, as its last written frame."""
     target = session.systems[src]
-    frame = m.frame()
-    for name in ParticleSystem._ARRAYS:
-        setattr(target, name, getattr(frame, name).copy())
-    target.version += 1
+    _put(target, m.frame(drift=1.0 if final else None))
     m_, s_, d_, _ = session.morph_run
     session.morph_run = (m_, s_, d_, target.version)
 
@@ -164,7 +170,7 @@ def morph(session, command) -> None:
     with session.progress("morph", total) as bar:
         res = m.run(every=n, out_dir=out_dir, base=stem, callback=lambda k, _m: bar.update(k),
                     final_name=None)
-    _show(session, m, src)
+    _show(session, m, src, final=True)
     session.echo(f"morph: {res.summary()}; wrote {len(res.frames)} frames {stem}_0000.ply ..")
 
 
@@ -181,10 +187,7 @@ def visualize(session, command) -> None:
         raise command.error(f"no frames {stem}_NNNN.ply in {base.parent}")
     frames = [load(f) for f in files]
     session.morph_frames = frames
-    target = session.system
-    for name in ParticleSystem._ARRAYS:
-        setattr(target, name, getattr(frames[-1], name).copy())
-    target.version += 1
+    _put(session.system, frames[-1])
     video = to_video(base.parent / stem)
     session.echo(f"visualize: {len(frames)} frames of {stem} -> {video}")
 
