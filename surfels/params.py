@@ -40,8 +40,8 @@ is stable, 400 is not). An error names the field, its value and the allowed rang
 | sigma        | 1.0     | width of psi                                          | EQ 11       |
 | damping      | 2.0     | beta of the velocity-dependent damping -beta v       | EQ 14       |
 | dt           | 0.05    | integration step delta                               | §5.2        |
-| kick_limit   | 0.03    | a step's pair forces move a particle <= this x r(s,s) | §5.1       |
-| step_limit   | 0.5     | no step moves a particle more than this x r(s, s)    | §5.1        |
+| kick_limit   | 0.03    | one step's pair forces move a particle <= this x r(s, s) | §5.1    |
+| step_limit   | 0.5     | no step moves a particle further than this x r(s, s) | §5.1        |
 | force_cap    | 50.0    | deprecated, no effect (forces are exact)             |             |
 | cutoff       | 3.0     | neighbors within cutoff * r(s_a, s_b)                | §5.2        |
 | skin         | 0.5     | neighbor-list skin (length units)                    | §5.5        |
@@ -63,7 +63,8 @@ RANGES: dict[str, tuple[float, bool, float]] = {
     "c_lj": (0.0, False, 1e4), "c_p": (0.0, False, 1e4), "c_n": (0.0, False, 1e4),
     "c_c": (0.0, False, 1e4), "sigma": (0.05, False, 20.0), "damping": (0.0, False, 1e4),
     "dt": (0.0, True, 0.1), "force_cap": (0.0, True, 1e12), "kick_limit": (0.0, True, 10.0),
-    "step_limit": (0.0, True, 10.0), "cutoff": (1.2, False, 10.0),
+    "step_limit": (0.0, True, 10.0),
+    "cutoff": (1.2, False, 10.0),
     "skin": (0.0, False, 10.0), "heat_radius": (0.0, False, 100.0),
 }
 """Allowed range of every field: (low, whether low itself is excluded, high included)."""
@@ -99,20 +100,18 @@ class Params:
     """Integration step delta of v += a delta, p += v delta (§5.2)."""
     force_cap: float = 50.0
     """Deprecated, no effect: it capped each pair's force, so forces were not -grad E;
-    ``kick_limit`` and ``step_limit`` are the anti-catapult guard now. A value other than
-    50 warns."""
+    ``step_limit`` is the anti-catapult guard now. A value other than 50 warns."""
     kick_limit: float = 0.03
     """The guard against catapults (§5.1: "limiting the magnitude of the force which any
     given particle may exert ... in a given system iteration"), in the integrator: one
     step's pair forces may move a particle at most kick_limit x its natural spacing
     r(s, s) = sqrt(3) s beyond where its velocity and the external forces take it (the
-    pair force is scaled down for that step; ``forces`` stays exact). Smooth motion stays
-    below it (settling spheres, tori and planes: <= 0.021); it engages where the old
-    per-pair cap of 50 did (0.03 is that cap's kick on a size-1 particle)."""
+    pair force is scaled down for that step; ``forces`` stays exact). Ordinary motion
+    stays below it (settling spheres, tori and planes: <= 0.021; morphs: see README)."""
     step_limit: float = 0.5
     """No step moves a particle further than step_limit x r(s, s); a longer one is
     shortened and the velocity scaled to match (LAMMPS' fix nve/limit), so kinetic energy
-    cannot pile up. Above the fastest ordinary motion (morphs: <= 0.27 r(s, s))."""
+    cannot pile up. Above the fastest ordinary motion (morphs: <= 0.26 r(s, s))."""
     cutoff: float = 3.0
     """Neighbors interact within cutoff * r(s_a, s_b) (§5.2: "some constant (e.g. 3.0)")."""
     skin: float = 0.5
@@ -133,8 +132,7 @@ class Params:
         if self.force_cap != 50.0:
             warnings.warn("Params.force_cap is deprecated and has no effect: forces are exact "
                           "(-grad E) and the integrator limits each step's displacement instead "
-                          "(Params.kick_limit, Params.step_limit)", DeprecationWarning,
-                          stacklevel=3)
+                          "(Params.step_limit)", DeprecationWarning, stacklevel=3)
         if self.lj_n <= self.lj_m:
             raise ValidationError(f"Params.lj_n ({self.lj_n:g}) must exceed lj_m ({self.lj_m:g})")
         stiff = self.dt ** 2 * self.c_lj * self.lj_depth
