@@ -38,21 +38,5 @@ class ScriptError(SurfelsError):
         super().__init__(f"{loc}: {message}")
 
 
-class BlowUpError(SurfelsError):
-    """A simulation run blew up: a step made the state non-finite, or the displacement
-    limiter held a large share of the particles for many steps in a row (an unstable
-    step, not a transient).
-
-    Attributes:
-        step: the iteration (``Simulation.iteration`` numbering, 1-based) that failed.
-        kept: the iteration the system was left at (a finite state).
-    """
-
-    def __init__(self, message: str, step: int, kept: int):
-        super().__init__(message)
-        self.step = step
-        self.kept = kept
-
-
 class NotBuiltError(SurfelsError):
     """A command is recognised but the capability behind it is not available yet."""

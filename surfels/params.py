@@ -40,9 +40,7 @@ is stable, 400 is not). An error names the field, its value and the allowed rang
 | sigma        | 1.0     | width of psi                                          | EQ 11       |
 | damping      | 2.0     | beta of the velocity-dependent damping -beta v       | EQ 14       |
 | dt           | 0.05    | integration step delta                               | §5.2        |
-| kick_limit   | 0.03    | one step's pair forces move a particle <= this x r(s, s) | §5.1    |
-| step_limit   | 0.5     | no step moves a particle further than this x r(s, s) | §5.1        |
-| force_cap    | 50.0    | deprecated, no effect (forces are exact)             |             |
+| force_cap    | 50.0    | cap on each pair's force magnitude (no catapults)    | §5.1        |
 | cutoff       | 3.0     | neighbors within cutoff * r(s_a, s_b)                | §5.2        |
 | skin         | 0.5     | neighbor-list skin (length units)                    | §5.5        |
 | heat_radius  | 2.0     | heat spreads to neighbors within this * r(1,1) * s    | §5.2 end    |
@@ -51,7 +49,6 @@ is stable, 400 is not). An error names the field, its value and the allowed rang
 from __future__ import annotations
 
 import math
-import warnings
 from dataclasses import asdict, dataclass, fields, replace
 
 from .errors import ValidationError
@@ -62,9 +59,7 @@ RANGES: dict[str, tuple[float, bool, float]] = {
     "lj_n": (0.0, True, 64.0), "lj_m": (0.0, True, 32.0), "lj_depth": (0.0, True, 1e4),
     "c_lj": (0.0, False, 1e4), "c_p": (0.0, False, 1e4), "c_n": (0.0, False, 1e4),
     "c_c": (0.0, False, 1e4), "sigma": (0.05, False, 20.0), "damping": (0.0, False, 1e4),
-    "dt": (0.0, True, 0.1), "force_cap": (0.0, True, 1e12), "kick_limit": (0.0, True, 10.0),
-    "step_limit": (0.0, True, 10.0),
-    "cutoff": (1.2, False, 10.0),
+    "dt": (0.0, True, 0.1), "force_cap": (0.0, True, 1e12), "cutoff": (1.2, False, 10.0),
     "skin": (0.0, False, 10.0), "heat_radius": (0.0, False, 100.0),
 }
 """Allowed range of every field: (low, whether low itself is excluded, high included)."""
@@ -99,19 +94,7 @@ class Params:
     dt: float = 0.05
     """Integration step delta of v += a delta, p += v delta (§5.2)."""
     force_cap: float = 50.0
-    """Deprecated, no effect: it capped each pair's force, so forces were not -grad E;
-    ``step_limit`` is the anti-catapult guard now. A value other than 50 warns."""
-    kick_limit: float = 0.03
-    """The guard against catapults (§5.1: "limiting the magnitude of the force which any
-    given particle may exert ... in a given system iteration"), in the integrator: one
-    step's pair forces may move a particle at most kick_limit x its natural spacing
-    r(s, s) = sqrt(3) s beyond where its velocity and the external forces take it (the
-    pair force is scaled down for that step; ``forces`` stays exact). Ordinary motion
-    stays below it (settling spheres, tori and planes: <= 0.021; morphs: see README)."""
-    step_limit: float = 0.5
-    """No step moves a particle further than step_limit x r(s, s); a longer one is
-    shortened and the velocity scaled to match (LAMMPS' fix nve/limit), so kinetic energy
-    cannot pile up. Above the fastest ordinary motion (morphs: <= 0.26 r(s, s))."""
+    """Largest magnitude of one pair's positional force (§5.1: limit the catapult)."""
     cutoff: float = 3.0
     """Neighbors interact within cutoff * r(s_a, s_b) (§5.2: "some constant (e.g. 3.0)")."""
     skin: float = 0.5
@@ -129,10 +112,6 @@ class Params:
             if (v <= lo if lo_open else v < lo) or v > hi:
                 raise ValidationError(f"Params.{name} = {v:g} is out of range: allowed "
                                       f"{'(' if lo_open else '['}{lo:g}, {hi:g}]")
-        if self.force_cap != 50.0:
-            warnings.warn("Params.force_cap is deprecated and has no effect: forces are exact "
-                          "(-grad E) and the integrator limits each step's displacement instead "
-                          "(Params.step_limit)", DeprecationWarning, stacklevel=3)
         if self.lj_n <= self.lj_m:
             raise ValidationError(f"Params.lj_n ({self.lj_n:g}) must exceed lj_m ({self.lj_m:g})")
         stiff = self.dt ** 2 * self.c_lj * self.lj_depth

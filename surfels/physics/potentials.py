@@ -15,10 +15,10 @@ side and (n_j . r)^2 from j's, which is why both appear here. phi_LJ is shifted 
 value at rc (the same for every k) so that E is continuous at the cutoff. The
 orientation terms act only when both particles are oriented.
 
-Forces are the exact negative gradients (EQ 15–22): on positions F_i = dE/dr,
-F_j = -dE/dr, and on normals -dE/dn_i, -dE/dn_j, however close a pair is. The guard
-against catapults (§5.1) is not here but in the integrator, which limits how far one
-step moves a particle (``integrate``, ``Params.step_limit``).
+Forces are the negative gradients (EQ 15–22): on positions F_i = dE/dr, F_j = -dE/dr,
+and on normals -dE/dn_i, -dE/dn_j. Each pair's positional force is clamped to
+``force_cap`` in magnitude (§5.1), so very close pairs cannot catapult; the clamp is
+the only place where forces differ from -grad E.
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from .neighbors import sorted_half_list
 from .schedule import dynamic_chunks
 
 # indices into the coefficient vector the kernels take
-_C_LJ, _C_P, _C_N, _C_C, _A, _B, _N, _M, _INV2S2, _CUT, _SHIFT, _FAST, _NSQ = range(13)
+_C_LJ, _C_P, _C_N, _C_C, _A, _B, _N, _M, _INV2S2, _CAP, _CUT, _SHIFT, _FAST, _NSQ = range(14)
 
 # psi = exp(y), y in [-Y, 0] with Y = (cutoff r(1,1))^2 / (2 sigma^2) inside the cutoff,
 # is evaluated as p(y / 2^n)^(2^n): p the Taylor polynomial of degree 12 and n the least
@@ -46,15 +46,15 @@ _EXP_REDUCED = 0.5
 
 
 def coefficients(params: Params) -> np.ndarray:
-    """Pack Params into the (13,) float64 vector the kernels read."""
+    """Pack Params into the (14,) float64 vector the kernels read."""
     rc = params.cutoff * R11
     shift = params.lj_b * rc ** -params.lj_n - params.lj_a * rc ** -params.lj_m
     fast = 1.0 if (params.lj_n == 12.0 and params.lj_m == 6.0) else 0.0
     inv2s2 = 0.5 / params.sigma ** 2
     nsq = max(0, math.ceil(math.log2(rc * rc * inv2s2 / _EXP_REDUCED)))
     return np.array([params.c_lj, params.c_p, params.c_n, params.c_c, params.lj_a, params.lj_b,
-                     params.lj_n, params.lj_m, inv2s2, params.cutoff * R11, shift, fast, nsq],
-                    dtype=np.float64)
+                     params.lj_n, params.lj_m, inv2s2, params.force_cap,
+                     params.cutoff * R11, shift, fast, nsq], dtype=np.float64)
 
 
 # The pair kernel works on blocks of _BLOCK pairs: it gathers what each pair needs into
@@ -97,9 +97,10 @@ def _accumulate(pk, offsets, nbr, c, bounds, lo, base, rows, ebuf):
     nchunks = bounds.shape[0] - 1
     c_lj, cp, cn, ccw = c[_C_LJ], c[_C_P], c[_C_N], c[_C_C]
     lj_a, lj_b, lj_n, lj_m = c[_A], c[_B], c[_N], c[_M]
-    inv2s2, cut, shift, fast = c[_INV2S2], c[_CUT], c[_SHIFT], c[_FAST] == 1.0
+    inv2s2, cap, cut, shift, fast = c[_INV2S2], c[_CAP], c[_CUT], c[_SHIFT], c[_FAST] == 1.0
     nsq = np.int64(c[_NSQ])
     cut2 = cut * cut
+    cap2 = cap * cap
     yscale = -inv2s2 * 0.5 ** nsq
     for t in prange(nchunks):
         off = base[t] - lo[t]
@@ -194,9 +195,11 @@ def _accumulate(pk, offsets, nbr, c, bounds, lo, base, rows, ebuf):
                 gx = g * rx + p2 * (cp * (ai * nix + aj * njx) + ccw * cc * snx) + wo * rx
                 gy = g * ry + p2 * (cp * (ai * niy + aj * njy) + ccw * cc * sny) + wo * ry
                 gz = g * rz + p2 * (cp * (ai * niz + aj * njz) + ccw * cc * snz) + wo * rz
-                S[_GX + u] = gx * w
-                S[_GY + u] = gy * w
-                S[_GZ + u] = gz * w
+                # the force cap: scale by cap / |g| where |g| > cap (1 elsewhere)
+                sc = w * cap / math.sqrt(max(gx * gx + gy * gy + gz * gz, cap2))
+                S[_GX + u] = gx * sc
+                S[_GY + u] = gy * sc
+                S[_GZ + u] = gz * sc
                 # forces on the normals: -dE/dn_i, -dE/dn_j
                 ui = w * p2 * (cp * ai + ccw * cc)
                 uj = w * p2 * (cp * aj + ccw * cc)
@@ -428,8 +431,8 @@ def forces(system: ParticleSystem, params: Params | None = None):
     """Pair forces on positions and on normals.
 
     Returns:
-        (f_pos, f_normal), both (N, 3) float64: exactly -dE/dp and -dE/dn (no cap: the
-        integrator limits steps instead, ``Params.step_limit``).
+        (f_pos, f_normal), both (N, 3) float64: -dE/dp and -dE/dn (positional pair forces
+        clamped to ``params.force_cap``).
     """
     _, f, g = _evaluate(system, params)
     return f, g

@@ -12,15 +12,8 @@ its last finite state: the runs of steps on the sorted copy replay from their st
 to the step before (deterministic, so bit for bit); the per-step path restores the
 positions and normals saved before the step and stops every particle. The sorted runs
 check two scalars per step (the energy and the largest displacement, computed anyway)
-and the state once per run.
-
-The integrator limits each step (``Params.kick_limit``, ``Params.step_limit``: the guard
-against catapults, the forces stay exact) and the simulation counts the particles it
-held back (``limited``: last step, ``limited_total``: all steps). That keeps an unstable
-run finite, so a run is also stopped as blowing up when the limiter holds back at least
-``RUNAWAY_SHARE`` of the active particles in each of ``RUNAWAY_STEPS`` steps in a row; it
-is left at that (finite) step. The size of one step is no test: 1000 coincident particles
-separating are limited for 27 steps in a row, about as hard as an unstable dt.
+and the state once per run. The size of a step is not a test: a pile of 1000 coincident
+particles pushes itself apart with steps of 34 sizes, as fast as a blow-up at dt = 1.
 
 Coincident particles (exactly equal positions) feel no force from each other, so they
 would never separate: each time the particle set changes, every particle that repeats an
@@ -41,9 +34,9 @@ from typing import Callable
 import numpy as np
 from numba import njit, prange
 
-from ..errors import BlowUpError, ValidationError  # BlowUpError: importable from here too
+from ..errors import SurfelsError, ValidationError
 from ..params import Params
-from ..system import R11, ParticleSystem
+from ..system import ParticleSystem
 from .integrate import integrate, integrate_buffers, integrate_sorted
 from .neighbors import NeighborList, neighbor_pairs
 from .potentials import (ForceWorkspace, coefficients, packed_force_buffers,
@@ -55,15 +48,20 @@ Hook = Callable[["Simulation"], None]
 _NO_FORCE = np.zeros((0, 3))  # the integrators read an empty force as zero
 COINCIDENT_OFFSET = 1e-6
 """How far (x its size) a particle that repeats another's position is moved."""
-RUNAWAY_SHARE = 0.5
-RUNAWAY_STEPS = 200
-"""A run in which the displacement limiter holds back at least RUNAWAY_SHARE of the
-active particles in each of RUNAWAY_STEPS steps in a row is blowing up (an unstable dt
-or weight: the limiter keeps it finite, not settled). Legitimate transients end far
-sooner (measured, longest runs of steps with half the particles limited: 1000 coincident
-particles separating 27, a sphere squeezed to 0.4 of its radius 16, a pair at 0.5 r(1,1)
-3, a sphere jittered by 0.3 r(1,1) 2; settling, morphs: 0); dt = 0.5 or c_lj = 40 holds
-them back at every step."""
+
+
+class BlowUpError(SurfelsError):
+    """A step made the state non-finite or moved a particle further than physics allows.
+
+    Attributes:
+        step: the iteration (``Simulation.iteration`` numbering, 1-based) that failed.
+        kept: the iteration the system was left at (its last good state).
+    """
+
+    def __init__(self, message: str, step: int, kept: int):
+        super().__init__(message)
+        self.step = step
+        self.kept = kept
 
 
 class Simulation:
@@ -78,9 +76,6 @@ class Simulation:
         hooks: callables run at the start of every step with the simulation.
         iteration: steps taken so far.
         last_energy: pair energy at the last step's force evaluation.
-        limited: how many particles the displacement limiter held back in the last step
-            (``Params.step_limit``; 0 in ordinary motion).
-        limited_total: the same summed over every step taken (particle-steps).
     """
 
     def __init__(self, system: ParticleSystem, params: Params | None = None):
@@ -92,9 +87,6 @@ class Simulation:
         self.hooks: list[Hook] = []
         self.iteration = 0
         self.last_energy = float("nan")
-        self.limited = 0
-        self.limited_total = 0
-        self._runaway = 0  # steps in a row with RUNAWAY_SHARE of the particles limited
         self._ext_f: np.ndarray | None = None
         self._ext_g: np.ndarray | None = None
         self._nlist: NeighborList | None = None
@@ -268,10 +260,8 @@ class Simulation:
         ext_g = ext_g if ext_g.shape[0] == 0 else ext_g[nl.perm]
         state = SortedState.gather(s, u, nl.perm, nl.reference)
         coef = self._coefficients()
-        kick, lim = p.kick_limit * R11, p.step_limit * R11
-        many = _runaway_count(state.act)
         moved2 = 0.0
-        failed = runaway = None
+        failed = None
         try:
             with dynamic_chunks(particle_chunk(s.n)):
                 for k in range(n):
@@ -282,29 +272,21 @@ class Simulation:
                         state.reorder(old_slot[nl.perm])
                     self.last_energy, buf = packed_force_buffers(state.pk, nl.offsets,
                                                                  nl.neighbors, coef, self._ws)
-                    moved2, held = integrate_sorted(state.pk, state.vk, state.act, buf.rows,
-                                                    buf.first, buf.where, ext_f, ext_g,
-                                                    state.ref, p.damping, p.dt, kick, lim)
+                    moved2 = integrate_sorted(state.pk, state.vk, state.act, buf.rows,
+                                              buf.first, buf.where, ext_f, ext_g, state.ref,
+                                              p.damping, p.dt)
                     ext_f = ext_g = _NO_FORCE
                     self.iteration += 1
-                    self.limited = held
-                    self.limited_total += held
-                    self._runaway = self._runaway + 1 if held >= many else 0
                     if checked and not (math.isfinite(moved2) and math.isfinite(self.last_energy)):
                         failed = k + 1
-                        break
-                    if checked and self._runaway >= RUNAWAY_STEPS:
-                        runaway = k + 1
                         break
         except BaseException:
             state.write_back(s, u, nl.perm)
             raise
         if checked and failed is None and not _all_finite(state.pk, state.vk):
-            failed = runaway or n
+            failed = n
         if failed is None:
             state.write_back(s, u, nl.perm)
-            if runaway is not None:
-                self._ran_away()
             return
         self._blew_up(start, failed, state, nl.perm, u)
 
@@ -312,16 +294,14 @@ class Simulation:
         """What ``_rewind`` needs to replay a run of sorted steps from its start."""
         nl = self.neighbor_list
         return (nl.perm, nl.offsets, nl.neighbors, nl.slot, nl.reference, nl._sizes,
-                nl.builds, self._ext_f, self._ext_g, self.limited, self.limited_total,
-                self._runaway, self.iteration)
+                nl.builds, self._ext_f, self._ext_g, self.iteration)
 
     def _rewind(self, start: tuple, k: int) -> None:
         """Put the neighbor list, pending forces and counter back to ``start`` and replay
         k sorted steps from the unchanged system (deterministic: the same results)."""
         nl = self.neighbor_list
         (nl.perm, nl.offsets, nl.neighbors, nl.slot, nl.reference, nl._sizes, nl.builds,
-         self._ext_f, self._ext_g, self.limited, self.limited_total, self._runaway,
-         self.iteration) = start
+         self._ext_f, self._ext_g, self.iteration) = start
         if k > 0:
             self._run_sorted(k, checked=False)
 
@@ -340,31 +320,13 @@ class Simulation:
         """Leave the system at the most sorted steps from ``start`` (< upto) whose state
         and energy are finite, and return how many. The run that failed at step ``upto``
         is replayed in one go up to upto - 1 (the same arithmetic), stepping back while
-        that state is not finite (the energy may turn before the state does); each replay
-        starts from the run's start (a replay writes the system)."""
-        s = self.system
-        first = [a.copy() for a in (s.positions, s.normals, s.velocities, s.normal_velocities)]
+        that state is not finite (the energy may turn before the state does)."""
         keep = upto - 1
         while True:
             self._rewind(start, keep)
-            if keep == 0 or (_system_finite(s) and math.isfinite(self.energy())):
+            if keep == 0 or (_system_finite(self.system) and math.isfinite(self.energy())):
                 return keep
             keep -= 1
-            for now, then in zip((s.positions, s.normals, s.velocities, s.normal_velocities),
-                                 first):
-                now[:] = then
-
-    def _ran_away(self) -> None:
-        """Raise the BlowUpError of a run the limiter has held back for RUNAWAY_STEPS
-        steps (the system is finite and left as it is)."""
-        self._runaway = 0
-        k = self.iteration
-        raise BlowUpError(
-            f"step {k}: the run is blowing up: the displacement limiter held back "
-            f"{self.limited} of {self.system.n} particles and at least {RUNAWAY_SHARE:.0%} of "
-            f"them in each of the last {RUNAWAY_STEPS} steps (a stable run sheds such a "
-            f"squeeze within about 30 steps); {_likely_cause(self.params)}; the system is left "
-            f"at step {k}, finite but not settled", k, k)
 
     def _pending_forces(self, u: float):
         """The external forces added for this step, in simulation units (then cleared)."""
@@ -398,23 +360,17 @@ class Simulation:
             self.last_energy, buf = pair_force_buffers(
                 pos, s.normals, sz, s.oriented, nl.perm, nl.offsets, nl.neighbors,
                 self._coefficients(), self._ws)
-            held = integrate_buffers(pos, s.normals, vel, s.normal_velocities, sz, s.active,
-                                     s.oriented, buf.rows, buf.first, buf.where, nl.slot,
-                                     ext_f, ext_g, p.damping, p.dt, p.kick_limit * R11,
-                                     p.step_limit * R11)
+            integrate_buffers(pos, s.normals, vel, s.normal_velocities, sz, s.active,
+                              s.oriented, buf.rows, buf.first, buf.where, nl.slot, ext_f, ext_g,
+                              p.damping, p.dt)
         else:
-            held = integrate(pos, s.normals, vel, s.normal_velocities, sz, s.active, s.oriented,
-                             ext_f, ext_g, p.damping, p.dt, p.step_limit * R11)
+            integrate(pos, s.normals, vel, s.normal_velocities, sz, s.active, s.oriented,
+                      ext_f, ext_g, p.damping, p.dt)
         if u != 1.0:
             s.positions[:] = pos * u
             s.velocities[:] = vel * u
         self.iteration += 1
-        self.limited = held
-        self.limited_total += held
-        self._runaway = self._runaway + 1 if held >= _runaway_count(s.active) else 0
         if _all_finite_rows(pos, s.normals, vel, s.normal_velocities):
-            if self._runaway >= RUNAWAY_STEPS:
-                self._ran_away()
             return
         bad = ~(np.isfinite(pos).all(axis=1) & np.isfinite(s.normals).all(axis=1)
                 & np.isfinite(vel).all(axis=1) & np.isfinite(s.normal_velocities).all(axis=1))
@@ -423,19 +379,12 @@ class Simulation:
         s.velocities[:] = 0.0
         s.normal_velocities[:] = 0.0
         self.iteration -= 1
-        self.limited_total -= held
-        self._runaway = 0
         cause = _likely_cause(p) if ext_f.shape[0] == 0 else \
             "the likely cause is the external force (a drag or a hook's force) being too strong"
         raise BlowUpError(f"step {self.iteration + 1}: the integration blew up (particle "
                           f"{int(np.argmax(bad))} became non-finite); {cause}; the system is left "
                           f"at step {self.iteration}, its last finite state (every particle "
                           "stopped)", self.iteration + 1, self.iteration)
-
-
-def _runaway_count(active: np.ndarray) -> int:
-    """How many limited particles make a step count toward a runaway (>= 1)."""
-    return max(1, math.ceil(RUNAWAY_SHARE * int(np.count_nonzero(active))))
 
 
 def _likely_cause(p: Params) -> str:

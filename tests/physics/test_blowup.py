@@ -28,7 +28,6 @@ def test_params_out_of_range_name_the_field_and_the_range(field, value):
         Params(**{field: value})
 
 
-@pytest.mark.filterwarnings("ignore:Params.force_cap is deprecated:DeprecationWarning")
 def test_every_range_edge_is_accepted_and_just_beyond_refused():
     for field, (lo, lo_open, hi) in RANGES.items():
         other = {"lj_n": 64.0} if field == "lj_m" else {}

@@ -1,5 +1,4 @@
-"""Forces are exactly -grad E (central differences, compressed clusters included),
-invariances, Newton's third law."""
+"""Forces are -grad E (central differences), invariances, Newton's third law."""
 
 import numpy as np
 import pytest
@@ -25,29 +24,6 @@ def cluster(seed=0, mixed=True):
     return sf.ParticleSystem(pos, nrm, sizes)
 
 
-def compressed_cluster(seed=0, n=40, closest=0.7):
-    """n particles of sizes 1-3 packed so tightly that many pairs sit just above
-    ``closest`` x r(a, b) (what a morph, a push or a grow produces): random points in a
-    small box, pushed apart pairwise until no pair is closer than that."""
-    rng = np.random.default_rng(seed)
-    sizes = rng.uniform(1.0, 3.0, n)
-    pos = rng.uniform(0.0, 5.0, (n, 3))
-    rest = sf.natural_spacing(sizes[:, None], sizes[None, :])
-    i, j = np.triu_indices(n, 1)
-    for _ in range(5000):
-        r = pos[j] - pos[i]
-        d = np.linalg.norm(r, axis=1)
-        short = closest * 1.02 * rest[i, j] - d  # aim a little above the limit
-        if short.max() <= 0.02 * closest * rest[i, j][np.argmax(short)]:
-            break
-        push = np.where(short > 0, 0.5 * short / np.maximum(d, 1e-9), 0.0)[:, None] * r
-        np.add.at(pos, i, -push)
-        np.add.at(pos, j, push)
-    ratio = np.linalg.norm(pos[j] - pos[i], axis=1) / rest[i, j]
-    assert ratio.min() >= closest
-    return sf.ParticleSystem(pos, rng.normal(size=(n, 3)), sizes), ratio
-
-
 def numeric_gradient(system, params, h=1e-6):
     fd_p = np.zeros_like(system.positions)
     fd_n = np.zeros_like(system.normals)
@@ -64,38 +40,24 @@ def numeric_gradient(system, params, h=1e-6):
     return fd_p, fd_n
 
 
-def assert_forces_are_minus_grad(system, params):
+@pytest.mark.parametrize("name", list(WEIGHTS))
+def test_forces_match_finite_differences(name):
+    system = cluster(seed=3)
+    params = Params(force_cap=1e12, **WEIGHTS[name])
     f, g = sf.forces(system, params)
     fd_p, fd_n = numeric_gradient(system, params)
     assert np.abs(f).max() > 1e-3
     assert np.abs(f - fd_p).max() / np.abs(f).max() < 1e-5
-    if params.c_p or params.c_n or params.c_c:
+    if name != "lj":
         assert np.abs(g).max() > 1e-3
         assert np.abs(g - fd_n).max() / np.abs(g).max() < 1e-5
     else:
         assert np.abs(g).max() == 0.0
-    return f
-
-
-@pytest.mark.parametrize("name", list(WEIGHTS))
-def test_forces_match_finite_differences(name):
-    assert_forces_are_minus_grad(cluster(seed=3), Params(**WEIGHTS[name]))
-
-
-@pytest.mark.parametrize("name", list(WEIGHTS))
-def test_forces_are_exact_on_compressed_clusters(name):
-    # issue 17: 40 particles of sizes 1-3, pairs down to 0.7 r(a, b); the per-pair force
-    # cap (50) had made the relative error 2.86 here: forces are never capped now
-    system, ratio = compressed_cluster(seed=17)
-    assert ratio.min() < 0.75 and np.sum(ratio < 0.8) >= 10  # really compressed
-    f = assert_forces_are_minus_grad(system, Params(**WEIGHTS[name]))
-    if name in ("lj", "all"):
-        assert np.linalg.norm(f, axis=1).max() > 200.0  # far beyond the old cap of 50
 
 
 def test_energy_and_forces_invariant_under_rigid_motion():
     system = cluster(seed=5)
-    params = Params()
+    params = Params(force_cap=1e12)
     e0 = sf.energy(system, params)
     f0, g0 = sf.forces(system, params)
     rot = sf.rotation_matrix([0.3, -1.0, 0.5], 37.0)
@@ -137,23 +99,17 @@ def test_lj_minimum_at_natural_spacing_for_any_sizes():
     assert Params().lj_a == pytest.approx(54.0)
 
 
-def test_close_pairs_get_their_exact_force_and_force_cap_is_deprecated():
+def test_force_cap_limits_close_pairs():
     pair = sf.ParticleSystem([[0, 0, 0], [0.3, 0, 0]], [[0, 0, 1]] * 2)
-    p = Params(c_p=0, c_n=0, c_c=0)
-    f, _ = sf.forces(pair, p)
-    d = 0.3  # -dphi/dd of B d^-12 - A d^-6 at k = 1, along -x on particle 0
-    assert np.linalg.norm(f[0]) == pytest.approx(12 * p.lj_b * d ** -13 - 6 * p.lj_a * d ** -7,
-                                                 rel=1e-12)
-    with pytest.warns(DeprecationWarning, match="force_cap is deprecated and has no effect"):
-        capped = p.replace(force_cap=7.5)
-    np.testing.assert_array_equal(sf.forces(pair, capped)[0], f)
+    f, _ = sf.forces(pair, Params(force_cap=7.5))
+    assert np.linalg.norm(f[0]) == pytest.approx(7.5)
 
 
 def test_unoriented_particles_feel_only_lj():
     system = cluster(seed=9)
     system.oriented[:] = False
-    f_all, g_all = sf.forces(system, Params())
-    f_lj, _ = sf.forces(system, Params(**WEIGHTS["lj"]))
+    f_all, g_all = sf.forces(system, Params(force_cap=1e12))
+    f_lj, _ = sf.forces(system, Params(force_cap=1e12, **WEIGHTS["lj"]))
     np.testing.assert_allclose(f_all, f_lj)
     assert np.abs(g_all).max() == 0.0
 
