@@ -28,10 +28,7 @@ def run(
 
     from ..session import Session
 
-    def limited() -> int:  # particle-steps the displacement limiter held back so far
-        return sum(sim.limited_total for sim in session.simulations.values())
-
-    progress = None if quiet else command_bars(Console(stderr=True), limited)
+    progress = None if quiet else command_bars(Console(stderr=True))
     session = Session(stdout=sys.stdout, progress=progress)
     try:
         session.run_script(script)
