@@ -28,7 +28,10 @@ def run(
 
     from ..session import Session
 
-    progress = None if quiet else command_bars(Console(stderr=True))
+    def limited() -> int:  # particle-steps the displacement limiter held back so far
+        return sum(sim.limited_total for sim in session.simulations.values())
+
+    progress = None if quiet else command_bars(Console(stderr=True), limited)
     session = Session(stdout=sys.stdout, progress=progress)
     try:
         session.run_script(script)
