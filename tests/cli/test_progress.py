@@ -33,19 +33,15 @@ def test_no_note_while_the_limiter_is_idle():
     assert "limiter" not in _render([3, 3, 3])
 
 
-def _stderr_of_run(tmp_path, script: str) -> str:
-    """stderr of the real console script on a terminal-like stderr (progress bars drawn)."""
-    (tmp_path / "p.surf").write_text(script)
+def test_animate_of_a_squeezed_pair_reports_the_limiter(tmp_path):
+    # a pair at 0.5 r(1,1): the limiter holds both particles back in the first steps
+    (tmp_path / "p.surf").write_text("PARTICLE 0 0 0 s=1\nPARTICLE 0.866 0 0 s=1\nANIMATE 40\n")
     env = dict(os.environ, COLUMNS="160", FORCE_COLOR="1", TTY_COMPATIBLE="1", TTY_INTERACTIVE="1")
     p = subprocess.run([sys.executable, "-c", "from surfels.cli import app; app()", "run", "p.surf"],
                        cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
     assert p.returncode == 0, p.stderr
-    return p.stderr
-
-
-def test_animate_of_a_squeezed_pair_reports_the_limiter(tmp_path):
-    # a pair at 0.5 r(1,1): the limiter holds both particles back in the first steps
-    err = _stderr_of_run(tmp_path, "PARTICLE 0 0 0 s=1\nPARTICLE 0.866 0 0 s=1\nANIMATE 40\n")
-    assert "limiter:" in err and "particle-steps held back" in err
-    err = _stderr_of_run(tmp_path, "PARTICLE 0 0 0 s=1\nPARTICLE 1.9 0 0 s=1\nANIMATE 40\n")
-    assert "ANIMATE" in err and "limiter" not in err
+    assert "limiter:" in p.stderr and "particle-steps held back" in p.stderr
+    (tmp_path / "q.surf").write_text("PARTICLE 0 0 0 s=1\nPARTICLE 1.9 0 0 s=1\nANIMATE 40\n")
+    q = subprocess.run([sys.executable, "-c", "from surfels.cli import app; app()", "run", "q.surf"],
+                       cwd=tmp_path, env=env, capture_output=True, text=True, timeout=300)
+    assert q.returncode == 0 and "ANIMATE" in q.stderr and "limiter" not in q.stderr
