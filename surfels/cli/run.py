@@ -8,7 +8,29 @@ from pathlib import Path
 import typer
 
 from . import app
-from .progress import command_bars
+
+
+def _rich_progress(console):
+    """A progress factory for Session: one rich bar per long command, on stderr."""
+    import contextlib
+
+    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
+                               TimeElapsedColumn, TimeRemainingColumn)
+
+    @contextlib.contextmanager
+    def factory(description: str, total: int):
+        with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                      TimeElapsedColumn(), TimeRemainingColumn(), console=console,
+                      transient=True) as progress:
+            task = progress.add_task(description, total=total)
+
+            class _Bar:
+                def update(self, done: int) -> None:
+                    progress.update(task, completed=done)
+
+            yield _Bar()
+
+    return factory
 
 
 @app.command(short_help="Run a script of the Appendix A language.")
@@ -28,10 +50,7 @@ def run(
 
     from ..session import Session
 
-    def limited() -> int:  # particle-steps the displacement limiter held back so far
-        return sum(sim.limited_total for sim in session.simulations.values())
-
-    progress = None if quiet else command_bars(Console(stderr=True), limited)
+    progress = None if quiet else _rich_progress(Console(stderr=True))
     session = Session(stdout=sys.stdout, progress=progress)
     try:
         session.run_script(script)
