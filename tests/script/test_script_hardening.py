@@ -272,8 +272,8 @@ def _far_ply(path, x, size=1.0):
     ("MAKE_SPHERE s=1 RADIUS_EQUAL 4\nPHYSICS dt = 1", r"allowed \(0, 0.1\]"),
     ('FOCUS 3\nSAVE "x.obj"', "0 particle"),                                   # trimesh error
     ('PARTICLE 0 0 0 s=1\nSAVE "x.obj"', "1 particle"),                         # found by fuzzing
-    ('PARTICLE 0 0 0 s=1\nMAKE_SPHERE 0 0 0 s=1 RADIUS_EQUAL 1\nSAVE "x.obj"',
-     "6 particles make no triangle"),                    # the long fuzz run: trimesh ValueError
+    ('PARTICLE 0 0 0 s=1\nPARTICLE 1 0 0 s=1\nPARTICLE 2 0 0 s=1\nSAVE "x.obj"',
+     "3 particles make no triangle"),                    # the long fuzz run: trimesh ValueError
     ('MESH "zero.ply"', "character device"),                                    # 5 GB
     ("DEFAULT s=1\nPARTICLE 0 0 0 s=1e-5", "ratio of 1e\\+05"),
     ("DEFAULT s=1\nCORRESPOND SEED 1 2 SWEEP 0 0 0 1 0 0", "sweep vector must not be 0 0 0"),
