@@ -497,15 +497,19 @@ class Morph:
         return bool(r.residual_mean) and r.residual_mean[-1] < 2 * self.params.tolerance_r * R11
 
     def _on_own_place(self) -> np.ndarray:
-        """(N,) bool: a particle within fill_r x r(1,1) s of its set's destination center."""
+        """(N,) bool: a particle within one spacing r(1,1) s of a destination particle: it
+        stands on the destination's surface (a newborn on a sparse place is pushed up to
+        0.66 r off it by the one neighbour it has there, and fill_r = 0.6 let it be removed
+        and grown again for ever)."""
         s = self.system
-        out = np.zeros(s.n, dtype=bool)
-        if self.dst_center.shape[0] != self.n_pairs:
-            return out
-        idx = np.flatnonzero(self.pair_of >= 0)
-        off = np.linalg.norm(s.positions[idx] - self.dst_center[self.pair_of[idx]], axis=1)
-        out[idx] = off < self.params.fill_r * R11 * s.sizes[idx]
-        return out
+        if s.n == 0:
+            return np.zeros(0, dtype=bool)
+        if self._dst.tree is None:
+            from scipy.spatial import cKDTree
+
+            self._dst.tree = cKDTree(self._dst.positions)
+        d = self._dst.tree.query(s.positions)[0]
+        return d < R11 * s.sizes
 
     def _small_piece_limit(self) -> float:
         """Pieces of fewer particles than this are specks to the small-piece stray rule."""
@@ -928,6 +932,7 @@ class Morph:
         def emit(final: bool = False):
             fr = self.frame(drift=1.0 if final else None)   # the last one: the state itself
             if final and last_emit[0] == self.iteration and out is not None and frames:
+                save(fr, frames[-1])   # written a moment ago as shown: now as the state
                 if final_name:
                     save(fr, out / final_name)
                 return fr
