@@ -135,7 +135,9 @@ class _Destination:
         self.sizes = np.ascontiguousarray(system.sizes)
         self.n = system.n
         self.neighbor_csr = full_neighbors(self.positions, self.sizes, neighbor_r, self.normals)
-        self.tree = None   # a cKDTree of the positions, built when first needed
+        from scipy.spatial import cKDTree
+
+        self.tree = cKDTree(self.positions)
 
 
 class Morph:
@@ -504,10 +506,6 @@ class Morph:
         s = self.system
         if s.n == 0:
             return np.zeros(0, dtype=bool)
-        if self._dst.tree is None:
-            from scipy.spatial import cKDTree
-
-            self._dst.tree = cKDTree(self._dst.positions)
         d = self._dst.tree.query(s.positions)[0]
         return d < R11 * s.sizes
 
@@ -568,9 +566,8 @@ class Morph:
         # stacked (beyond the thesis): once the morph has nearly arrived, a particle still
         # far from its target while another particle holds that target sits on top of the
         # surface; it leaves and balance grows its set back where there is room
-        r = self.record
-        if (p.balance and r.residual_mean and r.residual_mean[-1] < 2 * p.tolerance_r * R11
-                and self._resid.shape[0] == self.n_pairs):
+        late = self._late()
+        if p.balance and late and self._resid.shape[0] == self.n_pairs:
             from scipy.spatial import cKDTree
 
             ok = self.pair_of >= 0
@@ -588,14 +585,11 @@ class Morph:
             # alignment holds inside out (or one left in no pair, which no morph force
             # turns); it leaves, and balance or fill grows the place back with the
             # destination's normal
-            if self._dst.tree is None:
-                self._dst.tree = cKDTree(self._dst.positions)
             j = self._dst.tree.query(s.positions)[1]
             inv = np.einsum("ij,ij->i", s.normals, self._dst.normals[j]) < 0.0
             if inv.any() and not inv.all():
                 died += self._remove_particles(inv)
         # balance (beyond the thesis): arrived sets take the size of their destination set
-        late = self._late()
         grow_ok = arrived | (late & (np.nan_to_num(resid, nan=np.inf) < p.birth_parent_r * R11))
         if p.balance and grow_ok.any():
             cnt_s, src_c = set_means(self.pair_of, s.positions, self.n_pairs)
