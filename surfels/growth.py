@@ -32,7 +32,7 @@ from .errors import ValidationError
 from .physics.neighbors import neighbor_pairs
 from .surface_fit import (fit_patches, neighbourhood, patch_points,  # noqa: F401
                           tangent_frames)
-from .system import ParticleSystem, natural_spacing
+from .system import R11, ParticleSystem, natural_spacing
 
 STRETCH_LOWER = 1.8
 """Stretch when the gap exceeds this x r(s_a, s_b) (§5.6.2, dist_lower)."""
@@ -175,24 +175,44 @@ def stretch_candidates(system: ParticleSystem, lower: float = STRETCH_LOWER,
     if not system.active.any():
         return np.zeros((0, 2), dtype=np.int64)
     pairs = neighbor_pairs(system.positions, system.sizes, cutoff=upper)
-    a, b = pairs[:, 0], pairs[:, 1]
-    hot = system.active[a] | system.active[b]
-    pairs, a, b = pairs[hot], a[hot], b[hot]
-    d = np.linalg.norm(system.positions[b] - system.positions[a], axis=1)
-    r = natural_spacing(system.sizes[a], system.sizes[b])
-    cos = np.einsum("ij,ij->i", system.normals[a], system.normals[b])
-    keep = (d > lower * r) & (cos > math.cos(math.radians(max_angle)))
-    if max_tilt is not None:
-        # the opening must lie in the surface: across two layers (the line between the
-        # pair along the normals) there is nothing to fill
-        lim = math.sin(math.radians(max_tilt)) * d
-        dp = system.positions[b] - system.positions[a]
-        keep &= (np.abs(np.einsum("ij,ij->i", system.normals[a], dp)) < lim)
-        keep &= (np.abs(np.einsum("ij,ij->i", system.normals[b], dp)) < lim)
+    tilt = -1.0 if max_tilt is None else math.sin(math.radians(max_tilt))
+    keep = _stretch_keep(system.positions, system.normals, system.sizes, system.active,
+                         pairs, float(lower), math.cos(math.radians(max_angle)), tilt)
     pairs = pairs[keep]
     if exclude is not None and pairs.shape[0]:
         pairs = pairs[~np.asarray(exclude(pairs), dtype=bool)]
     return pairs
+
+
+@njit(cache=True)
+def _stretch_keep(pos, nrm, sz, active, pairs, lower, cos_max, tilt_sin):
+    """(M,) bool: pair (a, b) has an active end, lies beyond lower x r(s_a, s_b), its
+    normals within the angle of cosine cos_max, and (tilt_sin >= 0) the line between
+    them within the tilt of sine tilt_sin of both tangent planes."""
+    m = pairs.shape[0]
+    keep = np.zeros(m, dtype=np.bool_)
+    for k in range(m):
+        a, b = pairs[k, 0], pairs[k, 1]
+        if not (active[a] or active[b]):
+            continue
+        dx = pos[b, 0] - pos[a, 0]
+        dy = pos[b, 1] - pos[a, 1]
+        dz = pos[b, 2] - pos[a, 2]
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if not d > lower * (R11 * (sz[a] + sz[b]) / 2.0):
+            continue
+        if nrm[a, 0] * nrm[b, 0] + nrm[a, 1] * nrm[b, 1] + nrm[a, 2] * nrm[b, 2] <= cos_max:
+            continue
+        if tilt_sin >= 0.0:
+            # the opening must lie in the surface: across two layers (the line between
+            # the pair along the normals) there is nothing to fill
+            lim = tilt_sin * d
+            if abs(nrm[a, 0] * dx + nrm[a, 1] * dy + nrm[a, 2] * dz) >= lim:
+                continue
+            if abs(nrm[b, 0] * dx + nrm[b, 1] * dy + nrm[b, 2] * dz) >= lim:
+                continue
+        keep[k] = True
+    return keep
 
 
 def stretch_sites(system: ParticleSystem, lower: float = STRETCH_LOWER,

@@ -463,17 +463,14 @@ def nearest_correspond(source: ParticleSystem, destination: ParticleSystem,
 
 
 def components(positions: np.ndarray, sizes=None, link_r: float = 1.5) -> np.ndarray:
-    """Connected-component label (N,) of particles linked within link_r x r(s_a, s_b)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    """Connected-component label (N,) of particles linked within link_r x r(s_a, s_b)
+    (numbered by each piece's smallest index; a compiled union-find, ``graph.labels``)."""
+    from .graph import labels
 
     n = positions.shape[0]
     if n == 0:
         return np.zeros(0, dtype=np.int64)
-    pairs = neighbor_pairs(positions, sizes, cutoff=link_r)
-    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, labels = connected_components(g, directed=False)
-    return labels.astype(np.int64)
+    return labels(n, neighbor_pairs(positions, sizes, cutoff=link_r))
 
 
 def auto_seeds(source: ParticleSystem, destination: ParticleSystem,

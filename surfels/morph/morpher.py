@@ -30,6 +30,7 @@ from ..system import R11, ParticleSystem
 from ..physics.neighbors import neighbor_pairs
 from .correspond import (Correspondence, auto_seeds, components, correspond, full_neighbors,
                          nearest_correspond)
+from .graph import labels, pairs_within
 from .macro import MacroTransform, eigen_align, rigid_align
 from .micro import births, deaths, morph_forces, set_means, update_sweeps
 from .params import MorphParams
@@ -440,7 +441,8 @@ class Morph:
                   and s.n <= (1.0 + p.stray_budget) * self._dst.n)
         if paused and not small_components:
             return 0
-        pairs = neighbor_pairs(s.positions, s.sizes, cutoff=p.stray_r)
+        pairs = pairs_within(s.positions, s.sizes, p.stray_r, self.simulation.neighbor_list,
+                             float(s.sizes.min()))
         cnt = np.bincount(pairs.ravel(), minlength=s.n)
         dead = cnt < (p.stray_neighbors if self._dst_closed else 1)
         if self._dst_closed and self._dst_sparse.any():
@@ -463,7 +465,7 @@ class Morph:
         if paused:
             dead[:] = False
         if small_components and p.stray_component > 1:
-            lab = components(s.positions, s.sizes, p.stray_r)
+            lab = labels(s.n, pairs)
             piece = np.bincount(lab)
             dead |= piece[lab] < self._small_piece_limit()
         if dead.any() and self._late() and self.macro_fraction >= 1.0:
