@@ -10,7 +10,10 @@ analytic destination surface (issue 6 acceptance). Prints a Markdown table.
 Columns: destination particles, iterations, wall seconds, final mean / max distance to
 the analytic surface and the largest hole (all in r(1,1)), count error, components
 (final / destination), frames checked, worst sparse fraction outside rip frames, largest
-single-iteration move (r(1,1)), whether the component count was monotone and never 0.
+single-iteration move (r(1,1)), whether the component count was monotone and never 0,
+milliseconds per morph iteration (the frames' measurements excluded) and that over the
+seconds of one plain physics step on the final system (same particle count and physics,
+same process: issue 15's ratio).
 """
 
 from __future__ import annotations
@@ -24,6 +27,22 @@ from surfels.morph import Morph
 from surfels.morph.metrics import component_count, flipped_fraction, sparse_fraction, surface_report
 from surfels.morph.specs import parse_shape, primitive_cases as cases
 from surfels.system import R11
+
+
+def physics_step_seconds(system, params, steps: int = 50, windows: int = 3) -> float:
+    """Median seconds of one plain ``Simulation.step`` on a copy of ``system`` (the same
+    particle count and physics as the morph's, in the same process: the reference of the
+    morph-iteration / physics-step ratio of issue 15)."""
+    from surfels.physics.simulation import Simulation
+
+    sim = Simulation(system.copy(), params)
+    sim.step(5)
+    times = []
+    for _ in range(windows):
+        t = time.perf_counter()
+        sim.step(steps)
+        times.append((time.perf_counter() - t) / steps)
+    return float(np.median(times))
 
 
 def run_case(src_spec: str, dst_spec: str, every: int = 10, max_iterations: int = 4000,
@@ -42,8 +61,11 @@ def run_case(src_spec: str, dst_spec: str, every: int = 10, max_iterations: int 
     t0 = time.perf_counter()
     m = Morph(src, dst, **overrides)
     comps, sparse = [], []
+    morph_s = 0.0
     while m.iteration < max_iterations:
+        t1 = time.perf_counter()
         m.step(every)
+        morph_s += time.perf_counter() - t1
         fr = m.frame()
         comps.append(component_count(fr))
         sparse.append(sparse_fraction(fr))
@@ -68,7 +90,9 @@ def run_case(src_spec: str, dst_spec: str, every: int = 10, max_iterations: int 
                sparse_frac_frames=float(np.mean(sp[~rip] >= 0.01)) if (~rip).any() else 0.0,
                max_move=float(np.max(m.record.max_move) / R11),
                monotone=monotone, never_zero=bool(comps.min() > 0),
-               components_seq=comps, eps_final=m.eps)
+               components_seq=comps, eps_final=m.eps, morph_seconds=morph_s)
+    step = physics_step_seconds(m.system, m.simulation.params)
+    rep.update(physics_step=step, ratio=morph_s / max(m.iteration, 1) / step)
     return rep
 
 
@@ -82,14 +106,17 @@ def run_real(src_name: str, dst_name: str, scale: float = 1.0, every: int = 50,
     real = next(iter(shapes.values()))
     shapes.setdefault("sphere", sphere_for(real))
     m = Morph(shapes[src_name], shapes[dst_name], **overrides)
-    return measure_morph(m, every=every, max_iterations=max_iterations)
+    rep = measure_morph(m, every=every, max_iterations=max_iterations)
+    step = physics_step_seconds(m.system, m.simulation.params)
+    rep.update(physics_step=step, ratio=rep["morph_seconds"] / max(rep["iterations"], 1) / step)
+    return rep
 
 
 def real_table(results: list[tuple[str, dict]]) -> str:
     head = ("| morph | src → dst particles | iterations | converged | wall s | mean | max | hole | "
             "count err | flipped | worst loose (dst) | worst pieces (dst) | worst back faces (dst) "
-            "| largest jump | path |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+            "| largest jump | path | ms / iteration | iteration / physics step |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for name, r in results:
         rows.append(
@@ -98,14 +125,16 @@ def real_table(results: list[tuple[str, dict]]) -> str:
             f"{r['max']:.2f} | {r['hole']:.2f} | {100 * r['count_error']:.1f} % | "
             f"{100 * r['flipped']:.2f} % | {100 * r['worst_loose']:.1f} % ({100 * r['dst_loose']:.1f} %) | "
             f"{r['worst_pieces']} ({r['dst_pieces']}) | {100 * r['worst_backface']:.1f} % "
-            f"({100 * r['dst_backface']:.1f} %) | {100 * r['jump']:.1f} % | {r['path']:.2f} |")
+            f"({100 * r['dst_backface']:.1f} %) | {100 * r['jump']:.1f} % | {r['path']:.2f} | "
+            f"{1000 * r['morph_seconds'] / max(r['iterations'], 1):.1f} | {r['ratio']:.1f} |")
     return head + "\n" + "\n".join(rows)
 
 
 def table(results: list[tuple[str, dict]]) -> str:
     head = ("| morph | src → dst particles | iterations | wall s | mean dist | max dist | hole | "
-            "count err | flipped | components | sparse frames | max move | monotone |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+            "count err | flipped | components | sparse frames | max move | monotone | "
+            "ms / iteration | iteration / physics step |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     for name, r in results:
         rows.append(
@@ -113,7 +142,8 @@ def table(results: list[tuple[str, dict]]) -> str:
             f"{r['mean']:.3f} | {r['max']:.2f} | {r['hole']:.2f} | {100 * r['count_error']:.1f} % | "
             f"{100 * r['flipped']:.2f} % | {r['components']} ({'ok' if r['components_ok'] else 'WRONG'}) | "
             f"{100 * r['sparse_frac_frames']:.0f} % | {r['max_move']:.2f} | "
-            f"{'yes' if r['monotone'] and r['never_zero'] else 'no'} |")
+            f"{'yes' if r['monotone'] and r['never_zero'] else 'no'} | "
+            f"{1000 * r['morph_seconds'] / max(r['iterations'], 1):.1f} | {r['ratio']:.1f} |")
     return head + "\n" + "\n".join(rows)
 
 

@@ -286,7 +286,8 @@ def measure_morph(morph, every: int = 50, max_iterations: int = 3000, backface: 
         callback: callback(morph, figures) after each frame.
 
     Returns:
-        dict of the figures (plus iterations, seconds, converged, counts).
+        dict of the figures (plus iterations, seconds (frames measured included),
+        morph_seconds (the iterations alone), converged, counts).
     """
     import time
 
@@ -297,8 +298,11 @@ def measure_morph(morph, every: int = 50, max_iterations: int = 3000, backface: 
     t0 = time.perf_counter()
     worst = {"loose": 0.0, "pieces": 0, "backface": 0.0, "opposite": 0.0}
     cents = []
+    stepping = 0.0
     while morph.iteration < max_iterations:
+        t1 = time.perf_counter()
         morph.step(min(every, max_iterations - morph.iteration))
+        stepping += time.perf_counter() - t1
         fr = morph.frame()
         fig = frame_figures(fr, backface=backface)
         cents.append(fig["centroid"])
@@ -313,7 +317,8 @@ def measure_morph(morph, every: int = 50, max_iterations: int = 3000, backface: 
     rep.update(path_figures(np.asarray(cents), src_centroid, dst.positions.mean(axis=0)))
     rep.update({f"worst_{k}": v for k, v in worst.items()})
     rep.update({f"dst_{k}": own[k] for k in ("loose", "pieces", "backface", "opposite")})
-    rep.update(iterations=morph.iteration, seconds=seconds, converged=bool(morph.converged),
+    rep.update(iterations=morph.iteration, seconds=seconds, morph_seconds=stepping,
+               converged=bool(morph.converged),
                src_n=src_n,
                dst_n=dst.n, frames=len(cents))
     return rep
