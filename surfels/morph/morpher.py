@@ -489,8 +489,11 @@ class Morph:
             dead[keep_dead] = True
         if dead.any():
             freed = np.isin(self.dst_pair, np.unique(self.pair_of[dead & (self.pair_of >= 0)]))
+            spare = s.n - (1.0 + p.stray_budget) * self._dst.n
             n = self._remove_particles(dead)
-            self._stray_debt += n
+            # only what goes below the count a system may have to spare is owed: a
+            # shrinking morph's surplus is no debt (else it pauses once it nears the count)
+            self._stray_debt += int(min(n, max(0.0, n - spare)))
             self._freed |= freed & (self.dst_pair < 0)
             return n
         return 0

@@ -102,8 +102,11 @@ class MorphParams:
     ring); at 5 % removal paused there and the loose particles stood as specks and
     sparse particles (component count 1, 5, 2, 1 over iterations 70-150). A system with
     more than (1 + stray_budget) x the destination's particles has particles to spare
-    and never pauses: MNI brain (8.9k) -> sphere (1.5k) paused from the start and its
-    loose share rose to 6 % of its frames' particles as it shrank."""
+    and never pauses, and the strays it removes while above that count are not owed: MNI
+    brain (8.9k) -> sphere (1.5k) paused from the start and its loose share rose to 6 %
+    of its frames' particles as it shrank; a sphere shrinking to a fifth of its area,
+    its debt run up while it shed its surplus, paused once near the count and kept 3.2 %
+    loose particles for 100 iterations."""
     stray_grace: int = 1
     """Iterations a newborn may have fewer than stray_neighbors neighbors (not none).
     1: a birth (§4.2.5 or balance) that did not land in the sheet after its first
