@@ -31,6 +31,7 @@ from ..physics.neighbors import neighbor_pairs
 from .correspond import (Correspondence, auto_seeds, components, correspond, full_neighbors,
                          nearest_correspond)
 from .macro import MacroTransform, eigen_align, rigid_align
+from .looks import MorphLooks
 from .micro import births, deaths, morph_forces, set_means, update_sweeps
 from .params import MorphParams
 
@@ -258,6 +259,10 @@ class Morph:
                 self._speck_size = float(self._dst.sizes[speck].max())
         self._resid = np.zeros(0)
         self._arrival = 0.0 if self.params.micro else 1.0
+        # colors / attributes blended by each particle's progress (issue 23; None: no looks)
+        self._looks = MorphLooks.start(sys_, self.destination)
+        if self._looks is not None:
+            self._looks.measure(self)
 
     # ------------------------------------------------------------------ state
     @property
@@ -318,6 +323,8 @@ class Morph:
         """
         s = self.system.copy()
         s.scale = self.destination.scale   # shown in the destination's units
+        if self._looks is not None and self._converged_now():
+            self._looks.paint(s, done=True)   # a converged morph shows the destination's looks
         f = self.macro_fraction
         center = s.positions.mean(axis=0) if s.n else None
         s.positions = self.macro.display(s.positions, f, center=center,
@@ -338,6 +345,8 @@ class Morph:
             return 0
         s = self.system
         s.add(pos, nrm, sz)
+        if self._looks is not None:   # a newborn takes its parent set's look and blend
+            self._looks.born(self, parent, pos)
         new_pairs = self.n_pairs + np.arange(len(pos))
         self.pair_of = np.concatenate([self.pair_of, new_pairs])
         self.orphan = np.concatenate([self.orphan, np.zeros(len(pos), bool)])
@@ -404,6 +413,8 @@ class Morph:
         self._uncovered = -1   # unknown until the next event pass measures it
         self.system.remove(dead)
         keep = ~dead
+        if self._looks is not None:
+            self._looks.keep(keep)
         self.pair_of = self.pair_of[keep]
         self.orphan = self.orphan[keep]
         self._born_at = self._born_at[keep]
@@ -880,6 +891,8 @@ class Morph:
                 self._refresh_destination_sets()
                 if self.record.deaths:
                     self.record.deaths[-1] += n
+        if self._looks is not None:
+            self._looks.advance(self)
 
     def step(self, n: int = 1) -> None:
         """Run n morph iterations."""
