@@ -22,9 +22,9 @@ milliseconds on a loaded host; several chunks per worker keep the load balanced)
 
 
 def _load(paths, mesh: bool, color) -> list:
-    """On a worker: frame files -> [(systems, meshes, color values)] per file."""
+    """On a worker: frame files -> [(systems, meshes, color values)] per file (values
+    None while ``color`` is ``None`` / ``"auto"``: ``_values`` adds them once resolved)."""
     from ..render.animate import _split, load_scene_file
-    from ..render.colors import attribute_values
     from ..system import ParticleSystem
 
     out = []
@@ -35,8 +35,25 @@ def _load(paths, mesh: bool, color) -> list:
 
             item = triangulate(item)
         systems, meshes = _split(item)
-        out.append((systems, meshes, attribute_values(systems, color, None)))
-    return out
+        out.append((systems, meshes, None))
+    return out if _auto(color) else _values(out, color)
+
+
+def _auto(color) -> bool:
+    return color is None or (isinstance(color, str) and color.lower() == "auto")
+
+
+def _colored(frames) -> bool:
+    """On a worker: whether some particle system of a chunk of frames has colors."""
+    return any(s.colors is not None for f in frames for s in f[0])
+
+
+def _values(frames, color) -> list:
+    """On a worker: the chunk's frames with the color values of ``color`` (resolved)."""
+    from ..render.colors import attribute_values
+
+    return [(systems, meshes, attribute_values(systems, color, None))
+            for systems, meshes, _ in frames]
 
 
 def _points(frames, disc_scale: float):
@@ -76,7 +93,7 @@ def _images(frames, camera, size, color, vrange, kw: dict) -> list:
             for systems, meshes, values in frames]
 
 
-def render_parallel(c, files, out, size=(800, 600), fps: float = 24.0, color="system",
+def render_parallel(c, files, out, size=(800, 600), fps: float = 24.0, color=None,
                     mesh: bool = False, view=None, projection: str = "perspective",
                     progress=None, **kw):
     """Render frame files on the workers of client ``c``; encode them in order.
@@ -87,7 +104,9 @@ def render_parallel(c, files, out, size=(800, 600), fps: float = 24.0, color="sy
         out: .png (a sequence), .gif or .mp4 (see ``render_animation``).
         size: (width, height) pixels.
         fps: frames per second.
-        color: as ``render_animation``'s.
+        color: as ``render_animation``'s; ``None`` / ``"auto"`` (the default, as the
+            serial render's) is ``"rgb"`` (the particles' own colors) when some frame
+            has colors, else ``"system"``, decided over all the frames.
         mesh: triangulate particle frames (on the workers) and draw the meshes.
         view, projection: of the camera fitted to every frame.
         progress: callable(done, total) after each frame is encoded.
@@ -109,6 +128,9 @@ def render_parallel(c, files, out, size=(800, 600), fps: float = 24.0, color="sy
     step = max(1, min(CHUNK_MAX, len(files) // (4 * workers)))
     chunks = [files[i:i + step] for i in range(0, len(files), step)]
     frames = c.map(_load, chunks, mesh=mesh, color=color, pure=False)
+    if _auto(color):   # one choice for every frame, as render_animation's resolve_color
+        color = "rgb" if any(c.gather(c.map(_colored, frames, pure=False))) else "system"
+        frames = c.map(_values, frames, color=color, pure=False)
     extents = c.gather(c.map(_extent, frames, disc_scale=disc_scale, pure=False))
     boxes = [b for b, _ in extents if b is not None]
     ranges = [r for _, r in extents if r is not None]

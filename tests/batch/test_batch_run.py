@@ -172,6 +172,31 @@ def test_parallel_frames_are_the_serial_render_and_in_order(tmp_path, cluster):
     assert imageio_ffmpeg.count_frames_and_secs(str(tmp_path / "m.mp4"))[0] == 5
 
 
+def test_parallel_frames_default_to_the_particles_own_colors_like_the_serial_render(tmp_path,
+                                                                                    cluster):
+    """render_parallel's default color is the serial render's ``auto``: colored frames
+    are drawn in their own colors (it was ``system``: the palette, colors ignored)."""
+    from surfels.batch.frames import render_parallel
+
+    files = []
+    for k in range(3):   # red turning blue, as a color morph's frames
+        s = surfels.sphere(3.0)
+        s.set_colors([1.0 - 0.5 * k, 0.0, 0.5 * k])
+        files.append(tmp_path / f"frame_{k}.ply")
+        surfels.save(s, files[-1])
+    serial = surfels.render_animation(files, tmp_path / "s.png", size=(64, 48))
+    with distributed.Client(cluster) as c:
+        par = render_parallel(c, files, tmp_path / "p.png", size=(64, 48))
+        palette = render_parallel(c, files, tmp_path / "q.png", size=(64, 48), color="system")
+    for a, b, q in zip(serial, par, palette):
+        assert a.read_bytes() == b.read_bytes()
+        assert a.read_bytes() != q.read_bytes()
+    import imageio.v3 as iio
+
+    first, last = iio.imread(par[0]).astype(int), iio.imread(par[-1]).astype(int)
+    assert (first[..., 0] - first[..., 2]).max() > 100 and (last[..., 2] - last[..., 0]).max() > 100
+
+
 def test_the_cli_prints_the_summary_and_exits_1_when_a_job_failed(tmp_path, cluster):
     from typer.testing import CliRunner
 
