@@ -2,22 +2,26 @@
 
 The source is a sphere whose upper hemisphere is orange and lower one teal; the
 destination is pymeshlab's textured Stanford bunny (``bunny10k_textured.obj`` with its
-image), sampled so every particle takes the texture's color at its position. The morph's
-frames carry the particles' colors (births take their parent's, deaths drop theirs);
-the frames are rendered with ``color="rgb"`` into an MP4 and a contact sheet, and the
-script prints how far the last frame's colors are from the destination's (the mean
-color distance of each particle to its nearest destination particle, in 0..255 units).
+texture image ``TextureDouble_A.png``, a real textured scan shipped in the pymeshlab
+wheel), sampled so every particle takes the texture's color at its position (through
+the mesh's UVs). The morph blends every particle's color from its source color to its
+destination set's by its own progress (``surfels/morph/looks.py``: births take their
+parent set's color and blend, deaths drop theirs), so the colors arrive as the shape
+does; a converged morph's last frame shows the bunny's colors. The frames are rendered
+with ``color="rgb"`` into an MP4 and a contact sheet, and the script prints how far the
+frames' colors are from the destination's (the mean color distance of each particle to
+its nearest destination particle, in 0..255 units) and its wall time.
 
-    NUMBA_NUM_THREADS=1 python examples/color_morph.py OUT/ [--size 50] [--iterations 400]
+    NUMBA_NUM_THREADS=1 python examples/color_morph.py OUT/ [--size 30] [--iterations 3000]
 
-Writes OUT/frames/frame_NNNN.ply, OUT/color_morph.mp4 and OUT/contact_sheet.png (seven
-frames and the destination). Until the morph blends colors (issue 23 item 4), each
-particle keeps its source color and the last frame's gap to the destination stays.
+Writes OUT/frames/frame_NNNN.ply, OUT/color_morph.mp4 and OUT/contact_sheet.png (up to
+nine frames spread over the color change, and the destination).
 """
 
 from __future__ import annotations
 
 import argparse
+import time
 from pathlib import Path
 
 import numpy as np
@@ -56,15 +60,27 @@ def color_gap(a: surfels.ParticleSystem, b: surfels.ParticleSystem) -> float:
     return float(np.abs(a.colors - b.colors[idx]).mean() * 255)
 
 
-def contact_sheet(frames, path: Path, destination=None, columns: int = 4, tiles: int = 7,
+def transition(gaps, tiles: int = 7) -> np.ndarray:
+    """Indices of ``tiles`` frames spread over the color change: the first and last frame
+    and those whose color gap (one per frame) is nearest to evenly spaced levels between
+    the first frame's and the last frame's (the change is quick; frames evenly spaced in
+    iterations would show it in one tile)."""
+    gaps = np.asarray(gaps, dtype=np.float64)
+    levels = np.linspace(gaps[0], gaps[-1], tiles)
+    pick = [int(np.argmin(np.abs(gaps - g))) for g in levels]
+    return np.unique(np.concatenate([[0], pick, [gaps.size - 1]]))
+
+
+def contact_sheet(frames, path: Path, destination=None, columns: int = 4, pick=None,
                   size=(240, 180)) -> Path:
-    """``tiles`` frames spread over the morph and the ``destination`` last, rendered with
-    one camera, tiled in rows."""
+    """The frames ``pick`` (default: seven spread over the morph) and the ``destination``
+    last, rendered with one camera in their own colors, tiled in rows."""
     import imageio.v3 as iio
 
     from surfels.render.animate import fit_camera, load_frames
 
-    pick = np.unique(np.linspace(0, len(frames) - 1, tiles).round().astype(int))
+    if pick is None:
+        pick = np.unique(np.linspace(0, len(frames) - 1, 7).round().astype(int))
     loaded = load_frames([frames[k] for k in pick])
     camera = fit_camera(loaded, size, None, (30, 15), "perspective", 1.0)
     if destination is not None:
@@ -80,10 +96,11 @@ def contact_sheet(frames, path: Path, destination=None, columns: int = 4, tiles:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out", type=Path)
-    ap.add_argument("--size", type=float, default=50.0, help="bunny extent in particle sizes")
-    ap.add_argument("--iterations", type=int, default=400, help="most morph iterations")
-    ap.add_argument("--every", type=int, default=10, help="a frame every this many iterations")
+    ap.add_argument("--size", type=float, default=30.0, help="bunny extent in particle sizes")
+    ap.add_argument("--iterations", type=int, default=3000, help="most morph iterations")
+    ap.add_argument("--every", type=int, default=20, help="a frame every this many iterations")
     args = ap.parse_args()
+    t0 = time.perf_counter()
     args.out.mkdir(parents=True, exist_ok=True)
     dst = bunny(args.size)
     src = two_tone_sphere(0.3 * args.size)
@@ -92,16 +109,15 @@ def main() -> None:
                                       out_dir=args.out / "frames")
     print(res.summary())
     frames = [Path(f) for f in res.frames]  # this run's (not older files in the folder)
-    final = surfels.load(frames[-1])
-    if final.colors is None:
-        print("the frames carry no colors (the morph dropped them)")
-    else:
-        print(f"last frame vs destination: mean color gap {color_gap(final, dst):.1f}/255 "
-              f"(start: {color_gap(surfels.load(frames[0]), dst):.1f}/255)")
+    gaps = [color_gap(surfels.load(f), dst) for f in frames]
+    pick = transition(gaps)
+    its = [k * args.every for k in range(len(frames) - 1)] + [res.iterations]  # frame -> iteration
+    print("mean color gap to the destination (0..255) by iteration: " + ", ".join(
+        f"{its[k]}: {gaps[k]:.1f}" for k in pick))
     mp4 = surfels.render_animation([str(f) for f in frames], args.out / "color_morph.mp4",
                                    size=(480, 360), color="rgb", view=(30, 15))
-    sheet = contact_sheet(frames, args.out / "contact_sheet.png", dst)
-    print(f"wrote {mp4}, {sheet} ({len(frames)} frames)")
+    sheet = contact_sheet(frames, args.out / "contact_sheet.png", dst, pick=pick)
+    print(f"wrote {mp4}, {sheet} ({len(frames)} frames) in {time.perf_counter() - t0:.0f} s")
 
 
 if __name__ == "__main__":

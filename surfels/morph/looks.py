@@ -138,7 +138,7 @@ def parent_looks(pair_of: np.ndarray, n_pairs: int, parent: np.ndarray, position
         near = cKDTree(positions).query(new_positions[~ok])[1]
     out = []
     for v in rows:
-        vals = np.empty((parent.size,) + v.shape[1:], dtype=np.float64)
+        vals = np.zeros((parent.size,) + v.shape[1:], dtype=np.float64)
         if ok.any():
             vals[ok] = set_means(pair_of, v, n_pairs)[1][parent[ok]]
         if near is not None:
