@@ -12,8 +12,8 @@ the analytic surface and the largest hole (all in r(1,1)), count error, componen
 (final / destination), frames checked, worst sparse fraction outside rip frames, largest
 single-iteration move (r(1,1)), whether the component count was monotone and never 0,
 milliseconds per morph iteration (the frames' measurements excluded) and that over the
-seconds of one plain physics step on the final system (same particle count and physics,
-same process: issue 15's ratio).
+seconds of one plain physics step (the mean of one on the source and one on the final
+system: same particle counts and physics, same process; issue 15's ratio).
 """
 
 from __future__ import annotations
@@ -43,6 +43,14 @@ def physics_step_seconds(system, params, steps: int = 50, windows: int = 3) -> f
         sim.step(steps)
         times.append((time.perf_counter() - t) / steps)
     return float(np.median(times))
+
+
+def reference_step(source, morph) -> float:
+    """The physics step a morph iteration is compared with: the mean of one step on the
+    source and one on the morph's final system (a growing or shrinking morph's count
+    runs between the two)."""
+    prm = morph.simulation.params
+    return 0.5 * (physics_step_seconds(source, prm) + physics_step_seconds(morph.system, prm))
 
 
 def run_case(src_spec: str, dst_spec: str, every: int = 10, max_iterations: int = 4000,
@@ -91,7 +99,7 @@ def run_case(src_spec: str, dst_spec: str, every: int = 10, max_iterations: int 
                max_move=float(np.max(m.record.max_move) / R11),
                monotone=monotone, never_zero=bool(comps.min() > 0),
                components_seq=comps, eps_final=m.eps, morph_seconds=morph_s)
-    step = physics_step_seconds(m.system, m.simulation.params)
+    step = reference_step(src, m)
     rep.update(physics_step=step, ratio=morph_s / max(m.iteration, 1) / step)
     return rep
 
@@ -107,7 +115,7 @@ def run_real(src_name: str, dst_name: str, scale: float = 1.0, every: int = 50,
     shapes.setdefault("sphere", sphere_for(real))
     m = Morph(shapes[src_name], shapes[dst_name], **overrides)
     rep = measure_morph(m, every=every, max_iterations=max_iterations)
-    step = physics_step_seconds(m.system, m.simulation.params)
+    step = reference_step(shapes[src_name], m)
     rep.update(physics_step=step, ratio=rep["morph_seconds"] / max(rep["iterations"], 1) / step)
     return rep
 
