@@ -99,6 +99,45 @@ def test_lj_minimum_at_natural_spacing_for_any_sizes():
     assert Params().lj_a == pytest.approx(54.0)
 
 
+def compressed_cluster(seed=0, n=40, closest=0.7):
+    """n particles of sizes 1-3 in a ball, no pair closer than ``closest`` x r(a, b) and
+    each within 0.8 r(a, b) of an earlier one; what a morph, a push or a grow produces
+    (issue 17)."""
+    rng = np.random.default_rng(seed)
+    pos, sizes = [], []
+    while len(pos) < n:
+        p = rng.uniform(-4.0, 4.0, 3)
+        s = rng.uniform(1.0, 3.0)
+        if pos:
+            d = np.linalg.norm(np.array(pos) - p, axis=1)
+            r_ab = sf.natural_spacing(np.array(sizes), s)
+            if np.any(d < closest * r_ab) or not np.any(d < 0.8 * r_ab):
+                continue
+        pos.append(p)
+        sizes.append(s)
+    return sf.ParticleSystem(np.array(pos), rng.normal(size=(n, 3)), np.array(sizes))
+
+
+@pytest.mark.parametrize("name", list(WEIGHTS))
+def test_the_kernel_is_exact_on_a_compressed_cluster_without_the_cap(name):
+    """Issue 17: with the cap out of reach the kernel's forces are -grad E also where
+    pairs are squeezed to 0.7 r(a, b) (with the default cap of 50 they are not: the cap
+    engages below about 0.83 r(1,1); issue 17 item 1 is open)."""
+    system = compressed_cluster(seed=1)
+    i, j = np.triu_indices(system.n, 1)
+    ratio = (np.linalg.norm(system.positions[i] - system.positions[j], axis=1)
+             / sf.natural_spacing(system.sizes[i], system.sizes[j]))
+    assert ratio.min() >= 0.7 and np.sum(ratio < 0.8) >= 10
+    params = Params(force_cap=1e12, **WEIGHTS[name])
+    f, g = sf.forces(system, params)
+    fd_p, fd_n = numeric_gradient(system, params)
+    assert np.abs(f - fd_p).max() / np.abs(f).max() < 1e-5
+    if name != "lj":
+        assert np.abs(g - fd_n).max() / np.abs(g).max() < 1e-5
+    if name in ("lj", "all"):  # far beyond the cap of 50 on one pair
+        assert np.abs(f).max() > 200.0
+
+
 def test_force_cap_limits_close_pairs():
     pair = sf.ParticleSystem([[0, 0, 0], [0.3, 0, 0]], [[0, 0, 1]] * 2)
     f, _ = sf.forces(pair, Params(force_cap=7.5))
