@@ -19,7 +19,7 @@ import math
 
 from numba import njit, prange
 
-from .potentials import chunk_sum
+from .potentials import chunk_capped, chunk_sum
 
 
 @njit(cache=True, inline="always")
@@ -91,13 +91,22 @@ def integrate_buffers(pos, nrm, vel, nvel, sz, active, oriented, rows, first, wh
     one pass.
 
     Particle i sits in slot slot[i]; the loop runs in particle order, so only the force
-    rows are read out of order."""
+    rows are read out of order.
+
+    Returns:
+        How many active particles had at least one pair force clamped to the cap (the
+        guard against catapults held them back).
+    """
+    held = 0
     for i in prange(pos.shape[0]):
         fx, fy, fz = _row(ext_f, i)
         gx, gy, gz = _row(ext_g, i)
         px, py, pz, nx, ny, nz = chunk_sum(rows, first, where, slot[i])
         _advance(i, fx + px, fy + py, fz + pz, gx + nx, gy + ny, gz + nz,
                  pos, nrm, vel, nvel, sz, active, oriented, beta, dt)
+        if active[i] and chunk_capped(rows, first, where, slot[i]) > 0.0:
+            held += 1
+    return held
 
 
 @njit(cache=True, parallel=True)
@@ -114,11 +123,13 @@ def integrate_sorted(pk, vk, act, rows, first, where, ext_f, ext_g, ref, beta, d
         ref: (N, 3) positions at the last neighbor-list build.
 
     Returns:
-        The largest squared distance of a particle from its ``ref`` position after the step.
+        (the largest squared distance of a particle from its ``ref`` position after the
+        step, how many active particles had a pair force clamped to the cap).
     """
     pos, nrm, sz, ori = pk[:, 0:3], pk[:, 3:6], pk[:, 6], pk[:, 7]
     vel, nvel = vk[:, 0:3], vk[:, 3:6]
     moved = 0.0
+    held = 0
     for q in prange(pk.shape[0]):
         fx, fy, fz = _row(ext_f, q)
         gx, gy, gz = _row(ext_g, q)
@@ -129,4 +140,6 @@ def integrate_sorted(pk, vk, act, rows, first, where, ext_f, ext_g, ref, beta, d
         dy = pk[q, 1] - ref[q, 1]
         dz = pk[q, 2] - ref[q, 2]
         moved = max(moved, dx * dx + dy * dy + dz * dz)
-    return moved
+        if act[q] and chunk_capped(rows, first, where, q) > 0.0:
+            held += 1
+    return moved, held

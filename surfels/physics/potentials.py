@@ -18,7 +18,10 @@ orientation terms act only when both particles are oriented.
 Forces are the negative gradients (EQ 15–22): on positions F_i = dE/dr, F_j = -dE/dr,
 and on normals -dE/dn_i, -dE/dn_j. Each pair's positional force is clamped to
 ``force_cap`` in magnitude (§5.1), so very close pairs cannot catapult; the clamp is
-the only place where forces differ from -grad E.
+the only place where forces differ from -grad E (it engages below about 0.83 r(1,1) for
+the default constants). The kernel also counts, per particle, the pairs whose force it
+clamped (column 6 of the force rows, ``chunk_capped``), so ``Simulation`` can report how
+many particles the guard held back in a step.
 """
 
 from __future__ import annotations
@@ -70,14 +73,16 @@ _ROWS = 28
 
 
 @njit(cache=True, inline="always")
-def _add_row(fg, a, fx, fy, fz, gx, gy, gz):
-    """Add a particle's summed position (f) and normal (g) forces to its buffer row."""
+def _add_row(fg, a, fx, fy, fz, gx, gy, gz, nc):
+    """Add a particle's summed position (f) and normal (g) forces and its count of
+    clamped pairs (nc) to its buffer row."""
     fg[a, 0] += fx
     fg[a, 1] += fy
     fg[a, 2] += fz
     fg[a, 3] += gx
     fg[a, 4] += gy
     fg[a, 5] += gz
+    fg[a, 6] += nc
 
 
 @njit(cache=True, parallel=True, error_model="numpy")
@@ -105,7 +110,7 @@ def _accumulate(pk, offsets, nbr, c, bounds, lo, base, rows, ebuf):
     for t in prange(nchunks):
         off = base[t] - lo[t]
         for r in range(base[t], base[t + 1]):
-            for a in range(6):
+            for a in range(7):
                 rows[r, a] = 0.0
         S = np.empty(_ROWS * _BLOCK)
         ii = np.empty(_BLOCK, dtype=np.int64)
@@ -196,7 +201,9 @@ def _accumulate(pk, offsets, nbr, c, bounds, lo, base, rows, ebuf):
                 gy = g * ry + p2 * (cp * (ai * niy + aj * njy) + ccw * cc * sny) + wo * ry
                 gz = g * rz + p2 * (cp * (ai * niz + aj * njz) + ccw * cc * snz) + wo * rz
                 # the force cap: scale by cap / |g| where |g| > cap (1 elsewhere)
-                sc = w * cap / math.sqrt(max(gx * gx + gy * gy + gz * gz, cap2))
+                g2 = gx * gx + gy * gy + gz * gz
+                sc = w * cap / math.sqrt(max(g2, cap2))
+                S[_OR + u] = w if g2 > cap2 else 0.0  # 1 for a clamped pair (psi is done)
                 S[_GX + u] = gx * sc
                 S[_GY + u] = gy * sc
                 S[_GZ + u] = gz * sc
@@ -212,12 +219,12 @@ def _accumulate(pk, offsets, nbr, c, bounds, lo, base, rows, ebuf):
                 S[_LZ + u] = vn * dnz - uj * rz
                 S[_E + u] = w * (elj + eo * psi)
             a = ii[0]
-            fax = fay = faz = hax = hay = haz = 0.0
+            fax = fay = faz = hax = hay = haz = nca = 0.0
             for u in range(m):  # scatter; particle i's sums stay in registers along its row
                 if ii[u] != a:
-                    _add_row(rows, a + off, fax, fay, faz, hax, hay, haz)
+                    _add_row(rows, a + off, fax, fay, faz, hax, hay, haz, nca)
                     a = ii[u]
-                    fax = fay = faz = hax = hay = haz = 0.0
+                    fax = fay = faz = hax = hay = haz = nca = 0.0
                 b = jj[u] + off
                 fax += S[_GX + u]
                 fay += S[_GY + u]
@@ -225,14 +232,16 @@ def _accumulate(pk, offsets, nbr, c, bounds, lo, base, rows, ebuf):
                 hax += S[_HX + u]
                 hay += S[_HY + u]
                 haz += S[_HZ + u]
+                nca += S[_OR + u]
                 rows[b, 0] -= S[_GX + u]
                 rows[b, 1] -= S[_GY + u]
                 rows[b, 2] -= S[_GZ + u]
                 rows[b, 3] += S[_LX + u]
                 rows[b, 4] += S[_LY + u]
                 rows[b, 5] += S[_LZ + u]
+                rows[b, 6] += S[_OR + u]
                 e += S[_E + u]
-            _add_row(rows, a + off, fax, fay, faz, hax, hay, haz)
+            _add_row(rows, a + off, fax, fay, faz, hax, hay, haz, nca)
             s0 += m
         ebuf[t] = e
 
@@ -251,6 +260,15 @@ def chunk_sum(rows, first, where, q):
         gy += rows[r, 4]
         gz += rows[r, 5]
     return fx, fy, fz, gx, gy, gz
+
+
+@njit(cache=True, inline="always")
+def chunk_capped(rows, first, where, q):
+    """How many of slot q's pairs had their force clamped to the cap (``ForceBuffers``)."""
+    c = 0.0
+    for k in range(first[q], first[q + 1]):
+        c += rows[where[k], 6]
+    return c
 
 
 @njit(cache=True, parallel=True)
@@ -312,7 +330,8 @@ class ForceBuffers:
     """Pair forces as the kernel leaves them: per-chunk rows, summed by ``chunk_sum``.
 
     Attributes:
-        rows: (R, 8) force rows (columns 0-2 on positions, 3-5 on normals).
+        rows: (R, 8) force rows (columns 0-2 on positions, 3-5 on normals, 6 the number
+            of pairs whose force was clamped to ``force_cap``).
         first, where: slot q's force is the sum of rows[where[first[q]:first[q+1]]].
     """
 

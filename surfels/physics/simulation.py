@@ -15,6 +15,12 @@ check two scalars per step (the energy and the largest displacement, computed an
 and the state once per run. The size of a step is not a test: a pile of 1000 coincident
 particles pushes itself apart with steps of 34 sizes, as fast as a blow-up at dt = 1.
 
+The guard against catapults (thesis §5.1) is today each pair's positional force clamped
+to ``Params.force_cap`` (``potentials``); ``limited`` counts the active particles it held
+back in the last step (those with at least one clamped pair), ``limited_total`` over
+every step, and the module-wide ``limited_total()`` over every simulation (the progress
+bars show it).
+
 Coincident particles (exactly equal positions) feel no force from each other, so they
 would never separate: each time the particle set changes, every particle that repeats an
 earlier one's position is moved by 1e-6 x its size in a direction drawn from a fixed seed.
@@ -48,6 +54,14 @@ Hook = Callable[["Simulation"], None]
 _NO_FORCE = np.zeros((0, 3))  # the integrators read an empty force as zero
 COINCIDENT_OFFSET = 1e-6
 """How far (x its size) a particle that repeats another's position is moved."""
+_LIMITED = [0]  # particle-steps held back by the guard against catapults, all simulations
+
+
+def limited_total() -> int:
+    """Particle-steps the guard against catapults has held back in this process so far,
+    over every ``Simulation`` (``Simulation.limited_total`` summed; the progress bars show
+    how many a stage added)."""
+    return _LIMITED[0]
 
 
 class BlowUpError(SurfelsError):
@@ -76,6 +90,10 @@ class Simulation:
         hooks: callables run at the start of every step with the simulation.
         iteration: steps taken so far.
         last_energy: pair energy at the last step's force evaluation.
+        limited: how many active particles the guard against catapults held back in the
+            last step (a pair force clamped to ``Params.force_cap``; 0 where no pair is
+            squeezed below about 0.83 r(a, b)).
+        limited_total: the same summed over every step taken (particle-steps).
     """
 
     def __init__(self, system: ParticleSystem, params: Params | None = None):
@@ -87,6 +105,8 @@ class Simulation:
         self.hooks: list[Hook] = []
         self.iteration = 0
         self.last_energy = float("nan")
+        self.limited = 0
+        self.limited_total = 0
         self._ext_f: np.ndarray | None = None
         self._ext_g: np.ndarray | None = None
         self._nlist: NeighborList | None = None
@@ -272,11 +292,12 @@ class Simulation:
                         state.reorder(old_slot[nl.perm])
                     self.last_energy, buf = packed_force_buffers(state.pk, nl.offsets,
                                                                  nl.neighbors, coef, self._ws)
-                    moved2 = integrate_sorted(state.pk, state.vk, state.act, buf.rows,
-                                              buf.first, buf.where, ext_f, ext_g, state.ref,
-                                              p.damping, p.dt)
+                    moved2, held = integrate_sorted(state.pk, state.vk, state.act, buf.rows,
+                                                    buf.first, buf.where, ext_f, ext_g,
+                                                    state.ref, p.damping, p.dt)
                     ext_f = ext_g = _NO_FORCE
                     self.iteration += 1
+                    self._count_limited(held)
                     if checked and not (math.isfinite(moved2) and math.isfinite(self.last_energy)):
                         failed = k + 1
                         break
@@ -294,14 +315,16 @@ class Simulation:
         """What ``_rewind`` needs to replay a run of sorted steps from its start."""
         nl = self.neighbor_list
         return (nl.perm, nl.offsets, nl.neighbors, nl.slot, nl.reference, nl._sizes,
-                nl.builds, self._ext_f, self._ext_g, self.iteration)
+                nl.builds, self._ext_f, self._ext_g, self.limited, self.limited_total,
+                _LIMITED[0], self.iteration)
 
     def _rewind(self, start: tuple, k: int) -> None:
         """Put the neighbor list, pending forces and counter back to ``start`` and replay
         k sorted steps from the unchanged system (deterministic: the same results)."""
         nl = self.neighbor_list
         (nl.perm, nl.offsets, nl.neighbors, nl.slot, nl.reference, nl._sizes, nl.builds,
-         self._ext_f, self._ext_g, self.iteration) = start
+         self._ext_f, self._ext_g, self.limited, self.limited_total, _LIMITED[0],
+         self.iteration) = start
         if k > 0:
             self._run_sorted(k, checked=False)
 
@@ -327,6 +350,13 @@ class Simulation:
             if keep == 0 or (_system_finite(self.system) and math.isfinite(self.energy())):
                 return keep
             keep -= 1
+
+    def _count_limited(self, held: int) -> None:
+        """Record how many particles the guard against catapults held back in a step."""
+        held = int(held)
+        self.limited = held
+        self.limited_total += held
+        _LIMITED[0] += held
 
     def _pending_forces(self, u: float):
         """The external forces added for this step, in simulation units (then cleared)."""
@@ -360,10 +390,11 @@ class Simulation:
             self.last_energy, buf = pair_force_buffers(
                 pos, s.normals, sz, s.oriented, nl.perm, nl.offsets, nl.neighbors,
                 self._coefficients(), self._ws)
-            integrate_buffers(pos, s.normals, vel, s.normal_velocities, sz, s.active,
-                              s.oriented, buf.rows, buf.first, buf.where, nl.slot, ext_f, ext_g,
-                              p.damping, p.dt)
+            held = integrate_buffers(pos, s.normals, vel, s.normal_velocities, sz, s.active,
+                                     s.oriented, buf.rows, buf.first, buf.where, nl.slot,
+                                     ext_f, ext_g, p.damping, p.dt)
         else:
+            held = 0
             integrate(pos, s.normals, vel, s.normal_velocities, sz, s.active, s.oriented,
                       ext_f, ext_g, p.damping, p.dt)
         if u != 1.0:
@@ -371,6 +402,7 @@ class Simulation:
             s.velocities[:] = vel * u
         self.iteration += 1
         if _all_finite_rows(pos, s.normals, vel, s.normal_velocities):
+            self._count_limited(held)
             return
         bad = ~(np.isfinite(pos).all(axis=1) & np.isfinite(s.normals).all(axis=1)
                 & np.isfinite(vel).all(axis=1) & np.isfinite(s.normal_velocities).all(axis=1))
