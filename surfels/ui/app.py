@@ -152,9 +152,11 @@ class _LiveProgress:
         app._run_interrupts(live=self.description)
         if app.session.paused:
             app.pause_events.append(("paused", done, time.perf_counter()))
-            app.redraw(live=self.description)
+            # the paused state first (the counter, then the word): two small messages, not
+            # queued behind a scene update
             app._set_progress(f"{self.description} (paused: GO resumes)", done, self.total)
             app.panels.show_paused(True)
+            app.redraw(live=self.description)
             while app.session.paused and not app._closing:
                 time.sleep(0.02)
                 app._run_interrupts(live=self.description)

@@ -153,13 +153,16 @@ def test_stop_freezes_the_morph_at_once_and_the_camera_still_acts(ui, tmp_path):
     ui.page.get_by_role("button", name="STOP", exact=True).click(force=True)
     time.sleep(0.5)
     assert ui.app.session.paused
-    ui.page.get_by_text("paused", exact=True).first.wait_for(timeout=500)  # shown by now
+    (_, asked, t_asked), (_, paused, t_paused) = ui.app.pause_events[-2:]
+    assert paused - asked <= 1 and t_paused - t_asked < 0.5  # within one iteration
+    # The page shows it as soon as it has drawn what it was sent: at once with a GPU, but a
+    # software-drawn page on a loaded host lags (1.6-2.3 s after the pause at load 7-9, its
+    # own clicks 5-9 s): allow for that lag, not for a morph that goes on.
+    ui.page.get_by_text("paused", exact=True).first.wait_for(timeout=10000)
     it, shown = m.iteration, _counter(ui)
     time.sleep(1.0)
     assert m.iteration == it and _counter(ui) == shown       # frozen
     assert abs(shown - it) <= 1
-    (_, asked, t_asked), (_, paused, t_paused) = ui.app.pause_events[-2:]
-    assert paused - asked <= 1 and t_paused - t_asked < 0.5  # within one iteration
     # camera and view act while the morph is paused
     fits = ui.app.fits
     ui.button("Reset camera")
@@ -172,7 +175,9 @@ def test_stop_freezes_the_morph_at_once_and_the_camera_still_acts(ui, tmp_path):
     deadline = time.monotonic() + 10
     while not ui.app._surfaces and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert ui.app._surfaces and m.iteration == it            # drawn, still paused
+    assert ui.app._surfaces, (ui.app.show, ui.app.panels.show.value,
+                              ui.app.console.text().splitlines()[-5:])
+    assert m.iteration == it                                 # drawn, still paused
     ui.button("GO")
     time.sleep(1.0)
     assert m.iteration > it and ui.app.busy
