@@ -11,7 +11,10 @@ exit status 0. Two commands are not run, by design: ``pip install -e .`` (the te
 in the installed package, and tests download nothing) and ``bash scripts/test.sh``
 (it runs this very suite); the test checks that the script exists and runs pytest.
 The script block of "Modeling tools" is a syntax summary with ``[optional]`` parts: it
-runs twice on a sheet, once without the optional parts and once with all of them.
+runs twice on a sheet, once without the optional parts and once with all of them. The
+cluster block ("Many jobs and clusters") names a scheduler at ``tcp://HOST:8786`` that its
+``dask scheduler`` / ``dask worker`` lines start: a local Dask cluster stands in for
+those two lines, and its surfels commands run against it as written, the address put in.
 """
 
 from __future__ import annotations
@@ -34,6 +37,12 @@ CLI = [sys.executable, "-c", "from surfels.cli import app; app()"]
 NOT_COMMANDS = ("## Package map",)
 #: What a shell block may contain that the test does not run (see the module).
 NOT_RUN = ("pip install", "bash scripts/test.sh")
+#: The placeholder scheduler of the cluster block, and the commands that start that
+#: cluster (a local cluster stands in for them: see the module).
+CLUSTER = "tcp://HOST:8786"
+CLUSTER_STARTS = ("dask scheduler", "dask worker")
+#: The first word of a line in an indented command block.
+COMMAND_WORDS = ("surfels ", "dask ")
 
 
 @dataclass
@@ -49,8 +58,9 @@ class Block:
 
 
 def readme_blocks(text: str | None = None) -> list[Block]:
-    """The README's code blocks: fenced ones, and indented ones that start with
-    ``surfels`` (the command-line examples of the Morphing section)."""
+    """The README's code blocks: fenced ones, and indented ones whose every line is a
+    ``surfels`` or ``dask`` command, at least one of them ``surfels`` (the command-line
+    examples of the Morphing section, the cluster block)."""
     lines = (README.read_text() if text is None else text).splitlines()
     blocks, section, i = [], "", 0
     kinds = {"python": "python", "surf": "surf", "bash": "shell", "sh": "shell", "": "shell"}
@@ -68,14 +78,16 @@ def readme_blocks(text: str | None = None) -> list[Block]:
                                     "\n".join(lines[i + 1:j])))
             i = j + 1
             continue
-        if line.startswith("    surfels ") and (i == 0 or not lines[i - 1].strip()):
+        if line.startswith("    ") and (i == 0 or not lines[i - 1].strip()):
             j = i
             while j < len(lines) and lines[j].startswith("    "):
                 j += 1
-            blocks.append(Block(section, "shell", i + 1,
-                                "\n".join(ln[4:] for ln in lines[i:j])))
-            i = j
-            continue
+            body = [ln[4:] for ln in lines[i:j]]
+            if (all(ln.startswith(COMMAND_WORDS) for ln in body)
+                    and any(ln.startswith("surfels ") for ln in body)):
+                blocks.append(Block(section, "shell", i + 1, "\n".join(body)))
+                i = j
+                continue
         i += 1
     return blocks
 
@@ -123,8 +135,20 @@ def _renderables(folder: Path) -> None:
     surfels.save(surfels.sphere(9.0), folder / "frames" / "final.ply")
 
 
+def _jobs(folder: Path) -> None:
+    """A jobs file as "Many jobs and clusters" describes (its Python block's jobs that
+    succeed), with its input."""
+    import surfels
+
+    surfels.save(surfels.sphere(6.0), folder / "ball.ply")
+    (folder / "jobs.toml").write_text(
+        '[[job]]\nname = "mesh"\nkind = "mesh"\nargs = "ball.ply ball.obj"\n'
+        '[[job]]\nname = "points"\nkind = "sample"\nargs = "ball.ply points.ply --iterations 0 -q"\n')
+
+
 #: A distinctive piece of a block's text -> what makes its inputs.
-INPUTS = {"head.nii.gz": (_head, _scan, _bunny), "surfels render": (_renderables,)}
+INPUTS = {"head.nii.gz": (_head, _scan, _bunny), "surfels render": (_renderables,),
+          "surfels batch jobs.toml": (_jobs,)}
 
 
 def _prepare(block: Block, folder: Path) -> None:
@@ -141,7 +165,9 @@ def _run_cli(args: list[str], folder: Path) -> subprocess.CompletedProcess:
     return res
 
 
-def _run_shell(block: Block, folder: Path) -> list[list[str]]:
+def _run_shell(block: Block, folder: Path, cluster: bool = False) -> list[list[str]]:
+    """Run a shell block's surfels commands; ``cluster``: a local cluster stands in for
+    its ``dask scheduler`` / ``dask worker`` lines."""
     ran = []
     for line in block.text.splitlines():
         for command in line.split("&&"):
@@ -149,6 +175,8 @@ def _run_shell(block: Block, folder: Path) -> list[list[str]]:
             if not words:
                 continue
             text = " ".join(words)
+            if cluster and text.startswith(CLUSTER_STARTS):
+                continue                                     # the local cluster stands in
             if text.startswith(NOT_RUN):
                 if text == "bash scripts/test.sh":
                     script = (ROOT / "scripts" / "test.sh").read_text()
@@ -208,7 +236,19 @@ def test_readme_block_runs(block, tmp_path, monkeypatch):
         (tmp_path / "sphere.surf").write_text(block.text + "\n")   # as the README says
         _run_cli(["run", "sphere.surf"], tmp_path)
         return
-    for args in _run_shell(block, tmp_path):
+    if CLUSTER in block.text:
+        distributed = pytest.importorskip("distributed", reason="surfels[batch] not installed")
+        with distributed.LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
+                                      dashboard_address=None) as cluster:
+            address = cluster.scheduler_address
+            block = Block(block.section, block.kind, block.line,
+                          block.text.replace(CLUSTER, address))
+            ran = _run_shell(block, tmp_path, cluster=True)
+        assert ran and all(address in args for args in ran)     # every surfels line ran
+        assert (tmp_path / "jobs" / "mesh" / "ball.obj").is_file()        # the batch ran its jobs
+    else:
+        ran = _run_shell(block, tmp_path)
+    for args in ran:
         for out in _outputs(args):
             path = tmp_path / out
             assert path.exists() and (path.is_dir() or path.stat().st_size > 0), out
@@ -218,8 +258,17 @@ def test_every_block_is_found():
     kinds = [b.kind for b in BLOCKS]
     assert kinds.count("python") >= 6 and kinds.count("surf") >= 2 and kinds.count("shell") >= 4
     sections = {b.section for b in BLOCKS}
-    for heading in ("## Set up and run", "## Python in a minute", "## Morphing"):
+    for heading in ("## Set up and run", "## Python in a minute", "## Morphing",
+                    "## Many jobs and clusters"):
         assert any(s.startswith(heading) for s in sections), heading
+    assert any(CLUSTER in b.text for b in BLOCKS)               # the cluster block too
+    # every fenced block but the package map's, and every indented surfels line, is run
+    lines = README.read_text().splitlines()
+    fences = sum(1 for ln in lines if ln.startswith("```")) // 2
+    fenced = [b for b in BLOCKS if lines[b.line - 2].startswith("```")]
+    assert len(fenced) == fences - 1, (len(fenced), fences)
+    indented = [ln[4:] for ln in lines if ln.startswith("    surfels ")]
+    assert all(any(ln in b.text for b in BLOCKS) for ln in indented), indented
 
 
 def test_parser_finds_fenced_and_indented_blocks():
