@@ -5,6 +5,7 @@ flags as flags and defaults, --quiet, one-line errors with exit 2 (usage) / 1 (f
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 
@@ -254,3 +255,68 @@ def test_sample_leaves_an_existing_output_alone_when_nothing_comes_out(tmp_path)
                             "--iso", "0.5", "-q"])
     one_line_failure(r, EXIT_FAILURE)
     assert (tmp_path / "out.ply").read_bytes() == before
+
+
+HELP_ALL = ("import sys\nfrom surfels.cli import app\n"
+            "for cmd in sys.argv[1:]:\n"
+            "    print('=== ' + cmd, flush=True)\n"
+            "    try:\n"
+            "        app(([] if cmd == '-' else [cmd]) + ['-h'], prog_name='surfels')\n"
+            "    except SystemExit:\n"
+            "        pass\n")
+
+
+@pytest.mark.parametrize("width", [60, 100])
+def test_help_fits_the_terminal(width, tmp_path):
+    """Every help, the top-level one too, is wrapped to the terminal's width (COLUMNS) with
+    its descriptions whole, as a terminal shows it (a real process: rich reads the width
+    when it starts)."""
+    env = dict(os.environ, COLUMNS=str(width))
+    commands = COMMANDS + ["batch"]
+    p = subprocess.run([sys.executable, "-c", HELP_ALL, "-"] + commands, cwd=tmp_path,
+                       capture_output=True, text=True, timeout=300, env=env)
+    assert p.returncode == 0, p.stderr
+    pages = p.stdout.split("=== ")[1:]
+    assert [pg.splitlines()[0] for pg in pages] == ["-"] + commands
+    for page in pages:
+        name, *lines = page.splitlines()
+        assert lines and lines[0].startswith("Usage: surfels"), (name, lines[:2])
+        too_long = [ln for ln in lines if len(ln) > width]
+        assert too_long == [], (name, too_long)
+        assert not any(ln.rstrip().endswith("...") for ln in lines[1:]), name  # not cut
+
+
+def _bar_env(tmp_path):
+    return dict(os.environ, COLUMNS="100", FORCE_COLOR="1", TTY_COMPATIBLE="1",
+                TTY_INTERACTIVE="1")
+
+
+@pytest.mark.parametrize("cmd", ["morph", "render", "run"])
+def test_quiet_silences_every_long_commands_bar(cmd, tmp_path):
+    """--quiet on the other long commands (sample: above): the bar a terminal gets is gone,
+    the result is the same. (demo passes its --quiet to the same stage bars as render.)"""
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    for k in range(3):
+        surfels.save(surfels.sphere(3.0 + k), frames / f"frame_{k:04d}.ply")
+    (tmp_path / "s.surf").write_text("MAKE_SPHERE s=1 RADIUS_EQUAL 4\nANIMATE 60\n"
+                                     "PARTICLE NUMBER\n")
+    args, label = {
+        "morph": (["morph", "sphere:radius=3", "sphere:radius=3.3", "--out", "{o}",
+                   "--max-iterations", "10"], "morph"),
+        "render": (["render", "frames/frame_*.ply", "--out", "{o}.gif", "--size", "96x72"],
+                   "rendering frames"),
+        "run": (["run", "s.surf"], "ANIMATE"),
+    }[cmd]
+    env = _bar_env(tmp_path)
+    out = {}
+    for mode in ("loud", "quiet"):
+        words = [a.replace("{o}", mode) for a in args] + (["-q"] if mode == "quiet" else [])
+        p = _cli(words, tmp_path, env=env)
+        assert p.returncode in (0, EXIT_NOT_CONVERGED), (p.returncode, p.stderr)
+        out[mode] = p
+    assert label in out["loud"].stderr
+    assert label not in out["quiet"].stderr and "━" not in out["quiet"].stderr
+    assert out["loud"].returncode == out["quiet"].returncode
+    same = [re.sub(r"\d+\.\d+ s\b", "T s", out[m].stdout.replace(m, "X")) for m in out]
+    assert same[0] == same[1]                                 # the same result, timing aside
