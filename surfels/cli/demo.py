@@ -1,5 +1,6 @@
-"""``surfels demo``: morph a sphere into a torus and a torus into two spheres, and write
-frames, meshes and videos into ./surfels-demo/."""
+"""``surfels demo``: morph a sphere into a torus, a torus into two spheres and a sphere
+into the surface of nibabel's bundled MR volume, and write frames, meshes and videos
+into ./surfels-demo/."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from . import app
 from .render import _size
 
 
-@app.command(short_help="Morph sphere -> torus -> two spheres: frames, meshes, videos.")
+@app.command(short_help="Morph sphere -> torus -> two spheres, sphere -> MR brain: videos.")
 def demo(
     out: Path = typer.Option(Path("surfels-demo"), "--out", "-o", help="output folder"),
     scale: float = typer.Option(0.4, min=0.05, max=4.0,
@@ -23,9 +24,10 @@ def demo(
     fps: float = typer.Option(24.0, min=0.01, max=1000.0, help="video frames per second"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bars"),
 ) -> None:
-    """Morph a sphere into a torus and a torus into two spheres (thesis 4.4), no input
-    needed: writes OUT/NAME/frame_NNNN.ply, OUT/NAME.obj and OUT/NAME.mp4 per morph and
-    prints the figures of each."""
+    """Morph a sphere into a torus and a torus into two spheres (thesis 4.4), and a sphere
+    into the surface of nibabel's bundled MR volume (real data), no input needed: writes
+    OUT/NAME/frame_NNNN.ply, OUT/NAME.obj and OUT/NAME.mp4 per morph and prints the
+    figures of each."""
     from ..demo import run_demo
     from .progress import stage_bars
 
