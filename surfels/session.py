@@ -26,6 +26,7 @@ Semantics where the thesis is silent (DESIGN §5):
 from __future__ import annotations
 
 import copy
+import gc
 import math
 import operator
 import os
@@ -177,6 +178,9 @@ UNDO_SCOPE: dict[str, str] = {
 }
 COPY_FREE = frozenset(UNDO_SCOPE)
 """Commands whose transaction copies no array (see ``UNDO_SCOPE``)."""
+BIG_SCRIPT = 10_000
+"""Commands from which a parsed script is kept out of the garbage collector's scans while
+it runs (``Session._parse_then_run``)."""
 _PARAMS_MEMO: dict[tuple, Params] = {}
 """(params, sorted changes) -> the validated Params of ``Session.set_params``."""
 MAX_SCRIPT_DEPTH = 64
@@ -897,10 +901,9 @@ class Session:
 
         Relative file names resolve against ``base_dir``.
         """
-        commands = parse(text, file, self.base_dir)
         if not self._script_stack and self._depth == 0:
             self.quit_requested = False
-        self._run(commands)
+        self._parse_then_run(lambda: parse(text, file, self.base_dir))
 
     def run_script(self, path, display: str | None = None, origin=None) -> None:
         """Run a script file: parse it whole, then execute command by command.
@@ -939,19 +942,52 @@ class Session:
                 why = str(exc).split(": ", 1)[1]
                 raise origin.error(f"SCRIPT: {shown}: "
                                    f"{'no such script file' if why == 'no such file' else why}") from None
-        try:
-            commands = parse_file(real, shown)
-        except ScriptError as exc:
-            if origin is None or exc.line is not None:
-                raise
-            raise origin.error(f"SCRIPT: {exc}") from None
+        def parse_it():
+            try:
+                return parse_file(real, shown)
+            except ScriptError as exc:
+                if origin is None or exc.line is not None:
+                    raise
+                raise origin.error(f"SCRIPT: {exc}") from None
+
         if not self._script_stack and self._depth == 0:
             self.quit_requested = False
         self._script_stack.append(real)
         try:
-            self._run(commands)
+            self._parse_then_run(parse_it)
         finally:
             self._script_stack.pop()
+
+    def _parse_then_run(self, parse_it: Callable[[], list[Command]]) -> None:
+        """Parse (``parse_it()``) with the cyclic garbage collector paused, then run.
+
+        A parse makes about one container object a line (a Command's args) that lives
+        until the run ends and takes part in no cycle. With the collector on, its full
+        collections rescanned all of them while the list grew (200k lines: three, 0.3 s,
+        a tenth of the parse; 20k lines: none), so the cost per line grew with the
+        script. The collector is off while parsing; the commands of a script of
+        ``BIG_SCRIPT`` or more are then set aside from it (``gc.freeze``: not scanned,
+        not collected) until the run ends, unless objects are frozen already (a nested
+        script, an application's own freeze). Cycles made meanwhile are collected as
+        before, the frozen ones after the run.
+        """
+        paused = gc.isenabled()
+        frozen = False
+        if paused:
+            gc.disable()
+        try:
+            commands = parse_it()
+            if paused and len(commands) >= BIG_SCRIPT and gc.get_freeze_count() == 0:
+                gc.freeze()
+                frozen = True
+        finally:
+            if paused:
+                gc.enable()
+        try:
+            self._run(commands)
+        finally:
+            if frozen:
+                gc.unfreeze()
 
     def _run(self, commands) -> None:
         for cmd in commands:

@@ -387,3 +387,52 @@ def test_undo_puts_colors_and_attributes_back(monkeypatch):
     assert s.snapshot() == before
     s.system.colors[:] = 0.25  # a snapshot compares them by value
     assert s.snapshot() != before
+
+
+def test_a_script_is_parsed_with_the_collector_paused_and_left_as_it_was(monkeypatch, tmp_path):
+    # a parse makes ~1 container a line that lives until the run ends: full collections
+    # rescanning them made the cost per line grow with the script (benchmarks/bench_script.py)
+    import gc
+
+    from surfels import session as session_module
+
+    seen = []
+    real_parse, real_run = session_module.parse, Session._run
+
+    def state(what):
+        seen.append((what, gc.isenabled(), gc.get_freeze_count() > 0))
+
+    monkeypatch.setattr(session_module, "parse", lambda *a: state("parse") or real_parse(*a))
+    monkeypatch.setattr(Session, "_run", lambda self, c: state("run") or real_run(self, c))
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+    big = "\n".join(f"PARTICLE {i} 0 0 0 0 1 s=1" for i in range(session_module.BIG_SCRIPT))
+    s = Session(stdout=io.StringIO())
+    s.run_string(big)
+    assert seen == [("parse", False, False), ("run", True, True)]  # a big script: frozen
+    assert s.particle_count() == session_module.BIG_SCRIPT
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+    seen.clear()
+    s.run_string("PARTICLE NUMBER")
+    assert seen == [("parse", False, False), ("run", True, False)]  # a small one: not frozen
+    for bad in ("PARTICLE NUMBER\nFOCUS 0", big + "\nPARTICLE 0 0 0 s=1e-9"):  # parse / run fails
+        with pytest.raises(ScriptError):
+            s.run_string(bad)
+        assert gc.isenabled() and gc.get_freeze_count() == 0
+    (tmp_path / "big.surf").write_text(big + '\nSCRIPT "small.surf"\n')
+    (tmp_path / "small.surf").write_text("PARTICLE NUMBER\n")
+    seen.clear()
+    s.run_script(tmp_path / "big.surf")  # the nested script neither freezes nor unfreezes
+    assert seen == [("run", True, True), ("run", True, True)]
+    assert gc.isenabled() and gc.get_freeze_count() == 0
+    gc.freeze()  # an application's own freeze is left alone
+    try:
+        s.run_string(big)
+        assert gc.get_freeze_count() > 0  # (a frozen object that dies leaves the count)
+    finally:
+        gc.unfreeze()
+    gc.disable()  # and so is a collector the application turned off
+    try:
+        s.run_string("PARTICLE NUMBER")
+        assert not gc.isenabled()
+    finally:
+        gc.enable()
