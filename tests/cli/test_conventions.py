@@ -212,12 +212,14 @@ def _cli(args, cwd, extra="", env=None):
                           text=True, timeout=600, env=env)
 
 
-@pytest.mark.parametrize("cmd", ["sample", "mesh", "morph", "render"])
+@pytest.mark.parametrize("cmd", ["sample", "mesh", "morph", "render", "run"])
 def test_a_full_disk_is_one_line_and_leaves_no_file(cmd, files):
     # a file-size limit makes every write past 4 KiB fail with an OSError, as a full disk does
     np.save(files / "ball.npy", (np.linalg.norm(np.mgrid[:16, :16, :16] - 7.5, axis=0) < 5)
             .astype(float))
-    args = {"sample": ["sample", "ball.npy", "out.ply", "--iso", "0.5", "-q"],
+    (files / "big.surf").write_text('MAKE_SPHERE s=0.3 RADIUS_EQUAL 4\nSAVE "out.ply"\n')
+    args = {"run": ["run", "big.surf", "-q"],  # issue 21: one clean line, as it was
+            "sample": ["sample", "ball.npy", "out.ply", "--iso", "0.5", "-q"],
             "mesh": ["mesh", "s.ply", "out.obj"],
             "morph": ["morph", "sphere:radius=8", "sphere:radius=8.5", "--out", "mo", "-q",
                       "--max-iterations", "2"],

@@ -150,10 +150,10 @@ _WRITER = textwrap.dedent("""
 
 
 @pytest.mark.timeout(600)
-@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM])
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM, signal.SIGINT])
 def test_kill_during_a_2m_particle_save(sig, tmp_path):
-    # issue 21 acceptance: the old file is intact; SIGTERM leaves no temp file, SIGKILL's is
-    # removed by the next save
+    # issue 21 acceptance: the old file is intact; SIGTERM (and SIGINT, Ctrl-C) leave no temp
+    # file, SIGKILL's is removed by the next save
     target = tmp_path / "big.ply"
     proc = subprocess.Popen([sys.executable, "-c", _WRITER, str(target), "2000000"],
                             stdout=subprocess.PIPE, text=True)
@@ -168,7 +168,7 @@ def test_kill_during_a_2m_particle_save(sig, tmp_path):
     old = surfels.load(target)
     assert old.n in (1000, 2_000_000)  # complete: the old file, or a finished new one
     temps = [p for p in tmp_path.iterdir() if ".surfels-" in p.name]
-    if sig == signal.SIGTERM:
+    if sig != signal.SIGKILL:
         assert temps == []
     surfels.save(surfels.plane(2, 2), tmp_path / "big.ply")
     assert [p.name for p in tmp_path.iterdir()] == ["big.ply"]
