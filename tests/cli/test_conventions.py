@@ -256,3 +256,16 @@ def test_sample_leaves_an_existing_output_alone_when_nothing_comes_out(tmp_path)
                             "--iso", "0.5", "-q"])
     one_line_failure(r, EXIT_FAILURE)
     assert (tmp_path / "out.ply").read_bytes() == before
+
+
+def test_a_long_sample_error_stays_one_line_on_a_narrow_terminal(tmp_path):
+    # issue 21: `surfels sample` errors wrapped over 2-3 lines (a terminal-width console)
+    np.save(tmp_path / "ball.npy", (np.linalg.norm(np.mgrid[:16, :16, :16] - 7.5, axis=0) < 5)
+            .astype(float))
+    env = dict(os.environ, COLUMNS="40", LINES="20")
+    p = _cli(["sample", "ball.npy", "o.ply", "--iso", "0.5", "--size", "0.001", "-q"], tmp_path,
+             env=env)
+    err = [ln for ln in p.stderr.splitlines() if ln.strip() and ln != CACHE_MESSAGE]
+    assert p.returncode == EXIT_FAILURE and len(err) == 1, p.stderr
+    assert len(err[0]) > 120 and "more than the limit of 5,000,000" in err[0], err
+    assert not (tmp_path / "o.ply").exists()
