@@ -65,6 +65,11 @@ def warm():
     surfels.Simulation(s).step(3)
     surfels.Simulation(s).step(1, callback=lambda d, n: None)
     surfels.neighbor_pairs(np.r_[s.positions, [[0, 0, 9.0]]], np.r_[s.sizes, [100.0]])
+    # and the volume path's, homogeneous and heterogeneous (a cold heterogeneous compile
+    # took 45-62 s, past a case's deadline, in the long runs of 2026-12-16 and -21)
+    ball = (np.linalg.norm(np.mgrid[:10, :10, :10] - 4.5, axis=0) < 3.5).astype(float)
+    for hetero in (None, 0.25):
+        check_volume((ball, 1.0, None, (1.0, 2.0, 0.5), hetero, 2))
 
 
 # ------------------------------------------------------------------ files
