@@ -310,6 +310,25 @@ class PushSphere:
         mask[created] = True
         return mask
 
+    def substeps(self, system: ParticleSystem, to) -> tuple[int, float, tuple | None]:
+        """The kinematic substeps a move from the center to ``to`` (3,) takes: (count,
+        length of the path within reach of a particle, (t0, t1) of that part along the
+        move or None). Only that part is substepped, each substep at most
+        ``max_substep`` x the smallest radius: a sphere coming from 1e20 away takes as
+        many as one starting at the particles."""
+        to = _vec3("push sphere target", to)
+        delta = to - self.center
+        if not system.n:
+            return 0, 0.0, None
+        reach = self.radius + float(np.max(system.radii))
+        span = _segment_in_box(self.center, delta, system.positions.min(axis=0) - reach,
+                               system.positions.max(axis=0) + reach)
+        if span is None:
+            return 0, 0.0, None
+        length = float(np.linalg.norm(delta)) * (span[1] - span[0])
+        unit = float(np.min(system.radii))
+        return max(1, int(math.ceil(length / (self.max_substep * unit)))), length, span
+
     def move_to(self, target, to) -> np.ndarray:
         """Move the sphere to ``to`` in kinematic substeps; returns the (N,) mask touched.
 
@@ -320,18 +339,11 @@ class PushSphere:
         delta = to - self.center
         touched = np.zeros(s.n, dtype=bool)
         start = self.center.copy()
-        # only the part of the path within reach of a particle needs substeps: a sphere
-        # coming from 1e20 away takes as many as one starting at the particles
-        reach = self.radius + (float(np.max(s.radii)) if s.n else 0.0)
-        span = (_segment_in_box(start, delta, s.positions.min(axis=0) - reach,
-                                s.positions.max(axis=0) + reach) if s.n else None)
+        k, length, span = self.substeps(s, to)
         if span is None:
             self.center = start + delta
             return touched
         t0, t1 = span
-        length = float(np.linalg.norm(delta)) * (t1 - t0)
-        unit = float(np.min(s.radii))
-        k = max(1, int(math.ceil(length / (self.max_substep * unit))))
         if k > MAX_SUBSTEPS:
             raise ValidationError(f"the push sphere would move {length:.3g} through the particles "
                                   f"in one step: {k:,} substeps of {self.max_substep:g} x the "
@@ -528,6 +540,14 @@ def sweep(sim, tool, to, steps: int, freeze_rest: bool = True, turn=None,
         (N,) bool mask of the particles the tool touched.
     """
     hook = ToolSweep(tool, to, steps, turn)
+    if isinstance(tool, PushSphere):  # the bound holds for the whole sweep, not per step
+        k, length, _ = tool.substeps(sim.system, hook.end)
+        if k > MAX_SUBSTEPS:
+            raise ValidationError(
+                f"the push sphere's path of {length:.3g} through the particles needs {k:,} "
+                f"substeps of {tool.max_substep:g} x the smallest radius "
+                f"({float(np.min(sim.system.radii)):.3g}), more than {MAX_SUBSTEPS:,}; move it "
+                "a shorter way or use larger particles")
     if freeze_rest:
         sim.cool()
     if isinstance(tool, Clamp):

@@ -351,3 +351,24 @@ def test_tool_commands_refuse_out_of_range_numbers(text, match):
     with pytest.raises(ScriptError, match=match):
         s.run_string(text)
     assert s.snapshot() == before
+
+
+@pytest.mark.timeout(300)
+def test_a_sweep_through_tiny_particles_is_bounded_as_a_whole():
+    # the long fuzz run of 2026-12-21: the substep bound held per step, so STEPS 5 of
+    # ~50,000 substeps each (0.25 x a radius of 4.3e-5) ran for 36-80 s
+    import time
+
+    from surfels.errors import ScriptError
+    from surfels.session import Session
+
+    s = Session()
+    s.run_string("DEFAULT s=5e-5\nDEFAULT s=.25")
+    before = s.snapshot()
+    cpu = time.process_time()
+    with pytest.raises(ScriptError, match=r"path of 2.72 through the particles needs 250,941 "
+                                          r"substeps .* more than 100,000"):
+        s.run_string("PUSH_SPHERE 0 1e-320 -1 RADIUS 1.5 TO 2.816e-05 -6.289e-41 2 STEPS 5")
+    assert time.process_time() - cpu < 5.0  # refused before it moves
+    assert s.snapshot() == before
+    s.run_string("PUSH_SPHERE 0 0 -1 RADIUS 1.5 TO 0 0 -0.9 STEPS 5")  # a short push runs
