@@ -213,12 +213,14 @@ def _cli(args, cwd, extra="", env=None):
                           text=True, timeout=600, env=env)
 
 
-@pytest.mark.parametrize("cmd", ["sample", "mesh", "morph", "render"])
+@pytest.mark.parametrize("cmd", ["sample", "mesh", "morph", "render", "run"])
 def test_a_full_disk_is_one_line_and_leaves_no_file(cmd, files):
     # a file-size limit makes every write past 4 KiB fail with an OSError, as a full disk does
     np.save(files / "ball.npy", (np.linalg.norm(np.mgrid[:16, :16, :16] - 7.5, axis=0) < 5)
             .astype(float))
-    args = {"sample": ["sample", "ball.npy", "out.ply", "--iso", "0.5", "-q"],
+    (files / "big.surf").write_text('MAKE_SPHERE s=0.3 RADIUS_EQUAL 4\nSAVE "out.ply"\n')
+    args = {"run": ["run", "big.surf", "-q"],  # issue 21: one clean line, as it was
+            "sample": ["sample", "ball.npy", "out.ply", "--iso", "0.5", "-q"],
             "mesh": ["mesh", "s.ply", "out.obj"],
             "morph": ["morph", "sphere:radius=8", "sphere:radius=8.5", "--out", "mo", "-q",
                       "--max-iterations", "2"],
@@ -320,3 +322,16 @@ def test_quiet_silences_every_long_commands_bar(cmd, tmp_path):
     assert out["loud"].returncode == out["quiet"].returncode
     same = [re.sub(r"\d+\.\d+ s\b", "T s", out[m].stdout.replace(m, "X")) for m in out]
     assert same[0] == same[1]                                 # the same result, timing aside
+
+
+def test_a_long_sample_error_stays_one_line_on_a_narrow_terminal(tmp_path):
+    # issue 21: `surfels sample` errors wrapped over 2-3 lines (a terminal-width console)
+    np.save(tmp_path / "ball.npy", (np.linalg.norm(np.mgrid[:16, :16, :16] - 7.5, axis=0) < 5)
+            .astype(float))
+    env = dict(os.environ, COLUMNS="40", LINES="20")
+    p = _cli(["sample", "ball.npy", "o.ply", "--iso", "0.5", "--size", "0.001", "-q"], tmp_path,
+             env=env)
+    err = [ln for ln in p.stderr.splitlines() if ln.strip() and ln != CACHE_MESSAGE]
+    assert p.returncode == EXIT_FAILURE and len(err) == 1, p.stderr
+    assert len(err[0]) > 120 and "more than the limit of 5,000,000" in err[0], err
+    assert not (tmp_path / "o.ply").exists()
