@@ -52,6 +52,12 @@ MAX_SUBSTEPS = 100_000
 """Most kinematic substeps one tool move may take (a move through the particles that
 needs more is refused: give it more STEPS)."""
 
+MAX_GROW_SHELL = 100_000
+"""Most particles of its own size a grow sphere's surface may hold (4 pi radius^2 over
+the area of one, (sqrt(3)/2) r(s,s)^2): a larger sphere of tiny particles would fill its
+gaps with hundreds of thousands, one substep at a time (a fuzz case, GROW_SPHERE of
+radius 23 with s = 0.13, ran for minutes); it is refused before anything moves."""
+
 
 def _vec3(name: str, value) -> np.ndarray:
     try:
@@ -297,6 +303,20 @@ class PushSphere:
                 raise ValidationError(f"grow sphere particle size must be within [{SIZE_RANGE[0]:g}, "
                                       f"{SIZE_RANGE[1]:g}], got {self.grow_size:g}")
         self.max_substep = _positive("max_substep", self.max_substep)
+        self.check_shell()
+
+    def check_shell(self) -> None:
+        """Refuse a grow sphere whose surface holds more than ``MAX_GROW_SHELL`` particles
+        of its size."""
+        if self.grow_size is None:
+            return
+        spacing = natural_spacing(self.grow_size, self.grow_size)
+        shell = 4.0 * math.pi * self.radius ** 2 / (math.sqrt(3.0) / 2.0 * spacing ** 2)
+        if shell > MAX_GROW_SHELL:
+            raise ValidationError(
+                f"a grow sphere of radius {self.radius:.4g} with particles of size "
+                f"{self.grow_size:.4g} would hold up to {shell:,.0f} particles on its surface, "
+                f"more than {MAX_GROW_SHELL:,}; give it a larger s or a smaller radius")
 
     def apply(self, target, direction) -> np.ndarray:
         """Push (and grow) at the current position; returns the (N,) bool mask touched."""
@@ -336,6 +356,7 @@ class PushSphere:
         """
         s = _system_of(target)
         to = _vec3("push sphere target", to)
+        self.check_shell()   # (its radius or size may have been set since it was made)
         delta = to - self.center
         touched = np.zeros(s.n, dtype=bool)
         start = self.center.copy()
@@ -541,6 +562,7 @@ def sweep(sim, tool, to, steps: int, freeze_rest: bool = True, turn=None,
     """
     hook = ToolSweep(tool, to, steps, turn)
     if isinstance(tool, PushSphere):  # the bound holds for the whole sweep, not per step
+        tool.check_shell()
         k, length, _ = tool.substeps(sim.system, hook.end)
         if k > MAX_SUBSTEPS:
             raise ValidationError(

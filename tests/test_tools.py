@@ -372,3 +372,30 @@ def test_a_sweep_through_tiny_particles_is_bounded_as_a_whole():
     assert time.process_time() - cpu < 5.0  # refused before it moves
     assert s.snapshot() == before
     s.run_string("PUSH_SPHERE 0 0 -1 RADIUS 1.5 TO 0 0 -0.9 STEPS 5")  # a short push runs
+
+
+def test_a_grow_sphere_of_tiny_particles_too_big_to_fill_is_refused_before_it_moves():
+    # the long fuzz run of 2026-12-21: a grow sphere of radius 23 with s = 0.13 filled its
+    # gaps with tens of thousands of particles, one substep at a time, for minutes
+    import time
+
+    from surfels.errors import ScriptError
+    from surfels.session import Session
+    from surfels.tools import MAX_GROW_SHELL, PushSphere
+
+    s = Session()
+    s.run_string("MAKE_TORUS 25.43 1 SIZE = 1")
+    before = s.snapshot()
+    cpu = time.process_time()
+    with pytest.raises(ScriptError, match=r"grow sphere of radius 22.97 .* up to 140,652 "
+                                          r"particles .* more than 100,000"):
+        s.run_string("GROW_SPHERE -46.44 1.5 -0.8345 RADIUS 22.97 TO 11.22 0 0 STEPS 5 "
+                     "s=0.1347")
+    assert time.process_time() - cpu < 5.0
+    assert s.snapshot() == before
+    # the bound is the shell's capacity: just under it is a grow sphere, just over is not
+    r = (MAX_GROW_SHELL * (np.sqrt(3) / 2) * (R11 * 0.5) ** 2 / (4 * np.pi)) ** 0.5
+    PushSphere(np.zeros(3), 0.99 * r, grow_size=0.5)
+    with pytest.raises(ValidationError, match="grow sphere"):
+        PushSphere(np.zeros(3), 1.01 * r, grow_size=0.5)
+    PushSphere(np.zeros(3), 1.01 * r)   # a push sphere creates nothing: no bound
