@@ -236,3 +236,27 @@ def test_an_inside_out_patch_is_regrown_facing_out():
     assert r.converged, r.summary()
     assert flipped_fraction(r.final, dst) == 0.0
     assert abs(r.final.n - dst.n) <= 0.03 * dst.n
+
+
+def test_a_sphere_morphs_onto_a_heterogeneous_scan_and_takes_its_sizes():
+    # issue 16 item 4 at small size: the bunny scan merged by §7.1 (sizes 1-3), as
+    # `surfels sample --hetero 0.25` makes it; the morph ends on it with its sizes, its
+    # count, one piece, and covering the homogeneous surface the merge stood for
+    from scipy.spatial import cKDTree
+
+    from surfels.coverage import coverage
+    from surfels.hetero import heterogeneous_stage
+    from surfels.morph.specs import real_shape, sphere_for
+
+    hom = real_shape("bunny", 0.12)
+    dst = heterogeneous_stage(hom, 0.25, 20)
+    assert dst.sizes.max() > 1.8 * dst.sizes.min()           # a heterogeneous destination
+    m = Morph(sphere_for(hom), dst)
+    r = measure_morph(m, every=50, max_iterations=3000, backface=False)
+    assert r["converged"] and r["count_error"] <= 0.03, r
+    assert r["mean"] <= 0.1 and r["max"] <= 0.75 and r["hole"] <= 1.0, r
+    assert r["flipped"] <= 0.002 and r["worst_pieces"] <= r["dst_pieces"] + 3, r
+    fin = m.frame(drift=1.0)
+    j = cKDTree(dst.positions).query(fin.positions)[1]
+    assert np.allclose(fin.sizes, dst.sizes[j], rtol=0.05)   # the destination's sizes
+    assert coverage(hom, fin).fraction >= 0.95               # 97.6 % at 2,952 / 1,113
