@@ -353,46 +353,46 @@ def test_tool_commands_refuse_out_of_range_numbers(text, match):
     assert s.snapshot() == before
 
 
+def _refused_before_it_moves(setup: str, line: str, match: str):
+    """Run ``setup`` in a Session, then ``line``: a ScriptError matching ``match`` within
+    5 s of CPU that leaves the session as it was. Returns the session."""
+    import time
+
+    from surfels.errors import ScriptError
+    from surfels.session import Session
+
+    s = Session()
+    s.run_string(setup)
+    before = s.snapshot()
+    cpu = time.process_time()
+    with pytest.raises(ScriptError, match=match):
+        s.run_string(line)
+    assert time.process_time() - cpu < 5.0  # refused before it moves
+    assert s.snapshot() == before
+    return s
+
+
 @pytest.mark.timeout(300)
 def test_a_sweep_through_tiny_particles_is_bounded_as_a_whole():
     # the long fuzz run of 2026-12-21: the substep bound held per step, so STEPS 5 of
     # ~50,000 substeps each (0.25 x a radius of 4.3e-5) ran for 36-80 s
-    import time
-
-    from surfels.errors import ScriptError
-    from surfels.session import Session
-
-    s = Session()
-    s.run_string("DEFAULT s=5e-5\nDEFAULT s=.25")
-    before = s.snapshot()
-    cpu = time.process_time()
-    with pytest.raises(ScriptError, match=r"path of 2.72 through the particles needs 250,941 "
-                                          r"substeps .* more than 100,000"):
-        s.run_string("PUSH_SPHERE 0 1e-320 -1 RADIUS 1.5 TO 2.816e-05 -6.289e-41 2 STEPS 5")
-    assert time.process_time() - cpu < 5.0  # refused before it moves
-    assert s.snapshot() == before
+    s = _refused_before_it_moves(
+        "DEFAULT s=5e-5\nDEFAULT s=.25",
+        "PUSH_SPHERE 0 1e-320 -1 RADIUS 1.5 TO 2.816e-05 -6.289e-41 2 STEPS 5",
+        r"path of 2.72 through the particles needs 250,941 substeps .* more than 100,000")
     s.run_string("PUSH_SPHERE 0 0 -1 RADIUS 1.5 TO 0 0 -0.9 STEPS 5")  # a short push runs
 
 
+@pytest.mark.timeout(300)
 def test_a_grow_sphere_of_tiny_particles_too_big_to_fill_is_refused_before_it_moves():
     # the long fuzz run of 2026-12-21: a grow sphere of radius 23 with s = 0.13 filled its
     # gaps with tens of thousands of particles, one substep at a time, for minutes
-    import time
-
-    from surfels.errors import ScriptError
-    from surfels.session import Session
     from surfels.tools import MAX_GROW_SHELL, PushSphere
 
-    s = Session()
-    s.run_string("MAKE_TORUS 25.43 1 SIZE = 1")
-    before = s.snapshot()
-    cpu = time.process_time()
-    with pytest.raises(ScriptError, match=r"grow sphere of radius 22.97 .* up to 140,652 "
-                                          r"particles .* more than 100,000"):
-        s.run_string("GROW_SPHERE -46.44 1.5 -0.8345 RADIUS 22.97 TO 11.22 0 0 STEPS 5 "
-                     "s=0.1347")
-    assert time.process_time() - cpu < 5.0
-    assert s.snapshot() == before
+    _refused_before_it_moves(
+        "MAKE_TORUS 25.43 1 SIZE = 1",
+        "GROW_SPHERE -46.44 1.5 -0.8345 RADIUS 22.97 TO 11.22 0 0 STEPS 5 s=0.1347",
+        r"grow sphere of radius 22.97 .* up to 140,652 particles .* more than 100,000")
     # the bound is the shell's capacity: just under it is a grow sphere, just over is not
     r = (MAX_GROW_SHELL * (np.sqrt(3) / 2) * (R11 * 0.5) ** 2 / (4 * np.pi)) ** 0.5
     PushSphere(np.zeros(3), 0.99 * r, grow_size=0.5)
