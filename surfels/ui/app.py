@@ -273,8 +273,10 @@ class UIApp:
         if words in (["STOP"], ["GO"], ["CAMERA", "RESET"]) and self.busy:
             if words == ["STOP"]:
                 self.pause_events.append(("asked", self.progress_done, time.perf_counter()))
-            self.console.log(f"> {text}")
+            # queued before the echo: sending the echo to the page takes longer than a
+            # fast morph iteration (STOP asked at 795 took effect at 798 when echoed first)
             self.interject(text)
+            self.console.log(f"> {text}")
             return
         self._jobs.put(("text", text))
 
