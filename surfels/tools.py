@@ -335,7 +335,11 @@ class PushSphere:
         length of the path within reach of a particle, (t0, t1) of that part along the
         move or None). Only that part is substepped, each substep at most
         ``max_substep`` x the smallest radius: a sphere coming from 1e20 away takes as
-        many as one starting at the particles."""
+        many as one starting at the particles.
+
+        Raises:
+            ValidationError: more than ``MAX_SUBSTEPS`` substeps.
+        """
         to = _vec3("push sphere target", to)
         delta = to - self.center
         if not system.n:
@@ -347,7 +351,13 @@ class PushSphere:
             return 0, 0.0, None
         length = float(np.linalg.norm(delta)) * (span[1] - span[0])
         unit = float(np.min(system.radii))
-        return max(1, int(math.ceil(length / (self.max_substep * unit)))), length, span
+        k = max(1, int(math.ceil(length / (self.max_substep * unit))))
+        if k > MAX_SUBSTEPS:
+            raise ValidationError(
+                f"the push sphere's path of {length:.3g} through the particles needs {k:,} "
+                f"substeps of {self.max_substep:g} x the smallest radius ({unit:.3g}), more "
+                f"than {MAX_SUBSTEPS:,}; move it a shorter way or use larger particles")
+        return k, length, span
 
     def move_to(self, target, to) -> np.ndarray:
         """Move the sphere to ``to`` in kinematic substeps; returns the (N,) mask touched.
@@ -360,16 +370,11 @@ class PushSphere:
         delta = to - self.center
         touched = np.zeros(s.n, dtype=bool)
         start = self.center.copy()
-        k, length, span = self.substeps(s, to)
+        k, _, span = self.substeps(s, to)
         if span is None:
             self.center = start + delta
             return touched
         t0, t1 = span
-        if k > MAX_SUBSTEPS:
-            raise ValidationError(f"the push sphere would move {length:.3g} through the particles "
-                                  f"in one step: {k:,} substeps of {self.max_substep:g} x the "
-                                  f"smallest radius, more than {MAX_SUBSTEPS:,}; give the move "
-                                  "more steps")
         for j in range(1, k + 1):
             self.center = start + delta * (t0 + (t1 - t0) * j / k)
             m = self.apply(s, delta)
@@ -561,15 +566,9 @@ def sweep(sim, tool, to, steps: int, freeze_rest: bool = True, turn=None,
         (N,) bool mask of the particles the tool touched.
     """
     hook = ToolSweep(tool, to, steps, turn)
-    if isinstance(tool, PushSphere):  # the bound holds for the whole sweep, not per step
+    if isinstance(tool, PushSphere):  # the bounds hold for the whole sweep, not per step
         tool.check_shell()
-        k, length, _ = tool.substeps(sim.system, hook.end)
-        if k > MAX_SUBSTEPS:
-            raise ValidationError(
-                f"the push sphere's path of {length:.3g} through the particles needs {k:,} "
-                f"substeps of {tool.max_substep:g} x the smallest radius "
-                f"({float(np.min(sim.system.radii)):.3g}), more than {MAX_SUBSTEPS:,}; move it "
-                "a shorter way or use larger particles")
+        tool.substeps(sim.system, hook.end)
     if freeze_rest:
         sim.cool()
     if isinstance(tool, Clamp):
