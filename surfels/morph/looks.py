@@ -41,10 +41,11 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import ValidationError
+from ..render.colors import PALETTE
 from ..system import R11, ParticleSystem
 from .micro import set_means
 
-UNCOLORED = (0.122, 0.467, 0.706)
+UNCOLORED = tuple(float(c) for c in PALETTE[0])
 """RGB in [0, 1] a side without colors counts as: ``render.colors.PALETTE[0]``, the
 color the default renderer (``color="system"``) gives a lone system."""
 
@@ -205,14 +206,16 @@ class MorphLooks:
         out[ok] = r[pair[ok]]
         return out
 
+    def _start_trips(self, r: np.ndarray, tol: np.ndarray) -> None:
+        """Set the trips still unknown (the start's, or newborns') of the paired particles
+        from their remaining distances r (N,) (nan: no pair) and tolerances (N,)."""
+        got = np.isnan(self.trip) & np.isfinite(r)
+        self.trip[got] = trip_for(r[got], self.w[got], tol[got])
+
     def measure(self, morph) -> None:
         """Measure the trips still unknown (the start's, or newborns') without blending."""
-        pending = np.isnan(self.trip)
-        if pending.any() and morph.system.n:
-            r = self._remaining(morph)
-            tol = self._tol(morph)
-            got = pending & np.isfinite(r)
-            self.trip[got] = trip_for(r[got], self.w[got], tol[got])
+        if np.isnan(self.trip).any() and morph.system.n:
+            self._start_trips(self._remaining(morph), self._tol(morph))
 
     def advance(self, morph) -> None:
         """After an iteration: each paired particle's target is its destination set's
@@ -227,9 +230,8 @@ class MorphLooks:
             return
         r = self._remaining(morph)
         tol = self._tol(morph)
+        self._start_trips(r, tol)
         ok = np.isfinite(r)
-        pending = ok & np.isnan(self.trip)
-        self.trip[pending] = trip_for(r[pending], self.w[pending], tol[pending])
         self.w[ok] = np.maximum(self.w[ok], progress(r[ok], self.trip[ok], tol[ok]))
         pair = morph.pair_of
         self.target[ok] = set_looks(morph.dst_pair, self.dst_look, morph.n_pairs)[pair[ok]]
@@ -277,7 +279,3 @@ class MorphLooks:
         for a in self.names:
             system.attributes[a][rows] = look[:, c]
             c += 1
-
-    def fraction(self) -> np.ndarray:
-        """(N,) the blend fractions (a copy)."""
-        return self.w.copy()
