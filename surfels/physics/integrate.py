@@ -19,7 +19,7 @@ import math
 
 from numba import njit, prange
 
-from .potentials import chunk_capped, chunk_sum
+from .potentials import chunk_sum
 
 
 @njit(cache=True, inline="always")
@@ -101,10 +101,10 @@ def integrate_buffers(pos, nrm, vel, nvel, sz, active, oriented, rows, first, wh
     for i in prange(pos.shape[0]):
         fx, fy, fz = _row(ext_f, i)
         gx, gy, gz = _row(ext_g, i)
-        px, py, pz, nx, ny, nz = chunk_sum(rows, first, where, slot[i])
+        px, py, pz, nx, ny, nz, nc = chunk_sum(rows, first, where, slot[i])
         _advance(i, fx + px, fy + py, fz + pz, gx + nx, gy + ny, gz + nz,
                  pos, nrm, vel, nvel, sz, active, oriented, beta, dt)
-        if active[i] and chunk_capped(rows, first, where, slot[i]) > 0.0:
+        if active[i] and nc > 0.0:
             held += 1
     return held
 
@@ -133,13 +133,13 @@ def integrate_sorted(pk, vk, act, rows, first, where, ext_f, ext_g, ref, beta, d
     for q in prange(pk.shape[0]):
         fx, fy, fz = _row(ext_f, q)
         gx, gy, gz = _row(ext_g, q)
-        px, py, pz, nx, ny, nz = chunk_sum(rows, first, where, q)
+        px, py, pz, nx, ny, nz, nc = chunk_sum(rows, first, where, q)
         _advance(q, fx + px, fy + py, fz + pz, gx + nx, gy + ny, gz + nz,
                  pos, nrm, vel, nvel, sz, act, ori, beta, dt)
         dx = pk[q, 0] - ref[q, 0]
         dy = pk[q, 1] - ref[q, 1]
         dz = pk[q, 2] - ref[q, 2]
         moved = max(moved, dx * dx + dy * dy + dz * dz)
-        if act[q] and chunk_capped(rows, first, where, q) > 0.0:
+        if act[q] and nc > 0.0:
             held += 1
     return moved, held

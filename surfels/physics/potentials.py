@@ -20,7 +20,7 @@ and on normals -dE/dn_i, -dE/dn_j. Each pair's positional force is clamped to
 ``force_cap`` in magnitude (§5.1), so very close pairs cannot catapult; the clamp is
 the only place where forces differ from -grad E (it engages below about 0.83 r(1,1) for
 the default constants). The kernel also counts, per particle, the pairs whose force it
-clamped (column 6 of the force rows, ``chunk_capped``), so ``Simulation`` can report how
+clamped (column 6 of the force rows, summed by ``chunk_sum``), so ``Simulation`` can report how
 many particles the guard held back in a step.
 """
 
@@ -249,8 +249,9 @@ def _accumulate(pk, offsets, nbr, c, bounds, lo, base, rows, ebuf):
 @njit(cache=True, inline="always")
 def chunk_sum(rows, first, where, q):
     """Pair forces on slot q summed over the chunk rows that hold them (``ForceBuffers``):
-    (fx, fy, fz) on the position and (gx, gy, gz) on the normal."""
-    fx = fy = fz = gx = gy = gz = 0.0
+    (fx, fy, fz) on the position, (gx, gy, gz) on the normal, and how many of its pairs
+    had their force clamped to the cap."""
+    fx = fy = fz = gx = gy = gz = nc = 0.0
     for k in range(first[q], first[q + 1]):
         r = where[k]
         fx += rows[r, 0]
@@ -259,16 +260,8 @@ def chunk_sum(rows, first, where, q):
         gx += rows[r, 3]
         gy += rows[r, 4]
         gz += rows[r, 5]
-    return fx, fy, fz, gx, gy, gz
-
-
-@njit(cache=True, inline="always")
-def chunk_capped(rows, first, where, q):
-    """How many of slot q's pairs had their force clamped to the cap (``ForceBuffers``)."""
-    c = 0.0
-    for k in range(first[q], first[q + 1]):
-        c += rows[where[k], 6]
-    return c
+        nc += rows[r, 6]
+    return fx, fy, fz, gx, gy, gz, nc
 
 
 @njit(cache=True, parallel=True)
@@ -276,7 +269,7 @@ def _reduce(rows, first, where, perm, f, g):
     """f[perm[q]], g[perm[q]] = the pair forces on slot q (``chunk_sum``)."""
     for q in prange(f.shape[0]):
         i = perm[q]
-        f[i, 0], f[i, 1], f[i, 2], g[i, 0], g[i, 1], g[i, 2] = chunk_sum(rows, first, where, q)
+        f[i, 0], f[i, 1], f[i, 2], g[i, 0], g[i, 1], g[i, 2], _ = chunk_sum(rows, first, where, q)
 
 
 @njit(cache=True, parallel=True)
