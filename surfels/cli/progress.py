@@ -51,7 +51,7 @@ def stage_bars(quiet: bool, transient: bool = True):
 def command_bars(console):
     """A progress factory for ``Session`` (``surfels run``): one rich bar per long command
     (ANIMATE, ...), with the guard's note (``limiter_note``) of the particle-steps held
-    back during the command (``surfels run`` can take it in place of its own bars).
+    back during the command.
 
     Args:
         console: the rich Console to draw on (stderr).

@@ -10,29 +10,6 @@ import typer
 from . import app
 
 
-def _rich_progress(console):
-    """A progress factory for Session: one rich bar per long command, on stderr."""
-    import contextlib
-
-    from rich.progress import (BarColumn, MofNCompleteColumn, Progress, TextColumn,
-                               TimeElapsedColumn, TimeRemainingColumn)
-
-    @contextlib.contextmanager
-    def factory(description: str, total: int):
-        with Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                      TimeElapsedColumn(), TimeRemainingColumn(), console=console,
-                      transient=True) as progress:
-            task = progress.add_task(description, total=total)
-
-            class _Bar:
-                def update(self, done: int) -> None:
-                    progress.update(task, completed=done)
-
-            yield _Bar()
-
-    return factory
-
-
 @app.command(short_help="Run a script of the Appendix A language.")
 def run(
     script: Path = typer.Argument(..., metavar="SCRIPT",
@@ -49,8 +26,9 @@ def run(
     from rich.console import Console
 
     from ..session import Session
+    from .progress import command_bars
 
-    progress = None if quiet else _rich_progress(Console(stderr=True))
+    progress = None if quiet else command_bars(Console(stderr=True))
     session = Session(stdout=sys.stdout, progress=progress)
     try:
         session.run_script(script)
