@@ -262,6 +262,54 @@ def test_grow_script_closes_the_hole_on_the_sphere():
     assert s.selected[n0:].all()  # the grown particles joined the growth
 
 
+def _sphere_fit(points):
+    """Least-squares sphere through (M, 3) points: (center (3,), radius)."""
+    a = np.c_[2 * points, np.ones(len(points))]
+    x = np.linalg.lstsq(a, (points ** 2).sum(axis=1), rcond=None)[0]
+    return x[:3], float(np.sqrt(x[3] + x[:3] @ x[:3]))
+
+
+@pytest.mark.parametrize("direction, hole, region", [
+    ((1.0, 0.0, 0.0), 4, 7),             # on the equator
+    ((0.6, 0.48, 0.64), 4, 7),           # anywhere: one birth there comes at step ~240
+    ((0.0, 0.0, 1.0), 6, 9),             # a wider hole (45 particles deleted)
+])
+def test_grow_closes_holes_anywhere_with_births_on_the_local_surface(direction, hole, region):
+    """Acceptance (issue 17) beyond the pole: the gap closes, no pair below 0.8 r, and each
+    particle is born on the surface through its neighbours at that moment (a least-squares
+    sphere through every particle within 3 r, an independent check of the quadric fit):
+    births while the physics has barely moved the sphere (the first 10 steps) are within
+    0.25 r of R = 10, later ones (openings the settling sheet tears) on the faceted sheet."""
+    x, y, z = 10.0 * np.asarray(direction)
+    ses = surfels.Session()
+    ses.run_string(f"MAKE_SPHERE s=1 RADIUS_EQUAL 10\nHIGHLIGHT {x} {y} {z} SIZE = {hole}\n"
+                   f"PARTICLE DELETE\nHIGHLIGHT {x} {y} {z} SIZE = {region}\n"
+                   "INTERPOLATION GROW MOPS_ON")
+    n0 = ses.system.n
+    assert _coverage_gap(ses.system) > 2.0
+    births = []  # (iteration, off R = 10, off the local fit), all in r(1,1)
+
+    def at_birth(sim):
+        p = sim.system.positions
+        for i in range(n0 + len(births), sim.system.n):
+            near = np.linalg.norm(p - p[i], axis=1) < 3 * R11
+            near[i] = False
+            c, rad = _sphere_fit(p[near])
+            births.append((sim.iteration, abs(np.linalg.norm(p[i]) - 10.0) / R11,
+                           abs(np.linalg.norm(p[i] - c) - rad) / R11))
+
+    ses.simulation().hooks.append(at_birth)
+    ses.run_string("ANIMATE 300")
+    s = ses.system
+    b = np.array(births)
+    assert len(b) == s.n - n0 >= 0.7 * (483 - n0)
+    assert _coverage_gap(s) < 1.2
+    assert _closest_pair(s) >= 0.8
+    early = b[:, 0] <= 10
+    assert early.sum() >= 0.9 * len(b) and b[early, 1].max() < 0.25
+    assert b[:, 2].max() < 0.1
+
+
 def test_grow_particles_passes_close_the_hole_on_the_sphere():
     """GROW_PARTICLES n without physics: each pass grows around the last one's particles."""
     ses = surfels.Session()
