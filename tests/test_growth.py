@@ -327,12 +327,14 @@ def test_grow_particles_passes_close_the_hole_on_the_sphere():
     assert one.system.n < s.n  # one pass is one ring
 
 
-@pytest.mark.parametrize("prep", ["fresh", "settled", "jittered"])
+@pytest.mark.parametrize("prep", ["fresh", "settled", "jittered", "torus"])
 def test_grow_on_a_covered_sphere_adds_at_most_one_percent(prep):
-    """Acceptance (issue 17): HIGHLIGHT ALL + INTERPOLATION GROW on a covered sphere."""
+    """Acceptance (issue 17): HIGHLIGHT ALL + INTERPOLATION GROW on a covered sphere (and
+    a covered torus 8/3, whose fits are noisier: RMS residual up to 0.10 r)."""
     ses = surfels.Session()
     settle = "\nANIMATE 300" if prep == "settled" else ""
-    ses.run_string("MAKE_SPHERE s=1 RADIUS_EQUAL 10" + settle)
+    ses.run_string("MAKE_TORUS 8 3 SIZE = 1" if prep == "torus"
+                   else "MAKE_SPHERE s=1 RADIUS_EQUAL 10" + settle)
     if prep == "jittered":
         rng = np.random.default_rng(2)
         ses.system.positions += rng.normal(0, 0.1 * R11, ses.system.positions.shape)
