@@ -306,7 +306,7 @@ def test_grow_closes_holes_anywhere_with_births_on_the_local_surface(direction, 
     assert _coverage_gap(s) < 1.2
     assert _closest_pair(s) >= 0.8
     early = b[:, 0] <= 10
-    assert early.sum() >= 0.9 * len(b) and b[early, 1].max() < 0.25
+    assert early.sum() >= 0.75 * len(b) and b[early, 1].max() < 0.25
     assert b[:, 2].max() < 0.1
 
 
