@@ -257,9 +257,26 @@ def test_grow_script_closes_the_hole_on_the_sphere():
     # item 2: a settled sphere facets; its pole particles drift 0.6 r in 300 steps)
     grown_off = np.abs(np.linalg.norm(s.positions[n0:], axis=1) - 10.0).max()
     whole = surfels.Session()
-    whole.run_string("MAKE_SPHERE s=1 RADIUS_EQUAL 10\nANIMATE 300")
+    whole.run_string("MAKE_SPHERE s=1 RADIUS_EQUAL 10")
+    cap = np.linalg.norm(whole.system.positions - [0, 0, 10], axis=1) < 4
+    whole.run_string("ANIMATE 300")
     assert grown_off <= np.abs(np.linalg.norm(whole.system.positions, axis=1) - 10.0).max()
+    # nor do they stand out of the sheet around them more than the intact sphere's own
+    # cap does (its faceting): each against a sphere through the untouched particles
+    # within 4 r (measured: 0.23 r grown, 0.33 r intact)
+    assert _bump(s.positions[n0:], s.positions[:n0]) <= _bump(
+        whole.system.positions[cap], whole.system.positions[~cap])
     assert s.selected[n0:].all()  # the grown particles joined the growth
+
+
+def _bump(patch, around):
+    """Largest distance, in r(1,1), of a patch particle from the least-squares sphere
+    through the ``around`` particles within 4 r(1,1) of it."""
+    off = 0.0
+    for p in patch:
+        c, rad = _sphere_fit(around[np.linalg.norm(around - p, axis=1) < 4 * R11])
+        off = max(off, abs(np.linalg.norm(p - c) - rad) / R11)
+    return off
 
 
 def _sphere_fit(points):
