@@ -221,6 +221,9 @@ class Morph:
         self.simulation = Simulation(sys_, physics)
         self.simulation.hooks.append(self._hook)
         self.eps = float(p.epsilon)
+        self._growing = p.growing_ratio > 0 and self._dst.n > p.growing_ratio * source.n
+        if self._growing:
+            self.eps = min(self.eps, float(p.growing_epsilon))   # a growing morph (figure 9)
         self.record = MorphRecord()
         self._births = 0
         self._deaths = 0
@@ -819,6 +822,9 @@ class Morph:
                 self._last_birth_iter = sim.iteration
             if died:
                 self._last_death_iter = sim.iteration
+        if self._growing and self._dst.n <= self.params.growing_ratio * s.n:
+            self._growing = False   # grown past 1 / growing_ratio of the count: full pace
+            self.eps = max(self.eps, float(p.epsilon))
         prm = sim.params
         gain = prm.damping / prm.dt
         u = float(s.sizes.min())

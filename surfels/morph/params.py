@@ -22,6 +22,22 @@ class MorphParams:
     epsilon: float = 0.03
     """eps of §4.2.4 step (4), EQ 2-4: the fraction of the remaining center / normal /
     sweep-line difference a correspondence pair moves per iteration (overdamped limit)."""
+    growing_ratio: float = 2.0
+    """Beyond the thesis (its figure 9: a sphere into a head): a *growing* morph, whose
+    destination has more than growing_ratio x the source's particles, starts at eps =
+    min(epsilon, growing_epsilon) and goes on at epsilon (or the schedule's eps, if
+    higher) once the system holds more than 1 / growing_ratio of the destination's count.
+    Its sheet's area must grow by that ratio, and every new particle is born at an event
+    pass beside particles already in the sheet (§4.2.5, balance, stretching): at the
+    thesis' 0.03 the sheet stretches faster than births fill it, and the newborns at its
+    tears leave as strays (sphere -> scanned bunny, 2,814 -> 8,433: about 400 removed by
+    iteration 100, then the stray pause held 2.5 % loose particles and the count at 47 %
+    for 500 iterations). 0 turns it off."""
+    growing_epsilon: float = 0.01
+    """See growing_ratio. Sphere -> bunny: worst frame 0.5 % loose (was 2.5 %), converged at
+    1,950 (was 1,750); sphere -> MNI brain (1,481 -> 8,941): 1.6 % loose, 33 pieces (was
+    39), converged at 2,200 (was not within 3,000). A constant 0.01 converged at 2,300 and
+    2,600; 0.005 left the brain 0.53 r(1,1) off after 2,000 iterations."""
     wedges: int = 6
     """Wedges of a partition (§4.2.1, figure 3: "we used 6")."""
     neighbor_r: float = 1.4
@@ -237,6 +253,8 @@ class MorphParams:
                 raise ValidationError(f"MorphParams.{f.name} must be >= 0, got {v}")
         if not 0 < self.epsilon <= 1:
             raise ValidationError(f"epsilon must be in (0, 1], got {self.epsilon}")
+        if self.growing_epsilon <= 0 or self.growing_epsilon > 1:
+            raise ValidationError(f"growing_epsilon must be in (0, 1], got {self.growing_epsilon}")
         if self.eps_max < self.epsilon:
             raise ValidationError(f"eps_max ({self.eps_max}) must be >= epsilon ({self.epsilon})")
         if not (math.isfinite(self.eps_final) and self.eps_final > 0):

@@ -260,3 +260,32 @@ def test_a_sphere_morphs_onto_a_heterogeneous_scan_and_takes_its_sizes():
     j = cKDTree(dst.positions).query(fin.positions)[1]
     assert np.allclose(fin.sizes, dst.sizes[j], rtol=0.05)   # the destination's sizes
     assert coverage(hom, fin).fraction >= 0.95               # 97.6 % at 2,952 / 1,113
+
+
+def test_a_growing_morph_keeps_its_newborns_in_the_sheet():
+    # sphere -> the scanned bunny, 979 -> 2,952 particles: at the thesis' eps the sheet
+    # stretches faster than births fill it and the newborns at its tears leave as strays
+    # (first 300 iterations: 49 % of the destination's count removed, the sheet at 60 % of
+    # it); a growing morph starts at growing_epsilon (22 %, 79 %)
+    pytest.importorskip("pymeshlab")
+    from surfels.morph.specs import real_shape, sphere_for
+
+    dst = real_shape("bunny", 0.35)
+    src = sphere_for(dst)
+    m = Morph(src, dst)
+    assert m.eps == m.params.growing_epsilon < m.params.epsilon
+    m.step(300)
+    assert np.sum(m.record.deaths) <= 0.3 * dst.n, np.sum(m.record.deaths)
+    assert m.system.n >= 0.7 * dst.n, m.system.n
+    assert m.eps >= m.params.epsilon          # grown past half the count: the thesis' pace
+
+
+def test_only_a_growing_morph_starts_at_growing_epsilon():
+    same = Morph(surfels.sphere(8.0), surfels.sphere(9.0))
+    assert same.eps == same.params.epsilon                     # 1.3x the particles
+    big = Morph(surfels.sphere(4.0), surfels.sphere(9.0))      # 5x
+    assert big.eps == big.params.growing_epsilon
+    off = Morph(surfels.sphere(4.0), surfels.sphere(9.0), growing_ratio=0)
+    assert off.eps == off.params.epsilon
+    with pytest.raises(surfels.ValidationError):
+        Morph(surfels.sphere(4.0), surfels.sphere(9.0), growing_epsilon=0)
