@@ -103,7 +103,7 @@ class DemoMorph:
 
 
 def run_demo(out_dir="surfels-demo", scale: float = DEFAULT_SCALE, every: int = 10,
-             max_iterations: int = 1500, size=(640, 480), fps: float = 24.0,
+             max_iterations: int = 2500, size=(640, 480), fps: float = 24.0,
              progress=None) -> list[DemoMorph]:
     """Run the demo morphs and write their frames, meshes and videos under ``out_dir``.
 

@@ -18,7 +18,7 @@ def demo(
     scale: float = typer.Option(0.4, min=0.05, max=4.0,
                                 help="shape scale (particle count grows as its square)"),
     every: int = typer.Option(10, "--every", "-n", min=1, help="a frame every N iterations"),
-    max_iterations: int = typer.Option(1500, "--max-iterations", "-m", min=1,
+    max_iterations: int = typer.Option(2500, "--max-iterations", "-m", min=1,
                                        help="stop a morph that has not converged by then"),
     size: str = typer.Option("640x480", "--size", "-s", callback=_size, help="video size WxH"),
     fps: float = typer.Option(24.0, min=0.01, max=1000.0, help="video frames per second"),
