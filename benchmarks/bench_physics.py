@@ -1,9 +1,23 @@
-"""Physics benchmark: python benchmarks/bench_physics.py [N ...]  (same as `surfels bench`)."""
+"""Physics benchmark (same as `surfels bench`):
+
+    python benchmarks/bench_physics.py [N ...]
+    python benchmarks/bench_physics.py --vs-lammps [N]   # beside LAMMPS' in.lj, same run
+
+``--vs-lammps`` runs LAMMPS' standard in.lj (32k atoms, lj/cut 2.5, 200 steps; `lmp` on
+PATH, e.g. `apt-get install -y lammps`) and surfels at N particles (default 100,000) on
+1 and 2 threads / ranks, interleaved, and prints both in-cutoff pair rates and their
+ratio; without LAMMPS it says how to install it and runs the surfels half.
+"""
 
 import sys
 
-from surfels.bench import run_physics_benchmark
+from surfels.bench import run_physics_benchmark, run_vs_lammps
 
 if __name__ == "__main__":
-    sizes = [int(a) for a in sys.argv[1:]] or [1_000, 10_000, 100_000, 1_000_000]
-    run_physics_benchmark(sizes, steps=50, threads=[1, 2])
+    args = sys.argv[1:]
+    if "--vs-lammps" in args:
+        args.remove("--vs-lammps")
+        run_vs_lammps(int(args[0]) if args else 100_000)
+    else:
+        sizes = [int(a) for a in args] or [1_000, 10_000, 100_000, 1_000_000]
+        run_physics_benchmark(sizes, steps=50, threads=[1, 2])

@@ -1,9 +1,16 @@
 """Physics benchmark: steps/s and pair interactions/s of Simulation.step, and the neighbor
 build against scipy's cKDTree on the same points (run by ``surfels bench`` and
-``benchmarks/bench_physics.py``). Figures only; nothing here is a test."""
+``benchmarks/bench_physics.py``), and beside LAMMPS' standard ``in.lj`` benchmark in the
+same run (``benchmarks/bench_physics.py --vs-lammps``). Figures only; nothing here is a
+test."""
 
 from __future__ import annotations
 
+import os
+import re
+import shutil
+import subprocess
+import tempfile
 import time
 
 import numpy as np
@@ -105,4 +112,185 @@ def run_physics_benchmark(sizes, steps: int, threads) -> list[dict]:
                           f"{nb['ckdtree_s'] * 1e3:.1f}", f"{nb['speedup']:.2f}x")
     numba.set_num_threads(max_threads)
     console.print(table)
+    return rows
+
+
+# ----------------------------------------------------------------- beside LAMMPS
+LAMMPS_BINARIES = ("lmp", "lmp_serial", "lmp_mpi", "lmp_openmpi", "lmp_mpich")
+"""Names the LAMMPS executable goes by (Debian's ``lammps`` package installs ``lmp``)."""
+LAMMPS_INSTALL = ("LAMMPS not found (looked for " + ", ".join(LAMMPS_BINARIES) + " on PATH): "
+                  "install it with `apt-get install -y lammps` (Debian/Ubuntu; the binary is "
+                  "`lmp`, MPI ranks via `mpirun`) or `conda install -c conda-forge lammps`; "
+                  "only the surfels half runs")
+
+IN_LJ = """# LAMMPS' standard in.lj benchmark (bench/in.lj): 3d Lennard-Jones melt
+variable x index 1
+variable y index 1
+variable z index 1
+variable xx equal 20*$x
+variable yy equal 20*$y
+variable zz equal 20*$z
+units lj
+atom_style atomic
+lattice fcc 0.8442
+region box block 0 ${xx} 0 ${yy} 0 ${zz}
+create_box 1 box
+create_atoms 1 box
+mass 1 1.0
+velocity all create 1.44 87287 loop geom
+pair_style lj/cut 2.5
+pair_coeff 1 1 1.0 1.0 2.5
+neighbor 0.3 bin
+neigh_modify delay 0 every 20 check no
+fix 1 all nve
+run {steps}
+# not timed: a list with no skin counts the unique pairs within the cutoff
+neighbor 0.0 bin
+run 0
+"""
+"""``in.lj`` as LAMMPS ships it (32,000 atoms, lj/cut 2.5, skin 0.3, 200 steps), plus an
+untimed ``run 0`` with no skin whose neighbor count is the in-cutoff pairs."""
+
+
+def find_lammps() -> str | None:
+    """The path of the first LAMMPS executable on PATH, or None."""
+    for name in LAMMPS_BINARIES:
+        path = shutil.which(name)
+        if path:
+            return path
+    return None
+
+
+def _lammps_packages(lmp: str) -> set[str]:
+    """The packages compiled into ``lmp`` (its -h listing)."""
+    text = subprocess.run([lmp, "-h"], capture_output=True, text=True, timeout=60).stdout
+    m = re.search(r"Installed packages:\s*\n(.*?)\n\s*\n", text, re.S)
+    return set(m.group(1).split()) if m else set()
+
+
+def lammps_command(lmp: str, parallel: int) -> tuple[list[str], str]:
+    """The command line running ``lmp`` on ``parallel`` threads or ranks, and how.
+
+    OpenMP threads (``-sf omp``) where the binary has the OPENMP package, else MPI ranks
+    through ``mpirun`` (Debian's build has no OPENMP), else None for parallel > 1.
+    """
+    if parallel == 1:
+        return [lmp], "1 rank"
+    if "OPENMP" in _lammps_packages(lmp):
+        return [lmp, "-sf", "omp", "-pk", "omp", str(parallel)], f"{parallel} OMP threads"
+    mpirun = shutil.which("mpirun") or shutil.which("mpiexec")
+    if mpirun is None:
+        return [], f"no mpirun and no OPENMP package for {parallel}"
+    cmd = [mpirun, "-np", str(parallel)]
+    if "Open MPI" in subprocess.run([mpirun, "--version"], capture_output=True,
+                                    text=True).stdout:
+        # unbound ranks: pinned to a core another process holds, a rank waits for it
+        cmd += ["--bind-to", "none"] + (["--allow-run-as-root"] if os.geteuid() == 0 else [])
+        if parallel > (os.cpu_count() or 1):
+            cmd += ["--oversubscribe"]
+    return cmd + [lmp], f"{parallel} MPI ranks"
+
+
+def run_lammps(lmp: str, parallel: int = 1, steps: int = 200) -> dict:
+    """Run ``IN_LJ`` once and read LAMMPS' own timing from its log.
+
+    Returns:
+        dict with ``how`` (threads or ranks), ``loop_s`` (LAMMPS' loop time of the timed
+        run, s), ``atoms``, ``pairs`` (unique pairs within 2.5 sigma at the end),
+        ``steps_per_s`` and ``pairs_per_s`` (pairs x steps/s); ``error`` instead where
+        the run failed.
+    """
+    cmd, how = lammps_command(lmp, parallel)
+    if not cmd:
+        return {"how": how, "error": how}
+    with tempfile.TemporaryDirectory(prefix="surfels_lj_") as tmp:
+        with open(os.path.join(tmp, "in.lj"), "w") as f:
+            f.write(IN_LJ.replace("{steps}", str(int(steps))))
+        proc = subprocess.run(cmd + ["-in", "in.lj", "-log", "log.lammps", "-screen", "none"],
+                              cwd=tmp, capture_output=True, text=True, timeout=900)
+        log_path = os.path.join(tmp, "log.lammps")
+        log = open(log_path).read() if os.path.exists(log_path) else ""
+    loops = re.findall(r"Loop time of ([0-9.eE+-]+) on \d+ procs for (\d+) steps with (\d+) atoms",
+                       log)
+    neigh = re.findall(r"Total # of neighbors = (\d+)", log)
+    if proc.returncode != 0 or len(loops) < 1 or len(neigh) < 2:
+        tail = (proc.stderr or proc.stdout or log)[-400:]
+        return {"how": how, "error": f"LAMMPS failed (exit {proc.returncode}): {tail}"}
+    loop_s, n_steps, atoms = float(loops[0][0]), int(loops[0][1]), int(loops[0][2])
+    pairs = int(neigh[-1])
+    return {"how": how, "loop_s": loop_s, "atoms": atoms, "pairs": pairs,
+            "steps_per_s": n_steps / loop_s, "pairs_per_s": pairs * n_steps / loop_s}
+
+
+def _load() -> str:
+    try:
+        return "load average " + " ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        return "load average unknown"
+
+
+def run_vs_lammps(n: int = 100_000, steps: int = 50, threads=(1, 2), rounds: int = 3,
+                  lammps_steps: int = 200) -> list[dict]:
+    """surfels at ``n`` particles beside LAMMPS' in.lj, interleaved in one run.
+
+    Each of ``rounds`` rounds runs, for every thread count t, LAMMPS on t threads/ranks
+    and then ``steps`` surfels steps on t threads (``step_rate`` with one window), so a
+    busy spell on the shared machine slows both alike; the fastest round of each counts.
+    Without LAMMPS (``find_lammps``) it says how to install it and runs the surfels half.
+
+    Returns:
+        One dict per thread count: ``threads``, ``surfels`` (``step_rate``'s best) and
+        ``lammps`` (``run_lammps``'s best, or None), ``ratio`` surfels / LAMMPS pair rate.
+    """
+    import numba
+    from rich.console import Console
+    from rich.table import Table
+
+    console = Console(width=150)
+    lmp = find_lammps()
+    if lmp is None:
+        console.print(LAMMPS_INSTALL)
+    max_threads = numba.config.NUMBA_NUM_THREADS
+    system = _sphere_for(n)
+    best: dict[int, dict] = {t: {"threads": t, "surfels": None, "lammps": None} for t in threads}
+    loads = [_load()]
+    for _ in range(max(1, rounds)):
+        for t in threads:
+            if lmp is not None:
+                lj = run_lammps(lmp, t, lammps_steps)
+                if "error" in lj:
+                    console.print(f"LAMMPS on {lj['how']}: {lj['error']}")
+                elif best[t]["lammps"] is None or lj["pairs_per_s"] > best[t]["lammps"]["pairs_per_s"]:
+                    best[t]["lammps"] = lj
+            numba.set_num_threads(min(t, max_threads))
+            sr = step_rate(system, steps, repeat=1)
+            if best[t]["surfels"] is None or sr["pairs_per_s"] > best[t]["surfels"]["pairs_per_s"]:
+                best[t]["surfels"] = sr
+        loads.append(_load())
+    numba.set_num_threads(max_threads)
+    table = Table(title=f"surfels (sphere of {system.n:,}) beside LAMMPS in.lj (32k atoms, "
+                        f"lj/cut 2.5, skin 0.3, {lammps_steps} steps), best of {rounds} "
+                        "interleaved rounds; pairs/s = unique in-cutoff pairs x steps/s")
+    for col in ("threads / ranks", "LAMMPS", "LAMMPS steps/s", "LAMMPS M pairs/s",
+                "surfels steps/s", "surfels M pairs/s", "surfels / LAMMPS"):
+        table.add_column(col, justify="right")
+    rows = []
+    for t in threads:
+        row = best[t]
+        sr, lj = row["surfels"], row["lammps"]
+        row["ratio"] = sr["pairs_per_s"] / lj["pairs_per_s"] if lj else float("nan")
+        rows.append(row)
+        table.add_row(str(t), lj["how"] if lj else "-",
+                      f"{lj['steps_per_s']:.1f}" if lj else "-",
+                      f"{lj['pairs_per_s'] / 1e6:.1f}" if lj else "-",
+                      f"{sr['steps_per_s']:.1f}", f"{sr['pairs_per_s'] / 1e6:.1f}",
+                      f"{row['ratio']:.2f}" if lj else "-")
+    console.print(table)
+    if len(threads) > 1:
+        t0, t1 = threads[0], threads[-1]
+        s_up = best[t1]["surfels"]["steps_per_s"] / best[t0]["surfels"]["steps_per_s"]
+        l_up = (best[t1]["lammps"]["steps_per_s"] / best[t0]["lammps"]["steps_per_s"]
+                if best[t1]["lammps"] and best[t0]["lammps"] else float("nan"))
+        console.print(f"{t1} / {t0} threads speed-up: surfels {s_up:.2f}, LAMMPS {l_up:.2f}")
+    console.print(f"{numba.threading_layer()} layer; " + " -> ".join(loads))
     return rows
