@@ -44,6 +44,7 @@ is stable, 400 is not). An error names the field, its value and the allowed rang
 | cutoff       | 3.0     | neighbors within cutoff * r(s_a, s_b)                | §5.2        |
 | skin         | 0.5     | neighbor-list skin (length units)                    | §5.5        |
 | heat_radius  | 2.0     | heat spreads to neighbors within this * r(1,1) * s    | §5.2 end    |
+| precision    | "double"| "mixed": float32 pair arithmetic, float64 sums/steps |             |
 """
 
 from __future__ import annotations
@@ -63,6 +64,8 @@ RANGES: dict[str, tuple[float, bool, float]] = {
     "skin": (0.0, False, 10.0), "heat_radius": (0.0, False, 100.0),
 }
 """Allowed range of every field: (low, whether low itself is excluded, high included)."""
+PRECISIONS = ("double", "mixed")
+"""Values of ``Params.precision``."""
 LJ_STABILITY = 0.025
 """Largest dt^2 x c_lj x lj_depth: beyond, the LJ stiffness makes the step unstable."""
 ORIENTATION_STABILITY = 0.5
@@ -101,9 +104,18 @@ class Params:
     """Extra distance stored in the neighbor list; rebuilt when a particle moved skin/2 (§5.5)."""
     heat_radius: float = 2.0
     """Heating a particle also heats neighbors within heat_radius * r(s, s) (§5.2 end)."""
+    precision: str = "double"
+    """Arithmetic of the pair kernel: "double" (float64 throughout, every published figure)
+    or "mixed" (each pair's energy and forces in float32, as GPU MD codes and LAMMPS'
+    KOKKOS/INTEL packages do; their sums, the energy and the integration in float64)."""
 
     def __post_init__(self):
+        if not isinstance(self.precision, str) or self.precision not in PRECISIONS:
+            raise ValidationError(f"Params.precision must be one of {', '.join(PRECISIONS)}, "
+                                  f"got {self.precision!r}")
         for f in fields(self):
+            if f.name == "precision":
+                continue
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValidationError(f"Params.{f.name} must be a finite number, got {v!r}")

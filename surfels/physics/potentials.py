@@ -39,7 +39,8 @@ from .neighbors import sorted_half_list
 from .schedule import dynamic_chunks
 
 # indices into the coefficient vector the kernels take
-_C_LJ, _C_P, _C_N, _C_C, _A, _B, _N, _M, _INV2S2, _CAP, _CUT, _SHIFT, _FAST, _NSQ = range(14)
+(_C_LJ, _C_P, _C_N, _C_C, _A, _B, _N, _M, _INV2S2, _CAP, _CUT, _SHIFT, _FAST, _NSQ,
+ _MIXED) = range(15)
 
 # psi = exp(y), y in [-Y, 0] with Y = (cutoff r(1,1))^2 / (2 sigma^2) inside the cutoff,
 # is evaluated as p(y / 2^n)^(2^n): p the Taylor polynomial of degree 12 and n the least
@@ -49,7 +50,9 @@ _EXP_REDUCED = 0.5
 
 
 def coefficients(params: Params) -> np.ndarray:
-    """Pack Params into the (14,) float64 vector the kernels read."""
+    """Pack Params into the (15,) float64 vector the kernels read (the last entry is 1 for
+    the mixed-precision kernel: ``precision="mixed"`` with the 12-6 exponents, which
+    other exponents do not have, so they run in double)."""
     rc = params.cutoff * R11
     shift = params.lj_b * rc ** -params.lj_n - params.lj_a * rc ** -params.lj_m
     fast = 1.0 if (params.lj_n == 12.0 and params.lj_m == 6.0) else 0.0
@@ -57,7 +60,8 @@ def coefficients(params: Params) -> np.ndarray:
     nsq = max(0, math.ceil(math.log2(rc * rc * inv2s2 / _EXP_REDUCED)))
     return np.array([params.c_lj, params.c_p, params.c_n, params.c_c, params.lj_a, params.lj_b,
                      params.lj_n, params.lj_m, inv2s2, params.force_cap,
-                     params.cutoff * R11, shift, fast, nsq], dtype=np.float64)
+                     params.cutoff * R11, shift, fast, nsq,
+                     1.0 if (fast and params.precision == "mixed") else 0.0], dtype=np.float64)
 
 
 # The pair kernel works on blocks of _BLOCK pairs: it gathers what each pair needs into
@@ -85,165 +89,194 @@ def _add_row(fg, a, fx, fy, fz, gx, gy, gz, nc):
     fg[a, 6] += nc
 
 
-@njit(cache=True, parallel=True, error_model="numpy")
-def _accumulate(pk, offsets, nbr, c, bounds, lo, base, rows, ebuf):
-    """Sum pair energies and forces into per-chunk rows.
+def _make_accumulate(ft, clamp: bool):
+    """The pair kernel with its block arithmetic in ``ft``: np.float64 for "double",
+    np.float32 with ``clamp`` for "mixed" (``Params.precision``), whose force rows, energy
+    and integration stay float64.
 
-    pk (N, 8) holds one particle per row (``_pack``). Chunk t owns the pairs of particles
-    bounds[t]..bounds[t+1] and writes only its own rows: the force on slot q goes to
-    rows[base[t] + q - lo[t]] (columns 0-2 on the position, 3-5 on the normal), and
-    its energy to ebuf[t]; so no two threads write the same memory, and the sums do not
-    depend on which thread ran which chunk. Called with a parallel chunk size of 1
-    (``packed_force_buffers``), threads take chunks as they finish the last one, so a
-    thread slowed by other work on its core holds up no other.
-    See the module docstring for the energy; the gradients are written out
-    term by term below.
+    One source for both, so the double kernel does what it did before the switch,
+    operation for operation (ft(1.0) is the literal 1.0 there). ``clamp`` keeps float32
+    finite on squeezed pairs (``_MIXED_X_MAX``) and takes the force cap's |g|^2 in float64.
     """
-    nchunks = bounds.shape[0] - 1
-    c_lj, cp, cn, ccw = c[_C_LJ], c[_C_P], c[_C_N], c[_C_C]
-    lj_a, lj_b, lj_n, lj_m = c[_A], c[_B], c[_N], c[_M]
-    inv2s2, cap, cut, shift, fast = c[_INV2S2], c[_CAP], c[_CUT], c[_SHIFT], c[_FAST] == 1.0
-    nsq = np.int64(c[_NSQ])
-    cut2 = cut * cut
-    cap2 = cap * cap
-    yscale = -inv2s2 * 0.5 ** nsq
-    for t in prange(nchunks):
-        off = base[t] - lo[t]
-        for r in range(base[t], base[t + 1]):
-            for a in range(7):
-                rows[r, a] = 0.0
-        S = np.empty(_ROWS * _BLOCK)
-        ii = np.empty(_BLOCK, dtype=np.int64)
-        jj = np.empty(_BLOCK, dtype=np.int64)
-        e = 0.0
-        i = bounds[t]
-        s0 = offsets[i]
-        end = offsets[bounds[t + 1]]
-        row_end = s0  # loads particle i's data at the first pair
-        xi = yi = zi = nix = niy = niz = si = oi = 0.0
-        while s0 < end:
-            m = min(_BLOCK, end - s0)
-            for u in range(m):  # gather
-                if s0 + u >= row_end:  # the pairs of the next particle(s) begin
-                    while offsets[i + 1] <= s0 + u:
-                        i += 1
-                    row_end = offsets[i + 1]
-                    xi, yi, zi = pk[i, 0], pk[i, 1], pk[i, 2]
-                    nix, niy, niz = pk[i, 3], pk[i, 4], pk[i, 5]
-                    si, oi = pk[i, 6], pk[i, 7]
-                j = nbr[s0 + u]
-                ii[u] = i
-                jj[u] = j
-                S[_RX + u] = pk[j, 0] - xi
-                S[_RY + u] = pk[j, 1] - yi
-                S[_RZ + u] = pk[j, 2] - zi
-                S[_NIX + u] = nix
-                S[_NIY + u] = niy
-                S[_NIZ + u] = niz
-                S[_NJX + u] = pk[j, 3]
-                S[_NJY + u] = pk[j, 4]
-                S[_NJZ + u] = pk[j, 5]
-                S[_K + u] = 0.5 * (si + pk[j, 6])
-                S[_OR + u] = oi * pk[j, 7]
-            for u in range(m):  # cutoff weight, and y / 2^nsq for psi = exp(y)
-                rx, ry, rz = S[_RX + u], S[_RY + u], S[_RZ + u]
-                d2 = rx * rx + ry * ry + rz * rz
-                k2 = S[_K + u] * S[_K + u]
-                inside = (d2 < cut2 * k2) & (d2 > 0.0)
-                d2 = d2 if inside else k2  # a harmless stand-in where the weight is 0
-                S[_D2 + u] = d2
-                S[_W + u] = 1.0 if inside else 0.0
-                ik2 = 1.0 / k2
-                S[_IK2 + u] = ik2
-                y = d2 * ik2 * yscale
-                S[_PSI + u] = 1.0 + y * (1.0 + y * (1 / 2 + y * (1 / 6 + y * (1 / 24 + y * (
-                    1 / 120 + y * (1 / 720 + y * (1 / 5040 + y * (1 / 40320 + y * (
-                        1 / 362880 + y * (1 / 3628800 + y * (1 / 39916800 + y / 479001600)))))))))))
-            for _ in range(nsq):
-                for u in range(m):
-                    S[_PSI + u] *= S[_PSI + u]
-            if fast:
-                for u in range(m):
-                    inv_d2 = 1.0 / S[_D2 + u]
-                    S[_ID2 + u] = inv_d2
-                    x = S[_K + u] * S[_K + u] * inv_d2
-                    tm = x * x * x
-                    S[_TM + u] = tm
-                    S[_TN + u] = tm * tm
-            else:
-                for u in range(m):
-                    S[_ID2 + u] = 1.0 / S[_D2 + u]
-                    kd = S[_K + u] / math.sqrt(S[_D2 + u])
-                    S[_TN + u] = kd ** lj_n
-                    S[_TM + u] = kd ** lj_m
-            for u in range(m):  # energy and forces of each pair
-                rx, ry, rz = S[_RX + u], S[_RY + u], S[_RZ + u]
-                w = S[_W + u]
-                tn, tm = S[_TN + u], S[_TM + u]
-                inv_d2 = S[_ID2 + u]
-                elj = c_lj * (lj_b * tn - lj_a * tm - shift)
-                g = c_lj * (-lj_n * lj_b * tn + lj_m * lj_a * tm) * inv_d2  # dE/dr = g r
-                psi = S[_PSI + u] * S[_OR + u]  # orientation terms only between oriented
-                q = inv2s2 * S[_IK2 + u]
-                dpsi = -2.0 * q * psi  # dpsi/dr = dpsi * r
-                nix, niy, niz = S[_NIX + u], S[_NIY + u], S[_NIZ + u]
-                njx, njy, njz = S[_NJX + u], S[_NJY + u], S[_NJZ + u]
-                ai = nix * rx + niy * ry + niz * rz
-                aj = njx * rx + njy * ry + njz * rz
-                dnx, dny, dnz = nix - njx, niy - njy, niz - njz
-                snx, sny, snz = nix + njx, niy + njy, niz + njz
-                cc = snx * rx + sny * ry + snz * rz
-                eo = (cp * (ai * ai + aj * aj) + cn * (dnx * dnx + dny * dny + dnz * dnz)
-                      + ccw * cc * cc)
-                wo = eo * dpsi
-                p2 = 2.0 * psi
-                gx = g * rx + p2 * (cp * (ai * nix + aj * njx) + ccw * cc * snx) + wo * rx
-                gy = g * ry + p2 * (cp * (ai * niy + aj * njy) + ccw * cc * sny) + wo * ry
-                gz = g * rz + p2 * (cp * (ai * niz + aj * njz) + ccw * cc * snz) + wo * rz
-                # the force cap: scale by cap / |g| where |g| > cap (1 elsewhere)
-                g2 = gx * gx + gy * gy + gz * gz
-                sc = w * cap / math.sqrt(max(g2, cap2))
-                S[_OR + u] = w if g2 > cap2 else 0.0  # 1 for a clamped pair (psi is done)
-                S[_GX + u] = gx * sc
-                S[_GY + u] = gy * sc
-                S[_GZ + u] = gz * sc
-                # forces on the normals: -dE/dn_i, -dE/dn_j
-                ui = w * p2 * (cp * ai + ccw * cc)
-                uj = w * p2 * (cp * aj + ccw * cc)
-                vn = w * p2 * cn
-                S[_HX + u] = -(ui * rx + vn * dnx)
-                S[_HY + u] = -(ui * ry + vn * dny)
-                S[_HZ + u] = -(ui * rz + vn * dnz)
-                S[_LX + u] = vn * dnx - uj * rx
-                S[_LY + u] = vn * dny - uj * ry
-                S[_LZ + u] = vn * dnz - uj * rz
-                S[_E + u] = w * (elj + eo * psi)
-            a = ii[0]
-            fax = fay = faz = hax = hay = haz = nca = 0.0
-            for u in range(m):  # scatter; particle i's sums stay in registers along its row
-                if ii[u] != a:
-                    _add_row(rows, a + off, fax, fay, faz, hax, hay, haz, nca)
-                    a = ii[u]
-                    fax = fay = faz = hax = hay = haz = nca = 0.0
-                b = jj[u] + off
-                fax += S[_GX + u]
-                fay += S[_GY + u]
-                faz += S[_GZ + u]
-                hax += S[_HX + u]
-                hay += S[_HY + u]
-                haz += S[_HZ + u]
-                nca += S[_OR + u]
-                rows[b, 0] -= S[_GX + u]
-                rows[b, 1] -= S[_GY + u]
-                rows[b, 2] -= S[_GZ + u]
-                rows[b, 3] += S[_LX + u]
-                rows[b, 4] += S[_LY + u]
-                rows[b, 5] += S[_LZ + u]
-                rows[b, 6] += S[_OR + u]
-                e += S[_E + u]
-            _add_row(rows, a + off, fax, fay, faz, hax, hay, haz, nca)
-            s0 += m
-        ebuf[t] = e
+
+    @njit(cache=True, parallel=True, error_model="numpy")
+    def _accumulate(pk, offsets, nbr, c, bounds, lo, base, rows, ebuf):
+        """Sum pair energies and forces into per-chunk rows.
+
+        pk (N, 8) holds one particle per row (``_pack``). Chunk t owns the pairs of particles
+        bounds[t]..bounds[t+1] and writes only its own rows: the force on slot q goes to
+        rows[base[t] + q - lo[t]] (columns 0-2 on the position, 3-5 on the normal), and
+        its energy to ebuf[t]; so no two threads write the same memory, and the sums do not
+        depend on which thread ran which chunk. Called with a parallel chunk size of 1
+        (``packed_force_buffers``), threads take chunks as they finish the last one, so a
+        thread slowed by other work on its core holds up no other.
+        See the module docstring for the energy; the gradients are written out
+        term by term below.
+        """
+        nchunks = bounds.shape[0] - 1
+        c_lj, cp, cn, ccw = c[_C_LJ], c[_C_P], c[_C_N], c[_C_C]
+        lj_a, lj_b, lj_n, lj_m = c[_A], c[_B], c[_N], c[_M]
+        inv2s2, cap, cut, shift, fast = c[_INV2S2], c[_CAP], c[_CUT], c[_SHIFT], c[_FAST] == 1.0
+        nsq = np.int64(c[_NSQ])
+        cut2 = ft(cut * cut)
+        cap2 = cap * cap
+        yscale = ft(-inv2s2 * 0.5 ** nsq)
+        c_lj, cp, cn, ccw = ft(c_lj), ft(cp), ft(cn), ft(ccw)
+        lj_a, lj_b, lj_n, lj_m = ft(lj_a), ft(lj_b), ft(lj_n), ft(lj_m)
+        inv2s2, shift = ft(inv2s2), ft(shift)
+        for t in prange(nchunks):
+            off = base[t] - lo[t]
+            for r in range(base[t], base[t + 1]):
+                for a in range(7):
+                    rows[r, a] = 0.0
+            S = np.empty(_ROWS * _BLOCK, dtype=ft)
+            ii = np.empty(_BLOCK, dtype=np.int64)
+            jj = np.empty(_BLOCK, dtype=np.int64)
+            e = 0.0
+            i = bounds[t]
+            s0 = offsets[i]
+            end = offsets[bounds[t + 1]]
+            row_end = s0  # loads particle i's data at the first pair
+            xi = yi = zi = nix = niy = niz = si = oi = 0.0
+            while s0 < end:
+                m = min(_BLOCK, end - s0)
+                for u in range(m):  # gather
+                    if s0 + u >= row_end:  # the pairs of the next particle(s) begin
+                        while offsets[i + 1] <= s0 + u:
+                            i += 1
+                        row_end = offsets[i + 1]
+                        xi, yi, zi = pk[i, 0], pk[i, 1], pk[i, 2]
+                        nix, niy, niz = pk[i, 3], pk[i, 4], pk[i, 5]
+                        si, oi = pk[i, 6], pk[i, 7]
+                    j = nbr[s0 + u]
+                    ii[u] = i
+                    jj[u] = j
+                    S[_RX + u] = pk[j, 0] - xi
+                    S[_RY + u] = pk[j, 1] - yi
+                    S[_RZ + u] = pk[j, 2] - zi
+                    S[_NIX + u] = nix
+                    S[_NIY + u] = niy
+                    S[_NIZ + u] = niz
+                    S[_NJX + u] = pk[j, 3]
+                    S[_NJY + u] = pk[j, 4]
+                    S[_NJZ + u] = pk[j, 5]
+                    S[_K + u] = 0.5 * (si + pk[j, 6])
+                    S[_OR + u] = oi * pk[j, 7]
+                for u in range(m):  # cutoff weight, and y / 2^nsq for psi = exp(y)
+                    rx, ry, rz = S[_RX + u], S[_RY + u], S[_RZ + u]
+                    d2 = rx * rx + ry * ry + rz * rz
+                    k2 = S[_K + u] * S[_K + u]
+                    inside = (d2 < cut2 * k2) & (d2 > ft(0.0))
+                    d2 = d2 if inside else k2  # a harmless stand-in where the weight is 0
+                    S[_D2 + u] = d2
+                    S[_W + u] = ft(1.0) if inside else ft(0.0)
+                    ik2 = ft(1.0) / k2
+                    S[_IK2 + u] = ik2
+                    y = d2 * ik2 * yscale
+                    S[_PSI + u] = ft(1.0) + y * (ft(1.0) + y * (ft(1 / 2) + y * (ft(1 / 6) + y * (
+                        ft(1 / 24) + y * (ft(1 / 120) + y * (ft(1 / 720) + y * (ft(1 / 5040) + y * (
+                            ft(1 / 40320) + y * (ft(1 / 362880) + y * (ft(1 / 3628800) + y * (
+                                ft(1 / 39916800) + y / ft(479001600))))))))))))
+                for _ in range(nsq):
+                    for u in range(m):
+                        S[_PSI + u] *= S[_PSI + u]
+                if fast:
+                    for u in range(m):
+                        inv_d2 = ft(1.0) / S[_D2 + u]
+                        S[_ID2 + u] = inv_d2
+                        x = S[_K + u] * S[_K + u] * inv_d2
+                        if clamp:  # (k/d)^12 stays finite in float32: d < k / 10 counts as k / 10
+                            x = min(x, ft(_MIXED_X_MAX))
+                        tm = x * x * x
+                        S[_TM + u] = tm
+                        S[_TN + u] = tm * tm
+                else:
+                    for u in range(m):
+                        S[_ID2 + u] = ft(1.0) / S[_D2 + u]
+                        kd = S[_K + u] / math.sqrt(S[_D2 + u])
+                        S[_TN + u] = kd ** lj_n
+                        S[_TM + u] = kd ** lj_m
+                for u in range(m):  # energy and forces of each pair
+                    rx, ry, rz = S[_RX + u], S[_RY + u], S[_RZ + u]
+                    w = S[_W + u]
+                    tn, tm = S[_TN + u], S[_TM + u]
+                    inv_d2 = S[_ID2 + u]
+                    elj = c_lj * (lj_b * tn - lj_a * tm - shift)
+                    g = c_lj * (-lj_n * lj_b * tn + lj_m * lj_a * tm) * inv_d2  # dE/dr = g r
+                    psi = S[_PSI + u] * S[_OR + u]  # orientation terms only between oriented
+                    q = inv2s2 * S[_IK2 + u]
+                    dpsi = ft(-2.0) * q * psi  # dpsi/dr = dpsi * r
+                    nix, niy, niz = S[_NIX + u], S[_NIY + u], S[_NIZ + u]
+                    njx, njy, njz = S[_NJX + u], S[_NJY + u], S[_NJZ + u]
+                    ai = nix * rx + niy * ry + niz * rz
+                    aj = njx * rx + njy * ry + njz * rz
+                    dnx, dny, dnz = nix - njx, niy - njy, niz - njz
+                    snx, sny, snz = nix + njx, niy + njy, niz + njz
+                    cc = snx * rx + sny * ry + snz * rz
+                    eo = (cp * (ai * ai + aj * aj) + cn * (dnx * dnx + dny * dny + dnz * dnz)
+                          + ccw * cc * cc)
+                    wo = eo * dpsi
+                    p2 = ft(2.0) * psi
+                    gx = g * rx + p2 * (cp * (ai * nix + aj * njx) + ccw * cc * snx) + wo * rx
+                    gy = g * ry + p2 * (cp * (ai * niy + aj * njy) + ccw * cc * sny) + wo * ry
+                    gz = g * rz + p2 * (cp * (ai * niz + aj * njz) + ccw * cc * snz) + wo * rz
+                    # the force cap: scale by cap / |g| where |g| > cap (1 elsewhere)
+                    if clamp:  # |g|^2 in float64: a squeezed pair's exceeds float32's range
+                        gx, gy, gz = np.float64(gx), np.float64(gy), np.float64(gz)
+                    g2 = gx * gx + gy * gy + gz * gz
+                    sc = w * cap / math.sqrt(max(g2, cap2))
+                    S[_OR + u] = w if g2 > cap2 else ft(0.0)  # 1 for a clamped pair (psi is done)
+                    S[_GX + u] = gx * sc
+                    S[_GY + u] = gy * sc
+                    S[_GZ + u] = gz * sc
+                    # forces on the normals: -dE/dn_i, -dE/dn_j
+                    ui = w * p2 * (cp * ai + ccw * cc)
+                    uj = w * p2 * (cp * aj + ccw * cc)
+                    vn = w * p2 * cn
+                    S[_HX + u] = -(ui * rx + vn * dnx)
+                    S[_HY + u] = -(ui * ry + vn * dny)
+                    S[_HZ + u] = -(ui * rz + vn * dnz)
+                    S[_LX + u] = vn * dnx - uj * rx
+                    S[_LY + u] = vn * dny - uj * ry
+                    S[_LZ + u] = vn * dnz - uj * rz
+                    S[_E + u] = w * (elj + eo * psi)
+                a = ii[0]
+                fax = fay = faz = hax = hay = haz = nca = 0.0
+                for u in range(m):  # scatter; particle i's sums stay in registers along its row
+                    if ii[u] != a:
+                        _add_row(rows, a + off, fax, fay, faz, hax, hay, haz, nca)
+                        a = ii[u]
+                        fax = fay = faz = hax = hay = haz = nca = 0.0
+                    b = jj[u] + off
+                    fax += S[_GX + u]
+                    fay += S[_GY + u]
+                    faz += S[_GZ + u]
+                    hax += S[_HX + u]
+                    hay += S[_HY + u]
+                    haz += S[_HZ + u]
+                    nca += S[_OR + u]
+                    rows[b, 0] -= S[_GX + u]
+                    rows[b, 1] -= S[_GY + u]
+                    rows[b, 2] -= S[_GZ + u]
+                    rows[b, 3] += S[_LX + u]
+                    rows[b, 4] += S[_LY + u]
+                    rows[b, 5] += S[_LZ + u]
+                    rows[b, 6] += S[_OR + u]
+                    e += S[_E + u]
+                _add_row(rows, a + off, fax, fay, faz, hax, hay, haz, nca)
+                s0 += m
+            ebuf[t] = e
+
+    return _accumulate
+
+
+_MIXED_X_MAX = 100.0
+"""In the mixed kernel (k/d)^2 is at most this, so (k/d)^12 <= 1e12 and every float32
+value stays finite for every valid Params. It changes only pairs closer than k / 10,
+where the LJ force (about 8.7e17 c_lj lj_depth / k) is clamped to ``force_cap`` unless
+that is larger."""
+_accumulate = _make_accumulate(np.float64, False)
+_accumulate_mixed = _make_accumulate(np.float32, True)
 
 
 @njit(cache=True, inline="always")
@@ -407,7 +440,8 @@ def packed_force_buffers(packed, offsets, neighbors, coef, workspace: ForceWorks
     with dynamic_chunks(1):
         bounds, lo, base, buffers = workspace.layout(offsets, neighbors)
         ebuf = np.zeros(bounds.shape[0] - 1)
-        _accumulate(packed, offsets, neighbors, coef, bounds, lo, base, buffers.rows, ebuf)
+        kernel = _accumulate_mixed if coef[_MIXED] == 1.0 else _accumulate
+        kernel(packed, offsets, neighbors, coef, bounds, lo, base, buffers.rows, ebuf)
     return float(ebuf.sum()), buffers
 
 
