@@ -2,20 +2,29 @@
 
     python benchmarks/bench_physics.py [N ...]
     python benchmarks/bench_physics.py --vs-lammps [N]   # beside LAMMPS' in.lj, same run
+    python benchmarks/bench_physics.py --scaling [N]     # 2 / 1 threads beside controls
 
 ``--vs-lammps`` runs LAMMPS' standard in.lj (32k atoms, lj/cut 2.5, 200 steps; `lmp` on
 PATH, e.g. `apt-get install -y lammps`) and surfels at N particles (default 100,000) on
 1 and 2 threads / ranks, interleaved, and prints both in-cutoff pair rates and their
 ratio; without LAMMPS it says how to install it and runs the surfels half.
+``--scaling`` times the pair kernel, the integration and full steps at N (default
+100,000) on 1 and 2 threads beside an ALU and a memory-bandwidth control in the same
+rounds: on a shared machine the ALU control's speed-up is the share of the second core
+the other tenants leave.
 """
 
 import sys
 
-from surfels.bench import run_physics_benchmark, run_vs_lammps
+from surfels.bench import (print_scaling, run_physics_benchmark, run_vs_lammps,
+                           scaling_with_controls)
 
 if __name__ == "__main__":
     args = sys.argv[1:]
-    if "--vs-lammps" in args:
+    if "--scaling" in args:
+        args.remove("--scaling")
+        print_scaling(scaling_with_controls(int(args[0]) if args else 100_000))
+    elif "--vs-lammps" in args:
         args.remove("--vs-lammps")
         run_vs_lammps(int(args[0]) if args else 100_000)
     else:

@@ -49,21 +49,22 @@ def neighbor_build_vs_ckdtree(system, cutoff: float = 3.0) -> dict:
     return {"ours_s": ours, "ckdtree_s": ref, "speedup": ref / ours}
 
 
-def step_rate(system, steps: int, presettle: int = 0, repeat: int = 5) -> dict:
+def step_rate(system, steps: int, presettle: int = 0, repeat: int = 5, params=None) -> dict:
     """Steps/s and unique pairs/s of full Simulation steps (forces + integration + lists).
 
     The sphere settles freely while it is timed, so the neighbor list is rebuilt as often
     as its motion asks for (``rebuilds`` counts them). ``presettle`` untimed steps first
     measure a calmer, already settled surface instead. The same window is timed
     ``repeat`` times from the same start and the fastest counts (as timeit does: on a
-    shared machine the slower runs measure the neighbors' load).
+    shared machine the slower runs measure the neighbors' load). ``params`` default
+    ``Params()``.
     """
     from .physics.neighbors import sorted_half_list
     from .physics.simulation import Simulation
 
     best = None
     for _ in range(max(1, repeat)):
-        sim = Simulation(system.copy())
+        sim = Simulation(system.copy(), params)
         sim.step(3 + presettle)  # compile and build (and settle first, untimed)
         builds0 = sim.neighbor_list.builds
         t = time.perf_counter()
@@ -230,21 +231,25 @@ def _load() -> str:
 
 
 def run_vs_lammps(n: int = 100_000, steps: int = 50, threads=(1, 2), rounds: int = 3,
-                  lammps_steps: int = 200) -> list[dict]:
+                  lammps_steps: int = 200, precisions=("double", "mixed")) -> list[dict]:
     """surfels at ``n`` particles beside LAMMPS' in.lj, interleaved in one run.
 
     Each of ``rounds`` rounds runs, for every thread count t, LAMMPS on t threads/ranks
-    and then ``steps`` surfels steps on t threads (``step_rate`` with one window), so a
-    busy spell on the shared machine slows both alike; the fastest round of each counts.
-    Without LAMMPS (``find_lammps``) it says how to install it and runs the surfels half.
+    and then ``steps`` surfels steps on t threads in each of ``precisions``
+    (``Params.precision``; ``step_rate`` with one window), so a busy spell on the shared
+    machine slows both alike; the fastest round of each counts. Without LAMMPS
+    (``find_lammps``) it says how to install it and runs the surfels half.
 
     Returns:
-        One dict per thread count: ``threads``, ``surfels`` (``step_rate``'s best) and
-        ``lammps`` (``run_lammps``'s best, or None), ``ratio`` surfels / LAMMPS pair rate.
+        One dict per thread count: ``threads``, ``lammps`` (``run_lammps``'s best, or
+        None), and per precision p ``surfels_p`` (``step_rate``'s best) and ``ratio_p``
+        (its pair rate / LAMMPS'); ``surfels`` and ``ratio`` are the first precision's.
     """
     import numba
     from rich.console import Console
     from rich.table import Table
+
+    from .params import Params
 
     console = Console(width=150)
     lmp = find_lammps()
@@ -252,7 +257,8 @@ def run_vs_lammps(n: int = 100_000, steps: int = 50, threads=(1, 2), rounds: int
         console.print(LAMMPS_INSTALL)
     max_threads = numba.config.NUMBA_NUM_THREADS
     system = _sphere_for(n)
-    best: dict[int, dict] = {t: {"threads": t, "surfels": None, "lammps": None} for t in threads}
+    best: dict[int, dict] = {t: {"threads": t, "lammps": None,
+                                 **{f"surfels_{p}": None for p in precisions}} for t in threads}
     loads = [_load()]
     for _ in range(max(1, rounds)):
         for t in threads:
@@ -263,34 +269,162 @@ def run_vs_lammps(n: int = 100_000, steps: int = 50, threads=(1, 2), rounds: int
                 elif best[t]["lammps"] is None or lj["pairs_per_s"] > best[t]["lammps"]["pairs_per_s"]:
                     best[t]["lammps"] = lj
             numba.set_num_threads(min(t, max_threads))
-            sr = step_rate(system, steps, repeat=1)
-            if best[t]["surfels"] is None or sr["pairs_per_s"] > best[t]["surfels"]["pairs_per_s"]:
-                best[t]["surfels"] = sr
+            for p in precisions:
+                sr = step_rate(system, steps, repeat=1, params=Params(precision=p))
+                key = f"surfels_{p}"
+                if best[t][key] is None or sr["pairs_per_s"] > best[t][key]["pairs_per_s"]:
+                    best[t][key] = sr
         loads.append(_load())
     numba.set_num_threads(max_threads)
     table = Table(title=f"surfels (sphere of {system.n:,}) beside LAMMPS in.lj (32k atoms, "
                         f"lj/cut 2.5, skin 0.3, {lammps_steps} steps), best of {rounds} "
                         "interleaved rounds; pairs/s = unique in-cutoff pairs x steps/s")
-    for col in ("threads / ranks", "LAMMPS", "LAMMPS steps/s", "LAMMPS M pairs/s",
-                "surfels steps/s", "surfels M pairs/s", "surfels / LAMMPS"):
-        table.add_column(col, justify="right")
+    table.add_column("threads / ranks", justify="right")
+    table.add_column("LAMMPS", justify="right")
+    table.add_column("LAMMPS steps/s", justify="right")
+    table.add_column("LAMMPS M pairs/s", justify="right")
+    for p in precisions:
+        for col in ("steps/s", "M pairs/s", "/ LAMMPS"):
+            table.add_column(f"surfels {p} {col}", justify="right")
     rows = []
     for t in threads:
         row = best[t]
-        sr, lj = row["surfels"], row["lammps"]
-        row["ratio"] = sr["pairs_per_s"] / lj["pairs_per_s"] if lj else float("nan")
+        lj = row["lammps"]
+        cells = [str(t), lj["how"] if lj else "-", f"{lj['steps_per_s']:.1f}" if lj else "-",
+                 f"{lj['pairs_per_s'] / 1e6:.1f}" if lj else "-"]
+        for p in precisions:
+            sr = row[f"surfels_{p}"]
+            row[f"ratio_{p}"] = sr["pairs_per_s"] / lj["pairs_per_s"] if lj else float("nan")
+            cells += [f"{sr['steps_per_s']:.1f}", f"{sr['pairs_per_s'] / 1e6:.1f}",
+                      f"{row[f'ratio_{p}']:.2f}" if lj else "-"]
+        row["surfels"] = row[f"surfels_{precisions[0]}"]
+        row["ratio"] = row[f"ratio_{precisions[0]}"]
         rows.append(row)
-        table.add_row(str(t), lj["how"] if lj else "-",
-                      f"{lj['steps_per_s']:.1f}" if lj else "-",
-                      f"{lj['pairs_per_s'] / 1e6:.1f}" if lj else "-",
-                      f"{sr['steps_per_s']:.1f}", f"{sr['pairs_per_s'] / 1e6:.1f}",
-                      f"{row['ratio']:.2f}" if lj else "-")
+        table.add_row(*cells)
     console.print(table)
     if len(threads) > 1:
         t0, t1 = threads[0], threads[-1]
-        s_up = best[t1]["surfels"]["steps_per_s"] / best[t0]["surfels"]["steps_per_s"]
-        l_up = (best[t1]["lammps"]["steps_per_s"] / best[t0]["lammps"]["steps_per_s"]
-                if best[t1]["lammps"] and best[t0]["lammps"] else float("nan"))
-        console.print(f"{t1} / {t0} threads speed-up: surfels {s_up:.2f}, LAMMPS {l_up:.2f}")
+        def speed_up(key):
+            return best[t1][key]["steps_per_s"] / best[t0][key]["steps_per_s"]
+
+        ups = [f"surfels {p} {speed_up(f'surfels_{p}'):.2f}" for p in precisions]
+        if best[t1]["lammps"] and best[t0]["lammps"]:
+            ups.append(f"LAMMPS {speed_up('lammps'):.2f}")
+        console.print(f"{t1} / {t0} threads speed-up: " + ", ".join(ups))
     console.print(f"{numba.threading_layer()} layer; " + " -> ".join(loads))
     return rows
+
+
+# ------------------------------------------------------- two-thread scaling, controlled
+def _controls():
+    """Two numba loops that measure the machine, not surfels: ``alu`` (register-only
+    arithmetic, scales with the cores a process really gets) and ``triad`` (STREAM's
+    a = b + s c over arrays far beyond the caches: memory bandwidth)."""
+    from numba import njit, prange
+
+    @njit(parallel=True, cache=True)
+    def alu(n):
+        total = 0.0
+        for t in prange(64):
+            x = 1.0 + t * 1e-9
+            for _ in range(n):
+                x = x * 0.999999 + 1e-6
+            total += x
+        return total
+
+    @njit(parallel=True, cache=True)
+    def triad(a, b, c, s):
+        for i in prange(a.shape[0]):
+            a[i] = b[i] + s * c[i]
+
+    return alu, triad
+
+
+def scaling_with_controls(n: int = 100_000, threads=(1, 2), repeat: int = 7,
+                          steps: int = 10) -> dict:
+    """Speed-up of the pair kernel, the integration and full steps from threads[0] to
+    threads[-1] threads, beside two controls timed in the same rounds (``_controls``).
+
+    On a shared machine a second thread gains only what the other tenants leave of the
+    second core: the ALU control's speed-up is that share, so the kernel's speed-up over
+    the control's says how well surfels itself scales. Each round times every item at
+    every thread count in turn; the fastest round of each counts.
+
+    Returns:
+        {item: {threads: best seconds}} for ``alu``, ``triad``, ``pair kernel``,
+        ``integrate`` and ``step``, plus ``load`` (load averages before and after).
+    """
+    import numba
+
+    from .params import Params
+    from .physics.integrate import integrate_sorted
+    from .physics.potentials import coefficients, packed_force_buffers
+    from .physics.schedule import dynamic_chunks, particle_chunk
+    from .physics.simulation import Simulation
+    from .physics.sorted_state import SortedState
+
+    alu, triad = _controls()
+    big = [np.ones(8_000_000) for _ in range(3)]  # 3 x 64 MB
+    system = _sphere_for(n)
+    sim = Simulation(system.copy())
+    sim.step(3)
+    nl = sim.neighbor_list
+    state = SortedState.gather(sim.system, 1.0, nl.perm, nl.reference)
+    coef = coefficients(Params())
+    none = np.zeros((0, 3))
+    load = [os.getloadavg()]
+
+    def kernel():
+        return packed_force_buffers(state.pk, nl.offsets, nl.neighbors, coef, sim._ws)[1]
+
+    def integrate():
+        buf = kernel()
+        pk, vk = state.pk.copy(), state.vk.copy()
+        with dynamic_chunks(particle_chunk(system.n)):
+            t = time.perf_counter()
+            integrate_sorted(pk, vk, state.act, buf.rows, buf.first, buf.where, none, none,
+                             state.ref, 2.0, 0.05)
+            return time.perf_counter() - t
+
+    def step():
+        run = Simulation(system.copy())
+        run.step(3)
+        t = time.perf_counter()
+        run.step(steps)
+        return (time.perf_counter() - t) / steps
+
+    def timed(fn):
+        t = time.perf_counter()
+        fn()
+        return time.perf_counter() - t
+
+    items = {"alu": lambda: timed(lambda: alu(300_000)),
+             "triad": lambda: timed(lambda: triad(big[0], big[1], big[2], 0.5)),
+             "pair kernel": lambda: timed(kernel), "integrate": integrate, "step": step}
+    max_threads = numba.config.NUMBA_NUM_THREADS
+    best: dict = {k: {} for k in items}
+    for _ in range(max(1, repeat)):
+        for t in threads:
+            numba.set_num_threads(min(t, max_threads))
+            for name, fn in items.items():
+                fn()  # warm: compile, and the layout for this thread count
+                best[name][t] = min(best[name].get(t, float("inf")), fn())
+    numba.set_num_threads(max_threads)
+    load.append(os.getloadavg())
+    best["load"] = load
+    return best
+
+
+def print_scaling(best: dict, threads=(1, 2)) -> None:
+    """Print ``scaling_with_controls``' figures."""
+    import numba
+
+    t0, t1 = threads[0], threads[-1]
+    alu_up = best["alu"][t0] / best["alu"][t1]
+    print(f"{t1} / {t0} threads, best of the interleaved rounds ({numba.threading_layer()} layer)")
+    for name in ("alu", "triad", "pair kernel", "integrate", "step"):
+        up = best[name][t0] / best[name][t1]
+        note = "" if name == "alu" else f"  ({up / alu_up:.2f} of the ALU control's)"
+        print(f"  {name:12s} {best[name][t0] * 1e3:8.2f} ms -> {best[name][t1] * 1e3:8.2f} ms: "
+              f"speed-up {up:.2f}{note}")
+    print("  load averages " + " -> ".join(" ".join(f"{x:.2f}" for x in la) for la in best["load"]))

@@ -48,4 +48,22 @@ def test_vs_lammps_without_lammps_says_how_to_install_and_runs_surfels(monkeypat
     rows = bench.run_vs_lammps(n=300, steps=2, threads=(1,), rounds=1)
     out = capsys.readouterr().out
     assert "apt-get install -y lammps" in out
-    assert rows[0]["lammps"] is None and rows[0]["surfels"]["steps_per_s"] > 0
+    assert rows[0]["lammps"] is None and rows[0]["surfels"] is rows[0]["surfels_double"]
+    for p in ("double", "mixed"):
+        assert rows[0][f"surfels_{p}"]["steps_per_s"] > 0
+        assert rows[0][f"surfels_{p}"]["pairs"] > 1000
+
+
+def test_vs_lammps_ratio_is_the_pair_rates_ratio(fake_lmp):
+    rows = bench.run_vs_lammps(n=300, steps=2, threads=(1,), rounds=1, precisions=("mixed",))
+    row = rows[0]
+    assert row["lammps"]["pairs_per_s"] == pytest.approx(881862 * 50.0)
+    assert row["ratio_mixed"] == pytest.approx(row["surfels_mixed"]["pairs_per_s"] / (881862 * 50.0))
+
+
+def test_scaling_with_controls_times_every_item_at_every_thread_count(capsys):
+    best = bench.scaling_with_controls(n=300, threads=(1,), repeat=1, steps=2)
+    for name in ("alu", "triad", "pair kernel", "integrate", "step"):
+        assert best[name][1] > 0
+    bench.print_scaling(best, threads=(1,))
+    assert "speed-up 1.00" in capsys.readouterr().out
