@@ -251,7 +251,7 @@ def run_vs_lammps(n: int = 100_000, steps: int = 50, threads=(1, 2), rounds: int
 
     from .params import Params
 
-    console = Console(width=150)
+    console = Console(width=200)
     lmp = find_lammps()
     if lmp is None:
         console.print(LAMMPS_INSTALL)
