@@ -9,7 +9,7 @@ PATH, e.g. `apt-get install -y lammps`) and surfels at N particles (default 100,
 1 and 2 threads / ranks, interleaved, and prints both in-cutoff pair rates and their
 ratio; without LAMMPS it says how to install it and runs the surfels half.
 ``--scaling`` times the pair kernel, the integration and full steps at N (default
-100,000) on 1 and 2 threads beside an ALU and a memory-bandwidth control in the same
+100,000) on 1 and 2 threads beside ALU, SIMD and memory-bandwidth controls in the same
 rounds: on a shared machine the ALU control's speed-up is the share of the second core
 the other tenants leave.
 """

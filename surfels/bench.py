@@ -317,10 +317,26 @@ def run_vs_lammps(n: int = 100_000, steps: int = 50, threads=(1, 2), rounds: int
 
 # ------------------------------------------------------- two-thread scaling, controlled
 def _controls():
-    """Two numba loops that measure the machine, not surfels: ``alu`` (register-only
-    arithmetic, scales with the cores a process really gets) and ``triad`` (STREAM's
-    a = b + s c over arrays far beyond the caches: memory bandwidth)."""
+    """Three numba loops that measure the machine, not surfels: ``alu`` (a register-only
+    dependency chain, latency-bound: scales with the cores a process really gets, SMT
+    siblings included), ``simd`` (independent vector multiply-adds on arrays in L1,
+    throughput-bound like the pair kernel's block loops: two vCPUs that are SMT
+    siblings of one physical core share its vector units and gain little) and ``triad``
+    (STREAM's a = b + s c over arrays far beyond the caches: memory bandwidth)."""
     from numba import njit, prange
+
+    @njit(parallel=True, cache=True)
+    def simd(n):
+        total = 0.0
+        for t in prange(64):
+            a = np.full(1024, 1.0 + t * 1e-9)
+            b = np.full(1024, 0.999999)
+            c = np.full(1024, 1e-6)
+            for _ in range(n):
+                for i in range(1024):
+                    a[i] = a[i] * b[i] + c[i]
+            total += a.sum()
+        return total
 
     @njit(parallel=True, cache=True)
     def alu(n):
@@ -337,13 +353,13 @@ def _controls():
         for i in prange(a.shape[0]):
             a[i] = b[i] + s * c[i]
 
-    return alu, triad
+    return alu, simd, triad
 
 
 def scaling_with_controls(n: int = 100_000, threads=(1, 2), repeat: int = 7,
                           steps: int = 10) -> dict:
     """Speed-up of the pair kernel, the integration and full steps from threads[0] to
-    threads[-1] threads, beside two controls timed in the same rounds (``_controls``).
+    threads[-1] threads, beside three controls timed in the same rounds (``_controls``).
 
     On a shared machine a second thread gains only what the other tenants leave of the
     second core: the ALU control's speed-up is that share, so the kernel's speed-up over
@@ -351,7 +367,7 @@ def scaling_with_controls(n: int = 100_000, threads=(1, 2), repeat: int = 7,
     every thread count in turn; the fastest round of each counts.
 
     Returns:
-        {item: {threads: best seconds}} for ``alu``, ``triad``, ``pair kernel``,
+        {item: {threads: best seconds}} for ``alu``, ``simd``, ``triad``, ``pair kernel``,
         ``integrate`` and ``step``, plus ``load`` (load averages before and after).
     """
     import numba
@@ -363,7 +379,7 @@ def scaling_with_controls(n: int = 100_000, threads=(1, 2), repeat: int = 7,
     from .physics.simulation import Simulation
     from .physics.sorted_state import SortedState
 
-    alu, triad = _controls()
+    alu, simd, triad = _controls()
     big = [np.ones(8_000_000) for _ in range(3)]  # 3 x 64 MB
     system = _sphere_for(n)
     sim = Simulation(system.copy())
@@ -399,6 +415,7 @@ def scaling_with_controls(n: int = 100_000, threads=(1, 2), repeat: int = 7,
         return time.perf_counter() - t
 
     items = {"alu": lambda: timed(lambda: alu(300_000)),
+             "simd": lambda: timed(lambda: simd(3000)),
              "triad": lambda: timed(lambda: triad(big[0], big[1], big[2], 0.5)),
              "pair kernel": lambda: timed(kernel), "integrate": integrate, "step": step}
     max_threads = numba.config.NUMBA_NUM_THREADS
@@ -422,7 +439,7 @@ def print_scaling(best: dict, threads=(1, 2)) -> None:
     t0, t1 = threads[0], threads[-1]
     alu_up = best["alu"][t0] / best["alu"][t1]
     print(f"{t1} / {t0} threads, best of the interleaved rounds ({numba.threading_layer()} layer)")
-    for name in ("alu", "triad", "pair kernel", "integrate", "step"):
+    for name in ("alu", "simd", "triad", "pair kernel", "integrate", "step"):
         up = best[name][t0] / best[name][t1]
         note = "" if name == "alu" else f"  ({up / alu_up:.2f} of the ALU control's)"
         print(f"  {name:12s} {best[name][t0] * 1e3:8.2f} ms -> {best[name][t1] * 1e3:8.2f} ms: "

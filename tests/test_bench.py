@@ -63,7 +63,7 @@ def test_vs_lammps_ratio_is_the_pair_rates_ratio(fake_lmp):
 
 def test_scaling_with_controls_times_every_item_at_every_thread_count(capsys):
     best = bench.scaling_with_controls(n=300, threads=(1,), repeat=1, steps=2)
-    for name in ("alu", "triad", "pair kernel", "integrate", "step"):
+    for name in ("alu", "simd", "triad", "pair kernel", "integrate", "step"):
         assert best[name][1] > 0
     bench.print_scaling(best, threads=(1,))
     assert "speed-up 1.00" in capsys.readouterr().out
