@@ -357,7 +357,7 @@ def _controls():
 
 
 def scaling_with_controls(n: int = 100_000, threads=(1, 2), repeat: int = 7,
-                          steps: int = 10) -> dict:
+                          steps: int = 10, triad_values: int = 8_000_000) -> dict:
     """Speed-up of the pair kernel, the integration and full steps from threads[0] to
     threads[-1] threads, beside three controls timed in the same rounds (``_controls``).
 
@@ -365,6 +365,8 @@ def scaling_with_controls(n: int = 100_000, threads=(1, 2), repeat: int = 7,
     second core: the ALU control's speed-up is that share, so the kernel's speed-up over
     the control's says how well surfels itself scales. Each round times every item at
     every thread count in turn; the fastest round of each counts.
+
+    ``triad_values`` is the length of each of the triad's three float64 arrays.
 
     Returns:
         {item: {threads: best seconds}} for ``alu``, ``simd``, ``triad``, ``pair kernel``,
@@ -380,7 +382,7 @@ def scaling_with_controls(n: int = 100_000, threads=(1, 2), repeat: int = 7,
     from .physics.sorted_state import SortedState
 
     alu, simd, triad = _controls()
-    big = [np.ones(8_000_000) for _ in range(3)]  # 3 x 64 MB
+    big = [np.ones(triad_values) for _ in range(3)]  # 3 x 64 MB by default
     system = _sphere_for(n)
     sim = Simulation(system.copy())
     sim.step(3)

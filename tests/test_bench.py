@@ -62,7 +62,8 @@ def test_vs_lammps_ratio_is_the_pair_rates_ratio(fake_lmp):
 
 
 def test_scaling_with_controls_times_every_item_at_every_thread_count(capsys):
-    best = bench.scaling_with_controls(n=300, threads=(1,), repeat=1, steps=2)
+    best = bench.scaling_with_controls(n=300, threads=(1,), repeat=1, steps=2,
+                                       triad_values=100_000)
     for name in ("alu", "simd", "triad", "pair kernel", "integrate", "step"):
         assert best[name][1] > 0
     bench.print_scaling(best, threads=(1,))
