@@ -1153,11 +1153,3 @@ _HANDLERS = {
     "GROW_PARTICLES": _grow_command,
     "STRETCH_PARTICLES": _stretch_command, "GROW_SIZE": _grow_size_command,
 }
-
-
-def register_script_commands() -> None:
-    """Register the tool and Edit-menu commands with the script interpreter (README)."""
-    from .script.commands import register_command
-
-    for name, fn in _HANDLERS.items():
-        register_command(name, fn, help=_TOOL_HELP[name])

@@ -117,7 +117,7 @@ def test_cli_sample(tmp_path):
 
 
 def test_script_volume_and_mesh_commands(tmp_path):
-    from surfels.sampling import register_script_commands
+    from surfels.script.handlers.sampling import register_script_commands
     from surfels.session import Session
 
     _ball_volume(tmp_path / "ball.npy")

@@ -121,7 +121,7 @@ def _invoke(job: Job, work: Path, links: list[Path]) -> tuple[int, str, str]:
     """
     import typer
 
-    from ..cli import _error_code
+    from ..cli.main import _error_code
 
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):

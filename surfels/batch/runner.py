@@ -144,7 +144,7 @@ def _outcome(future, job: Job) -> dict:
     try:
         return future.result()
     except Exception as exc:  # noqa: BLE001 - the batch goes on; the record says why
-        from ..cli import one_line
+        from ..cli.main import one_line
 
         record = {"name": job.name, "kind": job.kind, "args": job.args, "status": "failed",
                   "exit_code": 1, "error": one_line(f"error: {type(exc).__name__}: {exc}"),

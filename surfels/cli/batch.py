@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from . import app
+from .main import app
 
 
 @app.command(short_help="Run many sample/morph/mesh/render/run jobs on Dask.")

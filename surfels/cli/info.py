@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import typer
 
-from . import app
+from .main import app
 
 POINT_SUFFIXES = (".xyz", ".pts", ".txt")
 """Text point sets info reads (as ``surfels sample`` does)."""

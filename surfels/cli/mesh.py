@@ -6,7 +6,7 @@ from pathlib import Path
 
 import typer
 
-from . import app
+from .main import app
 
 
 @app.command(short_help="Triangulate a particle file and print the mesh quality report.")
@@ -30,7 +30,7 @@ def mesh(
     """
     from ..io import load
     from ..mesh import mesh_format, save_mesh
-    from ..mesh.script import mesh_to_write
+    from ..mesh.triangulate import mesh_to_write
 
     mesh_format(output)
     system = load(input)

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import typer
 
-from . import EXIT_NOT_CONVERGED, app
+from .main import EXIT_NOT_CONVERGED, app
 
 
 class Macro(str, Enum):

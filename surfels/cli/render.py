@@ -8,7 +8,7 @@ from typing import List, Optional
 
 import typer
 
-from . import app
+from .main import app
 
 COLOR_NAMES = ("auto", "rgb", "system", "size", "selection", "active", "curvature", "normal")
 """The --color attributes (the pair colormap needs correspondence ids: Python only);

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import typer
 
-from . import app
+from .main import app
 
 
 @app.command(short_help="Run a script of the Appendix A language.")

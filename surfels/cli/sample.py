@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from . import app
+from .main import app
 from .progress import stage_bars
 
 

@@ -7,7 +7,7 @@ from typing import Optional
 
 import typer
 
-from . import app
+from .main import app
 
 
 @app.command(short_help="The interactive web UI (viser), on 127.0.0.1 by default.")

@@ -637,3 +637,35 @@ def close_holes(faces: np.ndarray, positions: np.ndarray, normals: np.ndarray,
             break
         faces = np.concatenate([faces, add])
     return faces
+
+
+@njit(cache=True)
+def full_adjacency(n, offsets, nbr):
+    """Symmetric CSR adjacency (each row sorted) from a half list.
+
+    Args:
+        n: number of particles.
+        offsets, nbr: the half list of :func:`half_list` (j > i in row i).
+
+    Returns:
+        (offsets (n+1,), neighbors (2M,)) int64.
+    """
+    deg = np.zeros(n + 1, dtype=np.int64)
+    for i in range(n):
+        deg[i + 1] += offsets[i + 1] - offsets[i]
+        for s in range(offsets[i], offsets[i + 1]):
+            deg[nbr[s] + 1] += 1
+    for i in range(n):
+        deg[i + 1] += deg[i]
+    fill = deg[:-1].copy()
+    adj = np.empty(deg[n], dtype=np.int64)
+    for i in range(n):
+        for s in range(offsets[i], offsets[i + 1]):
+            j = nbr[s]
+            adj[fill[i]] = j
+            fill[i] += 1
+            adj[fill[j]] = i
+            fill[j] += 1
+    for i in range(n):
+        adj[deg[i]:deg[i + 1]] = np.sort(adj[deg[i]:deg[i + 1]])
+    return deg, adj

@@ -35,8 +35,8 @@ from numba import njit, types
 from numba.typed import Dict
 
 from ..system import R11
-from .closing import (_csr, _key, _trace_loops, boundary_half_edges, dist2, plane_frame,
-                      tangent_frames)
+from .closing import (_csr, _key, _trace_loops, boundary_half_edges, dist2, full_adjacency,
+                      plane_frame, tangent_frames)
 from .quality import SMALL_COMPONENT_FACES
 
 #: A particle whose neighbors leave a wider angular gap (degrees) is on the sheet's rim.
@@ -108,7 +108,6 @@ def sheet_rim(positions: np.ndarray, normals: np.ndarray, sizes: np.ndarray,
         (N,) bool.
     """
     from ..physics.neighbors import half_list
-    from .triangulate import full_adjacency
 
     pos = np.ascontiguousarray(positions, dtype=np.float64)
     nrm = np.ascontiguousarray(normals, dtype=np.float64)

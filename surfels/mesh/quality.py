@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
-from .types import Mesh
+if TYPE_CHECKING:  # pragma: no cover - types.py imports this module (Mesh.quality)
+    from .types import Mesh
 
 #: Components with fewer faces are counted apart as small pieces (debris of a crumpled
 #: fold, a lone patch): ``MeshQuality.small_components``.

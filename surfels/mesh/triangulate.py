@@ -34,11 +34,11 @@ import math
 import numpy as np
 from numba import njit, prange
 
-from ..errors import ValidationError
+from ..errors import SurfelsError, ValidationError
 from ..physics.neighbors import half_list
 from ..system import R11, ParticleSystem
 from .closing import (boundary_half_edges, close_holes, dist2, drop_islands, fill_three_cycles,
-                      select_manifold)
+                      full_adjacency, select_manifold)
 from .holes import close_loops
 from .types import Mesh
 
@@ -47,38 +47,6 @@ SIDE_FACTOR = 3.0
 #: Thesis §8.1: all three angles between 25 and 130 degrees.
 MIN_ANGLE = 25.0
 MAX_ANGLE = 130.0
-
-
-@njit(cache=True)
-def full_adjacency(n, offsets, nbr):
-    """Symmetric CSR adjacency (each row sorted) from a half list.
-
-    Args:
-        n: number of particles.
-        offsets, nbr: the half list of :func:`half_list` (j > i in row i).
-
-    Returns:
-        (offsets (n+1,), neighbors (2M,)) int64.
-    """
-    deg = np.zeros(n + 1, dtype=np.int64)
-    for i in range(n):
-        deg[i + 1] += offsets[i + 1] - offsets[i]
-        for s in range(offsets[i], offsets[i + 1]):
-            deg[nbr[s] + 1] += 1
-    for i in range(n):
-        deg[i + 1] += deg[i]
-    fill = deg[:-1].copy()
-    adj = np.empty(deg[n], dtype=np.int64)
-    for i in range(n):
-        for s in range(offsets[i], offsets[i + 1]):
-            j = nbr[s]
-            adj[fill[i]] = j
-            fill[i] += 1
-            adj[fill[j]] = i
-            fill[j] += 1
-    for i in range(n):
-        adj[deg[i]:deg[i + 1]] = np.sort(adj[deg[i]:deg[i + 1]])
-    return deg, adj
 
 
 @njit(cache=True)
@@ -408,3 +376,30 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
     return Mesh.from_particles(system.positions, perm[faces].reshape(-1, 3), system.normals,
                                keep_unused=keep_unused, info=info, scale=system.scale,
                                colors=system.colors)
+
+
+def mesh_to_write(system, what: str, output, **kw):
+    """The triangulation of ``system`` to write into ``output``, or a one-line error.
+
+    Args:
+        system: the particles (at least 3).
+        what: the particles' name in messages (an input file, "system 2").
+        output: the mesh file that is not written when this raises.
+        **kw: passed to ``triangulate``.
+
+    Raises:
+        SurfelsError: fewer than 3 particles, a degenerate set the triangulator chokes on,
+            or a triangulation without faces (coincident, collinear or far apart points;
+            trimesh's own error on an empty mesh was the fuzzer's find).
+    """
+    if system.n < 3:
+        raise SurfelsError(f"{what}: {system.n} particle(s); a mesh needs at least 3")
+    try:
+        m = triangulate(system, **kw)
+    except (ValueError, ArithmeticError) as exc:  # degenerate input the triangulator chokes on
+        raise SurfelsError(f"{what}: cannot triangulate these {system.n} particles "
+                           f"({type(exc).__name__}: {exc})") from exc
+    if m.n_faces == 0:
+        raise SurfelsError(f"{what}: the {system.n} particles make no triangle (coincident, "
+                           f"collinear or too far apart); {output} was not written")
+    return m

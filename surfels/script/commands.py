@@ -5,8 +5,13 @@ and validated by parser.py) and makes ONE public API call, normally a ``Session`
 method. ``Session.execute`` wraps every call: a handler that raises leaves the session
 exactly as it was (snapshot/restore) and its error is reported as FILE:LINE:COL.
 
-HOW TO PLUG IN A COMMAND (other modules: morph, volume, mesh, render, tools, ui)
--------------------------------------------------------------------------------
+HOW TO PLUG IN A COMMAND
+------------------------
+Handlers are application code: they live in ``surfels/script/handlers/<domain>.py``
+(morph, mesh, render, volume, sampling, tools) or ``surfels/ui``, and call the library;
+no library module imports ``surfels.script`` or ``surfels.session``
+(tests/test_architecture.py).
+
 1. A command whose syntax the grammar already has (MORPH, COMPUTE CORRESPONDENCE,
    CORRESPOND SEED, VOLUME, VISUALIZE, UI, ...): either register at import time
 
@@ -245,21 +250,21 @@ BUILTIN_COMMANDS: dict[str, Handler] = dict(COMMANDS)
 
 PLUGINS: dict[str, str] = {
     # command name            "module:function" imported on first use (edit your line)
-    "COMPUTE CORRESPONDENCE": "surfels.morph.script:compute_correspondence",
-    "CORRESPOND SEED": "surfels.morph.script:correspond_seed",
-    "MORPH": "surfels.morph.script:morph",
-    "VOLUME": "surfels.volume:volume_command",
-    "VISUALIZE": "surfels.morph.script:visualize",
+    "COMPUTE CORRESPONDENCE": "surfels.script.handlers.morph:compute_correspondence",
+    "CORRESPOND SEED": "surfels.script.handlers.morph:correspond_seed",
+    "MORPH": "surfels.script.handlers.morph:morph",
+    "VOLUME": "surfels.script.handlers.volume:volume_command",
+    "VISUALIZE": "surfels.script.handlers.morph:visualize",
     "UI": "surfels.ui.script:ui",
-    "TRIANGULATE": "surfels.mesh.script:triangulate_command",
-    "RENDER": "surfels.render:render_command",
+    "TRIANGULATE": "surfels.script.handlers.mesh:triangulate_command",
+    "RENDER": "surfels.script.handlers.render:render_command",
 }
 """Lazily imported handlers of the commands other modules build."""
 
 REGISTRARS: list[str] = [
-    "surfels.sampling:register_script_commands",   # MESH; LOAD .obj/.stl/.off/.xyz
-    "surfels.tools:register_script_commands",      # tools + Edit menu (PUSH_SPHERE, CUT, ...)
-    "surfels.mesh.script:register_script_commands",  # SAVE "x.obj" / .stl / .off: a mesh
+    "surfels.script.handlers.sampling:register_script_commands",  # MESH; LOAD meshes, points
+    "surfels.script.handlers.tools:register_script_commands",  # PUSH_SPHERE, CUT, ... (tools)
+    "surfels.script.handlers.mesh:register_script_commands",  # SAVE "x.obj" / .stl / .off
 ]
 """Functions called once (lazily) to register commands, loaders and savers."""
 _called: set[str] = set()

@@ -31,6 +31,7 @@ import numpy as np
 from ..errors import SurfelsError
 from ..session import Session
 from ..system import ParticleSystem
+from .choices import COLOR_MODES, DIGITS, SPHERE_TOOLS, TOOLS, _fmt, _round  # noqa: F401
 from .console import Console
 from .picking import pick_in_systems, ray_plane
 
@@ -41,11 +42,6 @@ SYSTEM_COLORS = np.array([[10, 50, 200], [200, 40, 10], [20, 140, 30], [110, 20,
                           [170, 120, 0], [0, 130, 140], [170, 10, 70], [80, 80, 80]],
                          dtype=np.uint8)
 SELECTED_COLOR = np.array([255, 200, 0], dtype=np.uint8)
-SPHERE_TOOLS = ("push sphere", "select sphere", "grow sphere", "clamp")
-TOOLS = ("none",) + SPHERE_TOOLS + ("knife",)
-COLOR_MODES = ("auto", "own", "system")
-"""Rendering > Colors: the particles' own colors when they have some (auto), always the
-own colors (grey without), or one color per system."""
 
 
 def display_colors(k: int, system: ParticleSystem, mode: str = "auto") -> np.ndarray:
@@ -87,22 +83,6 @@ def normals_to_wxyz(normals: np.ndarray) -> np.ndarray:
     q[flip] = (0.0, 1.0, 0.0, 0.0)
     norm[flip] = 1.0
     return (q / norm[:, None]).astype(np.float32)
-
-
-#: Significant digits of the numbers the page writes into commands.
-DIGITS = 6
-
-
-def _round(x: float, digits: int = DIGITS) -> float:
-    """``x`` to ``digits`` significant digits (never -0.0)."""
-    x = float(f"{float(x):.{digits}g}")
-    return 0.0 if x == 0 else x
-
-
-def _fmt(x: float, digits: int = DIGITS) -> str:
-    """A number as script text, rounded to ``digits`` significant digits ("1.5",
-    "-0.25", "1e-05"; never "-0.0" or 17 digits)."""
-    return f"{_round(x, digits):.{digits}g}"
 
 
 def _vec(v, digits: int = DIGITS) -> str:

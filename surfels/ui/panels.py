@@ -13,6 +13,7 @@ import inspect
 from typing import TYPE_CHECKING
 
 from ..params import Params
+from .choices import COLOR_MODES, TOOLS, _fmt
 
 if TYPE_CHECKING:  # pragma: no cover
     from .app import UIApp
@@ -43,11 +44,6 @@ def settle_default() -> int:
 
     return int(inspect.signature(sample_volume).parameters["iterations"].default)
 
-
-def _fmt(x) -> str:
-    from .app import _fmt as fmt
-
-    return fmt(x)
 
 
 def _user(event) -> bool:
@@ -158,8 +154,6 @@ class Panels:
 
     # --------------------------------------------------------------- Tools
     def _build_tools(self, gui) -> None:
-        from .app import TOOLS
-
         app = self.app
         with gui.add_folder("Tools", expand_by_default=True):
             self.tool = gui.add_dropdown("Tool", TOOLS, initial_value="none")
@@ -201,8 +195,6 @@ class Panels:
 
     # ----------------------------------------------------- Rendering/Camera
     def _build_rendering(self, gui) -> None:
-        from .app import COLOR_MODES
-
         app = self.app
         with gui.add_folder("Rendering", expand_by_default=False):
             self.show = gui.add_dropdown("Show", ("particles", "surface", "all"), initial_value="particles")

@@ -1,6 +1,7 @@
-"""Script commands of the morph (thesis Appendix A 3, 4a-4e, 9a-b, 12a-b; DESIGN §5).
+"""Script commands of the morph (thesis Appendix A 3, 4a-4e, 9a-b, 12a-b).
 
-Handlers ``handler(session, command)`` named in ``surfels.script.commands.PLUGINS``.
+Handlers ``handler(session, command)`` named in ``surfels.script.commands.PLUGINS``
+(the application layer: the morph itself, ``surfels.morph``, knows no session).
 The morph state lives on the session as attributes this module fills (declared in
 ``Session.__init__``):
 ``session.morph_seeds`` (list of Seed from CORRESPOND SEED) and ``session.morph_run``
@@ -27,11 +28,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import ValidationError
-from ..system import R11, ParticleSystem
-from .correspond import Seed
-from .morpher import Morph
-from .params import MorphParams
+from ...errors import ValidationError
+from ...system import R11, ParticleSystem
+from ...morph.correspond import Seed
+from ...morph.morpher import Morph
+from ...morph.params import MorphParams
 
 
 def _pair(session) -> tuple[int, int]:
@@ -177,8 +178,8 @@ def morph(session, command) -> None:
 def visualize(session, command) -> None:
     """VISUALIZE "base": load the cached frames base_NNNN.ply (the last one is shown) and
     turn them into ``base.mp4`` through one camera fitted to every frame."""
-    from ..io import load
-    from ..render.animate import visualize as to_video
+    from ...io import load
+    from ...render.animate import visualize as to_video
 
     base = command.path()
     stem = base.name[:-4] if base.name.lower().endswith(".ply") else base.name

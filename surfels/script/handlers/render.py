@@ -11,7 +11,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from ..errors import ValidationError
+from ...errors import ValidationError
 
 RENDER_HELP = ('RENDER "file.png" [size="WxH"] [color=system|size|selection|active|curvature|'
                'normal] [supersample=N] [projection=perspective|orthographic] [mesh=on] '
@@ -23,8 +23,8 @@ _OPTIONS = ("size", "color", "supersample", "projection", "mesh", "mesh_mode", "
 
 def render_command(session, command) -> None:
     """Handler of ``RENDER`` (see module docstring): writes one PNG, atomically."""
-    from .animate import write_png
-    from .frame import as_systems, parse_size, render_buffers, scene_points
+    from ...render.animate import write_png
+    from ...render.frame import as_systems, parse_size, render_buffers, scene_points
 
     args = command.args
     pos, opts = args.get("positional", []), dict(args.get("options", {}))
@@ -47,7 +47,7 @@ def render_command(session, command) -> None:
         systems = [session.systems[k] for k in sorted(session.systems)]
         meshes = None
         if mesh_on:
-            from ..mesh import triangulate
+            from ...mesh import triangulate
 
             meshes = [triangulate(s) for s in systems if s.n >= 3]
             kw["particles"] = False
