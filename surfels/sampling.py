@@ -204,7 +204,7 @@ def input_kind(path) -> str:
     Raises:
         FileFormatError: missing file or an ending none of the readers take.
     """
-    from .io.meshes import MESH_SUFFIXES, ply_has_faces
+    from .io.meshes import MESH_SUFFIXES, POINT_SUFFIXES, ply_has_faces
     from .io.volumes import VOLUME_SUFFIXES, _suffix
 
     path = Path(path)
@@ -219,11 +219,11 @@ def input_kind(path) -> str:
         return "mesh" if ply_has_faces(path) else "points"
     if suf in MESH_SUFFIXES:
         return "mesh"
-    if suf in (".xyz", ".pts", ".txt"):
+    if suf in POINT_SUFFIXES:
         return "points"
     raise FileFormatError(f"{path}: cannot sample a '{suf or path.name}' file; volumes: "
                           f"{', '.join(VOLUME_SUFFIXES)}; meshes: {', '.join(MESH_SUFFIXES)}; "
-                          f"point sets: .xyz .pts .ply")
+                          f"point sets: {', '.join(POINT_SUFFIXES)}")
 
 
 def sample_file(path, size: float | None = None, hetero: float | None = None,

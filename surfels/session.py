@@ -40,6 +40,7 @@ import numpy as np
 
 from .errors import (FileFormatError, NotBuiltError, ScriptError, SurfelsError,
                      ValidationError)
+from .io.formats import BY_SUFFIX as FILE_FORMATS, suffix_of
 from .params import Params
 from .physics.neighbors import MAX_SIZE_RATIO
 from .physics.simulation import Simulation
@@ -75,12 +76,6 @@ LOADERS: dict[str, Callable[[Path], ParticleSystem]] = {}
 """Readers by lower-case suffix: ``fn(path) -> ParticleSystem`` (LOAD)."""
 SAVERS: dict[str, Callable[[ParticleSystem, Path], Any]] = {}
 """Writers by lower-case suffix: ``fn(system, path)``, atomic (SAVE)."""
-_FUTURE_FORMATS = {
-    ".obj": "triangle meshes (thesis 8.1)", ".stl": "triangle meshes (thesis 8.1)",
-    ".off": "triangle meshes (thesis 8.1)", ".nii": "volumes (use VOLUME)",
-    ".gz": "volumes (use VOLUME)", ".npy": "volumes (use VOLUME)", ".tif": "volumes (use VOLUME)",
-    ".tiff": "volumes (use VOLUME)",
-}
 
 
 def register_loader(suffix: str, fn: Callable[[Path], ParticleSystem]) -> None:
@@ -128,12 +123,18 @@ def _format_for(table: dict, path: Path, verb: str):
     from .script.commands import load_registrars
 
     load_registrars()
-    suffix = path.suffix.lower()
+    suffix = suffix_of(path)
     if suffix in table:
         return table[suffix]
-    if suffix in _FUTURE_FORMATS:
-        raise NotBuiltError(f"{verb}: {path.name}: {verb} of {_FUTURE_FORMATS[suffix]} "
-                            "is not built yet")
+    fmt = FILE_FORMATS.get(suffix)  # a format surfels knows, with no reader / writer here
+    if fmt is not None and "volume" in fmt.reads:
+        raise ValidationError(f"{path.name}: {verb} reads particle files, meshes and point "
+                              f"sets; a volume ({fmt.description}) is sampled with VOLUME "
+                              f'"{path.name}" s=<size> 0 0 <iterations>')
+    kinds = fmt.reads if fmt is not None and verb == "LOAD" else fmt.writes if fmt else ()
+    if set(kinds) & {"particles", "mesh", "points"}:
+        raise NotBuiltError(f"{verb}: {path.name}: {verb} of {fmt.description} files is not "
+                            "built yet")
     known = ", ".join(sorted(table)) or "none"
     raise ValidationError(f"{path.name}: unknown file type {suffix or '(no suffix)'!r}; "
                           f"known: {known}")

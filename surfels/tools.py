@@ -929,6 +929,13 @@ _TOOL_HELP = {
 }
 
 
+def _error(command, word, message: str):
+    """``command.error_at(word, message)``: the error located at the argument (a command
+    without positions, such as GROW_PARTICLES' remainder, locates it at the command)."""
+    at = getattr(command, "error_at", None)
+    return at(word, message) if at is not None else command.error(message)
+
+
 def _parse_args(command, head: int, keywords: dict[str, int]):
     """Split an extension command's arguments: ``head`` leading numbers, then KEYWORD values.
 
@@ -947,7 +954,7 @@ def _parse_args(command, head: int, keywords: dict[str, int]):
 
     def number(v, what):
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise command.error(f"{name}: expected a number for {what}, got {v!r}")
+            raise _error(command, v, f"{name}: expected a number for {what}, got {v!r}")
         return float(v)
 
     if len(pos) < head:
@@ -959,11 +966,12 @@ def _parse_args(command, head: int, keywords: dict[str, int]):
         word = pos[k]
         key = str(word).upper() if isinstance(word, str) else None
         if key not in keywords:
-            raise command.error(f"{name}: unexpected {word!r}; usage: {_TOOL_HELP[name]}")
+            raise _error(command, word, f"{name}: unexpected {word!r}; usage: {_TOOL_HELP[name]}")
         count = keywords[key]
         vals = pos[k + 1:k + 1 + count]
         if len(vals) < count:
-            raise command.error(f"{name}: {key} needs {count} number(s); usage: {_TOOL_HELP[name]}")
+            raise _error(command, word,
+                         f"{name}: {key} needs {count} number(s); usage: {_TOOL_HELP[name]}")
         found[key] = [number(v, key) for v in vals]
         k += 1 + count
     for key, v in opts.items():
@@ -972,7 +980,55 @@ def _parse_args(command, head: int, keywords: dict[str, int]):
         elif keywords.get(key) == 1:
             found[key] = [number(v, key)]
         else:
-            raise command.error(f"{name}: unknown option {key.lower()}=; usage: {_TOOL_HELP[name]}")
+            raise _error(command, key, f"{name}: unknown option {key.lower()}=; "
+                                       f"usage: {_TOOL_HELP[name]}")
+    return first, found
+
+
+_TOOL_ARGS: dict[str, tuple[int, dict[str, int], tuple[str, ...]]] = {
+    # name: (leading numbers, {KEYWORD: numbers after it}, required keywords)
+    "SELECT_SPHERE": (3, {"RADIUS": 1, "TO": 3, "STEPS": 1}, ("RADIUS",)),
+    "PUSH_SPHERE": (3, {"RADIUS": 1, "TO": 3, "STEPS": 1}, ("RADIUS", "TO", "STEPS")),
+    "GROW_SPHERE": (3, {"RADIUS": 1, "TO": 3, "STEPS": 1}, ("RADIUS", "TO", "STEPS", "S")),
+    "CLAMP": (3, {"RADIUS": 1, "TO": 3, "STEPS": 1, "TURN": 3, "ANGLE": 1},
+              ("RADIUS", "TO", "STEPS")),
+    "RELEASE": (0, {}, ()),
+    "CUT": (3, {"TO": 3, "UP": 3, "DEPTH": 1, "GAP": 1}, ("TO",)),
+    "DRAG": (3, {"STEPS": 1}, ("STEPS",)),
+    "HEAT": (0, {"SPREAD": 1}, ()),
+    "COOL": (0, {"ALL": 0}, ()),
+    "UNORIENT": (0, {}, ()),
+    "ORIENT": (0, {}, ()),
+    "SELECT": (0, {"ALL": 0, "NONE": 0}, ()),
+}
+"""The argument grammar of the tool commands, which both their parse-time check and
+their handler read (``_tool_args``)."""
+
+
+def _tool_args(command):
+    """A tool command's arguments, checked without a session (its parse-time check).
+
+    Returns:
+        (the leading numbers, {KEYWORD: values}) of ``_parse_args``.
+
+    Raises:
+        ScriptError: an unknown or misspelled keyword or option, a missing required one,
+            a value that is not a number, STEPS that is not a whole number >= 1.
+    """
+    name = command.name
+    head, keywords, required = _TOOL_ARGS[name]
+    first, found = _parse_args(command, head, keywords)
+    if name == "SELECT_SPHERE" and "TO" in found:
+        required = required + ("STEPS",)
+    for key in required:
+        if key not in found:
+            what = {"S": "s=<size>", "TO": "TO x y z", "RADIUS": "RADIUS r",
+                    "STEPS": "STEPS n"}[key]
+            raise command.error(f"{name}: {what} is required; usage: {_TOOL_HELP[name]}")
+    if "STEPS" in found:
+        _steps(command, found)
+    if name == "SELECT" and len(found) != 1:
+        raise command.error(f"SELECT: say ALL or NONE; usage: {_TOOL_HELP['SELECT']}")
     return first, found
 
 
@@ -983,7 +1039,8 @@ def _steps(command, found, default=None) -> int:
         return default
     n = found["STEPS"][0]
     if n != int(n) or n < 1:
-        raise command.error(f"{command.name}: STEPS must be a whole number >= 1, got {n:g}")
+        raise _error(command, "STEPS",
+                     f"{command.name}: STEPS must be a whole number >= 1, got {n:g}")
     return int(n)
 
 
@@ -995,10 +1052,7 @@ def _sim(session):
 
 def _sphere_command(session, command):
     name = command.name
-    words = {"RADIUS": 1, "TO": 3, "STEPS": 1}
-    first, found = _parse_args(command, 3, words)
-    if "RADIUS" not in found:
-        raise command.error(f"{name}: RADIUS r is required; usage: {_TOOL_HELP[name]}")
+    first, found = _tool_args(command)
     radius = found["RADIUS"][0]
     sim = _sim(session)
     if name == "SELECT_SPHERE":
@@ -1008,23 +1062,13 @@ def _sphere_command(session, command):
         else:
             tool.apply(sim.system)
         return
-    if "TO" not in found:
-        raise command.error(f"{name}: TO x y z is required; usage: {_TOOL_HELP[name]}")
-    size = None
-    if name == "GROW_SPHERE":
-        if "S" not in found:
-            raise command.error(f"GROW_SPHERE: s=<size> is required; usage: {_TOOL_HELP[name]}")
-        size = found["S"][0]
+    size = found["S"][0] if name == "GROW_SPHERE" else None
     tool = PushSphere(first, radius, grow_size=size)
     sweep(sim, tool, found["TO"], _steps(command, found))
 
 
 def _clamp_command(session, command):
-    first, found = _parse_args(command, 3, {"RADIUS": 1, "TO": 3, "STEPS": 1, "TURN": 3,
-                                            "ANGLE": 1})
-    for key in ("RADIUS", "TO"):
-        if key not in found:
-            raise command.error(f"CLAMP: {key} is required; usage: {_TOOL_HELP['CLAMP']}")
+    first, found = _tool_args(command)
     turn = None
     if "TURN" in found:
         turn = (found["TURN"], found.get("ANGLE", [0.0])[0])
@@ -1037,15 +1081,14 @@ def _clamp_command(session, command):
 
 
 def _release_command(session, command):
+    _tool_args(command)
     sim = session.simulation()
     for h in [h for h in sim.hooks if isinstance(h, Clamp)]:
         h.release(sim)
 
 
 def _cut_command(session, command):
-    first, found = _parse_args(command, 3, {"TO": 3, "UP": 3, "DEPTH": 1, "GAP": 1})
-    if "TO" not in found:
-        raise command.error(f"CUT: TO x y z is required; usage: {_TOOL_HELP['CUT']}")
+    first, found = _tool_args(command)
     sim = _sim(session)
     if sim.system.n == 0:
         raise command.error("CUT: the focused system has no particles")
@@ -1054,7 +1097,7 @@ def _cut_command(session, command):
 
 
 def _drag_command(session, command):
-    first, found = _parse_args(command, 3, {"STEPS": 1})
+    first, found = _tool_args(command)
     sim = _sim(session)
     if not sim.system.selected.any():
         raise command.error("DRAG: nothing is selected (HIGHLIGHT or SELECT_SPHERE first)")
@@ -1067,12 +1110,12 @@ def _drag_command(session, command):
 
 
 def _heat_command(session, command):
-    _, found = _parse_args(command, 0, {"SPREAD": 1})
+    _, found = _tool_args(command)
     heat_selection(session.simulation(), found.get("SPREAD", [None])[0])
 
 
 def _cool_command(session, command):
-    _, found = _parse_args(command, 0, {"ALL": 0})
+    _, found = _tool_args(command)
     sim = session.simulation()
     if "ALL" in found:
         sim.cool()
@@ -1081,19 +1124,17 @@ def _cool_command(session, command):
 
 
 def _unorient_command(session, command):
-    _parse_args(command, 0, {})
+    _tool_args(command)
     unorient_selection(session.system)
 
 
 def _orient_command(session, command):
-    _parse_args(command, 0, {})
+    _tool_args(command)
     orient_selection(session.system)
 
 
 def _select_command(session, command):
-    _, found = _parse_args(command, 0, {"ALL": 0, "NONE": 0})
-    if len(found) != 1:
-        raise command.error(f"SELECT: say ALL or NONE; usage: {_TOOL_HELP['SELECT']}")
+    _, found = _tool_args(command)
     (select_all if "ALL" in found else select_none)(session.system)
 
 

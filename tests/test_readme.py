@@ -34,7 +34,7 @@ ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 CLI = [sys.executable, "-c", "from surfels.cli import app; app()"]
 #: Sections whose code blocks are not commands (a file tree).
-NOT_COMMANDS = ("## Package map",)
+NOT_COMMANDS = ("## Package map", "## Architecture")
 #: What a shell block may contain that the test does not run (see the module).
 NOT_RUN = ("pip install", "bash scripts/test.sh")
 #: The placeholder scheduler of the cluster block, and the commands that start that
@@ -262,11 +262,16 @@ def test_every_block_is_found():
                     "## Many jobs and clusters"):
         assert any(s.startswith(heading) for s in sections), heading
     assert any(CLUSTER in b.text for b in BLOCKS)               # the cluster block too
-    # every fenced block but the package map's, and every indented surfels line, is run
+    # every fenced block but those of the Architecture section (the layers and the package
+    # map), and every indented surfels line, is run
     lines = README.read_text().splitlines()
     fences = sum(1 for ln in lines if ln.startswith("```")) // 2
+    start = lines.index("## Architecture")
+    end = next((i for i in range(start + 1, len(lines)) if lines[i].startswith("## ")), len(lines))
+    skipped = sum(1 for ln in lines[start:end] if ln.startswith("```")) // 2
+    assert skipped == 2
     fenced = [b for b in BLOCKS if lines[b.line - 2].startswith("```")]
-    assert len(fenced) == fences - 1, (len(fenced), fences)
+    assert len(fenced) == fences - skipped, (len(fenced), fences)
     indented = [ln[4:] for ln in lines if ln.startswith("    surfels ")]
     assert all(any(ln in b.text for b in BLOCKS) for ln in indented), indented
 

@@ -17,7 +17,6 @@ import typer
 
 from .main import app
 
-POINT_SUFFIXES = (".xyz", ".pts", ".txt")
 """Text point sets info reads (as ``surfels sample`` does)."""
 
 
@@ -89,7 +88,8 @@ def report(path) -> list[str]:
         FileFormatError: a missing or unreadable file, or one info does not read.
     """
     from ..errors import FileFormatError
-    from ..io.meshes import MESH_SUFFIXES, ply_has_faces
+    from ..io.formats import suffixes
+    from ..io.meshes import MESH_SUFFIXES, POINT_SUFFIXES, ply_has_faces
     from ..io.paths import regular_file
 
     path = regular_file(path, "particle file, mesh or point set")
@@ -100,9 +100,10 @@ def report(path) -> list[str]:
         return mesh_lines(path)
     if suffix in POINT_SUFFIXES:
         return point_lines(path)
-    raise FileFormatError(f"{path}: info reads particle files (.ply), meshes "
-                          f"({' '.join(s for s in MESH_SUFFIXES if s != '.ply')}, .ply with "
-                          f"faces) and point sets ({' '.join(POINT_SUFFIXES)}), not "
+    meshes = " ".join(suffixes(reads="mesh", but=(".ply",)))
+    points = " ".join(suffixes(reads="points", but=(".ply",)))
+    raise FileFormatError(f"{path}: info reads particle files (.ply), meshes ({meshes}, .ply "
+                          f"with faces) and point sets ({points}), not "
                           f"{suffix or 'a file without suffix'!r}")
 
 

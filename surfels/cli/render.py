@@ -113,8 +113,8 @@ def render(
     the same images) and encoded in order.
     """
     from ..errors import SurfelsError
-    from ..render.animate import (_GLOB, expand_inputs, load_scene_file, render_animation,
-                                  write_png)
+    from ..render.animate import (_GLOB, FORMATS, expand_inputs, load_scene_file,
+                                  render_animation, write_png)
     from ..render.frame import render_buffers
     from ..system import ParticleSystem
     from .progress import stage_bars
@@ -122,8 +122,9 @@ def render(
     w, h = size
     az_el = _view(view)
     suffix = out.suffix.lower()
-    if suffix not in (".png", ".gif", ".mp4"):
-        raise SurfelsError(f"--out must end in .png, .gif or .mp4, got {out.name!r}")
+    if suffix not in FORMATS:
+        raise SurfelsError(f"--out must end in {', '.join(FORMATS[:-1])} or {FORMATS[-1]}, "
+                           f"got {out.name!r}")
     files = expand_inputs(inputs)
     sequence = suffix != ".png" or (any(_GLOB.search(i) for i in inputs) and len(files) > 1)
     kw = dict(color=color, mesh_mode=mesh_mode.value, supersample=supersample, view=az_el,

@@ -12,12 +12,13 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FileFormatError, ValidationError
+from .formats import suffixes
 from .paths import regular_file
 
-MESH_SUFFIXES = (".obj", ".ply", ".stl", ".off", ".glb", ".gltf")
+MESH_SUFFIXES = suffixes(reads="mesh")
 """Endings read_mesh is meant for (trimesh may read more)."""
-POINT_SUFFIXES = (".xyz", ".pts", ".ply")
-"""Endings read_points understands."""
+POINT_SUFFIXES = suffixes(reads="points")
+"""Endings read_points understands (a PLY without faces, text rows)."""
 
 
 def _check_path(path) -> Path:

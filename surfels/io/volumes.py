@@ -19,9 +19,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FileFormatError, ValidationError
+from .formats import suffix_of, suffixes
 from .paths import regular_file
 
-VOLUME_SUFFIXES = (".nii", ".nii.gz", ".npy", ".npz", ".tif", ".tiff", ".raw", ".bin")
+VOLUME_SUFFIXES = suffixes(reads="volume")
 """File name endings read_volume understands (a folder of TIFF slices also works)."""
 
 
@@ -133,8 +134,7 @@ def check_volume_array(data, source: str = "<array>", fill_nan: float | None = N
 
 
 def _suffix(path: Path) -> str:
-    name = path.name.lower()
-    return ".nii.gz" if name.endswith(".nii.gz") else path.suffix.lower()
+    return suffix_of(path)
 
 
 def read_volume(path, *, shape=None, dtype=None, spacing=None, key: str | None = None,

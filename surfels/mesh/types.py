@@ -8,9 +8,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import ValidationError
+from ..io.formats import suffixes
 
 #: File extensions save_mesh understands, and trimesh's name for each format.
-MESH_FORMATS = {".obj": "obj", ".ply": "ply", ".stl": "stl", ".off": "off"}
+MESH_FORMATS = {s: s[1:] for s in suffixes(writes="mesh")}
 
 
 @dataclass(eq=False)

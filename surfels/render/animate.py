@@ -17,15 +17,16 @@ import numpy as np
 
 from ..errors import FileFormatError, ValidationError
 from ..io.atomic import atomic_path
+from ..io.formats import suffixes
 from ..io.meshes import ply_has_faces
 from ..system import ParticleSystem
 from .camera import Camera
 from .colors import attribute_values, colorize, resolve_color, scalar_range
 from .frame import MeshArrays, as_mesh, default_camera, parse_size, render_buffers, scene_points
 
-MESH_SUFFIXES = (".obj", ".stl", ".off")
+MESH_SUFFIXES = suffixes(reads="mesh", but=(".ply",))
 """File suffixes always read as meshes (a .ply is a mesh only if it has faces)."""
-FORMATS = (".png", ".gif", ".mp4")
+FORMATS = suffixes(writes="image") + suffixes(writes="animation")
 """Output formats of ``render_animation``."""
 _GLOB = re.compile(r"[*?\[]")
 

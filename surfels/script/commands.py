@@ -28,8 +28,12 @@ no library module imports ``surfels.script`` or ``surfels.session``
    or a ``PLUGINS`` line) and it parses with the generic extension syntax
    ``WORD arg*``, arg = number | "string" | word | word = value. The handler gets
    ``command.args == {"positional": [3], "options": {"s": 0.5, ...}}`` (ints stay
-   ints) and validates them itself; raise ``command.error("...")`` or any
-   ``surfels.errors`` error on bad input. Document the command in README's
+   ints). Give it a parse-time check, ``register_command(..., check=fn)``:
+   ``fn(command)`` validates the arguments without a session and raises
+   ``command.error_at(word, "...")`` (located at that argument) or any
+   ``surfels.errors`` error, so the parser stops the whole script before line 1 runs;
+   the handler calls the same function for the values. Without a check the handler
+   alone validates, when the command runs. Document the command in README's
    "Script language" section.
 
 3. Files: LOAD and SAVE pick a reader/writer by suffix from ``surfels.session.LOADERS``
@@ -85,7 +89,7 @@ Argument table of the built-in commands (``command.name``: ``command.args``):
 from __future__ import annotations
 
 import importlib
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 from ..errors import NotBuiltError, ValidationError
 
@@ -256,15 +260,14 @@ PLUGINS: dict[str, str] = {
     "VOLUME": "surfels.script.handlers.volume:volume_command",
     "VISUALIZE": "surfels.script.handlers.morph:visualize",
     "UI": "surfels.ui.script:ui",
-    "TRIANGULATE": "surfels.script.handlers.mesh:triangulate_command",
-    "RENDER": "surfels.script.handlers.render:render_command",
 }
 """Lazily imported handlers of the commands other modules build."""
 
 REGISTRARS: list[str] = [
     "surfels.script.handlers.sampling:register_script_commands",  # MESH; LOAD meshes, points
     "surfels.script.handlers.tools:register_script_commands",  # PUSH_SPHERE, CUT, ... (tools)
-    "surfels.script.handlers.mesh:register_script_commands",  # SAVE "x.obj" / .stl / .off
+    "surfels.script.handlers.mesh:register_script_commands",  # TRIANGULATE; SAVE "x.obj"
+    "surfels.script.handlers.render:register_script_commands",  # RENDER
 ]
 """Functions called once (lazily) to register commands, loaders and savers."""
 _called: set[str] = set()
@@ -276,16 +279,21 @@ CAPABILITIES: dict[str, str] = {
     "VOLUME": "volume sampling (thesis 7.0)",
     "VISUALIZE": "cycling through cached morph frames",
     "UI": "the web user interface",
-    "TRIANGULATE": "triangulating particles into a mesh (thesis 8.1)",
-    "RENDER": "offscreen rendering",
 }
 """What is missing when a command's handler is not available (NotBuiltError text)."""
 
 HELP: dict[str, str] = {}
 """One-line syntax help of registered extension commands (shown by the README/CLI)."""
 
+Check = Callable[["Command"], Any]
+CHECKS: dict[str, Check] = {}
+"""Parse-time checks of extension commands by name: ``check(command)`` validates the
+arguments without a session and raises ``command.error_at(word, ...)`` (or any surfels
+error) on bad input, so the parser stops a script before its line 1 runs."""
 
-def register_command(name: str, handler: Handler, help: str | None = None) -> None:
+
+def register_command(name: str, handler: Handler, help: str | None = None,
+                     check: Check | None = None) -> None:
     """Make ``name`` run ``handler(session, command)``.
 
     Args:
@@ -294,6 +302,9 @@ def register_command(name: str, handler: Handler, help: str | None = None) -> No
             the generic extension syntax.
         handler: the function; it replaces any previous handler of ``name``.
         help: one-line syntax and meaning, for new words.
+        check: ``check(command)``, run by the parser on every ``name`` command of a
+            script before any line runs (see ``CHECKS``); without one, a new word's
+            arguments are only checked by its handler, when it runs.
     """
     key = " ".join(str(name).split()).upper()
     if not key or not callable(handler):
@@ -303,9 +314,15 @@ def register_command(name: str, handler: Handler, help: str | None = None) -> No
                               "need a grammar rule in surfels/script/grammar.lark")
     if not all(ch.isalnum() or ch in "_ " for ch in key) or key[0].isdigit():
         raise ValidationError(f"{name!r} is not a valid command word")
+    if check is not None and not callable(check):
+        raise ValidationError(f"{name!r}: check must be callable")
     COMMANDS[key] = handler
     if help:
         HELP[key] = help
+    if check is not None:
+        CHECKS[key] = check
+    else:
+        CHECKS.pop(key, None)
 
 
 def unregister_command(name: str) -> None:
@@ -313,6 +330,15 @@ def unregister_command(name: str) -> None:
     key = " ".join(str(name).split()).upper()
     COMMANDS.pop(key, None)
     HELP.pop(key, None)
+    CHECKS.pop(key, None)
+
+
+def check_for(name: str) -> Check | None:
+    """The parse-time check of ``name`` (``CHECKS``), or None; only for a command whose
+    handler is still the one registered with it."""
+    if not _called.issuperset(REGISTRARS):
+        load_registrars()
+    return CHECKS.get(name) if name in COMMANDS else None
 
 
 def _import(target: str):

@@ -10,80 +10,17 @@ from __future__ import annotations
 
 import difflib
 import math
-import os
 import re
 import threading
-from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 from ..errors import ScriptError
+from .command import Command, _command  # noqa: F401 (Command is re-exported)
 
 _GRAMMAR_FILE = Path(__file__).with_name("grammar.lark")
 _KEYWORD_RE = re.compile(r'^([A-Z_]+): "([a-z_]+)"i$', re.M)
-
-
-@dataclass(frozen=True)
-class Command:
-    """One parsed script command.
-
-    Attributes:
-        name: canonical command name, the key of the handler table in commands.py
-            (e.g. ``"MAKE_SPHERE"``, ``"CORRESPOND PARAMETERS"``, ``"PARTICLE NUMBER"``,
-            or an extension word such as ``"SMOOTH"``).
-        args: the command's arguments by name (see the table in commands.py);
-            extension commands get ``{"positional": [...], "options": {...}}``.
-        text: the command as written (comment stripped).
-        file: the script it came from (as displayed in errors).
-        line, column: 1-based position of the command's first character.
-        base_dir: folder that relative file names in this command resolve against.
-        file_span: (start, end) offsets in ``text`` of the quoted file name, if any.
-    """
-
-    name: str
-    args: dict[str, Any] = field(default_factory=dict)
-    text: str = ""
-    file: str = "<string>"
-    line: int = 1
-    column: int = 1
-    base_dir: Path = field(default_factory=Path.cwd)
-    file_span: tuple[int, int] | None = None
-
-    def path(self, key: str = "file") -> Path:
-        """The file argument ``key`` resolved against ``base_dir`` (absolute paths kept)."""
-        p = Path(self.args[key]).expanduser()
-        return Path(os.path.abspath(p if p.is_absolute() else self.base_dir / p))
-
-    def error(self, message: str) -> ScriptError:
-        """A ScriptError located at this command."""
-        return ScriptError(message, self.file, self.line, self.column)
-
-    def replayable_text(self) -> str:
-        """``text`` with a relative file name replaced by its absolute path."""
-        if self.file_span is None or "file" not in self.args or self.args["file"] is None:
-            return self.text
-        a, b = self.file_span
-        return f'{self.text[:a]}"{self.path().resolve()}"{self.text[b:]}'
-
-
-_set = object.__setattr__
-
-
-def _command(name, args, text, file, line, column, base_dir, file_span) -> Command:
-    """``Command(...)`` without the frozen dataclass's keyword __init__ (a quarter of a
-    line's parse); every field set in their order, so the object keeps its compact
-    layout (a field added to Command must be added here: a test checks)."""
-    cmd = object.__new__(Command)
-    _set(cmd, "name", name)
-    _set(cmd, "args", args)
-    _set(cmd, "text", text)
-    _set(cmd, "file", file)
-    _set(cmd, "line", line)
-    _set(cmd, "column", column)
-    _set(cmd, "base_dir", base_dir)
-    _set(cmd, "file_span", file_span)
-    return cmd
 
 
 # ------------------------------------------------------------------ the parser
@@ -425,6 +362,25 @@ def parse_file(path: Path | str, display: str | None = None) -> list[Command]:
     return parse(text, shown, path.parent)
 
 
+def _check(cmd: Command) -> None:
+    """Run the parse-time check registered for an extension command (``register_command(...,
+    check=)``): a check validates the arguments without a session, so a misspelled option on
+    line 50 stops the script before line 1 runs. A surfels error it raises is located at
+    the command."""
+    from ..errors import SurfelsError
+    from .commands import check_for
+
+    check = check_for(cmd.name)
+    if check is None:
+        return
+    try:
+        check(cmd)
+    except ScriptError:
+        raise
+    except SurfelsError as exc:
+        raise cmd.error(f"{cmd.name}: {exc}") from None
+
+
 # -------------------------------------------------------- tree -> Command
 class _Builder:
     """Turns one statement tree into a Command, validating its numbers."""
@@ -497,8 +453,11 @@ class _Builder:
         span = None
         if self._span is not None:
             span = (self._span[0] - start, self._span[1] - start)
-        return _command(name, args, self.text[start:end], self.file, st.meta.line,
-                        st.meta.column, self.base_dir, span)
+        cmd = _command(name, args, self.text[start:end], self.file, st.meta.line,
+                       st.meta.column, self.base_dir, span)
+        if kind == "extension":
+            _check(cmd)
+        return cmd
 
     def _animate(self, st):
         return "ANIMATE", {"iterations": self.integer(st.children[1], "ANIMATE iterations", 0)}

@@ -11,11 +11,12 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
+from ...io.formats import suffixes
 from ...mesh.quality import SMALL_COMPONENT_FACES, mesh_quality
 from ...mesh.triangulate import mesh_to_write, triangulate
 from ...mesh.types import save_mesh
 
-MESH_SUFFIXES = (".obj", ".stl", ".off")
+MESH_SUFFIXES = suffixes(writes="mesh", but=(".ply",))
 """The mesh files SAVE writes (a triangulation of the focused system)."""
 
 
@@ -40,9 +41,21 @@ def _save_mesh_of(system, path: Path) -> None:
     save_mesh(mesh_to_write(system, Path(path).name, Path(path).name), path)
 
 
-def register_script_commands() -> None:
-    """Make SAVE choose the mesh formats by suffix."""
-    from ...session import register_saver
+def no_args(command) -> None:
+    """TRIANGULATE's parse-time check: it takes no arguments."""
+    args = command.args
+    extra = [*args.get("positional", []), *args.get("options", {})]
+    if extra:
+        raise command.error_at(extra[0], f"TRIANGULATE takes no arguments, got {extra[0]!r}")
 
+
+def register_script_commands() -> None:
+    """Register TRIANGULATE, and make SAVE choose the mesh formats by suffix."""
+    from ...session import register_saver
+    from ..commands import register_command
+
+    register_command("TRIANGULATE", triangulate_command, check=no_args,
+                     help="TRIANGULATE: mesh the focused system (thesis 8.1) and print "
+                          "its quality report")
     for suffix in MESH_SUFFIXES:
         register_saver(suffix, _save_mesh_of)

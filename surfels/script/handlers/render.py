@@ -21,29 +21,72 @@ RENDER_HELP = ('RENDER "file.png" [size="WxH"] [color=system|size|selection|acti
 _OPTIONS = ("size", "color", "supersample", "projection", "mesh", "mesh_mode", "disc_scale")
 
 
-def render_command(session, command) -> None:
-    """Handler of ``RENDER`` (see module docstring): writes one PNG, atomically."""
-    from ...render.animate import write_png
-    from ...render.frame import as_systems, parse_size, render_buffers, scene_points
+def render_args(command) -> tuple[Path, dict]:
+    """RENDER's arguments, checked without a session (its parse-time check).
+
+    Returns:
+        (the .png file, resolved against the script's folder; the options by name, with
+        ``size`` as (width, height) and ``mesh`` as a bool).
+
+    Raises:
+        ScriptError: not one file name, an unknown option, a file that is not a .png,
+            a malformed size, a supersample that is not a whole number >= 1, an unknown
+            projection or mesh_mode, mesh not on or off, a disc_scale that is not a
+            number > 0.
+    """
+    from ...render.frame import parse_size
 
     args = command.args
     pos, opts = args.get("positional", []), dict(args.get("options", {}))
     if len(pos) != 1 or not isinstance(pos[0], str):
         raise command.error(f"expected {RENDER_HELP}")
-    unknown = sorted(set(opts) - set(_OPTIONS))
-    if unknown:
-        raise command.error(f"RENDER: unknown option {unknown[0]!r}; known: {', '.join(_OPTIONS)}")
+    for key in opts:
+        if key not in _OPTIONS:
+            raise command.error_at(key, f"RENDER: unknown option {key!r}; known: "
+                                        f"{', '.join(_OPTIONS)}")
     p = Path(pos[0]).expanduser()
     out = Path(os.path.abspath(p if p.is_absolute() else Path(command.base_dir) / p))
     if out.suffix.lower() != ".png":
         raise command.error(f"RENDER writes a .png, got {out.name!r} (animations: "
                             "surfels render or VISUALIZE)")
     try:
-        size = parse_size(str(opts.pop("size", "800x600")))
-        mesh_on = str(opts.pop("mesh", "off")).lower() in ("on", "1", "true", "yes")
+        opts["size"] = parse_size(str(opts.get("size", "800x600")))
+    except ValidationError as exc:
+        raise command.error_at("size", f"RENDER: {exc}") from None
+    mesh = str(opts.get("mesh", "off")).lower()
+    if mesh not in ("on", "off", "1", "0", "true", "false", "yes", "no"):
+        raise command.error_at("mesh", f"RENDER: mesh must be on or off, got {mesh!r}")
+    opts["mesh"] = mesh in ("on", "1", "true", "yes")
+    choices = {"projection": ("perspective", "orthographic"),
+               "mesh_mode": ("shaded", "wireframe", "both")}
+    for key, allowed in choices.items():
+        if key in opts:
+            opts[key] = str(opts[key]).lower()
+            if opts[key] not in allowed:
+                raise command.error_at(key, f"RENDER: {key} must be one of "
+                                            f"{', '.join(allowed)}, got {opts[key]!r}")
+    v = opts.get("supersample", 1)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or v != int(v) or v < 1:
+        raise command.error_at("supersample", f"RENDER: supersample must be a whole number "
+                                              f">= 1, got {v!r}")
+    if "supersample" in opts:
+        opts["supersample"] = int(v)
+    v = opts.get("disc_scale", 1.0)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not v > 0:
+        raise command.error_at("disc_scale", f"RENDER: disc_scale must be a number > 0, "
+                                             f"got {v!r}")
+    return out, opts
+
+
+def render_command(session, command) -> None:
+    """Handler of ``RENDER`` (see module docstring): writes one PNG, atomically."""
+    from ...render.animate import write_png
+    from ...render.frame import as_systems, render_buffers, scene_points
+
+    out, opts = render_args(command)
+    size, mesh_on = opts.pop("size"), opts.pop("mesh")
+    try:
         kw = {k: opts[k] for k in ("color", "supersample", "mesh_mode", "disc_scale") if k in opts}
-        if "supersample" in kw and kw["supersample"] != int(kw["supersample"]):
-            raise ValidationError(f"supersample must be a whole number, got {kw['supersample']}")
         systems = [session.systems[k] for k in sorted(session.systems)]
         meshes = None
         if mesh_on:
@@ -56,7 +99,7 @@ def render_command(session, command) -> None:
         if cam._fitted is None or projection is not None:
             cam = cam.copy()
             if projection is not None:
-                cam.projection = str(projection).lower()
+                cam.projection = projection
                 cam.__post_init__()
             pts, rad = scene_points(as_systems(systems), [], kw.get("disc_scale", 1.0))
             if meshes:
@@ -70,3 +113,10 @@ def render_command(session, command) -> None:
     except ValidationError as exc:
         raise command.error(f"RENDER: {exc}") from exc
     session.echo(f"render: wrote {out} ({size[0]}x{size[1]})")
+
+
+def register_script_commands() -> None:
+    """Register RENDER, with its parse-time check."""
+    from ..commands import register_command
+
+    register_command("RENDER", render_command, help=RENDER_HELP, check=render_args)
