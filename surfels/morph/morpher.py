@@ -476,8 +476,10 @@ class Morph:
             idx = np.flatnonzero(dead & (self.pair_of >= 0) & (cnt >= 2))
             off = np.linalg.norm(s.positions[idx] - self.dst_center[self.pair_of[idx]], axis=1)
             dead[idx[off < p.fill_r * R11 * s.sizes[idx]]] = False
+        spare_orphans = np.zeros(s.n, dtype=bool)
         if paused:
-            dead[:] = False
+            spare_orphans = self._spare_orphans(dead)
+            dead = spare_orphans.copy()
         if small_components and p.stray_component > 1:
             lab = labels(s.n, pairs)
             piece = np.bincount(lab)
@@ -504,13 +506,41 @@ class Morph:
         if dead.any():
             freed = np.isin(self.dst_pair, np.unique(self.pair_of[dead & (self.pair_of >= 0)]))
             spare = s.n - (1.0 + p.stray_budget) * self._dst.n
+            n_spare = int(np.sum(dead & spare_orphans))
             n = self._remove_particles(dead)
             # only what goes below the count a system may have to spare is owed: a
-            # shrinking morph's surplus is no debt (else it pauses once it nears the count)
-            self._stray_debt += int(min(n, max(0.0, n - spare)))
+            # shrinking morph's surplus is no debt (else it pauses once it nears the count),
+            # nor is a set's spare orphan
+            self._stray_debt += int(min(n - n_spare, max(0.0, n - spare)))
             self._freed |= freed & (self.dst_pair < 0)
             return n
         return 0
+
+    def _spare_orphans(self, loose: np.ndarray) -> np.ndarray:
+        """(N,) bool: the ``loose`` orphans (§4.2.3) of sets holding more source particles
+        than destination particles, at most that surplus per set (in index order).
+
+        Removing one leaves its set as many source particles as it has places: while the
+        sparse-stray removal pauses they still go, and nobody owes them. Fusing sheets
+        squeeze them out: anatomical.nii -> bunny (30 pieces into one) had 853 loose
+        particles at iteration 100 while paused, 570 of them orphans, 529 in such sets.
+        """
+        s = self.system
+        if self.dst_count.shape[0] != self.n_pairs:
+            self._refresh_destination_sets()
+        has = self.pair_of >= 0
+        cnt = np.bincount(self.pair_of[has], minlength=self.n_pairs)
+        extra = cnt - self.dst_count.astype(np.int64)
+        idx = np.flatnonzero(loose & self.orphan & has)
+        if idx.size == 0:
+            return np.zeros(s.n, dtype=bool)
+        k = self.pair_of[idx]
+        order = np.argsort(k, kind="stable")
+        ks = k[order]
+        rank = np.arange(ks.size) - np.searchsorted(ks, ks)
+        out = np.zeros(s.n, dtype=bool)
+        out[idx[order[rank < extra[ks]]]] = True
+        return out
 
     def _late(self) -> bool:
         """The morph has nearly arrived: mean residual under twice the tolerance."""

@@ -122,7 +122,11 @@ class MorphParams:
     brain (8.9k) -> sphere (1.5k) paused from the start and its loose share rose to 6 %
     of its frames' particles as it shrank; a sphere shrinking to a fifth of its area,
     its debt run up while it shed its surplus, paused once near the count and kept 3.2 %
-    loose particles for 100 iterations."""
+    loose particles for 100 iterations. While paused, a sparse orphan (§4.2.3) of a set
+    with more source particles than destination particles still goes, up to the set's
+    surplus, and is not owed (``Morph._spare_orphans``): fusing sheets squeeze such
+    particles out (anatomical.nii -> bunny, its 30 pieces pulled into one: worst frame
+    10.8 % loose and 32 pieces before, 4.7 % and 22 after; it converges at 2,300, was 2,450)."""
     stray_grace: int = 1
     """Iterations a newborn may have fewer than stray_neighbors neighbors (not none).
     1: a birth (§4.2.5 or balance) that did not land in the sheet after its first

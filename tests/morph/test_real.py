@@ -289,3 +289,25 @@ def test_only_a_growing_morph_starts_at_growing_epsilon():
     assert off.eps == off.params.epsilon
     with pytest.raises(surfels.ValidationError):
         Morph(surfels.sphere(4.0), surfels.sphere(9.0), growing_epsilon=0)
+
+
+def test_while_the_stray_removal_pauses_a_sets_spare_orphan_still_goes():
+    dst = surfels.sphere(6.0)
+    m = Morph(dst.copy(), dst, macro="none", stray_component=1)   # specks rule off
+    s = m.system
+    a, b, c = 0, 1, 2
+    for i in (a, c):                      # two particles far off the sheet: loose
+        s.positions[i] = s.positions[i] + 6.0 * s.normals[i]
+    m.pair_of[a] = m.pair_of[b]           # a: an orphan in b's set, one source too many
+    m.orphan[a] = True
+    m.orphan[c] = True                    # c: an orphan alone in its set, none to spare
+    m._refresh_destination_sets()
+    cnt = np.bincount(m.pair_of[m.pair_of >= 0], minlength=m.n_pairs)
+    assert cnt[m.pair_of[a]] > m.dst_count[m.pair_of[a]]
+    assert cnt[m.pair_of[c]] <= m.dst_count[m.pair_of[c]]
+    m._stray_debt = 10 ** 6               # the sparse-stray removal pauses
+    keep = s.positions[c].copy()
+    n0 = s.n
+    assert m._strays(small_components=True) == 1
+    assert s.n == n0 - 1 and m._stray_debt == 10 ** 6       # a went, owed by no one
+    assert np.any(np.all(s.positions == keep, axis=1))      # c stays while paused
