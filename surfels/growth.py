@@ -160,11 +160,16 @@ def free_slots(system: ParticleSystem, points: np.ndarray, sizes: np.ndarray,
 def stretch_candidates(system: ParticleSystem, lower: float = STRETCH_LOWER,
                        upper: float = STRETCH_UPPER, max_angle: float = STRETCH_MAX_ANGLE,
                        exclude: PairFilter | None = None,
-                       max_tilt: float | None = STRETCH_MAX_TILT) -> np.ndarray:
+                       max_tilt: float | None = STRETCH_MAX_TILT,
+                       pairs: np.ndarray | None = None) -> np.ndarray:
     """Pairs of neighbors, one of them active at least, with a stretch-sized opening.
 
     A pair of a hot particle and a cool one counts: a clamped edge is driven
     kinematically, so it is cool, yet the gap opening behind it must be filled.
+
+    ``pairs``, when given, must be ``neighbor_pairs(system.positions, system.sizes,
+    cutoff=upper)`` itself (a caller that built them already: the morph's births); the
+    candidates are taken from them in their order. None builds them here.
 
     Returns:
         (M, 2) int64 pairs (global indices) with lower r < d < upper r, the angle
@@ -174,7 +179,10 @@ def stretch_candidates(system: ParticleSystem, lower: float = STRETCH_LOWER,
     """
     if not system.active.any():
         return np.zeros((0, 2), dtype=np.int64)
-    pairs = neighbor_pairs(system.positions, system.sizes, cutoff=upper)
+    if pairs is None:
+        pairs = neighbor_pairs(system.positions, system.sizes, cutoff=upper)
+    elif pairs.ndim != 2 or pairs.shape[1] != 2 or (pairs.size and int(pairs.max()) >= system.n):
+        raise ValidationError(f"stretch: pairs must be (M, 2) pairs of the {system.n} particles")
     tilt = -1.0 if max_tilt is None else math.sin(math.radians(max_tilt))
     keep = _stretch_keep(system.positions, system.normals, system.sizes, system.active,
                          pairs, float(lower), math.cos(math.radians(max_angle)), tilt)
@@ -220,13 +228,16 @@ def stretch_sites(system: ParticleSystem, lower: float = STRETCH_LOWER,
                   clearance: float = STRETCH_CLEARANCE, exclude: PairFilter | None = None,
                   max_tilt: float | None = STRETCH_MAX_TILT,
                   max_crowd: int | None = STRETCH_MAX_CROWD,
-                  priority: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None):
+                  priority: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+                  pairs: np.ndarray | None = None):
     """The openings one stretching pass (§5.6.2) fills, without adding anything.
 
     Args: as :func:`stretch`, and
         priority: callable(pairs (M, 2), gap (M,)) -> (M,) order in which candidates
             claim their slot (default: widest openings first); gap is the pair's
             distance over r(s_a, s_b).
+        pairs: ``neighbor_pairs(system.positions, system.sizes, cutoff=upper)`` when the
+            caller has them already (see :func:`stretch_candidates`).
 
     Returns:
         (pairs (K, 2), midpoints (K, 3), mean unit normals (K, 3), mean sizes (K,),
@@ -235,7 +246,7 @@ def stretch_sites(system: ParticleSystem, lower: float = STRETCH_LOWER,
     _check_stretch(lower, upper, max_angle, clearance)
     if max_tilt is not None and not (math.isfinite(max_tilt) and 0 < max_tilt <= 90):
         raise ValidationError(f"stretch: max_tilt is in degrees (0..90], got {max_tilt!r}")
-    pairs = stretch_candidates(system, lower, upper, max_angle, exclude, max_tilt)
+    pairs = stretch_candidates(system, lower, upper, max_angle, exclude, max_tilt, pairs)
     a, b = pairs[:, 0], pairs[:, 1]
     pos, nrm = system.positions, system.normals
     mid = 0.5 * (pos[a] + pos[b])

@@ -46,8 +46,20 @@ def full_neighbors(positions: np.ndarray, sizes: np.ndarray, radius_r: float,
     Returns:
         (offsets (N+1,), neighbors (2M,)) int64.
     """
-    n = positions.shape[0]
-    pairs = neighbor_pairs(positions, sizes, cutoff=radius_r)
+    return csr_from_pairs(positions.shape[0], neighbor_pairs(positions, sizes, cutoff=radius_r),
+                          normals)
+
+
+def csr_from_pairs(n: int, pairs: np.ndarray, normals: np.ndarray | None = None):
+    """Symmetric CSR (offsets (N+1,), neighbors (2M,)) of unique pairs (M, 2), the form
+    ``full_neighbors`` returns (a row lists the pairs' other ends in their order, first
+    where the row is the pair's first end, then where it is the second).
+
+    Args:
+        n: particle count.
+        pairs: (M, 2) int64 pairs.
+        normals: (N, 3) or None: as ``full_neighbors``' normals (opposite pairs dropped).
+    """
     if normals is not None and len(pairs):
         pairs = pairs[np.einsum("ij,ij->i", normals[pairs[:, 0]], normals[pairs[:, 1]]) >= 0.0]
     a = np.concatenate([pairs[:, 0], pairs[:, 1]])

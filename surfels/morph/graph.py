@@ -115,3 +115,145 @@ def labels(n, pairs):
             nxt += 1
         out[i] = of_root[r]
     return out
+
+
+@njit(cache=True)
+def _exact_pairs(perm, offsets, nbr, current, pos, reach):
+    """(M, 2) int64 pairs (i < j, current indices) of a sorted half list whose two ends
+    both still exist (current >= 0) and lie within reach_i + reach_j now, by the very
+    test (and float operations) ``neighbor_pairs`` applies, so the set is the same."""
+    n = perm.shape[0]
+    keep = np.zeros(nbr.shape[0], dtype=np.bool_)
+    m = 0
+    for a in range(n):
+        i = current[perm[a]]
+        if i < 0:
+            continue
+        xi = pos[i, 0]
+        yi = pos[i, 1]
+        zi = pos[i, 2]
+        ri = reach[i]
+        for s in range(offsets[a], offsets[a + 1]):
+            j = current[perm[nbr[s]]]
+            if j < 0:
+                continue
+            ex = pos[j, 0] - xi
+            ey = pos[j, 1] - yi
+            ez = pos[j, 2] - zi
+            lim = ri + reach[j]
+            if ex * ex + ey * ey + ez * ez < lim * lim:
+                keep[s] = True
+                m += 1
+    out = np.empty((m, 2), dtype=np.int64)
+    k = 0
+    for a in range(n):
+        i = current[perm[a]]
+        if i < 0:
+            continue
+        for s in range(offsets[a], offsets[a + 1]):
+            if keep[s]:
+                j = current[perm[nbr[s]]]
+                out[k, 0] = min(i, j)
+                out[k, 1] = max(i, j)
+                k += 1
+    return out
+
+
+def _reach(sizes: np.ndarray, link_r: float) -> np.ndarray:
+    """Half reach of every particle as ``sorted_half_list`` computes it (no skin)."""
+    sz = np.ascontiguousarray(np.asarray(sizes, dtype=np.float64))
+    return 0.5 * (link_r * R11 * sz + 0.0)
+
+
+class EventPairs:
+    """The simulation's Verlet list, seen through the removals of one event pass.
+
+    An event pass removes particles and adds some; positions do not move. While no
+    particle was added, every pair of the surviving particles within a link distance
+    is still in the list (when the particles have not moved too far since its build),
+    so the death, balance and stray checks read their pairs off it instead of a fresh
+    cell sort each (README "Morph speed").
+
+    Args:
+        nl: the simulation's neighbour list (simulation units), or None.
+        positions: (N, 3) the particles now (length units).
+        sizes: (N,) their sizes.
+    """
+
+    def __init__(self, nl: NeighborList | None, positions: np.ndarray, sizes: np.ndarray):
+        n = positions.shape[0]
+        self.nl = nl
+        self.unit = float(sizes.min()) if n else 1.0
+        self.orig = np.arange(n, dtype=np.int64)   # (N,) list index of each particle now
+        self.identity = True
+        self.valid = bool(nl is not None and n and nl.perm.shape[0] == n
+                          and np.array_equal(nl._sizes, sizes / self.unit))
+
+    def removed(self, keep: np.ndarray) -> None:
+        """Particles ``~keep`` (N,) bool were removed (the survivors keep their order)."""
+        if keep.all():
+            return
+        self.orig = self.orig[keep]
+        self.identity = False
+
+    def added(self) -> None:
+        """Particles were added: the list no longer holds all their pairs."""
+        self.valid = False
+
+    def _holds(self, positions: np.ndarray, link_r: float) -> bool:
+        nl = self.nl
+        if not self.valid or link_r > nl.cutoff or positions.shape[0] != self.orig.shape[0]:
+            return False
+        if not positions.shape[0]:
+            return False
+        d = positions / self.unit - nl.reference[self.orig]
+        moved = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d))))
+        r_min = R11 * float(nl._sizes.min())
+        # (a margin of 0.1 %: the test need not be tight, only safe)
+        return 2.0 * moved * 1.001 < (nl.cutoff - link_r) * r_min + nl.skin
+
+    def pairs(self, positions: np.ndarray, sizes: np.ndarray, link_r: float) -> np.ndarray:
+        """``neighbor_pairs(positions, sizes, cutoff=link_r)`` as a set (order may differ)."""
+        if self._holds(positions, link_r):
+            nl = self.nl
+            current = -np.ones(nl.perm.shape[0], dtype=np.int64)
+            current[self.orig] = np.arange(self.orig.shape[0])
+            return _exact_pairs(nl.perm, nl.offsets, nl.neighbors, current,
+                                np.ascontiguousarray(positions, dtype=np.float64),
+                                _reach(sizes, link_r))
+        return neighbor_pairs(positions, sizes, cutoff=link_r)
+
+    def stray_pairs(self, positions: np.ndarray, sizes: np.ndarray, link_r: float) -> np.ndarray:
+        """The pairs the stray check takes: ``pairs_within`` while no particle was
+        removed (its own test), else the exact set of ``pairs``."""
+        if self.identity:
+            return pairs_within(positions, sizes, link_r, self.nl, float(sizes.min()))
+        return self.pairs(positions, sizes, link_r)
+
+
+def filter_pairs(positions: np.ndarray, sizes: np.ndarray, pairs: np.ndarray,
+                 link_r: float) -> np.ndarray:
+    """The rows of ``pairs`` (M, 2) within link_r x r(s_a, s_b), by ``neighbor_pairs``' test.
+
+    ``pairs`` must hold every pair within link_r (a wider list of the same particles):
+    the result is then the set ``neighbor_pairs(positions, sizes, link_r)`` returns,
+    in the order of ``pairs``.
+    """
+    if pairs.shape[0] == 0:
+        return pairs
+    return pairs[_within(np.ascontiguousarray(positions, dtype=np.float64),
+                         _reach(sizes, link_r), np.ascontiguousarray(pairs))]
+
+
+@njit(cache=True)
+def _within(pos, reach, pairs):
+    m = pairs.shape[0]
+    keep = np.zeros(m, dtype=np.bool_)
+    for k in range(m):
+        i, j = pairs[k, 0], pairs[k, 1]
+        ex = pos[j, 0] - pos[i, 0]
+        ey = pos[j, 1] - pos[i, 1]
+        ez = pos[j, 2] - pos[i, 2]
+        lim = reach[i] + reach[j]
+        keep[k] = ex * ex + ey * ey + ez * ez < lim * lim
+    return keep

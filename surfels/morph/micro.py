@@ -389,7 +389,8 @@ def _death_kernel(n, pairs, candidate, count_min):
     return dead
 
 
-def deaths(positions, sizes, candidate, beta: float = 0.4, count_min: int = 3) -> np.ndarray:
+def deaths(positions, sizes, candidate, beta: float = 0.4, count_min: int = 3,
+           pairs_fn=None) -> np.ndarray:
     """(N,) bool mask of particles to remove (§4.2.6).
 
     Args:
@@ -397,11 +398,17 @@ def deaths(positions, sizes, candidate, beta: float = 0.4, count_min: int = 3) -
         candidate: (N,) orphaned or unmatched particles.
         beta: close means within beta x rad (= beta / 2 x r(s_a, s_b) for equal sizes).
         count_min: how many close particles make one tightly surrounded (3).
+        pairs_fn: callable(positions, sizes, link_r) -> (M, 2) the set of pairs
+            ``neighbor_pairs`` gives (any order; default: neighbor_pairs itself), called
+            only when there is a candidate.
     """
     n = positions.shape[0]
     if not candidate.any() or beta <= 0:
         return np.zeros(n, dtype=bool)
-    close = neighbor_pairs(positions, sizes, cutoff=beta / 2.0)
+    if pairs_fn is None:
+        close = neighbor_pairs(positions, sizes, cutoff=beta / 2.0)
+    else:
+        close = np.ascontiguousarray(pairs_fn(positions, sizes, beta / 2.0), dtype=np.int64)
     return _death_kernel(n, close, candidate, int(count_min))
 
 
@@ -427,24 +434,42 @@ def pick_per_set(labels: np.ndarray, score: np.ndarray, eligible: np.ndarray) ->
     return idx[first]
 
 
+WIDE_R = 2.6
+"""Reach (x r(s_a, s_b)) of the wide source neighbours births search for S and clearance."""
+
+
 def births(src_pos, src_nrm, src_size, pair_of, n_pairs, dst, dst_pair, src_sweep, params,
-           may_grow=None, max_births: int | None = None, dst_sweep=None):
+           may_grow=None, max_births: int | None = None, dst_sweep=None, wide_pairs=None):
     """One birth pass (§4.2.5).
 
     Args:
         may_grow: (P,) bool, pairs allowed to grow (default all).
         dst_sweep: (P, 3) destination sweep lines (default: the source ones).
+        wide_pairs: (M, 2) ``neighbor_pairs(src_pos, src_size, cutoff=WIDE_R)`` when the
+            caller has them (default: built here). Both source lists come from them: the
+            wide one as is, the partitions' one (neighbor_r, same sheet) filtered out of it.
 
     Returns:
         (positions (B, 3), normals (B, 3), sizes (B,), parent pair (B,), destination
         particle (B,)) of the particles to create.
     """
-    from .correspond import full_neighbors
+    from .correspond import csr_from_pairs, full_neighbors
+    from .graph import filter_pairs
 
     s_head, s_next = linked_sets(pair_of, n_pairs)
     d_head, d_next = linked_sets(dst_pair, n_pairs)
-    soff, snbr = full_neighbors(src_pos, src_size, params.neighbor_r, src_nrm)
-    woff, wnbr = full_neighbors(src_pos, src_size, 2.6)
+    n_src = src_pos.shape[0]
+    if wide_pairs is None:
+        wide_pairs = neighbor_pairs(src_pos, src_size, cutoff=WIDE_R)
+    elif wide_pairs.ndim != 2 or (wide_pairs.size and int(wide_pairs.max()) >= n_src):
+        raise ValidationError(f"births: wide_pairs must be (M, 2) pairs of the {n_src} source particles")
+    woff, wnbr = csr_from_pairs(n_src, wide_pairs)
+    if params.neighbor_r <= WIDE_R:
+        # the partitions only ask which wedges hold a neighbor: the rows' order is free
+        soff, snbr = csr_from_pairs(n_src, filter_pairs(src_pos, src_size, wide_pairs,
+                                                         params.neighbor_r), src_nrm)
+    else:
+        soff, snbr = full_neighbors(src_pos, src_size, params.neighbor_r, src_nrm)
     doff, dnbr = dst.neighbor_csr
     if max_births is None:
         max_births = max(1, int((dst_pair < 0).sum()))

@@ -30,10 +30,10 @@ from ..system import R11, ParticleSystem
 from ..physics.neighbors import neighbor_pairs
 from .correspond import (Correspondence, auto_seeds, components, correspond, full_neighbors,
                          nearest_correspond)
-from .graph import labels, pairs_within
+from .graph import EventPairs, labels, pairs_within
 from .macro import MacroTransform, eigen_align, rigid_align
 from .looks import MorphLooks
-from .micro import births, deaths, morph_forces, set_means, update_sweeps
+from .micro import WIDE_R, births, deaths, morph_forces, set_means, update_sweeps
 from .params import MorphParams
 
 
@@ -236,6 +236,9 @@ class Morph:
         self._uncovered = 0
         self._born_at = np.full(sys_.n, -10 ** 9, dtype=np.int64)
         self._stray_debt = 0
+        self._ev: EventPairs | None = None   # the event pass's neighbour view (None outside it)
+        self._wide = None                    # births' wide pairs and the mutation count then
+        self._mutations = 0                  # particle additions / removals so far
         lab = components(self._dst.positions, self._dst.sizes)
         pieces = np.bincount(lab)
         self._dst_min_component = int(pieces.min())
@@ -346,6 +349,9 @@ class Morph:
             return 0
         s = self.system
         s.add(pos, nrm, sz)
+        self._mutations += 1
+        if self._ev is not None:
+            self._ev.added()
         if self._looks is not None:   # a newborn takes its parent set's look and blend
             self._looks.born(self, parent, pos)
         new_pairs = self.n_pairs + np.arange(len(pos))
@@ -381,9 +387,13 @@ class Morph:
         def rank(pairs, gap):   # the sets that lack most, widest openings first
             return np.lexsort((-gap, -lack(pairs)[0]))
 
+        # (births' wide pairs are stretch's candidates' pairs while no particle came or went)
+        wide = (self._wide[0] if self._wide is not None and self._wide[1] == self._mutations
+                and p.stretch_upper == WIDE_R else None)
         pairs, mid, nm, sz, gap = stretch_sites(
             s, p.stretch_lower, p.stretch_upper, max_angle=60.0,
-            clearance=p.stretch_clearance_r, exclude=lambda pr: lack(pr)[0] < 1, priority=rank)
+            clearance=p.stretch_clearance_r, exclude=lambda pr: lack(pr)[0] < 1, priority=rank,
+            pairs=wide)
         if pairs.shape[0] == 0:
             return 0
         room, target = lack(pairs)
@@ -414,6 +424,9 @@ class Morph:
         self._uncovered = -1   # unknown until the next event pass measures it
         self.system.remove(dead)
         keep = ~dead
+        self._mutations += 1
+        if self._ev is not None:
+            self._ev.removed(keep)
         if self._looks is not None:
             self._looks.keep(keep)
         self.pair_of = self.pair_of[keep]
@@ -452,8 +465,9 @@ class Morph:
                   and s.n <= (1.0 + p.stray_budget) * self._dst.n)
         if paused and not small_components:
             return 0
-        pairs = pairs_within(s.positions, s.sizes, p.stray_r, self.simulation.neighbor_list,
-                             float(s.sizes.min()))
+        pairs = (pairs_within(s.positions, s.sizes, p.stray_r, self.simulation.neighbor_list,
+                              float(s.sizes.min())) if self._ev is None
+                 else self._ev.stray_pairs(s.positions, s.sizes, p.stray_r))
         cnt = np.bincount(pairs.ravel(), minlength=s.n)
         dead = cnt < (p.stray_neighbors if self._dst_closed else 1)
         if self._dst_closed and self._dst_sparse.any():
@@ -566,6 +580,19 @@ class Morph:
         return len(ids)
 
     def _events(self, sim: Simulation) -> tuple[int, int]:
+        """One event pass (death, strays, balance, refine, birth, adoption, fill,
+        stretch); returns (born, died)."""
+        s = sim.system
+        # one neighbour structure for the pass: the simulation's list, seen through the
+        # removals (deaths, strays, balance read their pairs off it while it holds them)
+        self._ev = EventPairs(sim.neighbor_list, s.positions, s.sizes)
+        try:
+            return self._event_pass(sim)
+        finally:
+            self._ev = None
+            self._wide = None
+
+    def _event_pass(self, sim: Simulation) -> tuple[int, int]:
         from scipy.spatial import cKDTree
 
         from .micro import pick_per_set
@@ -575,7 +602,8 @@ class Morph:
         born = died = 0
         # death (§4.2.6): orphaned or unmatched and tightly surrounded
         cand = self.orphan | (self.pair_of < 0)
-        died += self._remove_particles(deaths(s.positions, s.sizes, cand, p.death_beta, p.death_count))
+        died += self._remove_particles(deaths(s.positions, s.sizes, cand, p.death_beta, p.death_count,
+                                              pairs_fn=self._ev.pairs))
         died += self._strays(small_components=True)
         resid = self._resid if self._resid.shape[0] == self.n_pairs else np.full(self.n_pairs, np.inf)
         arrived = np.nan_to_num(resid, nan=np.inf) < p.arrive_r * R11
@@ -614,7 +642,7 @@ class Morph:
                 lab = np.where(self.pair_of >= 0, self.pair_of, 0)
                 elig = (self.pair_of >= 0) & over[lab]
                 if elig.any():
-                    close = neighbor_pairs(s.positions, s.sizes, cutoff=1.0)
+                    close = self._ev.pairs(s.positions, s.sizes, 1.0)
                     crowd = np.bincount(close.ravel(), minlength=s.n).astype(np.float64)
                     pick = pick_per_set(lab, crowd + 1000.0 * self.orphan, elig)
                     dead = np.zeros(s.n, dtype=bool)
@@ -647,10 +675,12 @@ class Morph:
             r_ok = np.full(self.n_pairs, np.inf)
             r_ok[:resid.shape[0]] = np.nan_to_num(resid, nan=np.inf)
             may_grow = (r_ok < p.birth_parent_r * R11) if p.birth_parent_r > 0 else np.ones(self.n_pairs, bool)
+            wide = neighbor_pairs(s.positions, s.sizes, cutoff=WIDE_R)
+            self._wide = (wide, self._mutations)   # stretch's candidates, if nothing changes
             pos, nrm, sz, parent, dj = births(s.positions, s.normals, s.sizes, self.pair_of,
                                               self.n_pairs, self._dst, self.dst_pair,
                                               self.src_sweep, p, may_grow=may_grow,
-                                              dst_sweep=self.dst_sweep)
+                                              dst_sweep=self.dst_sweep, wide_pairs=wide)
             n_b = self._add_particles(pos, nrm, sz, parent, dj)
             born += n_b
             if n_b:
