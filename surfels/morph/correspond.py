@@ -62,12 +62,31 @@ def csr_from_pairs(n: int, pairs: np.ndarray, normals: np.ndarray | None = None)
     """
     if normals is not None and len(pairs):
         pairs = pairs[np.einsum("ij,ij->i", normals[pairs[:, 0]], normals[pairs[:, 1]]) >= 0.0]
-    a = np.concatenate([pairs[:, 0], pairs[:, 1]])
-    b = np.concatenate([pairs[:, 1], pairs[:, 0]])
-    order = np.argsort(a, kind="stable")
+    return _csr(int(n), np.ascontiguousarray(pairs, dtype=np.int64))
+
+
+@njit(cache=True)
+def _csr(n, pairs):
+    """Counting sort of the pairs' both directions by first end, stable (the order a
+    stable argsort of [pairs[:, 0], pairs[:, 1]] gives)."""
+    m = pairs.shape[0]
     offsets = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(np.bincount(a, minlength=n), out=offsets[1:])
-    return offsets, np.ascontiguousarray(b[order])
+    for k in range(m):
+        offsets[pairs[k, 0] + 1] += 1
+        offsets[pairs[k, 1] + 1] += 1
+    for i in range(n):
+        offsets[i + 1] += offsets[i]
+    fill = offsets[:-1].copy()
+    out = np.empty(2 * m, dtype=np.int64)
+    for k in range(m):
+        a = pairs[k, 0]
+        out[fill[a]] = pairs[k, 1]
+        fill[a] += 1
+    for k in range(m):
+        a = pairs[k, 1]
+        out[fill[a]] = pairs[k, 0]
+        fill[a] += 1
+    return offsets, out
 
 
 # --------------------------------------------------------------------------- kernels

@@ -237,6 +237,7 @@ class Morph:
         self._born_at = np.full(sys_.n, -10 ** 9, dtype=np.int64)
         self._stray_debt = 0
         self._ev: EventPairs | None = None   # the event pass's neighbour view (None outside it)
+        self._ev_at = -1                     # the iteration it was opened at
         self._wide = None                    # births' wide pairs and the mutation count then
         self._mutations = 0                  # particle additions / removals so far
         lab = components(self._dst.positions, self._dst.sizes)
@@ -585,7 +586,9 @@ class Morph:
         s = sim.system
         # one neighbour structure for the pass: the simulation's list, seen through the
         # removals (deaths, strays, balance read their pairs off it while it holds them)
-        self._ev = EventPairs(sim.neighbor_list, s.positions, s.sizes)
+        # (the view the last _after_step opened still holds: nothing moved since)
+        if self._ev is None or self._ev_at != sim.iteration or self._ev.orig.shape[0] != s.n:
+            self._ev = EventPairs(sim.neighbor_list, s.positions, s.sizes)
         try:
             return self._event_pass(sim)
         finally:
@@ -921,6 +924,11 @@ class Morph:
     def _after_step(self) -> None:
         """Per-iteration cleanup once the physics moved: strays leave before anyone looks."""
         if self.params.micro:
+            # the list the step just used, seen through the strays' removals up to the
+            # next event pass (positions do not move before it)
+            s = self.system
+            self._ev = EventPairs(self.simulation.neighbor_list, s.positions, s.sizes)
+            self._ev_at = self.iteration
             n = self._strays(small_components=True)
             if n:
                 self._refresh_destination_sets()
