@@ -70,6 +70,46 @@ def _unit_rows(v: np.ndarray) -> np.ndarray:
     return np.where(n > 1e-12, v / np.maximum(n, 1e-12), v)
 
 
+@njit(cache=True)
+def _pair_forces(pair_of, cnt, dc, dn, eps, gain, gain_n, max_step):
+    """The capped EQ 3 step force and the EQ 4 normal force of every paired particle,
+    and |dc| per pair (nan for empty sets): (f (N, 3), g (N, 3), residual (P,)).
+
+    The float operations are numpy's of the vectorised form, in its order (a row norm
+    is sqrt((x0^2 + x1^2) + x2^2), as np.linalg.norm sums three), so the forces are the
+    same bits.
+    """
+    n = pair_of.shape[0]
+    p = dc.shape[0]
+    resid = np.empty(p)
+    for q in range(p):
+        resid[q] = math.sqrt(dc[q, 0] * dc[q, 0] + dc[q, 1] * dc[q, 1] + dc[q, 2] * dc[q, 2])
+        if cnt[q] == 0:
+            resid[q] = np.nan
+    f = np.zeros((n, 3))
+    g = np.zeros((n, 3))
+    for i in range(n):
+        k = pair_of[i]
+        if k < 0:
+            continue
+        s0 = eps * dc[k, 0]
+        s1 = eps * dc[k, 1]
+        s2 = eps * dc[k, 2]
+        ln = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+        cap = max_step[i]
+        if ln > cap:
+            c = cap / ln
+            s0 *= c
+            s1 *= c
+            s2 *= c
+        f[i, 0] = gain * s0
+        f[i, 1] = gain * s1
+        f[i, 2] = gain * s2
+        for a in range(3):
+            g[i, a] = gain_n * dn[k, a]
+    return f, g, resid
+
+
 def morph_forces(positions, normals, sizes, pair_of, dst_center, dst_normal, eps,
                  gain, max_step, eps_normal=None):
     """Vectorised EQ 2-4 forces for one iteration.
@@ -97,19 +137,11 @@ def morph_forces(positions, normals, sizes, pair_of, dst_center, dst_normal, eps
     src_n = _unit_rows(src_n)
     dc = dst_center - src_c
     dn = dst_normal - src_n
-    resid = np.linalg.norm(dc, axis=1)
-    resid[cnt == 0] = np.nan
-    f = np.zeros_like(positions)
-    g = np.zeros_like(normals)
     ok = pair_of >= 0
     k = pair_of[ok]
-    step = eps * dc[k]
-    ln = np.linalg.norm(step, axis=1)
-    cap = max_step[ok]
-    over = ln > cap
-    step[over] *= (cap[over] / ln[over])[:, None]
-    f[ok] = gain * step
-    g[ok] = gain * eps_normal * dn[k]
+    f, g, resid = _pair_forces(np.ascontiguousarray(pair_of, dtype=np.int64), cnt, dc, dn,
+                               float(eps), float(gain), float(gain * eps_normal),
+                               np.ascontiguousarray(max_step, dtype=np.float64))
     # a particle facing away from its set's destination normal: EQ 4's linear blend has
     # no tangent part at 180 degrees (the normal would never turn) and little near it;
     # turn it along the great circle by eps of the angle instead (beyond the thesis)
