@@ -25,15 +25,17 @@ def digest(m):
 def main(which):
     if which in ("prim", "both"):
         m = Morph(surfels.sphere(radius=21.3), surfels.torus(major=18, minor=8))
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         m.step(500)
-        print(f"prim n={m.system.n} sha={digest(m)} ({time.perf_counter() - t:.1f} s)", flush=True)
+        print(f"prim n={m.system.n} sha={digest(m)} ({time.perf_counter() - t:.1f} s wall, "
+              f"{time.process_time() - c:.1f} s cpu)", flush=True)
     if which in ("real", "both"):
         dst = real_shape("bunny", 0.35)
         m = Morph(sphere_for(dst), dst)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         m.step(400)
-        print(f"real n={m.system.n} sha={digest(m)} ({time.perf_counter() - t:.1f} s)", flush=True)
+        print(f"real n={m.system.n} sha={digest(m)} ({time.perf_counter() - t:.1f} s wall, "
+              f"{time.process_time() - c:.1f} s cpu)", flush=True)
 
 
 if __name__ == "__main__":

@@ -137,6 +137,9 @@ class _Destination:
         self.sizes = np.ascontiguousarray(system.sizes)
         self.n = system.n
         self.neighbor_csr = full_neighbors(self.positions, self.sizes, neighbor_r, self.normals)
+        # (Nd, 7) positions, normals, sizes side by side: the set means' one pass
+        self.stacked = np.ascontiguousarray(np.column_stack([self.positions, self.normals,
+                                                             self.sizes]))
         from scipy.spatial import cKDTree
 
         self.tree = cKDTree(self.positions)
@@ -280,11 +283,14 @@ class Morph:
 
     def _refresh_destination_sets(self) -> None:
         n = self.n_pairs
-        _, self.dst_center = set_means(self.dst_pair, self._dst.positions, n)
-        self.dst_count, nrm = set_means(self.dst_pair, self._dst.normals, n)
+        # one pass over the destination for the three means (each column's sum is added
+        # in index order, as three set_means calls add it)
+        self.dst_count, means = set_means(self.dst_pair, self._dst.stacked, n)
+        self.dst_center = np.ascontiguousarray(means[:, 0:3])
+        nrm = means[:, 3:6]
         ln = np.linalg.norm(nrm, axis=1, keepdims=True)
         self.dst_normal = np.where(ln > 1e-12, nrm / np.maximum(ln, 1e-12), nrm)
-        _, self.dst_size = set_means(self.dst_pair, self._dst.sizes, n)
+        self.dst_size = np.ascontiguousarray(means[:, 6])
         self._hetero = bool(np.ptp(np.concatenate([self.system.sizes, self._dst.sizes])) > 1e-9)
 
     @property
