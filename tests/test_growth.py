@@ -441,3 +441,22 @@ def test_local_geometry_and_growth_on_two_coincident_sheets_stay_finite():
         twice.selected[:] = True
         grow(twice)
         assert np.isfinite(twice.positions).all() and np.isfinite(twice.normals).all()
+
+
+def test_stretch_sites_take_given_pairs_as_their_own_build():
+    """A caller's neighbor_pairs at cutoff=upper (the morph's births' wide list) gives the
+    very sites a fresh build gives; pairs of another system are refused."""
+    from surfels.growth import stretch_sites
+    from surfels.physics.neighbors import neighbor_pairs
+
+    s = surfels.sphere(8.0)
+    rng = np.random.default_rng(12)
+    s.remove(rng.random(s.n) < 0.25)   # openings to fill
+    pairs = neighbor_pairs(s.positions, s.sizes, cutoff=2.6)
+    ref = stretch_sites(s, 1.6, 2.6, max_angle=60.0, clearance=0.78)
+    got = stretch_sites(s, 1.6, 2.6, max_angle=60.0, clearance=0.78, pairs=pairs)
+    assert ref[0].shape[0] > 0
+    for a, b in zip(got, ref):
+        assert a.tobytes() == b.tobytes()
+    with pytest.raises(ValidationError):
+        stretch_sites(s, 1.6, 2.6, pairs=pairs + s.n)

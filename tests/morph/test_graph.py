@@ -59,3 +59,80 @@ def test_pairs_fall_back_when_the_list_cannot_be_exact():
     fewer = s.positions[:-3]                            # another particle count
     got = pairs_within(fewer, s.sizes[:-3], 1.5, nl, 1.0)
     assert _as_set(got) == _as_set(neighbor_pairs(fewer, s.sizes[:-3], cutoff=1.5))
+
+
+def _mixed_sphere(seed=5):
+    """A jittered sphere with sizes 1..1.6 that ran a few steps (its list is then a step old)."""
+    s = sphere(7.0)
+    rng = np.random.default_rng(seed)
+    s.positions = s.positions + rng.normal(0, 0.1, s.positions.shape)
+    s.sizes = 1.0 + 0.6 * rng.random(s.n)
+    sim = Simulation(s)
+    sim.step(3)
+    return s, sim
+
+
+@pytest.mark.parametrize("link", [0.2, 1.0, 1.5])
+def test_event_pairs_follow_removals_exactly(link):
+    from surfels.morph.graph import EventPairs
+
+    s, sim = _mixed_sphere()
+    ev = EventPairs(sim.neighbor_list, s.positions, s.sizes)
+    assert ev.valid and ev.identity
+    pos, sz = s.positions, s.sizes
+    rng = np.random.default_rng(6)
+    for _ in range(3):   # three removals in a row, as deaths, strays and balance make them
+        keep = rng.random(pos.shape[0]) > 0.1
+        pos, sz = pos[keep], sz[keep]
+        ev.removed(keep)
+        assert not ev.identity
+        got = ev.pairs(pos, sz, link)
+        ref = neighbor_pairs(pos, sz, cutoff=link)
+        assert ev._holds(pos, link)   # read off the list, not a fresh build
+        assert _as_set(got) == _as_set(ref) and len(got) == len(ref)
+        assert _as_set(ev.stray_pairs(pos, sz, link)) == _as_set(ref)
+
+
+def test_event_pairs_fall_back_after_additions_and_moves():
+    from surfels.morph.graph import EventPairs
+
+    s, sim = _mixed_sphere(7)
+    ev = EventPairs(sim.neighbor_list, s.positions, s.sizes)
+    pos = np.concatenate([s.positions, s.positions[:4] + 0.3])
+    sz = np.concatenate([s.sizes, s.sizes[:4]])
+    ev.added()
+    assert not ev._holds(pos, 1.0)
+    assert _as_set(ev.pairs(pos, sz, 1.0)) == _as_set(neighbor_pairs(pos, sz, cutoff=1.0))
+    ev = EventPairs(sim.neighbor_list, s.positions, s.sizes)
+    far = s.positions + 3.0 * np.random.default_rng(8).normal(size=s.positions.shape)
+    assert not ev._holds(far, 1.0)
+    assert _as_set(ev.pairs(far, s.sizes, 1.0)) == _as_set(neighbor_pairs(far, s.sizes, cutoff=1.0))
+    # a list of other sizes (a heterogeneous morph's sizes move every iteration) is not used
+    ev = EventPairs(sim.neighbor_list, s.positions, s.sizes * 1.01)
+    assert not ev.valid
+
+
+def test_filter_pairs_of_a_wider_list_is_the_narrow_build():
+    from surfels.morph.graph import filter_pairs
+
+    s, _ = _mixed_sphere(9)
+    wide = neighbor_pairs(s.positions, s.sizes, cutoff=2.6)
+    for link in (0.2, 1.0, 1.4, 2.6):
+        got = filter_pairs(s.positions, s.sizes, wide, link)
+        ref = neighbor_pairs(s.positions, s.sizes, cutoff=link)
+        assert _as_set(got) == _as_set(ref) and len(got) == len(ref)
+
+
+def test_csr_from_pairs_keeps_the_stable_argsort_order():
+    from surfels.morph.correspond import csr_from_pairs, full_neighbors
+
+    s, _ = _mixed_sphere(10)
+    pairs = neighbor_pairs(s.positions, s.sizes, cutoff=2.6)
+    a = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    b = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    off, nbr = csr_from_pairs(s.n, pairs)
+    np.testing.assert_array_equal(nbr, b[np.argsort(a, kind="stable")])
+    np.testing.assert_array_equal(off[1:], np.cumsum(np.bincount(a, minlength=s.n)))
+    off2, nbr2 = full_neighbors(s.positions, s.sizes, 1.4, s.normals)
+    sel = pairs[np.einsum("ij,ij->i", s.normals[pairs[:, 0]], s.normals[pairs[:, 1]]) >= 0]
+    assert off2[-1] == 2 * len(_as_set(sel) & _as_set(neighbor_pairs(s.positions, s.sizes, 1.4)))

@@ -108,3 +108,93 @@ def test_pick_per_set():
     score = np.array([1.0, 5.0, 2.0, 2.0, 0.0, 9.0])
     elig = np.array([True, True, True, True, True, False])
     assert pick_per_set(labels, score, elig).tolist() == [1, 2]
+
+
+def _morph_forces_numpy(positions, normals, pair_of, dst_center, dst_normal, eps, gain, max_step):
+    """The vectorised EQ 3-4 forces as they were written in numpy (the reference bits)."""
+    from surfels.morph.micro import _unit_rows, set_means
+
+    eps_normal = min(eps, 1.0)
+    cnt, src_c = set_means(pair_of, positions, dst_center.shape[0])
+    _, src_n = set_means(pair_of, normals, dst_center.shape[0])
+    src_n = _unit_rows(src_n)
+    dc = dst_center - src_c
+    dn = dst_normal - src_n
+    resid = np.linalg.norm(dc, axis=1)
+    resid[cnt == 0] = np.nan
+    f = np.zeros_like(positions)
+    g = np.zeros_like(normals)
+    ok = pair_of >= 0
+    k = pair_of[ok]
+    step = eps * dc[k]
+    ln = np.linalg.norm(step, axis=1)
+    cap = max_step[ok]
+    over = ln > cap
+    step[over] *= (cap[over] / ln[over])[:, None]
+    f[ok] = gain * step
+    g[ok] = gain * eps_normal * dn[k]
+    return f, g, resid
+
+
+def test_compiled_morph_forces_are_numpys_bits():
+    from surfels.morph.micro import morph_forces
+
+    rng = np.random.default_rng(11)
+    n, p = 400, 90
+    pos = rng.normal(size=(n, 3)) * 5
+    nrm = rng.normal(size=(n, 3))
+    nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+    pair_of = rng.integers(-1, p - 5, n)        # some particles in no pair, some sets empty
+    dc = rng.normal(size=(p, 3)) * 3
+    dn = rng.normal(size=(p, 3))
+    dn /= np.linalg.norm(dn, axis=1)[:, None]
+    sizes = 1.0 + rng.random(n)
+    max_step = 0.3 * sizes                        # some steps capped, some not
+    for eps, gain in ((0.05, 20.0), (0.7, 3.3), (2.0, 1.0)):
+        f, g, resid, _, _ = morph_forces(pos, nrm, sizes, pair_of, dc, dn, eps, gain, max_step)
+        rf, rg, rr = _morph_forces_numpy(pos, nrm, pair_of, dc, dn, eps, gain, max_step)
+        assert f.tobytes() == rf.tobytes()
+        np.testing.assert_array_equal(np.isnan(resid), np.isnan(rr))
+        assert np.nan_to_num(resid).tobytes() == np.nan_to_num(rr).tobytes()
+        # the normals facing away are turned along the great circle (not EQ 4's blend)
+        ok = pair_of >= 0
+        same = np.zeros(n, bool)
+        same[np.flatnonzero(ok)] = np.einsum("ij,ij->i", nrm[ok], dn[pair_of[ok]]) >= 0
+        same |= ~ok
+        assert g[same].tobytes() == rg[same].tobytes()
+
+
+def test_births_from_one_wide_list_equal_the_two_fresh_lists():
+    """births' partitions list filtered out of the wide one gives the same births as the
+    two fresh full_neighbors lists it replaced (the partitions only ask which wedges are
+    filled, so the rows' order is free)."""
+    import surfels
+    from surfels.morph import Morph
+    from surfels.morph.correspond import full_neighbors
+    from surfels.morph.micro import _birth_kernel, births, linked_sets
+
+    m = Morph(surfels.sphere(radius=9.0), surfels.torus(major=8, minor=3.5))
+    checked = 0
+    for _ in range(8):
+        m.step(5)
+        s, p = m.system, m.params
+        if not (m.dst_pair < 0).any():
+            continue
+        may = np.ones(m.n_pairs, dtype=bool)
+        got = births(s.positions, s.normals, s.sizes, m.pair_of, m.n_pairs, m._dst, m.dst_pair,
+                     m.src_sweep, p, may_grow=may, dst_sweep=m.dst_sweep)
+        sh, sn = linked_sets(m.pair_of, m.n_pairs)
+        dh, dn = linked_sets(m.dst_pair, m.n_pairs)
+        soff, snbr = full_neighbors(s.positions, s.sizes, p.neighbor_r, s.normals)
+        woff, wnbr = full_neighbors(s.positions, s.sizes, 2.6)
+        doff, dnbr = m._dst.neighbor_csr
+        ref = _birth_kernel(s.positions, s.normals, s.sizes, sh, sn, soff, snbr, woff, wnbr,
+                            m._dst.positions, m._dst.normals, m._dst.sizes, dh, dn, doff, dnbr,
+                            m.dst_pair, m.src_sweep, m.dst_sweep, may, int(p.wedges),
+                            float(p.birth_search_rad), float(p.birth_sigma_max),
+                            float(p.birth_clearance_r), float(p.birth_link_r),
+                            int(p.birth_min_links), max(1, int((m.dst_pair < 0).sum())))
+        for a, b in zip(got, ref):
+            assert a.tobytes() == b.tobytes()
+        checked += len(ref[0])
+    assert checked > 0   # some births were compared
