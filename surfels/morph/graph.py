@@ -223,6 +223,12 @@ class EventPairs:
                                 _reach(sizes, link_r))
         return neighbor_pairs(positions, sizes, cutoff=link_r)
 
+    def stray_graph(self, positions: np.ndarray, sizes: np.ndarray, link_r: float):
+        """``stray_graph``'s counts and labels of the pairs ``stray_pairs`` gives."""
+        if self.identity:
+            return stray_graph(positions, sizes, link_r, self.nl, float(sizes.min()))
+        return count_and_label(positions.shape[0], self.pairs(positions, sizes, link_r))
+
     def stray_pairs(self, positions: np.ndarray, sizes: np.ndarray, link_r: float) -> np.ndarray:
         """The pairs the stray check takes: ``pairs_within`` while no particle was
         removed (its own test), else the exact set of ``pairs``."""
@@ -257,3 +263,79 @@ def _within(pos, reach, pairs):
         lim = reach[i] + reach[j]
         keep[k] = ex * ex + ey * ey + ez * ez < lim * lim
     return keep
+
+
+@njit(cache=True)
+def _union(parent, a, b):
+    a = _find(parent, a)
+    b = _find(parent, b)
+    if a != b:
+        if a < b:
+            parent[b] = a
+        else:
+            parent[a] = b
+
+
+@njit(cache=True)
+def _number(parent):
+    """Labels numbered by each piece's smallest node, as ``labels`` numbers them."""
+    n = parent.shape[0]
+    out = np.empty(n, dtype=np.int64)
+    of_root = np.full(n, -1, dtype=np.int64)
+    nxt = 0
+    for i in range(n):
+        r = _find(parent, i)
+        if of_root[r] < 0:
+            of_root[r] = nxt
+            nxt += 1
+        out[i] = of_root[r]
+    return out
+
+
+@njit(cache=True)
+def _count_label_list(perm, offsets, nbr, pos, sz, link):
+    """``_filter_list``'s pairs (the same test), never listed: each particle's count of
+    them (N,) and the pieces they link (N,) labels, in one pass over the list."""
+    n = perm.shape[0]
+    half = 0.5 * link * R11
+    cnt = np.zeros(n, dtype=np.int64)
+    parent = np.arange(n)
+    for a in range(n):
+        i = perm[a]
+        for s in range(offsets[a], offsets[a + 1]):
+            j = perm[nbr[s]]
+            lim = half * (sz[i] + sz[j])
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            dz = pos[j, 2] - pos[i, 2]
+            if dx * dx + dy * dy + dz * dz < lim * lim:
+                cnt[i] += 1
+                cnt[j] += 1
+                _union(parent, i, j)
+    return cnt, _number(parent)
+
+
+def count_and_label(n: int, pairs: np.ndarray):
+    """(counts (N,) int64, labels (N,) int64) of n nodes linked by pairs (M, 2)."""
+    return np.bincount(pairs.ravel(), minlength=n), labels(n, np.ascontiguousarray(pairs))
+
+
+def stray_graph(positions: np.ndarray, sizes: np.ndarray, link_r: float,
+                nl: NeighborList | None = None, unit: float = 1.0):
+    """Neighbour counts and pieces of the pairs ``pairs_within`` gives, in one pass.
+
+    Args: as :func:`pairs_within`.
+
+    Returns:
+        (counts (N,) int64, labels (N,) int64): each particle's number of pairs within
+        link_r x r(s_a, s_b), and ``labels`` of those pairs.
+    """
+    n = positions.shape[0]
+    if nl is not None and nl.perm.shape[0] == n and n and np.array_equal(nl._sizes, sizes / unit):
+        pos = positions / unit
+        moved = np.sqrt(_max_disp2(pos, nl.reference))
+        r_min = R11 * float(nl._sizes.min())
+        if link_r <= nl.cutoff and 2.0 * moved < (nl.cutoff - link_r) * r_min + nl.skin:
+            return _count_label_list(nl.perm, nl.offsets, nl.neighbors, pos, nl._sizes,
+                                     float(link_r))
+    return count_and_label(n, neighbor_pairs(positions, sizes, cutoff=link_r))

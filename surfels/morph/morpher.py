@@ -30,7 +30,7 @@ from ..system import R11, ParticleSystem
 from ..physics.neighbors import neighbor_pairs
 from .correspond import (Correspondence, auto_seeds, components, correspond, full_neighbors,
                          nearest_correspond)
-from .graph import EventPairs, labels, pairs_within
+from .graph import EventPairs, stray_graph
 from .macro import MacroTransform, eigen_align, rigid_align
 from .looks import MorphLooks
 from .micro import WIDE_R, births, deaths, morph_forces, set_means, update_sweeps
@@ -472,10 +472,10 @@ class Morph:
                   and s.n <= (1.0 + p.stray_budget) * self._dst.n)
         if paused and not small_components:
             return 0
-        pairs = (pairs_within(s.positions, s.sizes, p.stray_r, self.simulation.neighbor_list,
-                              float(s.sizes.min())) if self._ev is None
-                 else self._ev.stray_pairs(s.positions, s.sizes, p.stray_r))
-        cnt = np.bincount(pairs.ravel(), minlength=s.n)
+        # each particle's neighbours within stray_r and the pieces they link, one pass
+        cnt, lab = (stray_graph(s.positions, s.sizes, p.stray_r, self.simulation.neighbor_list,
+                                float(s.sizes.min())) if self._ev is None
+                    else self._ev.stray_graph(s.positions, s.sizes, p.stray_r))
         dead = cnt < (p.stray_neighbors if self._dst_closed else 1)
         if self._dst_closed and self._dst_sparse.any():
             # a particle headed for a sparse destination place (a sheet's corner, a loose
@@ -497,7 +497,6 @@ class Morph:
         if paused:
             dead[:] = False
         if small_components and p.stray_component > 1:
-            lab = labels(s.n, pairs)
             piece = np.bincount(lab)
             dead |= piece[lab] < self._small_piece_limit()
         if dead.any() and self._late() and self.macro_fraction >= 1.0:

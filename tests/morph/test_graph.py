@@ -136,3 +136,26 @@ def test_csr_from_pairs_keeps_the_stable_argsort_order():
     off2, nbr2 = full_neighbors(s.positions, s.sizes, 1.4, s.normals)
     sel = pairs[np.einsum("ij,ij->i", s.normals[pairs[:, 0]], s.normals[pairs[:, 1]]) >= 0]
     assert off2[-1] == 2 * len(_as_set(sel) & _as_set(neighbor_pairs(s.positions, s.sizes, 1.4)))
+
+
+@pytest.mark.parametrize("moved", [0.0, 3.0])
+def test_stray_graph_is_the_counts_and_pieces_of_pairs_within(moved):
+    """One pass over the list (or a fresh build when it cannot be exact) gives what
+    bincount and labels of pairs_within's pairs give."""
+    from surfels.morph.graph import stray_graph
+
+    s, sim = _mixed_sphere(13)
+    nl = sim.neighbor_list
+    pos = s.positions + moved * np.random.default_rng(14).normal(size=s.positions.shape)
+    keep = np.ones(s.n, bool)
+    keep[::7] = False
+    for link in (0.6, 1.5):   # (at 0.6 r the sphere is many pieces)
+        cnt, lab = stray_graph(pos, s.sizes, link, nl, float(s.sizes.min()))
+        pairs = pairs_within(pos, s.sizes, link, nl, float(s.sizes.min()))
+        np.testing.assert_array_equal(cnt, np.bincount(pairs.ravel(), minlength=s.n))
+        np.testing.assert_array_equal(lab, labels(s.n, pairs))
+        assert len(pairs) > 0 and (lab.max() > 0 or link > 1.0)
+        cnt, lab = stray_graph(pos[keep], s.sizes[keep], link, nl, 1.0)   # other count: fresh
+        pairs = neighbor_pairs(pos[keep], s.sizes[keep], cutoff=link)
+        np.testing.assert_array_equal(cnt, np.bincount(pairs.ravel(), minlength=int(keep.sum())))
+        np.testing.assert_array_equal(lab, labels(int(keep.sum()), pairs))
