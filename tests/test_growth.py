@@ -257,9 +257,74 @@ def test_grow_script_closes_the_hole_on_the_sphere():
     # item 2: a settled sphere facets; its pole particles drift 0.6 r in 300 steps)
     grown_off = np.abs(np.linalg.norm(s.positions[n0:], axis=1) - 10.0).max()
     whole = surfels.Session()
-    whole.run_string("MAKE_SPHERE s=1 RADIUS_EQUAL 10\nANIMATE 300")
+    whole.run_string("MAKE_SPHERE s=1 RADIUS_EQUAL 10")
+    cap = np.linalg.norm(whole.system.positions - [0, 0, 10], axis=1) < 4
+    whole.run_string("ANIMATE 300")
     assert grown_off <= np.abs(np.linalg.norm(whole.system.positions, axis=1) - 10.0).max()
+    # nor do they stand out of the sheet around them more than the intact sphere's own
+    # cap does (its faceting): each against a sphere through the untouched particles
+    # within 4 r (measured: 0.23 r grown, 0.33 r intact)
+    assert _bump(s.positions[n0:], s.positions[:n0]) <= _bump(
+        whole.system.positions[cap], whole.system.positions[~cap])
     assert s.selected[n0:].all()  # the grown particles joined the growth
+
+
+def _bump(patch, around):
+    """Largest distance, in r(1,1), of a patch particle from the least-squares sphere
+    through the ``around`` particles within 4 r(1,1) of it."""
+    off = 0.0
+    for p in patch:
+        c, rad = _sphere_fit(around[np.linalg.norm(around - p, axis=1) < 4 * R11])
+        off = max(off, abs(np.linalg.norm(p - c) - rad) / R11)
+    return off
+
+
+def _sphere_fit(points):
+    """Least-squares sphere through (M, 3) points: (center (3,), radius)."""
+    a = np.c_[2 * points, np.ones(len(points))]
+    x = np.linalg.lstsq(a, (points ** 2).sum(axis=1), rcond=None)[0]
+    return x[:3], float(np.sqrt(x[3] + x[:3] @ x[:3]))
+
+
+@pytest.mark.parametrize("direction, hole, region", [
+    ((1.0, 0.0, 0.0), 4, 7),             # on the equator
+    ((0.6, 0.48, 0.64), 4, 7),           # anywhere: one birth there comes at step ~240
+    ((0.0, 0.0, 1.0), 6, 9),             # a wider hole (45 particles deleted)
+])
+def test_grow_closes_holes_anywhere_with_births_on_the_local_surface(direction, hole, region):
+    """Acceptance (issue 17) beyond the pole: the gap closes, no pair below 0.8 r, and each
+    particle is born on the surface through its neighbours at that moment (a least-squares
+    sphere through every particle within 3 r, an independent check of the quadric fit):
+    births while the physics has barely moved the sphere (the first 10 steps) are within
+    0.25 r of R = 10, later ones (openings the settling sheet tears) on the faceted sheet."""
+    x, y, z = 10.0 * np.asarray(direction)
+    ses = surfels.Session()
+    ses.run_string(f"MAKE_SPHERE s=1 RADIUS_EQUAL 10\nHIGHLIGHT {x} {y} {z} SIZE = {hole}\n"
+                   f"PARTICLE DELETE\nHIGHLIGHT {x} {y} {z} SIZE = {region}\n"
+                   "INTERPOLATION GROW MOPS_ON")
+    n0 = ses.system.n
+    assert _coverage_gap(ses.system) > 2.0
+    births = []  # (iteration, off R = 10, off the local fit), all in r(1,1)
+
+    def at_birth(sim):
+        p = sim.system.positions
+        for i in range(n0 + len(births), sim.system.n):
+            near = np.linalg.norm(p - p[i], axis=1) < 3 * R11
+            near[i] = False
+            c, rad = _sphere_fit(p[near])
+            births.append((sim.iteration, abs(np.linalg.norm(p[i]) - 10.0) / R11,
+                           abs(np.linalg.norm(p[i] - c) - rad) / R11))
+
+    ses.simulation().hooks.append(at_birth)
+    ses.run_string("ANIMATE 300")
+    s = ses.system
+    b = np.array(births)
+    assert len(b) == s.n - n0 >= 0.7 * (483 - n0)
+    assert _coverage_gap(s) < 1.2
+    assert _closest_pair(s) >= 0.8
+    early = b[:, 0] <= 10
+    assert early.sum() >= 0.75 * len(b) and b[early, 1].max() < 0.25
+    assert b[:, 2].max() < 0.1
 
 
 def test_grow_particles_passes_close_the_hole_on_the_sphere():
@@ -279,12 +344,14 @@ def test_grow_particles_passes_close_the_hole_on_the_sphere():
     assert one.system.n < s.n  # one pass is one ring
 
 
-@pytest.mark.parametrize("prep", ["fresh", "settled", "jittered"])
+@pytest.mark.parametrize("prep", ["fresh", "settled", "jittered", "torus"])
 def test_grow_on_a_covered_sphere_adds_at_most_one_percent(prep):
-    """Acceptance (issue 17): HIGHLIGHT ALL + INTERPOLATION GROW on a covered sphere."""
+    """Acceptance (issue 17): HIGHLIGHT ALL + INTERPOLATION GROW on a covered sphere (and
+    a covered torus 8/3, whose fits are noisier: RMS residual up to 0.10 r)."""
     ses = surfels.Session()
     settle = "\nANIMATE 300" if prep == "settled" else ""
-    ses.run_string("MAKE_SPHERE s=1 RADIUS_EQUAL 10" + settle)
+    ses.run_string("MAKE_TORUS 8 3 SIZE = 1" if prep == "torus"
+                   else "MAKE_SPHERE s=1 RADIUS_EQUAL 10" + settle)
     if prep == "jittered":
         rng = np.random.default_rng(2)
         ses.system.positions += rng.normal(0, 0.1 * R11, ses.system.positions.shape)
