@@ -70,6 +70,46 @@ def _unit_rows(v: np.ndarray) -> np.ndarray:
     return np.where(n > 1e-12, v / np.maximum(n, 1e-12), v)
 
 
+@njit(cache=True)
+def _pair_forces(pair_of, cnt, dc, dn, eps, gain, gain_n, max_step):
+    """The capped EQ 3 step force and the EQ 4 normal force of every paired particle,
+    and |dc| per pair (nan for empty sets): (f (N, 3), g (N, 3), residual (P,)).
+
+    The float operations are numpy's of the vectorised form, in its order (a row norm
+    is sqrt((x0^2 + x1^2) + x2^2), as np.linalg.norm sums three), so the forces are the
+    same bits.
+    """
+    n = pair_of.shape[0]
+    p = dc.shape[0]
+    resid = np.empty(p)
+    for q in range(p):
+        resid[q] = math.sqrt(dc[q, 0] * dc[q, 0] + dc[q, 1] * dc[q, 1] + dc[q, 2] * dc[q, 2])
+        if cnt[q] == 0:
+            resid[q] = np.nan
+    f = np.zeros((n, 3))
+    g = np.zeros((n, 3))
+    for i in range(n):
+        k = pair_of[i]
+        if k < 0:
+            continue
+        s0 = eps * dc[k, 0]
+        s1 = eps * dc[k, 1]
+        s2 = eps * dc[k, 2]
+        ln = math.sqrt(s0 * s0 + s1 * s1 + s2 * s2)
+        cap = max_step[i]
+        if ln > cap:
+            c = cap / ln
+            s0 *= c
+            s1 *= c
+            s2 *= c
+        f[i, 0] = gain * s0
+        f[i, 1] = gain * s1
+        f[i, 2] = gain * s2
+        for a in range(3):
+            g[i, a] = gain_n * dn[k, a]
+    return f, g, resid
+
+
 def morph_forces(positions, normals, sizes, pair_of, dst_center, dst_normal, eps,
                  gain, max_step, eps_normal=None):
     """Vectorised EQ 2-4 forces for one iteration.
@@ -97,19 +137,11 @@ def morph_forces(positions, normals, sizes, pair_of, dst_center, dst_normal, eps
     src_n = _unit_rows(src_n)
     dc = dst_center - src_c
     dn = dst_normal - src_n
-    resid = np.linalg.norm(dc, axis=1)
-    resid[cnt == 0] = np.nan
-    f = np.zeros_like(positions)
-    g = np.zeros_like(normals)
     ok = pair_of >= 0
     k = pair_of[ok]
-    step = eps * dc[k]
-    ln = np.linalg.norm(step, axis=1)
-    cap = max_step[ok]
-    over = ln > cap
-    step[over] *= (cap[over] / ln[over])[:, None]
-    f[ok] = gain * step
-    g[ok] = gain * eps_normal * dn[k]
+    f, g, resid = _pair_forces(np.ascontiguousarray(pair_of, dtype=np.int64), cnt, dc, dn,
+                               float(eps), float(gain), float(gain * eps_normal),
+                               np.ascontiguousarray(max_step, dtype=np.float64))
     # a particle facing away from its set's destination normal: EQ 4's linear blend has
     # no tangent part at 180 degrees (the normal would never turn) and little near it;
     # turn it along the great circle by eps of the angle instead (beyond the thesis)
@@ -389,7 +421,8 @@ def _death_kernel(n, pairs, candidate, count_min):
     return dead
 
 
-def deaths(positions, sizes, candidate, beta: float = 0.4, count_min: int = 3) -> np.ndarray:
+def deaths(positions, sizes, candidate, beta: float = 0.4, count_min: int = 3,
+           pairs_fn=None) -> np.ndarray:
     """(N,) bool mask of particles to remove (§4.2.6).
 
     Args:
@@ -397,11 +430,17 @@ def deaths(positions, sizes, candidate, beta: float = 0.4, count_min: int = 3) -
         candidate: (N,) orphaned or unmatched particles.
         beta: close means within beta x rad (= beta / 2 x r(s_a, s_b) for equal sizes).
         count_min: how many close particles make one tightly surrounded (3).
+        pairs_fn: callable(positions, sizes, link_r) -> (M, 2) the set of pairs
+            ``neighbor_pairs`` gives (any order; default: neighbor_pairs itself), called
+            only when there is a candidate.
     """
     n = positions.shape[0]
     if not candidate.any() or beta <= 0:
         return np.zeros(n, dtype=bool)
-    close = neighbor_pairs(positions, sizes, cutoff=beta / 2.0)
+    if pairs_fn is None:
+        close = neighbor_pairs(positions, sizes, cutoff=beta / 2.0)
+    else:
+        close = np.ascontiguousarray(pairs_fn(positions, sizes, beta / 2.0), dtype=np.int64)
     return _death_kernel(n, close, candidate, int(count_min))
 
 
@@ -427,24 +466,42 @@ def pick_per_set(labels: np.ndarray, score: np.ndarray, eligible: np.ndarray) ->
     return idx[first]
 
 
+WIDE_R = 2.6
+"""Reach (x r(s_a, s_b)) of the wide source neighbours births search for S and clearance."""
+
+
 def births(src_pos, src_nrm, src_size, pair_of, n_pairs, dst, dst_pair, src_sweep, params,
-           may_grow=None, max_births: int | None = None, dst_sweep=None):
+           may_grow=None, max_births: int | None = None, dst_sweep=None, wide_pairs=None):
     """One birth pass (§4.2.5).
 
     Args:
         may_grow: (P,) bool, pairs allowed to grow (default all).
         dst_sweep: (P, 3) destination sweep lines (default: the source ones).
+        wide_pairs: (M, 2) ``neighbor_pairs(src_pos, src_size, cutoff=WIDE_R)`` when the
+            caller has them (default: built here). Both source lists come from them: the
+            wide one as is, the partitions' one (neighbor_r, same sheet) filtered out of it.
 
     Returns:
         (positions (B, 3), normals (B, 3), sizes (B,), parent pair (B,), destination
         particle (B,)) of the particles to create.
     """
-    from .correspond import full_neighbors
+    from .correspond import csr_from_pairs, full_neighbors
+    from .graph import filter_pairs
 
     s_head, s_next = linked_sets(pair_of, n_pairs)
     d_head, d_next = linked_sets(dst_pair, n_pairs)
-    soff, snbr = full_neighbors(src_pos, src_size, params.neighbor_r, src_nrm)
-    woff, wnbr = full_neighbors(src_pos, src_size, 2.6)
+    n_src = src_pos.shape[0]
+    if wide_pairs is None:
+        wide_pairs = neighbor_pairs(src_pos, src_size, cutoff=WIDE_R)
+    elif wide_pairs.ndim != 2 or (wide_pairs.size and int(wide_pairs.max()) >= n_src):
+        raise ValidationError(f"births: wide_pairs must be (M, 2) pairs of the {n_src} source particles")
+    woff, wnbr = csr_from_pairs(n_src, wide_pairs)
+    if params.neighbor_r <= WIDE_R:
+        # the partitions only ask which wedges hold a neighbor: the rows' order is free
+        soff, snbr = csr_from_pairs(n_src, filter_pairs(src_pos, src_size, wide_pairs,
+                                                         params.neighbor_r), src_nrm)
+    else:
+        soff, snbr = full_neighbors(src_pos, src_size, params.neighbor_r, src_nrm)
     doff, dnbr = dst.neighbor_csr
     if max_births is None:
         max_births = max(1, int((dst_pair < 0).sum()))

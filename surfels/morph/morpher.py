@@ -30,10 +30,10 @@ from ..system import R11, ParticleSystem
 from ..physics.neighbors import neighbor_pairs
 from .correspond import (Correspondence, auto_seeds, components, correspond, full_neighbors,
                          nearest_correspond)
-from .graph import labels, pairs_within
+from .graph import EventPairs, stray_graph
 from .macro import MacroTransform, eigen_align, rigid_align
 from .looks import MorphLooks
-from .micro import births, deaths, morph_forces, set_means, update_sweeps
+from .micro import WIDE_R, births, deaths, morph_forces, set_means, update_sweeps
 from .params import MorphParams
 
 
@@ -137,6 +137,9 @@ class _Destination:
         self.sizes = np.ascontiguousarray(system.sizes)
         self.n = system.n
         self.neighbor_csr = full_neighbors(self.positions, self.sizes, neighbor_r, self.normals)
+        # (Nd, 7) positions, normals, sizes side by side: the set means' one pass
+        self.stacked = np.ascontiguousarray(np.column_stack([self.positions, self.normals,
+                                                             self.sizes]))
         from scipy.spatial import cKDTree
 
         self.tree = cKDTree(self.positions)
@@ -239,6 +242,10 @@ class Morph:
         self._uncovered = 0
         self._born_at = np.full(sys_.n, -10 ** 9, dtype=np.int64)
         self._stray_debt = 0
+        self._ev: EventPairs | None = None   # the event pass's neighbour view (None outside it)
+        self._ev_at = -1                     # the iteration it was opened at
+        self._wide = None                    # births' wide pairs and the mutation count then
+        self._mutations = 0                  # particle additions / removals so far
         lab = components(self._dst.positions, self._dst.sizes)
         pieces = np.bincount(lab)
         self._dst_min_component = int(pieces.min())
@@ -279,11 +286,14 @@ class Morph:
 
     def _refresh_destination_sets(self) -> None:
         n = self.n_pairs
-        _, self.dst_center = set_means(self.dst_pair, self._dst.positions, n)
-        self.dst_count, nrm = set_means(self.dst_pair, self._dst.normals, n)
+        # one pass over the destination for the three means (each column's sum is added
+        # in index order, as three set_means calls add it)
+        self.dst_count, means = set_means(self.dst_pair, self._dst.stacked, n)
+        self.dst_center = np.ascontiguousarray(means[:, 0:3])
+        nrm = means[:, 3:6]
         ln = np.linalg.norm(nrm, axis=1, keepdims=True)
         self.dst_normal = np.where(ln > 1e-12, nrm / np.maximum(ln, 1e-12), nrm)
-        _, self.dst_size = set_means(self.dst_pair, self._dst.sizes, n)
+        self.dst_size = np.ascontiguousarray(means[:, 6])
         self._hetero = bool(np.ptp(np.concatenate([self.system.sizes, self._dst.sizes])) > 1e-9)
 
     @property
@@ -349,6 +359,9 @@ class Morph:
             return 0
         s = self.system
         s.add(pos, nrm, sz)
+        self._mutations += 1
+        if self._ev is not None:
+            self._ev.added()
         if self._looks is not None:   # a newborn takes its parent set's look and blend
             self._looks.born(self, parent, pos)
         new_pairs = self.n_pairs + np.arange(len(pos))
@@ -384,9 +397,13 @@ class Morph:
         def rank(pairs, gap):   # the sets that lack most, widest openings first
             return np.lexsort((-gap, -lack(pairs)[0]))
 
+        # (births' wide pairs are stretch's candidates' pairs while no particle came or went)
+        wide = (self._wide[0] if self._wide is not None and self._wide[1] == self._mutations
+                and p.stretch_upper == WIDE_R else None)
         pairs, mid, nm, sz, gap = stretch_sites(
             s, p.stretch_lower, p.stretch_upper, max_angle=60.0,
-            clearance=p.stretch_clearance_r, exclude=lambda pr: lack(pr)[0] < 1, priority=rank)
+            clearance=p.stretch_clearance_r, exclude=lambda pr: lack(pr)[0] < 1, priority=rank,
+            pairs=wide)
         if pairs.shape[0] == 0:
             return 0
         room, target = lack(pairs)
@@ -417,6 +434,9 @@ class Morph:
         self._uncovered = -1   # unknown until the next event pass measures it
         self.system.remove(dead)
         keep = ~dead
+        self._mutations += 1
+        if self._ev is not None:
+            self._ev.removed(keep)
         if self._looks is not None:
             self._looks.keep(keep)
         self.pair_of = self.pair_of[keep]
@@ -455,9 +475,10 @@ class Morph:
                   and s.n <= (1.0 + p.stray_budget) * self._dst.n)
         if paused and not small_components:
             return 0
-        pairs = pairs_within(s.positions, s.sizes, p.stray_r, self.simulation.neighbor_list,
-                             float(s.sizes.min()))
-        cnt = np.bincount(pairs.ravel(), minlength=s.n)
+        # each particle's neighbours within stray_r and the pieces they link, one pass
+        cnt, lab = (stray_graph(s.positions, s.sizes, p.stray_r, self.simulation.neighbor_list,
+                                float(s.sizes.min())) if self._ev is None
+                    else self._ev.stray_graph(s.positions, s.sizes, p.stray_r))
         dead = cnt < (p.stray_neighbors if self._dst_closed else 1)
         if self._dst_closed and self._dst_sparse.any():
             # a particle headed for a sparse destination place (a sheet's corner, a loose
@@ -481,7 +502,6 @@ class Morph:
             spare_orphans = self._spare_orphans(dead)
             dead = spare_orphans.copy()
         if small_components and p.stray_component > 1:
-            lab = labels(s.n, pairs)
             piece = np.bincount(lab)
             dead |= piece[lab] < self._small_piece_limit()
         if dead.any() and self._late() and self.macro_fraction >= 1.0:
@@ -599,6 +619,21 @@ class Morph:
         return len(ids)
 
     def _events(self, sim: Simulation) -> tuple[int, int]:
+        """One event pass (death, strays, balance, refine, birth, adoption, fill,
+        stretch); returns (born, died)."""
+        s = sim.system
+        # one neighbour structure for the pass: the simulation's list, seen through the
+        # removals (deaths, strays, balance read their pairs off it while it holds them)
+        # (the view the last _after_step opened still holds: nothing moved since)
+        if self._ev is None or self._ev_at != sim.iteration or self._ev.orig.shape[0] != s.n:
+            self._ev = EventPairs(sim.neighbor_list, s.positions, s.sizes)
+        try:
+            return self._event_pass(sim)
+        finally:
+            self._ev = None
+            self._wide = None
+
+    def _event_pass(self, sim: Simulation) -> tuple[int, int]:
         from scipy.spatial import cKDTree
 
         from .micro import pick_per_set
@@ -608,7 +643,8 @@ class Morph:
         born = died = 0
         # death (§4.2.6): orphaned or unmatched and tightly surrounded
         cand = self.orphan | (self.pair_of < 0)
-        died += self._remove_particles(deaths(s.positions, s.sizes, cand, p.death_beta, p.death_count))
+        died += self._remove_particles(deaths(s.positions, s.sizes, cand, p.death_beta, p.death_count,
+                                              pairs_fn=self._ev.pairs))
         died += self._strays(small_components=True)
         resid = self._resid if self._resid.shape[0] == self.n_pairs else np.full(self.n_pairs, np.inf)
         arrived = np.nan_to_num(resid, nan=np.inf) < p.arrive_r * R11
@@ -647,7 +683,7 @@ class Morph:
                 lab = np.where(self.pair_of >= 0, self.pair_of, 0)
                 elig = (self.pair_of >= 0) & over[lab]
                 if elig.any():
-                    close = neighbor_pairs(s.positions, s.sizes, cutoff=1.0)
+                    close = self._ev.pairs(s.positions, s.sizes, 1.0)
                     crowd = np.bincount(close.ravel(), minlength=s.n).astype(np.float64)
                     pick = pick_per_set(lab, crowd + 1000.0 * self.orphan, elig)
                     dead = np.zeros(s.n, dtype=bool)
@@ -680,10 +716,12 @@ class Morph:
             r_ok = np.full(self.n_pairs, np.inf)
             r_ok[:resid.shape[0]] = np.nan_to_num(resid, nan=np.inf)
             may_grow = (r_ok < p.birth_parent_r * R11) if p.birth_parent_r > 0 else np.ones(self.n_pairs, bool)
+            wide = neighbor_pairs(s.positions, s.sizes, cutoff=WIDE_R)
+            self._wide = (wide, self._mutations)   # stretch's candidates, if nothing changes
             pos, nrm, sz, parent, dj = births(s.positions, s.normals, s.sizes, self.pair_of,
                                               self.n_pairs, self._dst, self.dst_pair,
                                               self.src_sweep, p, may_grow=may_grow,
-                                              dst_sweep=self.dst_sweep)
+                                              dst_sweep=self.dst_sweep, wide_pairs=wide)
             n_b = self._add_particles(pos, nrm, sz, parent, dj)
             born += n_b
             if n_b:
@@ -927,6 +965,11 @@ class Morph:
     def _after_step(self) -> None:
         """Per-iteration cleanup once the physics moved: strays leave before anyone looks."""
         if self.params.micro:
+            # the list the step just used, seen through the strays' removals up to the
+            # next event pass (positions do not move before it)
+            s = self.system
+            self._ev = EventPairs(self.simulation.neighbor_list, s.positions, s.sizes)
+            self._ev_at = self.iteration
             n = self._strays(small_components=True)
             if n:
                 self._refresh_destination_sets()
