@@ -135,7 +135,10 @@ def main(argv: list[str]) -> None:
     fields = {}
     for arg in argv:
         name, _, value = arg.partition("=")
-        fields[name] = float(value)
+        try:
+            fields[name] = float(value)
+        except ValueError:
+            fields[name] = value   # a string field, e.g. precision=mixed
     params = surfels.Params(**fields)
     m = moduli(params)
     print(f"Params({fields}): rest spacing {m['spacing']:.4f} r(1,1); B {m['B']:.2f}, "

@@ -12,6 +12,7 @@ import shutil
 import subprocess
 import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -184,7 +185,7 @@ def lammps_command(lmp: str, parallel: int) -> tuple[list[str], str]:
         return [], f"no mpirun and no OPENMP package for {parallel}"
     cmd = [mpirun, "-np", str(parallel)]
     if "Open MPI" in subprocess.run([mpirun, "--version"], capture_output=True,
-                                    text=True).stdout:
+                                    text=True, timeout=30).stdout:
         # unbound ranks: pinned to a core another process holds, a rank waits for it
         cmd += ["--bind-to", "none"] + (["--allow-run-as-root"] if os.geteuid() == 0 else [])
         if parallel > (os.cpu_count() or 1):
@@ -201,16 +202,21 @@ def run_lammps(lmp: str, parallel: int = 1, steps: int = 200) -> dict:
         ``steps_per_s`` and ``pairs_per_s`` (pairs x steps/s); ``error`` instead where
         the run failed.
     """
-    cmd, how = lammps_command(lmp, parallel)
+    try:
+        cmd, how = lammps_command(lmp, parallel)
+    except (subprocess.SubprocessError, OSError) as exc:
+        return {"how": f"{parallel}", "error": f"LAMMPS did not run: {exc}"}
     if not cmd:
         return {"how": how, "error": how}
     with tempfile.TemporaryDirectory(prefix="surfels_lj_") as tmp:
-        with open(os.path.join(tmp, "in.lj"), "w") as f:
-            f.write(IN_LJ.replace("{steps}", str(int(steps))))
-        proc = subprocess.run(cmd + ["-in", "in.lj", "-log", "log.lammps", "-screen", "none"],
-                              cwd=tmp, capture_output=True, text=True, timeout=900)
-        log_path = os.path.join(tmp, "log.lammps")
-        log = open(log_path).read() if os.path.exists(log_path) else ""
+        Path(tmp, "in.lj").write_text(IN_LJ.replace("{steps}", str(int(steps))))
+        try:
+            proc = subprocess.run(cmd + ["-in", "in.lj", "-log", "log.lammps", "-screen", "none"],
+                                  cwd=tmp, capture_output=True, text=True, timeout=900)
+        except (subprocess.SubprocessError, OSError) as exc:
+            return {"how": how, "error": f"LAMMPS did not run: {exc}"}
+        log_path = Path(tmp, "log.lammps")
+        log = log_path.read_text() if log_path.exists() else ""
     loops = re.findall(r"Loop time of ([0-9.eE+-]+) on \d+ procs for (\d+) steps with (\d+) atoms",
                        log)
     neigh = re.findall(r"Total # of neighbors = (\d+)", log)

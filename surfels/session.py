@@ -127,7 +127,7 @@ def _format_for(table: dict, path: Path, verb: str):
     if suffix in table:
         return table[suffix]
     fmt = FILE_FORMATS.get(suffix)  # a format surfels knows, with no reader / writer here
-    if fmt is not None and "volume" in fmt.reads:
+    if fmt is not None and verb == "LOAD" and "volume" in fmt.reads:
         raise ValidationError(f"{path.name}: {verb} reads particle files, meshes and point "
                               f"sets; a volume ({fmt.description}) is sampled with VOLUME "
                               f'"{path.name}" s=<size> 0 0 <iterations>')
@@ -135,6 +135,9 @@ def _format_for(table: dict, path: Path, verb: str):
     if set(kinds) & {"particles", "mesh", "points"}:
         raise NotBuiltError(f"{verb}: {path.name}: {verb} of {fmt.description} files is not "
                             "built yet")
+    if fmt is not None:
+        raise ValidationError(f"{path.name}: {verb} does not {'read' if verb == 'LOAD' else 'write'} "
+                              f"{fmt.description} files; it takes {', '.join(sorted(table))}")
     known = ", ".join(sorted(table)) or "none"
     raise ValidationError(f"{path.name}: unknown file type {suffix or '(no suffix)'!r}; "
                           f"known: {known}")

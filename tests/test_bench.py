@@ -67,4 +67,6 @@ def test_scaling_with_controls_times_every_item_at_every_thread_count(capsys):
     for name in ("alu", "simd", "triad", "pair kernel", "integrate", "step"):
         assert best[name][1] > 0
     bench.print_scaling(best, threads=(1,))
-    assert "speed-up 1.00" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    for name in ("alu", "pair kernel", "step"):
+        assert name in out

@@ -319,7 +319,7 @@ def test_grow_closes_holes_anywhere_with_births_on_the_local_surface(direction, 
     ses.run_string("ANIMATE 300")
     s = ses.system
     b = np.array(births)
-    assert len(b) == s.n - n0 >= 0.7 * (483 - n0)
+    assert len(b) == s.n - n0 >= 0.7 * (surfels.sphere(10.0).n - n0)
     assert _coverage_gap(s) < 1.2
     assert _closest_pair(s) >= 0.8
     early = b[:, 0] <= 10

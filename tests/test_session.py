@@ -219,8 +219,12 @@ def test_file_formats_by_suffix(s, tmp_path):
     s.default_surface(1.0)
     with pytest.raises(NotBuiltError, match="a.obj"):
         s.execute('SAVE "a.obj"')
-    with pytest.raises(ScriptError, match="unknown file type '.xyz'"):
-        s.execute('SAVE "a.xyz"')
+    with pytest.raises(ScriptError, match="SAVE does not write text points"):
+        s.execute('SAVE "a.xyz"')     # a suffix surfels reads, with no writer
+    with pytest.raises(ScriptError, match="SAVE does not write NIfTI"):
+        s.execute('SAVE "a.nii"')     # a volume: no hint to sample it with VOLUME
+    with pytest.raises(ScriptError, match="unknown file type '.qqq'"):
+        s.execute('SAVE "a.qqq"')
     written = []
     register_saver(".xyz", lambda system, path: written.append((system.n, path)))
     try:

@@ -17,8 +17,6 @@ import typer
 
 from .main import app
 
-"""Text point sets info reads (as ``surfels sample`` does)."""
-
 
 def _bounds(points: np.ndarray) -> list[str]:
     """Lines ``x: lo .. hi`` per axis and the centroid of (N, 3) points."""

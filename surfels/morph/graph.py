@@ -17,6 +17,15 @@ from ..system import R11
 
 
 @njit(cache=True)
+def _close(pos, i, j, lim):
+    """Whether particles i and j are closer than lim (the link test of every pass here)."""
+    dx = pos[j, 0] - pos[i, 0]
+    dy = pos[j, 1] - pos[i, 1]
+    dz = pos[j, 2] - pos[i, 2]
+    return dx * dx + dy * dy + dz * dz < lim * lim
+
+
+@njit(cache=True)
 def _filter_list(perm, offsets, nbr, pos, sz, link):
     """(M, 2) int64 pairs (i < j, original indices) of the sorted half list whose
     distance now is under link x r(1,1) (s_i + s_j) / 2."""
@@ -28,11 +37,7 @@ def _filter_list(perm, offsets, nbr, pos, sz, link):
         i = perm[a]
         for s in range(offsets[a], offsets[a + 1]):
             j = perm[nbr[s]]
-            lim = half * (sz[i] + sz[j])
-            dx = pos[j, 0] - pos[i, 0]
-            dy = pos[j, 1] - pos[i, 1]
-            dz = pos[j, 2] - pos[i, 2]
-            if dx * dx + dy * dy + dz * dz < lim * lim:
+            if _close(pos, i, j, half * (sz[i] + sz[j])):
                 keep[s] = True
                 m += 1
     out = np.empty((m, 2), dtype=np.int64)
@@ -65,16 +70,38 @@ def pairs_within(positions: np.ndarray, sizes: np.ndarray, link_r: float,
         (M, 2) int64 pairs (i, j), i < j; the same set as ``neighbor_pairs`` (their
         order may differ).
     """
-    n = positions.shape[0]
-    if nl is not None and nl.perm.shape[0] == n and n and np.array_equal(nl._sizes, sizes / unit):
-        pos = positions / unit
-        # a pair now within link_r r was, at the build, within link_r r + 2 moved: the
-        # list holds it when that is under cutoff r + skin for the closest pair allowed
-        moved = np.sqrt(_max_disp2(pos, nl.reference))
-        r_min = R11 * float(nl._sizes.min())
-        if link_r <= nl.cutoff and 2.0 * moved < (nl.cutoff - link_r) * r_min + nl.skin:
-            return _filter_list(nl.perm, nl.offsets, nl.neighbors, pos, nl._sizes, float(link_r))
+    if _list_holds(nl, positions, sizes, link_r, unit):
+        return _filter_list(nl.perm, nl.offsets, nl.neighbors, positions / unit, nl._sizes,
+                            float(link_r))
     return neighbor_pairs(positions, sizes, cutoff=link_r)
+
+
+def _list_holds(nl: NeighborList | None, positions: np.ndarray, sizes: np.ndarray,
+                link_r: float, unit: float, orig: np.ndarray | None = None) -> bool:
+    """Whether the list ``nl`` holds every pair of these particles within link_r.
+
+    ``orig`` (N,) maps each particle now to its index in the list (None: the same
+    particles, in order). The sizes must be the list's; a pair now within link_r r was,
+    at the build, within link_r r + 2 moved, so the list holds it when that is under
+    cutoff r + skin for the closest pair allowed (with a 0.1 % margin: the test need
+    not be tight, only safe).
+    """
+    n = positions.shape[0]
+    if nl is None or n == 0 or link_r > nl.cutoff:
+        return False
+    if orig is None:
+        if nl.perm.shape[0] != n:
+            return False
+        ref_sizes, ref = nl._sizes, nl.reference
+    else:
+        if orig.shape[0] != n:
+            return False
+        ref_sizes, ref = nl._sizes[orig], nl.reference[orig]
+    if not np.array_equal(ref_sizes, sizes / unit):
+        return False
+    moved = float(np.sqrt(_max_disp2(np.ascontiguousarray(positions / unit), np.ascontiguousarray(ref))))
+    r_min = R11 * float(nl._sizes.min())
+    return 2.0 * moved * 1.001 < (nl.cutoff - link_r) * r_min + nl.skin
 
 
 @njit(cache=True)
@@ -98,23 +125,8 @@ def labels(n, pairs):
     """
     parent = np.arange(n)
     for k in range(pairs.shape[0]):
-        a = _find(parent, pairs[k, 0])
-        b = _find(parent, pairs[k, 1])
-        if a != b:
-            if a < b:
-                parent[b] = a
-            else:
-                parent[a] = b
-    out = np.empty(n, dtype=np.int64)
-    of_root = np.full(n, -1, dtype=np.int64)
-    nxt = 0
-    for i in range(n):
-        r = _find(parent, i)
-        if of_root[r] < 0:
-            of_root[r] = nxt
-            nxt += 1
-        out[i] = of_root[r]
-    return out
+        _union(parent, pairs[k, 0], pairs[k, 1])
+    return _number(parent)
 
 
 @njit(cache=True)
@@ -129,19 +141,11 @@ def _exact_pairs(perm, offsets, nbr, current, pos, reach):
         i = current[perm[a]]
         if i < 0:
             continue
-        xi = pos[i, 0]
-        yi = pos[i, 1]
-        zi = pos[i, 2]
-        ri = reach[i]
         for s in range(offsets[a], offsets[a + 1]):
             j = current[perm[nbr[s]]]
             if j < 0:
                 continue
-            ex = pos[j, 0] - xi
-            ey = pos[j, 1] - yi
-            ez = pos[j, 2] - zi
-            lim = ri + reach[j]
-            if ex * ex + ey * ey + ez * ez < lim * lim:
+            if _close(pos, i, j, reach[i] + reach[j]):
                 keep[s] = True
                 m += 1
     out = np.empty((m, 2), dtype=np.int64)
@@ -200,21 +204,14 @@ class EventPairs:
         """Particles were added: the list no longer holds all their pairs."""
         self.valid = False
 
-    def _holds(self, positions: np.ndarray, link_r: float) -> bool:
-        nl = self.nl
-        if not self.valid or link_r > nl.cutoff or positions.shape[0] != self.orig.shape[0]:
-            return False
-        if not positions.shape[0]:
-            return False
-        d = positions / self.unit - nl.reference[self.orig]
-        moved = float(np.sqrt(np.max(np.einsum("ij,ij->i", d, d))))
-        r_min = R11 * float(nl._sizes.min())
-        # (a margin of 0.1 %: the test need not be tight, only safe)
-        return 2.0 * moved * 1.001 < (nl.cutoff - link_r) * r_min + nl.skin
+    def holds(self, positions: np.ndarray, sizes: np.ndarray, link_r: float) -> bool:
+        """Whether the list, through the removals, holds every pair of these particles
+        within link_r (no addition, the list's sizes, not moved too far)."""
+        return self.valid and _list_holds(self.nl, positions, sizes, link_r, self.unit, self.orig)
 
     def pairs(self, positions: np.ndarray, sizes: np.ndarray, link_r: float) -> np.ndarray:
         """``neighbor_pairs(positions, sizes, cutoff=link_r)`` as a set (order may differ)."""
-        if self._holds(positions, link_r):
+        if self.holds(positions, sizes, link_r):
             nl = self.nl
             current = -np.ones(nl.perm.shape[0], dtype=np.int64)
             current[self.orig] = np.arange(self.orig.shape[0])
@@ -257,11 +254,7 @@ def _within(pos, reach, pairs):
     keep = np.zeros(m, dtype=np.bool_)
     for k in range(m):
         i, j = pairs[k, 0], pairs[k, 1]
-        ex = pos[j, 0] - pos[i, 0]
-        ey = pos[j, 1] - pos[i, 1]
-        ez = pos[j, 2] - pos[i, 2]
-        lim = reach[i] + reach[j]
-        keep[k] = ex * ex + ey * ey + ez * ez < lim * lim
+        keep[k] = _close(pos, i, j, reach[i] + reach[j])
     return keep
 
 
@@ -304,11 +297,7 @@ def _count_label_list(perm, offsets, nbr, pos, sz, link):
         i = perm[a]
         for s in range(offsets[a], offsets[a + 1]):
             j = perm[nbr[s]]
-            lim = half * (sz[i] + sz[j])
-            dx = pos[j, 0] - pos[i, 0]
-            dy = pos[j, 1] - pos[i, 1]
-            dz = pos[j, 2] - pos[i, 2]
-            if dx * dx + dy * dy + dz * dz < lim * lim:
+            if _close(pos, i, j, half * (sz[i] + sz[j])):
                 cnt[i] += 1
                 cnt[j] += 1
                 _union(parent, i, j)
@@ -330,12 +319,7 @@ def stray_graph(positions: np.ndarray, sizes: np.ndarray, link_r: float,
         (counts (N,) int64, labels (N,) int64): each particle's number of pairs within
         link_r x r(s_a, s_b), and ``labels`` of those pairs.
     """
-    n = positions.shape[0]
-    if nl is not None and nl.perm.shape[0] == n and n and np.array_equal(nl._sizes, sizes / unit):
-        pos = positions / unit
-        moved = np.sqrt(_max_disp2(pos, nl.reference))
-        r_min = R11 * float(nl._sizes.min())
-        if link_r <= nl.cutoff and 2.0 * moved < (nl.cutoff - link_r) * r_min + nl.skin:
-            return _count_label_list(nl.perm, nl.offsets, nl.neighbors, pos, nl._sizes,
-                                     float(link_r))
-    return count_and_label(n, neighbor_pairs(positions, sizes, cutoff=link_r))
+    if _list_holds(nl, positions, sizes, link_r, unit):
+        return _count_label_list(nl.perm, nl.offsets, nl.neighbors, positions / unit,
+                                 nl._sizes, float(link_r))
+    return count_and_label(positions.shape[0], neighbor_pairs(positions, sizes, cutoff=link_r))

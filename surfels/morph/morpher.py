@@ -242,7 +242,7 @@ class Morph:
         self._uncovered = 0
         self._born_at = np.full(sys_.n, -10 ** 9, dtype=np.int64)
         self._stray_debt = 0
-        self._ev: EventPairs | None = None   # the event pass's neighbour view (None outside it)
+        self._ev: EventPairs | None = None   # the neighbour view from _after_step to the next event pass
         self._ev_at = -1                     # the iteration it was opened at
         self._wide = None                    # births' wide pairs and the mutation count then
         self._mutations = 0                  # particle additions / removals so far

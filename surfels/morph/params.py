@@ -257,6 +257,9 @@ class MorphParams:
                 raise ValidationError(f"MorphParams.{f.name} must be >= 0, got {v}")
         if not 0 < self.epsilon <= 1:
             raise ValidationError(f"epsilon must be in (0, 1], got {self.epsilon}")
+        if 0 < self.growing_ratio < 1:
+            raise ValidationError(f"growing_ratio must be 0 (off) or >= 1, got {self.growing_ratio}: "
+                                  "below 1 a shrinking morph would count as growing")
         if self.growing_epsilon <= 0 or self.growing_epsilon > 1:
             raise ValidationError(f"growing_epsilon must be in (0, 1], got {self.growing_epsilon}")
         if self.eps_max < self.epsilon:

@@ -88,7 +88,7 @@ def test_event_pairs_follow_removals_exactly(link):
         assert not ev.identity
         got = ev.pairs(pos, sz, link)
         ref = neighbor_pairs(pos, sz, cutoff=link)
-        assert ev._holds(pos, link)   # read off the list, not a fresh build
+        assert ev.holds(pos, sz, link)   # read off the list, not a fresh build
         assert _as_set(got) == _as_set(ref) and len(got) == len(ref)
         assert _as_set(ev.stray_pairs(pos, sz, link)) == _as_set(ref)
 
@@ -101,15 +101,22 @@ def test_event_pairs_fall_back_after_additions_and_moves():
     pos = np.concatenate([s.positions, s.positions[:4] + 0.3])
     sz = np.concatenate([s.sizes, s.sizes[:4]])
     ev.added()
-    assert not ev._holds(pos, 1.0)
+    assert not ev.holds(pos, sz, 1.0)
     assert _as_set(ev.pairs(pos, sz, 1.0)) == _as_set(neighbor_pairs(pos, sz, cutoff=1.0))
     ev = EventPairs(sim.neighbor_list, s.positions, s.sizes)
     far = s.positions + 3.0 * np.random.default_rng(8).normal(size=s.positions.shape)
-    assert not ev._holds(far, 1.0)
+    assert not ev.holds(far, s.sizes, 1.0)
     assert _as_set(ev.pairs(far, s.sizes, 1.0)) == _as_set(neighbor_pairs(far, s.sizes, cutoff=1.0))
     # a list of other sizes (a heterogeneous morph's sizes move every iteration) is not used
     ev = EventPairs(sim.neighbor_list, s.positions, s.sizes * 1.01)
     assert not ev.valid
+    # nor one whose particles changed sizes after the view opened (an edit between steps)
+    ev = EventPairs(sim.neighbor_list, s.positions, s.sizes)
+    grown = s.sizes.copy()
+    grown[0] *= 1.5
+    assert ev.holds(s.positions, s.sizes, 1.0) and not ev.holds(s.positions, grown, 1.0)
+    assert _as_set(ev.pairs(s.positions, grown, 1.0)) == _as_set(
+        neighbor_pairs(s.positions, grown, cutoff=1.0))
 
 
 def test_filter_pairs_of_a_wider_list_is_the_narrow_build():

@@ -289,6 +289,8 @@ def test_only_a_growing_morph_starts_at_growing_epsilon():
     assert off.eps == off.params.epsilon
     with pytest.raises(surfels.ValidationError):
         Morph(surfels.sphere(4.0), surfels.sphere(9.0), growing_epsilon=0)
+    with pytest.raises(surfels.ValidationError, match="growing_ratio"):
+        Morph(surfels.sphere(9.0), surfels.sphere(4.0), growing_ratio=0.5)   # would slow a shrink
 
 
 def test_while_the_stray_removal_pauses_a_sets_spare_orphan_still_goes():
