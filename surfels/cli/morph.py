@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import time
 from enum import Enum
 from pathlib import Path
 
@@ -39,6 +40,15 @@ def estimated_total(residuals, tolerance: float, done: int, cap: int, window: in
     rate = math.log(before / now) / w
     left = math.log(now / tolerance) / rate if now > tolerance else 0.0
     return int(min(cap, max(done, done + math.ceil(left))))
+
+
+def time_left(done: int, total: int, cap: int, elapsed: float) -> float | None:
+    """Seconds a morph likely has left: ``total`` (``estimated_total``) less the
+    iterations done, at the mean pace so far; None while there is no estimate (the
+    residual is not falling, so ``total`` is the cap) or nothing is done yet."""
+    if done <= 0 or total >= cap or elapsed <= 0:
+        return None
+    return max(0.0, (total - done) * elapsed / done)
 
 
 def _shape(parse_shape, spec: str, what: str):
@@ -107,15 +117,18 @@ def morph(
                   TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
                   console=Console(stderr=True), disable=quiet, transient=True) as bar:
         task = bar.add_task("morph", total=max_iterations, info="")
+        start = time.perf_counter()
 
         def progress(k, mm):
             if k % 5 == 0:
                 r = mm.record
                 res = r.residual_mean
-                bar.update(task, completed=k,
-                           total=estimated_total(res, tolerance, k, max_iterations),
+                total = estimated_total(res, tolerance, k, max_iterations)
+                left = time_left(k, total, max_iterations, time.perf_counter() - start)
+                bar.update(task, completed=k, total=total,
                            info=f"{mm.system.n} particles, eps {mm.eps:.3g}, residual "
-                                f"{res[-1] / R11 if res else float('nan'):.2f} r")
+                                f"{res[-1] / R11 if res else float('nan'):.2f} r"
+                                + ("" if left is None else f", ~{left:.0f} s left"))
 
         res = m.run(max_iterations=max_iterations, every=every, out_dir=out, callback=progress)
     print(f"{len(res.frames)} frames in {out}/ (final.ply)")

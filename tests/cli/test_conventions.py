@@ -16,7 +16,7 @@ from typer.testing import CliRunner
 import surfels
 from surfels._cache import MESSAGE as CACHE_MESSAGE
 from surfels.cli import EXIT_FAILURE, EXIT_NOT_CONVERGED, EXIT_USAGE, app
-from surfels.cli.morph import estimated_total
+from surfels.cli.morph import estimated_total, time_left
 
 runner = CliRunner()
 COMMANDS = ["bench", "sample", "run", "info", "mesh", "render", "morph", "demo", "ui"]
@@ -191,6 +191,13 @@ def test_estimated_total_follows_the_residual_decay():
     assert estimated_total([1.0] * 100, tol, 99, 5000) == 5000  # a stall: the cap
     assert estimated_total(res[:1], tol, 0, 5000) == 5000
     assert estimated_total(res, tol, 199, 250) == 250  # never beyond the cap
+
+
+def test_time_left_is_the_estimated_iterations_at_the_pace_so_far():
+    assert time_left(200, 300, 5000, 10.0) == pytest.approx(5.0)   # 100 more at 20 / s
+    assert time_left(200, 5000, 5000, 10.0) is None                # no estimate: the cap
+    assert time_left(0, 300, 5000, 0.0) is None
+    assert time_left(300, 300, 5000, 10.0) == 0.0
 
 
 def test_morph_exit_status_says_whether_it_converged(tmp_path):
