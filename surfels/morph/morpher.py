@@ -242,6 +242,7 @@ class Morph:
         self._uncovered = 0
         self._born_at = np.full(sys_.n, -10 ** 9, dtype=np.int64)
         self._stray_debt = 0
+        self._loose_now = 0.0   # share of particles with < stray_neighbors within stray_r
         self._ev: EventPairs | None = None   # the neighbour view from _after_step to the next event pass
         self._ev_at = -1                     # the iteration it was opened at
         self._wide = None                    # births' wide pairs and the mutation count then
@@ -268,6 +269,7 @@ class Morph:
 
                 self._speck_tree = cKDTree(self._dst.positions[speck])
                 self._speck_size = float(self._dst.sizes[speck].max())
+        self._dst_loose = float(np.mean(self._dst_sparse))
         self._resid = np.zeros(0)
         self._arrival = 0.0 if self.params.micro else 1.0
         # colors / attributes blended by each particle's progress (issue 23; None: no looks)
@@ -479,6 +481,7 @@ class Morph:
         cnt, lab = (stray_graph(s.positions, s.sizes, p.stray_r, self.simulation.neighbor_list,
                                 float(s.sizes.min())) if self._ev is None
                     else self._ev.stray_graph(s.positions, s.sizes, p.stray_r))
+        self._loose_now = float(np.mean(cnt < p.stray_neighbors)) if cnt.size else 0.0
         dead = cnt < (p.stray_neighbors if self._dst_closed else 1)
         if self._dst_closed and self._dst_sparse.any():
             # a particle headed for a sparse destination place (a sheet's corner, a loose
@@ -893,6 +896,9 @@ class Morph:
         if self._growing and self._dst.n <= self.params.growing_ratio * s.n:
             self._growing = False   # grown past 1 / growing_ratio of the count: full pace
             self.eps = max(self.eps, float(p.epsilon))
+        if (p.tear_slowdown > 0 and self.macro_fraction < 1.0 and self.eps > p.growing_epsilon
+                and (self._loose_now - self._dst_loose) * s.n > max(p.tear_slowdown * s.n, 10.0)):
+            self.eps = float(p.growing_epsilon)   # torn: slow down while the sheet heals
         prm = sim.params
         gain = prm.damping / prm.dt
         u = float(s.sizes.min())

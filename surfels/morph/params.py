@@ -38,6 +38,16 @@ class MorphParams:
     1,950 (was 1,750); sphere -> MNI brain (1,481 -> 8,941): 1.6 % loose, 33 pieces (was
     39), converged at 2,200 (was not within 3,000). A constant 0.01 converged at 2,300 and
     2,600; 0.005 left the brain 0.53 r(1,1) off after 2,000 iterations."""
+    tear_slowdown: float = 0.01
+    """Beyond the thesis: while the macro runs, a system whose share of loose particles
+    (fewer than stray_neighbors within stray_r) exceeds the destination's own by more
+    than this (and by more than 10 particles: on a 200-particle torus a two-particle neck
+    is 1 %) drops to eps = growing_epsilon (the schedule may raise it again later), so
+    a tearing sheet is pulled on slowly while births and the physics close it.
+    anatomical.nii -> bunny (its slab in 30 pieces): worst frame 1.8 % loose (4.7 %
+    without), 31 pieces (22; the source's own 30), converged at 2,800 (2,300). No other
+    row of the README's tables tears that far: their trajectories are unchanged. 0 turns
+    it off."""
     wedges: int = 6
     """Wedges of a partition (§4.2.1, figure 3: "we used 6")."""
     neighbor_r: float = 1.4

@@ -313,3 +313,26 @@ def test_while_the_stray_removal_pauses_a_sets_spare_orphan_still_goes():
     assert m._strays(small_components=True) == 1
     assert s.n == n0 - 1 and m._stray_debt == 10 ** 6       # a went, owed by no one
     assert np.any(np.all(s.positions == keep, axis=1))      # c stays while paused
+
+
+def test_a_torn_sheet_is_pulled_on_slowly_while_the_macro_runs():
+    # a source with a tenth of its particles torn off (alone, far from the sheet): above
+    # the destination's loose share + tear_slowdown the morph drops to growing_epsilon
+    dst = surfels.sphere(8.0)
+    src = dst.copy()
+    rng = np.random.default_rng(3)
+    torn = rng.random(src.n) < 0.1
+    src.positions[torn] += 4.0 * src.normals[torn] + rng.normal(size=(int(torn.sum()), 3))
+    src.translate([30.0, 0.0, 0.0])                           # a macro to run
+    m = Morph(src, dst)
+    assert m.eps == m.params.epsilon
+    m.step(2)
+    assert m.eps == m.params.growing_epsilon
+    off = Morph(src, dst, tear_slowdown=0)
+    off.step(2)
+    assert off.eps == off.params.epsilon
+    whole = dst.copy()
+    whole.translate([30.0, 0.0, 0.0])
+    calm = Morph(whole, dst)                                   # an untorn sheet keeps its pace
+    calm.step(20)
+    assert calm.eps == calm.params.epsilon
