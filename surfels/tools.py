@@ -1148,12 +1148,18 @@ def _passes(command):
     return n, pos[1:]
 
 
-def _grow_command(session, command):
+def _grow_args(command):
+    """GROW_PARTICLES' arguments, checked without a session: (passes, size or None)."""
     n, rest = _passes(command)
     fake = type("C", (), {"args": {"positional": rest, "options": command.args.get("options", {})},
-                          "name": command.name, "error": command.error})
+                          "name": command.name, "error": command.error,
+                          "error_at": getattr(command, "error_at", None)})
     _, found = _parse_args(fake, 0, {})
-    size = found.get("S", [None])[0]
+    return n, found.get("S", [None])[0]
+
+
+def _grow_command(session, command):
+    n, size = _grow_args(command)
     system = session.system
     region = growth_region(system, size)  # the grown particles join the selection
     for _ in range(n):
@@ -1161,29 +1167,37 @@ def _grow_command(session, command):
             break
 
 
-def _stretch_command(session, command):
+def _stretch_args(command) -> int:
+    """STRETCH_PARTICLES' arguments, checked without a session: the passes."""
     n, rest = _passes(command)
     if rest or command.args.get("options"):
         raise command.error(f"STRETCH_PARTICLES: unexpected arguments; usage: "
                             f"{_TOOL_HELP['STRETCH_PARTICLES']}")
-    for _ in range(n):
+    return n
+
+
+def _stretch_command(session, command):
+    for _ in range(_stretch_args(command)):
         if stretch(session.system).size == 0:
             break
 
 
-def _grow_size_command(session, command):
+def _grow_size_args(command):
+    """GROW_SIZE's argument, checked without a session: the size, or None for PARENT."""
     pos = command.args.get("positional", [])
     opts = {str(k).upper(): v for k, v in command.args.get("options", {}).items()}
-    sim = _sim(session)
-    h = interpolation_of(sim)
     if [str(p).upper() for p in pos] == ["PARENT"] and not opts:
-        h.grow_size = None
-        return
+        return None
     v = opts.get("S", opts.get("SIZE"))
     if pos or v is None or isinstance(v, bool) or not isinstance(v, (int, float)) \
             or not (math.isfinite(v) and v > 0):
         raise command.error(f"GROW_SIZE: usage: {_TOOL_HELP['GROW_SIZE']}")
-    h.grow_size = float(v)
+    return float(v)
+
+
+def _grow_size_command(session, command):
+    size = _grow_size_args(command)
+    interpolation_of(_sim(session)).grow_size = size
 
 
 _HANDLERS = {
@@ -1194,3 +1208,8 @@ _HANDLERS = {
     "GROW_PARTICLES": _grow_command,
     "STRETCH_PARTICLES": _stretch_command, "GROW_SIZE": _grow_size_command,
 }
+
+_CHECKS = {**{name: _tool_args for name in _TOOL_ARGS}, "GROW_PARTICLES": _grow_args,
+           "STRETCH_PARTICLES": _stretch_args, "GROW_SIZE": _grow_size_args}
+"""The parse-time check of every tool command: it reads the arguments as the handler does,
+without a session."""

@@ -8,7 +8,6 @@ import pytest
 from surfels import Session
 from surfels.errors import ScriptError
 from surfels.script import commands, parse
-from surfels.script.handlers.tools import RUN_TIME_CHECKED
 
 PRELUDE = 'MAKE_SPHERE s=1 RADIUS_EQUAL 4\nSAVE "before.ply"\n'
 
@@ -130,7 +129,7 @@ def test_every_built_in_extension_command_has_a_parse_time_check():
                                                                 "surfels.tools"))}
     assert {"CLAMP", "PUSH_SPHERE", "MESH", "RENDER", "TRIANGULATE"} <= built_in
     unchecked = {name for name in built_in if commands.check_for(name) is None}
-    assert unchecked == set(RUN_TIME_CHECKED)
+    assert unchecked == set()
 
 
 def test_a_registered_command_s_check_runs_at_parse_time(tmp_path, monkeypatch):
@@ -164,3 +163,18 @@ def test_register_command_keeps_or_drops_the_check(monkeypatch):
     assert commands.check_for("SMOOTHEN") is None
     commands.unregister_command("SMOOTHEN")
     assert "SMOOTHEN" not in commands.CHECKS
+
+
+@pytest.mark.parametrize("line, word", [
+    ("GROW_PARTICLES 2 sz=2", "sz"),
+    ("GROW_PARTICLES 0", "GROW_PARTICLES"),
+    ("STRETCH_PARTICLES 2 FAST", "STRETCH_PARTICLES"),
+    ("GROW_SIZE s=-1", "GROW_SIZE"),
+])
+def test_the_growth_commands_stop_before_line_1_too(tmp_path, line, word):
+    s = Session()
+    s.base_dir = tmp_path
+    with pytest.raises(ScriptError) as info:
+        s.run_string(PRELUDE + line + "\n", "t.surf")
+    assert info.value.line == 3, info.value
+    assert not (tmp_path / "before.ply").exists()
