@@ -31,7 +31,6 @@ DEPRECATED = {("surfels.render", "surfels.script.handlers.render")}
 (``surfels.render.render_command``, README "Architecture")."""
 FUNCTION_LEVEL_CIRCLES = {
     frozenset({"surfels.hetero", "surfels.volume"}),
-    frozenset({"surfels.morph.correspond", "surfels.morph.micro"}),
     frozenset({"surfels.batch.jobs", "surfels.batch.execute", "surfels.batch.runner",
                "surfels.batch", "surfels.cli", "surfels.cli.batch"}),
 }

@@ -29,6 +29,7 @@ from numba import njit
 from ..errors import ValidationError
 from ..physics.neighbors import neighbor_pairs
 from ..system import ParticleSystem
+from .graph import set_means
 
 
 def full_neighbors(positions: np.ndarray, sizes: np.ndarray, radius_r: float,
@@ -483,8 +484,6 @@ def nearest_correspond(source: ParticleSystem, destination: ParticleSystem,
         matched = np.flatnonzero(dst_pair >= 0)
         near_dst = matched[cKDTree(dp[matched]).query(sp[orphan])[1]]
         src_pair[orphan] = dst_pair[near_dst]
-    from .micro import set_means
-
     n_pairs = int(has.sum())
     _, nrm = set_means(dst_pair, destination.normals, n_pairs)
     ln = np.linalg.norm(nrm, axis=1, keepdims=True)

@@ -31,38 +31,7 @@ from ..errors import ValidationError
 from ..physics.neighbors import neighbor_pairs
 from ..system import R11
 from .correspond import _partition
-
-
-@njit(cache=True)
-def _set_sums(labels, values, n_sets):
-    """(counts (P,), sums (P, D)) of rows of values (N, D) by label (-1 skipped), each
-    set's rows added in index order (as np.bincount adds its weights)."""
-    d = values.shape[1]
-    cnt = np.zeros(n_sets)
-    s = np.zeros((n_sets, d))
-    for i in range(labels.shape[0]):
-        k = labels[i]
-        if k < 0:
-            continue
-        cnt[k] += 1.0
-        for a in range(d):
-            s[k, a] += values[i, a]
-    return cnt, s
-
-
-def set_means(labels: np.ndarray, values: np.ndarray, n_sets: int):
-    """Per-set counts (P,) and means (P, D) of rows of ``values`` grouped by ``labels`` (-1 skipped)."""
-    vals = np.asarray(values, dtype=np.float64)
-    lab = np.ascontiguousarray(labels, dtype=np.int64)
-    if lab.shape[0] != vals.shape[0] or (lab.size and int(lab.max()) >= n_sets):
-        raise ValidationError(f"set_means: {lab.shape[0]} labels below {n_sets} sets expected "
-                              f"for {vals.shape[0]} rows")
-    flat = vals.ndim == 1
-    cnt, s = _set_sums(lab,
-                       np.ascontiguousarray(vals[:, None] if flat else vals), int(n_sets))
-    if flat:
-        return cnt, s[:, 0] / np.maximum(cnt, 1)
-    return cnt, s / np.maximum(cnt, 1)[:, None]
+from .graph import set_means  # noqa: F401  (re-exported: surfels.morph.micro.set_means)
 
 
 def _unit_rows(v: np.ndarray) -> np.ndarray:
