@@ -65,11 +65,9 @@ import numpy as np
 from numba import njit
 
 from .errors import ValidationError
-try:
-    from .physics.neighbors import build_cell_table as _build_table, cell_bucket as _bucket
-except ImportError:  # before neighbors.py exported its cell table
-    from .physics.neighbors import _bucket, _build_table
-from .system import R11, ParticleSystem
+from .physics.neighbors import build_cell_table as _build_table, cell_bucket as _bucket
+from .physics.simulation import settle
+from .system import R11, ParticleSystem, normalize_scale
 
 COVER = 1.16
 """A conglomerate's disc must reach every footprint point within this many radii."""
@@ -769,7 +767,6 @@ def heterogeneous_stage(system: ParticleSystem, threshold: float, iterations: in
         The heterogeneous ParticleSystem (smallest size 1).
     """
     from .coverage import CoverageConstraint
-    from .volume import normalize_scale, settle
 
     het, owner = heterogenize_groups(system, threshold, progress=progress, **rules)
     normalize_scale(het)

@@ -622,3 +622,21 @@ def rotation_matrix(axis, angle_deg: float) -> np.ndarray:
     c, s = np.cos(t), np.sin(t)
     k = np.array([[0, -z, y], [z, 0, -x], [-y, x, 0]])
     return np.eye(3) + s * k + (1 - c) * (k @ k)
+
+
+def normalize_scale(system: ParticleSystem) -> ParticleSystem:
+    """Rescale in place so the smallest particle has size 1 (§7.0 step 3).
+
+    Positions, velocities and sizes are divided by the smallest size s0, and
+    ``system.scale`` is multiplied by s0, so world = positions x scale still holds.
+    """
+    if system.n == 0:
+        return system
+    s0 = float(system.sizes.min())
+    if s0 != 1.0:
+        system.positions = system.positions / s0
+        system.velocities = system.velocities / s0
+        system.sizes = system.sizes / s0
+        system.scale = system.scale * s0
+        system.version += 1
+    return system

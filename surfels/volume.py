@@ -24,7 +24,7 @@ volume's (the NIfTI affine, or the voxel spacing given).
 
 from __future__ import annotations
 
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
 from numba import njit
@@ -33,7 +33,8 @@ from .errors import ValidationError
 from .io.volumes import Volume, check_volume_array, read_volume, spacing_affine
 from .params import Params
 from .physics.neighbors import build_cell_table as _build_table, cell_bucket as _bucket
-from .system import ParticleSystem, natural_spacing
+from .physics.simulation import _check_iterations, settle  # noqa: F401  (settle: surfels.volume.settle)
+from .system import ParticleSystem, natural_spacing, normalize_scale  # noqa: F401
 
 Progress = Callable[[str, int, int], None]
 """progress(stage, done, total): stage is "marching cubes", "filter", "settle", ..."""
@@ -312,30 +313,6 @@ def _check_size(size) -> float:
     return float(size)
 
 
-def _check_iterations(iterations) -> int:
-    if isinstance(iterations, bool) or int(iterations) != iterations or iterations < 0:
-        raise ValidationError(f"settling iterations must be an integer >= 0, got {iterations!r}")
-    return int(iterations)
-
-
-def normalize_scale(system: ParticleSystem) -> ParticleSystem:
-    """Rescale in place so the smallest particle has size 1 (§7.0 step 3).
-
-    Positions, velocities and sizes are divided by the smallest size s0, and
-    ``system.scale`` is multiplied by s0, so world = positions x scale still holds.
-    """
-    if system.n == 0:
-        return system
-    s0 = float(system.sizes.min())
-    if s0 != 1.0:
-        system.positions = system.positions / s0
-        system.velocities = system.velocities / s0
-        system.sizes = system.sizes / s0
-        system.scale = system.scale * s0
-        system.version += 1
-    return system
-
-
 class SurfaceConstraint:
     """Base of the Simulation hooks that hold active particles on a surface while they
     settle: subclasses define ``project(world (N,3)) -> (N,3)`` in world units."""
@@ -432,31 +409,6 @@ class IsoSurfaceConstraint(SurfaceConstraint):
         n = self._normals(g[turn])
         ok = np.any(n != 0.0, axis=1)
         s.normals[np.flatnonzero(on)[turn][ok]] = n[ok]
-
-
-def settle(system: ParticleSystem, iterations: int, params: Params | None = None,
-           progress: Progress | None = None, stage: str = "settle",
-           constraint: Callable | Sequence[Callable] | None = None) -> ParticleSystem:
-    """Run ``iterations`` steps of :class:`surfels.Simulation` on ``system`` (in place).
-
-    Args:
-        constraint: an optional hook run each step (e.g. IsoSurfaceConstraint), or a
-            sequence of hooks run in order.
-    """
-    from .physics.simulation import Simulation
-
-    iterations = _check_iterations(iterations)
-    if iterations and system.n:
-        sim = Simulation(system, params)
-        if callable(constraint):
-            sim.hooks.append(constraint)
-        elif constraint is not None:
-            sim.hooks.extend(constraint)
-        cb = None if progress is None else (lambda d, t: progress(stage, d, t))
-        sim.step(iterations, callback=cb, every=10)
-        system.velocities[:] = 0.0
-        system.normal_velocities[:] = 0.0
-    return system
 
 
 def sample_volume(volume_or_path, size: float = 1.0, hetero: float | None = None,

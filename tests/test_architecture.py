@@ -30,7 +30,6 @@ DEPRECATED = {("surfels.render", "surfels.script.handlers.render")}
 """(library module, application module): a lazy import behind a deprecated name
 (``surfels.render.render_command``, README "Architecture")."""
 FUNCTION_LEVEL_CIRCLES = {
-    frozenset({"surfels.hetero", "surfels.volume"}),
     frozenset({"surfels.batch.jobs", "surfels.batch.execute", "surfels.batch.runner",
                "surfels.batch", "surfels.cli", "surfels.cli.batch"}),
 }

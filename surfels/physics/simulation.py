@@ -520,3 +520,32 @@ def heat(system: ParticleSystem, mask, spread: float) -> np.ndarray:
         hot[a[seed[b]]] = True
     system.active |= hot
     return hot
+
+
+def _check_iterations(iterations) -> int:
+    if isinstance(iterations, bool) or int(iterations) != iterations or iterations < 0:
+        raise ValidationError(f"settling iterations must be an integer >= 0, got {iterations!r}")
+    return int(iterations)
+
+
+def settle(system: ParticleSystem, iterations: int, params: Params | None = None,
+           progress: Callable[[str, int, int], None] | None = None, stage: str = "settle",
+           constraint=None) -> ParticleSystem:
+    """Run ``iterations`` steps of :class:`surfels.Simulation` on ``system`` (in place).
+
+    Args:
+        constraint: an optional hook run each step (e.g. IsoSurfaceConstraint), or a
+            sequence of hooks run in order.
+    """
+    iterations = _check_iterations(iterations)
+    if iterations and system.n:
+        sim = Simulation(system, params)
+        if callable(constraint):
+            sim.hooks.append(constraint)
+        elif constraint is not None:
+            sim.hooks.extend(constraint)
+        cb = None if progress is None else (lambda d, t: progress(stage, d, t))
+        sim.step(iterations, callback=cb, every=10)
+        system.velocities[:] = 0.0
+        system.normal_velocities[:] = 0.0
+    return system
