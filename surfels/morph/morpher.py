@@ -896,7 +896,8 @@ class Morph:
         if self._growing and self._dst.n <= self.params.growing_ratio * s.n:
             self._growing = False   # grown past 1 / growing_ratio of the count: full pace
             self.eps = max(self.eps, float(p.epsilon))
-        if (p.tear_slowdown > 0 and self.macro_fraction < 1.0 and self.eps > p.growing_epsilon
+        if (p.tear_slowdown > 0 and not self._hetero and self.macro_fraction < 1.0
+                and self.eps > p.growing_epsilon
                 and (self._loose_now - self._dst_loose) * s.n > max(p.tear_slowdown * s.n, 10.0)):
             self.eps = float(p.growing_epsilon)   # torn: slow down while the sheet heals
         prm = sim.params

@@ -43,7 +43,11 @@ class MorphParams:
     (fewer than stray_neighbors within stray_r) exceeds the destination's own by more
     than this (and by more than 10 particles: on a 200-particle torus a two-particle neck
     is 1 %) drops to eps = growing_epsilon (the schedule may raise it again later), so
-    a tearing sheet is pulled on slowly while births and the physics close it.
+    a tearing sheet is pulled on slowly while births and the physics close it. Not in a
+    heterogeneous morph, whose growing and shrinking sizes make the loose test fire on
+    frames that are not torn (sphere -> §7.1-merged bunny, 979 -> 1,113: 21 % of its worst
+    frame "loose" with and without the slowdown, which only delayed its convergence from
+    1,750 to 2,800 iterations).
     anatomical.nii -> bunny (its slab in 30 pieces): worst frame 1.8 % loose (4.7 %
     without), 31 pieces (22; the source's own 30), converged at 2,800 (2,300). No other
     row of the README's tables tears that far: their trajectories are unchanged. 0 turns
