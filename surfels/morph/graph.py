@@ -41,13 +41,20 @@ def _filter_list(perm, offsets, nbr, pos, sz, link):
             if _close(pos, i, j, half * (sz[i] + sz[j])):
                 keep[s] = True
                 m += 1
+    return _kept_pairs(perm, offsets, nbr, np.arange(n), keep, m)
+
+
+@njit(cache=True)
+def _kept_pairs(perm, offsets, nbr, current, keep, m):
+    """(m, 2) int64 pairs (i < j, indices ``current`` gives list indices) of the rows of
+    a sorted half list marked in ``keep`` (m of them), in list order."""
     out = np.empty((m, 2), dtype=np.int64)
     k = 0
-    for a in range(n):
-        i = perm[a]
+    for a in range(perm.shape[0]):
+        i = current[perm[a]]
         for s in range(offsets[a], offsets[a + 1]):
             if keep[s]:
-                j = perm[nbr[s]]
+                j = current[perm[nbr[s]]]
                 out[k, 0] = min(i, j)
                 out[k, 1] = max(i, j)
                 k += 1
@@ -149,19 +156,7 @@ def _exact_pairs(perm, offsets, nbr, current, pos, reach):
             if _close(pos, i, j, reach[i] + reach[j]):
                 keep[s] = True
                 m += 1
-    out = np.empty((m, 2), dtype=np.int64)
-    k = 0
-    for a in range(n):
-        i = current[perm[a]]
-        if i < 0:
-            continue
-        for s in range(offsets[a], offsets[a + 1]):
-            if keep[s]:
-                j = current[perm[nbr[s]]]
-                out[k, 0] = min(i, j)
-                out[k, 1] = max(i, j)
-                k += 1
-    return out
+    return _kept_pairs(perm, offsets, nbr, current, keep, m)
 
 
 def _reach(sizes: np.ndarray, link_r: float) -> np.ndarray:
