@@ -413,6 +413,15 @@ def deaths(positions, sizes, candidate, beta: float = 0.4, count_min: int = 3,
     return _death_kernel(n, close, candidate, int(count_min))
 
 
+def rank_in_set(labels: np.ndarray) -> np.ndarray:
+    """(N,) int64: each element's rank among the elements of its set, in index order
+    (0 for the first of every set)."""
+    srt = np.argsort(labels, kind="stable")
+    rank = np.empty(labels.size, dtype=np.int64)
+    rank[srt] = np.arange(labels.size) - np.searchsorted(labels[srt], labels[srt])
+    return rank
+
+
 def pick_per_set(labels: np.ndarray, score: np.ndarray, eligible: np.ndarray) -> np.ndarray:
     """Index of the highest-scoring eligible element of every set (vectorised).
 

@@ -33,7 +33,8 @@ from .correspond import (Correspondence, auto_seeds, components, correspond, ful
 from .graph import EventPairs, stray_graph
 from .macro import MacroTransform, eigen_align, rigid_align
 from .looks import MorphLooks
-from .micro import WIDE_R, births, deaths, morph_forces, set_means, update_sweeps
+from .micro import (WIDE_R, births, deaths, morph_forces, rank_in_set, set_means,
+                    update_sweeps)
 from .params import MorphParams
 
 
@@ -411,11 +412,7 @@ class Morph:
         room, target = lack(pairs)
         idx = rank(pairs, gap)
         # no set takes more than it lacks (rank within its set, in priority order)
-        t = target[idx]
-        srt = np.argsort(t, kind="stable")
-        within = np.empty(t.size, dtype=np.int64)
-        within[srt] = np.arange(t.size) - np.searchsorted(t[srt], t[srt])
-        idx = idx[within < room[idx]][:max(1, int(p.stretch_max_fraction * s.n))]
+        idx = idx[rank_in_set(target[idx]) < room[idx]][:max(1, int(p.stretch_max_fraction * s.n))]
         # each newborn takes one destination particle of its set as a pair of its own, the
         # one nearest to where it would land: its offset in the set's source patch, scaled
         # to the destination patch (dst_count / src_count times the area), so the patch is
@@ -558,11 +555,8 @@ class Morph:
         if idx.size == 0:
             return np.zeros(s.n, dtype=bool)
         k = self.pair_of[idx]
-        order = np.argsort(k, kind="stable")
-        ks = k[order]
-        rank = np.arange(ks.size) - np.searchsorted(ks, ks)
         out = np.zeros(s.n, dtype=bool)
-        out[idx[order[rank < extra[ks]]]] = True
+        out[idx[rank_in_set(k) < extra[k]]] = True
         return out
 
     def _late(self) -> bool:
@@ -893,13 +887,7 @@ class Morph:
                 self._last_birth_iter = sim.iteration
             if died:
                 self._last_death_iter = sim.iteration
-        if self._growing and self._dst.n <= self.params.growing_ratio * s.n:
-            self._growing = False   # grown past 1 / growing_ratio of the count: full pace
-            self.eps = max(self.eps, float(p.epsilon))
-        if (p.tear_slowdown > 0 and not self._hetero and self.macro_fraction < 1.0
-                and self.eps > p.growing_epsilon
-                and (self._loose_now - self._dst_loose) * s.n > max(p.tear_slowdown * s.n, 10.0)):
-            self.eps = float(p.growing_epsilon)   # torn: slow down while the sheet heals
+        self._pace(s.n)
         prm = sim.params
         gain = prm.damping / prm.dt
         u = float(s.sizes.min())
@@ -941,6 +929,18 @@ class Morph:
             if now > p.stall_ratio * before and not self._converged_now():
                 cap = max(p.eps_final, p.eps_max) if now < p.final_r * R11 else p.eps_max
                 self.eps = max(self.eps, min(cap, self.eps * p.eps_growth))
+
+    def _pace(self, n: int) -> None:
+        """The slow start of a growing morph and the slowdown of a torn sheet
+        (MorphParams.growing_ratio, tear_slowdown): eps at growing_epsilon while they hold."""
+        p = self.params
+        if self._growing and self._dst.n <= p.growing_ratio * n:
+            self._growing = False   # grown past 1 / growing_ratio of the count: full pace
+            self.eps = max(self.eps, float(p.epsilon))
+        if (p.tear_slowdown > 0 and not self._hetero and self.macro_fraction < 1.0
+                and self.eps > p.growing_epsilon
+                and (self._loose_now - self._dst_loose) * n > max(p.tear_slowdown * n, 10.0)):
+            self.eps = float(p.growing_epsilon)   # torn: slow down while the sheet heals
 
     def _converged_now(self) -> bool:
         p = self.params
