@@ -243,6 +243,59 @@ def supersample_for(n_candidates: int, area: float, size: float, n_voxels: int,
 
 
 # -------------------------------------------------------------------- driver
+def largest_object(volume: Volume, iso: float | None = None, inside: str = "auto",
+                   close: bool = True) -> Volume:
+    """The volume with only its largest object, cavities filled (a cleaned threshold).
+
+    A thresholded scan has specks (small objects apart from the main one) and inner bubbles
+    (background pockets inside it), each an extra closed surface. This keeps the largest
+    26-connected component of the inside voxels, fills the background pockets that do not
+    reach the volume's border (6-connected), and gives every other voxel a value on the
+    far side of the iso level (the data's minimum or maximum). The kept object's boundary
+    voxels keep their values, so its iso-surface is the same as before.
+
+    Args:
+        volume: the Volume.
+        iso: iso level; None picks Otsu's threshold.
+        inside: ``"high"``, ``"low"`` or ``"auto"``, as :func:`surface_polygons`.
+
+    Returns:
+        Volume with the same affine; ``source`` gains " (largest object)".
+
+    Raises:
+        ValidationError: constant volume, iso outside the data range, or no inside voxel.
+    """
+    from scipy import ndimage
+
+    data = volume.data
+    lo, hi = float(data.min()), float(data.max())
+    if lo == hi:
+        raise ValidationError(f"{volume.source}: the volume is constant (every voxel is {lo:g}): "
+                              f"there is no object to keep")
+    iso = auto_iso(data) if iso is None else float(iso)
+    if not np.isfinite(iso) or not (lo < iso < hi):
+        raise ValidationError(f"{volume.source}: iso level {iso:g} is outside the data range "
+                              f"({lo:g}, {hi:g}); no surface crosses it")
+    if inside not in ("auto", "high", "low"):
+        raise ValidationError(f"inside must be 'auto', 'high' or 'low', got {inside!r}")
+    high = _inside_is_high(data, iso) if inside == "auto" else inside == "high"
+    solid = data > iso if high else data < iso
+    lab, n = ndimage.label(solid)
+    if n == 0:
+        raise ValidationError(f"{volume.source}: no voxel is inside the iso level {iso:g}")
+    big = lab == 1 + int(np.argmax(np.bincount(lab.ravel())[1:]))
+    filled = ndimage.binary_fill_holes(big)
+    out = data.copy()
+    out[~filled & solid] = lo if high else hi           # specks: pushed outside
+    out[filled & ~solid] = hi if high else lo           # pockets: pushed inside
+    affine = volume.affine
+    if close and any(big[(slice(None),) * a + (e,)].any() for a in range(3) for e in (0, -1)):
+        out = np.pad(out, 1, constant_values=lo if high else hi)
+        affine = affine.copy()
+        affine[:3, 3] -= affine[:3, :3].sum(axis=1)     # index (0, 0, 0) one voxel out
+    return Volume(out, affine, f"{volume.source} (largest object)")
+
+
 def as_volume(volume_or_path, spacing=None, fill_nan: float | None = None, **read_kw) -> Volume:
     """A Volume from a Volume, a 3-D array (with ``spacing``) or a path (``read_volume``)."""
     if isinstance(volume_or_path, Volume):
@@ -416,7 +469,7 @@ def sample_volume(volume_or_path, size: float = 1.0, hetero: float | None = None
                   spacing=None, fill_nan: float | None = None, params: Params | None = None,
                   cube: float | None = None, supersample: int | None = None,
                   attach: bool = True, orient: bool = True, keep_coverage: bool = True,
-                  rules: dict | None = None,
+                  rules: dict | None = None, largest: bool = False,
                   progress: Progress | None = None, **read_kw) -> ParticleSystem:
     """Sample a volume into oriented particles (thesis §7.0, §7.1).
 
@@ -448,6 +501,9 @@ def sample_volume(volume_or_path, size: float = 1.0, hetero: float | None = None
             (``surfels.coverage.CoverageConstraint``); False: free, as the thesis.
         rules: the heterogeneous merge rules (``surfels.hetero.Rules`` fields), e.g.
             ``{"flatness": 0.5}``.
+        largest: sample only the largest object, its inner pockets filled and its surface
+            closed where it meets the volume's border (:func:`largest_object`): one closed
+            surface instead of the specks, bubbles and open cut of a thresholded scan.
         progress: progress(stage, done, total) callback.
 
     Returns:
@@ -461,6 +517,9 @@ def sample_volume(volume_or_path, size: float = 1.0, hetero: float | None = None
     if hetero is not None and (not np.isfinite(hetero) or hetero <= 0):
         raise ValidationError(f"hetero threshold must be > 0 (or None), got {hetero!r}")
     vol = as_volume(volume_or_path, spacing=spacing, fill_nan=fill_nan, **read_kw)
+    if largest:
+        iso = auto_iso(vol.data) if iso is None else iso
+        vol = largest_object(vol, iso, inside)
     if progress:
         progress("marching cubes", 0, 1)
     surf = surface_polygons(vol, iso, inside)

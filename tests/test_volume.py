@@ -218,3 +218,57 @@ def test_tiny_volumes_raise_before_any_particle_is_made():
     for data in (np.arange(8.0).reshape(2, 2, 2), np.zeros((2, 2, 2)) + np.eye(2)[:, :, None]):
         with pytest.raises(ValidationError, match="at least 4"):
             surfels.sample_volume(data, hetero=0.25)
+
+
+def _scan_like():
+    """A ball cut by the volume's x = 0 face, with an inner bubble and a speck apart."""
+    g = np.mgrid[:40, :40, :40].astype(np.float64)
+    d = np.sqrt((g[0] - 8.0) ** 2 + (g[1] - 20.0) ** 2 + (g[2] - 20.0) ** 2)
+    data = 14.0 - d                                                # ball r 14, cut at x = 0
+    bubble = np.sqrt((g[0] - 10.0) ** 2 + (g[1] - 20.0) ** 2 + (g[2] - 20.0) ** 2)
+    data = np.minimum(data, bubble - 3.0)                           # a pocket of r 3 inside
+    speck = np.sqrt((g[0] - 32.0) ** 2 + (g[1] - 32.0) ** 2 + (g[2] - 32.0) ** 2)
+    return Volume(np.maximum(data, 2.0 - speck), np.eye(4)), 0.0   # a speck of r 2 apart
+
+
+def test_largest_object_keeps_one_closed_surface_of_the_main_object():
+    import trimesh
+    from scipy import ndimage
+    from skimage.measure import marching_cubes
+
+    from surfels.volume import largest_object
+
+    vol, iso = _scan_like()
+    raw = ndimage.label(vol.data > iso)[1], ndimage.label(vol.data <= iso)[1]
+    assert raw == (2, 2)                          # ball + speck; outside + bubble
+    clean = largest_object(vol, iso)
+    assert clean.shape == (42, 42, 42)            # padded: the ball met the border
+    inside = clean.data > iso
+    assert ndimage.label(inside)[1] == 1 and ndimage.label(~inside)[1] == 1
+    v, f, _, _ = marching_cubes(clean.data, iso, allow_degenerate=False)
+    mesh = trimesh.Trimesh(v, f, process=True)
+    assert mesh.is_watertight and mesh.body_count == 1
+    # the ball's own surface is where it was: the world frame is kept by the affine
+    s = surfels.sample_volume(vol, size=1.0, iterations=0, iso=iso, largest=True)
+    w = s.positions * s.scale
+    r = np.linalg.norm(w - [8.0, 20.0, 20.0], axis=1)
+    side = w[:, 0] > 1.0                          # away from the closing cap at x = -1..0
+    assert np.abs(r[side] - 14.0).max() < 0.3
+    assert w[:, 0].min() > -1.0 - 1e-9            # the cap is at most one voxel out
+    assert not np.any(np.linalg.norm(w - 32.0, axis=1) < 4.0)      # no speck particle
+    assert not np.any(np.linalg.norm(w - [10.0, 20.0, 20.0], axis=1) < 5.0)   # no bubble
+
+
+def test_largest_object_errors_and_an_object_inside_the_volume_is_not_padded():
+    from surfels.volume import largest_object
+
+    g = np.mgrid[:24, :24, :24].astype(np.float64) - 11.5
+    vol = Volume(8.0 - np.sqrt((g ** 2).sum(0)), np.eye(4))
+    assert largest_object(vol, 0.0).shape == (24, 24, 24)
+    assert np.array_equal(largest_object(vol, 0.0).data, vol.data)    # nothing to clean
+    with pytest.raises(ValidationError, match="outside the data range"):
+        largest_object(vol, 100.0)
+    with pytest.raises(ValidationError, match="constant"):
+        largest_object(Volume(np.zeros((4, 4, 4)), np.eye(4)), 0.0)
+    with pytest.raises(ValidationError, match="inside must be"):
+        largest_object(vol, 0.0, inside="middle")

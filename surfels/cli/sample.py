@@ -58,6 +58,9 @@ def sample(
                                                 "(--labels) or RGB (.npy of shape I,J,K,3)"),
     labels: bool = typer.Option(False, "--labels", help="the color volume (or INPUT) holds "
                                 "labels: each label gets its own color"),
+    largest: bool = typer.Option(False, "--largest", help="volumes: sample only the largest "
+                                 "object, its inner pockets filled and its cut at the volume's "
+                                 "border closed (one closed surface, no specks)"),
     ascii: bool = typer.Option(False, "--ascii", help="write an ASCII PLY"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bars"),
 ) -> None:
@@ -84,8 +87,11 @@ def sample(
         kw = {"shape": shape, "dtype": dtype, "fill_nan": fill_nan,
               "spacing": list(spacing) if spacing is not None else None}
         kw = {k: v for k, v in kw.items() if v is not None}
-    elif shape or dtype or spacing or fill_nan is not None:
-        raise typer.BadParameter("--shape, --dtype, --spacing and --fill-nan apply to volumes only")
+        if largest:
+            kw["largest"] = True
+    elif shape or dtype or spacing or fill_nan is not None or largest:
+        raise typer.BadParameter("--shape, --dtype, --spacing, --fill-nan and --largest apply to "
+                                 "volumes only")
     if kind != "volume" and (colormap or color_volume or labels):
         raise typer.BadParameter("--colormap, --color-volume and --labels apply to volumes only "
                                  "(a mesh brings its own colors)")

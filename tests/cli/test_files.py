@@ -170,3 +170,18 @@ def test_info_refuses_a_volume_in_one_line(tmp_path, monkeypatch):
     assert r.exit_code == 1
     err = [ln for ln in r.stderr.splitlines() if ln.strip()]
     assert len(err) == 1 and "info reads particle files (.ply), meshes" in err[0]
+
+
+def test_sample_largest_closes_a_cut_volume_and_is_refused_for_a_mesh(tmp_path, monkeypatch):
+    g = np.mgrid[:24, :24, :24].astype(np.float64)
+    ball = 9.0 - np.sqrt((g[0] - 4.0) ** 2 + (g[1] - 12.0) ** 2 + (g[2] - 12.0) ** 2)
+    np.save(tmp_path / "cut.npy", ball)                 # a ball cut open by the x = 0 face
+    _ok(["sample", "cut.npy", "open.ply", "--iso", "0", "-k", "0", "-q"], tmp_path, monkeypatch)
+    _ok(["sample", "cut.npy", "closed.ply", "--iso", "0", "-k", "0", "-q", "--largest"],
+        tmp_path, monkeypatch)
+    open_x, closed_x = (_ply_points(tmp_path / f)[:, 0] for f in ("open.ply", "closed.ply"))
+    assert open_x.min() >= 0.0 and closed_x.min() < 0.0     # the cut gets its cap
+    trimesh.creation.icosphere().export(tmp_path / "ball.obj")
+    r = runner.invoke(app, ["sample", "ball.obj", "b.ply", "--largest", "-q"])
+    assert r.exit_code == EXIT_USAGE and "--largest" in r.output, r.output
+    assert not (tmp_path / "b.ply").exists()
