@@ -204,7 +204,10 @@ def primitive_cases(scale: float = 1.0) -> list[tuple[str, str, str]]:
 
 def real_shape(name: str, scale: float = 1.0):
     """A real surface as particles: ``"brain"`` (nilearn's MNI152 brain at 2 mm, iso 0.5),
-    ``"anatomical"`` (nibabel's anatomical.nii, Otsu iso) or a scanned mesh of
+    ``"anatomical"`` (nibabel's anatomical.nii, Otsu iso: the head slab as thresholded,
+    cut open by the volume's faces, with its specks and inner bubbles),
+    ``"anatomical-closed"`` (the same, only its largest object, pockets filled and closed
+    at the border: :func:`surfels.volume.largest_object`) or a scanned mesh of
     :data:`surfels.datasets.SCANNED_MESHES` (``"bunny"``, ``"bone"``, ``"cow"``).
 
     At scale 1 the brain has ~9,000 particles (size 1.2 voxels) and the bunny ~8,000;
@@ -223,11 +226,12 @@ def real_shape(name: str, scale: float = 1.0):
     k = 1.0 / np.sqrt(scale)
     if name == "brain":
         return sample_volume(datasets.mni_brain(2.0), size=1.2 * k, iterations=10, iso=0.5)
-    if name == "anatomical":
-        return sample_volume(datasets.anatomical(), size=0.55 * k, iterations=10)
+    if name in ("anatomical", "anatomical-closed"):
+        return sample_volume(datasets.anatomical(), size=0.55 * k, iterations=10,
+                             largest=name == "anatomical-closed")
     sizes = {"bunny": 0.163, "bone": 0.008, "cow": 0.012}
     if name not in sizes:
-        raise ValidationError(f"unknown real shape {name!r}; use brain, anatomical, "
+        raise ValidationError(f"unknown real shape {name!r}; use brain, anatomical, anatomical-closed, "
                               f"{', '.join(sizes)}")
     return sample_mesh(datasets.scanned_mesh(name), size=sizes[name] * k, iterations=20)
 
@@ -241,6 +245,7 @@ def real_cases() -> list[tuple[str, str, str]]:
         ("MNI brain -> sphere", "brain", "sphere"),
         ("sphere -> bunny (scan)", "sphere", "bunny"),
         ("anatomical.nii -> bunny", "anatomical", "bunny"),
+        ("anatomical.nii, closed -> bunny", "anatomical-closed", "bunny"),
     ]
 
 
