@@ -179,6 +179,13 @@ class Morph:
         p = self.params
         self.destination = destination.copy()
         self._dst = _Destination(self.destination, p.neighbor_r)
+        self._dst_walls = np.zeros(self._dst.n, dtype=bool)
+        self._fusing = p.fuse_r > 0 and source.n > p.fuse_ratio * self._dst.n
+        if self._fusing:
+            dp = neighbor_pairs(self._dst.positions, self._dst.sizes, cutoff=p.fuse_r)
+            if len(dp):
+                o = np.einsum("ij,ij->i", self._dst.normals[dp[:, 0]], self._dst.normals[dp[:, 1]]) < -0.5
+                self._dst_walls[dp[o].ravel()] = True
         # ---- macro (§4.1)
         if p.macro == "eigen":
             self.macro = eigen_align(source, destination)
@@ -449,6 +456,37 @@ class Morph:
             self._last_pos = self._last_pos[keep]
         return int(dead.sum())
 
+    def _fuse_walls(self) -> int:
+        """Remove the worse-facing particle of face-to-face pairs (MorphParams.fuse_r)."""
+        p = self.params
+        s = self.system
+        spare = s.n - self._dst.n
+        if spare <= 0 or self._late():
+            return 0
+        pr = self._ev.pairs(s.positions, s.sizes, p.fuse_r)
+        if len(pr) == 0:
+            return 0
+        a, b = pr[:, 0], pr[:, 1]
+        opp = np.einsum("ij,ij->i", s.normals[a], s.normals[b]) < -0.5
+        if not opp.any():
+            return 0
+        a, b = a[opp], b[opp]
+        j = self._dst.tree.query(s.positions)[1]
+        agree = np.einsum("ij,ij->i", s.normals, self._dst.normals[j])
+        worse = np.where(agree[a] < agree[b], a, b)
+        cnt_s, _ = set_means(self.pair_of, s.positions, self.n_pairs)
+        k = self.pair_of[worse]
+        over = (k >= 0) & (cnt_s[np.maximum(k, 0)] > self.dst_count[np.maximum(k, 0)])
+        worse = np.unique(worse[over & ~self._dst_walls[j[worse]]])
+        cap = min(spare, max(1, int(p.fuse_max_fraction * s.n)))
+        if worse.size > cap:
+            worse = worse[np.argsort(agree[worse], kind="stable")[:cap]]
+        if worse.size == 0 or worse.size == s.n:
+            return 0
+        dead = np.zeros(s.n, dtype=bool)
+        dead[worse] = True
+        return self._remove_particles(dead)
+
     def _strays(self, small_components: bool = False) -> int:
         """Remove particles that left the surface (beyond the thesis, after §4.2.6).
 
@@ -642,6 +680,8 @@ class Morph:
         cand = self.orphan | (self.pair_of < 0)
         died += self._remove_particles(deaths(s.positions, s.sizes, cand, p.death_beta, p.death_count,
                                               pairs_fn=self._ev.pairs))
+        if self._fusing:
+            died += self._fuse_walls()
         died += self._strays(small_components=True)
         resid = self._resid if self._resid.shape[0] == self.n_pairs else np.full(self.n_pairs, np.inf)
         arrived = np.nan_to_num(resid, nan=np.inf) < p.arrive_r * R11

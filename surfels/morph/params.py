@@ -99,6 +99,20 @@ class MorphParams:
     death_beta x rad is removed (§4.2.6: beta = 0.4)."""
     death_count: int = 3
     """How many close particles make a particle "tightly surrounded" (§4.2.6: three)."""
+    fuse_r: float = 1.3
+    """Beyond the thesis (§4.2.6 for two sheets that meet): in a *shrinking morph* (the
+    source has more than fuse_ratio x the destination's particles: its folds close as its
+    area shrinks), while the system holds more particles than the destination and has not
+    nearly arrived, of two particles within fuse_r x r(s_a, s_b) whose normals point
+    opposite ways (n_a . n_b < -0.5: the walls of a closing fold, face to face) the one
+    facing its nearest destination particle's normal less leaves when its set holds more
+    source than destination particles, unless that destination particle has such a facing
+    neighbour itself (the destination's own folds); at most fuse_max_fraction of the
+    particles per event pass. 0 turns it off."""
+    fuse_ratio: float = 2.0
+    """See fuse_r (>= 1)."""
+    fuse_max_fraction: float = 0.02
+    """See fuse_r."""
     stray_r: float = 1.5
     """Beyond the thesis (§4.2.6's "squeezed out"): a particle with fewer than
     stray_neighbors neighbors within stray_r x r(s_a, s_b) has left the surface and is
@@ -276,6 +290,11 @@ class MorphParams:
                                   "below 1 a shrinking morph would count as growing")
         if self.growing_epsilon <= 0 or self.growing_epsilon > 1:
             raise ValidationError(f"growing_epsilon must be in (0, 1], got {self.growing_epsilon}")
+        if self.fuse_ratio < 1:
+            raise ValidationError(f"fuse_ratio must be >= 1, got {self.fuse_ratio}: below 1 a "
+                                  "growing morph would count as shrinking")
+        if not 0 < self.fuse_max_fraction <= 1:
+            raise ValidationError(f"fuse_max_fraction must be in (0, 1], got {self.fuse_max_fraction}")
         if self.eps_max < self.epsilon:
             raise ValidationError(f"eps_max ({self.eps_max}) must be >= epsilon ({self.epsilon})")
         if not (math.isfinite(self.eps_final) and self.eps_final > 0):

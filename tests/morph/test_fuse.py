@@ -1,0 +1,41 @@
+"""Face-to-face walls fuse while a morph has particles to spare (MorphParams.fuse_r)."""
+
+import surfels
+from surfels.morph import Morph
+from surfels.morph.metrics import backface_fraction, opposite_pairs
+
+
+def _worst(m: Morph, iterations: int) -> tuple[float, float]:
+    opp = bf = 0.0
+    while m.iteration < iterations:
+        m.step(50)
+        f = m.frame()
+        opp, bf = max(opp, opposite_pairs(f)), max(bf, backface_fraction(f))
+    return opp, bf
+
+
+def test_a_shrinking_brains_closing_folds_fuse_and_show_less_from_behind():
+    # MNI brain (894 particles) -> sphere (149): the sulci close as it shrinks, their
+    # walls meet face to face (0.44 of the neighbour pairs opposite, 22 % of the picture
+    # from behind at worst, first 400 iterations); fusing them: 0.37 and 16 %
+    from surfels.morph.specs import real_shape, sphere_for
+
+    brain = real_shape("brain", 0.1)
+    ball = sphere_for(brain)
+    opp0, bf0 = _worst(Morph(brain, ball, fuse_r=0), 400)
+    opp1, bf1 = _worst(Morph(brain, ball), 400)
+    assert opp1 < opp0 - 0.03 and bf1 < 0.85 * bf0, (opp0, opp1, bf0, bf1)
+
+
+def test_only_a_shrinking_morph_fuses_and_the_parameters_are_validated():
+    import pytest
+
+    assert Morph(surfels.sphere(9.0), surfels.sphere(4.0))._fusing           # 5x the particles
+    assert not Morph(surfels.sphere(9.0), surfels.sphere(8.0))._fusing       # 1.3x
+    assert not Morph(surfels.sphere(9.0), surfels.sphere(4.0), fuse_r=0)._fusing
+    with pytest.raises(surfels.ValidationError, match="fuse_ratio"):
+        surfels.MorphParams(fuse_ratio=0.5)
+    with pytest.raises(surfels.ValidationError, match="fuse_r"):
+        surfels.MorphParams(fuse_r=-1.0)
+    with pytest.raises(surfels.ValidationError, match="fuse_max_fraction"):
+        surfels.MorphParams(fuse_max_fraction=0.0)
