@@ -502,3 +502,64 @@ def births(src_pos, src_nrm, src_size, pair_of, n_pairs, dst, dst_pair, src_swee
 
 
 __all__ = ["morph_forces", "update_sweeps", "births", "deaths", "set_means", "linked_sets", "R11"]
+
+
+def one_to_one(pair_of: np.ndarray, dst_pair: np.ndarray, n_pairs: int) -> np.ndarray:
+    """(N,) int: for each source particle in a set of one source and one destination
+    particle, that destination particle's index; -1 for the others (several source or
+    destination particles in its set, or no set).
+
+    Args:
+        pair_of: (N,) pair of each source particle (-1: none).
+        dst_pair: (Nd,) pair of each destination particle (-1: none).
+        n_pairs: number of pairs.
+    """
+    src_cnt = np.bincount(pair_of[pair_of >= 0], minlength=n_pairs)
+    ok = dst_pair >= 0
+    dst_cnt = np.bincount(dst_pair[ok], minlength=n_pairs)
+    only = np.full(n_pairs, -1, dtype=np.int64)
+    j = np.flatnonzero(ok)
+    single = dst_cnt[dst_pair[j]] == 1
+    only[dst_pair[j[single]]] = j[single]
+    out = np.full(pair_of.shape[0], -1, dtype=np.int64)
+    has = pair_of >= 0
+    k = pair_of[has]
+    out[has] = np.where(src_cnt[k] == 1, only[k], -1)
+    return out
+
+
+def hold_on(positions: np.ndarray, normals: np.ndarray, sizes: np.ndarray,
+            anchor_pos: np.ndarray, anchor_nrm: np.ndarray, anchor_size: np.ndarray,
+            reach: np.ndarray, tilt: float, size_gap: float) -> None:
+    """Hold particles near their anchors, in place (the cover hold of a heterogeneous morph).
+
+    Each centre is moved back to within ``reach`` of its anchor (along the offset), each
+    normal turned back along the great circle to within ``tilt`` of the anchor's normal,
+    each size brought to within ``size_gap`` of the anchor's.
+
+    Args:
+        positions: (K, 3) centres (model units), edited.
+        normals: (K, 3) unit normals, edited.
+        sizes: (K,) sizes, edited.
+        anchor_pos, anchor_nrm, anchor_size: (K, 3), (K, 3), (K,) the anchors.
+        reach: (K,) largest offset of a centre (model units).
+        tilt: largest angle between a normal and its anchor's, radians.
+        size_gap: largest size difference.
+    """
+    d = positions - anchor_pos
+    ln = np.linalg.norm(d, axis=1)
+    positions[:] = anchor_pos + d * np.minimum(1.0, reach / np.maximum(ln, 1e-300))[:, None]
+    c = np.clip(np.einsum("ij,ij->i", normals, anchor_nrm), -1.0, 1.0)
+    over = np.arccos(c) > tilt
+    if over.any():
+        m = anchor_nrm[over]
+        t = normals[over] - c[over, None] * m
+        tn = np.linalg.norm(t, axis=1, keepdims=True)
+        # (a normal exactly opposite its anchor's has no way to turn: any perpendicular)
+        a = np.where(np.abs(m[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]),
+                     np.array([[0.0, 1.0, 0.0]]))
+        perp = np.cross(m, a)
+        perp /= np.linalg.norm(perp, axis=1, keepdims=True)
+        t = np.where(tn > 1e-12, t / np.maximum(tn, 1e-300), perp)
+        normals[over] = math.cos(tilt) * m + math.sin(tilt) * t
+    sizes[:] = anchor_size + np.clip(sizes - anchor_size, -size_gap, size_gap)

@@ -33,8 +33,8 @@ from .correspond import (Correspondence, auto_seeds, components, correspond, ful
 from .graph import EventPairs, stray_graph
 from .macro import MacroTransform, eigen_align, rigid_align
 from .looks import MorphLooks
-from .micro import (WIDE_R, births, deaths, morph_forces, rank_in_set, set_means,
-                    update_sweeps)
+from .micro import (WIDE_R, births, deaths, hold_on, morph_forces, one_to_one, rank_in_set,
+                    set_means, update_sweeps)
 from .params import MorphParams
 
 
@@ -273,6 +273,10 @@ class Morph:
         self._dst_loose = float(np.mean(self._dst_sparse))
         self._resid = np.zeros(0)
         self._arrival = 0.0 if self.params.micro else 1.0
+        # the cover hold of a heterogeneous morph (MorphParams.cover_hold): the iteration
+        # it started at and the largest offset, tilt and size gap then
+        self._hold_from: int | None = None
+        self._hold_start = (0.0, 0.0, 0.0)
         # colors / attributes blended by each particle's progress (issue 23; None: no looks)
         self._looks = MorphLooks.start(sys_, self.destination)
         if self._looks is not None:
@@ -926,7 +930,7 @@ class Morph:
         if sim.iteration >= p.schedule_after and len(r.residual_mean) > w and sim.iteration % w == 0:
             now = r.residual_mean[-1]
             before = r.residual_mean[-1 - w]
-            if now > p.stall_ratio * before and not self._converged_now():
+            if now > p.stall_ratio * before and not self._meets_tolerance():
                 cap = max(p.eps_final, p.eps_max) if now < p.final_r * R11 else p.eps_max
                 self.eps = max(self.eps, min(cap, self.eps * p.eps_growth))
 
@@ -943,6 +947,18 @@ class Morph:
             self.eps = float(p.growing_epsilon)   # torn: slow down while the sheet heals
 
     def _converged_now(self) -> bool:
+        """The convergence test, and for a held heterogeneous morph its hold done."""
+        if not self._meets_tolerance():
+            return False
+        return not self._holding() or self.iteration - self._hold_from >= self.params.cover_hold
+
+    def _holding(self) -> bool:
+        """Whether this morph ends under the cover hold (heterogeneous, hold on)."""
+        p = self.params
+        return self._hetero and p.micro and p.cover_hold > 0
+
+    def _meets_tolerance(self) -> bool:
+        """The convergence test before the cover hold (residuals, coverage, quiet events)."""
         p = self.params
         r = self.record
         if not r.residual_mean or self.macro_fraction < 1.0 or self.iteration < p.min_iterations:
@@ -982,8 +998,48 @@ class Morph:
                 self._refresh_destination_sets()
                 if self.record.deaths:
                     self.record.deaths[-1] += n
+            if self._holding():
+                self._cover_hold()
         if self._looks is not None:
             self._looks.advance(self)
+
+    def _cover_hold(self) -> None:
+        """Hold the one-to-one pairs on their destination discs (MorphParams.cover_hold).
+
+        Starts the first iteration the convergence test passes; from then on, after every
+        physics step, each particle that is the only source particle of a set with one
+        destination particle j is moved back to within a reach of j's centre, its normal
+        to within a tilt of j's and its size to within a gap of j's (``micro.hold_on``).
+        The reach falls linearly over cover_hold iterations from the largest offset of a
+        held particle at the start to cover_hold_rad x j's radius, the tilt from the
+        largest tilt to cover_hold_deg, the gap from the largest size gap to 0: the discs
+        glide onto the covering arrangement the destination was settled into instead of
+        jumping in the last frame, and the physics still moves them inside the slack.
+        """
+        p = self.params
+        s = self.system
+        if self._hold_from is None:
+            if not self._meets_tolerance():
+                return
+            self._hold_from = self.iteration
+        j_of = one_to_one(self.pair_of, self.dst_pair, self.n_pairs)
+        i = np.flatnonzero(j_of >= 0)
+        if i.size == 0:
+            return
+        j = j_of[i]
+        pos, nrm, sz = s.positions[i], s.normals[i], s.sizes[i]
+        a_pos, a_nrm, a_sz = self._dst.positions[j], self._dst.normals[j], self._dst.sizes[j]
+        if self.iteration == self._hold_from:
+            cos = np.clip(np.einsum("ij,ij->i", nrm, a_nrm), -1.0, 1.0)
+            self._hold_start = (float(np.linalg.norm(pos - a_pos, axis=1).max()),
+                                float(np.arccos(cos).max()), float(np.abs(sz - a_sz).max()))
+        w = min(1.0, (self.iteration - self._hold_from) / p.cover_hold)
+        off0, tilt0, gap0 = self._hold_start
+        end_tilt = np.radians(p.cover_hold_deg)
+        reach = p.cover_hold_rad * 0.5 * R11 * a_sz + (1.0 - w) * off0
+        tilt = end_tilt + (1.0 - w) * max(tilt0 - end_tilt, 0.0)
+        hold_on(pos, nrm, sz, a_pos, a_nrm, a_sz, reach, tilt, (1.0 - w) * gap0)
+        s.positions[i], s.normals[i], s.sizes[i] = pos, nrm, sz
 
     def step(self, n: int = 1) -> None:
         """Run n morph iterations."""

@@ -209,6 +209,29 @@ class MorphParams:
     """At most this fraction of the particles is born by stretching per event check."""
     balance_clearance_r: float = 0.35
     """A balance birth is refused within balance_clearance_r x r(1,1) s of a particle."""
+    cover_hold: int = 60
+    """Beyond the thesis (issue 16: a heterogeneous destination keeps its coverage): once
+    a heterogeneous morph (sizes differ between or within the two systems) meets the
+    convergence test below, each particle in a one-to-one pair is held on its destination
+    disc, the way ``surfels.coverage.CoverageConstraint`` holds a merged disc on its
+    footprint while it settles: its centre within a reach of the destination particle's,
+    its normal within a tilt of its normal, its size within a gap of its size; reach,
+    tilt and gap shrink linearly over cover_hold iterations from the largest offsets at
+    the start to cover_hold_rad / cover_hold_deg / 0, and only then does the morph
+    converge. The destination was settled into a covering arrangement that the mixed-size
+    physics pulls the discs off: sphere -> the merged bunny (2,952 -> 1,113 particles)
+    converged with mean residual 0.037 r(1,1) and covered 98.4 % of the homogeneous
+    surface (98.3 % after 400 more iterations; 99.97 % with the final normals put at the
+    destination's positions). Homogeneous morphs are not held (their figures and
+    trajectories are those before it). 0 turns it off."""
+    cover_hold_rad: float = 0.02
+    """See cover_hold: the centre's reach left at the end, in radii of the destination
+    particle. The merged destination covers its surface with little slack: its discs
+    moved at random by 0.02 / 0.05 / 0.1 / 0.2 of their radii cover 99.9 / 99.8 / 99.0 /
+    97.8 % of the homogeneous bunny (0.12 scale)."""
+    cover_hold_deg: float = 1.0
+    """See cover_hold: the normal's tilt left at the end, degrees (tilted at random by
+    1 / 2 / 5 degrees with the 0.05-radius moves: 99.6 / 99.8 / 99.4 %)."""
     event_every: int = 5
     """Births and deaths are checked every this many iterations."""
     size_rate: float = 0.03
@@ -283,13 +306,15 @@ class MorphParams:
         if int(self.wedges) != self.wedges or self.wedges < 2:
             raise ValidationError(f"wedges must be an integer >= 2, got {self.wedges}")
         for name in ("macro_frames", "event_every", "stall_window", "max_iterations",
-                     "death_count", "min_iterations", "schedule_after", "fill_after", "fill_front_after", "stray_component", "stray_neighbors", "birth_min_links", "stray_grace"):
+                     "death_count", "min_iterations", "schedule_after", "fill_after", "fill_front_after", "stray_component", "stray_neighbors", "birth_min_links", "stray_grace", "cover_hold"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ValidationError(f"MorphParams.{name} must be an integer")
         if self.event_every < 1 or self.stall_window < 1:
             raise ValidationError("event_every and stall_window must be >= 1")
         if self.neighbor_r <= 1.0:
             raise ValidationError(f"neighbor_r must exceed 1 (the natural spacing), got {self.neighbor_r}")
+        if self.cover_hold_deg > 90:
+            raise ValidationError(f"cover_hold_deg must be in [0, 90], got {self.cover_hold_deg}")
         if self.eps_growth < 1:
             raise ValidationError("eps_growth must be >= 1")
 
