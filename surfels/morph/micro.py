@@ -563,3 +563,39 @@ def hold_on(positions: np.ndarray, normals: np.ndarray, sizes: np.ndarray,
         t = np.where(tn > 1e-12, t / np.maximum(tn, 1e-300), perp)
         normals[over] = math.cos(tilt) * m + math.sin(tilt) * t
     sizes[:] = anchor_size + np.clip(sizes - anchor_size, -size_gap, size_gap)
+
+
+def room_sizes(positions: np.ndarray, sizes: np.ndarray, k: int = 6) -> np.ndarray:
+    """(N,) the size each particle's spacing calls for: the median over its k nearest
+    particles of 2 d / r(1,1) - s_other, the size at which it would just touch them at
+    the natural spacing r(s_a, s_b) = r(1,1) (s_a + s_b) / 2 (at least 1e-3; its own
+    size when it has no other particle).
+
+    Args:
+        positions: (N, 3) centres, model units.
+        sizes: (N,) sizes.
+        k: neighbours consulted.
+    """
+    from scipy.spatial import cKDTree
+
+    n = positions.shape[0]
+    if n < 2:
+        return sizes.copy()
+    kk = min(int(k), n - 1)
+    d, j = cKDTree(positions).query(positions, k=kk + 1)
+    d, j = d[:, 1:], j[:, 1:]
+    return np.maximum(np.median(2.0 * d / R11 - sizes[j], axis=1), 1e-3)
+
+
+def size_step(sizes: np.ndarray, target: np.ndarray, rate: float,
+              room: np.ndarray | None = None) -> np.ndarray:
+    """(K,) sizes one iteration on: rate x the way to target (heterogeneous morphs).
+
+    With ``room`` (``room_sizes``) the way ends at the room when the room lies between
+    the size and its target: a disc grows only into the room its neighbours leave and
+    shrinks only as they close in, so a changing size opens no gap in the sheet and
+    pushes no neighbour off it; a size never moves away from its target.
+    """
+    goal = target if room is None else np.clip(room, np.minimum(sizes, target),
+                                               np.maximum(sizes, target))
+    return sizes + rate * (goal - sizes)

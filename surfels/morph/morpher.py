@@ -34,7 +34,7 @@ from .graph import EventPairs, stray_graph
 from .macro import MacroTransform, eigen_align, rigid_align
 from .looks import MorphLooks
 from .micro import (WIDE_R, births, deaths, hold_on, morph_forces, one_to_one, rank_in_set,
-                    set_means, update_sweeps)
+                    room_sizes, set_means, size_step, update_sweeps)
 from .params import MorphParams
 
 
@@ -649,6 +649,11 @@ class Morph:
         died += self._strays(small_components=True)
         resid = self._resid if self._resid.shape[0] == self.n_pairs else np.full(self.n_pairs, np.inf)
         arrived = np.nan_to_num(resid, nan=np.inf) < p.arrive_r * R11
+        if self._hold_from is not None:
+            # under the cover hold every set counts as arrived: balance and refine bring
+            # each to one source particle per destination particle (a set of two large
+            # destination discs has its centre 1.5 r(1,1) from either, never "arrived")
+            arrived[:] = True
         # stacked (beyond the thesis): once the morph has nearly arrived, a particle still
         # far from its target while another particle holds that target sits on top of the
         # surface; it leaves and balance grows its set back where there is room
@@ -904,9 +909,7 @@ class Morph:
         # (a sweep line moved by more than its remaining difference would be reflected)
         self.src_sweep = update_sweeps(self.src_sweep, self.dst_sweep, src_n, min(self.eps, 1.0))
         if self._hetero:
-            ok = self.pair_of >= 0
-            target = self.dst_size[self.pair_of[ok]]
-            s.sizes[ok] += p.size_rate * (target - s.sizes[ok])
+            self._grow_sizes(resid)
         self._resid = resid
         # record
         r = self.record
@@ -933,6 +936,26 @@ class Morph:
             if now > p.stall_ratio * before and not self._meets_tolerance():
                 cap = max(p.eps_final, p.eps_max) if now < p.final_r * R11 else p.eps_max
                 self.eps = max(self.eps, min(cap, self.eps * p.eps_growth))
+
+    def _grow_sizes(self, resid: np.ndarray) -> None:
+        """Sizes one iteration towards their destination sets' (heterogeneous morphs,
+        thesis §10; MorphParams.size_rate): until its set has arrived (residual under
+        arrive_r) a size moves only as far as the room its neighbours leave
+        (MorphParams.size_room, ``micro.size_step``)."""
+        p = self.params
+        s = self.system
+        ok = self.pair_of >= 0
+        k = self.pair_of[ok]
+        target = self.dst_size[k]
+        if p.size_room:
+            room = room_sizes(s.positions, s.sizes)[ok]
+            # an arrived set takes its destination's sizes (the destination's discs
+            # overlap, packed closer than the natural spacing, to cover their surface)
+            arrived = np.nan_to_num(resid[k], nan=np.inf) < p.arrive_r * R11
+            room[arrived] = target[arrived]
+            s.sizes[ok] = size_step(s.sizes[ok], target, p.size_rate, room)
+        else:
+            s.sizes[ok] += p.size_rate * (target - s.sizes[ok])
 
     def _pace(self, n: int) -> None:
         """The slow start of a growing morph and the slowdown of a torn sheet

@@ -224,19 +224,31 @@ class MorphParams:
     surface (98.3 % after 400 more iterations; 99.97 % with the final normals put at the
     destination's positions). Homogeneous morphs are not held (their figures and
     trajectories are those before it). 0 turns it off."""
-    cover_hold_rad: float = 0.02
+    cover_hold_rad: float = 0.005
     """See cover_hold: the centre's reach left at the end, in radii of the destination
-    particle. The merged destination covers its surface with little slack: its discs
-    moved at random by 0.02 / 0.05 / 0.1 / 0.2 of their radii cover 99.9 / 99.8 / 99.0 /
-    97.8 % of the homogeneous bunny (0.12 scale)."""
-    cover_hold_deg: float = 1.0
-    """See cover_hold: the normal's tilt left at the end, degrees (tilted at random by
-    1 / 2 / 5 degrees with the 0.05-radius moves: 99.6 / 99.8 / 99.4 %)."""
+    particle. The merged destination covers its surface with little slack (its discs
+    were settled against the coverage bound): the merged bunny at 0.35 scale, its discs
+    moved at random by 0.005 / 0.01 / 0.02 / 0.05 of their radii, covers 100 / 99.97 /
+    99.86 / 99.49 % of the homogeneous surface, and the physics presses a held disc
+    against its slack, not at random: sphere -> that bunny ended at 99.66 % covered with
+    0.02 and 1 degree, 99.93 % with 0.005 and 0.25 degrees."""
+    cover_hold_deg: float = 0.25
+    """See cover_hold: the normal's tilt left at the end, degrees."""
     event_every: int = 5
     """Births and deaths are checked every this many iterations."""
     size_rate: float = 0.03
     """Fraction of the size difference to the destination set closed per iteration
     (heterogeneous morphs, thesis §10)."""
+    size_room: bool = True
+    """Beyond the thesis (issue 16: coverage in every frame): until its set has arrived
+    (residual under arrive_r), a size moves towards its destination set's only as far as
+    the room its neighbours leave (``micro.room_sizes``: the size that would just touch
+    its 6 nearest particles at the natural spacing), so a disc grows only as the sheet
+    spreads and shrinks only as it closes in. At size_rate alone the sizes ran ahead of
+    the sheet: sphere -> the merged bunny (979 -> 1,113 particles, sizes 1-3.16) pushed
+    its grown discs off the sheet, its worst frame 18 % loose and its lowest sheet
+    closure (``metrics.sheet_closure``) 0.44, against the destination's 0.92 (the
+    homogeneous bunny morph: 0.3 % loose, closure 0.87). False: size_rate alone."""
     max_step_r: float = 0.25
     """Cap of the morph force: it alone moves a particle at most max_step_r x r(1,1) s per
     iteration (the acceptance bound is one r(1,1))."""
@@ -286,7 +298,8 @@ class MorphParams:
                     raise ValidationError(f"MorphParams.correspondence must be one of "
                                           f"{CORRESPONDENCE_MODES}, got {v!r}")
                 continue
-            if isinstance(v, bool) and f.name in ("birth", "balance", "micro", "refine"):
+            if isinstance(v, bool) and f.name in ("birth", "balance", "micro", "refine",
+                                                          "size_room"):
                 continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValidationError(f"MorphParams.{f.name} must be a finite number, got {v!r}")

@@ -198,3 +198,57 @@ def test_births_from_one_wide_list_equal_the_two_fresh_lists():
             assert a.tobytes() == b.tobytes()
         checked += len(ref[0])
     assert checked > 0   # some births were compared
+
+
+def test_hold_on_brings_centres_normals_and_sizes_within_their_slack():
+    from surfels.morph.micro import hold_on
+
+    rng = np.random.default_rng(1)
+    a_pos = rng.normal(size=(50, 3))
+    a_nrm = rng.normal(size=(50, 3))
+    a_nrm /= np.linalg.norm(a_nrm, axis=1, keepdims=True)
+    a_sz = rng.uniform(1.0, 3.0, 50)
+    pos = a_pos + rng.normal(size=(50, 3))
+    nrm = rng.normal(size=(50, 3))
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+    nrm[0] = -a_nrm[0]                                    # exactly opposite: still turns
+    sz = a_sz + rng.normal(size=50)
+    reach = np.full(50, 0.3)
+    before = pos.copy()
+    hold_on(pos, nrm, sz, a_pos, a_nrm, a_sz, reach, np.radians(5.0), 0.1)
+    off = np.linalg.norm(pos - a_pos, axis=1)
+    assert np.all(off <= 0.3 + 1e-12)
+    inside = np.linalg.norm(before - a_pos, axis=1) <= 0.3
+    assert np.array_equal(pos[inside], before[inside])    # inside the slack: untouched
+    assert np.allclose(np.linalg.norm(nrm, axis=1), 1.0)
+    ang = np.degrees(np.arccos(np.clip(np.sum(nrm * a_nrm, axis=1), -1, 1)))
+    assert np.all(ang <= 5.0 + 1e-9), ang.max()
+    assert np.all(np.abs(sz - a_sz) <= 0.1 + 1e-12)
+
+
+def test_one_to_one_names_the_destination_of_single_pairs_only():
+    from surfels.morph.micro import one_to_one
+
+    pair_of = np.array([0, 1, 1, 2, -1, 3])
+    dst_pair = np.array([0, 1, 2, 2, -1, 3, 3])
+    # set 0: 1 source, 1 destination (0); set 1: 2 sources; set 2: 2 destinations;
+    # set 3: 1 source, 2 destinations
+    assert one_to_one(pair_of, dst_pair, 4).tolist() == [0, -1, -1, -1, -1, -1]
+
+
+def test_a_size_moves_only_into_the_room_its_neighbours_leave():
+    from surfels.morph.micro import room_sizes, size_step
+
+    sheet = surfels.plane(12, 12)                         # settled at the natural spacing
+    room = room_sizes(sheet.positions, sheet.sizes)
+    inner = np.linalg.norm(sheet.positions - sheet.positions.mean(0), axis=1) < 5.0
+    assert np.allclose(room[inner], 1.0, atol=0.05)
+    wide = room_sizes(1.5 * sheet.positions, sheet.sizes)   # spread 1.5x: room for size 2
+    assert np.allclose(wide[inner], 2.0, atol=0.1)
+    s = np.array([1.0, 1.0, 3.0, 3.0])
+    target = np.array([3.0, 3.0, 1.0, 1.0])
+    room = np.array([1.5, 5.0, 2.0, 0.5])
+    out = size_step(s, target, 1.0, room)
+    assert out.tolist() == [1.5, 3.0, 2.0, 1.0]           # up to the room, never past target
+    assert size_step(s, target, 1.0, np.array([0.5, 0.5, 4.0, 4.0])).tolist() == s.tolist()
+    assert np.allclose(size_step(s, target, 0.5), [2.0, 2.0, 2.0, 2.0])   # no room given
