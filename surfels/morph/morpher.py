@@ -823,6 +823,12 @@ class Morph:
                 near = tree.query_ball_point(dpos[due], p.stray_r * R11 * self._dst.sizes[due],
                                              return_length=True)
                 due = due[near >= p.stray_neighbors]
+                if self._hetero and due.size:
+                    # and it lies on the sheet: within half a spacing of the tangent plane
+                    # of the source particle nearest to it
+                    k = nearest[due]
+                    h = np.einsum("ij,ij->i", dpos[due] - s.positions[k], s.normals[k])
+                    due = due[np.abs(h) <= 0.5 * R11 * float(self._dst.sizes.min())]
         cap = max(1, int(p.fill_front_max_fraction * s.n))
         if not late and due.size > cap:   # still far from arrived: a few per event, nearest first
             due = due[np.argsort(d[due], kind="stable")[:cap]]
