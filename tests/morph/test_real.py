@@ -241,7 +241,10 @@ def test_an_inside_out_patch_is_regrown_facing_out():
 def test_a_sphere_morphs_onto_a_heterogeneous_scan_and_takes_its_sizes():
     # issue 16 item 4 at small size: the bunny scan merged by §7.1 (sizes 1-3), as
     # `surfels sample --hetero 0.25` makes it; the morph ends on it with its sizes, its
-    # count, one piece, and covering the homogeneous surface the merge stood for
+    # count, one piece, and covering the homogeneous surface the merge stood for (the
+    # cover hold: 97.5 % before it), and its frames keep their sheet closed (size_room:
+    # lowest closure 0.71 before it, the destination's own 0.89)
+    pytest.importorskip("pymeshlab")
     from scipy.spatial import cKDTree
 
     from surfels.coverage import coverage
@@ -256,10 +259,96 @@ def test_a_sphere_morphs_onto_a_heterogeneous_scan_and_takes_its_sizes():
     assert r["converged"] and r["count_error"] <= 0.03, r
     assert r["mean"] <= 0.1 and r["max"] <= 0.75 and r["hole"] <= 1.0, r
     assert r["flipped"] <= 0.002 and r["worst_pieces"] <= r["dst_pieces"] + 3, r
+    assert r["worst_closure"] >= 0.75 and r["worst_loose"] <= r["dst_loose"] + 0.02, r
     fin = m.frame(drift=1.0)
     j = cKDTree(dst.positions).query(fin.positions)[1]
-    assert np.allclose(fin.sizes, dst.sizes[j], rtol=0.05)   # the destination's sizes
-    assert coverage(hom, fin).fraction >= 0.95               # 97.6 % at 2,952 / 1,113
+    assert np.allclose(fin.sizes, dst.sizes[j], rtol=1e-3)   # the destination's sizes
+    assert coverage(hom, fin).fraction >= 0.99               # 100 % (before the hold 97.5)
+
+
+def _merged_sphere():
+    from surfels.hetero import heterogeneous_stage
+
+    hom = surfels.sphere(12.0)
+    return hom, heterogeneous_stage(hom, 0.25, 10)           # 699 -> 115, sizes 1-3.2
+
+
+def test_a_heterogeneous_morph_ends_held_on_its_destination_discs():
+    from surfels.coverage import coverage
+    from surfels.morph.micro import one_to_one
+
+    hom, dst = _merged_sphere()
+    m = Morph(surfels.sphere(9.0), dst)
+    r = m.run(max_iterations=3000)
+    assert r.converged and m._hold_from is not None, r.summary()
+    assert m.iteration - m._hold_from >= m.params.cover_hold   # converged after the glide
+    j = one_to_one(m.pair_of, m.dst_pair, m.n_pairs)
+    i = np.flatnonzero(j >= 0)
+    assert np.array_equal(np.sort(j[i]), np.arange(dst.n))     # every place one-to-one
+    off = np.linalg.norm(m.system.positions[i] - dst.positions[j[i]], axis=1)
+    assert np.all(off <= m.params.cover_hold_rad * dst.radii[j[i]] + 1e-9), off.max()
+    tilt = np.degrees(np.arccos(np.clip(np.sum(m.system.normals[i] * dst.normals[j[i]], 1), -1, 1)))
+    assert np.all(tilt <= m.params.cover_hold_deg + 1e-6)
+    assert np.allclose(m.system.sizes[i], dst.sizes[j[i]])
+    assert coverage(hom, r.final).fraction >= 0.999
+    free = Morph(surfels.sphere(9.0), dst, cover_hold=0)
+    rf = free.run(max_iterations=3000)
+    assert rf.converged and free._hold_from is None
+    jf = one_to_one(free.pair_of, free.dst_pair, free.n_pairs)
+    k = np.flatnonzero(jf >= 0)
+    far = np.linalg.norm(free.system.positions[k] - dst.positions[jf[k]], axis=1) / dst.radii[jf[k]]
+    assert far.max() > 10 * m.params.cover_hold_rad           # the physics' equilibrium
+    assert coverage(hom, rf.final).fraction < 0.999
+
+
+def test_a_homogeneous_morph_is_not_held():
+    m = Morph(surfels.sphere(6.0), surfels.sphere(7.0))
+    r = m.run(max_iterations=1500)
+    assert r.converged and m._hold_from is None
+
+
+def test_sizes_that_follow_the_room_keep_a_heterogeneous_morphs_frames_closed():
+    _, dst = _merged_sphere()
+    on = measure_morph(Morph(surfels.sphere(9.0), dst), every=50, max_iterations=3000,
+                       backface=False)
+    off = measure_morph(Morph(surfels.sphere(9.0), dst, size_room=False), every=50,
+                        max_iterations=3000, backface=False)
+    assert on["converged"] and off["converged"]
+    assert on["worst_closure"] >= off["worst_closure"] + 0.1, (on, off)
+    assert on["worst_loose"] <= 0.05 < off["worst_loose"], (on, off)
+
+
+def test_sheet_closure_sees_gaps_between_discs():
+    from surfels.morph.metrics import sheet_closure
+
+    sphere = surfels.sphere(10.0)
+    assert sheet_closure(sphere) > 0.99
+    torn = sphere.copy()
+    torn.remove(np.abs(torn.positions[:, 2]) < 1.0)           # a band cut out
+    assert sheet_closure(torn) < sheet_closure(sphere) - 0.03
+    small = sphere.copy()                                     # every other disc shrunk
+    small.sizes[::2] = 0.5
+    assert sheet_closure(small) < 0.9
+    spread = sphere.copy()                                    # the sheet stretched 1.3x
+    spread.positions *= 1.3
+    assert sheet_closure(spread) < 0.9
+    assert sheet_closure(surfels.ParticleSystem(np.zeros((1, 3)), np.array([[0, 0, 1.0]]),
+                                                np.ones(1))) == 1.0
+    grown = measure_morph(Morph(surfels.sphere(6.0), surfels.sphere(7.0)), every=50,
+                          max_iterations=1500, backface=False)
+    assert 0.0 < grown["worst_closure"] <= min(grown["src_closure"], 1.0)
+    assert grown["dst_closure"] > 0.99
+
+
+def test_the_cover_hold_and_size_room_parameters_are_checked():
+    from surfels.morph.params import MorphParams
+
+    for bad in ({"cover_hold": 1.5}, {"cover_hold": -1}, {"cover_hold_rad": -0.1},
+                {"cover_hold_deg": 91.0}, {"cover_hold_deg": float("nan")},
+                {"size_room": "yes"}):
+        with pytest.raises(surfels.ValidationError):
+            MorphParams(**bad)
+    assert MorphParams(cover_hold=0, size_room=False).cover_hold == 0
 
 
 def test_a_growing_morph_keeps_its_newborns_in_the_sheet():
