@@ -222,8 +222,9 @@ class MorphParams:
     physics pulls the discs off: sphere -> the merged bunny (2,952 -> 1,113 particles)
     converged with mean residual 0.037 r(1,1) and covered 98.4 % of the homogeneous
     surface (98.3 % after 400 more iterations; 99.97 % with the final normals put at the
-    destination's positions). Homogeneous morphs are not held (their figures and
-    trajectories are those before it). 0 turns it off."""
+    destination's positions); held, 99.93 %. Under the hold every set counts as
+    arrived, so balance and refine make every pair one-to-one. Homogeneous morphs are
+    not held (their figures and trajectories are those before it). 0 turns it off."""
     cover_hold_rad: float = 0.005
     """See cover_hold: the centre's reach left at the end, in radii of the destination
     particle. The merged destination covers its surface with little slack (its discs
