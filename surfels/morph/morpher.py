@@ -276,7 +276,7 @@ class Morph:
         # the cover hold of a heterogeneous morph (MorphParams.cover_hold): the iteration
         # it started at and the largest offset, tilt and size gap then
         self._hold_from: int | None = None
-        self._hold_start = (0.0, 0.0, 0.0)
+        self._hold_start: tuple[float, float, float] | None = None
         # colors / attributes blended by each particle's progress (issue 23; None: no looks)
         self._looks = MorphLooks.start(sys_, self.destination)
         if self._looks is not None:
@@ -1058,7 +1058,7 @@ class Morph:
         j = j_of[i]
         pos, nrm, sz = s.positions[i], s.normals[i], s.sizes[i]
         a_pos, a_nrm, a_sz = self._dst.positions[j], self._dst.normals[j], self._dst.sizes[j]
-        if self.iteration == self._hold_from:
+        if self._hold_start is None:   # (the first iteration with a one-to-one pair)
             cos = np.clip(np.einsum("ij,ij->i", nrm, a_nrm), -1.0, 1.0)
             self._hold_start = (float(np.linalg.norm(pos - a_pos, axis=1).max()),
                                 float(np.arccos(cos).max()), float(np.abs(sz - a_sz).max()))
