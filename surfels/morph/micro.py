@@ -502,3 +502,100 @@ def births(src_pos, src_nrm, src_size, pair_of, n_pairs, dst, dst_pair, src_swee
 
 
 __all__ = ["morph_forces", "update_sweeps", "births", "deaths", "set_means", "linked_sets", "R11"]
+
+
+def one_to_one(pair_of: np.ndarray, dst_pair: np.ndarray, n_pairs: int) -> np.ndarray:
+    """(N,) int: for each source particle in a set of one source and one destination
+    particle, that destination particle's index; -1 for the others (several source or
+    destination particles in its set, or no set).
+
+    Args:
+        pair_of: (N,) pair of each source particle (-1: none).
+        dst_pair: (Nd,) pair of each destination particle (-1: none).
+        n_pairs: number of pairs.
+    """
+    src_cnt = np.bincount(pair_of[pair_of >= 0], minlength=n_pairs)
+    ok = dst_pair >= 0
+    dst_cnt = np.bincount(dst_pair[ok], minlength=n_pairs)
+    only = np.full(n_pairs, -1, dtype=np.int64)
+    j = np.flatnonzero(ok)
+    single = dst_cnt[dst_pair[j]] == 1
+    only[dst_pair[j[single]]] = j[single]
+    out = np.full(pair_of.shape[0], -1, dtype=np.int64)
+    has = pair_of >= 0
+    k = pair_of[has]
+    out[has] = np.where(src_cnt[k] == 1, only[k], -1)
+    return out
+
+
+def hold_on(positions: np.ndarray, normals: np.ndarray, sizes: np.ndarray,
+            anchor_pos: np.ndarray, anchor_nrm: np.ndarray, anchor_size: np.ndarray,
+            reach: np.ndarray, tilt: float, size_gap: float) -> None:
+    """Hold particles near their anchors, in place (the cover hold of a heterogeneous morph).
+
+    Each centre is moved back to within ``reach`` of its anchor (along the offset), each
+    normal turned back along the great circle to within ``tilt`` of the anchor's normal,
+    each size brought to within ``size_gap`` of the anchor's.
+
+    Args:
+        positions: (K, 3) centres (model units), edited.
+        normals: (K, 3) unit normals, edited.
+        sizes: (K,) sizes, edited.
+        anchor_pos, anchor_nrm, anchor_size: (K, 3), (K, 3), (K,) the anchors.
+        reach: (K,) largest offset of a centre (model units).
+        tilt: largest angle between a normal and its anchor's, radians.
+        size_gap: largest size difference.
+    """
+    d = positions - anchor_pos
+    ln = np.linalg.norm(d, axis=1)
+    positions[:] = anchor_pos + d * np.minimum(1.0, reach / np.maximum(ln, 1e-300))[:, None]
+    c = np.clip(np.einsum("ij,ij->i", normals, anchor_nrm), -1.0, 1.0)
+    over = np.arccos(c) > tilt
+    if over.any():
+        m = anchor_nrm[over]
+        t = normals[over] - c[over, None] * m
+        tn = np.linalg.norm(t, axis=1, keepdims=True)
+        # (a normal exactly opposite its anchor's has no way to turn: any perpendicular)
+        a = np.where(np.abs(m[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]),
+                     np.array([[0.0, 1.0, 0.0]]))
+        perp = np.cross(m, a)
+        perp /= np.linalg.norm(perp, axis=1, keepdims=True)
+        t = np.where(tn > 1e-12, t / np.maximum(tn, 1e-300), perp)
+        normals[over] = math.cos(tilt) * m + math.sin(tilt) * t
+    sizes[:] = anchor_size + np.clip(sizes - anchor_size, -size_gap, size_gap)
+
+
+def room_sizes(positions: np.ndarray, sizes: np.ndarray, k: int = 6) -> np.ndarray:
+    """(N,) the size each particle's spacing calls for: the median over its k nearest
+    particles of 2 d / r(1,1) - s_other, the size at which it would just touch them at
+    the natural spacing r(s_a, s_b) = r(1,1) (s_a + s_b) / 2 (at least 1e-3; its own
+    size when it has no other particle).
+
+    Args:
+        positions: (N, 3) centres, model units.
+        sizes: (N,) sizes.
+        k: neighbours consulted.
+    """
+    from scipy.spatial import cKDTree
+
+    n = positions.shape[0]
+    if n < 2:
+        return sizes.copy()
+    kk = min(int(k), n - 1)
+    d, j = cKDTree(positions).query(positions, k=kk + 1)
+    d, j = d[:, 1:], j[:, 1:]
+    return np.maximum(np.median(2.0 * d / R11 - sizes[j], axis=1), 1e-3)
+
+
+def size_step(sizes: np.ndarray, target: np.ndarray, rate: float,
+              room: np.ndarray | None = None) -> np.ndarray:
+    """(K,) sizes one iteration on: rate x the way to target (heterogeneous morphs).
+
+    With ``room`` (``room_sizes``) the way ends at the room when the room lies between
+    the size and its target: a disc grows only into the room its neighbours leave and
+    shrinks only as they close in, so a changing size opens no gap in the sheet and
+    pushes no neighbour off it; a size never moves away from its target.
+    """
+    goal = target if room is None else np.clip(room, np.minimum(sizes, target),
+                                               np.maximum(sizes, target))
+    return sizes + rate * (goal - sizes)

@@ -223,11 +223,47 @@ class MorphParams:
     """At most this fraction of the particles is born by stretching per event check."""
     balance_clearance_r: float = 0.35
     """A balance birth is refused within balance_clearance_r x r(1,1) s of a particle."""
+    cover_hold: int = 60
+    """Beyond the thesis (issue 16: a heterogeneous destination keeps its coverage): once
+    a heterogeneous morph (sizes differ between or within the two systems) meets the
+    convergence test below, each particle in a one-to-one pair is held on its destination
+    disc, the way ``surfels.coverage.CoverageConstraint`` holds a merged disc on its
+    footprint while it settles: its centre within a reach of the destination particle's,
+    its normal within a tilt of its normal, its size within a gap of its size; reach,
+    tilt and gap shrink linearly over cover_hold iterations from the largest offsets at
+    the start to cover_hold_rad / cover_hold_deg / 0, and only then does the morph
+    converge. The destination was settled into a covering arrangement that the mixed-size
+    physics pulls the discs off: sphere -> the merged bunny (2,952 -> 1,113 particles)
+    converged with mean residual 0.037 r(1,1) and covered 98.4 % of the homogeneous
+    surface (98.3 % after 400 more iterations; 99.97 % with the final normals put at the
+    destination's positions); held, 99.93 %. Under the hold every set counts as
+    arrived, so balance and refine make every pair one-to-one. Homogeneous morphs are
+    not held (their figures and trajectories are those before it). 0 turns it off."""
+    cover_hold_rad: float = 0.005
+    """See cover_hold: the centre's reach left at the end, in radii of the destination
+    particle. The merged destination covers its surface with little slack (its discs
+    were settled against the coverage bound): the merged bunny at 0.35 scale, its discs
+    moved at random by 0.005 / 0.01 / 0.02 / 0.05 of their radii, covers 100 / 99.97 /
+    99.86 / 99.49 % of the homogeneous surface, and the physics presses a held disc
+    against its slack, not at random: sphere -> that bunny ended at 99.66 % covered with
+    0.02 and 1 degree, 99.93 % with 0.005 and 0.25 degrees."""
+    cover_hold_deg: float = 0.25
+    """See cover_hold: the normal's tilt left at the end, degrees."""
     event_every: int = 5
     """Births and deaths are checked every this many iterations."""
     size_rate: float = 0.03
     """Fraction of the size difference to the destination set closed per iteration
     (heterogeneous morphs, thesis §10)."""
+    size_room: bool = True
+    """Beyond the thesis (issue 16: coverage in every frame): until its set has arrived
+    (residual under arrive_r), a size moves towards its destination set's only as far as
+    the room its neighbours leave (``micro.room_sizes``: the size that would just touch
+    its 6 nearest particles at the natural spacing), so a disc grows only as the sheet
+    spreads and shrinks only as it closes in. At size_rate alone the sizes ran ahead of
+    the sheet: sphere -> the merged bunny (979 -> 1,113 particles, sizes 1-3.16) pushed
+    its grown discs off the sheet, its worst frame 18 % loose and its lowest sheet
+    closure (``metrics.sheet_closure``) 0.44, against the destination's 0.92 (the
+    homogeneous bunny morph: 0.3 % loose, closure 0.87). False: size_rate alone."""
     max_step_r: float = 0.25
     """Cap of the morph force: it alone moves a particle at most max_step_r x r(1,1) s per
     iteration (the acceptance bound is one r(1,1))."""
@@ -277,7 +313,8 @@ class MorphParams:
                     raise ValidationError(f"MorphParams.correspondence must be one of "
                                           f"{CORRESPONDENCE_MODES}, got {v!r}")
                 continue
-            if isinstance(v, bool) and f.name in ("birth", "balance", "micro", "refine"):
+            if isinstance(v, bool) and f.name in ("birth", "balance", "micro", "refine",
+                                                          "size_room"):
                 continue
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
                 raise ValidationError(f"MorphParams.{f.name} must be a finite number, got {v!r}")
@@ -302,13 +339,15 @@ class MorphParams:
         if int(self.wedges) != self.wedges or self.wedges < 2:
             raise ValidationError(f"wedges must be an integer >= 2, got {self.wedges}")
         for name in ("macro_frames", "event_every", "stall_window", "max_iterations",
-                     "death_count", "min_iterations", "schedule_after", "fill_after", "fill_front_after", "stray_component", "stray_neighbors", "birth_min_links", "stray_grace"):
+                     "death_count", "min_iterations", "schedule_after", "fill_after", "fill_front_after", "stray_component", "stray_neighbors", "birth_min_links", "stray_grace", "cover_hold"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ValidationError(f"MorphParams.{name} must be an integer")
         if self.event_every < 1 or self.stall_window < 1:
             raise ValidationError("event_every and stall_window must be >= 1")
         if self.neighbor_r <= 1.0:
             raise ValidationError(f"neighbor_r must exceed 1 (the natural spacing), got {self.neighbor_r}")
+        if self.cover_hold_deg > 90:
+            raise ValidationError(f"cover_hold_deg must be in [0, 90], got {self.cover_hold_deg}")
         if self.eps_growth < 1:
             raise ValidationError("eps_growth must be >= 1")
 
