@@ -180,7 +180,9 @@ class Morph:
         self.destination = destination.copy()
         self._dst = _Destination(self.destination, p.neighbor_r)
         self._dst_walls = np.zeros(self._dst.n, dtype=bool)
-        self._fusing = p.fuse_r > 0 and source.n > p.fuse_ratio * self._dst.n
+        # (by area, sum of s^2: a heterogeneous destination has fewer, larger particles)
+        self._fusing = p.fuse_r > 0 and (float(np.sum(source.sizes ** 2))
+                                         > p.fuse_ratio * float(np.sum(self._dst.sizes ** 2)))
         if self._fusing:
             dp = neighbor_pairs(self._dst.positions, self._dst.sizes, cutoff=p.fuse_r)
             if len(dp):

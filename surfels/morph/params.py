@@ -101,8 +101,8 @@ class MorphParams:
     """How many close particles make a particle "tightly surrounded" (§4.2.6: three)."""
     fuse_r: float = 1.3
     """Beyond the thesis (§4.2.6 for two sheets that meet): in a *shrinking morph* (the
-    source has more than fuse_ratio x the destination's particles: its folds close as its
-    area shrinks), while the system holds more particles than the destination and has not
+    source's area, the sum of its sizes squared, is more than fuse_ratio x the
+    destination's: its folds close as its area shrinks), while the system holds more particles than the destination and has not
     nearly arrived, of two particles within fuse_r x r(s_a, s_b) whose normals point
     opposite ways (n_a . n_b < -0.5: the walls of a closing fold, face to face) the one
     facing its nearest destination particle's normal less leaves when its set holds more
