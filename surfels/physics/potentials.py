@@ -440,9 +440,11 @@ def pair_force_buffers(positions, normals, sizes, oriented, perm, offsets, neigh
 def packed_force_buffers(packed, offsets, neighbors, coef, workspace: ForceWorkspace):
     """``pair_force_buffers`` for particles already packed in sorted slots ((N, 8) rows as
     ``_pack`` writes them)."""
+    # the layout first: its array initialisations are parallel loops too, which in
+    # chunks of 1 cost 10-17 ms at each new list (100k particles) instead of 1.3
+    bounds, lo, base, buffers = workspace.layout(offsets, neighbors)
+    ebuf = np.zeros(bounds.shape[0] - 1)
     with dynamic_chunks(1):
-        bounds, lo, base, buffers = workspace.layout(offsets, neighbors)
-        ebuf = np.zeros(bounds.shape[0] - 1)
         kernel = _accumulate_mixed if coef[_MIXED] == 1.0 else _accumulate
         kernel(packed, offsets, neighbors, coef, bounds, lo, base, buffers.rows, ebuf)
     return float(ebuf.sum()), buffers
