@@ -111,7 +111,9 @@ def run_real(src_name: str, dst_name: str, scale: float = 1.0, every: int = 50,
     from surfels.morph.specs import real_shape, sphere_for
 
     shapes = {n: real_shape(n, scale) for n in {src_name, dst_name} - {"sphere"}}
-    real = next(iter(shapes.values()))
+    name = next(iter(shapes))
+    # a merged shape's sphere is its homogeneous shape's, the sphere of that shape's row
+    real = real_shape(name[:-len("-merged")], scale) if name.endswith("-merged") else shapes[name]
     shapes.setdefault("sphere", sphere_for(real))
     m = Morph(shapes[src_name], shapes[dst_name], **overrides)
     rep = measure_morph(m, every=every, max_iterations=max_iterations)

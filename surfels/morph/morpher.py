@@ -180,7 +180,6 @@ class Morph:
         self.destination = destination.copy()
         self._dst = _Destination(self.destination, p.neighbor_r)
         self._dst_walls = np.zeros(self._dst.n, dtype=bool)
-        # (by area, sum of s^2: a heterogeneous destination has fewer, larger particles)
         self._fusing = p.fuse_r > 0 and (float(np.sum(source.sizes ** 2))
                                          > p.fuse_ratio * float(np.sum(self._dst.sizes ** 2)))
         if self._fusing:
@@ -234,7 +233,11 @@ class Morph:
         self.simulation = Simulation(sys_, physics)
         self.simulation.hooks.append(self._hook)
         self.eps = float(p.epsilon)
-        self._growing = p.growing_ratio > 0 and self._dst.n > p.growing_ratio * source.n
+        # growing and shrinking by area (sum of s^2): a merged destination has fewer,
+        # larger particles for the same surface
+        self._dst_area = float(np.sum(self._dst.sizes ** 2))
+        self._growing = (p.growing_ratio > 0
+                         and self._dst_area > p.growing_ratio * float(np.sum(source.sizes ** 2)))
         if self._growing:
             self.eps = min(self.eps, float(p.growing_epsilon))   # a growing morph (figure 9)
         self.record = MorphRecord()
@@ -944,7 +947,7 @@ class Morph:
                 self._last_birth_iter = sim.iteration
             if died:
                 self._last_death_iter = sim.iteration
-        self._pace(s.n)
+        self._pace(s.n, float(np.sum(s.sizes ** 2)))
         prm = sim.params
         gain = prm.damping / prm.dt
         u = float(s.sizes.min())
@@ -1005,12 +1008,12 @@ class Morph:
         else:
             s.sizes[ok] += p.size_rate * (target - s.sizes[ok])
 
-    def _pace(self, n: int) -> None:
+    def _pace(self, n: int, area: float) -> None:
         """The slow start of a growing morph and the slowdown of a torn sheet
         (MorphParams.growing_ratio, tear_slowdown): eps at growing_epsilon while they hold."""
         p = self.params
-        if self._growing and self._dst.n <= p.growing_ratio * n:
-            self._growing = False   # grown past 1 / growing_ratio of the count: full pace
+        if self._growing and self._dst_area <= p.growing_ratio * area:
+            self._growing = False   # grown past 1 / growing_ratio of the area: full pace
             self.eps = max(self.eps, float(p.epsilon))
         if (p.tear_slowdown > 0 and not self._hetero and self.macro_fraction < 1.0
                 and self.eps > p.growing_epsilon

@@ -24,9 +24,10 @@ class MorphParams:
     sweep-line difference a correspondence pair moves per iteration (overdamped limit)."""
     growing_ratio: float = 2.0
     """Beyond the thesis (its figure 9: a sphere into a head): a *growing* morph, whose
-    destination has more than growing_ratio x the source's particles, starts at eps =
-    min(epsilon, growing_epsilon) and goes on at epsilon (or the schedule's eps, if
-    higher) once the system holds more than 1 / growing_ratio of the destination's count.
+    destination's area (the sum of its sizes squared: its particle count for equal sizes)
+    is more than growing_ratio x the source's, starts at eps = min(epsilon,
+    growing_epsilon) and goes on at epsilon (or the schedule's eps, if higher) once the
+    system's area is more than 1 / growing_ratio of the destination's.
     Its sheet's area must grow by that ratio, and every new particle is born at an event
     pass beside particles already in the sheet (§4.2.5, balance, stretching): at the
     thesis' 0.03 the sheet stretches faster than births fill it, and the newborns at its

@@ -207,8 +207,11 @@ def real_shape(name: str, scale: float = 1.0):
     ``"anatomical"`` (nibabel's anatomical.nii, Otsu iso: the head slab as thresholded,
     cut open by the volume's faces, with its specks and inner bubbles),
     ``"anatomical-closed"`` (the same, only its largest object, pockets filled and closed
-    at the border: :func:`surfels.volume.largest_object`) or a scanned mesh of
-    :data:`surfels.datasets.SCANNED_MESHES` (``"bunny"``, ``"bone"``, ``"cow"``).
+    at the border: :func:`surfels.volume.largest_object`), a scanned mesh of
+    :data:`surfels.datasets.SCANNED_MESHES` (``"bunny"``, ``"bone"``, ``"cow"``), or any
+    of these with ``"-merged"`` appended: heterogeneous, merged by §7.1 at threshold 0.25
+    and settled 20 steps under the coverage constraint, as ``surfels sample --hetero 0.25``
+    makes it (``"bunny-merged"``: 2,076 particles of sizes 1-3 for the bunny's 8,433).
 
     At scale 1 the brain has ~9,000 particles (size 1.2 voxels) and the bunny ~8,000;
     the particle size grows as 1 / sqrt(scale) so the count follows ``scale``. Volumes
@@ -223,6 +226,10 @@ def real_shape(name: str, scale: float = 1.0):
 
     if not (np.isfinite(scale) and scale > 0):
         raise ValidationError(f"scale must be > 0, got {scale}")
+    if isinstance(name, str) and name.endswith("-merged"):
+        from ..hetero import heterogeneous_stage
+
+        return heterogeneous_stage(real_shape(name[:-len("-merged")], scale), 0.25, 20)
     k = 1.0 / np.sqrt(scale)
     if name == "brain":
         return sample_volume(datasets.mni_brain(2.0), size=1.2 * k, iterations=10, iso=0.5)
@@ -246,6 +253,7 @@ def real_cases() -> list[tuple[str, str, str]]:
         ("sphere -> bunny (scan)", "sphere", "bunny"),
         ("anatomical.nii -> bunny", "anatomical", "bunny"),
         ("anatomical.nii, closed -> bunny", "anatomical-closed", "bunny"),
+        ("sphere -> bunny, merged (§7.1)", "sphere", "bunny-merged"),
     ]
 
 
