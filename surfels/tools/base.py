@@ -1,0 +1,71 @@
+"""What every modeling tool shares: argument checks, heating what a tool touches, and
+the hook order (``install``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ..errors import ValidationError
+from ..system import COORDINATE_LIMIT, ParticleSystem
+
+
+def _vec3(name: str, value) -> np.ndarray:
+    try:
+        v = np.asarray(value, dtype=np.float64).reshape(-1)
+    except (TypeError, ValueError) as exc:
+        raise ValidationError(f"{name} must be three numbers, got {value!r}") from exc
+    if v.shape != (3,) or not np.all(np.isfinite(v)):
+        raise ValidationError(f"{name} must be three finite numbers, got {value!r}")
+    if np.max(np.abs(v)) > COORDINATE_LIMIT:
+        raise ValidationError(f"{name} {v.tolist()} lies beyond the coordinate limit of "
+                              f"+-{COORDINATE_LIMIT:g}")
+    return v
+
+
+def _positive(name: str, value, limit: float = COORDINATE_LIMIT) -> float:
+    try:
+        v = float(value)
+    except (TypeError, ValueError) as exc:
+        raise ValidationError(f"{name} must be a number, got {value!r}") from exc
+    if not (math.isfinite(v) and 0 < v <= limit):
+        raise ValidationError(f"{name} must be > 0 and at most {limit:g}, got {value!r}")
+    return v
+
+
+def _system_of(target) -> ParticleSystem:
+    return target if isinstance(target, ParticleSystem) else target.system
+
+
+def touch(target, mask, spread: float | None = None) -> np.ndarray:
+    """Heat the touched particles and their neighbors within spread x r (§5.2's end).
+
+    Args:
+        target: a Simulation (uses ``sim.heat``) or a ParticleSystem.
+        mask: (N,) bool or indices of the touched particles.
+        spread: neighbor radius in natural spacings (default ``params.heat_radius``, or
+            2.0 for a bare system).
+
+    Returns:
+        (N,) bool mask of the particles heated.
+    """
+    if isinstance(target, ParticleSystem):
+        from ..physics.simulation import heat
+
+        return heat(target, mask, 2.0 if spread is None else spread)
+    return target.heat(mask, spread)
+
+
+def install(sim, hook) -> None:
+    """Add ``hook`` to ``sim.hooks``: force-adding hooks last, particle-creating ones before."""
+    if hook in sim.hooks:
+        return
+    if getattr(hook, "adds_force", False):
+        sim.hooks.append(hook)
+        return
+    for k, h in enumerate(sim.hooks):
+        if getattr(h, "adds_force", False):
+            sim.hooks.insert(k, hook)
+            return
+    sim.hooks.append(hook)
