@@ -9,7 +9,8 @@ Session's progress factory; the UI's factory redraws the scene from inside the w
 (so the arrays are consistent), at most ``max_rate`` times a second, and honours
 STOP / GO, which the page sends while a command runs (they bypass the queue).
 
-The scene: each system is one batched mesh of discs (a 16-gon, oriented by the
+The scene (drawn by ``surfels.ui.scene``; the Tools menu is ``surfels.ui.tool_controls``):
+each system is one batched mesh of discs (a 16-gon, oriented by the
 normals, scaled by the radii), colored by the particles' own colors when the system has
 some (``ParticleSystem.colors``; Rendering > Colors picks "own" or "system" instead of
 "auto"), else by system, the selection in yellow; the
@@ -30,69 +31,14 @@ import numpy as np
 
 from ..errors import SurfelsError
 from ..session import Session
-from ..system import ParticleSystem
 from .choices import COLOR_MODES, DIGITS, SPHERE_TOOLS, TOOLS, _fmt, _round  # noqa: F401
 from .console import Console
 from .picking import pick_in_systems, ray_plane
+from .scene import (SELECTED_COLOR, SYSTEM_COLORS, SceneView, disc_geometry,  # noqa: F401
+                    display_colors, normals_to_wxyz)
+from .tool_controls import ToolControls, _rounded, _vec
 
 __all__ = ["UIApp", "disc_geometry", "display_colors", "normals_to_wxyz", "SYSTEM_COLORS"]
-
-# the page shows instance colors brightened (sRGB): these are dark on purpose
-SYSTEM_COLORS = np.array([[10, 50, 200], [200, 40, 10], [20, 140, 30], [110, 20, 160],
-                          [170, 120, 0], [0, 130, 140], [170, 10, 70], [80, 80, 80]],
-                         dtype=np.uint8)
-SELECTED_COLOR = np.array([255, 200, 0], dtype=np.uint8)
-
-
-def display_colors(k: int, system: ParticleSystem, mode: str = "auto") -> np.ndarray:
-    """(N, 3) uint8 instance colors of system ``k``'s discs, selection in yellow.
-
-    The page shows instance colors sRGB-encoded (brightened), so own colors (sRGB, as in
-    files and images) are handed over linearized: the page shows them as they are.
-    """
-    if mode not in COLOR_MODES:
-        raise ValueError(f"color mode must be one of {', '.join(COLOR_MODES)}, got {mode!r}")
-    if system.colors is not None and mode in ("auto", "own") or mode == "own":
-        c = system.colors if system.colors is not None else np.full((system.n, 3), 0.5)
-        lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-        colors = np.rint(lin * 255).astype(np.uint8)
-    else:
-        colors = np.empty((system.n, 3), dtype=np.uint8)
-        colors[:] = SYSTEM_COLORS[(k - 1) % len(SYSTEM_COLORS)]
-    colors[system.selected] = SELECTED_COLOR
-    return colors
-
-
-def disc_geometry(segments: int = 16) -> tuple[np.ndarray, np.ndarray]:
-    """A unit disc in the xy plane facing +z: ((segments+1, 3) vertices, (segments, 3) faces)."""
-    a = np.linspace(0.0, 2 * np.pi, segments, endpoint=False)
-    v = np.zeros((segments + 1, 3), dtype=np.float32)
-    v[1:, 0], v[1:, 1] = np.cos(a), np.sin(a)
-    k = np.arange(segments)
-    f = np.stack([np.zeros(segments, dtype=np.int64), 1 + k, 1 + (k + 1) % segments], axis=1)
-    return v, f.astype(np.uint32)
-
-
-def normals_to_wxyz(normals: np.ndarray) -> np.ndarray:
-    """(N, 4) unit quaternions (w, x, y, z) turning +z onto each (N, 3) unit normal."""
-    n = np.asarray(normals, dtype=np.float64).reshape(-1, 3)
-    # q = (1 + z.n, z x n) normalized: the half-way rotation; z x n = (-ny, nx, 0).
-    q = np.stack([1.0 + n[:, 2], -n[:, 1], n[:, 0], np.zeros(len(n))], axis=1)
-    norm = np.linalg.norm(q, axis=1)
-    flip = norm < 1e-6                                        # n = -z: half turn about x
-    q[flip] = (0.0, 1.0, 0.0, 0.0)
-    norm[flip] = 1.0
-    return (q / norm[:, None]).astype(np.float32)
-
-
-def _vec(v, digits: int = DIGITS) -> str:
-    return " ".join(_fmt(c, digits) for c in np.asarray(v, dtype=np.float64).reshape(3))
-
-
-def _rounded(v, digits: int = DIGITS) -> np.ndarray:
-    """(3,) ``v`` as the commands write it (what a replayed history sees)."""
-    return np.array([_round(c, digits) for c in np.asarray(v, dtype=np.float64).reshape(3)])
-
 
 #: Commands after which the camera frames the scene (they bring new geometry).
 FRAMING_WORDS = ("LOAD", "VOLUME", "MESH", "SCRIPT", "DEFAULT", "MAKE_SPHERE", "MAKE_TORUS",
@@ -151,7 +97,7 @@ class _LiveProgress:
             app._set_progress(self.description, done, self.total)
 
 
-class UIApp:
+class UIApp(SceneView, ToolControls):
     """The interactive environment: a viser server over one Session.
 
     Args:
@@ -357,100 +303,6 @@ class UIApp:
     def _set_progress(self, description: str, done: int, total: int, finished: bool = False) -> None:
         self.panels.progress(description, done, total, finished)
 
-    # --------------------------------------------------------------- scene
-    def redraw(self, live: str | None = None) -> None:
-        """Push every system (and the surface) to the page. Call with the lock held."""
-        systems = dict(self.session.systems)
-        if live == "morph":
-            run = getattr(self.session, "morph_run", None)
-            if run is not None:
-                systems[run[1]] = run[0].frame()
-        with self.server.atomic():
-            for k in list(self._handles):
-                if k not in systems or systems[k].n == 0:
-                    self._handles.pop(k)[0].remove()
-            for k, s in systems.items():
-                if s.n:
-                    self._draw_system(k, s)
-            self._draw_surfaces(systems, live is not None)
-        self.redraws += 1
-        self.redraw_times.append(time.perf_counter())
-        del self.redraw_times[:-2000]
-        if live is None:
-            self._place_drag_gizmo()
-
-    def _draw_system(self, k: int, s: ParticleSystem) -> None:
-        pos = np.ascontiguousarray(s.positions, dtype=np.float32)
-        wxyz = normals_to_wxyz(s.normals)
-        scales = np.ascontiguousarray(s.radii * 0.95, dtype=np.float32)
-        colors = display_colors(k, s, self.color_mode)
-        visible = self.show in ("particles", "all")
-        old = self._handles.get(k)
-        if old is not None and old[1] == s.n:
-            h = old[0]
-            h.batched_positions = pos
-            h.batched_wxyzs = wxyz
-            h.batched_scales = scales
-            h.batched_colors = colors
-            h.visible = visible
-            return
-        if old is not None:
-            old[0].remove()
-        v, f = disc_geometry()
-        h = self.server.scene.add_batched_meshes_simple(
-            f"/systems/{k}", v, f, batched_wxyzs=wxyz, batched_positions=pos,
-            batched_scales=scales, batched_colors=colors, lod="off", side="double", material="toon3",
-            cast_shadow=False, receive_shadow=False, visible=visible)
-        self._handles[k] = (h, s.n)
-
-    def _draw_surfaces(self, systems: dict, live: bool) -> None:
-        want = self.show in ("surface", "all")
-        for k in list(self._surfaces):
-            if not want or k not in systems or systems[k].n < 3:
-                self._surfaces.pop(k)[0].remove()
-        if not want:
-            return
-        from ..mesh import triangulate
-
-        now = time.perf_counter()
-        for k, s in systems.items():
-            if s.n < 3:
-                continue
-            old = self._surfaces.get(k)
-            key = (id(s), s.version, s.n, self.wireframe)
-            if old is not None and (old[1] == key or (live and now - old[2] < 0.5)):
-                continue
-            try:
-                mesh = triangulate(s)
-            except SurfelsError as exc:
-                self.console.log(f"surface of system {k}: {exc}")
-                continue
-            if old is not None:
-                old[0].remove()
-            color = tuple(int(c) for c in SYSTEM_COLORS[(k - 1) % len(SYSTEM_COLORS)])
-            h = self.server.scene.add_mesh_simple(
-                f"/surface/{k}", mesh.vertices.astype(np.float32), mesh.faces.astype(np.uint32),
-                color=color, wireframe=self.wireframe, side="double",
-                flat_shading=False)
-            self._surfaces[k] = (h, key, now)
-
-    def set_show(self, show: str, wireframe: bool | None = None,
-                 colors: str | None = None) -> None:
-        """Rendering: show "particles", "surface" or "all"; the surface as wireframe or
-        shaded; the discs' ``colors`` (``COLOR_MODES``)."""
-        if show not in ("particles", "surface", "all"):
-            raise ValueError(f"show must be particles, surface or all, got {show!r}")
-        if colors is not None and colors not in COLOR_MODES:
-            raise ValueError(f"colors must be one of {', '.join(COLOR_MODES)}, got {colors!r}")
-        self.show = show
-        if wireframe is not None:
-            self.wireframe = bool(wireframe)
-        if colors is not None:
-            self.color_mode = colors
-        if not self._running_command:  # during one, its next live frame shows it
-            with self.lock:
-                self.redraw()
-
     # -------------------------------------------------------------- camera
     def _bounds(self) -> tuple[np.ndarray, float]:
         """(centre (3,), radius) of the sphere around every particle disc (10 when empty)."""
@@ -596,114 +448,6 @@ class UIApp:
         self.server.scene.add_icosphere(f"/seeds/{step}", radius=0.3,
                                         color=(255, 40, 40) if step % 2 == 0 else (40, 40, 40),
                                         position=tuple(np.asarray(point, dtype=float)))
-
-    # --------------------------------------------------------------- tools
-    def set_tool(self, tool: str) -> None:
-        """Tools menu: none, push sphere, select sphere, grow sphere, clamp, knife."""
-        if tool not in TOOLS:
-            raise ValueError(f"tool must be one of {TOOLS}, got {tool!r}")
-        with self.lock:
-            if self.tool == "clamp" and tool != "clamp":
-                self._run_text("RELEASE")
-            self.tool = tool
-            for h in (self._sphere, self._gizmo):
-                if h is not None:
-                    h.remove()
-            self._sphere = self._gizmo = None
-            if tool == "none":
-                self._place_drag_gizmo()
-                return
-            center, extent = self._bounds()
-            s = self.session.systems.get(self.session.focus)
-            up = np.array([0.0, 0.0, 1.0])
-            if s is not None and s.n:
-                m = s.normals.mean(axis=0)
-                up = m / np.linalg.norm(m) if np.linalg.norm(m) > 0.5 else up
-                center = s.positions.mean(axis=0)
-                extent = float(np.ptp(s.positions @ up)) / 2
-            r = self.tool_radius
-            start = center if tool == "knife" else center + up * (extent + r + 1.0)
-            self.tool_pos = _rounded(start)
-            self._gizmo = self.server.scene.add_transform_controls(
-                "/tool/gizmo", scale=max(2.0, r), disable_rotations=True,
-                position=tuple(self.tool_pos))
-            if tool in SPHERE_TOOLS:
-                self._sphere = self.server.scene.add_icosphere(
-                    "/tool/gizmo/sphere", radius=r, color=(250, 120, 120), opacity=0.35,
-                    subdivisions=3)
-            self._gizmo.on_update(lambda e: self.move_tool(self._gizmo.position, from_gizmo=True))
-            self._place_drag_gizmo()
-            self.panels.tool_position(self.tool_pos)
-
-    def move_tool(self, to, from_gizmo: bool = False) -> None:
-        """Move the active tool to ``to``; it acts along the way (coalesced, in the worker)."""
-        to = np.asarray(to, dtype=np.float64).reshape(3)
-        self._tool_target = to
-        if not from_gizmo and self._gizmo is not None:
-            self._gizmo.position = tuple(to)
-        if not self._tool_pending:
-            self._tool_pending = True
-            self.call(self._tool_step)
-
-    def _tool_step(self) -> None:
-        self._tool_pending = False
-        to, a = self._tool_target, self.tool_pos
-        if to is None or self.tool == "none" or np.linalg.norm(to - a) < 1e-9:
-            return
-        dist = float(np.linalg.norm(to - a))
-        steps = max(1, int(math.ceil(self.tool_steps_per_unit * dist)))
-        r = _fmt(self.tool_radius)
-        text = {
-            "push sphere": f"PUSH_SPHERE {_vec(a)} RADIUS {r} TO {_vec(to)} STEPS {steps}",
-            "grow sphere": f"GROW_SPHERE {_vec(a)} RADIUS {r} TO {_vec(to)} STEPS {steps} "
-                           f"s={_fmt(self.tool_grow_size)}",
-            "select sphere": f"SELECT_SPHERE {_vec(a)} RADIUS {r} TO {_vec(to)} STEPS {steps}",
-            "clamp": f"RELEASE\nCLAMP {_vec(a)} RADIUS {r} TO {_vec(to)} STEPS {steps}",
-            "knife": f"CUT {_vec(a)} TO {_vec(to)}",
-        }[self.tool]
-        self._run_text(text)
-        self.tool_pos = _rounded(to)
-        self.panels.tool_position(self.tool_pos)
-
-    def set_tool_radius(self, r: float) -> None:
-        """Tools > radius of the sphere tools."""
-        self.tool_radius = float(r)
-        if self._sphere is not None:
-            self.set_tool(self.tool)
-
-    # drag the selection: a gizmo at the selection's centroid; moving it pushes
-    def _place_drag_gizmo(self) -> None:
-        s = self.session.systems.get(self.session.focus)
-        has = s is not None and s.n and s.selected.any() and self.tool == "none"
-        if not has:
-            if self._drag_gizmo is not None:
-                self._drag_gizmo.remove()
-                self._drag_gizmo = None
-            return
-        c = s.positions[s.selected].mean(axis=0)
-        self._drag_anchor = c
-        if self._drag_gizmo is None:
-            self._drag_gizmo = self.server.scene.add_transform_controls(
-                "/drag", scale=1.5, disable_rotations=True, position=tuple(c))
-            self._drag_gizmo.on_update(lambda e: self.drag_to(self._drag_gizmo.position))
-        else:
-            self._drag_gizmo.position = tuple(c)
-
-    def drag_to(self, to) -> None:
-        """The mouse drags the selection toward ``to``: DRAG with a force gain x offset."""
-        self._drag_target = np.asarray(to, dtype=np.float64).reshape(3)
-        if not self._drag_pending:
-            self._drag_pending = True
-            self.call(self._drag_step)
-
-    def _drag_step(self) -> None:
-        self._drag_pending = False
-        if self._drag_target is None or self._drag_anchor is None:
-            return
-        f = (self._drag_target - self._drag_anchor) * self.drag_gain
-        if np.linalg.norm(f) < 1e-9:
-            return
-        self._run_text(f"DRAG {_vec(f)} STEPS {int(self.drag_steps)}")
 
     # ------------------------------------------------------------- history
     def save_history(self, path) -> Path:
