@@ -19,11 +19,13 @@ Tools:
                     attract again (a persistent ``Knife`` hook), so the rip does not heal.
     drag            an external force on the selected particles (§6.1.2, mouse drag).
 
-One file per tool (``select_sphere``, ``push_sphere``, ``clamp``, ``knife``, ``drag``),
-``sweep`` for moves over several steps and ``base`` for what they share; this package
-re-exports them. The Edit-menu operations (``surfels.edit``) and the creation heuristics
-(``surfels.growth``) are re-exported here too, so ``surfels.tools`` is the modeling API in
-one place (and ``surfels`` exports the lot flat). Their script commands (PUSH_SPHERE,
+One file per tool (``select``: the select sphere, ``push``: the push and grow spheres,
+``clamp``, ``knife``, ``dragging``), ``sweeping`` for moves over several steps and ``base``
+for what they share; this package re-exports them (no file is named like a function it
+holds, so ``surfels.tools.drag`` is always the function). The Edit-menu operations
+(``surfels.edit``) and the creation heuristics (``surfels.growth``) are re-exported here
+too, so ``surfels.tools`` is the modeling API in one place (and ``surfels`` exports the
+lot flat). Their script commands (PUSH_SPHERE,
 CLAMP, ...) are application glue in ``surfels.script.handlers.tools``.
 
 Hook protocol (beyond ``hook(sim)``): a hook holding particle indices may define
@@ -41,9 +43,9 @@ from ..growth import (Interpolation, free_slots, grow, growth_region,  # noqa: F
                       interpolation_hook, interpolation_of, stretch, sync_interpolation)
 from .base import install, touch  # noqa: F401
 from .clamp import Clamp  # noqa: F401
-from .drag import Drag, drag  # noqa: F401
+from .dragging import Drag, drag  # noqa: F401
 from .knife import Cut, Knife, cut, knife_of  # noqa: F401
-from .push_sphere import (MAX_GROW_SHELL, MAX_SUBSTEPS, PushSphere,  # noqa: F401
-                          fill_sphere_gaps, grow_sphere, push_sphere)
-from .select_sphere import SelectSphere, inside_sphere, select_sphere  # noqa: F401
-from .sweep import ToolSweep, sweep  # noqa: F401
+from .push import (MAX_GROW_SHELL, MAX_SUBSTEPS, PushSphere, fill_sphere_gaps,  # noqa: F401
+                   grow_sphere, push_sphere)
+from .select import SelectSphere, inside_sphere, select_sphere  # noqa: F401
+from .sweeping import ToolSweep, sweep  # noqa: F401

@@ -9,7 +9,7 @@ import numpy as np
 from ..errors import ValidationError
 from ..system import ParticleSystem
 from .base import _positive, _system_of, _vec3, install, touch
-from .select_sphere import inside_sphere
+from .select import inside_sphere
 
 
 @dataclass(eq=False)

@@ -10,7 +10,7 @@ from ..errors import ValidationError
 from ..system import rotation_matrix
 from .base import _vec3, install
 from .clamp import Clamp
-from .push_sphere import PushSphere
+from .push import PushSphere
 
 
 @dataclass(eq=False)
