@@ -10,11 +10,23 @@ import typer
 from .main import app
 
 
+def _help_commands(value: bool) -> None:
+    """``--help-commands``: print every script command (``surfels.script.docs``) and exit."""
+    if value:
+        from ..script.docs import plain_text
+
+        print(plain_text(), end="")
+        raise typer.Exit()
+
+
 @app.command(short_help="Run a script of the Appendix A language.")
 def run(
     script: Path = typer.Argument(..., metavar="SCRIPT",
                                   help="script file in the Appendix A language (.surf)"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bars"),
+    help_commands: bool = typer.Option(False, "--help-commands", is_eager=True,
+                                       callback=_help_commands, expose_value=False,
+                                       help="list every script command and exit"),
 ) -> None:
     """Run a script. Relative file names in it resolve against the script's folder.
 

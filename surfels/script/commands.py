@@ -33,8 +33,8 @@ no library module imports ``surfels.script`` or ``surfels.session``
    ``command.error_at(word, "...")`` (located at that argument) or any
    ``surfels.errors`` error, so the parser stops the whole script before line 1 runs;
    the handler calls the same function for the values. Without a check the handler
-   alone validates, when the command runs. Document the command in README's
-   "Script language" section.
+   alone validates, when the command runs. The ``help`` is the command's entry in the
+   reference (``surfels.script.docs``: README's tables, ``surfels run --help-commands``).
 
 3. Files: LOAD and SAVE pick a reader/writer by suffix from ``surfels.session.LOADERS``
    and ``SAVERS``; add yours with ``surfels.session.register_loader(".obj", fn)`` /

@@ -119,4 +119,6 @@ def register_script_commands() -> None:
     """Register RENDER, with its parse-time check."""
     from ..commands import register_command
 
-    register_command("RENDER", render_command, help=RENDER_HELP, check=render_args)
+    register_command("RENDER", render_command, check=render_args,
+                     help=RENDER_HELP + ": a PNG picture of every system through the session's "
+                                        "camera")
