@@ -115,6 +115,26 @@ def _inside_is_high(data: np.ndarray, iso: float) -> bool:
     return bool(np.mean(border > iso) <= 0.5)
 
 
+def _level_and_side(volume: Volume, iso: float | None, inside: str, what: str) -> tuple[float, bool]:
+    """The checked iso level (Otsu's when None) and whether the object is its high side.
+
+    Raises:
+        ValidationError: constant volume, iso outside the data range, bad ``inside``.
+    """
+    data = volume.data
+    lo, hi = float(data.min()), float(data.max())
+    if lo == hi:
+        raise ValidationError(f"{volume.source}: the volume is constant (every voxel is {lo:g}): "
+                              f"there is no {what}")
+    iso = auto_iso(data) if iso is None else float(iso)
+    if not np.isfinite(iso) or not (lo < iso < hi):
+        raise ValidationError(f"{volume.source}: iso level {iso:g} is outside the data range "
+                              f"({lo:g}, {hi:g}); no surface crosses it")
+    if inside not in ("auto", "high", "low"):
+        raise ValidationError(f"inside must be 'auto', 'high' or 'low', got {inside!r}")
+    return iso, (_inside_is_high(data, iso) if inside == "auto" else inside == "high")
+
+
 def surface_polygons(volume: Volume, iso: float | None = None, inside: str = "auto",
                      supersample: int = 1):
     """Marching cubes, grouped into one polygon per cube (§7.0 step 2).
@@ -139,19 +159,7 @@ def surface_polygons(volume: Volume, iso: float | None = None, inside: str = "au
     from skimage.measure import marching_cubes
 
     data = volume.data
-    lo, hi = float(data.min()), float(data.max())
-    if lo == hi:
-        raise ValidationError(f"{volume.source}: the volume is constant (every voxel is {lo:g}): "
-                              f"there is no surface to sample")
-    if iso is None:
-        iso = auto_iso(data)
-    iso = float(iso)
-    if not np.isfinite(iso) or not (lo < iso < hi):
-        raise ValidationError(f"{volume.source}: iso level {iso:g} is outside the data range "
-                              f"({lo:g}, {hi:g}); no surface crosses it")
-    if inside not in ("auto", "high", "low"):
-        raise ValidationError(f"inside must be 'auto', 'high' or 'low', got {inside!r}")
-    high = _inside_is_high(data, iso) if inside == "auto" else inside == "high"
+    iso, high = _level_and_side(volume, iso, inside, "surface to sample")
     f = int(supersample)
     if f < 1:
         raise ValidationError(f"supersample must be an integer >= 1, got {supersample!r}")
@@ -269,16 +277,7 @@ def largest_object(volume: Volume, iso: float | None = None, inside: str = "auto
 
     data = volume.data
     lo, hi = float(data.min()), float(data.max())
-    if lo == hi:
-        raise ValidationError(f"{volume.source}: the volume is constant (every voxel is {lo:g}): "
-                              f"there is no object to keep")
-    iso = auto_iso(data) if iso is None else float(iso)
-    if not np.isfinite(iso) or not (lo < iso < hi):
-        raise ValidationError(f"{volume.source}: iso level {iso:g} is outside the data range "
-                              f"({lo:g}, {hi:g}); no surface crosses it")
-    if inside not in ("auto", "high", "low"):
-        raise ValidationError(f"inside must be 'auto', 'high' or 'low', got {inside!r}")
-    high = _inside_is_high(data, iso) if inside == "auto" else inside == "high"
+    iso, high = _level_and_side(volume, iso, inside, "object to keep")
     solid = data > iso if high else data < iso
     lab, n = ndimage.label(solid)
     if n == 0:
