@@ -7,36 +7,26 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..physics.neighbors import build_cell_table as _build_table, cell_bucket as _bucket
+from ..physics.neighbors import build_cell_table as _build_table, cell_candidates as _candidates
 
 
 @njit(cache=True)
 def _gather(px, py, pz, radius, pos, use, cells, start, order, h, mask, buf):
     """Write into buf the particles j with use[j] within ``radius`` of (px, py, pz)."""
     span = np.int64(np.ceil(radius / h))
-    cx = np.int64(np.floor(px / h))
-    cy = np.int64(np.floor(py / h))
-    cz = np.int64(np.floor(pz / h))
+    k = _candidates(np.int64(np.floor(px / h)), np.int64(np.floor(py / h)),
+                    np.int64(np.floor(pz / h)), span, cells, start, order, mask, use, buf)
     r2 = radius * radius
-    k = 0
-    for dx in range(-span, span + 1):
-        for dy in range(-span, span + 1):
-            for dz in range(-span, span + 1):
-                qx, qy, qz = cx + dx, cy + dy, cz + dz
-                b = _bucket(qx, qy, qz, mask)
-                for t in range(start[b], start[b + 1]):
-                    j = order[t]
-                    if not use[j]:
-                        continue
-                    if cells[j, 0] != qx or cells[j, 1] != qy or cells[j, 2] != qz:
-                        continue
-                    ex = pos[j, 0] - px
-                    ey = pos[j, 1] - py
-                    ez = pos[j, 2] - pz
-                    if ex * ex + ey * ey + ez * ez < r2:
-                        buf[k] = j
-                        k += 1
-    return k
+    m = 0
+    for t in range(k):                       # compacted in place: m <= t
+        j = buf[t]
+        ex = pos[j, 0] - px
+        ey = pos[j, 1] - py
+        ez = pos[j, 2] - pz
+        if ex * ex + ey * ey + ez * ez < r2:
+            buf[m] = j
+            m += 1
+    return m
 
 
 @njit(cache=True)

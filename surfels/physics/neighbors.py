@@ -112,6 +112,26 @@ _build_table = build_cell_table  # old name, kept for callers written against it
 
 
 @njit(cache=True)
+def cell_candidates(cx, cy, cz, span, cells, start, order, mask, use, out):
+    """Points of a :func:`build_cell_table` table in the cells within ``span`` of a cell
+    (numba-callable): every j with ``use[j]`` whose cell is (cx + dx, cy + dy, cz + dz),
+    |dx|, |dy|, |dz| <= span, written to ``out[0:]`` cell by cell (dx, then dy, then dz),
+    each cell's points in table order. Returns how many were written."""
+    k = 0
+    for dx in range(-span, span + 1):
+        for dy in range(-span, span + 1):
+            for dz in range(-span, span + 1):
+                qx, qy, qz = cx + dx, cy + dy, cz + dz
+                b = _bucket(qx, qy, qz, mask)
+                for t in range(start[b], start[b + 1]):
+                    j = order[t]
+                    if use[j] and cells[j, 0] == qx and cells[j, 1] == qy and cells[j, 2] == qz:
+                        out[k] = j
+                        k += 1
+    return k
+
+
+@njit(cache=True)
 def _scan(i, pos, reach, cells, start, h, mask, rmax, out, write):
     """Count (or write from out[0]) the neighbors of sorted particle i in the half stencil
     (pos: (3,N) sorted x, y, z rows)."""

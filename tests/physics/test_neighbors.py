@@ -169,3 +169,21 @@ def test_piles_are_listed_or_refused_by_their_size(offset):
     big[0] = [offset, 0, 0]
     with pytest.raises(sf.ValidationError, match="candidate pairs.*lie within"):
         sf.neighbor_pairs(big)
+
+
+def test_cell_candidates_are_the_used_points_of_the_stencil_cells():
+    from surfels.physics.neighbors import build_cell_table, cell_candidates
+
+    rng = np.random.default_rng(3)
+    pos = rng.uniform(-5.0, 5.0, (3000, 3))
+    use = rng.random(3000) < 0.7
+    h = 0.9
+    cells, start, order = build_cell_table(pos, h, 64)      # few buckets: many shared
+    out = np.empty(3000, dtype=np.int64)
+    own = np.floor(pos / h).astype(np.int64)
+    for i in (0, 17, 999):
+        for span in (0, 1, 2):
+            k = cell_candidates(own[i, 0], own[i, 1], own[i, 2], span, cells, start, order,
+                                np.int64(63), use, out)
+            brute = np.flatnonzero(use & np.all(np.abs(own - own[i]) <= span, axis=1))
+            assert k == len(np.unique(out[:k])) and set(out[:k]) == set(brute)
