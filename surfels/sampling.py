@@ -264,6 +264,8 @@ def sample_file(path, size: float | None = None, hetero: float | None = None,
                               "only (a mesh brings its own colors)")
     if iso is not None:
         raise ValidationError(f"{path}: iso applies to volumes only")
+    if kw:
+        raise ValidationError(f"{path}: {', '.join(sorted(kw))} apply to volumes only")
     if kind == "mesh":
         return sample_mesh(path, 1.0 if size is None else size, iterations, hetero,
                            progress=progress)

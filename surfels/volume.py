@@ -257,21 +257,25 @@ def largest_object(volume: Volume, iso: float | None = None, inside: str = "auto
 
     A thresholded scan has specks (small objects apart from the main one) and inner bubbles
     (background pockets inside it), each an extra closed surface. This keeps the largest
-    26-connected component of the inside voxels, fills the background pockets that do not
+    6-connected component of the inside voxels, fills the background pockets that do not
     reach the volume's border (6-connected), and gives every other voxel a value on the
-    far side of the iso level (the data's minimum or maximum). The kept object's boundary
-    voxels keep their values, so its iso-surface is the same as before.
+    far side of the iso level (the data's minimum or maximum). The kept object's voxels
+    keep their values, so its iso-surface is the same as before except where a removed
+    piece touched it along a voxel edge or corner (those cubes lose the piece's corner).
 
     Args:
         volume: the Volume.
         iso: iso level; None picks Otsu's threshold.
         inside: ``"high"``, ``"low"`` or ``"auto"``, as :func:`surface_polygons`.
+        close: where the object meets a face of the volume, pad the volume by one voxel
+            of the outside value on every side (the affine moved one voxel out), so the
+            cut gets a cap and the surface is closed.
 
     Returns:
-        Volume with the same affine; ``source`` gains " (largest object)".
+        Volume in the same world frame; ``source`` gains " (largest object)".
 
     Raises:
-        ValidationError: constant volume, iso outside the data range, or no inside voxel.
+        ValidationError: constant volume, iso outside the data range, bad ``inside``.
     """
     from scipy import ndimage
 
@@ -279,9 +283,7 @@ def largest_object(volume: Volume, iso: float | None = None, inside: str = "auto
     lo, hi = float(data.min()), float(data.max())
     iso, high = _level_and_side(volume, iso, inside, "object to keep")
     solid = data > iso if high else data < iso
-    lab, n = ndimage.label(solid)
-    if n == 0:
-        raise ValidationError(f"{volume.source}: no voxel is inside the iso level {iso:g}")
+    lab, _ = ndimage.label(solid)             # (lo < iso < hi: some voxel is inside)
     big = lab == 1 + int(np.argmax(np.bincount(lab.ravel())[1:]))
     filled = ndimage.binary_fill_holes(big)
     out = data.copy()

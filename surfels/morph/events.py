@@ -133,12 +133,13 @@ class MorphEvents:
         agree = np.einsum("ij,ij->i", s.normals, self._dst.normals[j])
         worse = np.where(agree[a] < agree[b], a, b)
         cnt_s, _ = set_means(self.pair_of, s.positions, self.n_pairs)
+        worse = np.unique(worse[(self.pair_of[worse] >= 0) & ~self._dst_walls[j[worse]]])
+        # worst-facing first, and never more from a set than its surplus
+        worse = worse[np.argsort(agree[worse], kind="stable")]
         k = self.pair_of[worse]
-        over = (k >= 0) & (cnt_s[np.maximum(k, 0)] > self.dst_count[np.maximum(k, 0)])
-        worse = np.unique(worse[over & ~self._dst_walls[j[worse]]])
+        worse = worse[rank_in_set(k) < cnt_s[k] - self.dst_count[k]]
         cap = min(spare, max(1, int(p.fuse_max_fraction * s.n)))
-        if worse.size > cap:
-            worse = worse[np.argsort(agree[worse], kind="stable")[:cap]]
+        worse = worse[:cap]
         if worse.size == 0 or worse.size == s.n:
             return 0
         dead = np.zeros(s.n, dtype=bool)

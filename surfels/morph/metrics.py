@@ -262,7 +262,7 @@ def sheet_closure(system: ParticleSystem, ring: float = 1.2, reach: float = 1.5,
     the rim of an open surface (compare a frame with its destination's own figure).
     With ``reach`` = 1.5 (the discs drawn 1.5 x: the back-face pictures draw them 1.6 x)
     a settled sphere scores 0.998, a flat hexagonal sheet 0.95 (its rim), the scanned
-    bunny at 0.12 scale 0.93 homogeneous and 0.88 merged by §7.1 (it is open at the base).
+    bunny at 0.12 scale 0.93 homogeneous and 0.89 merged by §7.1 (it is open at the base).
 
     Args:
         system: the frame.

@@ -135,8 +135,13 @@ class Morph(MorphEvents):
         self.destination = destination.copy()
         self._dst = _Destination(self.destination, p.neighbor_r)
         self._dst_walls = np.zeros(self._dst.n, dtype=bool)
-        self._fusing = p.fuse_r > 0 and (float(np.sum(source.sizes ** 2))
-                                         > p.fuse_ratio * float(np.sum(self._dst.sizes ** 2)))
+        # growing and shrinking by area, the sum of sizes squared (a merged destination has
+        # fewer, larger discs for the same surface), in units of the smallest size so that
+        # equal sizes count exactly as particles
+        self._size_ref = float(min(source.sizes.min(), self._dst.sizes.min()))
+        self._dst_area = self._area(self._dst.sizes)
+        src_area = self._area(source.sizes)
+        self._fusing = p.fuse_r > 0 and src_area > p.fuse_ratio * self._dst_area
         if self._fusing:
             dp = neighbor_pairs(self._dst.positions, self._dst.sizes, cutoff=p.fuse_r)
             if len(dp):
@@ -188,11 +193,7 @@ class Morph(MorphEvents):
         self.simulation = Simulation(sys_, physics)
         self.simulation.hooks.append(self._hook)
         self.eps = float(p.epsilon)
-        # growing and shrinking by area (sum of s^2): a merged destination has fewer,
-        # larger particles for the same surface
-        self._dst_area = float(np.sum(self._dst.sizes ** 2))
-        self._growing = (p.growing_ratio > 0
-                         and self._dst_area > p.growing_ratio * float(np.sum(source.sizes ** 2)))
+        self._growing = p.growing_ratio > 0 and self._dst_area > p.growing_ratio * src_area
         if self._growing:
             self.eps = min(self.eps, float(p.growing_epsilon))   # a growing morph (figure 9)
         self.record = MorphRecord()
@@ -268,7 +269,14 @@ class Morph(MorphEvents):
         ln = np.linalg.norm(nrm, axis=1, keepdims=True)
         self.dst_normal = np.where(ln > 1e-12, nrm / np.maximum(ln, 1e-12), nrm)
         self.dst_size = np.ascontiguousarray(means[:, 6])
-        self._hetero = bool(np.ptp(np.concatenate([self.system.sizes, self._dst.sizes])) > 1e-9)
+        # once sizes differ the morph stays heterogeneous (sizes that have converged to one
+        # value must not end the cover hold half way)
+        self._hetero = getattr(self, "_hetero", False) or bool(
+            np.ptp(np.concatenate([self.system.sizes, self._dst.sizes])) > 1e-9)
+
+    def _area(self, sizes: np.ndarray) -> float:
+        """Sum of (size / the smallest size of source and destination)^2: area in particles."""
+        return float(np.sum((sizes / self._size_ref) ** 2))
 
     @property
     def macro_fraction(self) -> float:
@@ -412,7 +420,7 @@ class Morph(MorphEvents):
                 self._last_birth_iter = sim.iteration
             if died:
                 self._last_death_iter = sim.iteration
-        self._pace(s.n, float(np.sum(s.sizes ** 2)))
+        self._pace(s.n, self._area(s.sizes))
         prm = sim.params
         gain = prm.damping / prm.dt
         u = float(s.sizes.min())

@@ -109,7 +109,8 @@ class MorphParams:
     facing its nearest destination particle's normal less leaves when its set holds more
     source than destination particles, unless that destination particle has such a facing
     neighbour itself (the destination's own folds); at most fuse_max_fraction of the
-    particles per event pass. 0 turns it off."""
+    particles per event pass and never more from a set than its surplus (these last
+    three counted in particles). 0 turns it off."""
     fuse_ratio: float = 2.0
     """See fuse_r (>= 1)."""
     fuse_max_fraction: float = 0.02
@@ -234,7 +235,8 @@ class MorphParams:
     tilt and gap shrink linearly over cover_hold iterations from the largest offsets at
     the start to cover_hold_rad / cover_hold_deg / 0, and only then does the morph
     converge. The destination was settled into a covering arrangement that the mixed-size
-    physics pulls the discs off: sphere -> the merged bunny (2,952 -> 1,113 particles)
+    physics pulls the discs off: sphere -> the merged bunny (979 -> 1,113 particles, the
+    bunny's 2,952 merged)
     converged with mean residual 0.037 r(1,1) and covered 98.4 % of the homogeneous
     surface (98.3 % after 400 more iterations; 99.97 % with the final normals put at the
     destination's positions); held, 99.93 %. Under the hold every set counts as

@@ -238,8 +238,8 @@ def real_shape(name: str, scale: float = 1.0):
                              largest=name == "anatomical-closed")
     sizes = {"bunny": 0.163, "bone": 0.008, "cow": 0.012}
     if name not in sizes:
-        raise ValidationError(f"unknown real shape {name!r}; use brain, anatomical, anatomical-closed, "
-                              f"{', '.join(sizes)}")
+        raise ValidationError(f"unknown real shape {name!r}; use brain, anatomical, "
+                              f"anatomical-closed, {', '.join(sizes)} (each may end in -merged)")
     return sample_mesh(datasets.scanned_mesh(name), size=sizes[name] * k, iterations=20)
 
 

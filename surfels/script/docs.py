@@ -205,10 +205,17 @@ def main(argv: list[str] | None = None) -> int:
         print("usage: python -m surfels.script.docs README.md", file=sys.stderr)
         return 2
     path = Path(args[0])
-    text = path.read_text(encoding="utf-8")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as e:
+        print(f"{path}: cannot read it ({e.strerror or e})", file=sys.stderr)
+        return 1
     new = update_readme(text)
     if new != text:
-        path.write_text(new, encoding="utf-8")
+        from ..io.atomic import atomic_path
+
+        with atomic_path(path) as tmp:
+            Path(tmp).write_text(new, encoding="utf-8")
     print(f"{path}: {len(readme_tables(new))} command tables "
           f"{'rewritten' if new != text else 'up to date'}")
     return 0

@@ -39,3 +39,27 @@ def test_only_a_shrinking_morph_fuses_and_the_parameters_are_validated():
         surfels.MorphParams(fuse_r=-1.0)
     with pytest.raises(surfels.ValidationError, match="fuse_max_fraction"):
         surfels.MorphParams(fuse_max_fraction=0.0)
+
+
+def test_fusing_never_takes_a_set_below_its_destination_count(monkeypatch):
+    import numpy as np
+
+    from surfels.morph.graph import set_means
+    from surfels.morph.specs import real_shape, sphere_for
+
+    brain = real_shape("brain", 0.1)
+    m = Morph(brain, sphere_for(brain))
+    orig = Morph._fuse_walls
+    seen = []
+
+    def checked(self):
+        before, _ = set_means(self.pair_of, self.system.positions, self.n_pairs)
+        n = orig(self)
+        after, _ = set_means(self.pair_of, self.system.positions, self.n_pairs)
+        seen.append((n, int(np.min(after - np.minimum(before, self.dst_count)))))
+        return n
+
+    monkeypatch.setattr(Morph, "_fuse_walls", checked)
+    m.step(300)
+    assert sum(n for n, _ in seen) > 50                   # it fused
+    assert min(low for _, low in seen) >= 0               # and no set went below its count
