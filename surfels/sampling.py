@@ -20,13 +20,14 @@ from typing import Callable
 import numpy as np
 
 from .errors import FileFormatError, ValidationError
+from .validate import particle_size
 from .hetero import heterogeneous_stage, heterogenize
 from .io.meshes import read_mesh, read_points
 from .io.volumes import Volume, read_volume
 from .looks import paint_from_mesh
 from .params import Params
 from .system import ParticleSystem, natural_spacing
-from .volume import (Progress, SurfaceConstraint, _check_iterations, _check_size, check_count,
+from .volume import (Progress, SurfaceConstraint, _check_iterations, check_count,
                      check_enough, normalize_scale, sample_volume, settle, spacing_filter)
 
 
@@ -125,7 +126,7 @@ def sample_mesh(mesh_or_path, size: float = 1.0, iterations: int = 10,
     """
     import trimesh
 
-    size = _check_size(size)
+    size = particle_size(size)
     iterations = _check_iterations(iterations)
     mesh = _as_mesh(mesh_or_path).copy()
     if mesh.is_watertight:
@@ -179,7 +180,7 @@ def sample_points(positions, normals=None, size: float | None = None, iterations
         size = spacing / rest_spacing(1.0, params)
         keep = np.ones(len(pos), dtype=bool)
     else:
-        size = _check_size(size)
+        size = particle_size(size)
         keep = spacing_filter(pos, 0.6 * float(natural_spacing(size)))
     system = ParticleSystem(pos[keep], nrm[keep], np.full(int(keep.sum()), float(size)))
     normalize_scale(system)

@@ -17,6 +17,7 @@ import numpy as np
 from .errors import ValidationError
 from .params import Params
 from .system import R11, ParticleSystem
+from .validate import particle_size, vec3
 
 
 @lru_cache(maxsize=32)
@@ -51,18 +52,6 @@ def rest_spacing(size: float = 1.0, params: Params | None = None) -> float:
     return _rest_spacing(p.lj_n, p.lj_m, p.cutoff) * size
 
 
-def _check_size(size):
-    if not np.isfinite(size) or size <= 0:
-        raise ValidationError(f"particle size must be finite and > 0, got {size}")
-
-
-def _check_center(center):
-    c = np.asarray(center, dtype=np.float64).reshape(-1)
-    if c.shape != (3,) or not np.all(np.isfinite(c)):
-        raise ValidationError(f"center must be three finite numbers, got {center!r}")
-    return c
-
-
 def plane(nx: int = 10, ny: int = 10, size: float = 1.0, center=(0.0, 0.0, 0.0),
           params: Params | None = None) -> ParticleSystem:
     """A flat nx x ny sheet in the z = center_z plane, normals +z (the thesis' default 10x10).
@@ -71,8 +60,8 @@ def plane(nx: int = 10, ny: int = 10, size: float = 1.0, center=(0.0, 0.0, 0.0),
     """
     if int(nx) != nx or int(ny) != ny or nx < 1 or ny < 1:
         raise ValidationError(f"plane needs integer nx, ny >= 1, got {nx}, {ny}")
-    _check_size(size)
-    c = _check_center(center)
+    particle_size(size)
+    c = vec3("center", center)
     a = rest_spacing(size, params)
     jj, ii = np.meshgrid(np.arange(int(ny)), np.arange(int(nx)), indexing="ij")
     x = (ii + 0.5 * (jj % 2)) * a
@@ -139,8 +128,8 @@ def sphere(radius: float, size: float = 1.0, center=(0.0, 0.0, 0.0),
     """
     if not np.isfinite(radius) or radius <= 0:
         raise ValidationError(f"sphere radius must be finite and > 0, got {radius}")
-    _check_size(size)
-    c = _check_center(center)
+    particle_size(size)
+    c = vec3("center", center)
     a = rest_spacing(size, params)
     n = max(1, int(round(4 * np.pi * radius ** 2 / (np.sqrt(3) / 2 * a * a))))
 
@@ -179,8 +168,8 @@ def torus(major: float, minor: float, size: float = 1.0, center=(0.0, 0.0, 0.0),
             raise ValidationError(f"torus {name} radius must be finite and > 0, got {v}")
     if minor >= major:
         raise ValidationError(f"torus minor radius ({minor}) must be below the major ({major})")
-    _check_size(size)
-    c = _check_center(center)
+    particle_size(size)
+    c = vec3("center", center)
     a = rest_spacing(size, params)
     if 2 * np.pi * minor < 3 * a:
         raise ValidationError(
@@ -219,6 +208,6 @@ def torus(major: float, minor: float, size: float = 1.0, center=(0.0, 0.0, 0.0),
 
 def particle(position, normal=(0.0, 0.0, 1.0), size: float = 1.0) -> ParticleSystem:
     """A system of one particle."""
-    _check_size(size)
-    return ParticleSystem(_check_center(position).reshape(1, 3),
+    particle_size(size)
+    return ParticleSystem(vec3("position", position).reshape(1, 3),
                           np.asarray(normal, dtype=np.float64).reshape(1, 3), [float(size)])

@@ -35,6 +35,7 @@ from .params import Params
 from .physics.neighbors import build_cell_table as _build_table, cell_bucket as _bucket
 from .physics.simulation import _check_iterations, settle  # noqa: F401  (settle: surfels.volume.settle)
 from .system import ParticleSystem, natural_spacing, normalize_scale  # noqa: F401
+from .validate import particle_size
 
 Progress = Callable[[str, int, int], None]
 """progress(stage, done, total): stage is "marching cubes", "filter", "settle", ..."""
@@ -360,13 +361,6 @@ def check_enough(system: ParticleSystem, what: str, size: str) -> ParticleSystem
     return system
 
 
-def _check_size(size) -> float:
-    if isinstance(size, bool) or not isinstance(size, (int, float, np.number)) \
-            or not np.isfinite(size) or size <= 0:
-        raise ValidationError(f"particle size must be a finite number > 0, got {size!r}")
-    return float(size)
-
-
 class SurfaceConstraint:
     """Base of the Simulation hooks that hold active particles on a surface while they
     settle: subclasses define ``project(world (N,3)) -> (N,3)`` in world units."""
@@ -513,7 +507,7 @@ def sample_volume(volume_or_path, size: float = 1.0, hetero: float | None = None
     Raises:
         ValidationError, FileFormatError: bad volume, file or arguments.
     """
-    size = _check_size(size)
+    size = particle_size(size)
     iterations = _check_iterations(iterations)
     if hetero is not None and (not np.isfinite(hetero) or hetero <= 0):
         raise ValidationError(f"hetero threshold must be > 0 (or None), got {hetero!r}")

@@ -18,22 +18,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ValidationError
+from ..validate import vec3 as _vec3
 
 DEFAULT_AZIMUTH = 30.0
 """Azimuth (degrees) of the default view: a three-quarter view."""
 DEFAULT_ELEVATION = 25.0
 """Elevation (degrees) of the default view."""
 _MAX_ELEVATION = 89.9
-
-
-def _vec3(name: str, value) -> np.ndarray:
-    try:
-        v = np.asarray(value, dtype=np.float64).reshape(3)
-    except (TypeError, ValueError) as exc:
-        raise ValidationError(f"{name} must be 3 numbers, got {value!r}") from exc
-    if not np.all(np.isfinite(v)):
-        raise ValidationError(f"{name} must be finite, got {v.tolist()}")
-    return v
 
 
 def direction(azimuth: float, elevation: float) -> np.ndarray:

@@ -9,19 +9,12 @@ import numpy as np
 
 from ..errors import ValidationError
 from ..system import COORDINATE_LIMIT, ParticleSystem
+from ..validate import vec3
 
 
 def _vec3(name: str, value) -> np.ndarray:
-    try:
-        v = np.asarray(value, dtype=np.float64).reshape(-1)
-    except (TypeError, ValueError) as exc:
-        raise ValidationError(f"{name} must be three numbers, got {value!r}") from exc
-    if v.shape != (3,) or not np.all(np.isfinite(v)):
-        raise ValidationError(f"{name} must be three finite numbers, got {value!r}")
-    if np.max(np.abs(v)) > COORDINATE_LIMIT:
-        raise ValidationError(f"{name} {v.tolist()} lies beyond the coordinate limit of "
-                              f"+-{COORDINATE_LIMIT:g}")
-    return v
+    """Three finite numbers within the coordinate limit (``surfels.validate.vec3``)."""
+    return vec3(name, value, COORDINATE_LIMIT)
 
 
 def _positive(name: str, value, limit: float = COORDINATE_LIMIT) -> float:
