@@ -20,15 +20,16 @@ from typing import Callable
 import numpy as np
 
 from .errors import FileFormatError, ValidationError
-from .validate import particle_size
-from .hetero import heterogeneous_stage, heterogenize
+from .hetero import heterogenize
 from .io.meshes import read_mesh, read_points
 from .io.volumes import Volume, read_volume
 from .looks import paint_from_mesh
 from .params import Params
 from .system import ParticleSystem, natural_spacing
+from .validate import particle_size
 from .volume import (Progress, SurfaceConstraint, _check_iterations, check_count,
-                     check_enough, normalize_scale, sample_volume, settle, spacing_filter)
+                     check_enough, normalize_scale, sample_volume, settle_and_merge,
+                     spacing_filter)
 
 
 class MeshConstraint(SurfaceConstraint):
@@ -138,7 +139,7 @@ def sample_mesh(mesh_or_path, size: float = 1.0, iterations: int = 10,
                  f"the mesh (area {mesh.area:.3g})", f"{size:g}")
     system = normalize_scale(ParticleSystem(pos, nrm, np.full(len(pos), size)))
     hook = MeshConstraint(mesh, len(pos), seed) if attach and iterations else None
-    system = _finish(system, iterations, hetero, params, progress, hook, keep_coverage, rules)
+    system = settle_and_merge(system, iterations, hetero, params, progress, hook, keep_coverage, rules)
     return paint_from_mesh(system, mesh)  # colors at the settled positions (issue 23)
 
 
@@ -184,19 +185,7 @@ def sample_points(positions, normals=None, size: float | None = None, iterations
         keep = spacing_filter(pos, 0.6 * float(natural_spacing(size)))
     system = ParticleSystem(pos[keep], nrm[keep], np.full(int(keep.sum()), float(size)))
     normalize_scale(system)
-    return _finish(system, iterations, hetero, params, progress, None)
-
-
-def _finish(system, iterations, hetero, params, progress, hook, keep_coverage=True,
-            rules=None) -> ParticleSystem:
-    if hetero is not None and (not np.isfinite(hetero) or hetero <= 0):
-        raise ValidationError(f"hetero threshold must be > 0 (or None), got {hetero!r}")
-    settle(system, iterations, params, progress, constraint=hook)
-    if hetero is not None:
-        system = heterogeneous_stage(system, float(hetero), iterations, params=params,
-                                     progress=progress, constraint=hook,
-                                     keep_coverage=keep_coverage, **(rules or {}))
-    return system
+    return settle_and_merge(system, iterations, hetero, params, progress, None)
 
 
 def input_kind(path) -> str:
@@ -274,7 +263,7 @@ def sample_file(path, size: float | None = None, hetero: float | None = None,
         # a particle file: keep its sizes and scale, only settle (and merge if asked)
         from .io import load
 
-        return _finish(normalize_scale(load(path)), iterations, hetero, None, progress, None)
+        return settle_and_merge(normalize_scale(load(path)), iterations, hetero, None, progress, None)
     pos, nrm = read_points(path)
     return sample_points(pos, nrm, size, iterations, hetero, progress=progress)
 

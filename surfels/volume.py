@@ -30,6 +30,7 @@ import numpy as np
 from numba import njit
 
 from .errors import ValidationError
+from .hetero import heterogeneous_stage
 from .io.volumes import Volume, check_volume_array, read_volume, spacing_affine
 from .params import Params
 from .physics.neighbors import build_cell_table as _build_table, cell_bucket as _bucket
@@ -546,10 +547,33 @@ def sample_volume(volume_or_path, size: float = 1.0, hetero: float | None = None
     if attach:
         hook = IsoSurfaceConstraint(vol, surf["iso"],
                                     outward=(-1.0 if surf["high"] else 1.0) if orient else None)
+    return settle_and_merge(system, iterations, hetero, params, progress, hook, keep_coverage,
+                            rules)
+
+
+def settle_and_merge(system: ParticleSystem, iterations: int, hetero: float | None,
+                     params: Params | None = None, progress: Progress | None = None,
+                     hook=None, keep_coverage: bool = True,
+                     rules: dict | None = None) -> ParticleSystem:
+    """The end of every sampling: K settling steps, then the heterogeneous pass (§7.1).
+
+    Args:
+        system: the sampled system (model units), settled in place.
+        iterations: settling steps K, before and again after the heterogeneous pass.
+        hetero: the normal standard-deviation threshold, or None (homogeneous).
+        params, progress, keep_coverage, rules: as :func:`sample_volume`.
+        hook: the constraint that holds particles on the sampled surface, or None.
+
+    Returns:
+        The settled system, or the heterogeneous one.
+
+    Raises:
+        ValidationError: a threshold that is not a finite number > 0.
+    """
+    if hetero is not None and (not np.isfinite(hetero) or hetero <= 0):
+        raise ValidationError(f"hetero threshold must be > 0 (or None), got {hetero!r}")
     settle(system, iterations, params, progress, constraint=hook)
     if hetero is not None:
-        from .hetero import heterogeneous_stage
-
         system = heterogeneous_stage(system, float(hetero), iterations, params=params,
                                      progress=progress, constraint=hook,
                                      keep_coverage=keep_coverage, **(rules or {}))
