@@ -108,13 +108,9 @@ def run_real(src_name: str, dst_name: str, scale: float = 1.0, every: int = 50,
              max_iterations: int = 3000, **overrides) -> dict:
     """One real-shape morph (``specs.real_cases``), measured frame by frame."""
     from surfels.morph.metrics import measure_morph
-    from surfels.morph.specs import real_shape, sphere_for
+    from surfels.morph.specs import case_shapes
 
-    shapes = {n: real_shape(n, scale) for n in {src_name, dst_name} - {"sphere"}}
-    name = next(iter(shapes))
-    # a merged shape's sphere is its homogeneous shape's, the sphere of that shape's row
-    real = real_shape(name[:-len("-merged")], scale) if name.endswith("-merged") else shapes[name]
-    shapes.setdefault("sphere", sphere_for(real))
+    shapes = case_shapes(src_name, dst_name, scale)
     m = Morph(shapes[src_name], shapes[dst_name], **overrides)
     rep = measure_morph(m, every=every, max_iterations=max_iterations)
     step = reference_step(shapes[src_name], m)

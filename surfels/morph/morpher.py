@@ -420,7 +420,7 @@ class Morph(MorphEvents):
                 self._last_birth_iter = sim.iteration
             if died:
                 self._last_death_iter = sim.iteration
-        self._pace(s.n, self._area(s.sizes))
+        self._pace(s.n)
         prm = sim.params
         gain = prm.damping / prm.dt
         u = float(s.sizes.min())
@@ -481,11 +481,11 @@ class Morph(MorphEvents):
         else:
             s.sizes[ok] += p.size_rate * (target - s.sizes[ok])
 
-    def _pace(self, n: int, area: float) -> None:
+    def _pace(self, n: int) -> None:
         """The slow start of a growing morph and the slowdown of a torn sheet
         (MorphParams.growing_ratio, tear_slowdown): eps at growing_epsilon while they hold."""
         p = self.params
-        if self._growing and self._dst_area <= p.growing_ratio * area:
+        if self._growing and self._dst_area <= p.growing_ratio * self._area(self.system.sizes):
             self._growing = False   # grown past 1 / growing_ratio of the area: full pace
             self.eps = max(self.eps, float(p.epsilon))
         if (p.tear_slowdown > 0 and not self._hetero and self.macro_fraction < 1.0

@@ -202,6 +202,18 @@ def primitive_cases(scale: float = 1.0) -> list[tuple[str, str, str]]:
     ]
 
 
+MERGED = "-merged"
+"""Suffix of a :func:`real_shape` name for its heterogeneous merge (:func:`merged`)."""
+
+
+def merged(system: ParticleSystem) -> ParticleSystem:
+    """The §7.1 merge of a real shape as ``surfels sample --hetero 0.25`` makes it
+    (threshold 0.25, 20 settling steps under the coverage constraint)."""
+    from ..hetero import heterogeneous_stage
+
+    return heterogeneous_stage(system, 0.25, 20)
+
+
 def real_shape(name: str, scale: float = 1.0):
     """A real surface as particles: ``"brain"`` (nilearn's MNI152 brain at 2 mm, iso 0.5),
     ``"anatomical"`` (nibabel's anatomical.nii, Otsu iso: the head slab as thresholded,
@@ -226,10 +238,8 @@ def real_shape(name: str, scale: float = 1.0):
 
     if not (np.isfinite(scale) and scale > 0):
         raise ValidationError(f"scale must be > 0, got {scale}")
-    if isinstance(name, str) and name.endswith("-merged"):
-        from ..hetero import heterogeneous_stage
-
-        return heterogeneous_stage(real_shape(name[:-len("-merged")], scale), 0.25, 20)
+    if isinstance(name, str) and name.endswith(MERGED):
+        return merged(real_shape(name[:-len(MERGED)], scale))
     k = 1.0 / np.sqrt(scale)
     if name == "brain":
         return sample_volume(datasets.mni_brain(2.0), size=1.2 * k, iterations=10, iso=0.5)
@@ -255,6 +265,28 @@ def real_cases() -> list[tuple[str, str, str]]:
         ("anatomical.nii, closed -> bunny", "anatomical-closed", "bunny"),
         ("sphere -> bunny, merged (§7.1)", "sphere", "bunny-merged"),
     ]
+
+
+def case_shapes(source: str, destination: str, scale: float = 1.0) -> dict:
+    """The systems of a :func:`real_cases` row by name, each real shape sampled once.
+
+    ``"sphere"`` is :func:`sphere_for` the row's real shape, its homogeneous sampling for
+    a merged one (so sphere -> bunny and sphere -> bunny-merged start from one sphere).
+
+    Returns:
+        dict name -> ParticleSystem for both names.
+    """
+    out, base = {}, None
+    for name in dict.fromkeys((source, destination)):
+        if name == "sphere":
+            continue
+        plain = name[:-len(MERGED)] if name.endswith(MERGED) else name
+        base = real_shape(plain, scale)
+        out[name] = merged(base) if name != plain else base
+    if base is None:
+        raise ValidationError("a real case needs a real shape on one side")
+    out.setdefault("sphere", sphere_for(base))
+    return out
 
 
 def sphere_for(system: ParticleSystem, factor: float = 0.6) -> ParticleSystem:

@@ -425,3 +425,16 @@ def test_a_torn_sheet_is_pulled_on_slowly_while_the_macro_runs():
     calm = Morph(whole, dst)                                   # an untorn sheet keeps its pace
     calm.step(20)
     assert calm.eps == calm.params.epsilon
+
+
+def test_a_merged_case_starts_from_its_homogeneous_rows_sphere():
+    pytest.importorskip("pymeshlab")
+    from surfels.morph.specs import case_shapes
+
+    plain = case_shapes("sphere", "bunny", 0.12)
+    merged = case_shapes("sphere", "bunny-merged", 0.12)
+    assert np.array_equal(plain["sphere"].positions, merged["sphere"].positions)
+    assert merged["bunny-merged"].n < 0.6 * plain["bunny"].n          # merged: fewer, larger
+    assert merged["bunny-merged"].sizes.max() > 1.8
+    with pytest.raises(surfels.ValidationError, match="real shape"):
+        case_shapes("sphere", "sphere")
