@@ -17,7 +17,7 @@ from ..physics.neighbors import neighbor_pairs
 from ..physics.simulation import Simulation
 from ..system import R11
 from .graph import stray_graph
-from .micro import WIDE_R, births, deaths, rank_in_set, set_means
+from .micro import WIDE_R, births, deaths, pick_per_set, rank_in_set, set_means
 
 
 @njit(cache=True)
@@ -132,7 +132,7 @@ class MorphEvents:
         j = self._dst.tree.query(s.positions)[1]
         agree = np.einsum("ij,ij->i", s.normals, self._dst.normals[j])
         worse = np.where(agree[a] < agree[b], a, b)
-        cnt_s, _ = set_means(self.pair_of, s.positions, self.n_pairs)
+        cnt_s = np.bincount(self.pair_of[self.pair_of >= 0], minlength=self.n_pairs)
         worse = np.unique(worse[(self.pair_of[worse] >= 0) & ~self._dst_walls[j[worse]]])
         # worst-facing first, and never more from a set than its surplus
         worse = worse[np.argsort(agree[worse], kind="stable")]
@@ -310,7 +310,6 @@ class MorphEvents:
     def _event_pass(self, sim: Simulation) -> tuple[int, int]:
         from scipy.spatial import cKDTree
 
-        from .micro import pick_per_set
 
         p = self.params
         s = sim.system
@@ -367,8 +366,10 @@ class MorphEvents:
                     pick = pick_per_set(lab, crowd + 1000.0 * self.orphan, elig)
                     dead = np.zeros(s.n, dtype=bool)
                     dead[pick] = True
-                    died += self._remove_particles(dead)
-            cnt_s, src_c = set_means(self.pair_of, s.positions, self.n_pairs)
+                    gone = self._remove_particles(dead)
+                    died += gone
+                    if gone:
+                        cnt_s, src_c = set_means(self.pair_of, s.positions, self.n_pairs)
             # a set short of source particles may never arrive (one particle cannot sit at
             # the middle of two destination sites the sheet already holds apart): once the
             # morph has nearly arrived, it grows as soon as it is as close as a set that

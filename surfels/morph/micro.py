@@ -30,8 +30,8 @@ from numba import njit
 from ..errors import ValidationError
 from ..physics.neighbors import neighbor_pairs
 from ..system import R11
-from .correspond import _partition
-from .graph import set_means  # noqa: F401  (re-exported: surfels.morph.micro.set_means)
+from .correspond import _partition, csr_from_pairs, full_neighbors
+from .graph import filter_pairs, set_means  # noqa: F401  (set_means re-exported: surfels.morph.micro.set_means)
 
 
 def _unit_rows(v: np.ndarray) -> np.ndarray:
@@ -463,9 +463,6 @@ def births(src_pos, src_nrm, src_size, pair_of, n_pairs, dst, dst_pair, src_swee
         (positions (B, 3), normals (B, 3), sizes (B,), parent pair (B,), destination
         particle (B,)) of the particles to create.
     """
-    from .correspond import csr_from_pairs, full_neighbors
-    from .graph import filter_pairs
-
     s_head, s_next = linked_sets(pair_of, n_pairs)
     d_head, d_next = linked_sets(dst_pair, n_pairs)
     n_src = src_pos.shape[0]

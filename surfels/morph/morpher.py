@@ -139,6 +139,7 @@ class Morph(MorphEvents):
         # fewer, larger discs for the same surface), in units of the smallest size so that
         # equal sizes count exactly as particles
         self._size_ref = float(min(source.sizes.min(), self._dst.sizes.min()))
+        self._hetero = False          # set by _refresh_destination_sets once sizes differ
         self._dst_area = self._area(self._dst.sizes)
         src_area = self._area(source.sizes)
         self._fusing = p.fuse_r > 0 and src_area > p.fuse_ratio * self._dst_area
@@ -271,7 +272,7 @@ class Morph(MorphEvents):
         self.dst_size = np.ascontiguousarray(means[:, 6])
         # once sizes differ the morph stays heterogeneous (sizes that have converged to one
         # value must not end the cover hold half way)
-        self._hetero = getattr(self, "_hetero", False) or bool(
+        self._hetero = self._hetero or bool(
             np.ptp(np.concatenate([self.system.sizes, self._dst.sizes])) > 1e-9)
 
     def _area(self, sizes: np.ndarray) -> float:
