@@ -1,4 +1,4 @@
-"""Validators shared across the library: three-vectors and particle sizes.
+"""Validators shared across the library: three-vectors, particle sizes, thresholds.
 
 Each takes a user value at an API boundary and returns it as the type the code works in,
 or raises :class:`surfels.ValidationError` with a message that names the value.
@@ -45,3 +45,17 @@ def particle_size(size) -> float:
             or not np.isfinite(size) or size <= 0:
         raise ValidationError(f"particle size must be a finite number > 0, got {size!r}")
     return float(size)
+
+
+def hetero_threshold(threshold) -> float:
+    """The normal standard-deviation threshold of the heterogeneous pass (§7.1): a finite
+    number > 0 (not a bool), as float.
+
+    Raises:
+        ValidationError: anything else.
+    """
+    if isinstance(threshold, bool) or not isinstance(threshold, (int, float, np.number)) \
+            or not np.isfinite(threshold) or threshold <= 0:
+        raise ValidationError(f"the heterogeneous threshold must be a finite number > 0, "
+                              f"got {threshold!r}")
+    return float(threshold)

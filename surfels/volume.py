@@ -36,7 +36,7 @@ from .params import Params
 from .physics.neighbors import build_cell_table as _build_table, cell_bucket as _bucket
 from .physics.simulation import _check_iterations, settle  # noqa: F401  (settle: surfels.volume.settle)
 from .system import ParticleSystem, natural_spacing, normalize_scale  # noqa: F401
-from .validate import particle_size
+from .validate import hetero_threshold, particle_size
 
 Progress = Callable[[str, int, int], None]
 """progress(stage, done, total): stage is "marching cubes", "filter", "settle", ..."""
@@ -510,8 +510,8 @@ def sample_volume(volume_or_path, size: float = 1.0, hetero: float | None = None
     """
     size = particle_size(size)
     iterations = _check_iterations(iterations)
-    if hetero is not None and (not np.isfinite(hetero) or hetero <= 0):
-        raise ValidationError(f"hetero threshold must be > 0 (or None), got {hetero!r}")
+    if hetero is not None:
+        hetero = hetero_threshold(hetero)
     vol = as_volume(volume_or_path, spacing=spacing, fill_nan=fill_nan, **read_kw)
     if largest:
         iso = auto_iso(vol.data) if iso is None else iso
@@ -570,11 +570,11 @@ def settle_and_merge(system: ParticleSystem, iterations: int, hetero: float | No
     Raises:
         ValidationError: a threshold that is not a finite number > 0.
     """
-    if hetero is not None and (not np.isfinite(hetero) or hetero <= 0):
-        raise ValidationError(f"hetero threshold must be > 0 (or None), got {hetero!r}")
+    if hetero is not None:
+        hetero = hetero_threshold(hetero)
     settle(system, iterations, params, progress, constraint=hook)
     if hetero is not None:
-        system = heterogeneous_stage(system, float(hetero), iterations, params=params,
+        system = heterogeneous_stage(system, hetero, iterations, params=params,
                                      progress=progress, constraint=hook,
                                      keep_coverage=keep_coverage, **(rules or {}))
     return system

@@ -218,3 +218,17 @@ def test_cli_sample_with_a_tiny_size_prints_one_line(tmp_path):
     lines = [ln for ln in res.output.splitlines() if ln.strip()]
     assert len(lines) == 1 and "limit of 5,000,000" in lines[0], res.output
     assert not (tmp_path / "o.ply").exists()
+
+
+@pytest.mark.parametrize("line, col, words", [
+    ('MESH "x.obj" hetero=0', 14, "the heterogeneous threshold"),
+    ('MESH "x.obj" s=-1', 14, "particle size"),
+])
+def test_mesh_options_the_library_refuses_stop_the_script_when_it_is_parsed(line, col, words):
+    from surfels.errors import ScriptError
+    from surfels.script.handlers.sampling import register_script_commands
+    from surfels.script.parser import parse
+
+    register_script_commands()
+    with pytest.raises(ScriptError, match=f":1:{col}: MESH: {words}"):
+        parse(line)

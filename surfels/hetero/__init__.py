@@ -67,6 +67,7 @@ import numpy as np
 from ..errors import ValidationError
 from ..physics.simulation import settle
 from ..system import R11, ParticleSystem, normalize_scale
+from ..validate import hetero_threshold
 from .kernels import _footprint_table, _pass
 
 COVER = 1.16
@@ -195,13 +196,6 @@ def _is_number(v) -> bool:
     return not isinstance(v, bool) and isinstance(v, (int, float, np.number))
 
 
-def _check_threshold(threshold) -> float:
-    if not _is_number(threshold) or not np.isfinite(threshold) or threshold <= 0:
-        raise ValidationError(f"heterogenize: threshold must be a finite number > 0, "
-                              f"got {threshold!r}")
-    return float(threshold)
-
-
 def heterogenize_pass(system: ParticleSystem, threshold: float, rules: Rules | None = None,
                       footprint: Footprint | None = None
                       ) -> tuple[ParticleSystem, np.ndarray]:
@@ -217,7 +211,7 @@ def heterogenize_pass(system: ParticleSystem, threshold: float, rules: Rules | N
         (the future system, group (N,) int64: index of the future particle that each
         input particle became or joined).
     """
-    threshold = _check_threshold(threshold)
+    threshold = hetero_threshold(threshold)
     rules = Rules() if rules is None else rules
     if system.n == 0:
         return system.copy(), np.zeros(0, dtype=np.int64)
@@ -296,7 +290,7 @@ def heterogenize_groups(system: ParticleSystem, threshold: float, *, max_passes:
         raise ValidationError(f"heterogenize needs a ParticleSystem, got {type(system).__name__}")
     if isinstance(max_passes, bool) or int(max_passes) != max_passes or max_passes < 1:
         raise ValidationError(f"max_passes must be an integer >= 1, got {max_passes!r}")
-    threshold = _check_threshold(threshold)
+    threshold = hetero_threshold(threshold)
     rules = Rules(**rules)
     fp = Footprint.of(system)
     if system.n == 0:

@@ -5,8 +5,10 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from ...errors import ValidationError
 from ...io.formats import suffixes
 from ...sampling import load_mesh_file, sample_file
+from ...validate import hetero_threshold, particle_size
 
 
 MESH_OPTIONS = ("s", "size", "hetero", "iterations")
@@ -44,11 +46,14 @@ def mesh_args(command) -> tuple[Path, float | None, int, float | None]:
         raise command.error("MESH takes at most one whole number >= 0: the settling "
                             "iterations")
     size = opts.get("s", opts.get("size"))
-    if size is not None and not size > 0:
-        raise command.error_at("s" if "s" in opts else "size", f"MESH: s must be > 0, got {size:g}")
     hetero = opts.get("hetero")
-    if hetero is not None and not hetero >= 0:
-        raise command.error_at("hetero", f"MESH: hetero must be >= 0, got {hetero:g}")
+    for key, value, check in (("s" if "s" in opts else "size", size, particle_size),
+                              ("hetero", hetero, hetero_threshold)):
+        if value is not None:
+            try:
+                check(value)
+            except ValidationError as exc:
+                raise command.error_at(key, f"MESH: {exc}") from None
     path = Path(files[0]).expanduser()
     path = path if path.is_absolute() else Path(command.base_dir) / path
     return (path, None if size is None else float(size), int(nums[0]) if nums else 10,
