@@ -195,14 +195,15 @@ def input_kind(path) -> str:
         FileFormatError: missing file or an ending none of the readers take.
     """
     from .io.meshes import MESH_SUFFIXES, POINT_SUFFIXES, ply_has_faces
-    from .io.volumes import VOLUME_SUFFIXES, _suffix
+    from .io.formats import suffix_of
+    from .io.volumes import VOLUME_SUFFIXES
 
     path = Path(path)
     if not path.exists():
         raise FileFormatError(f"{path}: no such file")
     if path.is_dir():
         return "volume"                                    # a folder of TIFF slices
-    suf = _suffix(path)
+    suf = suffix_of(path)
     if suf in VOLUME_SUFFIXES:
         return "volume"
     if suf == ".ply":

@@ -133,10 +133,6 @@ def check_volume_array(data, source: str = "<array>", fill_nan: float | None = N
     return arr
 
 
-def _suffix(path: Path) -> str:
-    return suffix_of(path)
-
-
 def read_volume(path, *, shape=None, dtype=None, spacing=None, key: str | None = None,
                 byte_order: str = "<", offset: int = 0, fill_nan: float | None = None) -> Volume:
     """Read a scalar volume.
@@ -170,7 +166,7 @@ def read_volume(path, *, shape=None, dtype=None, spacing=None, key: str | None =
         data = _read_tiff_folder(path)
         return Volume(check_volume_array(data, src, fill_nan), spacing_affine(spacing), src)
     regular_file(path, "volume file")
-    suf = _suffix(path)
+    suf = suffix_of(path)
     if suf in (".nii", ".nii.gz"):
         data, affine = _read_nifti(path)
         if spacing is not None:

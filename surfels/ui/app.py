@@ -31,7 +31,7 @@ import numpy as np
 
 from ..errors import SurfelsError
 from ..session import Session
-from .choices import COLOR_MODES, DIGITS, SPHERE_TOOLS, TOOLS, _fmt, _round  # noqa: F401
+from .choices import DIGITS, _fmt, _round  # noqa: F401
 from .console import Console
 from .picking import pick_in_systems, ray_plane
 from .scene import (SELECTED_COLOR, SYSTEM_COLORS, SceneView, disc_geometry,  # noqa: F401

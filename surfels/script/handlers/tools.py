@@ -142,11 +142,7 @@ def _tool_args(command):
     return first, found
 
 
-def _steps(command, found, default=None) -> int:
-    if "STEPS" not in found:
-        if default is None:
-            raise command.error(f"{command.name}: STEPS n is required; usage: {_TOOL_HELP[command.name]}")
-        return default
+def _steps(command, found) -> int:
     n = found["STEPS"][0]
     if n != int(n) or n < 1:
         raise _error(command, "STEPS",
