@@ -37,6 +37,11 @@ from .events import MorphEvents
 from .params import MorphParams
 
 
+TEARING_STEP_R = 0.1
+"""Neighbours whose morph steps differ by more than this x r(1,1) s per iteration are
+pulled apart faster than the physics holds a sheet together (``Morph._tearing_start``)."""
+
+
 @dataclass
 class MorphRecord:
     """Per-iteration history of a morph (for figures and tests); lists of equal length."""
@@ -142,7 +147,8 @@ class Morph(MorphEvents):
         self._hetero = False          # set by _refresh_destination_sets once sizes differ
         self._dst_area = self._area(self._dst.sizes)
         src_area = self._area(source.sizes)
-        self._fusing = p.fuse_r > 0 and src_area > p.fuse_ratio * self._dst_area
+        shrinking = p.shrinking_ratio > 0 and src_area > p.shrinking_ratio * self._dst_area
+        self._fusing = p.fuse_r > 0 and shrinking
         if self._fusing:
             dp = neighbor_pairs(self._dst.positions, self._dst.sizes, cutoff=p.fuse_r)
             if len(dp):
@@ -195,8 +201,12 @@ class Morph(MorphEvents):
         self.simulation.hooks.append(self._hook)
         self.eps = float(p.epsilon)
         self._growing = p.growing_ratio > 0 and self._dst_area > p.growing_ratio * src_area
+        self._shrinking = (shrinking and p.shrinking_epsilon < self.eps
+                           and self._tearing_start())
         if self._growing:
             self.eps = min(self.eps, float(p.growing_epsilon))   # a growing morph (figure 9)
+        if self._shrinking:
+            self.eps = float(p.shrinking_epsilon)   # sheds its surplus slowly
         self.record = MorphRecord()
         self._births = 0
         self._deaths = 0
@@ -482,12 +492,42 @@ class Morph(MorphEvents):
         else:
             s.sizes[ok] += p.size_rate * (target - s.sizes[ok])
 
+    def _tearing_start(self) -> bool:
+        """Whether the first step at epsilon pulls the sheet apart: more than tear_slowdown
+        of the paired neighbour pairs (within stray_r) step apart by more than
+        TEARING_STEP_R x r(1,1) s (the morph force capped at max_step_r, as it moves them).
+        A correspondence whose neighbouring sets lie in different directions does that
+        (scanned bunny -> sphere: 2.8 % of the pairs; MNI brain -> sphere 0.7 %, a
+        sphere of radius 21 into one of 10: 0.6 %, 30 into 10: 0.01 %)."""
+        p = self.params
+        s = self.system
+        k = self.pair_of >= 0
+        if not k.any() or p.stray_r <= 0:
+            return False
+        step = np.zeros_like(s.positions)
+        step[k] = p.epsilon * (self.dst_center[self.pair_of[k]] - s.positions[k])
+        length = np.linalg.norm(step, axis=1)
+        cap = p.max_step_r * R11 * s.sizes
+        step *= np.minimum(1.0, cap / np.maximum(length, 1e-300))[:, None]
+        pairs = neighbor_pairs(s.positions, s.sizes, cutoff=p.stray_r)
+        a, b = pairs[:, 0], pairs[:, 1]
+        both = k[a] & k[b]
+        if not both.any():
+            return False
+        a, b = a[both], b[both]
+        apart = np.linalg.norm(step[a] - step[b], axis=1)
+        limit = TEARING_STEP_R * R11 * np.minimum(s.sizes[a], s.sizes[b])
+        return bool(np.mean(apart > limit) > p.tear_slowdown)
+
     def _pace(self, n: int) -> None:
         """The slow start of a growing morph and the slowdown of a torn sheet
         (MorphParams.growing_ratio, tear_slowdown): eps at growing_epsilon while they hold."""
         p = self.params
         if self._growing and self._dst_area <= p.growing_ratio * self._area(self.system.sizes):
             self._growing = False   # grown past 1 / growing_ratio of the area: full pace
+            self.eps = max(self.eps, float(p.epsilon))
+        if self._shrinking and self._area(self.system.sizes) <= p.shrinking_until * self._dst_area:
+            self._shrinking = False   # shed its surplus: full pace
             self.eps = max(self.eps, float(p.epsilon))
         if (p.tear_slowdown > 0 and not self._hetero and self.macro_fraction < 1.0
                 and self.eps > p.growing_epsilon

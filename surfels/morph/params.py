@@ -39,6 +39,26 @@ class MorphParams:
     1,950 (was 1,750); sphere -> MNI brain (1,481 -> 8,941): 1.6 % loose, 33 pieces (was
     39), converged at 2,200 (was not within 3,000). A constant 0.01 converged at 2,300 and
     2,600; 0.005 left the brain 0.53 r(1,1) off after 2,000 iterations."""
+    shrinking_ratio: float = 2.0
+    """Beyond the thesis: a *shrinking morph*, whose source's area (the sum of its sizes
+    squared) is more than shrinking_ratio x the destination's, fuses its walls (fuse_r),
+    and when its first step at epsilon pulls the sheet apart (more than tear_slowdown of
+    its paired neighbour pairs step apart by more than 0.1 r(1,1): a correspondence
+    whose neighbouring sets lie in different directions, ``Morph._tearing_start``) it
+    starts at eps = shrinking_epsilon and goes on at epsilon (or the schedule's eps, if
+    higher) once the system's area is within shrinking_until x the destination's. At
+    the thesis' pace such a sheet sheds its surplus by tearing, faster than its walls
+    fuse: scanned bunny -> sphere (8,433 -> 2,814; 2.8 % of its pairs) fell to 2,092
+    particles by iteration 275 and its worst frame had 5.4 % loose particles and 3
+    pieces; started at 0.01: 0.3 % and 1, converged at 2,200 iterations (was 2,600).
+    Spheres shrinking into spheres (each set straight in: 0-0.6 % of the pairs) and the
+    MNI brain -> sphere (0.7 %) keep the thesis' pace: started at 0.01, a sphere of
+    radius 21 into one of 10 took 1,850 iterations instead of 1,250 and came apart in 2
+    pieces. 0 turns it off (>= 1 otherwise)."""
+    shrinking_epsilon: float = 0.01
+    """See shrinking_ratio."""
+    shrinking_until: float = 1.1
+    """See shrinking_ratio (>= 1)."""
     tear_slowdown: float = 0.01
     """Beyond the thesis: while the macro runs, a system whose share of loose particles
     (fewer than stray_neighbors within stray_r) exceeds the destination's own by more
@@ -102,7 +122,7 @@ class MorphParams:
     """How many close particles make a particle "tightly surrounded" (§4.2.6: three)."""
     fuse_r: float = 1.3
     """Beyond the thesis (§4.2.6 for two sheets that meet): in a *shrinking morph* (the
-    source's area, the sum of its sizes squared, is more than fuse_ratio x the
+    source's area, the sum of its sizes squared, is more than shrinking_ratio x the
     destination's: its folds close as its area shrinks), while the system holds more particles than the destination and has not
     nearly arrived, of two particles within fuse_r x r(s_a, s_b) whose normals point
     opposite ways (n_a . n_b < -0.5: the walls of a closing fold, face to face) the one
@@ -111,8 +131,6 @@ class MorphParams:
     neighbour itself (the destination's own folds); at most fuse_max_fraction of the
     particles per event pass and never more from a set than its surplus (these last
     three counted in particles). 0 turns it off."""
-    fuse_ratio: float = 2.0
-    """See fuse_r (>= 1)."""
     fuse_max_fraction: float = 0.02
     """See fuse_r."""
     stray_r: float = 1.5
@@ -328,11 +346,15 @@ class MorphParams:
         if 0 < self.growing_ratio < 1:
             raise ValidationError(f"growing_ratio must be 0 (off) or >= 1, got {self.growing_ratio}: "
                                   "below 1 a shrinking morph would count as growing")
+        if 0 < self.shrinking_ratio < 1:
+            raise ValidationError(f"shrinking_ratio must be 0 (off) or >= 1, got {self.shrinking_ratio}: "
+                                  "below 1 a growing morph would count as shrinking")
+        if self.shrinking_until < 1:
+            raise ValidationError(f"shrinking_until must be >= 1, got {self.shrinking_until}")
+        if not 0 < self.shrinking_epsilon <= 1:
+            raise ValidationError(f"shrinking_epsilon must be in (0, 1], got {self.shrinking_epsilon}")
         if self.growing_epsilon <= 0 or self.growing_epsilon > 1:
             raise ValidationError(f"growing_epsilon must be in (0, 1], got {self.growing_epsilon}")
-        if self.fuse_ratio < 1:
-            raise ValidationError(f"fuse_ratio must be >= 1, got {self.fuse_ratio}: below 1 a "
-                                  "growing morph would count as shrinking")
         if not 0 < self.fuse_max_fraction <= 1:
             raise ValidationError(f"fuse_max_fraction must be in (0, 1], got {self.fuse_max_fraction}")
         if self.eps_max < self.epsilon:

@@ -264,6 +264,8 @@ def real_cases() -> list[tuple[str, str, str]]:
         ("anatomical.nii -> bunny", "anatomical", "bunny"),
         ("anatomical.nii, closed -> bunny", "anatomical-closed", "bunny"),
         ("sphere -> bunny, merged (§7.1)", "sphere", "bunny-merged"),
+        ("bunny (scan) -> sphere", "bunny", "sphere"),
+        ("MNI brain -> bunny", "brain", "bunny"),
     ]
 
 

@@ -33,8 +33,9 @@ def test_only_a_shrinking_morph_fuses_and_the_parameters_are_validated():
     assert Morph(surfels.sphere(9.0), surfels.sphere(4.0))._fusing           # 5x the particles
     assert not Morph(surfels.sphere(9.0), surfels.sphere(8.0))._fusing       # 1.3x
     assert not Morph(surfels.sphere(9.0), surfels.sphere(4.0), fuse_r=0)._fusing
-    with pytest.raises(surfels.ValidationError, match="fuse_ratio"):
-        surfels.MorphParams(fuse_ratio=0.5)
+    assert not Morph(surfels.sphere(9.0), surfels.sphere(4.0), shrinking_ratio=0)._fusing
+    with pytest.raises(surfels.ValidationError, match="shrinking_ratio"):
+        surfels.MorphParams(shrinking_ratio=0.5)
     with pytest.raises(surfels.ValidationError, match="fuse_r"):
         surfels.MorphParams(fuse_r=-1.0)
     with pytest.raises(surfels.ValidationError, match="fuse_max_fraction"):

@@ -382,6 +382,38 @@ def test_only_a_growing_morph_starts_at_growing_epsilon():
         Morph(surfels.sphere(9.0), surfels.sphere(4.0), growing_ratio=0.5)   # would slow a shrink
 
 
+def test_a_shrinking_morph_that_tears_at_its_first_step_starts_slow_until_it_has_shed():
+    pytest.importorskip("pymeshlab")
+    from surfels.morph.specs import real_shape, sphere_for
+
+    same = Morph(surfels.sphere(9.0), surfels.sphere(8.0))       # 1.3x the area
+    assert same.eps == same.params.epsilon and not same._shrinking
+    for big in (9.0, 21.0, 30.0):                                 # 5x-9x: each set straight in
+        m = Morph(surfels.sphere(big), surfels.sphere(big / 3 if big > 9 else 4.0))
+        assert m._fusing and not m._shrinking and m.eps == m.params.epsilon
+    src = real_shape("bunny", 0.35)                               # ears and paws onto a ball:
+    dst = sphere_for(src)                                         # neighbours pulled apart
+    m = Morph(src, dst)
+    assert m._fusing and m._shrinking and m.eps == m.params.shrinking_epsilon < m.params.epsilon
+    assert not Morph(src, dst, tear_slowdown=0.5)._shrinking       # 3.7 % of its pairs tear
+    assert not Morph(src, dst, shrinking_epsilon=1.0)._shrinking
+    m.step(5)
+    assert m._shrinking and m.eps == m.params.shrinking_epsilon
+    # the full pace once the area is within shrinking_until of the destination's
+    extra = m.system.n - int(m.params.shrinking_until * dst.n)
+    dead = np.zeros(m.system.n, dtype=bool)
+    dead[np.random.default_rng(0).choice(m.system.n, extra, replace=False)] = True
+    m._remove_particles(dead)
+    m._pace(m.system.n)
+    assert not m._shrinking and m.eps >= m.params.epsilon
+    with pytest.raises(surfels.ValidationError, match="shrinking_ratio"):
+        Morph(surfels.sphere(9.0), surfels.sphere(4.0), shrinking_ratio=0.5)  # would slow a growth
+    with pytest.raises(surfels.ValidationError, match="shrinking_until"):
+        Morph(surfels.sphere(9.0), surfels.sphere(4.0), shrinking_until=0.9)
+    with pytest.raises(surfels.ValidationError, match="shrinking_epsilon"):
+        Morph(surfels.sphere(9.0), surfels.sphere(4.0), shrinking_epsilon=0)
+
+
 def test_while_the_stray_removal_pauses_a_sets_spare_orphan_still_goes():
     dst = surfels.sphere(6.0)
     m = Morph(dst.copy(), dst, macro="none", stray_component=1)   # specks rule off
