@@ -7,10 +7,13 @@ Rules, read from the source with ``ast`` (no module is imported):
   CLI, the web UI, batch runs). No module outside it imports it, at any level: an import
   inside a function is a dependency too. The one exception is a deprecation shim listed
   in ``DEPRECATED`` (it imports only when the deprecated name is used).
-- **Circles.** The graph of module-level imports (those that run when a file is imported;
-  ``if TYPE_CHECKING:`` blocks do not) has no cycle. Imports inside functions may point
-  back only along ``FUNCTION_LEVEL_CIRCLES``, the circles known today, which must not
-  grow: a new one fails here.
+- **Circles.** The graph of every import between files has no cycle: module-level
+  imports and those inside functions alike (a function-level import is a dependency
+  that runs later, and a circle through it is a circle). ``if TYPE_CHECKING:`` blocks
+  do not count: they never run.
+- **Batch below the CLI.** The batch runs CLI commands on the ``CommandLine`` the CLI
+  hands in: no ``surfels.batch`` module but the package's ``run_batch`` (which binds the
+  surfels CLI) imports a ``surfels.cli`` module.
 
 An import of a package counts as an import of its ``__init__``; ``from pkg import name``
 counts as an import of ``pkg.name`` when that is a module.
@@ -29,11 +32,6 @@ APP = ("surfels.script", "surfels.session", "surfels.cli", "surfels.ui", "surfel
 DEPRECATED = {("surfels.render", "surfels.script.handlers.render")}
 """(library module, application module): a lazy import behind a deprecated name
 (``surfels.render.render_command``, README "Architecture")."""
-FUNCTION_LEVEL_CIRCLES = {
-    frozenset({"surfels.batch.jobs", "surfels.batch.execute", "surfels.batch.runner",
-               "surfels.batch", "surfels.cli", "surfels.cli.batch"}),
-}
-"""Strongly connected sets of the graph with function-level imports, allowed for now."""
 
 
 def _modules() -> dict[str, Path]:
@@ -88,9 +86,11 @@ def _in_app(module: str) -> bool:
     return any(module == a or module.startswith(a + ".") for a in APP)
 
 
-def _cycles(top_only: bool) -> list[frozenset[str]]:
-    """The strongly connected sets (more than one module) of the import graph."""
-    graph = {n: {m for m, _, top in imps if top or not top_only} for n, imps in IMPORTS.items()}
+def _cycles(graph: dict[str, set[str]] | None = None) -> list[frozenset[str]]:
+    """The strongly connected sets (more than one module) of an import graph (default:
+    every import of the package, at any level)."""
+    if graph is None:
+        graph = {n: {m for m, _, _ in imps} for n, imps in IMPORTS.items()}
     index: dict[str, int] = {}
     low: dict[str, int] = {}
     stack: list[str] = []
@@ -154,19 +154,28 @@ def test_the_deprecated_render_command_still_works():
 
 
 def test_no_import_circle_between_files():
-    cycles = _cycles(top_only=True)
-    assert not cycles, "module-level import circles: " + "; ".join(
-        " <-> ".join(sorted(c)) for c in cycles)
+    """No cycle at all, function-level imports included."""
+    cycles = _cycles()
+    assert not cycles, "import circles: " + "; ".join(" <-> ".join(sorted(c)) for c in cycles)
 
 
-def test_function_level_imports_make_no_new_circle():
-    cycles = _cycles(top_only=False)
-    new = [c for c in cycles if c not in FUNCTION_LEVEL_CIRCLES]
-    assert not new, "new import circles (through function-level imports): " + "; ".join(
-        " <-> ".join(sorted(c)) for c in new)
-    gone = [c for c in FUNCTION_LEVEL_CIRCLES if c not in cycles]
-    assert not gone, "broken circles still listed in FUNCTION_LEVEL_CIRCLES: " + "; ".join(
-        " <-> ".join(sorted(c)) for c in gone)
+def test_the_circle_search_finds_a_circle_through_a_function_level_import():
+    """The search is only as good as its graph: a function-level edge closing a loop (as
+    batch.jobs -> cli -> cli.batch -> batch -> batch.runner -> batch.jobs did) is found."""
+    graph = {n: {m for m, _, _ in imps} for n, imps in IMPORTS.items()}
+    graph["surfels.errors"] = graph["surfels.errors"] | {"surfels.cli"}  # a planted loop
+    (found,) = [c for c in _cycles(graph) if "surfels.errors" in c]
+    assert {"surfels.errors", "surfels.cli", "surfels.cli.main"} <= found
+
+
+def test_the_batch_imports_the_cli_only_to_bind_it():
+    bad = [f"{name} line {line} imports {module}"
+           for name, imps in sorted(IMPORTS.items())
+           if name.startswith("surfels.batch.")
+           for module, line, _ in imps if module == "surfels.cli" or
+           module.startswith("surfels.cli.")]
+    assert not bad, "batch -> cli imports:\n" + "\n".join(bad)
+    assert ("surfels.cli.batch", False) in {(m, top) for m, _, top in IMPORTS["surfels.batch"]}
 
 
 def _contract() -> dict:

@@ -7,9 +7,27 @@
   and each worker's numba share of its host's cores;
 - ``runner``: ``run_batch``, the progress bar and the summary (table and CSV);
 - ``frames``: animation frames rendered on the workers through one fitted camera.
+
+These modules import no CLI module: a job runs on the ``CommandLine`` it is handed, and
+the CLI hands its own (``surfels.cli.batch.SURFELS``). ``run_batch`` here binds it.
 """
 
-from .jobs import KINDS, Job, load_jobs
-from .runner import BatchResult, run_batch, summary_table
+from __future__ import annotations
 
-__all__ = ["KINDS", "BatchResult", "Job", "load_jobs", "run_batch", "summary_table"]
+from . import runner
+from .jobs import KINDS, CommandLine, Job, load_jobs
+from .runner import BatchResult, summary_table
+
+__all__ = ["KINDS", "BatchResult", "CommandLine", "Job", "load_jobs", "run_batch",
+           "summary_table"]
+
+
+def run_batch(jobs, out=None, workers: int | None = None, scheduler: str | None = None,
+              force: bool = False, retries: int = 1, quiet: bool = True,
+              console=None) -> BatchResult:
+    """What ``surfels batch JOBS`` does: ``runner.run_batch`` on the surfels CLI's
+    commands (see it for the arguments)."""
+    from ..cli.batch import SURFELS
+
+    return runner.run_batch(jobs, out, workers, scheduler, force, retries, quiet, console,
+                            command_line=SURFELS)

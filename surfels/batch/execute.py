@@ -23,7 +23,7 @@ import time
 import uuid
 from pathlib import Path
 
-from .jobs import Job, bind_outputs, input_files, job_key, parse_args
+from .jobs import CommandLine, Job, bind_outputs, input_files, job_key, parse_args
 
 RECORD = "record.json"
 """The name of a job's record in its folder."""
@@ -31,7 +31,6 @@ WORK_TAG = ".batch-"
 """What names a job's working folder: ``.NAME`` + WORK_TAG + ``HOST-PID-XXXXXX``."""
 DONE = ("done", "not converged")
 """Statuses of jobs whose outputs were committed (a re-run skips them)."""
-EXIT_NOT_CONVERGED = 3
 _FIGURE = re.compile(r"(?<![\w.])(\d[\d,]*(?:\.\d+)?) (particles|frames|vertices|faces|"
                      r"iterations|born|removed|triangles|pairs)\b")
 _RESIDUAL = re.compile(r"residual (\d+(?:\.\d+)?(?:e[-+]?\d+)?) r")
@@ -113,20 +112,19 @@ def _pin_numba(threads: int | None) -> int:
     return numba.get_num_threads()
 
 
-def _invoke(job: Job, work: Path, links: list[Path]) -> tuple[int, str, str]:
+def _invoke(job: Job, work: Path, links: list[Path],
+            command_line: CommandLine) -> tuple[int, str, str]:
     """Run the job's command as ``surfels KIND ARGS`` would, writing into ``work``.
 
     Returns:
-        (exit status, stdout, stderr) with the CLI's one-line error in stderr.
+        (exit status, stdout, stderr) with the command line's one-line error in stderr.
     """
     import typer
-
-    from ..cli.main import _error_code
 
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
         try:
-            cmd, ctx = parse_args(job)
+            cmd, ctx = parse_args(job, command_line)
             bind_outputs(job, ctx, work)
             if job.kind == "run":
                 script = Path(ctx.params["script"])
@@ -146,15 +144,17 @@ def _invoke(job: Job, work: Path, links: list[Path]) -> tuple[int, str, str]:
             if isinstance(exc, SystemExit):
                 code = exc.code if isinstance(exc.code, int) else 1
             else:
-                code = _error_code(exc)
+                code = command_line.error_code(exc)
     return code, out.getvalue(), err.getvalue()
 
 
-def run_job(job: Job, key: str, version: str, threads: int | None = None) -> dict:
+def run_job(job: Job, key: str, version: str, threads: int | None = None, *,
+            command_line: CommandLine) -> dict:
     """Run one job and commit its folder; return its record (also in ``folder/RECORD``).
 
     Args:
         job: the job.
+        command_line: the commands the job's kind names (``CommandLine``).
         key: its ``job_key`` (stored in the record; a re-run with the same key skips it).
         version: the surfels version of the batch (recorded).
         threads: numba threads for this job (the worker's share of its host's cores).
@@ -172,14 +172,14 @@ def run_job(job: Job, key: str, version: str, threads: int | None = None) -> dic
         if job.error is not None:
             code, stdout, stderr = 1, "", f"error: job {job.name}: {job.error}"
         else:
-            code, stdout, stderr = _invoke(job, work, links)
+            code, stdout, stderr = _invoke(job, work, links, command_line)
     finally:
         for link in links:
             with contextlib.suppress(OSError):
                 link.unlink()
     lines = [ln for ln in stderr.splitlines() if ln.strip()]
-    files, parameters = _parsed(job)
-    status = ("done" if code == 0 else "not converged" if code == EXIT_NOT_CONVERGED
+    files, parameters = _parsed(job, command_line)
+    status = ("done" if code == 0 else "not converged" if code == command_line.not_converged
               else "failed")
     if status == "failed":
         for entry in work.iterdir():  # partial outputs go: the folder says only why
@@ -207,13 +207,13 @@ def run_job(job: Job, key: str, version: str, threads: int | None = None) -> dic
     return record
 
 
-def _parsed(job: Job) -> tuple[list[Path], dict]:
+def _parsed(job: Job, command_line: CommandLine) -> tuple[list[Path], dict]:
     """The job's input files and its command's parameters, defaults included (JSON
     values); nothing when its arguments do not parse (its own error says why)."""
     if job.error is not None:
         return [], {}
     try:
-        _, ctx = parse_args(job)
+        _, ctx = parse_args(job, command_line)
     except Exception:  # noqa: BLE001 - the job's own error says why
         return [], {}
     return input_files(job, ctx), {k: _json(v) for k, v in sorted(ctx.params.items())}
@@ -233,10 +233,10 @@ def _json(value):
     return str(value)
 
 
-def prepare(job: Job, version: str) -> tuple[str, dict | None]:
+def prepare(job: Job, version: str, command_line: CommandLine) -> tuple[str, dict | None]:
     """The job's key and, when its folder holds a committed record with that key, the
     record (the job is then skipped)."""
-    key = job_key(job, _parsed(job)[0], version)
+    key = job_key(job, _parsed(job, command_line)[0], version)
     record = read_record(job.folder)
     if record is not None and record.get("key") == key and record.get("status") in DONE:
         return key, record

@@ -33,9 +33,10 @@ import hashlib
 import json
 import re
 import shlex
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 from ..errors import FileFormatError, ValidationError
 
@@ -75,20 +76,36 @@ class Job:
     error: str | None = None
 
 
-@lru_cache(maxsize=1)
-def _commands():
-    import typer.main
+@dataclass(frozen=True)
+class CommandLine:
+    """The command line a batch runs its jobs on. The batch imports no CLI module: the
+    CLI hands its own in (``surfels.cli.batch.SURFELS``; ``surfels.batch.run_batch``
+    passes it), so a test may hand in another.
 
-    from ..cli import app
+    Attributes:
+        commands: ``() -> {kind: click command}``, the commands of ``KINDS``. A
+            module-level function, so the value pickles by reference and a Dask worker
+            imports the command line itself.
+        error_code: ``exception -> exit status``, printing the one-line error on stderr
+            as the command line would (a failed job's record quotes that line).
+        not_converged: the exit status of a morph stopped before it converged (its
+            job's outputs are committed, status "not converged").
+    """
 
-    return typer.main.get_command(app).commands
+    commands: Callable[[], Mapping[str, Any]]
+    error_code: Callable[[BaseException], int]
+    not_converged: int
 
 
-def parse_args(job: Job):
+def parse_args(job: Job, command_line: CommandLine):
     """The click context of the job's command with its file names resolved.
 
     Input names become absolute (against ``job.base``); output names are checked to be
     relative and joined to the job's working folder later (``bind_outputs``).
+
+    Args:
+        job: the job.
+        command_line: the commands its kind names.
 
     Returns:
         (command, context).
@@ -102,7 +119,7 @@ def parse_args(job: Job):
         if a.split("=", 1)[0] in FORBIDDEN:
             raise ValidationError(f"job {job.name}: {a.split('=', 1)[0]} is not allowed inside "
                                   "a batch job (the batch runs on the cluster already)")
-    cmd = _commands()[job.kind]
+    cmd = command_line.commands()[job.kind]
     ctx = cmd.make_context(job.kind, list(job.args))
     for name in INPUT_PARAMS[job.kind]:
         value = ctx.params[name]

@@ -13,7 +13,7 @@ from pathlib import Path
 from ..io.atomic import atomic_path
 from .cluster import client, current_threads, dashboard, numba_shares
 from .execute import DONE, clean_work, prepare, run_job, surfels_version
-from .jobs import Job, load_jobs
+from .jobs import CommandLine, Job, load_jobs
 
 SUMMARY = "summary.csv"
 """The summary's file name in the folder of the job folders."""
@@ -45,15 +45,16 @@ class BatchResult:
         return self.count("failed")
 
 
-def _task(job: Job, key: str, version: str, shares: dict) -> dict:
+def _task(job: Job, key: str, version: str, shares: dict, command_line: CommandLine) -> dict:
     """The Dask task of a job (runs on a worker)."""
-    return run_job(job, key, version, current_threads(shares))
+    return run_job(job, key, version, current_threads(shares), command_line=command_line)
 
 
 def run_batch(jobs, out=None, workers: int | None = None, scheduler: str | None = None,
               force: bool = False, retries: int = 1, quiet: bool = True,
-              console=None) -> BatchResult:
-    """Run the jobs of a jobs file; skip those whose record matches.
+              console=None, *, command_line: CommandLine) -> BatchResult:
+    """Run the jobs of a jobs file on a command line; skip those whose record matches.
+    (``surfels.batch.run_batch`` is this on the surfels CLI.)
 
     Args:
         jobs: the jobs file (.toml or .csv) or a list of ``Job``.
@@ -64,6 +65,7 @@ def run_batch(jobs, out=None, workers: int | None = None, scheduler: str | None 
         retries: reruns of a job whose worker died (and of a task that raised).
         quiet: no progress bar.
         console: a rich Console for the bar and the dashboard line (default stderr).
+        command_line: the commands the jobs run (``CommandLine``).
 
     Returns:
         BatchResult (the summary CSV is written into the common folder of the jobs).
@@ -77,7 +79,7 @@ def run_batch(jobs, out=None, workers: int | None = None, scheduler: str | None 
     todo = []
     for k, job in enumerate(job_list):
         clean_work(job.folder)
-        key, old = prepare(job, version)
+        key, old = prepare(job, version, command_line)
         if old is not None and not force:
             records[k] = dict(old, status="skipped", previous=old["status"])
         else:
@@ -89,7 +91,7 @@ def run_batch(jobs, out=None, workers: int | None = None, scheduler: str | None 
             if link and not quiet:
                 console.print(f"Dask dashboard: {link}")
             shares = numba_shares(c)
-            futures = {c.submit(_task, job, key, version, shares, key=f"surfels-{job.name}-"
+            futures = {c.submit(_task, job, key, version, shares, command_line, key=f"surfels-{job.name}-"
                                 f"{key[:12]}-{time.monotonic_ns()}", retries=retries,
                                 pure=False): k for k, job, key in todo}
             _wait(c, futures, records, job_list, len(job_list) - len(todo), quiet, console)
@@ -144,10 +146,9 @@ def _outcome(future, job: Job) -> dict:
     try:
         return future.result()
     except Exception as exc:  # noqa: BLE001 - the batch goes on; the record says why
-        from ..cli.main import one_line
-
+        error = " ".join(f"error: {type(exc).__name__}: {exc}".split())   # one line
         record = {"name": job.name, "kind": job.kind, "args": job.args, "status": "failed",
-                  "exit_code": 1, "error": one_line(f"error: {type(exc).__name__}: {exc}"),
+                  "exit_code": 1, "error": error,
                   "figures": {}, "seconds": None}
         job.folder.mkdir(parents=True, exist_ok=True)
         with atomic_path(job.folder / "record.json") as tmp:

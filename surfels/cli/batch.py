@@ -2,12 +2,27 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
 from pathlib import Path
 from typing import Optional
 
 import typer
 
-from .main import app
+from ..batch.jobs import KINDS, CommandLine
+from .main import EXIT_NOT_CONVERGED, _error_code, app
+
+
+@lru_cache(maxsize=1)
+def job_commands() -> dict:
+    """The click commands a batch job may run: ``surfels KIND`` for each of ``KINDS``."""
+    import typer.main
+
+    commands = typer.main.get_command(app).commands
+    return {kind: commands[kind] for kind in KINDS}
+
+
+SURFELS = CommandLine(job_commands, _error_code, EXIT_NOT_CONVERGED)
+"""The surfels command line, as the batch runs it (the batch imports no CLI module)."""
 
 
 @app.command(short_help="Run many sample/morph/mesh/render/run jobs on Dask.")
@@ -39,15 +54,16 @@ def batch(
     """
     from rich.console import Console
 
-    from ..batch import run_batch, summary_table
     from ..batch.cluster import distributed
+    from ..batch.runner import run_batch, summary_table
     from ..errors import SurfelsError
 
     distributed()  # says how to install it before anything runs
     if workers is not None and scheduler:
         raise typer.BadParameter("give --workers (a local cluster) or --scheduler, not both")
     result = run_batch(jobs, out=out, workers=workers, scheduler=scheduler, force=force,
-                       retries=retries, quiet=quiet, console=Console(stderr=True))
+                       retries=retries, quiet=quiet, console=Console(stderr=True),
+                       command_line=SURFELS)
     Console().print(summary_table(result))
     print(f"summary: {result.summary}")
     if result.failed:

@@ -11,6 +11,7 @@ from typer.testing import CliRunner
 import surfels
 from surfels.batch.execute import RECORD, WORK_TAG, headline, prepare, read_record, run_job
 from surfels.batch.jobs import load_jobs, parse_args
+from surfels.cli.batch import SURFELS
 from surfels.errors import FileFormatError, ValidationError
 
 
@@ -28,9 +29,9 @@ def test_toml_jobs_resolve_inputs_against_the_file_and_outputs_into_their_folder
     assert [j.name for j in jobs] == ["sample-1", "m"]
     assert jobs[0].folder == tmp_path / "res" / "sample-1"
     assert jobs[1].folder == tmp_path / "elsewhere"
-    _, ctx = parse_args(jobs[0])
+    _, ctx = parse_args(jobs[0], SURFELS)
     assert ctx.params["input"] == tmp_path / "in" / "a.obj" and ctx.params["size"] == 2.0
-    _, ctx = parse_args(jobs[1])
+    _, ctx = parse_args(jobs[1], SURFELS)
     assert ctx.params["source"] == "sphere:radius=3"          # a spec stays a spec
     assert ctx.params["destination"] == str(tmp_path / "b.ply")
     assert load_jobs(p, out=tmp_path / "o2")[0].folder == tmp_path / "o2" / "sample-1"
@@ -73,14 +74,14 @@ def test_bad_entries_become_failed_jobs_not_a_stop(tmp_path):
 def test_outputs_must_stay_in_the_job_folder(tmp_path, args, match):
     job = load_jobs(_toml(tmp_path, f'[[job]]\nkind = "sample"\nargs = "{args}"\n'))[0]
     with pytest.raises(ValidationError, match=match):
-        parse_args(job)
+        parse_args(job, SURFELS)
 
 
 def test_a_job_may_not_start_its_own_cluster(tmp_path):
     job = load_jobs(_toml(tmp_path, '[[job]]\nkind = "render"\n'
                                     'args = "f/*.ply --out m.mp4 --workers 2"\n'))[0]
     with pytest.raises(ValidationError, match="not allowed inside a batch job"):
-        parse_args(job)
+        parse_args(job, SURFELS)
 
 
 def test_headline_figures_from_the_commands_lines():
@@ -98,9 +99,9 @@ def test_one_job_in_process_commits_its_folder_and_a_rerun_is_skipped(tmp_path):
                         'args = "ball.ply --out pic.png --size 64x48"\n'
                         '[[job]]\nname = "bad"\nkind = "mesh"\nargs = "missing.ply m.obj"\n')
     good, bad = load_jobs(p)
-    key, old = prepare(good, "v")
+    key, old = prepare(good, "v", SURFELS)
     assert old is None
-    rec = run_job(good, key, "v", threads=1)
+    rec = run_job(good, key, "v", threads=1, command_line=SURFELS)
     assert rec["status"] == "done" and rec["exit_code"] == 0
     assert (good.folder / "pic.png").stat().st_size > 0
     assert json.loads((good.folder / RECORD).read_text())["key"] == key
@@ -109,16 +110,16 @@ def test_one_job_in_process_commits_its_folder_and_a_rerun_is_skipped(tmp_path):
     params = rec["parameters"]    # every parameter of the command, defaults included
     assert params["size"] == [64, 48] and params["out"] == "pic.png" and params["fps"] == 24.0
     assert params["mesh_mode"] == "shaded" and params["inputs"] == [str(tmp_path / "ball.ply")]
-    assert prepare(good, "v")[1] is not None          # same key, committed: skipped
-    assert prepare(good, "v2")[1] is None             # another version: redone
+    assert prepare(good, "v", SURFELS)[1] is not None          # same key, committed: skipped
+    assert prepare(good, "v2", SURFELS)[1] is None             # another version: redone
     (tmp_path / "ball.ply").write_bytes((tmp_path / "ball.ply").read_bytes())
     # the input's stat changed (mtime): redone (mtime_ns resolution, so force a change)
     import os
 
     st = os.stat(tmp_path / "ball.ply")
     os.utime(tmp_path / "ball.ply", ns=(st.st_atime_ns, st.st_mtime_ns + 10**9))
-    assert prepare(good, "v")[1] is None
-    rec = run_job(bad, prepare(bad, "v")[0], "v")
+    assert prepare(good, "v", SURFELS)[1] is None
+    rec = run_job(bad, prepare(bad, "v", SURFELS)[0], "v", command_line=SURFELS)
     assert rec["status"] == "failed" and rec["exit_code"] == 1
     assert rec["error"].startswith("error: ") and "missing.ply" in rec["error"]
     assert "\n" not in rec["error"]
@@ -150,8 +151,8 @@ def test_a_run_job_writes_into_its_folder_and_reads_its_listed_inputs(tmp_path):
                                                     'SAVE "copy.ply"\n')
     job = load_jobs(_toml(tmp_path, '[[job]]\nname = "s"\nkind = "run"\n'
                                     'args = "scripts/copy.surf -q"\ninputs = ["ball.ply"]\n'))[0]
-    key, _ = prepare(job, "v")
-    rec = run_job(job, key, "v")
+    key, _ = prepare(job, "v", SURFELS)
+    rec = run_job(job, key, "v", command_line=SURFELS)
     assert rec["status"] == "done", rec["error"]
     assert sorted(p.name for p in job.folder.iterdir()) == ["copy.ply", "copy.surf", RECORD]
     assert surfels.load(job.folder / "copy.ply").n == surfels.load(tmp_path / "ball.ply").n
@@ -160,5 +161,65 @@ def test_a_run_job_writes_into_its_folder_and_reads_its_listed_inputs(tmp_path):
                                   str(tmp_path / "ball.ply")]
     # without its input listed the script fails at its LOAD line, in one line
     job.inputs = []
-    rec = run_job(job, prepare(job, "v")[0], "v")
+    rec = run_job(job, prepare(job, "v", SURFELS)[0], "v", command_line=SURFELS)
     assert rec["status"] == "failed" and "copy.surf:1" in rec["error"] and "\n" not in rec["error"]
+
+
+def test_a_batch_runs_on_the_command_line_it_is_handed(tmp_path):
+    """The batch knows no CLI: a job's command, its exit status and its one-line error
+    come from the ``CommandLine`` handed in (here a two-command typer app)."""
+    import typer
+    import typer.main
+
+    from surfels.batch.jobs import CommandLine
+
+    fake = typer.Typer()
+
+    @fake.command()
+    def run(script: str) -> None:
+        script = str(script)  # the batch hands in its copy's path
+        text = open(script).read()
+        if "fail" in text:
+            raise RuntimeError("told to fail")
+        with open(script + ".said", "w") as fh:
+            fh.write(text.upper())
+
+    @fake.command()
+    def other() -> None:  # a group needs two commands
+        pass
+
+    def error_code(exc: BaseException) -> int:
+        print(f"error: fake says {exc}", file=sys.stderr)
+        return 7
+
+    line = CommandLine(lambda: typer.main.get_command(fake).commands, error_code, 5)
+    (tmp_path / "ok.txt").write_text("hello")
+    (tmp_path / "bad.txt").write_text("fail\nnow")
+    ok, bad = load_jobs(_toml(tmp_path, '[[job]]\nname = "ok"\nkind = "run"\nargs = "ok.txt"\n'
+                                        '[[job]]\nname = "bad"\nkind = "run"\nargs = "bad.txt"\n'))
+    rec = run_job(ok, prepare(ok, "v", line)[0], "v", command_line=line)
+    assert rec["status"] == "done", rec["error"]
+    assert (ok.folder / "ok.txt.said").read_text() == "HELLO"
+    assert rec["parameters"] == {"script": str(tmp_path / "ok.txt")}
+    rec = run_job(bad, prepare(bad, "v", line)[0], "v", command_line=line)
+    assert (rec["status"], rec["exit_code"]) == ("failed", 7)
+    assert rec["error"] == "error: fake says told to fail"
+
+
+def test_the_batch_modules_import_no_cli_module():
+    """Only the package's ``run_batch`` names the surfels CLI (it binds its commands)."""
+    import ast
+    from pathlib import Path
+
+    folder = Path(surfels.__file__).parent / "batch"
+    for path in folder.glob("*.py"):
+        if path.name == "__init__.py":
+            continue
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom):
+                names = [node.module or ""]
+            elif isinstance(node, ast.Import):
+                names = [a.name for a in node.names]
+            else:
+                continue
+            assert not any("cli" in n.split(".") for n in names), f"{path.name} imports {names}"
