@@ -43,12 +43,13 @@ from ..script.commands import BUILTIN_COMMANDS, handler_for
 from ..script.commands import register_command, unregister_command  # noqa: F401 (re-export)
 from ..script.parser import Command, parse
 from ..system import ParticleSystem
-from .scene import DEFAULT_MORPH_EPSILON, MacroSubmode, MorphMode, SceneCommands
+from .scene import MacroSubmode, MorphMode, SceneCommands
+from .state import MorphRun, SceneState, Settings, delegate, with_setting
 from .undo import COPY_FREE, UNDO_SCOPE, SessionSnapshot, Transactions  # noqa: F401 (re-export)
 
-__all__ = ["LOADERS", "MacroSubmode", "MorphMode", "SAVERS", "Session",
-           "SessionSnapshot", "reader_for", "register_command", "register_loader", "register_saver",
-           "run_script", "writer_for"]
+__all__ = ["LOADERS", "MacroSubmode", "MorphMode", "MorphRun", "SAVERS", "SceneState", "Session",
+           "SessionSnapshot", "Settings", "reader_for", "register_command", "register_loader",
+           "register_saver", "run_script", "writer_for"]
 
 
 # --------------------------------------------------------- file formats
@@ -145,8 +146,9 @@ ProgressFactory = Callable[[str, int], Any]
 
 
 # --------------------------------------------------------------- Session
+@delegate
 class Session(SceneCommands, Transactions):
-    """Numbered particle systems, focus, modes, camera and params (DESIGN §5).
+    """Numbered particle systems, focus, modes, camera and params (README "Script language").
 
     Args:
         params: physics constants for every system (default ``Params()``).
@@ -154,28 +156,20 @@ class Session(SceneCommands, Transactions):
         progress: ``factory(description, total)`` returning a context manager with
             ``update(done)``; the CLI passes a rich progress bar. Default: silent.
 
+    Every field of ``SceneState`` (``focus``, ``paused``, ``quit_requested``,
+    ``morph_run``: a ``MorphRun`` or None, ``morph_seeds``, ``morph_frames``, ``meshes``)
+    and of ``Settings`` (``morph_mode``, ``macro_submode``, ``morph_target``,
+    ``morph_epsilon``, ``grow``, ``stretch``, ``dynamics``, ``params``,
+    ``max_particles``) reads and writes as an attribute of the session; ``state`` and
+    ``settings`` are the objects (what a transaction records).
+
     Attributes:
         systems: {number: ParticleSystem}, numbered from 1.
-        focus: number of the focused system.
         simulations: {number: Simulation}, created on demand.
-        morph_mode: MorphMode (CORRESPOND MOPS_*).
-        macro_submode: MacroSubmode (CORRESPOND PARAMETERS MOPS_MACRO).
-        morph_target: destination system of MORPH, or None (the other system).
-        morph_epsilon: eps of the morph, thesis §4.2.4 (CORRESPOND EPS; default 0.03).
-        morph_seeds: seed pairs (``surfels.morph.correspond.Seed``) of CORRESPOND SEED.
-        morph_run: the current morph as (Morph, source, destination, source version),
-            or None (set by MORPH / COMPUTE CORRESPONDENCE, dropped by CORRESPOND SEED).
-        morph_frames: the ParticleSystems VISUALIZE loaded.
-        meshes: {system number: Mesh} of TRIANGULATE.
         ui: the running web UI (``surfels.ui.UIApp``) the UI command opened, or None;
             not part of snapshot/restore.
-        grow, stretch: interpolation heuristics on/off (INTERPOLATION).
-        dynamics: physics on/off (DYNAMICS).
         camera: the surfels.render Camera (CAMERA RESET puts it back to its start).
-        paused: the STOP/GO flag a running morph reads.
-        quit_requested: set by QUIT; a running script stops after that command.
         history: executed top-level command lines, replayable (file names absolute).
-        max_particles: largest system a MAKE_* command may create (guards typos).
         base_dir: folder relative file names resolve against outside scripts.
         report_every: ANIMATE reports progress after every this many steps; the steps
             in between may run on the simulation's cell-sorted copy (default 8; the web
@@ -184,27 +178,14 @@ class Session(SceneCommands, Transactions):
 
     def __init__(self, params: Params | None = None, stdout: TextIO | None = None,
                  progress: ProgressFactory | None = None):
+        if params is not None and not isinstance(params, Params):
+            raise ValidationError(f"params must be a Params, got {type(params).__name__}")
+        self._state = SceneState(Settings(params=params or Params()))
         self.systems: dict[int, ParticleSystem] = {}
         self.simulations: dict[int, Simulation] = {}
-        self.focus = 1
-        self.morph_mode = MorphMode.OFF
-        self.macro_submode = MacroSubmode.EIGEN
-        self.morph_target: int | None = None
-        self.morph_epsilon = DEFAULT_MORPH_EPSILON
-        self.morph_seeds: list = []
-        self.morph_run: tuple | None = None
-        self.morph_frames: list[ParticleSystem] = []
-        self.meshes: dict[int, Any] = {}
         self.ui: Any = None
-        self.grow = False
-        self.stretch = False
-        self.dynamics = True
         self.camera = Camera()
-        self._params = params or Params()
-        self.paused = False
-        self.quit_requested = False
         self.history: list[str] = []
-        self.max_particles = 5_000_000
         self.base_dir = Path.cwd()
         self.stdout = stdout
         self.progress_factory = progress
@@ -214,15 +195,34 @@ class Session(SceneCommands, Transactions):
 
     # -------------------------------------------------------------- state
     @property
+    def state(self) -> SceneState:
+        """The settings, focus, flags and morph state (``SceneState``; its fields are what
+        a transaction records)."""
+        return self._state
+
+    @property
+    def settings(self) -> Settings:
+        """What the setting commands set (frozen ``Settings``)."""
+        return self._state.settings
+
+    @settings.setter
+    def settings(self, value: Settings) -> None:
+        if not isinstance(value, Settings):
+            raise ValidationError(f"settings must be a Settings, got {type(value).__name__}")
+        if value.params is not self._state.settings.params:
+            self.params = value.params
+        self._state.settings = value
+
+    @property
     def params(self) -> Params:
         """Physics constants of every system."""
-        return self._params
+        return self._state.settings.params
 
     @params.setter
     def params(self, value: Params) -> None:
         if not isinstance(value, Params):
             raise ValidationError(f"params must be a Params, got {type(value).__name__}")
-        self._params = value
+        self._state.settings = with_setting(self._state.settings, "params", value)
         for sim in self.simulations.values():
             sim.params = value
 
@@ -242,7 +242,7 @@ class Session(SceneCommands, Transactions):
         sys_k = self._ensure(k)
         sim = self.simulations.get(k)
         if sim is None or sim.system is not sys_k:
-            sim = Simulation(sys_k, self._params)
+            sim = Simulation(sys_k, self.params)
             sim.dynamics = self.dynamics
             self.simulations[k] = sim
         return sim

@@ -87,7 +87,7 @@ class SceneCommands:
         from ..shapes import plane
 
         _check_shape_numbers("DEFAULT", size)
-        return self.add_particles(plane(10, 10, size, params=self._params))
+        return self.add_particles(plane(10, 10, size, params=self.params))
 
     def make_sphere(self, radius: float, size: float = 1.0, center=(0.0, 0.0, 0.0)) -> np.ndarray:
         """MAKE_SPHERE: add a sphere of ``radius`` covered by ``size`` particles."""
@@ -95,9 +95,9 @@ class SceneCommands:
 
         _check_shape_numbers("MAKE_SPHERE", size, radius=radius)
         if np.isfinite(radius) and np.isfinite(size) and size > 0:
-            a = rest_spacing(size, self._params)
+            a = rest_spacing(size, self.params)
             self._check_count(4 * np.pi * radius ** 2 / (np.sqrt(3) / 2 * a * a), "MAKE_SPHERE")
-        return self.add_particles(sphere(radius, size, center, params=self._params))
+        return self.add_particles(sphere(radius, size, center, params=self.params))
 
     def make_torus(self, major: float, minor: float, size: float = 1.0,
                    center=(0.0, 0.0, 0.0)) -> np.ndarray:
@@ -106,10 +106,10 @@ class SceneCommands:
 
         _check_shape_numbers("MAKE_TORUS", size, major=major, minor=minor)
         if all(np.isfinite(v) for v in (major, minor, size)) and size > 0:
-            a = rest_spacing(size, self._params)
+            a = rest_spacing(size, self.params)
             rings = max(3.0, 2 * np.pi * abs(minor) / (np.sqrt(3) / 2 * a))
             self._check_count(rings * 2 * np.pi * (abs(major) + abs(minor)) / a, "MAKE_TORUS")
-        return self.add_particles(torus(major, minor, size, center, params=self._params))
+        return self.add_particles(torus(major, minor, size, center, params=self.params))
 
     def add_particle(self, position, normal=None, size: float = 1.0) -> int:
         """PARTICLE: add one particle; without a normal it copies the nearest particle's.
@@ -349,19 +349,19 @@ class SceneCommands:
 
         Params are immutable, so a change already made from the same params is reused
         (a script toggling a constant validates each combination once)."""
-        key = (self._params, tuple(sorted((k, type(v).__name__, v) for k, v in changes.items())))
+        key = (self.params, tuple(sorted((k, type(v).__name__, v) for k, v in changes.items())))
         try:
             new = _PARAMS_MEMO.get(key)
         except TypeError:  # an unhashable value: replace refuses it
             key, new = None, None
         if new is None:
-            new = self._params.replace(**changes)
+            new = self.params.replace(**changes)
             if key is not None:
                 if len(_PARAMS_MEMO) >= 256:
                     _PARAMS_MEMO.clear()
                 _PARAMS_MEMO[key] = new
         self.params = new
-        return self._params
+        return self.params
 
     def stop(self) -> None:
         """STOP: pause a morph in progress (sets ``paused``)."""

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import copy
 import operator
+import warnings
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -15,25 +16,20 @@ import numpy as np
 from ..physics.simulation import Simulation
 from ..render.camera import Camera
 from ..system import ParticleSystem
+from .state import SETTING_FIELDS, STATE_FIELDS, SceneState, copy_state, state_values
 
 
 _SYS_ARRAYS = ParticleSystem._ARRAYS
-_SCALARS = ("focus", "morph_mode", "macro_submode", "morph_target", "morph_epsilon", "grow",
-            "stretch", "dynamics", "params", "paused", "quit_requested", "max_particles",
-            "morph_run")
-_get_scalars = operator.attrgetter(*_SCALARS)  # one C call for the tuple of values
 _get_arrays = operator.attrgetter(*_SYS_ARRAYS)
-# containers a command replaces or fills: snapshot keeps shallow copies (their items,
-# seeds, frames and meshes, are never edited in place), so a failing command that added
-# a seed, a frame list or a mesh leaves them as they were
-_CONTAINERS = ("morph_seeds", "morph_frames", "meshes")
+_SETTINGS_AT = STATE_FIELDS.index("settings")
 
 
 # What the built-in handler of a command can change, so that its transaction records only
 # that and costs O(what the command changes):
 # - "nothing": it only reads (no record);
-# - "scalars": session flags, the params and the focus (FOCUS may add an empty system):
-#   the record is the _SCALARS values, the system numbers and the simulations' flags;
+# - "scalars": the settings, the flags and the focus (FOCUS may add an empty system): the
+#   record is the values of the SceneState's fields (its containers shared: these
+#   commands do not touch them), the system numbers and the simulations' flags;
 # - "focused": it changes only the focused system (created if need be), appending to its
 #   arrays or replacing them whole, never writing into one: the record is that system's
 #   array references;
@@ -59,6 +55,8 @@ COPY_FREE = frozenset(UNDO_SCOPE)
 class SessionSnapshot:
     """Everything ``Session.restore`` needs to put a session back; compares by value.
 
+    ``state`` is a copy of the session's ``SceneState`` (settings, focus, flags, the morph
+    in progress, seeds, frames, meshes: its fields are the record, no list of names).
     ``owned``: the arrays are copies (``Session.snapshot``); otherwise they are the
     session's own arrays, which the command being undone did not write into, and
     ``history`` is None: the history is cut back to ``history_len`` lines. ``camera`` is
@@ -67,11 +65,20 @@ class SessionSnapshot:
 
     systems: dict[int, tuple[ParticleSystem, dict[str, np.ndarray], float]]
     sims: dict[int, tuple[Simulation, int, list, bool]]
-    scalars: dict[str, Any]
+    state: SceneState
     camera: Camera | None
     history: list[str] | None
     history_len: int = 0
     owned: bool = True
+
+    @property
+    def scalars(self) -> dict[str, Any]:
+        """Deprecated: ``{name: value}`` of the settings and the state (surfels <= 0.9);
+        use ``state``."""
+        warnings.warn("SessionSnapshot.scalars is deprecated: use SessionSnapshot.state "
+                      "(a SceneState)", DeprecationWarning, stacklevel=2)
+        return {**{n: getattr(self.state.settings, n) for n in SETTING_FIELDS},
+                **{n: getattr(self.state, n) for n in STATE_FIELDS if n != "settings"}}
 
     def __eq__(self, other) -> bool:
         if not isinstance(other, SessionSnapshot):
@@ -87,7 +94,7 @@ class SessionSnapshot:
         # hooks are compared by kind: their own state is not comparable by value
         sims = {k: (v[1], [type(h).__name__ for h in v[2]], v[3]) for k, v in self.sims.items()}
         o_sims = {k: (v[1], [type(h).__name__ for h in v[2]], v[3]) for k, v in other.sims.items()}
-        return (sims == o_sims and self.scalars == other.scalars
+        return (sims == o_sims and self.state == other.state
                 and (self.camera is None) == (other.camera is None)
                 and (self.camera is None or _camera_state(self.camera) == _camera_state(other.camera))
                 and self.history == other.history)
@@ -130,8 +137,7 @@ class Transactions:
                      for k, s in self.systems.items()},
             sims={k: (sim, sim.iteration, list(sim.hooks), sim.dynamics)
                   for k, sim in self.simulations.items()},
-            scalars={**{name: getattr(self, name) for name in _SCALARS},
-                     **{name: copy.copy(getattr(self, name)) for name in _CONTAINERS}},
+            state=copy_state(self._state),
             camera=self.camera.copy() if camera else None,
             history=list(self.history) if owned else None,
             history_len=len(self.history), owned=owned)
@@ -158,15 +164,9 @@ class Transactions:
             sim.iteration = iteration
             sim.hooks[:] = hooks
             sim.dynamics = dyn
-            sim.params = snap.scalars["params"]  # also drops the neighbor list
+            sim.params = snap.state.settings.params  # also drops the neighbor list
             self.simulations[k] = sim
-        for name, value in snap.scalars.items():
-            if name == "params":
-                self._params = value
-            elif name in _CONTAINERS:
-                setattr(self, name, copy.copy(value))
-            else:
-                setattr(self, name, value)
+        self._state = copy_state(snap.state)  # the snapshot stays as it is: restore again
         if snap.camera is not None:
             self.camera.__dict__.update(copy.deepcopy(snap.camera.__dict__))
         if snap.history is not None:
@@ -175,9 +175,9 @@ class Transactions:
             del self.history[snap.history_len:]
 
     def _scalar_record(self) -> tuple:
-        """What a "scalars" command (``UNDO_SCOPE``) can change: the _SCALARS values, the
-        system numbers and each simulation's dynamics flag."""
-        return ("scalars", tuple(self.systems), _get_scalars(self),
+        """What a "scalars" command (``UNDO_SCOPE``) can change: the state (settings,
+        focus, flags), the system numbers and each simulation's dynamics flag."""
+        return ("scalars", tuple(self.systems), state_values(self._state),
                 [(sim, sim.dynamics) for sim in self.simulations.values()] if self.simulations else ())
 
     def _focused_record(self) -> tuple:
@@ -199,12 +199,13 @@ class Transactions:
             del self.systems[k]
             self.simulations.pop(k, None)
         if kind == "scalars":
-            for name, value in zip(_SCALARS, undo[2]):
-                if name == "params":
-                    if self._params is not value:
-                        self.params = value
-                elif getattr(self, name) is not value:
-                    setattr(self, name, value)
+            state = self._state
+            settings = undo[2][_SETTINGS_AT]
+            if settings.params is not state.settings.params:
+                for sim in self.simulations.values():
+                    sim.params = settings.params  # also drops the neighbor list
+            for name, value in zip(STATE_FIELDS, undo[2]):
+                setattr(state, name, value)
             for sim, dynamics in undo[3]:
                 sim.dynamics = dynamics
             return

@@ -69,9 +69,9 @@ class SceneView:
         """Push every system (and the surface) to the page. Call with the lock held."""
         systems = dict(self.session.systems)
         if live == "morph":
-            run = getattr(self.session, "morph_run", None)
+            run = self.session.morph_run
             if run is not None:
-                systems[run[1]] = run[0].frame()
+                systems[run.source] = run.morph.frame()
         with self.server.atomic():
             for k in list(self._handles):
                 if k not in systems or systems[k].n == 0:

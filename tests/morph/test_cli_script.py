@@ -68,7 +68,7 @@ MORPH "m" 100
     final = surfels.load(frames[-1])
     assert np.allclose(final.positions, s.systems[1].positions, atol=1e-4)
     assert abs(s.systems[1].n - s.systems[2].n) <= 0.05 * s.systems[2].n
-    run = s.morph_run[0]
+    run = s.morph_run.morph
     assert run.correspondence.seeds[0].source == 0 and run.correspondence.seeds[0].destination == 5
 
 

@@ -10,7 +10,7 @@ import pytest
 from surfels.errors import ScriptError, ValidationError
 from surfels.script.commands import register_command, unregister_command
 from surfels.script.parser import Command
-from surfels.session import Session
+from surfels.session import MorphRun, Session
 
 TWO_SPHERES = ("MAKE_SPHERE s=1 RADIUS_EQUAL 3\nFOCUS 2\nMAKE_SPHERE 0.5 0 0 s=1 RADIUS_EQUAL 3.6\n"
                "FOCUS 1\nCORRESPOND MOPS_MICRO\n")
@@ -20,9 +20,9 @@ def test_default_is_the_thesis_value_and_reaches_the_morph():
     s = Session()
     assert s.morph_epsilon == 0.03
     s.run_string(TWO_SPHERES + "COMPUTE CORRESPONDENCE")
-    assert s.morph_run[0].params.epsilon == 0.03
+    assert s.morph_run.morph.params.epsilon == 0.03
     s.run_string("CORRESPOND EPS 0.07\nCOMPUTE CORRESPONDENCE")
-    m = s.morph_run[0]
+    m = s.morph_run.morph
     assert s.morph_epsilon == 0.07 and m.params.epsilon == 0.07 and m.eps == 0.07
     assert s.history[-2] == "CORRESPOND EPS 0.07"
 
@@ -31,7 +31,7 @@ def test_eps_sets_how_far_the_morph_moves_the_particles():
     def morph(eps: float):
         s = Session()
         s.run_string(TWO_SPHERES + f"CORRESPOND EPS {eps}\nMORPH 3")
-        r = s.morph_run[0].record
+        r = s.morph_run.morph.record
         assert r.eps == [eps] * 3
         return r.max_move[-1], r.residual_mean[0] - r.residual_mean[-1]
 
@@ -42,10 +42,10 @@ def test_eps_sets_how_far_the_morph_moves_the_particles():
 def test_a_morph_in_progress_takes_the_new_eps():
     s = Session()
     s.run_string(TWO_SPHERES + "MORPH 2")
-    m = s.morph_run[0]
+    m = s.morph_run.morph
     assert m.record.eps[-1] == 0.03
     s.run_string("CORRESPOND EPS 0.5\nMORPH 1")           # above the schedule's eps_max 0.3
-    assert s.morph_run[0] is m and m.record.eps[-1] == 0.5 and m.params.eps_max >= 0.5
+    assert s.morph_run.morph is m and m.record.eps[-1] == 0.5 and m.params.eps_max >= 0.5
 
 
 @pytest.mark.parametrize("bad, why", [("0", "(0, 1]"), ("-0.1", "(0, 1]"), ("1.5", "(0, 1]"),
@@ -88,7 +88,7 @@ def test_failing_command_puts_morph_and_mesh_state_back():
         session.morph_seeds.append(Seed(2, 3))             # in place ...
         session.meshes[2] = object()
         session.morph_frames = [object()]                   # ... and replaced
-        session.morph_run = ("a morph", 1, 2, 0)
+        session.morph_run = MorphRun("a morph", 1, 2, 0)
         session.morph_epsilon = 0.5
         raise command.error("broken on purpose")
 

@@ -199,7 +199,7 @@ def test_an_interrupted_scalar_command_puts_its_flags_and_new_system_back(monkey
         real(self, *args)
         self.grow = self.dynamics = False
         self.simulations[1].dynamics = False
-        self._params = self._params.replace(damping=3.0)
+        self.params = self.params.replace(damping=3.0)   # and every simulation's
         raise KeyboardInterrupt
 
     monkeypatch.setattr(Session, "focus_system", interrupted)
@@ -207,6 +207,7 @@ def test_an_interrupted_scalar_command_puts_its_flags_and_new_system_back(monkey
         s.run_string("FOCUS 7")
     assert 7 not in s.systems and s.snapshot() == before
     assert s.simulations[1].dynamics and s.params.damping == 2.0
+    assert s.simulations[1].params is s.params
 
 
 def test_a_builtin_word_given_another_handler_gets_a_full_undo():

@@ -142,10 +142,10 @@ def test_stop_freezes_the_morph_at_once_and_the_camera_still_acts(ui, tmp_path):
     end = time.monotonic() + 60
     while time.monotonic() < end:
         run = getattr(ui.app.session, "morph_run", None)
-        if run is not None and run[0].iteration >= 30:
+        if run is not None and run.morph.iteration >= 30:
             break
         time.sleep(0.05)
-    m = ui.app.session.morph_run[0]
+    m = ui.app.session.morph_run.morph
     assert 30 <= m.iteration < 3000
     ui.page.get_by_text("Morph", exact=True).first.scroll_into_view_if_needed()
     # headless chromium draws in software and lags behind 60 updates/s: force the click

@@ -2,10 +2,10 @@
 
 Handlers ``handler(session, command)`` named in ``surfels.script.commands.PLUGINS``
 (the application layer: the morph itself, ``surfels.morph``, knows no session).
-The morph state lives on the session as attributes this module fills (declared in
-``Session.__init__``):
+The morph state lives on the session as fields of its ``SceneState`` this module fills:
 ``session.morph_seeds`` (list of Seed from CORRESPOND SEED) and ``session.morph_run``
-(the current Morph with the numbers of its source and destination systems).
+(a ``MorphRun``: the current Morph with the numbers of its source and destination
+systems).
 
 - The source is the focused system; the destination is ``CORRESPOND TARGET k`` or, when
   there are exactly two systems, the other one.
@@ -24,6 +24,7 @@ The morph state lives on the session as attributes this module fills (declared i
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +34,7 @@ from ...system import R11, ParticleSystem
 from ...morph.correspond import Seed
 from ...morph.morpher import Morph
 from ...morph.params import MorphParams
+from ...session.state import MorphRun
 
 
 def _pair(session) -> tuple[int, int]:
@@ -86,15 +88,16 @@ def _build(session) -> Morph:
         macro_particles = (seeds[0].source, seeds[0].destination)
     m = Morph(session.systems[src], session.systems[dst], physics=session.params, seeds=seeds,
               macro_particles=macro_particles, **opts)
-    session.morph_run = (m, src, dst, session.systems[src].version)
+    session.morph_run = MorphRun(m, src, dst, session.systems[src].version)
     return m
 
 
 def _current(session) -> Morph:
     run = session.morph_run
     if run is not None:
-        m, src, dst, version = run
-        if (src, dst) == _pair(session) and session.systems[src].version == version:
+        m, src = run.morph, run.source
+        if ((src, run.destination) == _pair(session)
+                and session.systems[src].version == run.source_version):
             eps = _eps_options(session)
             if m.params.epsilon != eps["epsilon"]:  # CORRESPOND EPS since the last MORPH
                 m.params = m.params.replace(**eps)
@@ -116,8 +119,7 @@ def _show(session, m: Morph, src: int, final: bool = False) -> None:
     the morph's own state, as its last written frame."""
     target = session.systems[src]
     _put(target, m.frame(drift=1.0 if final else None))
-    m_, s_, d_, _ = session.morph_run
-    session.morph_run = (m_, s_, d_, target.version)
+    session.morph_run = replace(session.morph_run, source_version=target.version)
 
 
 def compute_correspondence(session, command) -> None:
@@ -147,7 +149,7 @@ def morph(session, command) -> None:
     """MORPH n | MORPH "base" n (thesis 12a-b)."""
     n = int(command.args["iterations"])
     m = _current(session)
-    _, src, _, _ = session.morph_run
+    src = session.morph_run.source
     if command.args.get("file") is None:
         with session.progress("morph", n) as bar:
             for k in range(n):
