@@ -5,7 +5,7 @@ selected (highlighted) particles in place:
 
     heat_selection      activate them and their neighbors within a radius (§5.2's end)
     cool_selection      freeze them (they keep their place; velocities zeroed)
-    delete_selection    remove them (hooks holding indices are told: ``on_remove``)
+    delete_selection    remove them (hooks holding indices are told: ``Simulation.removed``)
     unorient_selection  only Lennard-Jones acts on them, e.g. to put a crease in (§6.1.1)
     orient_selection    the orientation potentials act on them again
     select_all / select_none
@@ -17,6 +17,7 @@ from __future__ import annotations
 import numpy as np
 
 from .errors import ValidationError
+from .physics.simulation import Simulation
 from .system import ParticleSystem
 
 
@@ -63,8 +64,9 @@ def cool_selection(target) -> int:
 def delete_selection(target) -> int:
     """Delete Selected: remove the selected particles. Returns how many.
 
-    With a Simulation, every hook that defines ``on_remove(keep)`` (clamps, drags,
-    knives) is told which particles survive so its indices stay right.
+    With a Simulation, its hooks are told which particles survive
+    (``Simulation.removed``: the clamps', drags', knives' ``on_remove``) so their
+    indices stay right.
     """
     s = _system(target)
     if not s.selected.any():
@@ -72,10 +74,8 @@ def delete_selection(target) -> int:
     keep = ~s.selected
     n = int(s.selected.sum())
     s.remove(s.selected.copy())
-    for hook in getattr(target, "hooks", ()):
-        on_remove = getattr(hook, "on_remove", None)
-        if callable(on_remove):
-            on_remove(keep)
+    if isinstance(target, Simulation):
+        target.removed(keep)
     return n
 
 

@@ -12,8 +12,8 @@ from surfels.edit import delete_selection
 from surfels.errors import ValidationError
 from surfels.growth import interpolation_of
 from surfels.system import R11, ParticleSystem
-from surfels.tools import (Clamp, Cut, Knife, PushSphere, SelectSphere, cut, drag, fill_sphere_gaps,
-                           grow_sphere, install, knife_of, push_sphere, select_sphere, sweep)
+from surfels.tools import (Clamp, Cut, Drag, Knife, PushSphere, SelectSphere, cut, drag,
+                           fill_sphere_gaps, grow_sphere, install, knife_of, push_sphere, select_sphere, sweep)
 
 
 def _components(s: ParticleSystem, reach: float = 1.3) -> int:
@@ -238,18 +238,23 @@ def test_drag_moves_the_selection_for_its_steps():
         drag(sim, [0, 0, 1], steps=0)
 
 
-def test_install_orders_creating_before_forcing_hooks():
+def test_a_step_runs_creating_hooks_before_forcing_ones():
+    from surfels.physics.hooks import Stage, ordered, stage_of
+
     sim = surfels.Simulation(surfels.plane(3, 3))
     k = Knife()
     install(sim, k)
     h = interpolation_of(sim)
-    assert sim.hooks.index(h) < sim.hooks.index(k)
 
     def other(sim):
         pass
 
     install(sim, other)
-    assert sim.hooks.index(other) < sim.hooks.index(k)
+    install(sim, other)                     # once
+    assert sim.hooks == [k, h, other]       # as added ...
+    assert ordered(sim.hooks) == [h, other, k]   # ... run by stage
+    assert [stage_of(x) for x in (k, h, other)] == [Stage.FORCE, Stage.EDIT, Stage.EDIT]
+    assert stage_of(Drag([0, 0, 1], [0])) is Stage.FORCE
 
 
 # ------------------------------------------------------------------- script

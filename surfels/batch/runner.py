@@ -91,7 +91,8 @@ def run_batch(jobs, out=None, workers: int | None = None, scheduler: str | None 
             if link and not quiet:
                 console.print(f"Dask dashboard: {link}")
             shares = numba_shares(c)
-            futures = {c.submit(_task, job, key, version, shares, command_line, key=f"surfels-{job.name}-"
+            futures = {c.submit(_task, job, key, version, shares, command_line,
+                                key=f"surfels-{job.name}-"
                                 f"{key[:12]}-{time.monotonic_ns()}", retries=retries,
                                 pure=False): k for k, job, key in todo}
             _wait(c, futures, records, job_list, len(job_list) - len(todo), quiet, console)

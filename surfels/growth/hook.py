@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ValidationError
+from ..physics.hooks import SimulationHook, pair_filter
 from ..system import ParticleSystem
 from .defaults import (GROW_CLEARANCE, GROW_MAX_NOISE, GROW_MIN_OPENING, GROW_MIN_SUPPORT,
                        STRETCH_CLEARANCE, STRETCH_LOWER, STRETCH_MAX_ANGLE, STRETCH_MAX_CROWD,
@@ -16,22 +17,15 @@ from .growing import _check_grow_guards, grow, growth_region
 from .stretching import _check_stretch, stretch
 
 
-def _find_cuts(sim):
-    for h in sim.hooks:
-        excluded = getattr(h, "excluded", None)
-        if callable(excluded):
-            return excluded
-    return None
-
-
 @dataclass(eq=False)
-class Interpolation:
+class Interpolation(SimulationHook):
     """Simulation hook running the particle-creation heuristics during ANIMATE (§6.1.1).
 
-    Append it to ``sim.hooks``; toggle ``stretch`` / ``grow`` at any time (the script's
-    ``INTERPOLATION STRETCH|GROW MOPS_ON|MOPS_OFF``). A knife cut among the hooks
-    (anything with an ``excluded(pairs)`` method) is respected: stretching never
-    bridges it.
+    Add it with ``sim.add_hook`` (``Stage.EDIT``: it creates particles, so it runs before
+    the hooks that add forces); toggle ``stretch`` / ``grow`` at any time (the script's
+    ``INTERPOLATION STRETCH|GROW MOPS_ON|MOPS_OFF``). The pairs the other hooks exclude
+    (``SimulationHook.excluded``: a knife's cuts) are respected: stretching never
+    bridges them.
 
     Attributes:
         stretch: run the stretching pass.
@@ -86,7 +80,7 @@ class Interpolation:
         s = sim.system
         if self.stretch:
             self.created += stretch(s, self.lower, self.upper, self.max_angle, self.clearance,
-                                    exclude=_find_cuts(sim), max_tilt=self.max_tilt,
+                                    exclude=pair_filter(sim.hooks), max_tilt=self.max_tilt,
                                     max_crowd=self.max_crowd).size
         if self.grow:
             if self._rng is None:
@@ -131,10 +125,7 @@ def interpolation_of(sim, create: bool = True) -> Interpolation | None:
     if not create:
         return None
     h = Interpolation()
-    # particle-creating hooks run before the ones that add forces (see surfels.tools)
-    at = next((k for k, g in enumerate(sim.hooks) if getattr(g, "adds_force", False)),
-              len(sim.hooks))
-    sim.hooks.insert(at, h)
+    sim.add_hook(h)  # an EDIT hook: a step runs it before the force hooks
     return h
 
 

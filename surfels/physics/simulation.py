@@ -1,6 +1,7 @@
 """Simulation: the time loop over a ParticleSystem (thesis §5.2).
 
-Each step: hooks run (they may add external forces or edit the particle set), the
+Each step: the hooks run, those that edit the particle set first, then those that add
+external forces (``physics.hooks``: declared stages, README "Architecture"), the
 neighbor list is refreshed if some particle moved more than skin/2, pair forces are
 summed, and the damped symplectic Euler step moves the active particles.
 
@@ -43,6 +44,7 @@ from numba import njit, prange
 from ..errors import SurfelsError, ValidationError
 from ..params import Params
 from ..system import ParticleSystem
+from .hooks import ordered, removed as hooks_removed
 from .integrate import integrate, integrate_buffers, integrate_sorted
 from .neighbors import NeighborList, neighbor_pairs
 from .potentials import (ForceWorkspace, coefficients, packed_force_buffers,
@@ -87,7 +89,9 @@ class Simulation:
 
     Attributes:
         dynamics: when False, pair forces are off and only external forces act.
-        hooks: callables run at the start of every step with the simulation.
+        hooks: callables run at the start of every step with the simulation, in the
+            order of their stages (``physics.hooks.ordered``: EDIT hooks, then FORCE
+            hooks; ``add_hook`` adds one).
         iteration: steps taken so far.
         last_energy: pair energy at the last step's force evaluation.
         limited: how many active particles the guard against catapults held back in the
@@ -155,6 +159,19 @@ class Simulation:
                 self._ext_g = arr.copy() if self._ext_g is None else self._ext_g + arr
 
     # ------------------------------------------------------- active set
+    def add_hook(self, hook: Hook) -> None:
+        """Add ``hook`` to ``hooks`` (once; a step runs it in its stage, see
+        ``physics.hooks``)."""
+        if not callable(hook):
+            raise ValidationError(f"a hook is a callable hook(sim), got {type(hook).__name__}")
+        if hook not in self.hooks:
+            self.hooks.append(hook)
+
+    def removed(self, keep) -> None:
+        """Tell the hooks that particles were removed from ``system``: ``keep`` is the
+        (N_old,) bool mask of survivors (``SimulationHook.on_remove``)."""
+        hooks_removed(self.hooks, np.asarray(keep, dtype=bool))
+
     def heat(self, mask, spread: float | None = None) -> np.ndarray:
         """Activate the masked particles and their neighbors within ``spread`` x r(s, s).
 
@@ -367,7 +384,7 @@ class Simulation:
         return ext_f, ext_g
 
     def _step_once(self) -> None:
-        for hook in list(self.hooks):
+        for hook in ordered(self.hooks):
             hook(self)
         s = self.system
         if s.n == 0:

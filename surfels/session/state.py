@@ -4,8 +4,8 @@ the systems (the focus, the STOP/GO and QUIT flags, the morph in progress, seeds
 meshes); ``MorphRun``, the morph in progress.
 
 A transaction's record of the scene is a copy of the ``SceneState`` (``copy_state``), or
-the tuple of its values (``state_values``): its fields are the snapshot, so a field added here is rolled back with no list to
-update. ``Session`` reads and writes the fields as its own attributes
+the tuple of its values (``state_values``): its fields are the snapshot, so a field added
+here is rolled back with no list to update. ``Session`` reads and writes the fields as its own attributes
 (``session.focus``, ``session.grow``, ...): ``delegate`` makes those properties from the
 fields.
 """

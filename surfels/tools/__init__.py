@@ -28,11 +28,12 @@ too, so ``surfels.tools`` is the modeling API in one place (and ``surfels`` expo
 lot flat). Their script commands (PUSH_SPHERE,
 CLAMP, ...) are application glue in ``surfels.script.handlers.tools``.
 
-Hook protocol (beyond ``hook(sim)``): a hook holding particle indices may define
-``on_remove(keep)`` with keep the (N_old,) bool mask of survivors; ``surfels.edit``'s
-delete calls it. Hooks that add forces carry ``adds_force = True`` and must run after
-the hooks that add particles (``Simulation.add_force`` forces of the wrong length are
-dropped); ``install`` keeps that order.
+The tools that act every step are ``surfels.physics.hooks.SimulationHook``s with a
+declared stage: the clamp and the sweeps edit the particle set (``Stage.EDIT``), the drag
+and the knife add forces (``Stage.FORCE``, run after every EDIT hook, on the step's final
+particle set); those holding particle indices follow a deletion in ``on_remove(keep)``
+(``Simulation.removed``, called by ``surfels.edit``'s delete); the knife's ``excluded``
+keeps the growth from bridging its cut.
 """
 
 from __future__ import annotations

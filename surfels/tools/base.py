@@ -1,5 +1,5 @@
 """What every modeling tool shares: argument checks, heating what a tool touches, and
-the hook order (``install``)."""
+``install`` (a hook added once; its stage says when it runs, ``surfels.physics.hooks``)."""
 
 from __future__ import annotations
 
@@ -51,14 +51,6 @@ def touch(target, mask, spread: float | None = None) -> np.ndarray:
 
 
 def install(sim, hook) -> None:
-    """Add ``hook`` to ``sim.hooks``: force-adding hooks last, particle-creating ones before."""
-    if hook in sim.hooks:
-        return
-    if getattr(hook, "adds_force", False):
-        sim.hooks.append(hook)
-        return
-    for k, h in enumerate(sim.hooks):
-        if getattr(h, "adds_force", False):
-            sim.hooks.insert(k, hook)
-            return
-    sim.hooks.append(hook)
+    """Add ``hook`` to ``sim.hooks`` once (``Simulation.add_hook``): a step runs the
+    particle-editing hooks, then the force-adding ones (``surfels.physics.hooks``)."""
+    sim.add_hook(hook)

@@ -7,17 +7,19 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ValidationError
+from ..physics.hooks import SimulationHook
 from ..system import ParticleSystem
 from .base import _positive, _system_of, _vec3, install, touch
 from .select import inside_sphere
 
 
 @dataclass(eq=False)
-class Clamp:
+class Clamp(SimulationHook):
     """The clamp: grabs the particles inside its sphere and moves them rigidly (§6.2).
 
     Held particles are cooled (driven kinematically, the physics does not move them);
     their neighbors are heated when the clamp moves. ``release`` lets go and heats them.
+    As a hook (``Stage.EDIT``) it puts them back where it holds them every step.
 
     Attributes:
         center: (3,) current center.

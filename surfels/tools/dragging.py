@@ -7,12 +7,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import ValidationError
+from ..physics.hooks import SimulationHook, Stage
 from .base import _vec3, install, touch
 
 
 @dataclass(eq=False)
-class Drag:
-    """Hook pushing the given particles with a constant external force (mouse drag, §6.1.2).
+class Drag(SimulationHook):
+    """Hook pushing the given particles with a constant external force (mouse drag, §6.1.2);
+    ``Stage.FORCE``: it runs after the hooks that edit the particle set.
 
     Attributes:
         force: (3,) force on each particle (``Simulation.add_force`` units).
@@ -24,7 +26,7 @@ class Drag:
     indices: np.ndarray
     steps: int | None = None
     done: int = 0
-    adds_force = True
+    stage = Stage.FORCE
 
     def __post_init__(self):
         self.force = _vec3("drag force", self.force)
@@ -45,6 +47,7 @@ class Drag:
         sim.add_force(f)
 
     def on_remove(self, keep: np.ndarray) -> None:
+        """Follow a deletion: drop removed particles, renumber the rest."""
         keep = np.asarray(keep, dtype=bool)
         new_index = np.cumsum(keep) - 1
         ok = self.indices < keep.size

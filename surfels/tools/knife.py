@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ValidationError
+from ..physics.hooks import SimulationHook, Stage
 from ..physics.neighbors import neighbor_pairs
 from ..system import ParticleSystem, natural_spacing
 from .base import _positive, _vec3, install, touch
@@ -98,8 +99,8 @@ def _pair_forces_isolated(positions, normals, sizes, oriented, pairs, params):
 
 
 @dataclass(eq=False)
-class Knife:
-    """Persistent knife cuts: a Simulation hook so the rip never heals.
+class Knife(SimulationHook):
+    """Persistent knife cuts: a Simulation hook (``Stage.FORCE``) so the rip never heals.
 
     Each cut labels the particles near it by side (``labels[:, c]`` = +1 / -1, 0 away
     from it). A pair labelled on opposite sides of any cut is *severed*: every step the
@@ -123,7 +124,7 @@ class Knife:
     core: float = 1.0
     band: list = field(default_factory=list)
     _system: ParticleSystem | None = field(default=None, repr=False)
-    adds_force = True
+    stage = Stage.FORCE
 
     # ------------------------------------------------------------ labels
     def _sync(self, system: ParticleSystem) -> None:
@@ -149,6 +150,7 @@ class Knife:
                        else np.zeros((system.n, 0), dtype=np.int8))
 
     def on_remove(self, keep: np.ndarray) -> None:
+        """Follow a deletion: the survivors' labels."""
         keep = np.asarray(keep, dtype=bool)
         if keep.shape[0] == self.labels.shape[0]:
             self.labels = self.labels[keep]
@@ -164,8 +166,10 @@ class Knife:
         lb = self.labels[pairs[:, 1]].astype(np.int16)
         return np.any(la * lb < 0, axis=1)
 
-    excluded = severed
-    """Filter for ``growth.stretch``: severed pairs are never bridged."""
+    def excluded(self, pairs: np.ndarray) -> np.ndarray:
+        """Filter for ``growth.stretch`` (``SimulationHook.excluded``): severed pairs are
+        never bridged."""
+        return self.severed(pairs)
 
     # -------------------------------------------------------------- cuts
     def cut(self, sim, start, end, up=None, depth: float | None = None, gap: float = 1.0) -> Cut:

@@ -7,6 +7,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import ValidationError
+from ..physics.hooks import SimulationHook
 from ..system import rotation_matrix
 from .base import _vec3, install
 from .clamp import Clamp
@@ -14,10 +15,11 @@ from .push import PushSphere
 
 
 @dataclass(eq=False)
-class ToolSweep:
+class ToolSweep(SimulationHook):
     """Hook moving a tool from its position to ``end`` over ``steps`` simulation steps.
 
-    Each step, before the forces, the tool advances by (end - start) / steps and acts;
+    Each step (``Stage.EDIT``: before the force hooks and the forces), the tool advances
+    by (end - start) / steps and acts;
     what it touches is heated. For a clamp, ``turn`` (axis, total degrees) turns it too.
     The hook removes itself once done.
     """
