@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .columns import Columns
 from .errors import ValidationError
 
 R11 = float(np.sqrt(3.0))
@@ -189,7 +190,7 @@ def normalize_rows(v: np.ndarray, name: str = "normals", tol: float = 0.0) -> np
 
 
 @dataclass
-class ParticleSystem:
+class ParticleSystem(Columns):
     """Struct-of-arrays state of N oriented particles.
 
     Attributes:
@@ -330,7 +331,13 @@ class ParticleSystem:
 
     def assign(self, other: "ParticleSystem") -> None:
         """Make this system (the same object) hold copies of ``other``'s particles: every
-        array, the colors and attributes, the scale; bumps ``version``."""
+        array, the colors and attributes, the scale; bumps ``version``. The columns are
+        filled anew for ``other``'s particles."""
+        for entry in self.__dict__.get("_cols", {}).values():
+            values, fill = entry
+            rows = fill(self, other.positions) if callable(fill) else fill
+            entry[0] = np.broadcast_to(np.asarray(rows, dtype=values.dtype),
+                                       (other.n,) + values.shape[1:]).copy()
         for k in self._ARRAYS:
             setattr(self, k, getattr(other, k).copy())
         self.colors = None if other.colors is None else other.colors.copy()
@@ -524,6 +531,9 @@ class ParticleSystem:
         buffers = getattr(self, "_buffers", None)
         if buffers is None:
             buffers = self._buffers = {}
+        if self.__dict__.get("_cols"):
+            pos = np.asarray(rows["positions"], dtype=np.float64).reshape(-1, 3)
+            self._append_columns(pos, start, total)
         for k in self._ARRAYS:
             cur = getattr(self, k)
             buf, view = buffers.get(k, (None, None))
@@ -550,6 +560,8 @@ class ParticleSystem:
         if self.colors is not None:
             self.colors = self.colors[keep]
         self.attributes = {a: v[keep] for a, v in self.attributes.items()}
+        for entry in self.__dict__.get("_cols", {}).values():
+            entry[0] = entry[0][keep]
         self.version += 1
 
     @staticmethod

@@ -185,3 +185,54 @@ def test_assign_copies_every_array_and_the_looks_into_the_same_object():
     frame.colors[0] = 0.0
     frame.attributes["label"][0] = -1
     assert s.colors[0].tolist() != [0.0, 0.0, 0.0] and s.attributes["label"][0] == 0.0
+
+
+def test_registered_columns_follow_every_add_and_remove():
+    """A tool's per-particle column stays in step with the particle set, whoever edits it:
+    ``remove`` drops rows, ``add`` / ``extend`` / ``append_one`` fill new ones (a value,
+    or a function of the system before the append and the new positions)."""
+    from surfels.columns import NearestRows
+
+    s = sf.plane(3, 3)
+    s.add_column("mark", np.arange(9) * 10, fill=-1)
+    s.add_column("side", np.where(s.positions[:, 0] < 0, 1, 2), fill=NearestRows("side"))
+    s.add([[-50.0, 0, 0], [50.0, 0, 0]], [[0, 0, 1]] * 2)
+    s.append_one((-60.0, 1.0, 0.0), (0.0, 0.0, 1.0), 1.0)
+    s.extend(sf.ParticleSystem([[70.0, 0, 0]], [[0, 0, 1]]))
+    assert s.column("mark").tolist() == [0, 10, 20, 30, 40, 50, 60, 70, 80, -1, -1, -1, -1]
+    assert s.column("side")[9:].tolist() == [1, 2, 1, 2]     # the nearest old particle's
+    s.remove([0, 9, 12])
+    assert s.column("mark").tolist() == [10, 20, 30, 40, 50, 60, 70, 80, -1, -1]
+    assert s.column("side").shape == (s.n,)
+    copy = s.copy()
+    assert copy.column("mark") is None                      # a copy is another system
+    s.set_column("mark", np.zeros(s.n, dtype=int))
+    s.drop_column("mark")
+    assert s.column("mark") is None
+    with pytest.raises(sf.ValidationError, match="rows"):
+        s.add_column("bad", np.zeros(3))
+
+
+def test_columns_roll_back_with_a_failed_command():
+    from surfels.script.commands import register_command, unregister_command
+    from surfels.session import Session
+
+    sess = Session()
+    sess.run_string("MAKE_SPHERE s=1 RADIUS_EQUAL 3")
+    s = sess.system
+    s.add_column("mark", np.arange(s.n), fill=7)
+    before = s.column("mark")
+
+    def grows_then_fails(session, command):
+        session.system.remove([0, 1])
+        session.system.add([[40.0, 0, 0]], [[0, 0, 1]])
+        raise command.error("failed on purpose")
+
+    register_command("GROW_AND_FAIL", grows_then_fails)
+    try:
+        with pytest.raises(sf.ScriptError):
+            sess.run_string("GROW_AND_FAIL")
+    finally:
+        unregister_command("GROW_AND_FAIL")
+    np.testing.assert_array_equal(s.column("mark"), before)
+    assert s.column("mark").shape == (s.n,)

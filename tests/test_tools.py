@@ -207,6 +207,22 @@ def test_knife_labels_follow_added_and_removed_particles():
         Cut([0, 0, 0], [1, 0, 0], [1, 0, 0], 1.0)  # blade along the stroke
 
 
+def test_knife_labels_follow_a_removal_nobody_announced():
+    """Particles removed behind the knife's back (here ``system.remove``, as the growth or
+    the morph do) keep their own labels: the labels are a column of the system, not
+    guessed again from the cuts' geometry."""
+    s = surfels.plane(8, 4)
+    sim = surfels.Simulation(s)
+    cut(sim, [0, -10, 0], [0, 10, 0], gap=0.0)
+    k = knife_of(sim)
+    side = k.labels[:, 0].copy()
+    s.positions[:, 0] *= -1.0        # every particle now lies on the other side
+    s.remove([0, 5])
+    np.testing.assert_array_equal(k.labels[:, 0], np.delete(side, [0, 5]))
+    sim.step(1)                      # the hook acts on the same labels
+    np.testing.assert_array_equal(k.labels[:, 0], np.delete(side, [0, 5]))
+
+
 def test_knife_cancels_exactly_the_severed_pair_forces():
     # two particles across a cut, 1.2 r apart: no force at all between them
     s = ParticleSystem([[-0.6 * R11, 0, 0], [0.6 * R11, 0, 0]], [[0, 0, 1]] * 2)

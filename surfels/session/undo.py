@@ -111,6 +111,11 @@ def _copy_looks(state: dict) -> dict:
             "attributes": {k: v.copy() for k, v in state["attributes"].items()}}
 
 
+def _copy_columns(state: dict) -> dict:
+    """A copy of ``ParticleSystem.columns_state()`` (the values copied, the fills kept)."""
+    return {k: (v.copy(), fill) for k, (v, fill) in state.items()}
+
+
 def _same_looks(a: dict, b: dict) -> bool:
     """Whether two ``looks_state()`` hold equal colors and attributes."""
     if (a["colors"] is None) != (b["colors"] is None) or a["attributes"].keys() != b["attributes"].keys():
@@ -132,7 +137,9 @@ class Transactions:
         return SessionSnapshot(
             systems={k: (s, {**{a: getattr(s, a).copy() if owned else getattr(s, a)
                                 for a in _SYS_ARRAYS},
-                             "looks": _copy_looks(s.looks_state()) if owned else s.looks_state()},
+                             "looks": _copy_looks(s.looks_state()) if owned else s.looks_state(),
+                             "columns": _copy_columns(s.columns_state()) if owned
+                             else s.columns_state()},
                          s.scale)
                      for k, s in self.systems.items()},
             sims={k: (sim, sim.iteration, list(sim.hooks), sim.dynamics)
@@ -154,6 +161,8 @@ class Transactions:
             for a in _SYS_ARRAYS:
                 setattr(obj, a, arrays[a].copy() if snap.owned else arrays[a])
             obj.set_looks_state(_copy_looks(arrays["looks"]) if snap.owned else arrays["looks"])
+            obj.set_columns_state(_copy_columns(arrays["columns"]) if snap.owned
+                                  else arrays["columns"])
             obj.scale = scale
             if changed:  # an untouched system keeps its version (a running morph goes on)
                 obj.version += 1
@@ -185,7 +194,8 @@ class Transactions:
         (references) and scale, and the system numbers."""
         s = self.systems.get(self.focus)
         return ("focused", tuple(self.systems), self.focus,
-                None if s is None else (s, _get_arrays(s), s.scale, s.looks_state()))
+                None if s is None else (s, _get_arrays(s), s.scale, s.looks_state(),
+                                        s.columns_state()))
 
     def _undo(self, undo) -> None:
         """Put back what a failed command changed (its record from ``execute``)."""
@@ -212,8 +222,9 @@ class Transactions:
         k, saved = undo[2], undo[3]
         if saved is None:
             return
-        obj, arrays, scale, looks = saved
+        obj, arrays, scale, looks, columns = saved
         obj.set_looks_state(looks)
+        obj.set_columns_state(columns)
         if obj.scale != scale or any(getattr(obj, a) is not v for a, v in zip(_SYS_ARRAYS, arrays)):
             for a, v in zip(_SYS_ARRAYS, arrays):
                 setattr(obj, a, v)

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..errors import ValidationError
 from ..physics.hooks import SimulationHook, Stage
+from ..columns import NearestRows
 from ..physics.neighbors import neighbor_pairs
 from ..system import ParticleSystem, natural_spacing
 from .base import _positive, _vec3, install, touch
@@ -109,51 +110,64 @@ class Knife(SimulationHook):
     where the full (repulsive) interaction stays so the sides cannot pass through each
     other. Stretching never bridges a severed pair (``excluded``).
 
-    Labels follow the particle set: appended particles take their nearest old
-    particle's labels; ``on_remove(keep)`` follows a deletion; after an unannounced
-    shrink the labels are recomputed from the cuts' geometry.
+    Labels follow the particle set with no bookkeeping here: once the knife acts on a
+    system they are a column of it (``ParticleSystem.add_column``): a removal drops the
+    removed particles' labels, appended particles take their nearest old particle's
+    (``columns.NearestRows``), whoever adds or removes them (a delete, the growth, the
+    morph), and a session's undo puts them back with the particles.
 
     Attributes:
         cuts: the strokes.
-        labels: (N, len(cuts)) int8.
+        labels: (N, len(cuts)) int8 (the system's column once attached).
         core: below this fraction of the natural spacing severed pairs still repel.
     """
 
     cuts: list = field(default_factory=list)
-    labels: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=np.int8))
+    labels: np.ndarray = None  # a property below: the column, or these until attached
     core: float = 1.0
     band: list = field(default_factory=list)
     _system: ParticleSystem | None = field(default=None, repr=False)
     stage = Stage.FORCE
+    _labels = np.zeros((0, 0), dtype=np.int8)  # the labels until attached (replaced, not edited)
 
     # ------------------------------------------------------------ labels
-    def _sync(self, system: ParticleSystem) -> None:
-        self._system = system
-        n_old, n = self.labels.shape[0], system.n
-        if n == n_old:
-            return
-        if n > n_old:
-            extra = np.zeros((n - n_old, len(self.cuts)), dtype=np.int8)
-            if n_old and len(self.cuts):
-                from scipy.spatial import cKDTree
+    @property
+    def _key(self) -> str:
+        return f"knife-{id(self):x}"
 
-                _, near = cKDTree(system.positions[:n_old]).query(system.positions[n_old:])
-                extra = self.labels[near].copy()
-            self.labels = np.concatenate([self.labels, extra])
+    def _get_labels(self) -> np.ndarray:
+        col = None if self._system is None else self._system.column(self._key)
+        return self._labels if col is None else col
+
+    def _set_labels(self, values) -> None:
+        if values is None:  # Knife() without labels
+            return
+        values = np.asarray(values, dtype=np.int8)
+        if self._system is not None and self._system.column(self._key) is not None:
+            self._system.set_column(self._key, values)
         else:
-            self.relabel(system)
+            self._labels = values
+
+    def _sync(self, system: ParticleSystem) -> None:
+        """Attach to ``system``: the labels become its column (computed from the cuts'
+        geometry when those held do not fit it: another system, an empty knife)."""
+        col = system.column(self._key)
+        if system is self._system and col is not None and col.shape[0] == system.n:
+            return
+        labels = self.labels
+        self._system = system
+        if labels.shape != (system.n, len(self.cuts)):
+            labels = self._geometry_labels(system)
+        system.add_column(self._key, labels, fill=NearestRows(self._key))
+
+    def _geometry_labels(self, system: ParticleSystem) -> np.ndarray:
+        cols = [c.sides(system.positions, b) for c, b in zip(self.cuts, self.band)]
+        return np.stack(cols, axis=1) if cols else np.zeros((system.n, 0), dtype=np.int8)
 
     def relabel(self, system: ParticleSystem) -> None:
         """Recompute every label from the cuts' geometry and the current positions."""
-        cols = [c.sides(system.positions, b) for c, b in zip(self.cuts, self.band)]
-        self.labels = (np.stack(cols, axis=1) if cols
-                       else np.zeros((system.n, 0), dtype=np.int8))
-
-    def on_remove(self, keep: np.ndarray) -> None:
-        """Follow a deletion: the survivors' labels."""
-        keep = np.asarray(keep, dtype=bool)
-        if keep.shape[0] == self.labels.shape[0]:
-            self.labels = self.labels[keep]
+        self._sync(system)
+        self.labels = self._geometry_labels(system)
 
     def severed(self, pairs: np.ndarray) -> np.ndarray:
         """(M,) bool: pairs labelled on opposite sides of some cut."""
@@ -257,6 +271,10 @@ class Knife(SimulationHook):
         sim.add_force(fp, fn)
 
 
+Knife.labels = property(Knife._get_labels, Knife._set_labels,
+                        doc="(N, len(cuts)) int8: each particle's side of each cut.")
+
+
 def knife_of(sim, create: bool = True) -> Knife | None:
     """The ``Knife`` hook of ``sim`` (installed when absent and ``create``)."""
     for h in sim.hooks:
@@ -265,7 +283,7 @@ def knife_of(sim, create: bool = True) -> Knife | None:
     if not create:
         return None
     k = Knife()
-    k.labels = np.zeros((sim.system.n, 0), dtype=np.int8)
+    k._sync(sim.system)
     install(sim, k)
     return k
 
