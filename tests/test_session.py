@@ -339,6 +339,13 @@ def test_morph_systems(s):
         s.morph_systems()
     s.execute("CORRESPOND TARGET 3")
     assert s.morph_systems() == (1, 3)
+    s.execute("FOCUS 3\nHIGHLIGHT ALL\nPARTICLE DELETE\nFOCUS 1")
+    with pytest.raises(ValidationError, match="target system 3 is empty"):
+        s.morph_systems()                       # MORPH says the same (one rule)
+    from surfels.script.handlers.morph import _pair
+
+    with pytest.raises(ValidationError, match="target system 3 is empty"):
+        _pair(s)                                # MORPH's pair is that rule
 
 
 def test_degenerate_shapes_are_refused(s, monkeypatch):

@@ -320,13 +320,15 @@ class SceneCommands:
         self.morph_target = int(k)
 
     def morph_systems(self) -> tuple[int, int]:
-        """(source, destination) numbers for MORPH (DESIGN §5).
+        """(source, destination) numbers for MORPH, COMPUTE CORRESPONDENCE and CORRESPOND
+        SEED (and the web UI's Morph panel): the one place the rule is written.
 
         The source is the focused system; the destination is ``morph_target``
         (CORRESPOND TARGET k) or else the one other non-empty system.
 
         Raises:
-            ValidationError: no destination can be told apart.
+            ValidationError: the source or the named destination is empty, or no
+                destination can be told apart.
         """
         src = self.focus
         if src not in self.systems or self.systems[src].n == 0:
@@ -337,6 +339,8 @@ class SceneCommands:
                                       "FOCUS the source or name another CORRESPOND TARGET")
             if self.morph_target not in self.systems:
                 raise ValidationError(f"the morph target system {self.morph_target} no longer exists")
+            if self.systems[self.morph_target].n == 0:
+                raise ValidationError(f"the morph target system {self.morph_target} is empty")
             return src, self.morph_target
         others = [k for k, v in sorted(self.systems.items()) if k != src and v.n]
         if len(others) != 1:

@@ -38,23 +38,8 @@ from ...session.state import MorphRun
 
 
 def _pair(session) -> tuple[int, int]:
-    src = session.focus
-    if session.morph_target is not None:
-        dst = int(session.morph_target)
-    else:
-        others = [k for k, s in session.systems.items() if k != src and s.n > 0]
-        if len(others) != 1:
-            raise ValidationError(
-                f"MORPH needs a destination: there are {len(others)} other non-empty systems; "
-                "name one with CORRESPOND TARGET k")
-        dst = others[0]
-    if dst == src:
-        raise ValidationError(f"the destination system {dst} is the focused (source) system")
-    if dst not in session.systems or session.systems[dst].n == 0:
-        raise ValidationError(f"destination system {dst} is empty")
-    if session.systems.get(src) is None or session.systems[src].n == 0:
-        raise ValidationError(f"the focused system {src} is empty: nothing to morph")
-    return src, dst
+    """(source, destination): ``Session.morph_systems`` (the rule, written once)."""
+    return session.morph_systems()
 
 
 def _options(session) -> dict:
