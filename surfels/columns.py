@@ -9,6 +9,9 @@ import numpy as np
 from .errors import ValidationError
 
 
+_NONE: dict = {}  # the columns_state of a system without columns (never written into)
+
+
 class Columns:
     """``ParticleSystem``'s registered columns: ``remove`` drops their removed rows, every
     append fills theirs (``ParticleSystem._append_rows`` and ``assign`` call in)."""
@@ -40,7 +43,8 @@ class Columns:
     def columns_state(self) -> dict:
         """The columns by reference, for a snapshot (``set_columns_state`` puts them back;
         their arrays are replaced, never written into)."""
-        return {k: tuple(v) for k, v in self.__dict__.get("_cols", {}).items()}
+        cols = self.__dict__.get("_cols")
+        return {k: tuple(v) for k, v in cols.items()} if cols else _NONE
 
     def set_columns_state(self, state: dict) -> None:
         self.__dict__["_cols"] = {k: list(v) for k, v in state.items()}

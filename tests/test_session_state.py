@@ -84,9 +84,11 @@ def test_a_failing_command_puts_back_every_field(name, word, monkeypatch):
 
 def test_restoring_a_snapshot_twice_gives_the_same_state():
     s = Session(stdout=io.StringIO())
+    state = s.state
     snap = s.snapshot()
     s.morph_seeds.append("x")
     s.restore(snap)
+    assert s.state is state            # put back into the same object (a UI may hold it)
     s.morph_seeds.append("y")            # edits the live list, not the snapshot's
     s.restore(snap)
     assert s.morph_seeds == [] and s.snapshot() == snap

@@ -175,7 +175,9 @@ class Transactions:
             sim.dynamics = dyn
             sim.params = snap.state.settings.params  # also drops the neighbor list
             self.simulations[k] = sim
-        self._state = copy_state(snap.state)  # the snapshot stays as it is: restore again
+        state, saved = self._state, copy_state(snap.state)  # the snapshot stays as it is
+        for name in STATE_FIELDS:  # into the same SceneState object (others may hold it)
+            setattr(state, name, getattr(saved, name))
         if snap.camera is not None:
             self.camera.__dict__.update(copy.deepcopy(snap.camera.__dict__))
         if snap.history is not None:
