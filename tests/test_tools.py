@@ -12,8 +12,8 @@ from surfels.edit import delete_selection
 from surfels.errors import ValidationError
 from surfels.growth import interpolation_of
 from surfels.system import R11, ParticleSystem
-from surfels.tools import (Clamp, Cut, Knife, PushSphere, SelectSphere, cut, drag, fill_sphere_gaps,
-                           grow_sphere, install, knife_of, push_sphere, select_sphere, sweep)
+from surfels.tools import (Clamp, Cut, Drag, Knife, PushSphere, SelectSphere, cut, drag,
+                           fill_sphere_gaps, grow_sphere, install, knife_of, push_sphere, select_sphere, sweep)
 
 
 def _components(s: ParticleSystem, reach: float = 1.3) -> int:
@@ -207,6 +207,22 @@ def test_knife_labels_follow_added_and_removed_particles():
         Cut([0, 0, 0], [1, 0, 0], [1, 0, 0], 1.0)  # blade along the stroke
 
 
+def test_knife_labels_follow_a_removal_nobody_announced():
+    """Particles removed behind the knife's back (here ``system.remove``, as the growth or
+    the morph do) keep their own labels: the labels are a column of the system, not
+    guessed again from the cuts' geometry."""
+    s = surfels.plane(8, 4)
+    sim = surfels.Simulation(s)
+    cut(sim, [0, -10, 0], [0, 10, 0], gap=0.0)
+    k = knife_of(sim)
+    side = k.labels[:, 0].copy()
+    s.positions[:, 0] *= -1.0        # every particle now lies on the other side
+    s.remove([0, 5])
+    np.testing.assert_array_equal(k.labels[:, 0], np.delete(side, [0, 5]))
+    sim.step(1)                      # the hook acts on the same labels
+    np.testing.assert_array_equal(k.labels[:, 0], np.delete(side, [0, 5]))
+
+
 def test_knife_cancels_exactly_the_severed_pair_forces():
     # two particles across a cut, 1.2 r apart: no force at all between them
     s = ParticleSystem([[-0.6 * R11, 0, 0], [0.6 * R11, 0, 0]], [[0, 0, 1]] * 2)
@@ -238,18 +254,23 @@ def test_drag_moves_the_selection_for_its_steps():
         drag(sim, [0, 0, 1], steps=0)
 
 
-def test_install_orders_creating_before_forcing_hooks():
+def test_a_step_runs_creating_hooks_before_forcing_ones():
+    from surfels.physics.hooks import Stage, ordered, stage_of
+
     sim = surfels.Simulation(surfels.plane(3, 3))
     k = Knife()
     install(sim, k)
     h = interpolation_of(sim)
-    assert sim.hooks.index(h) < sim.hooks.index(k)
 
     def other(sim):
         pass
 
     install(sim, other)
-    assert sim.hooks.index(other) < sim.hooks.index(k)
+    install(sim, other)                     # once
+    assert sim.hooks == [k, h, other]       # as added ...
+    assert ordered(sim.hooks) == [h, other, k]   # ... run by stage
+    assert [stage_of(x) for x in (k, h, other)] == [Stage.FORCE, Stage.EDIT, Stage.EDIT]
+    assert stage_of(Drag([0, 0, 1], [0])) is Stage.FORCE
 
 
 # ------------------------------------------------------------------- script
