@@ -101,7 +101,8 @@ def _make_accumulate(ft, clamp: bool):
     finite on squeezed pairs (``_MIXED_X_MAX``) and takes the force cap's |g|^2 in float64.
     """
 
-    @njit(cache=True, parallel=True, error_model="numpy")
+    @njit(cache=True, parallel=True, error_model="numpy",
+          fastmath={"contract"} if clamp else False)
     def _accumulate(pk, offsets, nbr, c, bounds, lo, base, rows, ebuf):
         """Sum pair energies and forces into per-chunk rows.
 
@@ -175,10 +176,15 @@ def _make_accumulate(ft, clamp: bool):
                     ik2 = ft(1.0) / k2
                     S[_IK2 + u] = ik2
                     y = d2 * ik2 * yscale
-                    S[_PSI + u] = ft(1.0) + y * (ft(1.0) + y * (ft(1 / 2) + y * (ft(1 / 6) + y * (
-                        ft(1 / 24) + y * (ft(1 / 120) + y * (ft(1 / 720) + y * (ft(1 / 5040) + y * (
-                            ft(1 / 40320) + y * (ft(1 / 362880) + y * (ft(1 / 3628800) + y * (
-                                ft(1 / 39916800) + y / ft(479001600))))))))))))
+                    if clamp:  # float32: degree 8 is exact to 2e-7 after the squarings
+                        S[_PSI + u] = ft(1.0) + y * (ft(1.0) + y * (ft(1 / 2) + y * (ft(1 / 6) + y * (
+                            ft(1 / 24) + y * (ft(1 / 120) + y * (ft(1 / 720) + y * (
+                                ft(1 / 5040) + y * ft(1 / 40320))))))))
+                    else:
+                        S[_PSI + u] = ft(1.0) + y * (ft(1.0) + y * (ft(1 / 2) + y * (ft(1 / 6) + y * (
+                            ft(1 / 24) + y * (ft(1 / 120) + y * (ft(1 / 720) + y * (ft(1 / 5040) + y * (
+                                ft(1 / 40320) + y * (ft(1 / 362880) + y * (ft(1 / 3628800) + y * (
+                                    ft(1 / 39916800) + y / ft(479001600))))))))))))
                 for _ in range(nsq):
                     for u in range(m):
                         S[_PSI + u] *= S[_PSI + u]
