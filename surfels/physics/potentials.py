@@ -101,8 +101,13 @@ def _make_accumulate(ft, clamp: bool):
     finite on squeezed pairs (``_MIXED_X_MAX``) and takes the force cap's |g|^2 in float64.
     """
 
-    @njit(cache=True, parallel=True, error_model="numpy",
-          fastmath={"contract"} if clamp else False)
+    # mixed lets LLVM contract a * b + c into fused multiply-adds (deterministic on one
+    # machine, though not across CPUs with and without FMA); double keeps IEEE's order
+    options = dict(cache=True, parallel=True, error_model="numpy")
+    if clamp:
+        options["fastmath"] = {"contract"}
+
+    @njit(**options)
     def _accumulate(pk, offsets, nbr, c, bounds, lo, base, rows, ebuf):
         """Sum pair energies and forces into per-chunk rows.
 
