@@ -7,7 +7,7 @@ from scipy.spatial import cKDTree
 import surfels as sf
 from surfels.params import Params
 
-from test_potentials import WEIGHTS, cluster, numeric_gradient
+from test_potentials import WEIGHTS, cluster, direct_energy, numeric_gradient
 
 MIXED = dict(precision="mixed")
 
@@ -37,6 +37,22 @@ def test_mixed_forces_match_finite_differences_of_the_double_energy(name):
         assert np.abs(g - fd_n).max() / np.abs(g).max() < 1e-4
         assert 0.0 < np.abs(g - g64).max() / np.abs(g).max() < 1e-5
     assert sf.energy(system, mixed) == pytest.approx(sf.energy(system, double), rel=1e-5)
+
+
+@pytest.mark.parametrize("overrides", [{}, dict(sigma=0.35), dict(sigma=2.5, cutoff=4.0),
+                                       dict(sigma=20.0, cutoff=10.0)])
+def test_mixed_psi_polynomial_holds_over_the_widths(overrides):
+    # mixed evaluates psi by a degree-8 Taylor polynomial squared nsq times (double: 12),
+    # against libm's exp over every pair (measured: 8e-8 at the defaults, 1.7e-6 at sigma
+    # 0.35; narrower widths square more often and lose more in float32 with either degree)
+    system = cluster(seed=11)
+    system.oriented[::5] = False
+    params = Params(**overrides)
+    for c_lj in (1.0, 0.0):  # with c_lj 0 only the psi-weighted orientation terms are left
+        p = params.replace(c_lj=c_lj)
+        direct = direct_energy(system, p)
+        assert abs(direct) > 1e-6
+        assert sf.energy(system, p.replace(**MIXED)) == pytest.approx(direct, rel=1e-5)
 
 
 def test_mixed_squeezed_pair_stays_finite_and_capped():
