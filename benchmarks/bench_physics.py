@@ -2,7 +2,7 @@
 
     python benchmarks/bench_physics.py [N ...]
     python benchmarks/bench_physics.py --vs-lammps [N]   # beside LAMMPS' in.lj, same run
-    python benchmarks/bench_physics.py --scaling [N]     # 2 / 1 threads beside controls
+    python benchmarks/bench_physics.py --scaling [N] [--mixed]  # 2 / 1 threads beside controls
 
 ``--vs-lammps`` runs LAMMPS' standard in.lj (32k atoms, lj/cut 2.5, 200 steps; `lmp` on
 PATH, e.g. `apt-get install -y lammps`) and surfels at N particles (default 100,000) on
@@ -11,7 +11,7 @@ ratio; without LAMMPS it says how to install it and runs the surfels half.
 ``--scaling`` times the pair kernel, the integration and full steps at N (default
 100,000) on 1 and 2 threads beside ALU, SIMD and memory-bandwidth controls in the same
 rounds: on a shared machine the ALU control's speed-up is the share of the second core
-the other tenants leave.
+the other tenants leave; ``--mixed`` times the mixed-precision kernel and steps.
 """
 
 import sys
@@ -23,7 +23,12 @@ if __name__ == "__main__":
     args = sys.argv[1:]
     if "--scaling" in args:
         args.remove("--scaling")
-        print_scaling(scaling_with_controls(int(args[0]) if args else 100_000))
+        precision = "double"
+        if "--mixed" in args:
+            args.remove("--mixed")
+            precision = "mixed"
+        print_scaling(scaling_with_controls(int(args[0]) if args else 100_000,
+                                            precision=precision))
     elif "--vs-lammps" in args:
         args.remove("--vs-lammps")
         run_vs_lammps(int(args[0]) if args else 100_000)

@@ -363,7 +363,8 @@ def _controls():
 
 
 def scaling_with_controls(n: int = 100_000, threads=(1, 2), repeat: int = 7,
-                          steps: int = 10, triad_values: int = 8_000_000) -> dict:
+                          steps: int = 10, triad_values: int = 8_000_000,
+                          precision: str = "double") -> dict:
     """Speed-up of the pair kernel, the integration and full steps from threads[0] to
     threads[-1] threads, beside three controls timed in the same rounds (``_controls``).
 
@@ -372,7 +373,8 @@ def scaling_with_controls(n: int = 100_000, threads=(1, 2), repeat: int = 7,
     the control's says how well surfels itself scales. Each round times every item at
     every thread count in turn; the fastest round of each counts.
 
-    ``triad_values`` is the length of each of the triad's three float64 arrays.
+    ``triad_values`` is the length of each of the triad's three float64 arrays;
+    ``precision`` is the kernel's and the steps' ``Params.precision``.
 
     Returns:
         {item: {threads: best seconds}} for ``alu``, ``simd``, ``triad``, ``pair kernel``,
@@ -389,12 +391,13 @@ def scaling_with_controls(n: int = 100_000, threads=(1, 2), repeat: int = 7,
 
     alu, simd, triad = _controls()
     big = [np.ones(triad_values) for _ in range(3)]  # 3 x 64 MB by default
+    params = Params(precision=precision)
     system = _sphere_for(n)
-    sim = Simulation(system.copy())
+    sim = Simulation(system.copy(), params)
     sim.step(3)
     nl = sim.neighbor_list
     state = SortedState.gather(sim.system, 1.0, nl.perm, nl.reference)
-    coef = coefficients(Params())
+    coef = coefficients(params)
     none = np.zeros((0, 3))
     load = [os.getloadavg()]
 
@@ -411,7 +414,7 @@ def scaling_with_controls(n: int = 100_000, threads=(1, 2), repeat: int = 7,
             return time.perf_counter() - t
 
     def step():
-        run = Simulation(system.copy())
+        run = Simulation(system.copy(), params)
         run.step(3)
         t = time.perf_counter()
         run.step(steps)
@@ -437,6 +440,7 @@ def scaling_with_controls(n: int = 100_000, threads=(1, 2), repeat: int = 7,
     numba.set_num_threads(max_threads)
     load.append(os.getloadavg())
     best["load"] = load
+    best["precision"] = precision
     return best
 
 
@@ -446,7 +450,8 @@ def print_scaling(best: dict, threads=(1, 2)) -> None:
 
     t0, t1 = threads[0], threads[-1]
     alu_up = best["alu"][t0] / best["alu"][t1]
-    print(f"{t1} / {t0} threads, best of the interleaved rounds ({numba.threading_layer()} layer)")
+    print(f"{t1} / {t0} threads, best of the interleaved rounds ({numba.threading_layer()} layer"
+          f"{', ' + best['precision'] if 'precision' in best else ''})")
     for name in ("alu", "simd", "triad", "pair kernel", "integrate", "step"):
         up = best[name][t0] / best[name][t1]
         note = "" if name == "alu" else f"  ({up / alu_up:.2f} of the ALU control's)"
