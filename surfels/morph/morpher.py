@@ -35,11 +35,7 @@ from .looks import MorphLooks
 from .micro import hold_on, morph_forces, one_to_one, room_sizes, set_means, size_step, update_sweeps
 from .events import MorphEvents
 from .params import MorphParams
-
-
-TEARING_STEP_R = 0.1
-"""Neighbours whose morph steps differ by more than this x r(1,1) s per iteration are
-pulled apart faster than the physics holds a sheet together (``Morph._tearing_start``)."""
+from .pace import first_step_tearing
 
 
 @dataclass
@@ -202,7 +198,7 @@ class Morph(MorphEvents):
         self.eps = float(p.epsilon)
         self._growing = p.growing_ratio > 0 and self._dst_area > p.growing_ratio * src_area
         self._shrinking = (shrinking and p.shrinking_epsilon < self.eps
-                           and self._tearing_start())
+                           and first_step_tearing(sys_, self.pair_of, self.dst_center, p) > p.tear_slowdown)
         if self._growing:
             self.eps = min(self.eps, float(p.growing_epsilon))   # a growing morph (figure 9)
         if self._shrinking:
@@ -491,33 +487,6 @@ class Morph(MorphEvents):
             s.sizes[ok] = size_step(s.sizes[ok], target, p.size_rate, room)
         else:
             s.sizes[ok] += p.size_rate * (target - s.sizes[ok])
-
-    def _tearing_start(self) -> bool:
-        """Whether the first step at epsilon pulls the sheet apart: more than tear_slowdown
-        of the paired neighbour pairs (within stray_r) step apart by more than
-        TEARING_STEP_R x r(1,1) s (the morph force capped at max_step_r, as it moves them).
-        A correspondence whose neighbouring sets lie in different directions does that
-        (scanned bunny -> sphere: 2.8 % of the pairs; MNI brain -> sphere 0.7 %, a
-        sphere of radius 21 into one of 10: 0.6 %, 30 into 10: 0.01 %)."""
-        p = self.params
-        s = self.system
-        k = self.pair_of >= 0
-        if not k.any() or p.stray_r <= 0:
-            return False
-        step = np.zeros_like(s.positions)
-        step[k] = p.epsilon * (self.dst_center[self.pair_of[k]] - s.positions[k])
-        length = np.linalg.norm(step, axis=1)
-        cap = p.max_step_r * R11 * s.sizes
-        step *= np.minimum(1.0, cap / np.maximum(length, 1e-300))[:, None]
-        pairs = neighbor_pairs(s.positions, s.sizes, cutoff=p.stray_r)
-        a, b = pairs[:, 0], pairs[:, 1]
-        both = k[a] & k[b]
-        if not both.any():
-            return False
-        a, b = a[both], b[both]
-        apart = np.linalg.norm(step[a] - step[b], axis=1)
-        limit = TEARING_STEP_R * R11 * np.minimum(s.sizes[a], s.sizes[b])
-        return bool(np.mean(apart > limit) > p.tear_slowdown)
 
     def _pace(self, n: int) -> None:
         """The slow start of a growing morph and the slowdown of a torn sheet
