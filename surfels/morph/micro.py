@@ -31,6 +31,7 @@ from ..errors import ValidationError
 from ..physics.neighbors import neighbor_pairs
 from ..system import R11
 from .correspond import _partition, csr_from_pairs, full_neighbors
+from .passes import facing_away_candidates, source_sets, sweeps
 from .graph import filter_pairs, set_means  # noqa: F401  (set_means re-exported: surfels.morph.micro.set_means)
 
 
@@ -101,43 +102,41 @@ def morph_forces(positions, normals, sizes, pair_of, dst_center, dst_normal, eps
     if eps_normal is None:
         eps_normal = min(eps, 1.0)
     n_sets = dst_center.shape[0]
-    cnt, src_c = set_means(pair_of, positions, n_sets)
-    _, src_n = set_means(pair_of, normals, n_sets)
-    src_n = _unit_rows(src_n)
+    pair_of = np.ascontiguousarray(pair_of, dtype=np.int64)
+    cnt, src_c, src_n = source_sets(pair_of, positions, normals, n_sets)
     dc = dst_center - src_c
     dn = dst_normal - src_n
-    ok = pair_of >= 0
-    k = pair_of[ok]
-    f, g, resid = _pair_forces(np.ascontiguousarray(pair_of, dtype=np.int64), cnt, dc, dn,
-                               float(eps), float(gain), float(gain * eps_normal),
+    f, g, resid = _pair_forces(pair_of, cnt, dc, dn, float(eps), float(gain),
+                               float(gain * eps_normal),
                                np.ascontiguousarray(max_step, dtype=np.float64))
     # a particle facing away from its set's destination normal: EQ 4's linear blend has
     # no tangent part at 180 degrees (the normal would never turn) and little near it;
     # turn it along the great circle by eps of the angle instead (beyond the thesis)
-    nt = dst_normal[k]
-    ni = normals[ok]
-    cos = np.einsum("ij,ij->i", ni, nt)
-    away = cos < 0.0
-    if away.any():
-        ni, nt, cos = ni[away], nt[away], cos[away]
-        t = nt - cos[:, None] * ni
-        tl = np.linalg.norm(t, axis=1)
-        flat = tl < 1e-6
-        if flat.any():  # exactly opposite: any tangent direction will do
-            ax = np.eye(3)[np.argmin(np.abs(ni[flat]), axis=1)]
-            t[flat] = np.cross(ni[flat], ax)
-            tl[flat] = np.linalg.norm(t[flat], axis=1)
-        ang = np.arccos(np.clip(cos, -1.0, 1.0))
-        rows = np.flatnonzero(ok)[away]
-        g[rows] = gain * eps_normal * (ang / tl)[:, None] * t
+    # (the exact test, numpy's, on the few a compiled pass finds near or below 0)
+    rows = facing_away_candidates(pair_of, normals, dst_normal)
+    if rows.size:
+        nt = dst_normal[pair_of[rows]]
+        ni = normals[rows]
+        cos = np.einsum("ij,ij->i", ni, nt)
+        away = cos < 0.0
+        if away.any():
+            ni, nt, cos, rows = ni[away], nt[away], cos[away], rows[away]
+            t = nt - cos[:, None] * ni
+            tl = np.linalg.norm(t, axis=1)
+            flat = tl < 1e-6
+            if flat.any():  # exactly opposite: any tangent direction will do
+                ax = np.eye(3)[np.argmin(np.abs(ni[flat]), axis=1)]
+                t[flat] = np.cross(ni[flat], ax)
+                tl[flat] = np.linalg.norm(t[flat], axis=1)
+            ang = np.arccos(np.clip(cos, -1.0, 1.0))
+            g[rows] = gain * eps_normal * (ang / tl)[:, None] * t
     return f, g, resid, src_c, src_n
 
 
 def update_sweeps(src_sweep, dst_sweep, src_normal, eps):
-    """EQ 2: s <- |s + eps (s_dst - s)|, kept in the plane of the source set."""
-    s = src_sweep + eps * (dst_sweep - src_sweep)
-    s -= np.sum(s * src_normal, axis=1, keepdims=True) * src_normal
-    return _unit_rows(s)
+    """EQ 2: s <- |s + eps (s_dst - s)|, kept in the plane of the source set (one
+    compiled pass, ``passes.sweeps``: numpy's float operations in its order)."""
+    return sweeps(src_sweep, dst_sweep, src_normal, eps)
 
 
 @njit(cache=True)

@@ -35,6 +35,7 @@ from .looks import MorphLooks
 from .micro import hold_on, morph_forces, one_to_one, room_sizes, set_means, size_step, update_sweeps
 from .events import MorphEvents
 from .params import MorphParams
+from .passes import destination_sets, largest_move
 
 
 @dataclass
@@ -96,6 +97,7 @@ class _Destination:
         # (Nd, 7) positions, normals, sizes side by side: the set means' one pass
         self.stacked = np.ascontiguousarray(np.column_stack([self.positions, self.normals,
                                                              self.sizes]))
+        self.size_bounds = (float(self.sizes.min()), float(self.sizes.max()))
         from scipy.spatial import cKDTree
 
         self.tree = cKDTree(self.positions)
@@ -189,6 +191,7 @@ class Morph(MorphEvents):
         self.dst_pair = c.dst_pair.copy()
         self.src_sweep = c.src_sweep.copy()
         self.dst_sweep = c.dst_sweep.copy()
+        self._dst_sets_for: np.ndarray | None = None   # the dst_pair the set means are of
         self._refresh_destination_sets()
         # ---- physics
         self.simulation = Simulation(sys_, physics)
@@ -262,18 +265,25 @@ class Morph(MorphEvents):
 
     def _refresh_destination_sets(self) -> None:
         n = self.n_pairs
-        # one pass over the destination for the three means (each column's sum is added
-        # in index order, as three set_means calls add it)
-        self.dst_count, means = set_means(self.dst_pair, self._dst.stacked, n)
-        self.dst_center = np.ascontiguousarray(means[:, 0:3])
-        nrm = means[:, 3:6]
-        ln = np.linalg.norm(nrm, axis=1, keepdims=True)
-        self.dst_normal = np.where(ln > 1e-12, nrm / np.maximum(ln, 1e-12), nrm)
-        self.dst_size = np.ascontiguousarray(means[:, 6])
+        # the means depend on dst_pair alone: unchanged pairs (most removals free no
+        # destination set) keep them
+        if not (self._dst_sets_for is not None and self._dst_sets_for.shape == self.dst_pair.shape
+                and self.dst_count.shape[0] == n
+                and np.array_equal(self._dst_sets_for, self.dst_pair)):
+            # one compiled pass over the destination for the three means (each column's
+            # sum added in index order, as three set_means calls add it)
+            self.dst_count, self.dst_center, self.dst_normal, self.dst_size = destination_sets(
+                self.dst_pair, self._dst.stacked, n)
+            self._dst_sets_for = self.dst_pair.copy()
         # once sizes differ the morph stays heterogeneous (sizes that have converged to one
         # value must not end the cover hold half way)
-        self._hetero = self._hetero or bool(
-            np.ptp(np.concatenate([self.system.sizes, self._dst.sizes])) > 1e-9)
+        # (the ptp of both size arrays together, from each one's own bounds: the same value)
+        if not self._hetero:
+            sz = self.system.sizes
+            lo, hi = self._dst.size_bounds
+            if sz.size:
+                lo, hi = min(lo, float(sz.min())), max(hi, float(sz.max()))
+            self._hetero = hi - lo > 1e-9
 
     def _area(self, sizes: np.ndarray) -> float:
         """Sum of (size / the smallest size of source and destination)^2: area in particles."""
@@ -439,8 +449,8 @@ class Morph(MorphEvents):
         # record
         r = self.record
         move = 0.0
-        if self._last_pos is not None and self._last_pos.shape == s.positions.shape:
-            move = float(np.sqrt(np.max(np.sum((s.positions - self._last_pos) ** 2, axis=1))))
+        if self._last_pos is not None and self._last_pos.shape == s.positions.shape and s.n:
+            move = float(largest_move(s.positions, self._last_pos))
         self._last_pos = s.positions.copy()
         valid = resid[np.isfinite(resid)]
         r.iteration.append(sim.iteration)

@@ -1,0 +1,279 @@
+"""Compiled per-iteration passes of the morph (README "Morph speed").
+
+Each pass here replaces a chain of small numpy operations that ran every iteration
+(each a few microseconds of Python and a full pass over the arrays) by one compiled
+loop. They do numpy's float operations in numpy's order, so the results are the same
+bits (tests/morph/test_passes.py compares them with the numpy forms):
+
+- a row norm is sqrt((x0^2 + x1^2) + x2^2), as ``np.linalg.norm(v, axis=1)`` sums three;
+- a row dot product ``np.sum(a * b, axis=1)`` is (a0 b0 + a1 b1) + a2 b2;
+- a set mean is the set's sum in index order over max(count, 1), as ``graph.set_means``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..errors import ValidationError
+from ..physics.neighbors import build_cell_table, cell_candidates
+
+
+@njit(cache=True, inline="always")
+def _unit3(x, y, z):
+    """``micro._unit_rows`` of one row: (x, y, z) / |(x, y, z)| where that is > 1e-12."""
+    n = math.sqrt(x * x + y * y + z * z)
+    if n > 1e-12:
+        return x / n, y / n, z / n
+    return x, y, z
+
+
+@njit(cache=True)
+def _source_sets(pair_of, pos, nrm, n_sets):
+    """(counts (P,), centres (P, 3), unit mean normals (P, 3)) of the source sets: the
+    two ``set_means`` calls and ``_unit_rows`` of ``micro.morph_forces`` in one pass."""
+    cnt = np.zeros(n_sets)
+    sc = np.zeros((n_sets, 3))
+    sn = np.zeros((n_sets, 3))
+    for i in range(pair_of.shape[0]):
+        k = pair_of[i]
+        if k < 0:
+            continue
+        cnt[k] += 1.0
+        for a in range(3):
+            sc[k, a] += pos[i, a]
+        for a in range(3):
+            sn[k, a] += nrm[i, a]
+    for k in range(n_sets):
+        c = max(cnt[k], 1.0)
+        for a in range(3):
+            sc[k, a] = sc[k, a] / c
+            sn[k, a] = sn[k, a] / c
+        sn[k, 0], sn[k, 1], sn[k, 2] = _unit3(sn[k, 0], sn[k, 1], sn[k, 2])
+    return cnt, sc, sn
+
+
+@njit(cache=True)
+def _maybe_away(pair_of, nrm, dst_n, margin):
+    """(K,) int64 paired particles whose normal's dot with its set's destination normal
+    is under ``margin``: a superset of those numpy's einsum finds below 0 (the two sums
+    differ by round-off only), for the exact test to look at."""
+    out = np.empty(pair_of.shape[0], dtype=np.int64)
+    m = 0
+    for i in range(pair_of.shape[0]):
+        k = pair_of[i]
+        if k < 0:
+            continue
+        if nrm[i, 0] * dst_n[k, 0] + nrm[i, 1] * dst_n[k, 1] + nrm[i, 2] * dst_n[k, 2] < margin:
+            out[m] = i
+            m += 1
+    return out[:m]
+
+
+def source_sets(pair_of: np.ndarray, positions: np.ndarray, normals: np.ndarray, n_sets: int):
+    """Counts (P,), centres (P, 3) and unit mean normals (P, 3) of the source sets.
+
+    Args:
+        pair_of: (N,) int set of each source particle (-1: none), every one < n_sets.
+        positions, normals: (N, 3) float64.
+        n_sets: P.
+    """
+    lab = np.ascontiguousarray(pair_of, dtype=np.int64)
+    if lab.shape[0] != positions.shape[0] or (lab.size and int(lab.max()) >= n_sets):
+        raise ValidationError(f"source_sets: {lab.shape[0]} labels below {n_sets} sets expected "
+                              f"for {positions.shape[0]} particles")
+    return _source_sets(lab, np.ascontiguousarray(positions, dtype=np.float64),
+                        np.ascontiguousarray(normals, dtype=np.float64), int(n_sets))
+
+
+def facing_away_candidates(pair_of: np.ndarray, normals: np.ndarray,
+                           dst_normal: np.ndarray) -> np.ndarray:
+    """(K,) indices of the paired particles that may face away from their set's
+    destination normal (dot under 1e-9; the caller applies the exact test)."""
+    return _maybe_away(pair_of, np.ascontiguousarray(normals, dtype=np.float64),
+                       np.ascontiguousarray(dst_normal, dtype=np.float64), 1e-9)
+
+
+@njit(cache=True)
+def _sweeps(src, dst, nrm, eps):
+    out = np.empty_like(src)
+    for q in range(src.shape[0]):
+        s0 = src[q, 0] + eps * (dst[q, 0] - src[q, 0])
+        s1 = src[q, 1] + eps * (dst[q, 1] - src[q, 1])
+        s2 = src[q, 2] + eps * (dst[q, 2] - src[q, 2])
+        d = s0 * nrm[q, 0] + s1 * nrm[q, 1] + s2 * nrm[q, 2]
+        s0 = s0 - d * nrm[q, 0]
+        s1 = s1 - d * nrm[q, 1]
+        s2 = s2 - d * nrm[q, 2]
+        out[q, 0], out[q, 1], out[q, 2] = _unit3(s0, s1, s2)
+    return out
+
+
+def sweeps(src_sweep: np.ndarray, dst_sweep: np.ndarray, src_normal: np.ndarray,
+           eps: float) -> np.ndarray:
+    """``micro.update_sweeps`` (EQ 2) in one pass: (P, 3) unit sweep lines."""
+    if not (src_sweep.shape == dst_sweep.shape == src_normal.shape):
+        raise ValidationError(f"sweeps: shapes {src_sweep.shape}, {dst_sweep.shape}, "
+                              f"{src_normal.shape} differ")
+    return _sweeps(np.ascontiguousarray(src_sweep, dtype=np.float64),
+                   np.ascontiguousarray(dst_sweep, dtype=np.float64),
+                   np.ascontiguousarray(src_normal, dtype=np.float64), float(eps))
+
+
+@njit(cache=True)
+def _destination_sets(dst_pair, stacked, n_sets):
+    """``Morph._refresh_destination_sets``' means: counts (P,), centres (P, 3), unit
+    normals (P, 3), sizes (P,) of the destination sets (stacked (Nd, 7) rows)."""
+    cnt = np.zeros(n_sets)
+    s = np.zeros((n_sets, 7))
+    for j in range(dst_pair.shape[0]):
+        k = dst_pair[j]
+        if k < 0:
+            continue
+        cnt[k] += 1.0
+        for a in range(7):
+            s[k, a] += stacked[j, a]
+    center = np.empty((n_sets, 3))
+    normal = np.empty((n_sets, 3))
+    size = np.empty(n_sets)
+    for k in range(n_sets):
+        c = max(cnt[k], 1.0)
+        for a in range(3):
+            center[k, a] = s[k, a] / c
+        x, y, z = s[k, 3] / c, s[k, 4] / c, s[k, 5] / c
+        normal[k, 0], normal[k, 1], normal[k, 2] = _unit3(x, y, z)
+        size[k] = s[k, 6] / c
+    return cnt, center, normal, size
+
+
+def destination_sets(dst_pair: np.ndarray, stacked: np.ndarray, n_sets: int):
+    """Counts (P,), centres (P, 3), unit mean normals (P, 3) and mean sizes (P,) of the
+    destination sets.
+
+    Args:
+        dst_pair: (Nd,) set of each destination particle (-1: none), each < n_sets.
+        stacked: (Nd, 7) positions, normals, sizes side by side.
+        n_sets: P.
+    """
+    lab = np.ascontiguousarray(dst_pair, dtype=np.int64)
+    if lab.shape[0] != stacked.shape[0] or (lab.size and int(lab.max()) >= n_sets):
+        raise ValidationError(f"destination_sets: {lab.shape[0]} labels below {n_sets} sets "
+                              f"expected for {stacked.shape[0]} rows")
+    return _destination_sets(lab, np.ascontiguousarray(stacked, dtype=np.float64), int(n_sets))
+
+
+@njit(cache=True)
+def largest_move(a, b):
+    """sqrt of the largest (dx^2 + dy^2) + dz^2 over the rows of a, b (N, 3); 0 for none."""
+    m = 0.0
+    for i in range(a.shape[0]):
+        dx = a[i, 0] - b[i, 0]
+        dy = a[i, 1] - b[i, 1]
+        dz = a[i, 2] - b[i, 2]
+        d = dx * dx + dy * dy + dz * dz
+        if d > m:
+            m = d
+    return math.sqrt(m)
+
+
+@njit(cache=True)
+def _slots(pos, reach_c, reach_k, pts, preach_c, preach_k, order, h, max_crowd):
+    """``growth.free_slots`` then ``growth.crowding`` <= max_crowd, by queries of the
+    candidates against one cell table of the particles (and one of the candidates)
+    instead of two neighbour lists over both: (K,) bool.
+
+    reach_c / preach_c: the particles' / candidates' half reach at the clearance,
+    reach_k / preach_k at the crowding reach (``graph._reach``); h: a cell edge at least
+    the widest pair reach, so every pair lies in adjacent cells. The pair test is
+    ``neighbor_pairs``' (d^2 < (reach_a + reach_b)^2, the same float operations), so the
+    pairs, and with them the accepted candidates, are the same.
+    """
+    n = pos.shape[0]
+    k = pts.shape[0]
+    nb = 16
+    while nb < 2 * max(n, 1):
+        nb *= 2
+    cells, start, table = build_cell_table(pos, h, nb)
+    use = np.ones(n, dtype=np.bool_)
+    buf = np.empty(n, dtype=np.int64)
+    mask = np.int64(nb - 1)
+    blocked = np.zeros(k, dtype=np.bool_)
+    crowd = np.zeros(k, dtype=np.int64)
+    for c in range(k):
+        x, y, z = pts[c, 0], pts[c, 1], pts[c, 2]
+        m = cell_candidates(np.int64(np.floor(x / h)), np.int64(np.floor(y / h)),
+                            np.int64(np.floor(z / h)), 1, cells, start, table, mask, use, buf)
+        for t in range(m):
+            e = buf[t]
+            dx = pos[e, 0] - x
+            dy = pos[e, 1] - y
+            dz = pos[e, 2] - z
+            d2 = dx * dx + dy * dy + dz * dz
+            lim = reach_c[e] + preach_c[c]
+            if d2 < lim * lim:
+                blocked[c] = True
+            lim = reach_k[e] + preach_k[c]
+            if d2 < lim * lim:
+                crowd[c] += 1
+    kb = 16
+    while kb < 2 * max(k, 1):
+        kb *= 2
+    pcells, pstart, ptable = build_cell_table(pts, h, kb)
+    puse = np.ones(k, dtype=np.bool_)
+    pbuf = np.empty(k, dtype=np.int64)
+    pmask = np.int64(kb - 1)
+    ok = np.zeros(k, dtype=np.bool_)
+    for q in range(order.shape[0]):
+        c = order[q]
+        if blocked[c]:
+            continue
+        ok[c] = crowd[c] <= max_crowd
+        # accepted (free): the candidates within the clearance of it are not
+        x, y, z = pts[c, 0], pts[c, 1], pts[c, 2]
+        m = cell_candidates(pcells[c, 0], pcells[c, 1], pcells[c, 2], 1, pcells, pstart,
+                            ptable, pmask, puse, pbuf)
+        for t in range(m):
+            b = pbuf[t]
+            if b == c:
+                continue
+            dx = pts[b, 0] - x
+            dy = pts[b, 1] - y
+            dz = pts[b, 2] - z
+            lim = preach_c[b] + preach_c[c]
+            if dx * dx + dy * dy + dz * dz < lim * lim:
+                blocked[b] = True
+    return ok
+
+
+def open_slots(positions: np.ndarray, sizes: np.ndarray, points: np.ndarray,
+               point_sizes: np.ndarray, clearance: float, order: np.ndarray,
+               crowd_reach: float, max_crowd: int) -> np.ndarray:
+    """(K,) bool: the candidates ``growth.free_slots`` accepts (in ``order``) that
+    ``growth.crowding`` finds with at most ``max_crowd`` particles within crowd_reach.
+
+    Args:
+        positions: (N, 3) the particles; sizes: (N,).
+        points: (K, 3) candidate centres; point_sizes: (K,).
+        clearance: no particle, and no candidate accepted before, within
+            clearance x r(s_a, s_b).
+        order: (K,) int the order candidates claim their slot in.
+        crowd_reach: multiple of r(s_a, s_b) the crowding counts within.
+        max_crowd: most particles allowed within it.
+    """
+    from .graph import _reach
+
+    k = points.shape[0]
+    if k == 0:
+        return np.zeros(0, dtype=bool)
+    sz = np.ascontiguousarray(sizes, dtype=np.float64)
+    psz = np.ascontiguousarray(point_sizes, dtype=np.float64)
+    rc, rk = _reach(sz, clearance), _reach(sz, crowd_reach)
+    prc, prk = _reach(psz, clearance), _reach(psz, crowd_reach)
+    h = 2.0 * max(float(prc.max()), float(prk.max()),
+                  *((float(rc.max()), float(rk.max())) if sz.size else ()))
+    return _slots(np.ascontiguousarray(positions, dtype=np.float64), rc, rk,
+                  np.ascontiguousarray(points, dtype=np.float64), prc, prk,
+                  np.ascontiguousarray(order, dtype=np.int64), h, int(max_crowd))
+
