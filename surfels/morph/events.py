@@ -13,10 +13,14 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..errors import ValidationError
+from ..growth.defaults import STRETCH_CROWD_REACH, STRETCH_MAX_CROWD, STRETCH_MAX_TILT
+from ..growth.stretching import stretch_candidates
 from ..physics.neighbors import neighbor_pairs
 from ..physics.simulation import Simulation
-from ..system import R11
+from ..system import R11, natural_spacing
 from .graph import stray_graph
+from .passes import open_slots
 from .micro import WIDE_R, births, deaths, pick_per_set, rank_in_set, set_means
 
 
@@ -64,13 +68,38 @@ def _claim_nearest(dst_pair, dst_pos, sets, guess, n_pairs):
     return out
 
 
+def _stretch_sites(system, lower: float, upper: float, max_angle: float, clearance: float,
+                   exclude, priority, pairs):
+    """``growth.stretch_sites`` with its default tilt and crowd limits, its free-slot and
+    crowding tests in one compiled query pass (``passes.open_slots``: the same pair
+    tests, so the same openings, in the same order).
+
+    Returns:
+        (pairs (K, 2), midpoints (K, 3), mean unit normals (K, 3), mean sizes (K,),
+        gaps (K,)) of the accepted openings, in candidate order.
+    """
+    if not (0 < lower < upper and clearance > 0 and 0 < max_angle <= 180):
+        raise ValidationError(f"stretch: need 0 < lower ({lower}) < upper ({upper}), clearance "
+                              f"({clearance}) > 0 and max_angle ({max_angle}) in (0, 180]")
+    pairs = stretch_candidates(system, lower, upper, max_angle, exclude, STRETCH_MAX_TILT, pairs)
+    a, b = pairs[:, 0], pairs[:, 1]
+    pos, nrm = system.positions, system.normals
+    mid = 0.5 * (pos[a] + pos[b])
+    nmean = nrm[a] + nrm[b]
+    if pairs.shape[0]:
+        nmean /= np.linalg.norm(nmean, axis=1)[:, None]
+    sz = 0.5 * (system.sizes[a] + system.sizes[b])
+    gap = np.linalg.norm(pos[b] - pos[a], axis=1) / natural_spacing(system.sizes[a], system.sizes[b])
+    ok = open_slots(pos, system.sizes, mid, sz, clearance, priority(pairs, gap),
+                    STRETCH_CROWD_REACH, STRETCH_MAX_CROWD)
+    return pairs[ok], mid[ok], nmean[ok], sz[ok], gap[ok]
+
+
 class MorphEvents:
     """Births and deaths of :class:`surfels.morph.Morph` (a mixin over its state)."""
 
     def _stretch_births(self) -> int:
         """Keep a spreading source sheet dense (MorphParams.stretch_lower); returns births."""
-        from ..growth import stretch_sites
-
         p = self.params
         s = self.system
         if p.stretch_lower <= 0 or s.n < 2:
@@ -91,10 +120,9 @@ class MorphEvents:
         # (births' wide pairs are stretch's candidates' pairs while no particle came or went)
         wide = (self._wide[0] if self._wide is not None and self._wide[1] == self._mutations
                 and p.stretch_upper == WIDE_R else None)
-        pairs, mid, nm, sz, gap = stretch_sites(
-            s, p.stretch_lower, p.stretch_upper, max_angle=60.0,
-            clearance=p.stretch_clearance_r, exclude=lambda pr: lack(pr)[0] < 1, priority=rank,
-            pairs=wide)
+        pairs, mid, nm, sz, gap = _stretch_sites(
+            s, p.stretch_lower, p.stretch_upper, 60.0, p.stretch_clearance_r,
+            lambda pr: lack(pr)[0] < 1, rank, wide)
         if pairs.shape[0] == 0:
             return 0
         room, target = lack(pairs)

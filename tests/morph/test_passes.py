@@ -114,3 +114,40 @@ def test_largest_move():
     ref = float(np.sqrt(np.max(np.sum((a - b) ** 2, axis=1))))
     assert largest_move(a, b) == ref
     assert largest_move(a[:0], b[:0]) == 0.0
+
+
+def test_stretch_sites_by_queries_are_growths_openings():
+    """The morph's stretch sites (``events._stretch_sites``: the free-slot and crowding
+    tests as queries against one cell table) are ``growth.stretch_sites``' openings, in
+    the same order, on a spreading morph's states."""
+    import surfels
+    from surfels.growth import stretch_sites
+    from surfels.morph import Morph
+    from surfels.morph.events import _stretch_sites
+    from surfels.morph.micro import WIDE_R
+    from surfels.physics.neighbors import neighbor_pairs
+
+    m = Morph(surfels.sphere(radius=6.0), surfels.torus(major=9, minor=4))
+    seen = 0
+    for _ in range(6):
+        m.step(15)
+        s = m.system
+        wide = neighbor_pairs(s.positions, s.sizes, cutoff=WIDE_R)
+        rng = np.random.default_rng(seen)
+        pri = rng.permutation          # any priority order: the greedy claims follow it
+        order = {}
+
+        def priority(pairs, gap):
+            order["o"] = pri(pairs.shape[0])
+            return order["o"]
+
+        def exclude(pairs):
+            return (pairs[:, 0] % 7) == 0
+
+        got = _stretch_sites(s, 1.6, WIDE_R, 60.0, 0.78, exclude, priority, wide)
+        ref = stretch_sites(s, 1.6, WIDE_R, max_angle=60.0, clearance=0.78, exclude=exclude,
+                            priority=lambda pr, gap: order["o"], pairs=wide)
+        for a, b in zip(got, ref):
+            assert a.tobytes() == b.tobytes()
+        seen += got[0].shape[0]
+    assert seen > 0
