@@ -10,17 +10,19 @@ destination), which ``morpher.py`` keeps in step with the system.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
 from ..errors import ValidationError
 from ..growth.defaults import STRETCH_CROWD_REACH, STRETCH_MAX_CROWD, STRETCH_MAX_TILT
-from ..growth.stretching import stretch_candidates
+from ..growth.stretching import _stretch_keep   # (the candidates' test, compiled)
 from ..physics.neighbors import neighbor_pairs
 from ..physics.simulation import Simulation
 from ..system import R11, natural_spacing
 from .graph import stray_graph
-from .passes import open_slots
+from .passes import lacking_candidates, open_slots
 from .micro import WIDE_R, births, deaths, pick_per_set, rank_in_set, set_means
 
 
@@ -69,30 +71,48 @@ def _claim_nearest(dst_pair, dst_pos, sets, guess, n_pairs):
 
 
 def _stretch_sites(system, lower: float, upper: float, max_angle: float, clearance: float,
-                   exclude, priority, pairs):
-    """``growth.stretch_sites`` with its default tilt and crowd limits, its free-slot and
-    crowding tests in one compiled query pass (``passes.open_slots``: the same pair
-    tests, so the same openings, in the same order).
+                   pair_of: np.ndarray, deficit: np.ndarray, pairs: np.ndarray | None):
+    """``growth.stretch_sites`` of the morph: its default tilt and crowd limits, pairs
+    whose sets lack nothing excluded, the sets that lack most first, widest openings
+    first; the candidate filter and the free-slot and crowding tests as compiled passes
+    (``passes.lacking_candidates``, ``passes.open_slots``: the same tests, so the same
+    openings in the same order, tests/morph/test_passes.py).
+
+    Args:
+        system: the morphing system.
+        lower, upper, max_angle, clearance: as ``growth.stretch_sites``.
+        pair_of: (N,) set of each particle; deficit: (P,) each set's lack.
+        pairs: ``neighbor_pairs(positions, sizes, cutoff=upper)`` if at hand, or None.
 
     Returns:
         (pairs (K, 2), midpoints (K, 3), mean unit normals (K, 3), mean sizes (K,),
-        gaps (K,)) of the accepted openings, in candidate order.
+        gaps (K,), lack (K,), target set (K,)) of the accepted openings, in pair order.
     """
     if not (0 < lower < upper and clearance > 0 and 0 < max_angle <= 180):
         raise ValidationError(f"stretch: need 0 < lower ({lower}) < upper ({upper}), clearance "
                               f"({clearance}) > 0 and max_angle ({max_angle}) in (0, 180]")
-    pairs = stretch_candidates(system, lower, upper, max_angle, exclude, STRETCH_MAX_TILT, pairs)
-    a, b = pairs[:, 0], pairs[:, 1]
     pos, nrm = system.positions, system.normals
+    if not system.active.any():
+        pairs = np.zeros((0, 2), dtype=np.int64)
+        keep = np.zeros(0, dtype=bool)
+    else:
+        if pairs is None:
+            pairs = neighbor_pairs(pos, system.sizes, cutoff=upper)
+        keep = _stretch_keep(pos, nrm, system.sizes, system.active, pairs, float(lower),
+                             math.cos(math.radians(max_angle)),
+                             math.sin(math.radians(STRETCH_MAX_TILT)))
+    rows, lack, target = lacking_candidates(pairs, keep, pair_of, deficit)
+    pairs = pairs[rows]
+    a, b = pairs[:, 0], pairs[:, 1]
     mid = 0.5 * (pos[a] + pos[b])
     nmean = nrm[a] + nrm[b]
     if pairs.shape[0]:
         nmean /= np.linalg.norm(nmean, axis=1)[:, None]
     sz = 0.5 * (system.sizes[a] + system.sizes[b])
     gap = np.linalg.norm(pos[b] - pos[a], axis=1) / natural_spacing(system.sizes[a], system.sizes[b])
-    ok = open_slots(pos, system.sizes, mid, sz, clearance, priority(pairs, gap),
+    ok = open_slots(pos, system.sizes, mid, sz, clearance, np.lexsort((-gap, -lack)),
                     STRETCH_CROWD_REACH, STRETCH_MAX_CROWD)
-    return pairs[ok], mid[ok], nmean[ok], sz[ok], gap[ok]
+    return pairs[ok], mid[ok], nmean[ok], sz[ok], gap[ok], lack[ok], target[ok]
 
 
 class MorphEvents:
@@ -107,26 +127,16 @@ class MorphEvents:
         cnt_s = np.bincount(self.pair_of[self.pair_of >= 0], minlength=self.n_pairs)
         deficit = self.dst_count - cnt_s
 
-        def lack(pairs):
-            """(M,) the larger deficit of the two ends' sets, and that set."""
-            pa, pb = self.pair_of[pairs[:, 0]], self.pair_of[pairs[:, 1]]
-            da = np.where(pa >= 0, deficit[np.maximum(pa, 0)], -np.inf)
-            db = np.where(pb >= 0, deficit[np.maximum(pb, 0)], -np.inf)
-            return np.maximum(da, db), np.where(da >= db, pa, pb)
-
-        def rank(pairs, gap):   # the sets that lack most, widest openings first
-            return np.lexsort((-gap, -lack(pairs)[0]))
-
         # (births' wide pairs are stretch's candidates' pairs while no particle came or went)
         wide = (self._wide[0] if self._wide is not None and self._wide[1] == self._mutations
                 and p.stretch_upper == WIDE_R else None)
-        pairs, mid, nm, sz, gap = _stretch_sites(
-            s, p.stretch_lower, p.stretch_upper, 60.0, p.stretch_clearance_r,
-            lambda pr: lack(pr)[0] < 1, rank, wide)
+        pairs, mid, nm, sz, gap, room, target = _stretch_sites(
+            s, p.stretch_lower, p.stretch_upper, 60.0, p.stretch_clearance_r, self.pair_of,
+            deficit, wide)
         if pairs.shape[0] == 0:
             return 0
-        room, target = lack(pairs)
-        idx = rank(pairs, gap)
+        # the sets that lack most, widest openings first
+        idx = np.lexsort((-gap, -room))
         # no set takes more than it lacks (rank within its set, in priority order)
         idx = idx[rank_in_set(target[idx]) < room[idx]][:max(1, int(p.stretch_max_fraction * s.n))]
         # each newborn takes one destination particle of its set as a pair of its own, the

@@ -277,3 +277,52 @@ def open_slots(positions: np.ndarray, sizes: np.ndarray, points: np.ndarray,
                   np.ascontiguousarray(points, dtype=np.float64), prc, prk,
                   np.ascontiguousarray(order, dtype=np.int64), h, int(max_crowd))
 
+
+
+@njit(cache=True)
+def _lacking(pairs, keep, pair_of, deficit):
+    """Rows of ``pairs`` marked in ``keep`` whose sets lack a particle, with that lack.
+
+    A pair's lack is the larger deficit of its two ends' sets (-inf for an end in no
+    set) and its target the set with it (the first end's on a tie), as the numpy form
+    ``np.maximum(da, db)``, ``np.where(da >= db, pa, pb)``; rows with lack < 1 are
+    dropped. Returns (rows (K,) int64, lack (K,), target (K,) int64), in pair order.
+    """
+    m = pairs.shape[0]
+    rows = np.empty(m, dtype=np.int64)
+    lack = np.empty(m)
+    target = np.empty(m, dtype=np.int64)
+    k = 0
+    for q in range(m):
+        if not keep[q]:
+            continue
+        pa = pair_of[pairs[q, 0]]
+        pb = pair_of[pairs[q, 1]]
+        da = deficit[pa] if pa >= 0 else -np.inf
+        db = deficit[pb] if pb >= 0 else -np.inf
+        most = da if da >= db else db
+        if most < 1.0:
+            continue
+        rows[k] = q
+        lack[k] = most
+        target[k] = pa if da >= db else pb
+        k += 1
+    return rows[:k], lack[:k], target[:k]
+
+
+def lacking_candidates(pairs: np.ndarray, keep: np.ndarray, pair_of: np.ndarray,
+                       deficit: np.ndarray):
+    """(rows (K,), lack (K,), target set (K,)) of the kept pairs whose sets lack at
+    least one source particle (``_lacking``).
+
+    Args:
+        pairs: (M, 2) int64 particle pairs.
+        keep: (M,) bool pairs still in the running.
+        pair_of: (N,) set of each particle (-1: none).
+        deficit: (P,) float destination minus source particles of each set.
+    """
+    if pairs.shape[0] != keep.shape[0]:
+        raise ValidationError(f"lacking_candidates: {pairs.shape[0]} pairs, {keep.shape[0]} flags")
+    return _lacking(np.ascontiguousarray(pairs, dtype=np.int64), np.ascontiguousarray(keep),
+                    np.ascontiguousarray(pair_of, dtype=np.int64),
+                    np.ascontiguousarray(deficit, dtype=np.float64))

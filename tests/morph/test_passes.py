@@ -116,10 +116,11 @@ def test_largest_move():
     assert largest_move(a[:0], b[:0]) == 0.0
 
 
-def test_stretch_sites_by_queries_are_growths_openings():
-    """The morph's stretch sites (``events._stretch_sites``: the free-slot and crowding
-    tests as queries against one cell table) are ``growth.stretch_sites``' openings, in
-    the same order, on a spreading morph's states."""
+def test_stretch_sites_by_compiled_passes_are_growths_openings():
+    """The morph's stretch sites (``events._stretch_sites``: the candidate filter, the
+    free-slot and crowding tests as compiled passes) are ``growth.stretch_sites``'
+    openings with the morph's exclusion and priority, in the same order, on a spreading
+    morph's states (and with a random lack, so that ties and exclusions vary)."""
     import surfels
     from surfels.growth import stretch_sites
     from surfels.morph import Morph
@@ -129,25 +130,29 @@ def test_stretch_sites_by_queries_are_growths_openings():
 
     m = Morph(surfels.sphere(radius=6.0), surfels.torus(major=9, minor=4))
     seen = 0
-    for _ in range(6):
+    for step in range(6):
         m.step(15)
         s = m.system
         wide = neighbor_pairs(s.positions, s.sizes, cutoff=WIDE_R)
-        rng = np.random.default_rng(seen)
-        pri = rng.permutation          # any priority order: the greedy claims follow it
-        order = {}
+        rng = np.random.default_rng(step)
+        pair_of = m.pair_of.copy()
+        pair_of[rng.random(s.n) < 0.1] = -1
+        deficit = rng.integers(-1, 3, m.n_pairs).astype(np.float64)
 
-        def priority(pairs, gap):
-            order["o"] = pri(pairs.shape[0])
-            return order["o"]
+        def lack(pairs):
+            pa, pb = pair_of[pairs[:, 0]], pair_of[pairs[:, 1]]
+            da = np.where(pa >= 0, deficit[np.maximum(pa, 0)], -np.inf)
+            db = np.where(pb >= 0, deficit[np.maximum(pb, 0)], -np.inf)
+            return np.maximum(da, db), np.where(da >= db, pa, pb)
 
-        def exclude(pairs):
-            return (pairs[:, 0] % 7) == 0
-
-        got = _stretch_sites(s, 1.6, WIDE_R, 60.0, 0.78, exclude, priority, wide)
-        ref = stretch_sites(s, 1.6, WIDE_R, max_angle=60.0, clearance=0.78, exclude=exclude,
-                            priority=lambda pr, gap: order["o"], pairs=wide)
-        for a, b in zip(got, ref):
+        got = _stretch_sites(s, 1.6, WIDE_R, 60.0, 0.78, pair_of, deficit,
+                             wide if step % 2 else None)
+        ref = stretch_sites(s, 1.6, WIDE_R, max_angle=60.0, clearance=0.78,
+                            exclude=lambda pr: lack(pr)[0] < 1,
+                            priority=lambda pr, gap: np.lexsort((-gap, -lack(pr)[0])), pairs=wide)
+        for a, b in zip(got[:5], ref):
             assert a.tobytes() == b.tobytes()
+        room, target = lack(ref[0])
+        assert got[5].tobytes() == room.tobytes() and got[6].tobytes() == target.tobytes()
         seen += got[0].shape[0]
     assert seen > 0
