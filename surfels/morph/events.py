@@ -259,7 +259,11 @@ class MorphEvents:
             dead = np.zeros(s.n, dtype=bool)
             dead[keep_dead] = True
         if dead.any():
-            freed = np.isin(self.dst_pair, np.unique(self.pair_of[dead & (self.pair_of >= 0)]))
+            # (the destination particles of the dead's sets: a mark per set, the extra
+            # last entry read by the unmatched, -1)
+            mark = np.zeros(self.n_pairs + 1, dtype=bool)
+            mark[self.pair_of[dead & (self.pair_of >= 0)]] = True
+            freed = mark[self.dst_pair]
             spare = s.n - (1.0 + p.stray_budget) * self._dst.n
             n_spare = int(np.sum(dead & spare_orphans))
             n = self._remove_particles(dead)

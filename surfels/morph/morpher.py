@@ -35,7 +35,7 @@ from .looks import MorphLooks
 from .micro import hold_on, morph_forces, one_to_one, room_sizes, set_means, size_step, update_sweeps
 from .events import MorphEvents
 from .params import MorphParams
-from .passes import destination_sets, largest_move
+from .passes import destination_sets, largest_move, quantile_linear
 
 
 @dataclass
@@ -457,7 +457,7 @@ class Morph(MorphEvents):
         r.eps.append(self.eps)
         r.residual_mean.append(float(valid.mean()) if valid.size else 0.0)
         r.residual_max.append(float(valid.max()) if valid.size else 0.0)
-        r.residual_q.append(float(np.quantile(valid, 0.98)) if valid.size else 0.0)
+        r.residual_q.append(quantile_linear(valid, 0.98) if valid.size else 0.0)
         r.count.append(s.n)
         r.births.append(born)
         r.deaths.append(died)

@@ -326,3 +326,27 @@ def lacking_candidates(pairs: np.ndarray, keep: np.ndarray, pair_of: np.ndarray,
     return _lacking(np.ascontiguousarray(pairs, dtype=np.int64), np.ascontiguousarray(keep),
                     np.ascontiguousarray(pair_of, dtype=np.int64),
                     np.ascontiguousarray(deficit, dtype=np.float64))
+
+
+def quantile_linear(values: np.ndarray, q: float) -> float:
+    """``float(np.quantile(values, q))`` (the default linear method) from the two order
+    statistics around q (N - 1) (one ``np.partition``) and numpy's interpolation, the
+    same float operations (its virtual index (n - 1) q and ``_lerp``, which
+    interpolates from the upper value when the weight is 0.5 or more), for 1-D
+    finite ``values`` (N > 0) and 0 <= q <= 1.
+    """
+    n = values.shape[0]
+    if n == 0 or not 0.0 <= q <= 1.0:
+        raise ValidationError(f"quantile_linear: need values and 0 <= q <= 1, got {n}, {q}")
+    v = (n - 1) * q
+    if v >= n - 1:
+        return float(np.max(values))
+    if v < 0:
+        return float(np.min(values))
+    prev = math.floor(v)
+    k = int(prev)
+    part = np.partition(values, (k, k + 1))
+    a, b = part[k], part[k + 1]
+    t = v - prev
+    diff = b - a
+    return float(b - diff * (1 - t)) if t >= 0.5 else float(a + diff * t)

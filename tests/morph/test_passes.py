@@ -156,3 +156,16 @@ def test_stretch_sites_by_compiled_passes_are_growths_openings():
         assert got[5].tobytes() == room.tobytes() and got[6].tobytes() == target.tobytes()
         seen += got[0].shape[0]
     assert seen > 0
+
+
+def test_quantile_linear_is_numpys():
+    from surfels.morph.passes import quantile_linear
+
+    rng = np.random.default_rng(9)
+    for n in list(range(1, 60)) + [100, 1000, 2193, 8000]:
+        for kind in range(3):
+            v = rng.random(n) if kind == 0 else rng.normal(size=n) * 1e-3
+            if kind == 2:
+                v = np.round(v * 4) / 4          # ties
+            for q in (0.98, 0.5, 0.0, 1.0, 0.25, 0.999):
+                assert quantile_linear(v, q) == float(np.quantile(v, q)), (n, kind, q)
