@@ -31,7 +31,7 @@ from ..errors import ValidationError
 from ..physics.neighbors import neighbor_pairs
 from ..system import R11
 from .correspond import _partition, csr_from_pairs, full_neighbors
-from .passes import facing_away_candidates, source_sets, sweeps
+from .passes import facing_away_candidates, same_sheet_pairs, source_sets, sweeps
 from .graph import filter_pairs, set_means  # noqa: F401  (set_means re-exported: surfels.morph.micro.set_means)
 
 
@@ -472,8 +472,9 @@ def births(src_pos, src_nrm, src_size, pair_of, n_pairs, dst, dst_pair, src_swee
     woff, wnbr = csr_from_pairs(n_src, wide_pairs)
     if params.neighbor_r <= WIDE_R:
         # the partitions only ask which wedges hold a neighbor: the rows' order is free
-        soff, snbr = csr_from_pairs(n_src, filter_pairs(src_pos, src_size, wide_pairs,
-                                                         params.neighbor_r), src_nrm)
+        # (those within neighbor_r whose normals do not oppose, one compiled pass)
+        soff, snbr = csr_from_pairs(n_src, same_sheet_pairs(src_pos, src_size, src_nrm,
+                                                            wide_pairs, params.neighbor_r))
     else:
         soff, snbr = full_neighbors(src_pos, src_size, params.neighbor_r, src_nrm)
     doff, dnbr = dst.neighbor_csr

@@ -350,3 +350,48 @@ def quantile_linear(values: np.ndarray, q: float) -> float:
     t = v - prev
     diff = b - a
     return float(b - diff * (1 - t)) if t >= 0.5 else float(a + diff * t)
+
+
+@njit(cache=True)
+def _sheet_pairs(pos, reach, nrm, pairs, margin):
+    """(keep (M,) bool, unsure (U,) int64): rows of pairs within reach_a + reach_b by
+    ``neighbor_pairs``' test whose normals' dot is at least ``margin`` (kept), and those
+    within reach whose dot lies within the margin of 0 (for numpy's exact test)."""
+    m = pairs.shape[0]
+    keep = np.zeros(m, dtype=np.bool_)
+    unsure = np.empty(m, dtype=np.int64)
+    u = 0
+    for q in range(m):
+        i, j = pairs[q, 0], pairs[q, 1]
+        dx = pos[j, 0] - pos[i, 0]
+        dy = pos[j, 1] - pos[i, 1]
+        dz = pos[j, 2] - pos[i, 2]
+        lim = reach[i] + reach[j]
+        if not dx * dx + dy * dy + dz * dz < lim * lim:
+            continue
+        d = nrm[i, 0] * nrm[j, 0] + nrm[i, 1] * nrm[j, 1] + nrm[i, 2] * nrm[j, 2]
+        if d >= margin:
+            keep[q] = True
+        elif d > -margin:
+            unsure[u] = q
+            u += 1
+    return keep, unsure[:u]
+
+
+def same_sheet_pairs(positions: np.ndarray, sizes: np.ndarray, normals: np.ndarray,
+                     pairs: np.ndarray, link_r: float) -> np.ndarray:
+    """The rows of ``pairs`` (M, 2) within link_r x r(s_a, s_b) whose normals do not
+    oppose (n_a . n_b >= 0): ``graph.filter_pairs`` and then ``csr_from_pairs``' normal
+    test, in one pass (the dot by numpy's einsum where it lies within 1e-9 of 0, so
+    the set is the same). ``pairs`` must hold every pair within link_r."""
+    from .graph import _reach
+
+    if pairs.shape[0] == 0:
+        return pairs
+    nrm = np.ascontiguousarray(normals, dtype=np.float64)
+    keep, unsure = _sheet_pairs(np.ascontiguousarray(positions, dtype=np.float64),
+                                _reach(sizes, link_r), nrm, np.ascontiguousarray(pairs), 1e-9)
+    if unsure.size:
+        pu = pairs[unsure]
+        keep[unsure[np.einsum("ij,ij->i", nrm[pu[:, 0]], nrm[pu[:, 1]]) >= 0.0]] = True
+    return pairs[keep]

@@ -169,3 +169,25 @@ def test_quantile_linear_is_numpys():
                 v = np.round(v * 4) / 4          # ties
             for q in (0.98, 0.5, 0.0, 1.0, 0.25, 0.999):
                 assert quantile_linear(v, q) == float(np.quantile(v, q)), (n, kind, q)
+
+
+def test_same_sheet_pairs_are_the_filtered_pairs_of_csr_from_pairs():
+    from surfels.morph.correspond import csr_from_pairs
+    from surfels.morph.graph import filter_pairs
+    from surfels.morph.passes import same_sheet_pairs
+    from surfels.physics.neighbors import neighbor_pairs
+
+    rng = np.random.default_rng(4)
+    n = 800
+    pos = rng.random((n, 3)) * 12
+    sizes = 1.0 + 0.3 * rng.random(n)
+    nrm = rng.normal(size=(n, 3))
+    nrm /= np.linalg.norm(nrm, axis=1)[:, None]
+    wide = neighbor_pairs(pos, sizes, cutoff=2.6)
+    # some pairs exactly perpendicular (dot 0) and nearly so: the exact test decides
+    a, b = wide[:40, 0], wide[:40, 1]
+    t = np.cross(nrm[a], rng.normal(size=(40, 3)))
+    nrm[b] = t / np.linalg.norm(t, axis=1)[:, None]
+    got = csr_from_pairs(n, same_sheet_pairs(pos, sizes, nrm, wide, 1.4))
+    ref = csr_from_pairs(n, filter_pairs(pos, sizes, wide, 1.4), nrm)
+    assert all(x.tobytes() == y.tobytes() for x, y in zip(got, ref))
