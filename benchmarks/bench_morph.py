@@ -11,8 +11,8 @@ Columns: destination particles, iterations, wall seconds, final mean / max dista
 the analytic surface and the largest hole (all in r(1,1)), count error, components
 (final / destination), frames checked, worst sparse fraction outside rip frames, largest
 single-iteration move (r(1,1)), whether the component count was monotone and never 0,
-milliseconds per morph iteration (the frames' measurements excluded) and that over the
-seconds of one plain physics step (the mean of one on the source and one on the final
+milliseconds per morph iteration (the frames' measurements excluded; CPU time of the
+process, ``--clock wall`` for wall time) and that over the seconds of one plain physics step (the mean of one on the source and one on the final
 system: same particle counts and physics, same process; issue 15's ratio).
 """
 
@@ -28,6 +28,11 @@ from surfels.morph.metrics import component_count, flipped_fraction, sparse_frac
 from surfels.morph.specs import parse_shape, primitive_cases as cases
 from surfels.system import R11
 
+CLOCK = time.process_time
+"""The clock of the ms / iteration and physics-step columns: CPU time of this process
+(``--clock wall``: ``time.perf_counter``), so that other processes on a shared host
+inflate the ratio less; the wall s column is wall time."""
+
 
 def physics_step_seconds(system, params, steps: int = 50, windows: int = 3) -> float:
     """Median seconds of one plain ``Simulation.step`` on a copy of ``system`` (the same
@@ -39,9 +44,9 @@ def physics_step_seconds(system, params, steps: int = 50, windows: int = 3) -> f
     sim.step(5)
     times = []
     for _ in range(windows):
-        t = time.perf_counter()
+        t = CLOCK()
         sim.step(steps)
-        times.append((time.perf_counter() - t) / steps)
+        times.append((CLOCK() - t) / steps)
     return float(np.median(times))
 
 
@@ -71,9 +76,9 @@ def run_case(src_spec: str, dst_spec: str, every: int = 10, max_iterations: int 
     comps, sparse = [], []
     morph_s = 0.0
     while m.iteration < max_iterations:
-        t1 = time.perf_counter()
+        t1 = CLOCK()
         m.step(every)
-        morph_s += time.perf_counter() - t1
+        morph_s += CLOCK() - t1
         fr = m.frame()
         comps.append(component_count(fr))
         sparse.append(sparse_fraction(fr))
@@ -164,7 +169,11 @@ def main() -> None:
     ap.add_argument("--real-scale", type=float, default=1.0,
                     help="particle count of the real shapes relative to the README's (~8-9k)")
     ap.add_argument("--every", type=int, default=50, help="frame spacing of the real morphs")
+    ap.add_argument("--clock", choices=("cpu", "wall"), default="cpu",
+                    help="clock of the ms / iteration and physics-step columns (primitive rows)")
     a = ap.parse_args()
+    global CLOCK
+    CLOCK = time.process_time if a.clock == "cpu" else time.perf_counter
     if a.real:
         from surfels.morph.specs import real_cases
 
