@@ -44,7 +44,7 @@ def stretch_candidates(system: ParticleSystem, lower: float = STRETCH_LOWER,
     elif pairs.ndim != 2 or pairs.shape[1] != 2 or (pairs.size and int(pairs.max()) >= system.n):
         raise ValidationError(f"stretch: pairs must be (M, 2) pairs of the {system.n} particles")
     tilt = -1.0 if max_tilt is None else math.sin(math.radians(max_tilt))
-    keep = _stretch_keep(system.positions, system.normals, system.sizes, system.active,
+    keep = stretch_keep(system.positions, system.normals, system.sizes, system.active,
                          pairs, float(lower), math.cos(math.radians(max_angle)), tilt)
     pairs = pairs[keep]
     if exclude is not None and pairs.shape[0]:
@@ -53,7 +53,7 @@ def stretch_candidates(system: ParticleSystem, lower: float = STRETCH_LOWER,
 
 
 @njit(cache=True)
-def _stretch_keep(pos, nrm, sz, active, pairs, lower, cos_max, tilt_sin):
+def stretch_keep(pos, nrm, sz, active, pairs, lower, cos_max, tilt_sin):
     """(M,) bool: pair (a, b) has an active end, lies beyond lower x r(s_a, s_b), its
     normals within the angle of cosine cos_max, and (tilt_sin >= 0) the line between
     them within the tilt of sine tilt_sin of both tangent planes."""

@@ -24,7 +24,9 @@ LONG = ["sample", "run", "render", "morph", "demo"]
 
 
 def _err_lines(r):
-    return [ln for ln in (r.stderr or "").splitlines() if ln.strip()]
+    # the one-time cache notice comes from whichever command first compiles a kernel in
+    # this test process (a cold cache: a fresh clone, or kernels changed since)
+    return [ln for ln in (r.stderr or "").splitlines() if ln.strip() and ln != CACHE_MESSAGE]
 
 
 def one_line_failure(r, code, *needles):
