@@ -107,6 +107,18 @@ def stretch_sites(system: ParticleSystem, lower: float = STRETCH_LOWER,
     if max_tilt is not None and not (math.isfinite(max_tilt) and 0 < max_tilt <= 90):
         raise ValidationError(f"stretch: max_tilt is in degrees (0..90], got {max_tilt!r}")
     pairs = stretch_candidates(system, lower, upper, max_angle, exclude, max_tilt, pairs)
+    mid, nmean, sz, gap = openings(system, pairs)
+    order = np.argsort(-gap, kind="stable") if priority is None else priority(pairs, gap)
+    ok = free_slots(system, mid, sz, clearance, order)
+    if max_crowd is not None and ok.any():
+        ok &= crowding(system, mid, sz, STRETCH_CROWD_REACH) <= max_crowd
+    return pairs[ok], mid[ok], nmean[ok], sz[ok], gap[ok]
+
+
+def openings(system: ParticleSystem, pairs: np.ndarray):
+    """The openings of candidate pairs (K, 2): midpoints (K, 3), mean unit normals (K, 3),
+    mean sizes (K,) and gaps (K,) in natural spacings (a new particle goes at the
+    midpoint, §5.6.2)."""
     a, b = pairs[:, 0], pairs[:, 1]
     pos, nrm = system.positions, system.normals
     mid = 0.5 * (pos[a] + pos[b])
@@ -115,11 +127,7 @@ def stretch_sites(system: ParticleSystem, lower: float = STRETCH_LOWER,
         nmean /= np.linalg.norm(nmean, axis=1)[:, None]
     sz = 0.5 * (system.sizes[a] + system.sizes[b])
     gap = np.linalg.norm(pos[b] - pos[a], axis=1) / natural_spacing(system.sizes[a], system.sizes[b])
-    order = np.argsort(-gap, kind="stable") if priority is None else priority(pairs, gap)
-    ok = free_slots(system, mid, sz, clearance, order)
-    if max_crowd is not None and ok.any():
-        ok &= crowding(system, mid, sz, STRETCH_CROWD_REACH) <= max_crowd
-    return pairs[ok], mid[ok], nmean[ok], sz[ok], gap[ok]
+    return mid, nmean, sz, gap
 
 
 def stretch(system: ParticleSystem, lower: float = STRETCH_LOWER, upper: float = STRETCH_UPPER,

@@ -17,10 +17,10 @@ from numba import njit
 
 from ..errors import ValidationError
 from ..growth.defaults import STRETCH_CROWD_REACH, STRETCH_MAX_CROWD, STRETCH_MAX_TILT
-from ..growth.stretching import stretch_keep
+from ..growth.stretching import openings, stretch_keep
 from ..physics.neighbors import neighbor_pairs
 from ..physics.simulation import Simulation
-from ..system import R11, natural_spacing
+from ..system import R11
 from .graph import stray_graph
 from .passes import lacking_candidates, open_slots
 from .micro import WIDE_R, births, deaths, pick_per_set, rank_in_set, set_means
@@ -103,13 +103,7 @@ def _stretch_sites(system, lower: float, upper: float, max_angle: float, clearan
                              math.sin(math.radians(STRETCH_MAX_TILT)))
     rows, lack, target = lacking_candidates(pairs, keep, pair_of, deficit)
     pairs = pairs[rows]
-    a, b = pairs[:, 0], pairs[:, 1]
-    mid = 0.5 * (pos[a] + pos[b])
-    nmean = nrm[a] + nrm[b]
-    if pairs.shape[0]:
-        nmean /= np.linalg.norm(nmean, axis=1)[:, None]
-    sz = 0.5 * (system.sizes[a] + system.sizes[b])
-    gap = np.linalg.norm(pos[b] - pos[a], axis=1) / natural_spacing(system.sizes[a], system.sizes[b])
+    mid, nmean, sz, gap = openings(system, pairs)
     ok = open_slots(pos, system.sizes, mid, sz, clearance, np.lexsort((-gap, -lack)),
                     STRETCH_CROWD_REACH, STRETCH_MAX_CROWD)
     return pairs[ok], mid[ok], nmean[ok], sz[ok], gap[ok], lack[ok], target[ok]

@@ -13,7 +13,7 @@ import numpy as np
 from numba import njit
 
 from ..errors import ValidationError
-from ..physics.neighbors import NeighborList, _max_disp2, neighbor_pairs
+from ..physics.neighbors import NeighborList, max_displacement2, neighbor_pairs
 from ..system import R11
 
 
@@ -107,7 +107,7 @@ def _list_holds(nl: NeighborList | None, positions: np.ndarray, sizes: np.ndarra
         ref_sizes, ref = nl._sizes[orig], nl.reference[orig]
     if not np.array_equal(ref_sizes, sizes / unit):
         return False
-    moved = float(np.sqrt(_max_disp2(np.ascontiguousarray(positions / unit), np.ascontiguousarray(ref))))
+    moved = float(np.sqrt(max_displacement2(np.ascontiguousarray(positions / unit), np.ascontiguousarray(ref))))
     r_min = R11 * float(nl._sizes.min())
     return 2.0 * moved * 1.001 < (nl.cutoff - link_r) * r_min + nl.skin
 

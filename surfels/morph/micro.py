@@ -32,7 +32,7 @@ from ..physics.neighbors import neighbor_pairs
 from ..system import R11
 from .correspond import _partition, csr_from_pairs, full_neighbors
 from .passes import facing_away_candidates, same_sheet_pairs, source_sets, sweeps
-from .graph import filter_pairs, set_means  # noqa: F401  (set_means re-exported: surfels.morph.micro.set_means)
+from .graph import set_means  # noqa: F401  (set_means re-exported: surfels.morph.micro.set_means)
 
 
 def _unit_rows(v: np.ndarray) -> np.ndarray:

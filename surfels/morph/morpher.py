@@ -32,7 +32,7 @@ from .correspond import (Correspondence, auto_seeds, components, correspond, ful
 from .graph import EventPairs
 from .macro import MacroTransform, eigen_align, rigid_align
 from .looks import MorphLooks
-from .micro import hold_on, morph_forces, one_to_one, room_sizes, set_means, size_step, update_sweeps
+from .micro import hold_on, morph_forces, one_to_one, room_sizes, size_step, update_sweeps
 from .events import MorphEvents, facing_walls
 from .params import MorphParams
 from .pace import first_step_tearing

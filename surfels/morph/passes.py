@@ -18,7 +18,7 @@ import numpy as np
 from numba import njit
 
 from ..errors import ValidationError
-from ..physics.neighbors import build_cell_table, cell_candidates
+from ..physics.neighbors import build_cell_table, cell_candidates, max_displacement2
 
 
 @njit(cache=True, inline="always")
@@ -167,15 +167,7 @@ def destination_sets(dst_pair: np.ndarray, stacked: np.ndarray, n_sets: int):
 @njit(cache=True)
 def largest_move(a, b):
     """sqrt of the largest (dx^2 + dy^2) + dz^2 over the rows of a, b (N, 3); 0 for none."""
-    m = 0.0
-    for i in range(a.shape[0]):
-        dx = a[i, 0] - b[i, 0]
-        dy = a[i, 1] - b[i, 1]
-        dz = a[i, 2] - b[i, 2]
-        d = dx * dx + dy * dy + dz * dz
-        if d > m:
-            m = d
-    return math.sqrt(m)
+    return math.sqrt(max_displacement2(a, b))
 
 
 @njit(cache=True)

@@ -583,7 +583,7 @@ class NeighborList:
     def update(self, positions: np.ndarray, sizes: np.ndarray) -> bool:
         """Rebuild if needed; return True when it did."""
         if (positions.shape == self.reference.shape and np.array_equal(sizes, self._sizes)
-                and not self.stale(_max_disp2(positions, self.reference))):
+                and not self.stale(max_displacement2(positions, self.reference))):
             return False
         self.rebuild(positions, sizes)
         return True
@@ -601,7 +601,8 @@ class NeighborList:
 
 
 @njit(cache=True)
-def _max_disp2(a, b):
+def max_displacement2(a, b):
+    """Largest squared displacement (dx^2 + dy^2) + dz^2 over the rows of a, b (N, 3); 0 for none."""
     m = 0.0
     for i in range(a.shape[0]):
         dx = a[i, 0] - b[i, 0]
