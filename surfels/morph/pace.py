@@ -16,13 +16,16 @@ pulled apart faster than the physics holds a sheet together."""
 def first_step_tearing(system: ParticleSystem, pair_of: np.ndarray, dst_center: np.ndarray,
                        params) -> float:
     """Share of the paired neighbour pairs (within ``params.stray_r`` x r(s_a, s_b)) whose
-    first morph steps at ``params.epsilon`` (EQ 3, capped at ``params.max_step_r`` x
-    r(1,1) s as the morph force moves them) differ by more than TEARING_STEP_R x r(1,1)
-    times the smaller size.
+    own first steps toward their sets' destination centers (``params.epsilon`` of the way,
+    capped at ``params.max_step_r`` x r(1,1) s like the morph force) differ by more than
+    TEARING_STEP_R x r(1,1) times the smaller size.
 
-    A correspondence whose neighbouring sets lie in different directions pulls its sheet
-    apart: scanned bunny -> sphere 2.8 % of the pairs, MNI brain -> sphere 0.7 %, a sphere
-    of radius 21 into one of 10 0.6 %, 30 into 10 0.01 %.
+    This is the displacement field the correspondence asks of each particle, not EQ 3's
+    step, which moves a set's members together by its centers' difference (so neighbours
+    in different sets always step apart somewhat: 7-11 % of the pairs of a sphere shrinking
+    into a sphere). A correspondence whose neighbouring places lie in different directions
+    pulls its sheet apart: scanned bunny -> sphere 2.8 % of the pairs, MNI brain -> sphere
+    0.7 %, a sphere of radius 21 into one of 10 0.6 %, 30 into 10 0.01 %.
 
     Args:
         system: the source as the morph starts (aligned by the macro), N particles.

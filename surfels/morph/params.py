@@ -42,9 +42,10 @@ class MorphParams:
     shrinking_ratio: float = 2.0
     """Beyond the thesis: a *shrinking morph*, whose source's area (the sum of its sizes
     squared) is more than shrinking_ratio x the destination's, fuses its walls (fuse_r),
-    and when its first step at epsilon pulls the sheet apart (more than tear_slowdown of
-    its paired neighbour pairs step apart by more than 0.1 r(1,1): a correspondence
-    whose neighbouring sets lie in different directions, ``pace.first_step_tearing``) it
+    and when its correspondence pulls the sheet apart (more than tear_slowdown of its
+    paired neighbour pairs would step apart by more than 0.1 r(1,1), each particle
+    epsilon of the way to its set's destination center under the force's cap: neighbouring
+    places in different directions, ``pace.first_step_tearing``) it
     starts at eps = shrinking_epsilon and goes on at epsilon (or the schedule's eps, if
     higher) once the system's area is within shrinking_until x the destination's. At
     the thesis' pace such a sheet sheds its surplus by tearing, faster than its walls
