@@ -10,14 +10,12 @@ destination), which ``morpher.py`` keeps in step with the system.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit
 
 from ..errors import ValidationError
 from ..growth.defaults import STRETCH_CROWD_REACH, STRETCH_MAX_CROWD, STRETCH_MAX_TILT
-from ..growth.stretching import openings, stretch_keep
+from ..growth.stretching import openings, stretch_candidates
 from ..physics.neighbors import neighbor_pairs
 from ..physics.simulation import Simulation
 from ..system import R11
@@ -91,20 +89,12 @@ def _stretch_sites(system, lower: float, upper: float, max_angle: float, clearan
     if not (0 < lower < upper and clearance > 0 and 0 < max_angle <= 180):
         raise ValidationError(f"stretch: need 0 < lower ({lower}) < upper ({upper}), clearance "
                               f"({clearance}) > 0 and max_angle ({max_angle}) in (0, 180]")
-    pos, nrm = system.positions, system.normals
-    if not system.active.any():
-        pairs = np.zeros((0, 2), dtype=np.int64)
-        keep = np.zeros(0, dtype=bool)
-    else:
-        if pairs is None:
-            pairs = neighbor_pairs(pos, system.sizes, cutoff=upper)
-        keep = stretch_keep(pos, nrm, system.sizes, system.active, pairs, float(lower),
-                             math.cos(math.radians(max_angle)),
-                             math.sin(math.radians(STRETCH_MAX_TILT)))
-    rows, lack, target = lacking_candidates(pairs, keep, pair_of, deficit)
+    pairs = stretch_candidates(system, lower, upper, max_angle, None, STRETCH_MAX_TILT, pairs)
+    rows, lack, target = lacking_candidates(pairs, np.ones(pairs.shape[0], dtype=bool),
+                                            pair_of, deficit)
     pairs = pairs[rows]
     mid, nmean, sz, gap = openings(system, pairs)
-    ok = open_slots(pos, system.sizes, mid, sz, clearance, np.lexsort((-gap, -lack)),
+    ok = open_slots(system.positions, system.sizes, mid, sz, clearance, np.lexsort((-gap, -lack)),
                     STRETCH_CROWD_REACH, STRETCH_MAX_CROWD)
     return pairs[ok], mid[ok], nmean[ok], sz[ok], gap[ok], lack[ok], target[ok]
 

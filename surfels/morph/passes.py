@@ -19,6 +19,7 @@ from numba import njit
 
 from ..errors import ValidationError
 from ..physics.neighbors import build_cell_table, cell_candidates, max_displacement2
+from .graph import _close, _reach
 
 
 @njit(cache=True, inline="always")
@@ -44,7 +45,6 @@ def _source_sets(pair_of, pos, nrm, n_sets):
         cnt[k] += 1.0
         for a in range(3):
             sc[k, a] += pos[i, a]
-        for a in range(3):
             sn[k, a] += nrm[i, a]
     for k in range(n_sets):
         c = max(cnt[k], 1.0)
@@ -254,7 +254,6 @@ def open_slots(positions: np.ndarray, sizes: np.ndarray, points: np.ndarray,
         crowd_reach: multiple of r(s_a, s_b) the crowding counts within.
         max_crowd: most particles allowed within it.
     """
-    from .graph import _reach
 
     k = points.shape[0]
     if k == 0:
@@ -355,11 +354,7 @@ def _sheet_pairs(pos, reach, nrm, pairs, margin):
     u = 0
     for q in range(m):
         i, j = pairs[q, 0], pairs[q, 1]
-        dx = pos[j, 0] - pos[i, 0]
-        dy = pos[j, 1] - pos[i, 1]
-        dz = pos[j, 2] - pos[i, 2]
-        lim = reach[i] + reach[j]
-        if not dx * dx + dy * dy + dz * dz < lim * lim:
+        if not _close(pos, i, j, reach[i] + reach[j]):
             continue
         d = nrm[i, 0] * nrm[j, 0] + nrm[i, 1] * nrm[j, 1] + nrm[i, 2] * nrm[j, 2]
         if d >= margin:
@@ -376,7 +371,6 @@ def same_sheet_pairs(positions: np.ndarray, sizes: np.ndarray, normals: np.ndarr
     oppose (n_a . n_b >= 0): ``graph.filter_pairs`` and then ``csr_from_pairs``' normal
     test, in one pass (the dot by numpy's einsum where it lies within 1e-9 of 0, so
     the set is the same). ``pairs`` must hold every pair within link_r."""
-    from .graph import _reach
 
     if pairs.shape[0] == 0:
         return pairs
