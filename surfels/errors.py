@@ -40,3 +40,8 @@ class ScriptError(SurfelsError):
 
 class NotBuiltError(SurfelsError):
     """A command is recognised but the capability behind it is not available yet."""
+
+
+def one_line(text: str) -> str:
+    """``text`` with its line breaks turned into spaces (errors are one line)."""
+    return " ".join(str(text).split())

@@ -29,5 +29,5 @@ def run_batch(jobs, out=None, workers: int | None = None, scheduler: str | None 
     commands (see it for the arguments)."""
     from ..cli.batch import SURFELS
 
-    return runner.run_batch(jobs, out, workers, scheduler, force, retries, quiet, console,
-                            command_line=SURFELS)
+    return runner.run_batch(jobs, out=out, workers=workers, scheduler=scheduler, force=force,
+                            retries=retries, quiet=quiet, console=console, command_line=SURFELS)

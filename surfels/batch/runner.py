@@ -10,6 +10,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
+from ..errors import one_line
 from ..io.atomic import atomic_path
 from .cluster import client, current_threads, dashboard, numba_shares
 from .execute import DONE, clean_work, prepare, run_job, surfels_version
@@ -147,7 +148,7 @@ def _outcome(future, job: Job) -> dict:
     try:
         return future.result()
     except Exception as exc:  # noqa: BLE001 - the batch goes on; the record says why
-        error = " ".join(f"error: {type(exc).__name__}: {exc}".split())   # one line
+        error = one_line(f"error: {type(exc).__name__}: {exc}")
         record = {"name": job.name, "kind": job.kind, "args": job.args, "status": "failed",
                   "exit_code": 1, "error": error,
                   "figures": {}, "seconds": None}

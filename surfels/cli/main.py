@@ -10,6 +10,8 @@ import sys
 import typer
 from typer.core import TyperCommand, TyperGroup
 
+from ..errors import one_line
+
 try:  # typer >= 0.20 vendors its own click; its exceptions are not click's
     from typer import _click as click
 except ImportError:  # pragma: no cover - older typer runs on click itself
@@ -23,11 +25,6 @@ EXIT_FAILURE = 1
 EXIT_USAGE = 2
 EXIT_NOT_CONVERGED = 3
 EXIT_INTERRUPTED = 130
-
-
-def one_line(text: str) -> str:
-    """``text`` with its line breaks turned into spaces (errors are one line)."""
-    return " ".join(str(text).split())
 
 
 def _fail(message: str, code: int) -> int:

@@ -178,11 +178,11 @@ class Session(SceneCommands, Transactions):
 
     def __init__(self, params: Params | None = None, stdout: TextIO | None = None,
                  progress: ProgressFactory | None = None):
-        if params is not None and not isinstance(params, Params):
-            raise ValidationError(f"params must be a Params, got {type(params).__name__}")
-        self._state = SceneState(Settings(params=params or Params()))
+        self._state = SceneState(Settings())
         self.systems: dict[int, ParticleSystem] = {}
         self.simulations: dict[int, Simulation] = {}
+        if params is not None:
+            self.params = params   # the setter checks it
         self.ui: Any = None
         self.camera = Camera()
         self.history: list[str] = []

@@ -214,8 +214,7 @@ class Transactions:
             state = self._state
             settings = undo[2][_SETTINGS_AT]
             if settings.params is not state.settings.params:
-                for sim in self.simulations.values():
-                    sim.params = settings.params  # also drops the neighbor list
+                self.params = settings.params   # every simulation's too (drops its list)
             for name, value in zip(STATE_FIELDS, undo[2]):
                 setattr(state, name, value)
             for sim, dynamics in undo[3]:

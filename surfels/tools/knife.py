@@ -166,8 +166,9 @@ class Knife(SimulationHook):
 
     def relabel(self, system: ParticleSystem) -> None:
         """Recompute every label from the cuts' geometry and the current positions."""
-        self._sync(system)
-        self.labels = self._geometry_labels(system)
+        self._system = system
+        system.add_column(self._key, np.asarray(self._geometry_labels(system), dtype=np.int8),
+                          fill=NearestRows(self._key))
 
     def severed(self, pairs: np.ndarray) -> np.ndarray:
         """(M,) bool: pairs labelled on opposite sides of some cut."""
