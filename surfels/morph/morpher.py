@@ -29,6 +29,7 @@ from ..system import R11, ParticleSystem
 from ..physics.neighbors import neighbor_pairs
 from .correspond import (Correspondence, auto_seeds, components, correspond, full_neighbors,
                          nearest_correspond)
+from .spherical import particle_map
 from .graph import EventPairs
 from .macro import MacroTransform, eigen_align, rigid_align
 from .looks import MorphLooks
@@ -121,6 +122,7 @@ class Morph(MorphEvents):
         simulation: the Simulation that runs it.
         macro: the MacroTransform.
         correspondence: the Correspondence computed at construction.
+        correspondence_mode: which map it is: 'wedge', 'nearest' or 'spherical'.
         record: MorphRecord of every iteration so far.
         eps: the current morph coefficient (the schedule raises it).
     """
@@ -169,20 +171,17 @@ class Morph(MorphEvents):
         sys_.normal_velocities = sys_.normal_velocities @ rot.T
         sys_.active[:] = True
         self.system = sys_
-        # ---- correspondence (§4.2.1-4.2.3)
-        self._nearest = p.correspondence == "nearest" and seeds is None
-        if self._nearest:
-            self.correspondence: Correspondence = nearest_correspond(sys_, self.destination)
-        else:
-            auto = seeds is None
-            if auto:
-                seeds = auto_seeds(sys_, self.destination)
-            self.correspondence = correspond(sys_, self.destination, seeds, wedges=p.wedges,
-                                             neighbor_r=p.neighbor_r)
+        # ---- correspondence (§4.2.1-4.2.3; beyond it the particle maps, spherical.py)
+        self.correspondence, self.correspondence_mode = particle_map(sys_, self.destination, p, seeds)
+        if self.correspondence is None:
+            self.correspondence = correspond(
+                sys_, self.destination, auto_seeds(sys_, self.destination) if seeds is None else seeds,
+                wedges=p.wedges, neighbor_r=p.neighbor_r)
             unmatched = float(np.mean(self.correspondence.dst_pair < 0))
-            if auto and p.correspondence == "auto" and unmatched > p.auto_unmatched:
+            if seeds is None and p.correspondence == "auto" and unmatched > p.auto_unmatched:
                 self.correspondence = nearest_correspond(sys_, self.destination)
-                self._nearest = True
+                self.correspondence_mode = "nearest"
+        self._nearest = self.correspondence_mode != "wedge"
         c = self.correspondence
         self.pair_of = c.src_pair.copy()
         self.orphan = c.orphan.copy()

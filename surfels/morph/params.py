@@ -8,7 +8,7 @@ from dataclasses import dataclass, fields, replace
 from ..errors import ValidationError
 
 MACRO_MODES = ("eigen", "rigid", "none")
-CORRESPONDENCE_MODES = ("auto", "wedge", "nearest")
+CORRESPONDENCE_MODES = ("auto", "wedge", "nearest", "spherical")
 
 
 @dataclass(frozen=True)
@@ -82,11 +82,28 @@ class MorphParams:
     correspondence: str = "auto"
     """How pairs are formed: 'wedge' grows seed pairs by wedge partitions (§4.2.1-4.2.3),
     'nearest' gives every destination particle to its nearest source particle
-    (``correspond.nearest_correspond``), 'auto' takes the wedge correspondence unless it
-    leaves more than auto_unmatched of the destination unmatched (a sparser or very
-    differently shaped source: a real shape), then the nearest one."""
+    (``correspond.nearest_correspond``), 'spherical' does so between the two sheets'
+    spherical images (``spherical.spherical_correspond``: each sheet smoothed until its
+    folds are gone and projected on the unit sphere, so neighbours keep neighbouring
+    targets however differently the two shapes fold). 'auto' takes the spherical map for
+    a folded source (spherical_folded) when both systems are one sheet whose images cover
+    spherical_coverage of the sphere, else the wedge correspondence unless it leaves more
+    than auto_unmatched of the destination unmatched (a sparser or very differently
+    shaped source: a real shape), then the nearest one."""
     auto_unmatched: float = 0.25
     """See correspondence."""
+    spherical_coverage: float = 0.75
+    """The least share of the unit sphere each spherical image must cover
+    (``spherical.coverage``) for the spherical map: a torus's image covers 0.41 (its
+    ring), two spheres' 0.18 (two spots), the real sheets of the README's "Real shapes"
+    0.82 (anatomical.nii closed) to 1.0."""
+    spherical_folded: float = 0.02
+    """'auto' takes the spherical map only for a source with more than this share of its
+    normals facing its centroid (``spherical.folded_share``: a sphere, a cube, an
+    ellipsoid 0, the scanned bunny 0.11, the MNI brain 0.17, a torus 0.32 (whose image
+    does not cover the sphere)): a star-shaped source has no fold whose walls a map
+    could confuse (sphere -> MNI brain: 33 pieces at worst with the nearest map, 38 with
+    the spherical one)."""
     macro: str = "eigen"
     """Macro alignment (§4.1): 'eigen' (§4.1.2), 'rigid' (§4.1.1) or 'none'."""
     micro: bool = True
@@ -358,6 +375,9 @@ class MorphParams:
             raise ValidationError(f"growing_epsilon must be in (0, 1], got {self.growing_epsilon}")
         if not 0 < self.fuse_max_fraction <= 1:
             raise ValidationError(f"fuse_max_fraction must be in (0, 1], got {self.fuse_max_fraction}")
+        for name in ("spherical_coverage", "spherical_folded"):
+            if getattr(self, name) > 1:
+                raise ValidationError(f"MorphParams.{name} is a share, in [0, 1]; got {getattr(self, name)}")
         if self.eps_max < self.epsilon:
             raise ValidationError(f"eps_max ({self.eps_max}) must be >= epsilon ({self.epsilon})")
         if not (math.isfinite(self.eps_final) and self.eps_final > 0):
