@@ -484,25 +484,12 @@ def nearest_correspond(source: ParticleSystem, destination: ParticleSystem,
         matched = np.flatnonzero(dst_pair >= 0)
         near_dst = matched[cKDTree(dp[matched]).query(sp[orphan])[1]]
         src_pair[orphan] = dst_pair[near_dst]
-    sweep = set_sweeps(dst_pair, destination.normals, int(has.sum()), source.normals[has])
-    return Correspondence(src_pair, dst_pair, orphan, sweep.copy(), sweep, 0, [])
-
-
-def set_sweeps(dst_pair: np.ndarray, normals: np.ndarray, n_pairs: int,
-               fallback: np.ndarray | None = None) -> np.ndarray:
-    """(P, 3) sweep lines (:func:`tangent_sweeps`) in the planes of each destination set's
-    mean normal.
-
-    Args:
-        dst_pair: (Nd,) pair of each destination particle, -1 for unmatched.
-        normals: (Nd, 3) destination normals.
-        n_pairs: P.
-        fallback: (P, 3) normals for sets whose mean normal vanishes (None: the x axis).
-    """
-    _, nrm = set_means(dst_pair, normals, n_pairs)
+    n_pairs = int(has.sum())
+    _, nrm = set_means(dst_pair, destination.normals, n_pairs)
     ln = np.linalg.norm(nrm, axis=1, keepdims=True)
-    alt = np.array([[1.0, 0.0, 0.0]]) if fallback is None else fallback
-    return tangent_sweeps(np.where(ln > 1e-12, nrm / np.maximum(ln, 1e-12), alt))
+    nrm = np.where(ln > 1e-12, nrm / np.maximum(ln, 1e-12), source.normals[has])
+    sweep = tangent_sweeps(nrm)
+    return Correspondence(src_pair, dst_pair, orphan, sweep.copy(), sweep, 0, [])
 
 
 def components(positions: np.ndarray, sizes=None, link_r: float = 1.5) -> np.ndarray:

@@ -85,8 +85,8 @@ class MorphParams:
     (``correspond.nearest_correspond``), 'spherical' does so between the two sheets'
     spherical images (``spherical.spherical_correspond``: each sheet smoothed until its
     folds are gone and projected on the unit sphere, so neighbours keep neighbouring
-    targets however differently the two shapes fold). 'auto' takes the spherical map for
-    a folded source (spherical_folded) when both systems are one sheet whose images cover
+    targets however differently the two shapes fold). 'auto' takes the spherical map
+    between two folded sheets (spherical_folded), each one piece whose image covers
     spherical_coverage of the sphere, else the wedge correspondence unless it leaves more
     than auto_unmatched of the destination unmatched (a sparser or very differently
     shaped source: a real shape), then the nearest one."""
@@ -98,12 +98,13 @@ class MorphParams:
     ring), two spheres' 0.18 (two spots), the real sheets of the README's "Real shapes"
     0.82 (anatomical.nii closed) to 1.0."""
     spherical_folded: float = 0.02
-    """'auto' takes the spherical map only for a source with more than this share of its
-    normals facing its centroid (``spherical.folded_share``: a sphere, a cube, an
-    ellipsoid 0, the scanned bunny 0.11, the MNI brain 0.17, a torus 0.32 (whose image
-    does not cover the sphere)): a star-shaped source has no fold whose walls a map
-    could confuse (sphere -> MNI brain: 33 pieces at worst with the nearest map, 38 with
-    the spherical one)."""
+    """'auto' takes the spherical map only between two sheets each with more than this
+    share of its normals facing its centroid (``spherical.folded_share``: a sphere, a
+    cube, an ellipsoid 0, the scanned bunny 0.11, the MNI brain 0.17, a torus 0.32, whose
+    image does not cover the sphere). Where one side is star-shaped the maps of §4.2
+    keep the sheet and the final figures closer (MNI brain -> sphere through the
+    images: 2,500 iterations, mean 0.030, max 0.11, loose 0.7 %; by the wedge map 2,700,
+    0.020, 0.07, 0.2 %; sphere -> MNI brain 38 pieces at worst, 33 by the nearest map)."""
     macro: str = "eigen"
     """Macro alignment (§4.1): 'eigen' (§4.1.2), 'rigid' (§4.1.1) or 'none'."""
     micro: bool = True

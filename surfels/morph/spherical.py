@@ -28,7 +28,7 @@ from scipy.spatial import cKDTree
 
 from ..errors import ValidationError
 from ..system import ParticleSystem
-from .correspond import Correspondence, components, full_neighbors, nearest_correspond, set_sweeps
+from .correspond import Correspondence, components, full_neighbors, nearest_correspond
 
 #: Laplacian smoothing steps of a spherical image (bunny and MNI brain at 2 mm, 8-9k
 #: particles: their folds are gone by 100; see the README's "Real shapes").
@@ -172,8 +172,7 @@ def spherical_correspond(source: ParticleSystem, destination: ParticleSystem,
     d_img = destination.copy()
     d_img.positions, d_img.normals = ud, ud * fd[:, None]
     c = nearest_correspond(s_img, d_img)
-    sweep = set_sweeps(c.dst_pair, destination.normals, c.n_pairs)
-    return Correspondence(c.src_pair, c.dst_pair, c.orphan, sweep.copy(), sweep, 0, [])
+    return c
 
 
 def particle_map(source: ParticleSystem, destination: ParticleSystem, params,
@@ -181,12 +180,12 @@ def particle_map(source: ParticleSystem, destination: ParticleSystem, params,
     """The morph's map where it is not grown from seed pairs by wedges (§4.2.2).
 
     ``params.correspondence`` 'nearest' and 'spherical' ask for those maps; 'auto' takes
-    the spherical map for a folded source (:func:`folded_share` over
-    ``params.spherical_folded``) where both systems are one sheet whose images cover
+    the spherical map between two folded sheets (:func:`folded_share` of both over
+    ``params.spherical_folded``), each one piece whose image covers
     ``params.spherical_coverage`` of the sphere, and otherwise leaves the choice to the
-    wedge growth (which falls back on the nearest map when it leaves too much unmatched).
-    A star-shaped source has no fold whose walls a map could confuse; a folded one torn
-    by the wedge or nearest map tears its frames (README "Real shapes").
+    wedge growth (which falls back on the nearest map when it leaves too much unmatched):
+    where one side is star-shaped the maps of §4.2 already keep the sheet (README "Real
+    shapes").
 
     Args:
         source: the source in the macro-aligned frame.
@@ -205,7 +204,9 @@ def particle_map(source: ParticleSystem, destination: ParticleSystem, params,
         return None, "wedge"
     if mode == "nearest":
         return nearest_correspond(source, destination), "nearest"
-    if mode == "spherical" or folded_share(source.positions, source.normals) > params.spherical_folded:
+    folded = min(folded_share(source.positions, source.normals),
+                 folded_share(destination.positions, destination.normals))
+    if mode == "spherical" or folded > params.spherical_folded:
         c = spherical_correspond(source, destination, min_coverage=params.spherical_coverage)
         if c is not None:
             return c, "spherical"

@@ -470,3 +470,21 @@ def test_a_merged_case_starts_from_its_homogeneous_rows_sphere():
     assert merged["bunny-merged"].sizes.max() > 1.8
     with pytest.raises(surfels.ValidationError, match="real shape"):
         case_shapes("sphere", "sphere")
+
+
+def test_a_real_volume_morphs_onto_a_real_scan_as_one_sheet():
+    # issue 14 item 3 at small size: the MNI brain onto the scanned bunny (2,684 -> 2,530),
+    # both folded, through their spherical images (README "Real shapes"); by the wedge map
+    # the worst frame was 6.1 % loose (the destination's own 0.1 %), back faces 26.9 %
+    pytest.importorskip("pymeshlab")
+    from surfels.morph.specs import case_shapes
+
+    sh = case_shapes("brain", "bunny", 0.3)
+    m = Morph(sh["brain"], sh["bunny"])
+    assert m.correspondence_mode == "spherical"
+    r = measure_morph(m, every=50, max_iterations=3000, backface=False)
+    assert r["converged"] and r["iterations"] <= 3000 and r["count_error"] <= 0.03, r
+    assert r["mean"] <= 0.1 and r["max"] <= 0.75 and r["hole"] <= 1.0 and r["flipped"] <= 0.002, r
+    assert r["worst_loose"] <= r["dst_loose"] + 0.01, r
+    assert r["worst_pieces"] <= r["dst_pieces"] + 3, r
+    assert r["jump"] <= 0.1 and r["path"] <= 1.5, r

@@ -116,11 +116,13 @@ def test_auto_takes_the_spherical_map_for_a_folded_source_and_the_nearest_one_ot
 
     folded, big = real_shape("bunny", 0.12), real_shape("brain", 0.3)   # 1,012 -> 2,684
     assert folded_share(folded.positions, folded.normals) > 0.05        # its folds' walls
+    assert folded_share(big.positions, big.normals) > 0.05
     assert Morph(folded, big).correspondence_mode == "spherical"
     assert Morph(folded, big, correspondence="nearest").correspondence_mode == "nearest"
-    sphere = surfels.sphere(6.0)                            # star-shaped: its nearest map projects
+    sphere = surfels.sphere(6.0)                            # star-shaped: the maps of §4.2 keep it
     assert folded_share(sphere.positions, sphere.normals) == 0.0
     assert Morph(sphere, big).correspondence_mode == "nearest"
+    assert Morph(big, sphere).correspondence_mode == "wedge"
     assert Morph(sphere, big, correspondence="spherical").correspondence_mode == "spherical"
     torus = surfels.torus(14.0, 5.0)
     assert Morph(folded, torus).correspondence_mode in ("wedge", "nearest")
