@@ -18,6 +18,13 @@ class Macro(str, Enum):
     none = "none"
 
 
+class Map(str, Enum):
+    auto = "auto"
+    wedge = "wedge"
+    nearest = "nearest"
+    spherical = "spherical"
+
+
 def estimated_total(residuals, tolerance: float, done: int, cap: int, window: int = 50) -> int:
     """Iterations a morph will likely take, from the decay of its mean residual.
 
@@ -82,6 +89,8 @@ def morph(
                                        help="stop after this many iterations (exit status 3 "
                                             "if not converged by then)"),
     macro: Macro = typer.Option(Macro.eigen, help="macro alignment"),
+    correspondence: Map = typer.Option(Map.auto, help="how source and destination particles are "
+                                       "paired (MorphParams.correspondence)"),
     grow: bool = typer.Option(True, "--grow/--no-grow", help="particle birth (thesis 4.2.5)"),
     quiet: bool = typer.Option(False, "--quiet", "-q", help="no progress bar"),
 ) -> None:
@@ -111,7 +120,7 @@ def morph(
         raise SurfelsError(f"--out {out} exists and is not a folder")
     out.mkdir(parents=True, exist_ok=True)
     m = Morph(src, dst, epsilon=epsilon, eps_max=max(0.3, epsilon), macro=macro.value,
-              birth=grow, max_iterations=max_iterations)
+              correspondence=correspondence.value, birth=grow, max_iterations=max_iterations)
     tolerance = m.params.tolerance_r * R11
     with Progress(TextColumn("morph"), BarColumn(), TextColumn("{task.completed}/~{task.total}"),
                   TextColumn("{task.fields[info]}"), TimeElapsedColumn(),

@@ -75,6 +75,8 @@ def test_version():
     (["sample", "a.npy", "b.ply", "--shape", "1,2"], "--shape"),
     (["sample", "a.npy", "b.obj"], ".ply"),
     (["morph", "sphere:radius=3", "sphere:radius=3", "--out", "o", "--macro", "bogus"], "--macro"),
+    (["morph", "sphere:radius=3", "sphere:radius=3", "--out", "o", "--correspondence", "x"],
+     "--correspondence"),
     (["nope"], "No such command"),
     (["info"], "Missing argument"),
     (["info", "x.ply", "--bogus"], "--bogus"),
@@ -125,6 +127,8 @@ def files(tmp_path):
     (["morph", "sphere:radius=1e308", "sphere:radius=3", "--out", "o"], "radius 1e+308 is out of range"),
     (["morph", "sphere:radius=3", "plane:nx=100000000", "--out", "o"], "from 1 to 5,000,000"),  # hung
     (["morph", "sphere:radius=3000,size=0.01", "sphere:radius=3", "--out", "o"], "4.44e+11 particles"),
+    (["morph", "sphere:radius=4", "torus:major=8,minor=3", "--out", "o", "--correspondence",
+      "spherical"], "spherical image"),
     (["render", "s.ply", "--out", "r.jpg"], ".png, .gif or .mp4"),
     (["mesh", "s.ply", "nodir/m.obj"], "folder nodir does not exist"),
     (["render", "s.ply", "--out", "nodir/r.png"], "folder nodir does not exist"),
