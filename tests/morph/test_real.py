@@ -474,8 +474,9 @@ def test_a_merged_case_starts_from_its_homogeneous_rows_sphere():
 
 def test_a_real_volume_morphs_onto_a_real_scan_as_one_sheet():
     # issue 14 item 3 at small size: the MNI brain onto the scanned bunny (2,684 -> 2,530),
-    # both folded, through their spherical images (README "Real shapes"); by the wedge map
-    # the worst frame was 6.1 % loose (the destination's own 0.1 %), back faces 26.9 %
+    # both folded, through their spherical images (README "Real shapes"); measured worst
+    # frame 0.4 % loose (the destination's own 0.1 %), 1 piece; correspondence="wedge"
+    # gives 6.1 % loose, back faces 26.9 %
     pytest.importorskip("pymeshlab")
     from surfels.morph.specs import case_shapes
 
