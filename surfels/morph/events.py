@@ -19,8 +19,8 @@ from ..growth.stretching import openings, stretch_candidates
 from ..physics.neighbors import neighbor_pairs
 from ..physics.simulation import Simulation
 from ..system import R11
-from .graph import stray_graph
-from .passes import lacking_candidates, open_slots
+from .graph import ordered_pairs, stray_graph
+from .passes import lacking_candidates, nearest, open_slots
 from .micro import WIDE_R, births, deaths, pick_per_set, rank_in_set, set_means
 
 
@@ -124,9 +124,15 @@ class MorphEvents:
         cnt_s = np.bincount(self.pair_of[self.pair_of >= 0], minlength=self.n_pairs)
         deficit = self.dst_count - cnt_s
 
-        # (births' wide pairs are stretch's candidates' pairs while no particle came or went)
-        wide = (self._wide[0] if self._wide is not None and self._wide[1] == self._mutations
-                and p.stretch_upper == WIDE_R else None)
+        # (births' wide pairs are stretch's candidates' pairs while no particle came or
+        # went; after additions alone, with the newcomers' pairs merged in their order)
+        wide = None
+        if self._wide is not None and p.stretch_upper == WIDE_R:
+            pairs, at, n_at, removals = self._wide
+            if at == self._mutations:
+                wide = pairs
+            elif self._ev is not None and self._ev.removals == removals and s.n >= n_at:
+                wide = ordered_pairs(s.positions, s.sizes, WIDE_R, pairs, first_new=n_at)
         pairs, mid, nm, sz, gap, room, target = _stretch_sites(
             s, p.stretch_lower, p.stretch_upper, 60.0, p.stretch_clearance_r, self.pair_of,
             deficit, wide)
@@ -347,9 +353,6 @@ class MorphEvents:
         return len(ids)
 
     def _event_pass(self, sim: Simulation) -> tuple[int, int]:
-        from scipy.spatial import cKDTree
-
-
         p = self.params
         s = sim.system
         born = died = 0
@@ -378,7 +381,7 @@ class MorphEvents:
             far = ok & (own > p.stacked_r * R11 * s.sizes)
             if far.any():
                 idx = np.flatnonzero(far)
-                d = cKDTree(s.positions).query(tgt[idx], k=1)[0]
+                d = nearest(s.positions, tgt[idx])[0]
                 dead = np.zeros(s.n, dtype=bool)
                 dead[idx[d < 0.5 * R11 * s.sizes[idx]]] = True
                 died += self._remove_particles(dead)
@@ -420,7 +423,7 @@ class MorphEvents:
                 dist = np.linalg.norm(self._dst.positions - src_c[dlab], axis=1)
                 pick = pick_per_set(dlab, dist, elig)
                 if pick.size:
-                    near = cKDTree(s.positions).query(self._dst.positions[pick])[0]
+                    near = nearest(s.positions, self._dst.positions[pick])[0]
                     ok = near > p.balance_clearance_r * R11 * self._dst.sizes[pick]
                     pick = pick[ok]
                     born += self._add_particles(self._dst.positions[pick], self._dst.normals[pick],
@@ -436,7 +439,7 @@ class MorphEvents:
             r_ok[:resid.shape[0]] = np.nan_to_num(resid, nan=np.inf)
             may_grow = (r_ok < p.birth_parent_r * R11) if p.birth_parent_r > 0 else np.ones(self.n_pairs, bool)
             wide = neighbor_pairs(s.positions, s.sizes, cutoff=WIDE_R)
-            self._wide = (wide, self._mutations)   # stretch's candidates, if nothing changes
+            self._wide = (wide, self._mutations, s.n, self._ev.removals)   # stretch's candidates
             pos, nrm, sz, parent, dj = births(s.positions, s.normals, s.sizes, self.pair_of,
                                               self.n_pairs, self._dst, self.dst_pair,
                                               self.src_sweep, p, may_grow=may_grow,
@@ -469,7 +472,7 @@ class MorphEvents:
             matched_nbrs = np.bincount(a_all[self.dst_pair[nbr] >= 0], minlength=self._dst.n)
             lone = np.flatnonzero((self.dst_pair < 0) & want & (matched_nbrs == 0))
             if lone.size and s.n:
-                near = cKDTree(s.positions).query(self._dst.positions[lone])[1]
+                near = nearest(s.positions, self._dst.positions[lone])[1]
                 k = self.pair_of[near]
                 ok = k >= 0
                 ok[ok] &= arrived[k[ok]]

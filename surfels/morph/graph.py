@@ -13,7 +13,8 @@ import numpy as np
 from numba import njit
 
 from ..errors import ValidationError
-from ..physics.neighbors import NeighborList, max_displacement2, neighbor_pairs
+from ..physics.neighbors import (MIN_PAIR_LIMIT, PAIRS_PER_PARTICLE, NeighborList, dense_grid,
+                                 max_displacement2, neighbor_pairs)
 from ..system import R11
 
 
@@ -165,6 +166,169 @@ def _reach(sizes: np.ndarray, link_r: float) -> np.ndarray:
     return 0.5 * (link_r * R11 * sz + 0.0)
 
 
+@njit(cache=True)
+def _order_as_grid(pairs, slot, n):
+    """(M, 2) int64: the pairs (i < j) in ``neighbor_pairs``' order for a grid whose slot
+    of particle i is slot[i]: by i, then by (smaller slot, larger slot) of the two (the
+    list's rows are the smaller slots, each row's neighbours in increasing slot order,
+    and ``_to_original`` groups them by i, stably)."""
+    m = pairs.shape[0]
+    start = np.zeros(n + 1, dtype=np.int64)
+    for k in range(m):
+        start[pairs[k, 0] + 1] += 1
+    for i in range(n):
+        start[i + 1] += start[i]
+    fill = start[:-1].copy()
+    key = np.empty(m, dtype=np.int64)
+    other = np.empty(m, dtype=np.int64)
+    for k in range(m):
+        i, j = pairs[k, 0], pairs[k, 1]
+        a, b = slot[i], slot[j]
+        q = fill[i]
+        fill[i] += 1
+        key[q] = min(a, b) * n + max(a, b)
+        other[q] = j
+    out = np.empty((m, 2), dtype=np.int64)
+    for i in range(n):
+        a, b = start[i], start[i + 1]
+        if b - a > 32:
+            order = np.argsort(key[a:b])
+            for q in range(b - a):
+                out[a + q, 1] = other[a + order[q]]
+        else:   # (an insertion sort: the groups are short)
+            for q in range(a + 1, b):
+                kq, oq = key[q], other[q]
+                r = q - 1
+                while r >= a and key[r] > kq:
+                    key[r + 1] = key[r]
+                    other[r + 1] = other[r]
+                    r -= 1
+                key[r + 1] = kq
+                other[r + 1] = oq
+            for q in range(a, b):
+                out[q, 1] = other[q]
+        for q in range(a, b):
+            out[q, 0] = i
+    return out
+
+
+@njit(cache=True)
+def _pairs_of_new(pos, reach, h, perm, start, scell, nx, ny, nz, slot, first_new):
+    """(M, 2) int64 pairs (j, k), j < k, k >= first_new, within reach_j + reach_k, by the
+    dense grid's own test (``dense_grid._dense_visit``: the same float operations), found
+    on that grid (each particle k scans the cells within its stencil)."""
+    n = pos.shape[0]
+    rmax = 0.0
+    for i in range(n):
+        rmax = max(rmax, reach[i])
+    out = np.empty((max(64, 64 * (n - first_new)), 2), dtype=np.int64)
+    m = 0
+    for k in range(first_new, n):
+        t = slot[k]
+        s = np.int64(np.ceil((reach[k] + rmax) / h))
+        cx, cy, cz = scell[t, 0], scell[t, 1], scell[t, 2]
+        xlo, xhi = max(cx - s, 0), min(cx + s, nx - 1)
+        for z in range(max(cz - s, 0), min(cz + s, nz - 1) + 1):
+            for y in range(max(cy - s, 0), min(cy + s, ny - 1) + 1):
+                row = nx * (y + ny * z)
+                for u in range(start[row + xlo], start[row + xhi + 1]):
+                    j = perm[u]
+                    if j >= k:
+                        continue   # (a pair of two new ones is found from the later one)
+                    if _close(pos, k, j, reach[k] + reach[j]):
+                        if m == out.shape[0]:
+                            grown = np.empty((2 * m, 2), dtype=np.int64)
+                            grown[:m] = out
+                            out = grown
+                        out[m, 0] = j
+                        out[m, 1] = k
+                        m += 1
+    return out[:m]
+
+
+@njit(cache=True)
+def _merge_in_order(known, new, slot, n):
+    """(ok, (M + K, 2) int64): ``known`` (M, 2), already in ``_order_as_grid``'s order
+    for these slots, with the pairs ``new`` (K, 2) merged into that order; ok False
+    (nothing merged) when ``known`` is not in that order (the grid moved)."""
+    m, k = known.shape[0], new.shape[0]
+    nkey = np.empty(k, dtype=np.int64)
+    for q in range(k):
+        a, b = slot[new[q, 0]], slot[new[q, 1]]
+        nkey[q] = min(a, b) * n + max(a, b)
+    order = np.argsort(new[:, 0] * (n * n) + nkey)   # (i, key) with i < n, key < n^2
+    out = np.empty((m + k, 2), dtype=np.int64)
+    w = 0
+    p = 0
+    last_i, last_key = -1, -1
+    for q in range(m):
+        i = known[q, 0]
+        a, b = slot[i], slot[known[q, 1]]
+        key = min(a, b) * n + max(a, b)
+        if i < last_i or (i == last_i and key <= last_key):
+            return False, out[:0]
+        last_i, last_key = i, key
+        while p < k:
+            r = order[p]
+            if new[r, 0] < i or (new[r, 0] == i and nkey[r] < key):
+                out[w, 0] = new[r, 0]
+                out[w, 1] = new[r, 1]
+                w += 1
+                p += 1
+            else:
+                break
+        out[w, 0] = i
+        out[w, 1] = known[q, 1]
+        w += 1
+    while p < k:
+        r = order[p]
+        out[w, 0] = new[r, 0]
+        out[w, 1] = new[r, 1]
+        w += 1
+        p += 1
+    return True, out
+
+
+def ordered_pairs(positions: np.ndarray, sizes: np.ndarray, cutoff: float, known: np.ndarray,
+                  first_new: int | None = None) -> np.ndarray:
+    """``neighbor_pairs(positions, sizes, cutoff=cutoff)`` itself, rows in its order, from
+    pairs found some other way.
+
+    Args:
+        positions: (N, 3) centers; sizes: (N,) sizes; cutoff: multiple of r(s_a, s_b).
+        known: (M, 2) int64 pairs (i < j): every pair within cutoff of the particles
+            below ``first_new`` (the set ``neighbor_pairs`` of them gives, any order;
+            in its order for them, as births' wide pairs are, the new pairs are merged
+            in without a sort while their grid is the same).
+        first_new: the particles from this index on were added since ``known`` (their
+            pairs are searched here, on the dense grid); None: none.
+
+    Returns:
+        (M', 2) int64 pairs, the rows and order ``neighbor_pairs`` returns (its dense
+        grid's order; where it takes another grid, it is called).
+    """
+    grid = dense_grid(positions, sizes, cutoff)
+    if grid is None:
+        return neighbor_pairs(positions, sizes, cutoff=cutoff)
+    pos, reach, h, perm, start, scell, dims = grid
+    n = pos.shape[0]
+    slot = np.empty(n, dtype=np.int64)
+    slot[perm] = np.arange(n)
+    known = np.ascontiguousarray(known, dtype=np.int64)
+    if first_new is not None and first_new < n:
+        new = _pairs_of_new(pos, reach, h, perm, start, scell, int(dims[0]), int(dims[1]),
+                            int(dims[2]), slot, int(first_new))
+        if known.shape[0] + new.shape[0] > max(PAIRS_PER_PARTICLE * n, MIN_PAIR_LIMIT):
+            return neighbor_pairs(positions, sizes, cutoff=cutoff)   # (which refuses them)
+        ok, out = _merge_in_order(known, new, slot, n)
+        if ok:
+            return out
+        known = np.concatenate([known, new])
+    if known.shape[0] > max(PAIRS_PER_PARTICLE * n, MIN_PAIR_LIMIT):
+        return neighbor_pairs(positions, sizes, cutoff=cutoff)   # (which refuses them)
+    return _order_as_grid(known, slot, n)
+
+
 class EventPairs:
     """The simulation's Verlet list, seen through the removals of one event pass.
 
@@ -186,6 +350,7 @@ class EventPairs:
         self.unit = float(sizes.min()) if n else 1.0
         self.orig = np.arange(n, dtype=np.int64)   # (N,) list index of each particle now
         self.identity = True
+        self.removals = 0   # removals seen so far
         self.valid = bool(nl is not None and n and nl.perm.shape[0] == n
                           and np.array_equal(nl._sizes, sizes / self.unit))
 
@@ -195,6 +360,7 @@ class EventPairs:
             return
         self.orig = self.orig[keep]
         self.identity = False
+        self.removals += 1
 
     def added(self) -> None:
         """Particles were added: the list no longer holds all their pairs."""
@@ -214,6 +380,13 @@ class EventPairs:
             return _exact_pairs(nl.perm, nl.offsets, nl.neighbors, current,
                                 np.ascontiguousarray(positions, dtype=np.float64),
                                 _reach(sizes, link_r))
+        return neighbor_pairs(positions, sizes, cutoff=link_r)
+
+    def ordered_pairs(self, positions: np.ndarray, sizes: np.ndarray, link_r: float) -> np.ndarray:
+        """``neighbor_pairs(positions, sizes, cutoff=link_r)`` itself, in its order (the
+        set off the list when it holds them, put in that order by ``ordered_pairs``)."""
+        if self.holds(positions, sizes, link_r):
+            return ordered_pairs(positions, sizes, link_r, self.pairs(positions, sizes, link_r))
         return neighbor_pairs(positions, sizes, cutoff=link_r)
 
     def stray_graph(self, positions: np.ndarray, sizes: np.ndarray, link_r: float):

@@ -381,3 +381,60 @@ def same_sheet_pairs(positions: np.ndarray, sizes: np.ndarray, normals: np.ndarr
         pu = pairs[unsure]
         keep[unsure[np.einsum("ij,ij->i", nrm[pu[:, 0]], nrm[pu[:, 1]]) >= 0.0]] = True
     return pairs[keep]
+
+
+@njit(cache=True)
+def _nearest_scan(pos, pts):
+    """(distance (K,), index (K,), tie): each point's nearest particle by a scan of all,
+    the squared distance summed ((0 + d0^2) + d1^2) + d2^2 as scipy's ``cKDTree`` sums
+    it, then sqrt; tie: some point's nearest distance is shared (the tree's pick among
+    equals is its own)."""
+    k = pts.shape[0]
+    dist = np.empty(k)
+    idx = np.empty(k, dtype=np.int64)
+    tie = False
+    for c in range(k):
+        best = np.inf
+        bi = -1
+        shared = False
+        x, y, z = pts[c, 0], pts[c, 1], pts[c, 2]
+        for i in range(pos.shape[0]):
+            dx = x - pos[i, 0]
+            dy = y - pos[i, 1]
+            dz = z - pos[i, 2]
+            d = dx * dx + dy * dy + dz * dz
+            if d < best:
+                best = d
+                bi = i
+                shared = False
+            elif d == best:
+                shared = True
+        tie |= shared
+        dist[c] = math.sqrt(best)
+        idx[c] = bi
+    return dist, idx, tie
+
+
+NEAREST_SCAN_WORK = 300_000
+"""Largest points x particles a nearest query scans (above it, or on a tie, a KD tree)."""
+
+
+def nearest(positions: np.ndarray, points: np.ndarray):
+    """``cKDTree(positions).query(points)``: (distance (K,), index (K,)) of each point's
+    nearest particle, the same values; a few points (the morph's balance and adoption
+    queries) are scanned against every particle instead of building a tree.
+
+    Args:
+        positions: (N, 3) particles, N > 0; points: (K, 3) query points.
+    """
+    pos = np.ascontiguousarray(positions, dtype=np.float64)
+    pts = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 3)
+    if pos.shape[0] == 0:
+        raise ValidationError("nearest: no particles to query")
+    if pts.shape[0] * pos.shape[0] <= NEAREST_SCAN_WORK:
+        d, i, tie = _nearest_scan(pos, pts)
+        if not tie:
+            return d, i
+    from scipy.spatial import cKDTree
+
+    return cKDTree(pos).query(pts)

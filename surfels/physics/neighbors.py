@@ -44,7 +44,7 @@ from numba import njit, prange
 
 from ..errors import ValidationError
 from ..system import R11
-from .dense_grid import _cell_order, _dense_csr
+from .dense_grid import _cell_order, _dense_csr, _dense_sort
 
 _SUBDIV = 1  # dense cells per smallest interaction range (2: half-size cells scan less volume)
 MAX_SIZE_RATIO = 1e4
@@ -464,6 +464,52 @@ def _check_extent(pos, lo, hi, h):
                               f"within {_MAX_CELLS * float(h):.3g} (2^50 neighbor cells)")
 
 
+def _dense_dims(lo, hi, h: float, n: int):
+    """(3,) int64 cell counts of the dense grid over the box lo..hi with cell edge h, or
+    None where the box holds too many cells per particle for one (the hashed grid)."""
+    cells = np.floor((hi - lo) / h) + 1.0  # float: a far outlier must not overflow
+    if float(np.prod(cells)) <= max(8.0 * _SUBDIV ** 3 * n, 65536.0):
+        return cells.astype(np.int64)
+    return None
+
+
+def dense_grid(positions, sizes, cutoff: float):
+    """The dense cell grid ``sorted_half_list(positions, sizes, cutoff)`` sorts into.
+
+    For a caller that must put pairs it found some other way in the very order
+    ``neighbor_pairs`` gives them (``morph.graph.ordered_pairs``): that order follows
+    the grid's slots.
+
+    Args:
+        positions: (N, 3) centers; sizes: (N,) sizes; cutoff: as ``sorted_half_list``.
+
+    Returns:
+        (pos (N, 3) float64, reach (N,), h, perm (N,) int64, start (cells + 1,) int64,
+        scell (N, 3) int64 sorted cell coordinates, dims (3,) int64), the grid's own
+        values (``dense_grid._dense_sort``: slot t holds particle perm[t], the particles
+        of cell id c are slots start[c]:start[c + 1]); None where ``sorted_half_list``
+        takes another grid (size classes or hashed cells) or there are no particles.
+
+    Raises:
+        ValidationError: as ``sorted_half_list``.
+    """
+    pos, sz, lo, hi, ratio = _validate(positions, sizes)
+    n = pos.shape[0]
+    if n == 0 or not (np.isfinite(cutoff) and cutoff > 0):
+        return None
+    reach = 0.5 * (cutoff * R11 * sz + 0.0)
+    h = 2.0 * reach.min() / _SUBDIV
+    _check_extent(pos, lo, hi, h)
+    if ratio > _CLASS_RATIO:
+        return None
+    dims = _dense_dims(lo, hi, h, n)
+    if dims is None:
+        return None
+    perm, _, _, scell, start = _dense_sort(pos, reach, h, lo, int(dims[0]), int(dims[1]),
+                                           int(dims[2]))
+    return pos, reach, h, perm, start, scell, dims
+
+
 def sorted_half_list(positions, sizes, cutoff: float, skin: float = 0.0,
                      force_hash: bool = False, workspace: dict | None = None):
     """Half neighbor list over the particles reordered by cell.
@@ -501,9 +547,8 @@ def sorted_half_list(positions, sizes, cutoff: float, skin: float = 0.0,
     limit = max(PAIRS_PER_PARTICLE * n, MIN_PAIR_LIMIT)
     if ratio > _CLASS_RATIO:
         return _classed_csr(pos, sz, reach, limit)
-    cells = np.floor((hi - lo) / h) + 1.0  # float: a far outlier must not overflow
-    if not force_hash and float(np.prod(cells)) <= max(8.0 * _SUBDIV ** 3 * n, 65536.0):
-        dims = cells.astype(np.int64)
+    dims = None if force_hash else _dense_dims(lo, hi, h, n)
+    if dims is not None:
         ws = {} if workspace is None else workspace
         scratch = ws.get("scratch", np.zeros(0, dtype=np.int32))
         perm, offsets, nbr, ws["scratch"], status = _dense_csr(

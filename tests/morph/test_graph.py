@@ -166,3 +166,42 @@ def test_stray_graph_is_the_counts_and_pieces_of_pairs_within(moved):
         pairs = neighbor_pairs(pos[keep], s.sizes[keep], cutoff=link)
         np.testing.assert_array_equal(cnt, np.bincount(pairs.ravel(), minlength=int(keep.sum())))
         np.testing.assert_array_equal(lab, labels(int(keep.sum()), pairs))
+
+
+@pytest.mark.parametrize("mixed", [False, True])
+def test_ordered_pairs_are_neighbor_pairs_rows_and_order(mixed):
+    """Pairs found some other way, put in order (and newcomers' pairs found on the grid
+    and merged in) are ``neighbor_pairs`` itself, row for row: births and stretch read
+    their order."""
+    from surfels.morph.graph import ordered_pairs
+
+    rng = np.random.default_rng(7)
+    from surfels.shapes import torus
+
+    s = torus(major=12, minor=5)
+    pos = s.positions + rng.normal(scale=0.2, size=s.positions.shape)
+    sz = rng.uniform(0.8, 1.4, s.n) if mixed else np.ones(s.n)
+    for cut in (1.0, 2.6):
+        ref = neighbor_pairs(pos, sz, cutoff=cut)
+        assert np.array_equal(ordered_pairs(pos, sz, cut, ref[rng.permutation(len(ref))]), ref)
+        # newcomers inside the box (the merge) and beyond it (a new grid: the sort)
+        for shift in (0.3, 40.0):
+            p2 = pos.copy()
+            n_old = s.n - 25
+            p2[n_old:] = pos[:25] + shift
+            ref = neighbor_pairs(p2, sz, cutoff=cut)
+            old = neighbor_pairs(p2[:n_old], sz[:n_old], cutoff=cut)
+            assert np.array_equal(ordered_pairs(p2, sz, cut, old, first_new=n_old), ref)
+            shuffled = old[rng.permutation(len(old))]
+            assert np.array_equal(ordered_pairs(p2, sz, cut, shuffled, first_new=n_old), ref)
+
+
+def test_ordered_pairs_of_size_classes_are_the_fresh_build():
+    """Sizes beyond the dense grid's ratio: the classed grid's own build is returned."""
+    from surfels.morph.graph import ordered_pairs
+
+    rng = np.random.default_rng(2)
+    pos = rng.uniform(0, 30, (400, 3))
+    sz = np.where(rng.uniform(size=400) < 0.5, 1.0, 9.0)
+    ref = neighbor_pairs(pos, sz, cutoff=2.6)
+    assert np.array_equal(ordered_pairs(pos, sz, 2.6, ref[::-1].copy()), ref)

@@ -191,3 +191,26 @@ def test_same_sheet_pairs_are_the_filtered_pairs_of_csr_from_pairs():
     got = csr_from_pairs(n, same_sheet_pairs(pos, sizes, nrm, wide, 1.4))
     ref = csr_from_pairs(n, filter_pairs(pos, sizes, wide, 1.4), nrm)
     assert all(x.tobytes() == y.tobytes() for x, y in zip(got, ref))
+
+
+def test_nearest_is_the_kd_trees_query_bits():
+    """The scanned nearest query gives cKDTree's distances and indices exactly (ties and
+    large queries go to the tree itself)."""
+    from scipy.spatial import cKDTree
+
+    from surfels.morph.passes import nearest
+
+    rng = np.random.default_rng(5)
+    for trial in range(60):
+        n = int(rng.integers(1, 2500))
+        pos = rng.normal(size=(n, 3)) * rng.uniform(0.1, 50)
+        k = int(rng.integers(1, 80))
+        pts = rng.normal(size=(k, 3)) * rng.uniform(0.1, 50)
+        if trial % 3 == 0:   # points on and near particles
+            m = min(k, n)
+            pts[:m] = pos[rng.integers(0, n, m)] + rng.normal(scale=1e-3, size=(m, 3)) * (trial % 2)
+        d0, i0 = cKDTree(pos).query(pts)
+        d1, i1 = nearest(pos, pts)
+        assert np.array_equal(d0, d1) and np.array_equal(i0, i1)
+    tied = np.array([[0.0, 0, 0], [2.0, 0, 0]])   # a point halfway: the tree's pick
+    assert np.array_equal(nearest(tied, [[1.0, 0, 0]])[1], cKDTree(tied).query([[1.0, 0, 0]])[1])
