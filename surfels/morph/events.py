@@ -115,6 +115,20 @@ def facing_walls(positions: np.ndarray, sizes: np.ndarray, normals: np.ndarray,
 class MorphEvents:
     """Births and deaths of :class:`surfels.morph.Morph` (a mixin over its state)."""
 
+    def _newborn_looks(self, k: int) -> dict:
+        """``ParticleSystem.add`` keywords for k newborns whose every look the morph's
+        looks paint right after (``MorphLooks.born``): placeholders, so that ``add``
+        does not look up each newborn's nearest particle for a value painted over;
+        empty where some look is not painted (an attribute the source alone has)."""
+        looks, s = self._looks, self.system
+        if looks is None or not set(s.attributes) <= set(looks.names) or not (
+                s.colors is None or looks.colored):
+            return {}
+        kw = {"attributes": {a: np.zeros(k) for a in s.attributes}}
+        if s.colors is not None:
+            kw["colors"] = np.zeros((k, 3))
+        return kw
+
     def _stretch_births(self) -> int:
         """Keep a spreading source sheet dense (MorphParams.stretch_lower); returns births."""
         p = self.params

@@ -353,7 +353,7 @@ class Morph(MorphEvents):
         if len(pos) == 0:
             return 0
         s = self.system
-        s.add(pos, nrm, sz)
+        s.add(pos, nrm, sz, **self._newborn_looks(len(pos)))
         self._mutations += 1
         if self._ev is not None:
             self._ev.added()
