@@ -393,7 +393,14 @@ class EventPairs:
         """``stray_graph``'s counts and labels of the pairs ``stray_pairs`` gives."""
         if self.identity:
             return stray_graph(positions, sizes, link_r, self.nl, float(sizes.min()))
-        return count_and_label(positions.shape[0], self.pairs(positions, sizes, link_r))
+        if self.holds(positions, sizes, link_r):
+            nl = self.nl
+            current = -np.ones(nl.perm.shape[0], dtype=np.int64)
+            current[self.orig] = np.arange(self.orig.shape[0])
+            return _count_label_view(nl.perm, nl.offsets, nl.neighbors, current,
+                                     np.ascontiguousarray(positions, dtype=np.float64),
+                                     _reach(sizes, link_r), positions.shape[0])
+        return count_and_label(positions.shape[0], neighbor_pairs(positions, sizes, cutoff=link_r))
 
     def stray_pairs(self, positions: np.ndarray, sizes: np.ndarray, link_r: float) -> np.ndarray:
         """The pairs the stray check takes: ``pairs_within`` while no particle was
@@ -457,16 +464,97 @@ def _number(parent):
 @njit(cache=True)
 def _count_label_list(perm, offsets, nbr, pos, sz, link):
     """``_filter_list``'s pairs (the same test), never listed: each particle's count of
-    them (N,) and the pieces they link (N,) labels, in one pass over the list."""
+    them (N,) and the pieces they link (N,) labels, in one pass over the list.
+
+    The particles are read in slot order (the list's own), a row's hits are compacted
+    without a branch per pair, and its root is kept while it is linked; the pieces are
+    the same, so ``_label_slots`` numbers them as ``labels`` does."""
     n = perm.shape[0]
     half = 0.5 * link * R11
-    cnt = np.zeros(n, dtype=np.int64)
-    parent = np.arange(n)
+    px = np.empty(n)
+    py = np.empty(n)
+    pz = np.empty(n)
+    ss = np.empty(n)
     for a in range(n):
         i = perm[a]
+        px[a], py[a], pz[a], ss[a] = pos[i, 0], pos[i, 1], pos[i, 2], sz[i]
+    cnt = np.zeros(n, dtype=np.int64)   # by slot
+    parent = np.arange(n)               # by slot
+    hit = np.empty(nbr.shape[0], dtype=np.int64)
+    for a in range(n):
+        xa, ya, za, sa = px[a], py[a], pz[a], ss[a]
+        t0 = offsets[a]
+        w = 0
+        for t in range(t0, offsets[a + 1]):
+            b = nbr[t]
+            dx = px[b] - xa
+            dy = py[b] - ya
+            dz = pz[b] - za
+            lim = half * (sa + ss[b])
+            hit[t0 + w] = b
+            w += dx * dx + dy * dy + dz * dz < lim * lim
+        if w:
+            cnt[a] += w
+            _link_row(parent, a, hit, t0, t0 + w, cnt)
+    out = np.empty(n, dtype=np.int64)
+    for a in range(n):
+        out[perm[a]] = cnt[a]
+    return out, _label_slots(parent, perm)
+
+
+@njit(cache=True)
+def _link_row(parent, a, hit, t0, t1, cnt):
+    """Union slot a with the slots hit[t0:t1] (counting each), a's root kept."""
+    ra = _find(parent, a)
+    for q in range(t0, t1):
+        b = hit[q]
+        cnt[b] += 1
+        rb = _find(parent, b)
+        if rb != ra:
+            if ra < rb:
+                parent[rb] = ra
+            else:
+                parent[ra] = rb
+                ra = rb
+
+
+@njit(cache=True)
+def _label_slots(parent, perm):
+    """(N,) labels by particle of the pieces of a union-find over slots (slot a holds
+    particle perm[a]), numbered by each piece's smallest particle as ``labels``."""
+    n = perm.shape[0]
+    small = np.full(n, n, dtype=np.int64)
+    root = np.empty(n, dtype=np.int64)
+    for a in range(n):
+        r = _find(parent, a)
+        root[a] = r
+        small[r] = min(small[r], perm[a])
+    out = np.empty(n, dtype=np.int64)
+    for a in range(n):
+        out[perm[a]] = small[root[a]]
+    lab = np.full(n, -1, dtype=np.int64)
+    nxt = 0
+    for i in range(n):
+        if lab[out[i]] < 0:
+            lab[out[i]] = nxt
+            nxt += 1
+        out[i] = lab[out[i]]
+    return out
+
+
+@njit(cache=True)
+def _count_label_view(perm, offsets, nbr, current, pos, reach, n):
+    """``_exact_pairs``' pairs (the same test, through ``current``), never listed: each
+    current particle's count of them (n,) and the pieces they link (n,) labels."""
+    cnt = np.zeros(n, dtype=np.int64)
+    parent = np.arange(n)
+    for a in range(perm.shape[0]):
+        i = current[perm[a]]
+        if i < 0:
+            continue
         for s in range(offsets[a], offsets[a + 1]):
-            j = perm[nbr[s]]
-            if _close(pos, i, j, half * (sz[i] + sz[j])):
+            j = current[perm[nbr[s]]]
+            if j >= 0 and _close(pos, i, j, reach[i] + reach[j]):
                 cnt[i] += 1
                 cnt[j] += 1
                 _union(parent, i, j)

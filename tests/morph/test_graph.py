@@ -91,6 +91,10 @@ def test_event_pairs_follow_removals_exactly(link):
         assert ev.holds(pos, sz, link)   # read off the list, not a fresh build
         assert _as_set(got) == _as_set(ref) and len(got) == len(ref)
         assert _as_set(ev.stray_pairs(pos, sz, link)) == _as_set(ref)
+        # the counts and pieces through the removals, in one pass over the list
+        cnt, lab = ev.stray_graph(pos, sz, link)
+        np.testing.assert_array_equal(cnt, np.bincount(ref.ravel(), minlength=pos.shape[0]))
+        np.testing.assert_array_equal(lab, labels(pos.shape[0], ref))
 
 
 def test_event_pairs_fall_back_after_additions_and_moves():
