@@ -10,12 +10,14 @@ destination), which ``morpher.py`` keeps in step with the system.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
 from ..errors import ValidationError
 from ..growth.defaults import STRETCH_CROWD_REACH, STRETCH_MAX_CROWD, STRETCH_MAX_TILT
-from ..growth.stretching import openings, stretch_candidates
+from ..growth.stretching import openings, stretch_keep
 from ..physics.neighbors import neighbor_pairs
 from ..physics.simulation import Simulation
 from ..system import R11
@@ -89,9 +91,15 @@ def _stretch_sites(system, lower: float, upper: float, max_angle: float, clearan
     if not (0 < lower < upper and clearance > 0 and 0 < max_angle <= 180):
         raise ValidationError(f"stretch: need 0 < lower ({lower}) < upper ({upper}), clearance "
                               f"({clearance}) > 0 and max_angle ({max_angle}) in (0, 180]")
-    pairs = stretch_candidates(system, lower, upper, max_angle, None, STRETCH_MAX_TILT, pairs)
-    rows, lack, target = lacking_candidates(pairs, np.ones(pairs.shape[0], dtype=bool),
-                                            pair_of, deficit)
+    if pairs is None:
+        pairs = neighbor_pairs(system.positions, system.sizes, cutoff=upper)
+    # ``stretch_candidates``' test as a mask the set filter reads (its pairs[keep] of all
+    # the wide pairs cost more than the test itself)
+    keep = (stretch_keep(system.positions, system.normals, system.sizes, system.active, pairs,
+                         float(lower), math.cos(math.radians(max_angle)),
+                         math.sin(math.radians(STRETCH_MAX_TILT)))
+            if system.active.any() else np.zeros(pairs.shape[0], dtype=bool))
+    rows, lack, target = lacking_candidates(pairs, keep, pair_of, deficit)
     pairs = pairs[rows]
     mid, nmean, sz, gap = openings(system, pairs)
     ok = open_slots(system.positions, system.sizes, mid, sz, clearance, np.lexsort((-gap, -lack)),

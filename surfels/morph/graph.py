@@ -420,8 +420,9 @@ def filter_pairs(positions: np.ndarray, sizes: np.ndarray, pairs: np.ndarray,
     """
     if pairs.shape[0] == 0:
         return pairs
-    return pairs[_within(np.ascontiguousarray(positions, dtype=np.float64),
-                         _reach(sizes, link_r), np.ascontiguousarray(pairs))]
+    keep = _within(np.ascontiguousarray(positions, dtype=np.float64), _reach(sizes, link_r),
+                   np.ascontiguousarray(pairs))
+    return np.compress(keep, pairs, axis=0)   # (pairs[keep], several times faster)
 
 
 @njit(cache=True)

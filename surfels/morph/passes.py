@@ -380,7 +380,7 @@ def same_sheet_pairs(positions: np.ndarray, sizes: np.ndarray, normals: np.ndarr
     if unsure.size:
         pu = pairs[unsure]
         keep[unsure[np.einsum("ij,ij->i", nrm[pu[:, 0]], nrm[pu[:, 1]]) >= 0.0]] = True
-    return pairs[keep]
+    return np.compress(keep, pairs, axis=0)   # (pairs[keep], several times faster)
 
 
 @njit(cache=True)
