@@ -585,9 +585,34 @@ def neighbor_pairs(positions, sizes=None, cutoff: float = 3.0) -> np.ndarray:
     Returns:
         (M, 2) int64 array of pairs (i, j), i < j, grouped by i in increasing order.
     """
-    offsets, nbr = half_list(positions, sizes, cutoff, 0.0)
-    i = np.repeat(np.arange(len(offsets) - 1, dtype=np.int64), np.diff(offsets))
-    return np.stack([i, nbr], axis=1)
+    perm, offsets, nbr = sorted_half_list(positions, sizes, cutoff, 0.0)
+    return _pairs_original(perm, offsets, nbr)
+
+
+@njit(cache=True)
+def _pairs_original(perm, offsets, nbr):
+    """(M, 2) int64 pairs (min, max) of original indices of a sorted-space half list,
+    grouped by min, each group in list order: ``_to_original``'s CSR as pair rows, in
+    one pass writing them (no separate index column and stack)."""
+    n = perm.shape[0]
+    counts = np.zeros(n + 1, dtype=np.int64)
+    for a in range(n):
+        pa = perm[a]
+        for s in range(offsets[a], offsets[a + 1]):
+            counts[min(pa, perm[nbr[s]]) + 1] += 1
+    for i in range(n):
+        counts[i + 1] += counts[i]
+    out = np.empty((nbr.shape[0], 2), dtype=np.int64)
+    for a in range(n):
+        pa = perm[a]
+        for s in range(offsets[a], offsets[a + 1]):
+            pb = perm[nbr[s]]
+            lo = min(pa, pb)
+            q = counts[lo]
+            counts[lo] = q + 1
+            out[q, 0] = lo
+            out[q, 1] = max(pa, pb)
+    return out
 
 
 class NeighborList:
