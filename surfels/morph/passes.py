@@ -19,6 +19,7 @@ from numba import njit
 
 from ..errors import ValidationError
 from ..physics.neighbors import build_cell_table, cell_candidates, max_displacement2
+from ..system import R11
 from .graph import _close, _reach
 
 
@@ -239,6 +240,90 @@ def _slots(pos, reach_c, reach_k, pts, preach_c, preach_k, order, h, max_crowd):
     return ok
 
 
+@njit(cache=True)
+def _dense_cells(pts, lo, h, nx, ny, nz):
+    """(cells (N, 3) int64, perm (N,), start (nx ny nz + 1,)): each point's cell of the
+    dense grid lo + h (ix, iy, iz) (clamped to it) and the points sorted by cell id
+    ix + nx (iy + ny iz), stably: cell c's points are perm[start[c]:start[c + 1]]."""
+    n = pts.shape[0]
+    dims = (nx, ny, nz)
+    cells = np.empty((n, 3), dtype=np.int64)
+    key = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        for a in range(3):
+            f = np.floor((pts[i, a] - lo[a]) / h)
+            cells[i, a] = 0 if f < 0 else (dims[a] - 1 if f > dims[a] - 1 else np.int64(f))
+        key[i] = cells[i, 0] + nx * (cells[i, 1] + ny * cells[i, 2])
+    start = np.zeros(nx * ny * nz + 1, dtype=np.int64)
+    for i in range(n):
+        start[key[i] + 1] += 1
+    for c in range(nx * ny * nz):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    perm = np.empty(n, dtype=np.int64)
+    for i in range(n):
+        perm[fill[key[i]]] = i
+        fill[key[i]] += 1
+    return cells, perm, start
+
+
+@njit(cache=True)
+def _dense_slots(pos, reach_c, reach_k, pts, preach_c, preach_k, order, h, max_crowd, lo,
+                 nx, ny, nz):
+    """``_slots`` on one dense grid of edge h over particles and candidates (each query a
+    few contiguous runs of cell-sorted points, no hashing): the same tests on every pair
+    within reach, whose outcomes (any, counts) do not depend on the order pairs are met
+    in, so the same (K,) bool."""
+    k = pts.shape[0]
+    pcell, pperm, pstart = _dense_cells(pos, lo, h, nx, ny, nz)
+    qcell, qperm, qstart = _dense_cells(pts, lo, h, nx, ny, nz)
+    blocked = np.zeros(k, dtype=np.bool_)
+    crowd = np.zeros(k, dtype=np.int64)
+    for c in range(k):
+        x, y, z = pts[c, 0], pts[c, 1], pts[c, 2]
+        cx, cy, cz = qcell[c, 0], qcell[c, 1], qcell[c, 2]
+        xlo, xhi = max(cx - 1, 0), min(cx + 1, nx - 1)
+        for iz in range(max(cz - 1, 0), min(cz + 1, nz - 1) + 1):
+            for iy in range(max(cy - 1, 0), min(cy + 1, ny - 1) + 1):
+                row = nx * (iy + ny * iz)
+                for t in range(pstart[row + xlo], pstart[row + xhi + 1]):
+                    e = pperm[t]
+                    dx = pos[e, 0] - x
+                    dy = pos[e, 1] - y
+                    dz = pos[e, 2] - z
+                    d2 = dx * dx + dy * dy + dz * dz
+                    lim = reach_c[e] + preach_c[c]
+                    if d2 < lim * lim:
+                        blocked[c] = True
+                    lim = reach_k[e] + preach_k[c]
+                    if d2 < lim * lim:
+                        crowd[c] += 1
+    ok = np.zeros(k, dtype=np.bool_)
+    for q in range(order.shape[0]):
+        c = order[q]
+        if blocked[c]:
+            continue
+        ok[c] = crowd[c] <= max_crowd
+        # accepted (free): the candidates within the clearance of it are not
+        x, y, z = pts[c, 0], pts[c, 1], pts[c, 2]
+        cx, cy, cz = qcell[c, 0], qcell[c, 1], qcell[c, 2]
+        xlo, xhi = max(cx - 1, 0), min(cx + 1, nx - 1)
+        for iz in range(max(cz - 1, 0), min(cz + 1, nz - 1) + 1):
+            for iy in range(max(cy - 1, 0), min(cy + 1, ny - 1) + 1):
+                row = nx * (iy + ny * iz)
+                for t in range(qstart[row + xlo], qstart[row + xhi + 1]):
+                    b = qperm[t]
+                    if b == c:
+                        continue
+                    dx = pts[b, 0] - x
+                    dy = pts[b, 1] - y
+                    dz = pts[b, 2] - z
+                    lim = preach_c[b] + preach_c[c]
+                    if dx * dx + dy * dy + dz * dz < lim * lim:
+                        blocked[b] = True
+    return ok
+
+
 def open_slots(positions: np.ndarray, sizes: np.ndarray, points: np.ndarray,
                point_sizes: np.ndarray, clearance: float, order: np.ndarray,
                crowd_reach: float, max_crowd: int) -> np.ndarray:
@@ -258,15 +343,49 @@ def open_slots(positions: np.ndarray, sizes: np.ndarray, points: np.ndarray,
     k = points.shape[0]
     if k == 0:
         return np.zeros(0, dtype=bool)
-    sz = np.ascontiguousarray(sizes, dtype=np.float64)
-    psz = np.ascontiguousarray(point_sizes, dtype=np.float64)
-    rc, rk = _reach(sz, clearance), _reach(sz, crowd_reach)
-    prc, prk = _reach(psz, clearance), _reach(psz, crowd_reach)
-    h = 2.0 * max(float(prc.max()), float(prk.max()),
-                  *((float(rc.max()), float(rk.max())) if sz.size else ()))
-    return _slots(np.ascontiguousarray(positions, dtype=np.float64), rc, rk,
-                  np.ascontiguousarray(points, dtype=np.float64), prc, prk,
-                  np.ascontiguousarray(order, dtype=np.int64), h, int(max_crowd))
+    return _open_slots(np.ascontiguousarray(positions, dtype=np.float64),
+                       np.ascontiguousarray(sizes, dtype=np.float64),
+                       np.ascontiguousarray(points, dtype=np.float64),
+                       np.ascontiguousarray(point_sizes, dtype=np.float64),
+                       float(clearance) * R11, float(crowd_reach) * R11,
+                       np.ascontiguousarray(order, dtype=np.int64), int(max_crowd))
+
+
+@njit(cache=True)
+def _open_slots(pos, sz, pts, psz, clear, crowd_r, order, max_crowd):
+    """``open_slots`` in one compiled call: the half reaches as ``graph._reach`` computes
+    them (0.5 (link_r R11 s + 0), link_r R11 given), the cell edge, and a dense grid
+    over the box of particles and candidates where one fits (else ``_slots``' hashed
+    table)."""
+    n, k = pos.shape[0], pts.shape[0]
+    rc, rk = np.empty(n), np.empty(n)
+    prc, prk = np.empty(k), np.empty(k)
+    widest = -np.inf
+    for i in range(n):
+        rc[i] = 0.5 * (clear * sz[i] + 0.0)
+        rk[i] = 0.5 * (crowd_r * sz[i] + 0.0)
+        widest = max(widest, rc[i], rk[i])
+    lo = pts[0].copy()
+    hi = pts[0].copy()
+    for c in range(k):
+        prc[c] = 0.5 * (clear * psz[c] + 0.0)
+        prk[c] = 0.5 * (crowd_r * psz[c] + 0.0)
+        widest = max(widest, prc[c], prk[c])
+        for a in range(3):
+            lo[a] = min(lo[a], pts[c, a])
+            hi[a] = max(hi[a], pts[c, a])
+    for i in range(n):
+        for a in range(3):
+            lo[a] = min(lo[a], pos[i, a])
+            hi[a] = max(hi[a], pos[i, a])
+    h = 2.0 * widest
+    nx = np.floor((hi[0] - lo[0]) / h) + 1.0
+    ny = np.floor((hi[1] - lo[1]) / h) + 1.0
+    nz = np.floor((hi[2] - lo[2]) / h) + 1.0
+    if np.isfinite(nx * ny * nz) and nx * ny * nz <= max(8.0 * (n + k), 65536.0):
+        return _dense_slots(pos, rc, rk, pts, prc, prk, order, h, max_crowd, lo,
+                            np.int64(nx), np.int64(ny), np.int64(nz))
+    return _slots(pos, rc, rk, pts, prc, prk, order, h, max_crowd)
 
 
 

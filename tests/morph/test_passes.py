@@ -214,3 +214,30 @@ def test_nearest_is_the_kd_trees_query_bits():
         assert np.array_equal(d0, d1) and np.array_equal(i0, i1)
     tied = np.array([[0.0, 0, 0], [2.0, 0, 0]])   # a point halfway: the tree's pick
     assert np.array_equal(nearest(tied, [[1.0, 0, 0]])[1], cKDTree(tied).query([[1.0, 0, 0]])[1])
+
+
+def test_open_slots_dense_grid_is_the_hashed_tables_answer():
+    """The dense-grid form of the slot tests (points beyond the particles' box included)
+    accepts exactly what the hashed cell tables accept."""
+    from surfels.morph.graph import _reach
+    from surfels.morph.passes import _slots, open_slots
+    from surfels.shapes import torus
+
+    rng = np.random.default_rng(11)
+    s = torus(major=12, minor=5)
+    for trial in range(8):
+        pos = s.positions + rng.normal(scale=0.2, size=s.positions.shape)
+        sz = rng.uniform(0.8, 1.3, s.n) if trial % 2 else np.ones(s.n)
+        k = int(rng.integers(50, 1500))
+        i, j = rng.integers(0, s.n, k), rng.integers(0, s.n, k)
+        pts = 0.5 * (pos[i] + pos[j]) + rng.normal(scale=0.5, size=(k, 3))
+        pts[:3] += 60.0 * (trial % 3)   # beyond the box; far enough for the hashed path
+        psz = 0.5 * (sz[i] + sz[j])
+        order = rng.permutation(k)
+        crowd = int(rng.integers(2, 12))
+        h = 2.0 * max(_reach(psz, 0.78).max(), _reach(psz, 1.5).max(),
+                      _reach(sz, 0.78).max(), _reach(sz, 1.5).max())
+        ref = _slots(pos, _reach(sz, 0.78), _reach(sz, 1.5), pts, _reach(psz, 0.78),
+                     _reach(psz, 1.5), order, h, crowd)
+        got = open_slots(pos, sz, pts, psz, 0.78, order, 1.5, crowd)
+        assert np.array_equal(got, ref) and 0 < got.sum() < k
