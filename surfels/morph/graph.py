@@ -467,9 +467,10 @@ def _count_label_list(perm, offsets, nbr, pos, sz, link):
     """``_filter_list``'s pairs (the same test), never listed: each particle's count of
     them (N,) and the pieces they link (N,) labels, in one pass over the list.
 
-    The particles are read in slot order (the list's own), a row's hits are compacted
-    without a branch per pair, and its root is kept while it is linked; the pieces are
-    the same, so ``_label_slots`` numbers them as ``labels`` does."""
+    The particles are read in slot order (the list's own), a row's tests run as a
+    vectorized loop and its hits are compacted, and its root is kept while it is
+    linked; the pieces are the same, so ``_label_slots`` numbers them as ``labels``
+    does."""
     n = perm.shape[0]
     half = 0.5 * link * R11
     px = np.empty(n)
@@ -481,22 +482,27 @@ def _count_label_list(perm, offsets, nbr, pos, sz, link):
         px[a], py[a], pz[a], ss[a] = pos[i, 0], pos[i, 1], pos[i, 2], sz[i]
     cnt = np.zeros(n, dtype=np.int64)   # by slot
     parent = np.arange(n)               # by slot
+    flag = np.empty(nbr.shape[0], dtype=np.int32)
     hit = np.empty(nbr.shape[0], dtype=np.int64)
     for a in range(n):
         xa, ya, za, sa = px[a], py[a], pz[a], ss[a]
-        t0 = offsets[a]
-        w = 0
-        for t in range(t0, offsets[a + 1]):
-            b = nbr[t]
+        # the row's tests as 0/1 in a loop LLVM vectorizes (unsigned indices: no
+        # wraparound tests), then its hits compacted
+        t0, t1 = np.uint64(offsets[a]), np.uint64(offsets[a + 1])
+        for t in range(t0, t1):
+            b = np.uint64(nbr[t])
             dx = px[b] - xa
             dy = py[b] - ya
             dz = pz[b] - za
             lim = half * (sa + ss[b])
-            hit[t0 + w] = b
-            w += dx * dx + dy * dy + dz * dz < lim * lim
+            flag[t] = np.int32(dx * dx + dy * dy + dz * dz < lim * lim)
+        w = 0
+        for t in range(t0, t1):
+            hit[t0 + np.uint64(w)] = nbr[t]
+            w += flag[t]
         if w:
             cnt[a] += w
-            _link_row(parent, a, hit, t0, t0 + w, cnt)
+            _link_row(parent, a, hit, np.int64(t0), np.int64(t0) + w, cnt)
     out = np.empty(n, dtype=np.int64)
     for a in range(n):
         out[perm[a]] = cnt[a]
