@@ -348,19 +348,24 @@ def _partition_all(head, nxt, k, pos, nrm, off, nbr, sweep, nw, stamp, tick, out
 
 
 def linked_sets(labels: np.ndarray, n_sets: int):
-    """Linked-list form (head (P,), next (N,)) of the sets given by labels (-1 skipped)."""
+    """Linked-list form (head (P,), next (N,)) of the sets given by labels (-1 skipped):
+    head[k] is set k's first element, next[i] the element after i in its set (index
+    order; -1 ends a list or marks no set)."""
+    lab = np.ascontiguousarray(labels, dtype=np.int64)
+    if lab.size and int(lab.max()) >= n_sets:
+        raise ValidationError(f"linked_sets: labels below {n_sets} sets expected")
+    return _linked_sets(lab, int(n_sets))
+
+
+@njit(cache=True)
+def _linked_sets(labels, n_sets):
     head = -np.ones(n_sets, dtype=np.int64)
     nxt = -np.ones(labels.shape[0], dtype=np.int64)
-    idx = np.flatnonzero(labels >= 0)
-    if idx.size:
-        lab = labels[idx]
-        order = np.argsort(lab, kind="stable")
-        idx, lab = idx[order], lab[order]
-        same = lab[1:] == lab[:-1]
-        nxt[idx[:-1][same]] = idx[1:][same]
-        first = np.ones(idx.size, dtype=bool)
-        first[1:] = ~same
-        head[lab[first]] = idx[first]
+    for i in range(labels.shape[0] - 1, -1, -1):   # backwards: each list in index order
+        k = labels[i]
+        if k >= 0:
+            nxt[i] = head[k]
+            head[k] = i
     return head, nxt
 
 

@@ -252,3 +252,21 @@ def test_a_size_moves_only_into_the_room_its_neighbours_leave():
     assert out.tolist() == [1.5, 3.0, 2.0, 1.0]           # up to the room, never past target
     assert size_step(s, target, 1.0, np.array([0.5, 0.5, 4.0, 4.0])).tolist() == s.tolist()
     assert np.allclose(size_step(s, target, 0.5), [2.0, 2.0, 2.0, 2.0])   # no room given
+
+
+def test_linked_sets_lists_each_set_in_index_order():
+    """head is each set's first element, next the following one of its set (-1 ends),
+    as the stable argsort form built them."""
+    from surfels.morph.micro import linked_sets
+
+    rng = np.random.default_rng(9)
+    for _ in range(20):
+        lab = rng.integers(-1, 40, int(rng.integers(0, 300)))
+        head, nxt = linked_sets(lab, 42)
+        for k in range(42):
+            walk, i = [], head[k]
+            while i >= 0:
+                walk.append(i)
+                i = nxt[i]
+            assert walk == np.flatnonzero(lab == k).tolist()
+        assert np.all(nxt[lab < 0] == -1)
