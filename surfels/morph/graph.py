@@ -289,6 +289,32 @@ def _merge_in_order(known, new, slot, n):
     return True, out
 
 
+@njit(cache=True)
+def _inside(pos, sz, first_new):
+    """Whether the particles from first_new on lie in the box of those before it and
+    are no smaller than the smallest of them (the grid of all is the grid of those)."""
+    lo = pos[0].copy()
+    hi = pos[0].copy()
+    smin = sz[0]
+    for i in range(first_new):
+        smin = min(smin, sz[i])
+        for a in range(3):
+            lo[a] = min(lo[a], pos[i, a])
+            hi[a] = max(hi[a], pos[i, a])
+    for i in range(first_new, pos.shape[0]):
+        if sz[i] < smin:
+            return False
+        for a in range(3):
+            if not lo[a] <= pos[i, a] <= hi[a]:
+                return False
+    return True
+
+
+def _same_grid(positions: np.ndarray, sizes: np.ndarray, first_new: int) -> bool:
+    return bool(_inside(np.ascontiguousarray(positions, dtype=np.float64),
+                        np.ascontiguousarray(sizes, dtype=np.float64), first_new))
+
+
 def ordered_pairs(positions: np.ndarray, sizes: np.ndarray, cutoff: float, known: np.ndarray,
                   first_new: int | None = None) -> np.ndarray:
     """``neighbor_pairs(positions, sizes, cutoff=cutoff)`` itself, rows in its order, from
@@ -307,6 +333,11 @@ def ordered_pairs(positions: np.ndarray, sizes: np.ndarray, cutoff: float, known
         (M', 2) int64 pairs, the rows and order ``neighbor_pairs`` returns (its dense
         grid's order; where it takes another grid, it is called).
     """
+    if first_new is not None and 0 < first_new < positions.shape[0] and not _same_grid(
+            positions, sizes, int(first_new)):
+        # newcomers beyond the box (or smaller): a new grid whose order needs a full sort,
+        # no cheaper than the build itself (a growing morph's spreading sheet)
+        return neighbor_pairs(positions, sizes, cutoff=cutoff)
     grid = dense_grid(positions, sizes, cutoff)
     if grid is None:
         return neighbor_pairs(positions, sizes, cutoff=cutoff)
