@@ -10,17 +10,19 @@ destination), which ``morpher.py`` keeps in step with the system.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numba import njit
 
 from ..errors import ValidationError
 from ..growth.defaults import STRETCH_CROWD_REACH, STRETCH_MAX_CROWD, STRETCH_MAX_TILT
-from ..growth.stretching import openings, stretch_candidates
+from ..growth.stretching import openings, stretch_keep
 from ..physics.neighbors import neighbor_pairs
 from ..physics.simulation import Simulation
 from ..system import R11
-from .graph import stray_graph
-from .passes import lacking_candidates, open_slots
+from .graph import ordered_pairs, stray_graph
+from .passes import lacking_candidates, nearest, open_slots
 from .micro import WIDE_R, births, deaths, pick_per_set, rank_in_set, set_means
 
 
@@ -89,9 +91,15 @@ def _stretch_sites(system, lower: float, upper: float, max_angle: float, clearan
     if not (0 < lower < upper and clearance > 0 and 0 < max_angle <= 180):
         raise ValidationError(f"stretch: need 0 < lower ({lower}) < upper ({upper}), clearance "
                               f"({clearance}) > 0 and max_angle ({max_angle}) in (0, 180]")
-    pairs = stretch_candidates(system, lower, upper, max_angle, None, STRETCH_MAX_TILT, pairs)
-    rows, lack, target = lacking_candidates(pairs, np.ones(pairs.shape[0], dtype=bool),
-                                            pair_of, deficit)
+    if pairs is None:
+        pairs = neighbor_pairs(system.positions, system.sizes, cutoff=upper)
+    # ``stretch_candidates``' test as a mask the set filter reads (its pairs[keep] of all
+    # the wide pairs cost more than the test itself)
+    keep = (stretch_keep(system.positions, system.normals, system.sizes, system.active, pairs,
+                         float(lower), math.cos(math.radians(max_angle)),
+                         math.sin(math.radians(STRETCH_MAX_TILT)))
+            if system.active.any() else np.zeros(pairs.shape[0], dtype=bool))
+    rows, lack, target = lacking_candidates(pairs, keep, pair_of, deficit)
     pairs = pairs[rows]
     mid, nmean, sz, gap = openings(system, pairs)
     ok = open_slots(system.positions, system.sizes, mid, sz, clearance, np.lexsort((-gap, -lack)),
@@ -115,6 +123,20 @@ def facing_walls(positions: np.ndarray, sizes: np.ndarray, normals: np.ndarray,
 class MorphEvents:
     """Births and deaths of :class:`surfels.morph.Morph` (a mixin over its state)."""
 
+    def _newborn_looks(self, k: int) -> dict:
+        """``ParticleSystem.add`` keywords for k newborns whose every look the morph's
+        looks paint right after (``MorphLooks.born``): placeholders, so that ``add``
+        does not look up each newborn's nearest particle for a value painted over;
+        empty where some look is not painted (an attribute the source alone has)."""
+        looks, s = self._looks, self.system
+        if looks is None or not set(s.attributes) <= set(looks.names) or not (
+                s.colors is None or looks.colored):
+            return {}
+        kw = {"attributes": {a: np.zeros(k) for a in s.attributes}}
+        if s.colors is not None:
+            kw["colors"] = np.zeros((k, 3))
+        return kw
+
     def _stretch_births(self) -> int:
         """Keep a spreading source sheet dense (MorphParams.stretch_lower); returns births."""
         p = self.params
@@ -124,9 +146,15 @@ class MorphEvents:
         cnt_s = np.bincount(self.pair_of[self.pair_of >= 0], minlength=self.n_pairs)
         deficit = self.dst_count - cnt_s
 
-        # (births' wide pairs are stretch's candidates' pairs while no particle came or went)
-        wide = (self._wide[0] if self._wide is not None and self._wide[1] == self._mutations
-                and p.stretch_upper == WIDE_R else None)
+        # (births' wide pairs are stretch's candidates' pairs while no particle came or
+        # went; after additions alone, with the newcomers' pairs merged in their order)
+        wide = None
+        if self._wide is not None and p.stretch_upper == WIDE_R:
+            pairs, at, n_at, removals = self._wide
+            if at == self._mutations:
+                wide = pairs
+            elif self._ev is not None and self._ev.removals == removals and s.n >= n_at:
+                wide = ordered_pairs(s.positions, s.sizes, WIDE_R, pairs, first_new=n_at)
         pairs, mid, nm, sz, gap, room, target = _stretch_sites(
             s, p.stretch_lower, p.stretch_upper, 60.0, p.stretch_clearance_r, self.pair_of,
             deficit, wide)
@@ -347,9 +375,6 @@ class MorphEvents:
         return len(ids)
 
     def _event_pass(self, sim: Simulation) -> tuple[int, int]:
-        from scipy.spatial import cKDTree
-
-
         p = self.params
         s = sim.system
         born = died = 0
@@ -378,7 +403,7 @@ class MorphEvents:
             far = ok & (own > p.stacked_r * R11 * s.sizes)
             if far.any():
                 idx = np.flatnonzero(far)
-                d = cKDTree(s.positions).query(tgt[idx], k=1)[0]
+                d = nearest(s.positions, tgt[idx])[0]
                 dead = np.zeros(s.n, dtype=bool)
                 dead[idx[d < 0.5 * R11 * s.sizes[idx]]] = True
                 died += self._remove_particles(dead)
@@ -420,7 +445,7 @@ class MorphEvents:
                 dist = np.linalg.norm(self._dst.positions - src_c[dlab], axis=1)
                 pick = pick_per_set(dlab, dist, elig)
                 if pick.size:
-                    near = cKDTree(s.positions).query(self._dst.positions[pick])[0]
+                    near = nearest(s.positions, self._dst.positions[pick])[0]
                     ok = near > p.balance_clearance_r * R11 * self._dst.sizes[pick]
                     pick = pick[ok]
                     born += self._add_particles(self._dst.positions[pick], self._dst.normals[pick],
@@ -436,7 +461,7 @@ class MorphEvents:
             r_ok[:resid.shape[0]] = np.nan_to_num(resid, nan=np.inf)
             may_grow = (r_ok < p.birth_parent_r * R11) if p.birth_parent_r > 0 else np.ones(self.n_pairs, bool)
             wide = neighbor_pairs(s.positions, s.sizes, cutoff=WIDE_R)
-            self._wide = (wide, self._mutations)   # stretch's candidates, if nothing changes
+            self._wide = (wide, self._mutations, s.n, self._ev.removals)   # stretch's candidates
             pos, nrm, sz, parent, dj = births(s.positions, s.normals, s.sizes, self.pair_of,
                                               self.n_pairs, self._dst, self.dst_pair,
                                               self.src_sweep, p, may_grow=may_grow,
@@ -469,7 +494,7 @@ class MorphEvents:
             matched_nbrs = np.bincount(a_all[self.dst_pair[nbr] >= 0], minlength=self._dst.n)
             lone = np.flatnonzero((self.dst_pair < 0) & want & (matched_nbrs == 0))
             if lone.size and s.n:
-                near = cKDTree(s.positions).query(self._dst.positions[lone])[1]
+                near = nearest(s.positions, self._dst.positions[lone])[1]
                 k = self.pair_of[near]
                 ok = k >= 0
                 ok[ok] &= arrived[k[ok]]

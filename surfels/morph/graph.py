@@ -13,7 +13,8 @@ import numpy as np
 from numba import njit
 
 from ..errors import ValidationError
-from ..physics.neighbors import NeighborList, max_displacement2, neighbor_pairs
+from ..physics.neighbors import (MIN_PAIR_LIMIT, PAIRS_PER_PARTICLE, NeighborList, dense_grid,
+                                 max_displacement2, neighbor_pairs)
 from ..system import R11
 
 
@@ -165,6 +166,200 @@ def _reach(sizes: np.ndarray, link_r: float) -> np.ndarray:
     return 0.5 * (link_r * R11 * sz + 0.0)
 
 
+@njit(cache=True)
+def _order_as_grid(pairs, slot, n):
+    """(M, 2) int64: the pairs (i < j) in ``neighbor_pairs``' order for a grid whose slot
+    of particle i is slot[i]: by i, then by (smaller slot, larger slot) of the two (the
+    list's rows are the smaller slots, each row's neighbours in increasing slot order,
+    and ``_to_original`` groups them by i, stably)."""
+    m = pairs.shape[0]
+    start = np.zeros(n + 1, dtype=np.int64)
+    for k in range(m):
+        start[pairs[k, 0] + 1] += 1
+    for i in range(n):
+        start[i + 1] += start[i]
+    fill = start[:-1].copy()
+    key = np.empty(m, dtype=np.int64)
+    other = np.empty(m, dtype=np.int64)
+    for k in range(m):
+        i, j = pairs[k, 0], pairs[k, 1]
+        a, b = slot[i], slot[j]
+        q = fill[i]
+        fill[i] += 1
+        key[q] = min(a, b) * n + max(a, b)
+        other[q] = j
+    out = np.empty((m, 2), dtype=np.int64)
+    for i in range(n):
+        a, b = start[i], start[i + 1]
+        if b - a > 32:
+            order = np.argsort(key[a:b])
+            for q in range(b - a):
+                out[a + q, 1] = other[a + order[q]]
+        else:   # (an insertion sort: the groups are short)
+            for q in range(a + 1, b):
+                kq, oq = key[q], other[q]
+                r = q - 1
+                while r >= a and key[r] > kq:
+                    key[r + 1] = key[r]
+                    other[r + 1] = other[r]
+                    r -= 1
+                key[r + 1] = kq
+                other[r + 1] = oq
+            for q in range(a, b):
+                out[q, 1] = other[q]
+        for q in range(a, b):
+            out[q, 0] = i
+    return out
+
+
+@njit(cache=True)
+def _pairs_of_new(pos, reach, h, perm, start, scell, nx, ny, nz, slot, first_new):
+    """(M, 2) int64 pairs (j, k), j < k, k >= first_new, within reach_j + reach_k, by the
+    dense grid's own test (``dense_grid._dense_visit``: the same float operations), found
+    on that grid (each particle k scans the cells within its stencil)."""
+    n = pos.shape[0]
+    rmax = 0.0
+    for i in range(n):
+        rmax = max(rmax, reach[i])
+    out = np.empty((max(64, 64 * (n - first_new)), 2), dtype=np.int64)
+    m = 0
+    for k in range(first_new, n):
+        t = slot[k]
+        s = np.int64(np.ceil((reach[k] + rmax) / h))
+        cx, cy, cz = scell[t, 0], scell[t, 1], scell[t, 2]
+        xlo, xhi = max(cx - s, 0), min(cx + s, nx - 1)
+        for z in range(max(cz - s, 0), min(cz + s, nz - 1) + 1):
+            for y in range(max(cy - s, 0), min(cy + s, ny - 1) + 1):
+                row = nx * (y + ny * z)
+                for u in range(start[row + xlo], start[row + xhi + 1]):
+                    j = perm[u]
+                    if j >= k:
+                        continue   # (a pair of two new ones is found from the later one)
+                    if _close(pos, k, j, reach[k] + reach[j]):
+                        if m == out.shape[0]:
+                            grown = np.empty((2 * m, 2), dtype=np.int64)
+                            grown[:m] = out
+                            out = grown
+                        out[m, 0] = j
+                        out[m, 1] = k
+                        m += 1
+    return out[:m]
+
+
+@njit(cache=True)
+def _merge_in_order(known, new, slot, n):
+    """(ok, (M + K, 2) int64): ``known`` (M, 2), already in ``_order_as_grid``'s order
+    for these slots, with the pairs ``new`` (K, 2) merged into that order; ok False
+    (nothing merged) when ``known`` is not in that order (the grid moved)."""
+    m, k = known.shape[0], new.shape[0]
+    nkey = np.empty(k, dtype=np.int64)
+    for q in range(k):
+        a, b = slot[new[q, 0]], slot[new[q, 1]]
+        nkey[q] = min(a, b) * n + max(a, b)
+    order = np.argsort(new[:, 0] * (n * n) + nkey)   # (i, key) with i < n, key < n^2
+    out = np.empty((m + k, 2), dtype=np.int64)
+    w = 0
+    p = 0
+    last_i, last_key = -1, -1
+    for q in range(m):
+        i = known[q, 0]
+        a, b = slot[i], slot[known[q, 1]]
+        key = min(a, b) * n + max(a, b)
+        if i < last_i or (i == last_i and key <= last_key):
+            return False, out[:0]
+        last_i, last_key = i, key
+        while p < k:
+            r = order[p]
+            if new[r, 0] < i or (new[r, 0] == i and nkey[r] < key):
+                out[w, 0] = new[r, 0]
+                out[w, 1] = new[r, 1]
+                w += 1
+                p += 1
+            else:
+                break
+        out[w, 0] = i
+        out[w, 1] = known[q, 1]
+        w += 1
+    while p < k:
+        r = order[p]
+        out[w, 0] = new[r, 0]
+        out[w, 1] = new[r, 1]
+        w += 1
+        p += 1
+    return True, out
+
+
+@njit(cache=True)
+def _inside(pos, sz, first_new):
+    """Whether the particles from first_new on lie in the box of those before it and
+    are no smaller than the smallest of them (the grid of all is the grid of those)."""
+    lo = pos[0].copy()
+    hi = pos[0].copy()
+    smin = sz[0]
+    for i in range(first_new):
+        smin = min(smin, sz[i])
+        for a in range(3):
+            lo[a] = min(lo[a], pos[i, a])
+            hi[a] = max(hi[a], pos[i, a])
+    for i in range(first_new, pos.shape[0]):
+        if sz[i] < smin:
+            return False
+        for a in range(3):
+            if not lo[a] <= pos[i, a] <= hi[a]:
+                return False
+    return True
+
+
+def _same_grid(positions: np.ndarray, sizes: np.ndarray, first_new: int) -> bool:
+    return bool(_inside(np.ascontiguousarray(positions, dtype=np.float64),
+                        np.ascontiguousarray(sizes, dtype=np.float64), first_new))
+
+
+def ordered_pairs(positions: np.ndarray, sizes: np.ndarray, cutoff: float, known: np.ndarray,
+                  first_new: int | None = None) -> np.ndarray:
+    """``neighbor_pairs(positions, sizes, cutoff=cutoff)`` itself, rows in its order, from
+    pairs found some other way.
+
+    Args:
+        positions: (N, 3) centers; sizes: (N,) sizes; cutoff: multiple of r(s_a, s_b).
+        known: (M, 2) int64 pairs (i < j): every pair within cutoff of the particles
+            below ``first_new`` (the set ``neighbor_pairs`` of them gives, any order;
+            in its order for them, as births' wide pairs are, the new pairs are merged
+            in without a sort while their grid is the same).
+        first_new: the particles from this index on were added since ``known`` (their
+            pairs are searched here, on the dense grid); None: none.
+
+    Returns:
+        (M', 2) int64 pairs, the rows and order ``neighbor_pairs`` returns (its dense
+        grid's order; where it takes another grid, it is called).
+    """
+    if first_new is not None and 0 < first_new < positions.shape[0] and not _same_grid(
+            positions, sizes, int(first_new)):
+        # newcomers beyond the box (or smaller): a new grid whose order needs a full sort,
+        # no cheaper than the build itself (a growing morph's spreading sheet)
+        return neighbor_pairs(positions, sizes, cutoff=cutoff)
+    grid = dense_grid(positions, sizes, cutoff)
+    if grid is None:
+        return neighbor_pairs(positions, sizes, cutoff=cutoff)
+    pos, reach, h, perm, start, scell, dims = grid
+    n = pos.shape[0]
+    slot = np.empty(n, dtype=np.int64)
+    slot[perm] = np.arange(n)
+    known = np.ascontiguousarray(known, dtype=np.int64)
+    if first_new is not None and first_new < n:
+        new = _pairs_of_new(pos, reach, h, perm, start, scell, int(dims[0]), int(dims[1]),
+                            int(dims[2]), slot, int(first_new))
+        if known.shape[0] + new.shape[0] > max(PAIRS_PER_PARTICLE * n, MIN_PAIR_LIMIT):
+            return neighbor_pairs(positions, sizes, cutoff=cutoff)   # (which refuses them)
+        ok, out = _merge_in_order(known, new, slot, n)
+        if ok:
+            return out
+        known = np.concatenate([known, new])
+    if known.shape[0] > max(PAIRS_PER_PARTICLE * n, MIN_PAIR_LIMIT):
+        return neighbor_pairs(positions, sizes, cutoff=cutoff)   # (which refuses them)
+    return _order_as_grid(known, slot, n)
+
+
 class EventPairs:
     """The simulation's Verlet list, seen through the removals of one event pass.
 
@@ -186,6 +381,7 @@ class EventPairs:
         self.unit = float(sizes.min()) if n else 1.0
         self.orig = np.arange(n, dtype=np.int64)   # (N,) list index of each particle now
         self.identity = True
+        self.removals = 0   # removals seen so far
         self.valid = bool(nl is not None and n and nl.perm.shape[0] == n
                           and np.array_equal(nl._sizes, sizes / self.unit))
 
@@ -195,6 +391,7 @@ class EventPairs:
             return
         self.orig = self.orig[keep]
         self.identity = False
+        self.removals += 1
 
     def added(self) -> None:
         """Particles were added: the list no longer holds all their pairs."""
@@ -216,11 +413,25 @@ class EventPairs:
                                 _reach(sizes, link_r))
         return neighbor_pairs(positions, sizes, cutoff=link_r)
 
+    def ordered_pairs(self, positions: np.ndarray, sizes: np.ndarray, link_r: float) -> np.ndarray:
+        """``neighbor_pairs(positions, sizes, cutoff=link_r)`` itself, in its order (the
+        set off the list when it holds them, put in that order by ``ordered_pairs``)."""
+        if self.holds(positions, sizes, link_r):
+            return ordered_pairs(positions, sizes, link_r, self.pairs(positions, sizes, link_r))
+        return neighbor_pairs(positions, sizes, cutoff=link_r)
+
     def stray_graph(self, positions: np.ndarray, sizes: np.ndarray, link_r: float):
         """``stray_graph``'s counts and labels of the pairs ``stray_pairs`` gives."""
         if self.identity:
             return stray_graph(positions, sizes, link_r, self.nl, float(sizes.min()))
-        return count_and_label(positions.shape[0], self.pairs(positions, sizes, link_r))
+        if self.holds(positions, sizes, link_r):
+            nl = self.nl
+            current = -np.ones(nl.perm.shape[0], dtype=np.int64)
+            current[self.orig] = np.arange(self.orig.shape[0])
+            return _count_label_view(nl.perm, nl.offsets, nl.neighbors, current,
+                                     np.ascontiguousarray(positions, dtype=np.float64),
+                                     _reach(sizes, link_r), positions.shape[0])
+        return count_and_label(positions.shape[0], neighbor_pairs(positions, sizes, cutoff=link_r))
 
     def stray_pairs(self, positions: np.ndarray, sizes: np.ndarray, link_r: float) -> np.ndarray:
         """The pairs the stray check takes: ``pairs_within`` while no particle was
@@ -240,8 +451,9 @@ def filter_pairs(positions: np.ndarray, sizes: np.ndarray, pairs: np.ndarray,
     """
     if pairs.shape[0] == 0:
         return pairs
-    return pairs[_within(np.ascontiguousarray(positions, dtype=np.float64),
-                         _reach(sizes, link_r), np.ascontiguousarray(pairs))]
+    keep = _within(np.ascontiguousarray(positions, dtype=np.float64), _reach(sizes, link_r),
+                   np.ascontiguousarray(pairs))
+    return np.compress(keep, pairs, axis=0)   # (pairs[keep], several times faster)
 
 
 @njit(cache=True)
@@ -284,16 +496,103 @@ def _number(parent):
 @njit(cache=True)
 def _count_label_list(perm, offsets, nbr, pos, sz, link):
     """``_filter_list``'s pairs (the same test), never listed: each particle's count of
-    them (N,) and the pieces they link (N,) labels, in one pass over the list."""
+    them (N,) and the pieces they link (N,) labels, in one pass over the list.
+
+    The particles are read in slot order (the list's own), a row's tests run as a
+    vectorized loop and its hits are compacted, and its root is kept while it is
+    linked; the pieces are the same, so ``_label_slots`` numbers them as ``labels``
+    does."""
     n = perm.shape[0]
     half = 0.5 * link * R11
-    cnt = np.zeros(n, dtype=np.int64)
-    parent = np.arange(n)
+    px = np.empty(n)
+    py = np.empty(n)
+    pz = np.empty(n)
+    ss = np.empty(n)
     for a in range(n):
         i = perm[a]
+        px[a], py[a], pz[a], ss[a] = pos[i, 0], pos[i, 1], pos[i, 2], sz[i]
+    cnt = np.zeros(n, dtype=np.int64)   # by slot
+    parent = np.arange(n)               # by slot
+    flag = np.empty(nbr.shape[0], dtype=np.int32)
+    hit = np.empty(nbr.shape[0], dtype=np.int64)
+    for a in range(n):
+        xa, ya, za, sa = px[a], py[a], pz[a], ss[a]
+        # the row's tests as 0/1 in a loop LLVM vectorizes (unsigned indices: no
+        # wraparound tests), then its hits compacted
+        t0, t1 = np.uint64(offsets[a]), np.uint64(offsets[a + 1])
+        for t in range(t0, t1):
+            b = np.uint64(nbr[t])
+            dx = px[b] - xa
+            dy = py[b] - ya
+            dz = pz[b] - za
+            lim = half * (sa + ss[b])
+            flag[t] = np.int32(dx * dx + dy * dy + dz * dz < lim * lim)
+        w = 0
+        for t in range(t0, t1):
+            hit[t0 + np.uint64(w)] = nbr[t]
+            w += flag[t]
+        if w:
+            cnt[a] += w
+            _link_row(parent, a, hit, np.int64(t0), np.int64(t0) + w, cnt)
+    out = np.empty(n, dtype=np.int64)
+    for a in range(n):
+        out[perm[a]] = cnt[a]
+    return out, _label_slots(parent, perm)
+
+
+@njit(cache=True)
+def _link_row(parent, a, hit, t0, t1, cnt):
+    """Union slot a with the slots hit[t0:t1] (counting each), a's root kept."""
+    ra = _find(parent, a)
+    for q in range(t0, t1):
+        b = hit[q]
+        cnt[b] += 1
+        rb = _find(parent, b)
+        if rb != ra:
+            if ra < rb:
+                parent[rb] = ra
+            else:
+                parent[ra] = rb
+                ra = rb
+
+
+@njit(cache=True)
+def _label_slots(parent, perm):
+    """(N,) labels by particle of the pieces of a union-find over slots (slot a holds
+    particle perm[a]), numbered by each piece's smallest particle as ``labels``."""
+    n = perm.shape[0]
+    small = np.full(n, n, dtype=np.int64)
+    root = np.empty(n, dtype=np.int64)
+    for a in range(n):
+        r = _find(parent, a)
+        root[a] = r
+        small[r] = min(small[r], perm[a])
+    out = np.empty(n, dtype=np.int64)
+    for a in range(n):
+        out[perm[a]] = small[root[a]]
+    lab = np.full(n, -1, dtype=np.int64)
+    nxt = 0
+    for i in range(n):
+        if lab[out[i]] < 0:
+            lab[out[i]] = nxt
+            nxt += 1
+        out[i] = lab[out[i]]
+    return out
+
+
+@njit(cache=True)
+def _count_label_view(perm, offsets, nbr, current, pos, reach, n):
+    """``_exact_pairs``' pairs (the same test, through ``current``), never listed: each
+    current particle's count of them (n,) and the pieces they link (n,) labels."""
+    cnt = np.zeros(n, dtype=np.int64)
+    parent = np.arange(n)
+    for a in range(perm.shape[0]):
+        i = current[perm[a]]
+        if i < 0:
+            continue
         for s in range(offsets[a], offsets[a + 1]):
-            j = perm[nbr[s]]
-            if _close(pos, i, j, half * (sz[i] + sz[j])):
+            j = current[perm[nbr[s]]]
+            if j >= 0 and _close(pos, i, j, reach[i] + reach[j]):
                 cnt[i] += 1
                 cnt[j] += 1
                 _union(parent, i, j)
