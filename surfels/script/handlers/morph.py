@@ -110,7 +110,7 @@ def _show(session, m: Morph, src: int, final: bool = False) -> None:
 def compute_correspondence(session, command) -> None:
     """COMPUTE CORRESPONDENCE: (re)build the morph and its correspondence; print a summary."""
     m = _build(session)
-    session.echo(f"correspondence: {m.correspondence.summary()}")
+    session.echo(f"correspondence ({m.correspondence_mode} map): {m.correspondence.summary()}")
 
 
 def correspond_seed(session, command) -> None:
