@@ -14,6 +14,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from .._jit import twin
+
 
 @njit(cache=True)
 def _counting_sort(keys, nkeys):
@@ -138,7 +140,7 @@ def _dense_visit(i, px, py, pz, sreach, scell, start, nx, ny, nz, h, rmax, out, 
     return count
 
 
-@njit(cache=True, parallel=True)
+@twin(size=lambda pos, *_: pos.shape[0], cache=True)
 def _dense_csr(pos, reach, h, lo, nx, ny, nz, scratch, candidate_limit):
     """(perm, offsets, neighbors int32, scratch, status): scratch holds the candidates
     while they are filtered; it is reused when big enough (a fresh one of ~3x the pairs

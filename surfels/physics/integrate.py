@@ -19,6 +19,7 @@ import math
 
 from numba import njit, prange
 
+from .._jit import twin
 from .potentials import chunk_sum
 
 
@@ -72,7 +73,7 @@ def _row(force, i):
     return force[i, 0], force[i, 1], force[i, 2]
 
 
-@njit(cache=True, parallel=True)
+@twin(size=lambda pos, *_: pos.shape[0], cache=True)
 def integrate(pos, nrm, vel, nvel, sz, active, oriented, f, g, beta, dt):
     """Advance one step in place; f, g (N,3) are the total forces on positions / normals
     (an empty (0,3) array for none)."""
@@ -82,7 +83,7 @@ def integrate(pos, nrm, vel, nvel, sz, active, oriented, f, g, beta, dt):
         _advance(i, fx, fy, fz, gx, gy, gz, pos, nrm, vel, nvel, sz, active, oriented, beta, dt)
 
 
-@njit(cache=True, parallel=True)
+@twin(size=lambda pos, *_: pos.shape[0], cache=True)
 def integrate_buffers(pos, nrm, vel, nvel, sz, active, oriented, rows, first, where, slot,
                       ext_f, ext_g, beta, dt):
     """Advance one step in place from the pair forces of ``potentials.pair_force_buffers``
@@ -109,7 +110,7 @@ def integrate_buffers(pos, nrm, vel, nvel, sz, active, oriented, rows, first, wh
     return held
 
 
-@njit(cache=True, parallel=True)
+@twin(size=lambda pk, *_: pk.shape[0], cache=True)
 def integrate_sorted(pk, vk, act, rows, first, where, ext_f, ext_g, ref, beta, dt):
     """``integrate_buffers`` for a state kept in sorted slots (``sorted_state``): every
     array is indexed by slot, so each is read and written in order.

@@ -42,6 +42,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from .._jit import twin
 from ..errors import ValidationError
 from ..system import R11
 from .dense_grid import _cell_order, _dense_csr
@@ -164,7 +165,7 @@ def _scan(i, pos, reach, cells, start, h, mask, rmax, out, write):
     return count
 
 
-@njit(cache=True, parallel=True)
+@twin(size=lambda qpos, *_: qpos.shape[1], cache=True)
 def _bucket_bound(qpos, qreach, start, h, mask, rmax, lo, hi, half):
     """(Nq,) an upper bound of the candidates each query point (qpos (3,Nq)) meets in a
     grid: the sizes of the buckets its stencil touches (half: the half stencil of a grid
@@ -194,7 +195,7 @@ def _bucket_bound(qpos, qreach, start, h, mask, rmax, lo, hi, half):
     return bound
 
 
-@njit(cache=True, parallel=True)
+@twin(size=lambda spos, *_: spos.shape[1], cache=True)
 def _half_counts(spos, sreach, cells, start, h, mask, rmax):
     """(N,) how many neighbors each sorted slot lists in its half stencil."""
     n = spos.shape[1]
@@ -205,7 +206,7 @@ def _half_counts(spos, sreach, cells, start, h, mask, rmax):
     return counts
 
 
-@njit(cache=True, parallel=True)
+@twin(size=lambda spos, *_: spos.shape[1], cache=True)
 def _half_write(spos, sreach, cells, start, h, mask, rmax, nbr, at, offset):
     """Write the half-stencil neighbors of slot i at nbr[at[i]:], as slot + offset."""
     for i in prange(spos.shape[1]):
@@ -305,7 +306,7 @@ def _scan_full(xi, yi, zi, ri, pos, reach, cells, start, h, mask, rmax, out, bas
     return count
 
 
-@njit(cache=True, parallel=True)
+@twin(size=lambda qpos, *_: qpos.shape[1], cache=True)
 def _cross(qpos, qreach, pos, reach, cells, start, h, mask, rmax, lo, hi, out, at, offset,
            write):
     """Per query slot i (qpos (3,Nq)): the particles of another class's grid within

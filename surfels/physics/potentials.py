@@ -33,6 +33,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from .._jit import twin
 from ..params import Params
 from ..system import R11, ParticleSystem
 from .neighbors import sorted_half_list
@@ -103,11 +104,11 @@ def _make_accumulate(ft, clamp: bool):
 
     # mixed lets LLVM contract a * b + c into fused multiply-adds (deterministic on one
     # machine, though not across CPUs with and without FMA); double keeps IEEE's order
-    options = dict(cache=True, parallel=True, error_model="numpy")
+    options = dict(cache=True, error_model="numpy")
     if clamp:
         options["fastmath"] = {"contract"}
 
-    @njit(**options)
+    @twin(size=lambda pk, *_: pk.shape[0], **options)
     def _accumulate(pk, offsets, nbr, c, bounds, lo, base, rows, ebuf):
         """Sum pair energies and forces into per-chunk rows.
 
@@ -311,7 +312,7 @@ def chunk_sum(rows, first, where, q):
     return fx, fy, fz, gx, gy, gz, nc
 
 
-@njit(cache=True, parallel=True)
+@twin(size=lambda rows, first, where, perm, f, g: f.shape[0], cache=True)
 def _reduce(rows, first, where, perm, f, g):
     """f[perm[q]], g[perm[q]] = the pair forces on slot q (``chunk_sum``)."""
     for q in prange(f.shape[0]):
@@ -319,7 +320,7 @@ def _reduce(rows, first, where, perm, f, g):
         f[i, 0], f[i, 1], f[i, 2], g[i, 0], g[i, 1], g[i, 2], _ = chunk_sum(rows, first, where, q)
 
 
-@njit(cache=True, parallel=True)
+@twin(size=lambda offsets, nbr, bounds: offsets.shape[0] - 1, cache=True)
 def _chunk_layout(offsets, nbr, bounds):
     """Where each chunk's force rows go: chunk t touches slots lo[t]..hi[t] (its own
     particles and their listed neighbors) and gets rows base[t]..base[t+1]; slot q's
@@ -352,7 +353,7 @@ def _chunk_layout(offsets, nbr, bounds):
     return lo, base, first, where
 
 
-@njit(cache=True, parallel=True)
+@twin(size=lambda perm, *_: perm.shape[0], cache=True)
 def _pack(perm, pos, nrm, sz, ori, pk):
     """pk[q] = (x, y, z, nx, ny, nz, size, oriented as 0/1) of particle perm[q]: one
     64-byte row per particle, so the kernel touches one cache line per neighbor."""

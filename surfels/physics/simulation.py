@@ -41,6 +41,7 @@ from typing import Callable
 import numpy as np
 from numba import njit, prange
 
+from .._jit import twin
 from ..errors import SurfelsError, ValidationError
 from ..params import Params
 from ..system import ParticleSystem
@@ -453,7 +454,7 @@ def _likely_cause(p: Params) -> str:
             f"({ori:.3g} x the stability limit; lower either)")
 
 
-@njit(cache=True, parallel=True)
+@twin(size=lambda pos, *_: pos.shape[0], cache=True)
 def _all_finite_rows(pos, nrm, vel, nvel):
     """Whether every value of the four (N,3) arrays is finite (one parallel pass)."""
     bad = 0
@@ -466,7 +467,7 @@ def _all_finite_rows(pos, nrm, vel, nvel):
     return bad == 0
 
 
-@njit(cache=True, parallel=True)
+@twin(size=lambda pk, vk: pk.shape[0], cache=True)
 def _all_finite(pk, vk):
     bad = 0
     for q in prange(pk.shape[0]):

@@ -13,8 +13,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit, prange
+from numba import prange
 
+from .._jit import twin
 from ..system import ParticleSystem
 from .potentials import _pack
 
@@ -81,7 +82,7 @@ class SortedState:
         s.normal_velocities[perm] = self.vk[:, 3:]
 
 
-@njit(cache=True, parallel=True)
+@twin(size=lambda order, *_: order.shape[0], cache=True)
 def _take_rows(order, pk, vk, act, pk2, vk2, act2, ref2):
     """Row q of pk2, vk2, act2 = row order[q] of pk, vk, act; ref2 = the positions of pk2."""
     for q in prange(order.shape[0]):
@@ -95,7 +96,7 @@ def _take_rows(order, pk, vk, act, pk2, vk2, act2, ref2):
             ref2[q, a] = pk[o, a]
 
 
-@njit(cache=True, parallel=True)
+@twin(size=lambda perm, pk, out: perm.shape[0], cache=True)
 def _scatter_positions(perm, pk, out):
     for q in prange(perm.shape[0]):
         for a in range(3):
