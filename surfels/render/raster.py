@@ -21,6 +21,8 @@ from __future__ import annotations
 import numpy as np
 from numba import njit, prange
 
+from .._jit import twin
+
 KIND_NONE = 0
 """Index-buffer kind of an empty pixel."""
 KIND_DISC = 1
@@ -32,6 +34,15 @@ STRIP_ROWS = 8
 """Rows per strip: the unit of parallel work."""
 
 _SQRT2 = float(np.sqrt(2.0))
+
+PARALLEL_PIXELS = 1 << 20
+"""Buffer pixels from which the rasterizers and ``resolve`` run their parallel build
+(``surfels._jit``): about a 1024x1024 buffer (a 512x512 image at 2x supersampling)."""
+
+
+def _pixels(buf, *_):
+    """The pixel count of an (H, W, ...) buffer, a twin's problem size."""
+    return buf.shape[0] * buf.shape[1]
 
 
 @njit(cache=True)
@@ -64,7 +75,7 @@ def bin_rows(y0, y1, strip_rows, n_strips):
     return offsets, ids
 
 
-@njit(parallel=True, cache=True)
+@twin(size=lambda pos, *_: pos.shape[0], cache=True)
 def disc_setup(pos, nrm, circ, albedo, rot, eye, perspective, w, h, f, near, light,
                ambient, diffuse, back_color, back_mix):
     """Per-disc camera-space geometry, shaded color and pixel box, in one pass.
@@ -168,7 +179,7 @@ def disc_setup(pos, nrm, circ, albedo, rot, eye, perspective, w, h, f, near, lig
     return centers, normals, t1, t2, apothem, rgb, box
 
 
-@njit(parallel=True, cache=True)
+@twin(size=lambda vertices, faces, *_: faces.shape[0], cache=True)
 def triangle_setup(vertices, faces, vnormals, smooth, rot, eye, perspective, w, h, f, near):
     """Per-triangle screen corners, depths, visible-side normals and pixel boxes.
 
@@ -303,7 +314,7 @@ def _disc_strip(color, depth, kind, index, ids, k0, k1, r0, r1, box, centers, no
                 index[py, px] = i
 
 
-@njit(parallel=True, cache=True)
+@twin(size=_pixels, min_parallel=PARALLEL_PIXELS, cache=True)
 def raster_discs(color, depth, kind, index, offsets, ids, strip_rows, box,
                  centers, normals, t1, t2, apothem, rgb, perspective, cx, cy, f, near):
     """Draw octagonal discs into the buffers with a depth test.
@@ -335,7 +346,7 @@ def raster_discs(color, depth, kind, index, offsets, ids, strip_rows, box,
                     perspective, cx, cy, f, near)
 
 
-@njit(parallel=True, cache=True)
+@twin(size=_pixels, min_parallel=PARALLEL_PIXELS, cache=True)
 def raster_triangles(color, depth, kind, index, offsets, ids, strip_rows, box,
                      sx, sy, sz, vnormals, front, albedo_front, albedo_back,
                      light, ambient, diffuse, fill, wire, wire_rgb, wire_half, background,
@@ -427,7 +438,7 @@ def raster_triangles(color, depth, kind, index, offsets, ids, strip_rows, box,
                         color[py, px, c] = min(1.0, alb * shade)
 
 
-@njit(parallel=True, cache=True)
+@twin(size=_pixels, min_parallel=PARALLEL_PIXELS, cache=True)
 def resolve(color, ss):
     """Box-filter an (H*ss, W*ss, 3) float color buffer down to (H, W, 3) uint8."""
     h = color.shape[0] // ss
