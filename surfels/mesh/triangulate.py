@@ -34,6 +34,7 @@ import math
 import numpy as np
 from numba import njit, prange
 
+from .._jit import twin
 from ..errors import SurfelsError, ValidationError
 from ..physics.neighbors import half_list
 from ..system import R11, ParticleSystem
@@ -93,8 +94,9 @@ def _natural_angle(ra, rb, rc):
 
 @njit(cache=True)
 def _triangle(i, j, k, pos, nrm, rad, off, adj, side_factor, min_angle, cos_max, cos_normal,
-              out_tri, out_score, slot, write):
-    """Test triple (i, j, k); on success optionally write it at ``slot``. Returns 1/0."""
+              out_tri, out_score, slot):
+    """Test triple (i, j, k); on success write it at ``slot`` where out_tri has rows (the
+    counting pass gives empty outputs: one compiled kernel for both passes). Returns 1/0."""
     # heterogeneous side limit: side_factor x mean radius of the end particles
     for (a, b) in ((i, j), (j, k), (k, i)):
         lim = side_factor * 0.5 * (rad[a] + rad[b])
@@ -168,7 +170,7 @@ def _triangle(i, j, k, pos, nrm, rad, off, adj, side_factor, min_angle, cos_max,
             dz = pos[q, 2] - mz
             if dx * dx + dy * dy + dz * dz < r2:
                 return 0
-    if write:
+    if out_tri.shape[0] > 0:
         out_tri[slot, 0] = i
         if flip:
             out_tri[slot, 1] = k
@@ -182,7 +184,7 @@ def _triangle(i, j, k, pos, nrm, rad, off, adj, side_factor, min_angle, cos_max,
 
 @njit(cache=True)
 def _scan_i(i, pos, nrm, rad, soff, sadj, off, adj, side_factor, min_angle, cos_max, cos_normal,
-            out_tri, out_score, base, write):
+            out_tri, out_score, base):
     count = 0
     for a in range(soff[i], soff[i + 1]):
         j = sadj[a]
@@ -201,7 +203,7 @@ def _scan_i(i, pos, nrm, rad, soff, sadj, off, adj, side_factor, min_angle, cos_
             if not found:
                 continue
             count += _triangle(i, j, k, pos, nrm, rad, off, adj, side_factor, min_angle, cos_max,
-                               cos_normal, out_tri, out_score, base + count, write)
+                               cos_normal, out_tri, out_score, base + count)
     return count
 
 
@@ -223,15 +225,15 @@ def _side_graph(pos, rad, off, adj, side_factor):
     return soff, adj[keep]
 
 
-@njit(cache=True, parallel=True)
+@twin(size=lambda pos, *_: pos.shape[0], cache=True)
 def _candidates(pos, nrm, rad, soff, sadj, off, adj, side_factor, min_angle, cos_max, cos_normal):
     n = pos.shape[0]
-    dummy_t = np.empty((1, 3), dtype=np.int64)
-    dummy_s = np.empty(1, dtype=np.float64)
+    none_t = np.empty((0, 3), dtype=np.int64)  # the counting pass writes nothing
+    none_s = np.empty(0, dtype=np.float64)
     counts = np.zeros(n + 1, dtype=np.int64)
     for i in prange(n):
         counts[i + 1] = _scan_i(np.int64(i), pos, nrm, rad, soff, sadj, off, adj, side_factor,
-                                min_angle, cos_max, cos_normal, dummy_t, dummy_s, 0, False)
+                                min_angle, cos_max, cos_normal, none_t, none_s, np.int64(0))
     for i in range(n):
         counts[i + 1] += counts[i]
     m = counts[n]
@@ -239,7 +241,7 @@ def _candidates(pos, nrm, rad, soff, sadj, off, adj, side_factor, min_angle, cos
     score = np.empty(m, dtype=np.float64)
     for i in prange(n):
         _scan_i(np.int64(i), pos, nrm, rad, soff, sadj, off, adj, side_factor, min_angle, cos_max,
-                cos_normal, tri, score, counts[i], True)
+                cos_normal, tri, score, counts[i])
     return tri, score
 
 
