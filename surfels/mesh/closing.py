@@ -667,5 +667,19 @@ def full_adjacency(n, offsets, nbr):
             adj[fill[j]] = i
             fill[j] += 1
     for i in range(n):
-        adj[deg[i]:deg[i + 1]] = np.sort(adj[deg[i]:deg[i + 1]])
+        sort_range(adj, deg[i], deg[i + 1])
     return deg, adj
+
+
+@njit(cache=True)
+def sort_range(a, lo, hi):
+    """Sort a[lo:hi] in place, ascending, NaNs last: what ``np.sort`` gives, by
+    insertion (the rows sorted here hold tens of values; numba's quicksort behind
+    ``np.sort`` costs about a second of compilation per dtype)."""
+    for k in range(lo + 1, hi):
+        v = a[k]
+        t = k
+        while t > lo and (v < a[t - 1] or (a[t - 1] != a[t - 1] and v == v)):
+            a[t] = a[t - 1]
+            t -= 1
+        a[t] = v

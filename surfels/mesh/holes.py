@@ -36,7 +36,7 @@ from numba.typed import Dict
 
 from ..system import R11
 from .closing import (_csr, _key, _trace_loops, boundary_half_edges, dist2, full_adjacency,
-                      plane_frame, tangent_frames)
+                      plane_frame, sort_range, tangent_frames)
 from .quality import SMALL_COMPONENT_FACES
 
 #: A particle whose neighbors leave a wider angular gap (degrees) is on the sheet's rim.
@@ -80,7 +80,8 @@ def _max_gaps(pos, nrm, off, adj, opposite):
             c += 1
         if c == 0:
             continue
-        a = np.sort(ang[:c])
+        a = ang[:c]
+        sort_range(a, np.int64(0), np.int64(c))  # not literals: one signature
         g = a[0] + 2.0 * math.pi - a[c - 1]
         for k in range(1, c):
             if a[k] - a[k - 1] > g:

@@ -65,8 +65,10 @@ def _spread_bits(v):
 def _morton_keys(pos, h):
     n = pos.shape[0]
     lo = np.empty(3)
-    for d in range(3):
-        lo[d] = pos[:, d].min()
+    for d in range(3):  # the column minima (a loop: numba's ndarray.min of a strided
+        lo[d] = np.inf  # column compiles for most of a second)
+        for i in range(n):
+            lo[d] = min(lo[d], pos[i, d])
     keys = np.empty(n, dtype=np.int64)
     for i in range(n):
         cx = np.int64((pos[i, 0] - lo[0]) / h)

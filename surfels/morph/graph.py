@@ -33,7 +33,7 @@ def _filter_list(perm, offsets, nbr, pos, sz, link):
     n = perm.shape[0]
     half = 0.5 * link * R11
     keep = np.zeros(nbr.shape[0], dtype=np.bool_)
-    m = 0
+    m = np.int64(0)  # not the literal 0: numba would compile _kept_pairs for both types
     for a in range(n):
         i = perm[a]
         for s in range(offsets[a], offsets[a + 1]):
@@ -144,7 +144,7 @@ def _exact_pairs(perm, offsets, nbr, current, pos, reach):
     test (and float operations) ``neighbor_pairs`` applies, so the set is the same."""
     n = perm.shape[0]
     keep = np.zeros(nbr.shape[0], dtype=np.bool_)
-    m = 0
+    m = np.int64(0)
     for a in range(n):
         i = current[perm[a]]
         if i < 0:

@@ -484,10 +484,24 @@ def _system_finite(s: ParticleSystem) -> bool:
                 and np.isfinite(s.velocities).all() and np.isfinite(s.normal_velocities).all())
 
 
-@njit(cache=True)
 def _duplicate_rows(pos):
     """Indices of the rows of pos (N,3) equal to an earlier row (open addressing on the
     values; -0.0 counts as 0.0)."""
+    pos = np.ascontiguousarray(pos, dtype=np.float64)
+    # a hash of each row's bits, in numpy (numba's hash of a float tuple took 1.8 s of
+    # compilation); equal rows hash alike once -0.0 + 0.0 is 0.0, and any such hash finds
+    # the same rows
+    bits = (pos + 0.0).view(np.uint64)
+    h = bits[:, 0] * np.uint64(0x9E3779B97F4A7C15)
+    h ^= bits[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F)
+    h ^= bits[:, 2] * np.uint64(0x165667B19E3779F9)
+    h ^= h >> np.uint64(29)
+    return _duplicate_probe(pos, h.view(np.int64))
+
+
+@njit(cache=True)
+def _duplicate_probe(pos, hashes):
+    """``_duplicate_rows`` given a hash of each row."""
     n = pos.shape[0]
     size = 1
     while size < 2 * n:
@@ -497,7 +511,7 @@ def _duplicate_rows(pos):
     count = 0
     for i in range(n):
         x, y, z = pos[i, 0] + 0.0, pos[i, 1] + 0.0, pos[i, 2] + 0.0
-        h = np.int64(hash((x, y, z))) & (size - 1)
+        h = hashes[i] & (size - 1)
         while True:
             j = table[h]
             if j < 0:
