@@ -162,12 +162,13 @@ def _wedge_of(p, c, n, e1, nw):
 
 
 @njit(cache=True)
-def _partition(head, nxt, k, pos, nrm, off, nbr, owner, free_only, sweep, nw,
+def _partition(head, nxt, k, pos, nrm, off, nbr, owner, sweep, nw,
                stamp, tick, out_idx, out_w):
     """Partition the neighbors of set k (§4.2.2).
 
-    Neighbors that are members of set k itself are skipped; with free_only, so are
-    particles already in a pair (owner >= 0).
+    Neighbors that are members of set k itself are skipped; given an ``owner`` per
+    particle (not an empty array), so are particles already in a pair (owner >= 0).
+    (One signature: a literal True / False flag compiled the kernel twice.)
 
     Returns:
         count of entries written to out_idx / out_w, the set's center, normal, and the
@@ -175,6 +176,7 @@ def _partition(head, nxt, k, pos, nrm, off, nbr, owner, free_only, sweep, nw,
     """
     c, n, _ = _set_frame(head, nxt, pos, nrm, k)
     e1 = _tangent(sweep, n)
+    free_only = owner.shape[0] > 0
     cnt = 0
     i = head[k]
     while i >= 0:
@@ -201,7 +203,8 @@ def _grow_int(a, need):
     if need <= a.shape[0]:
         return a
     b = np.empty(max(need, 2 * a.shape[0]), dtype=a.dtype)
-    b[:a.shape[0]] = a
+    for i in range(a.shape[0]):   # a slice copy pulls in numba's shape-error code (2.7 s to compile)
+        b[i] = a[i]
     return b
 
 
@@ -266,9 +269,9 @@ def _correspond_kernel(sp, sn, soff, snbr, dp, dn, doff, dnbr, seed_s, seed_d,
             dbuf_i = _grow_int(dbuf_i, m)
             dbuf_w = _grow_int(dbuf_w, m)
             tick += 1
-            cs, _, _, _ = _partition(s_head, s_next, k, sp, sn, soff, snbr, src_pair, True,
+            cs, _, _, _ = _partition(s_head, s_next, k, sp, sn, soff, snbr, src_pair,
                                      ss[k], nw, s_stamp, tick, sbuf_i, sbuf_w)
-            cd, _, _, _ = _partition(d_head, d_next, k, dp, dn, doff, dnbr, dst_pair, True,
+            cd, _, _, _ = _partition(d_head, d_next, k, dp, dn, doff, dnbr, dst_pair,
                                      ds[k], nw, d_stamp, tick, dbuf_i, dbuf_w)
             for w in range(nw):
                 has_s = False

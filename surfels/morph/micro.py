@@ -343,7 +343,7 @@ def _room_for_set(head, nxt, off, k, buf_i, buf_w):
 @njit(cache=True)
 def _partition_all(head, nxt, k, pos, nrm, off, nbr, sweep, nw, stamp, tick, out_idx, out_w):
     """``correspond._partition`` of set k over all its neighbors, paired or not."""
-    return _partition(head, nxt, k, pos, nrm, off, nbr, np.zeros(0, dtype=np.int64), False,
+    return _partition(head, nxt, k, pos, nrm, off, nbr, np.zeros(0, dtype=np.int64),
                       sweep, nw, stamp, tick, out_idx, out_w)
 
 
