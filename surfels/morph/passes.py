@@ -15,7 +15,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import get_num_threads, njit
 
 from ..errors import ValidationError
 from ..physics.neighbors import build_cell_table, cell_candidates, max_displacement2
@@ -556,4 +556,7 @@ def nearest(positions: np.ndarray, points: np.ndarray):
             return d, i
     from scipy.spatial import cKDTree
 
-    return cKDTree(pos).query(pts)
+    # (the queries are independent: the same answers on every thread count; the
+    # adoption's thousands of places far from a spreading sheet made this 18 % of a
+    # 1 mm morph's time on one thread)
+    return cKDTree(pos).query(pts, workers=get_num_threads())
