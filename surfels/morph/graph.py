@@ -402,12 +402,16 @@ class EventPairs:
         within link_r (no addition, the list's sizes, not moved too far)."""
         return self.valid and _list_holds(self.nl, positions, sizes, link_r, self.unit, self.orig)
 
+    def _current(self) -> np.ndarray:
+        """(slots,) each list slot's particle index now, -1 where it was removed."""
+        current = -np.ones(self.nl.perm.shape[0], dtype=np.int64)
+        current[self.orig] = np.arange(self.orig.shape[0])
+        return current
+
     def pairs(self, positions: np.ndarray, sizes: np.ndarray, link_r: float) -> np.ndarray:
         """``neighbor_pairs(positions, sizes, cutoff=link_r)`` as a set (order may differ)."""
         if self.holds(positions, sizes, link_r):
-            nl = self.nl
-            current = -np.ones(nl.perm.shape[0], dtype=np.int64)
-            current[self.orig] = np.arange(self.orig.shape[0])
+            nl, current = self.nl, self._current()
             return _exact_pairs(nl.perm, nl.offsets, nl.neighbors, current,
                                 np.ascontiguousarray(positions, dtype=np.float64),
                                 _reach(sizes, link_r))
@@ -425,9 +429,7 @@ class EventPairs:
         if self.identity:
             return stray_graph(positions, sizes, link_r, self.nl, float(sizes.min()))
         if self.holds(positions, sizes, link_r):
-            nl = self.nl
-            current = -np.ones(nl.perm.shape[0], dtype=np.int64)
-            current[self.orig] = np.arange(self.orig.shape[0])
+            nl, current = self.nl, self._current()
             return _count_label_view(nl.perm, nl.offsets, nl.neighbors, current,
                                      np.ascontiguousarray(positions, dtype=np.float64),
                                      _reach(sizes, link_r), positions.shape[0])

@@ -172,6 +172,35 @@ def largest_move(a, b):
 
 
 @njit(cache=True)
+def _clearance_test(pts, b, c, x, y, z, preach_c, blocked):
+    """Candidate b (not c itself) within the clearance preach_c[b] + preach_c[c] of the
+    accepted candidate c at (x, y, z) is blocked."""
+    if b == c:
+        return
+    dx = pts[b, 0] - x
+    dy = pts[b, 1] - y
+    dz = pts[b, 2] - z
+    lim = preach_c[b] + preach_c[c]
+    if dx * dx + dy * dy + dz * dz < lim * lim:
+        blocked[b] = True
+
+
+@njit(cache=True)
+def _slot_test(pos, e, c, x, y, z, reach_c, preach_c, reach_k, preach_k, blocked, crowd):
+    """Particle e against candidate c at (x, y, z): blocks it within reach_c[e] + preach_c[c],
+    crowds it within reach_k[e] + preach_k[c] (the free-slot and crowding tests)."""
+    dx = pos[e, 0] - x
+    dy = pos[e, 1] - y
+    dz = pos[e, 2] - z
+    d2 = dx * dx + dy * dy + dz * dz
+    lim = reach_c[e] + preach_c[c]
+    if d2 < lim * lim:
+        blocked[c] = True
+    lim = reach_k[e] + preach_k[c]
+    if d2 < lim * lim:
+        crowd[c] += 1
+
+@njit(cache=True)
 def _slots(pos, reach_c, reach_k, pts, preach_c, preach_k, order, h, max_crowd):
     """``growth.free_slots`` then ``growth.crowding`` <= max_crowd, by queries of the
     candidates against one cell table of the particles (and one of the candidates)
@@ -199,17 +228,7 @@ def _slots(pos, reach_c, reach_k, pts, preach_c, preach_k, order, h, max_crowd):
         m = cell_candidates(np.int64(np.floor(x / h)), np.int64(np.floor(y / h)),
                             np.int64(np.floor(z / h)), 1, cells, start, table, mask, use, buf)
         for t in range(m):
-            e = buf[t]
-            dx = pos[e, 0] - x
-            dy = pos[e, 1] - y
-            dz = pos[e, 2] - z
-            d2 = dx * dx + dy * dy + dz * dz
-            lim = reach_c[e] + preach_c[c]
-            if d2 < lim * lim:
-                blocked[c] = True
-            lim = reach_k[e] + preach_k[c]
-            if d2 < lim * lim:
-                crowd[c] += 1
+            _slot_test(pos, buf[t], c, x, y, z, reach_c, preach_c, reach_k, preach_k, blocked, crowd)
     kb = 16
     while kb < 2 * max(k, 1):
         kb *= 2
@@ -228,15 +247,7 @@ def _slots(pos, reach_c, reach_k, pts, preach_c, preach_k, order, h, max_crowd):
         m = cell_candidates(pcells[c, 0], pcells[c, 1], pcells[c, 2], 1, pcells, pstart,
                             ptable, pmask, puse, pbuf)
         for t in range(m):
-            b = pbuf[t]
-            if b == c:
-                continue
-            dx = pts[b, 0] - x
-            dy = pts[b, 1] - y
-            dz = pts[b, 2] - z
-            lim = preach_c[b] + preach_c[c]
-            if dx * dx + dy * dy + dz * dz < lim * lim:
-                blocked[b] = True
+            _clearance_test(pts, pbuf[t], c, x, y, z, preach_c, blocked)
     return ok
 
 
@@ -287,17 +298,8 @@ def _dense_slots(pos, reach_c, reach_k, pts, preach_c, preach_k, order, h, max_c
             for iy in range(max(cy - 1, 0), min(cy + 1, ny - 1) + 1):
                 row = nx * (iy + ny * iz)
                 for t in range(pstart[row + xlo], pstart[row + xhi + 1]):
-                    e = pperm[t]
-                    dx = pos[e, 0] - x
-                    dy = pos[e, 1] - y
-                    dz = pos[e, 2] - z
-                    d2 = dx * dx + dy * dy + dz * dz
-                    lim = reach_c[e] + preach_c[c]
-                    if d2 < lim * lim:
-                        blocked[c] = True
-                    lim = reach_k[e] + preach_k[c]
-                    if d2 < lim * lim:
-                        crowd[c] += 1
+                    _slot_test(pos, pperm[t], c, x, y, z, reach_c, preach_c, reach_k, preach_k,
+                               blocked, crowd)
     ok = np.zeros(k, dtype=np.bool_)
     for q in range(order.shape[0]):
         c = order[q]
@@ -312,15 +314,7 @@ def _dense_slots(pos, reach_c, reach_k, pts, preach_c, preach_k, order, h, max_c
             for iy in range(max(cy - 1, 0), min(cy + 1, ny - 1) + 1):
                 row = nx * (iy + ny * iz)
                 for t in range(qstart[row + xlo], qstart[row + xhi + 1]):
-                    b = qperm[t]
-                    if b == c:
-                        continue
-                    dx = pts[b, 0] - x
-                    dy = pts[b, 1] - y
-                    dz = pts[b, 2] - z
-                    lim = preach_c[b] + preach_c[c]
-                    if dx * dx + dy * dy + dz * dz < lim * lim:
-                        blocked[b] = True
+                    _clearance_test(pts, qperm[t], c, x, y, z, preach_c, blocked)
     return ok
 
 
