@@ -8,6 +8,8 @@ from surfels.morph.morpher import _Destination
 from surfels.morph.params import MorphParams
 from surfels.system import R11
 
+from numpy_reference import morph_forces_numpy
+
 
 def test_morph_force_moves_eps_of_the_difference_per_step():
     # one pair of two source particles, destination center 10 units away along x
@@ -110,32 +112,6 @@ def test_pick_per_set():
     assert pick_per_set(labels, score, elig).tolist() == [1, 2]
 
 
-def _morph_forces_numpy(positions, normals, pair_of, dst_center, dst_normal, eps, gain, max_step):
-    """The vectorised EQ 3-4 forces as they were written in numpy (the reference bits)."""
-    from surfels.morph.micro import _unit_rows, set_means
-
-    eps_normal = min(eps, 1.0)
-    cnt, src_c = set_means(pair_of, positions, dst_center.shape[0])
-    _, src_n = set_means(pair_of, normals, dst_center.shape[0])
-    src_n = _unit_rows(src_n)
-    dc = dst_center - src_c
-    dn = dst_normal - src_n
-    resid = np.linalg.norm(dc, axis=1)
-    resid[cnt == 0] = np.nan
-    f = np.zeros_like(positions)
-    g = np.zeros_like(normals)
-    ok = pair_of >= 0
-    k = pair_of[ok]
-    step = eps * dc[k]
-    ln = np.linalg.norm(step, axis=1)
-    cap = max_step[ok]
-    over = ln > cap
-    step[over] *= (cap[over] / ln[over])[:, None]
-    f[ok] = gain * step
-    g[ok] = gain * eps_normal * dn[k]
-    return f, g, resid
-
-
 def test_compiled_morph_forces_are_numpys_bits():
     from surfels.morph.micro import morph_forces
 
@@ -152,7 +128,7 @@ def test_compiled_morph_forces_are_numpys_bits():
     max_step = 0.3 * sizes                        # some steps capped, some not
     for eps, gain in ((0.05, 20.0), (0.7, 3.3), (2.0, 1.0)):
         f, g, resid, _, _ = morph_forces(pos, nrm, sizes, pair_of, dc, dn, eps, gain, max_step)
-        rf, rg, rr = _morph_forces_numpy(pos, nrm, pair_of, dc, dn, eps, gain, max_step)
+        rf, rg, rr, _, _ = morph_forces_numpy(pos, nrm, pair_of, dc, dn, eps, gain, max_step)
         assert f.tobytes() == rf.tobytes()
         np.testing.assert_array_equal(np.isnan(resid), np.isnan(rr))
         assert np.nan_to_num(resid).tobytes() == np.nan_to_num(rr).tobytes()

@@ -5,45 +5,7 @@ import numpy as np
 from surfels.morph.graph import set_means
 from surfels.morph.passes import destination_sets, largest_move, source_sets, sweeps
 
-
-def _unit_rows_numpy(v):
-    n = np.linalg.norm(v, axis=1, keepdims=True)
-    return np.where(n > 1e-12, v / np.maximum(n, 1e-12), v)
-
-
-def _morph_forces_numpy(positions, normals, pair_of, dst_center, dst_normal, eps, gain, max_step):
-    """``micro.morph_forces`` as it was written in numpy, the facing-away turn included."""
-    eps_normal = min(eps, 1.0)
-    cnt, src_c = set_means(pair_of, positions, dst_center.shape[0])
-    _, src_n = set_means(pair_of, normals, dst_center.shape[0])
-    src_n = _unit_rows_numpy(src_n)
-    dc = dst_center - src_c
-    dn = dst_normal - src_n
-    resid = np.linalg.norm(dc, axis=1)
-    resid[cnt == 0] = np.nan
-    f = np.zeros_like(positions)
-    g = np.zeros_like(normals)
-    ok = pair_of >= 0
-    k = pair_of[ok]
-    step = eps * dc[k]
-    ln = np.linalg.norm(step, axis=1)
-    cap = max_step[ok]
-    over = ln > cap
-    step[over] *= (cap[over] / ln[over])[:, None]
-    f[ok] = gain * step
-    g[ok] = gain * eps_normal * dn[k]
-    nt = dst_normal[k]
-    ni = normals[ok]
-    cos = np.einsum("ij,ij->i", ni, nt)
-    away = cos < 0.0
-    if away.any():
-        ni, nt, cos = ni[away], nt[away], cos[away]
-        t = nt - cos[:, None] * ni
-        tl = np.linalg.norm(t, axis=1)
-        ang = np.arccos(np.clip(cos, -1.0, 1.0))
-        rows = np.flatnonzero(ok)[away]
-        g[rows] = gain * eps_normal * (ang / tl)[:, None] * t
-    return f, g, resid, src_c, src_n
+from numpy_reference import morph_forces_numpy, unit_rows_numpy
 
 
 def _random_state(seed, n=500, p=120):
@@ -67,7 +29,7 @@ def test_morph_forces_are_the_numpy_forms_bits_facing_away_included():
         sizes = 1.0 + rng.random(pos.shape[0])
         for eps, gain in ((0.05, 20.0), (0.7, 3.3), (2.0, 1.0)):
             got = morph_forces(pos, nrm, sizes, pair_of, dc, dn, eps, gain, 0.3 * sizes)
-            ref = _morph_forces_numpy(pos, nrm, pair_of, dc, dn, eps, gain, 0.3 * sizes)
+            ref = morph_forces_numpy(pos, nrm, pair_of, dc, dn, eps, gain, 0.3 * sizes)
             for a, b in zip(got, ref):
                 assert np.nan_to_num(a).tobytes() == np.nan_to_num(b).tobytes()
             # about half the normals face away from random targets: the turn was tested
@@ -82,13 +44,13 @@ def test_source_sets_and_sweeps_are_numpys_bits():
     rc, rcen = set_means(pair_of, pos, p)
     _, rn = set_means(pair_of, nrm, p)
     assert cnt.tobytes() == rc.tobytes() and c.tobytes() == rcen.tobytes()
-    assert nm.tobytes() == _unit_rows_numpy(rn).tobytes()
+    assert nm.tobytes() == unit_rows_numpy(rn).tobytes()
     src = rng.normal(size=(p, 3))
     dst = rng.normal(size=(p, 3))
     for eps in (0.01, 0.5, 1.0):
         s = src + eps * (dst - src)
         s -= np.sum(s * nm, axis=1, keepdims=True) * nm
-        assert sweeps(src, dst, nm, eps).tobytes() == _unit_rows_numpy(s).tobytes()
+        assert sweeps(src, dst, nm, eps).tobytes() == unit_rows_numpy(s).tobytes()
 
 
 def test_destination_sets_are_the_set_means_bits():
@@ -103,7 +65,7 @@ def test_destination_sets_are_the_set_means_bits():
     rc, means = set_means(dst_pair, stacked, p)
     assert cnt.tobytes() == rc.tobytes()
     assert center.tobytes() == np.ascontiguousarray(means[:, 0:3]).tobytes()
-    assert normal.tobytes() == _unit_rows_numpy(means[:, 3:6]).tobytes()
+    assert normal.tobytes() == unit_rows_numpy(means[:, 3:6]).tobytes()
     assert size.tobytes() == np.ascontiguousarray(means[:, 6]).tobytes()
     assert np.all(normal[p - 1] == 0.0)
 
