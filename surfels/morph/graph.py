@@ -417,13 +417,6 @@ class EventPairs:
                                 _reach(sizes, link_r))
         return neighbor_pairs(positions, sizes, cutoff=link_r)
 
-    def ordered_pairs(self, positions: np.ndarray, sizes: np.ndarray, link_r: float) -> np.ndarray:
-        """``neighbor_pairs(positions, sizes, cutoff=link_r)`` itself, in its order (the
-        set off the list when it holds them, put in that order by ``ordered_pairs``)."""
-        if self.holds(positions, sizes, link_r):
-            return ordered_pairs(positions, sizes, link_r, self.pairs(positions, sizes, link_r))
-        return neighbor_pairs(positions, sizes, cutoff=link_r)
-
     def stray_graph(self, positions: np.ndarray, sizes: np.ndarray, link_r: float):
         """``stray_graph``'s counts and labels of the pairs ``stray_pairs`` gives."""
         if self.identity:

@@ -35,11 +35,6 @@ from .passes import facing_away_candidates, same_sheet_pairs, source_sets, sweep
 from .graph import set_means  # noqa: F401  (set_means re-exported: surfels.morph.micro.set_means)
 
 
-def _unit_rows(v: np.ndarray) -> np.ndarray:
-    n = np.linalg.norm(v, axis=1, keepdims=True)
-    return np.where(n > 1e-12, v / np.maximum(n, 1e-12), v)
-
-
 @njit(cache=True)
 def _pair_forces(pair_of, cnt, dc, dn, eps, gain, gain_n, max_step):
     """The capped EQ 3 step force and the EQ 4 normal force of every paired particle,

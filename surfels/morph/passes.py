@@ -20,12 +20,13 @@ from numba import get_num_threads, njit
 from ..errors import ValidationError
 from ..physics.neighbors import build_cell_table, cell_candidates, max_displacement2
 from ..system import R11
-from .graph import _close, _reach
+from ..physics.dense_grid import _counting_sort
+from .graph import _close, _reach, _set_sums
 
 
 @njit(cache=True, inline="always")
 def _unit3(x, y, z):
-    """``micro._unit_rows`` of one row: (x, y, z) / |(x, y, z)| where that is > 1e-12."""
+    """numpy's unit rows of one row: (x, y, z) / |(x, y, z)| where that is > 1e-12."""
     n = math.sqrt(x * x + y * y + z * z)
     if n > 1e-12:
         return x / n, y / n, z / n
@@ -35,18 +36,9 @@ def _unit3(x, y, z):
 @njit(cache=True)
 def _source_sets(pair_of, pos, nrm, n_sets):
     """(counts (P,), centres (P, 3), unit mean normals (P, 3)) of the source sets: the
-    two ``set_means`` calls and ``_unit_rows`` of ``micro.morph_forces`` in one pass."""
-    cnt = np.zeros(n_sets)
-    sc = np.zeros((n_sets, 3))
-    sn = np.zeros((n_sets, 3))
-    for i in range(pair_of.shape[0]):
-        k = pair_of[i]
-        if k < 0:
-            continue
-        cnt[k] += 1.0
-        for a in range(3):
-            sc[k, a] += pos[i, a]
-            sn[k, a] += nrm[i, a]
+    two ``set_means`` calls and the unit rows of ``micro.morph_forces`` in one pass."""
+    cnt, sc = _set_sums(pair_of, pos, n_sets)
+    _, sn = _set_sums(pair_of, nrm, n_sets)
     for k in range(n_sets):
         c = max(cnt[k], 1.0)
         for a in range(3):
@@ -127,15 +119,7 @@ def sweeps(src_sweep: np.ndarray, dst_sweep: np.ndarray, src_normal: np.ndarray,
 def _destination_sets(dst_pair, stacked, n_sets):
     """``Morph._refresh_destination_sets``' means: counts (P,), centres (P, 3), unit
     normals (P, 3), sizes (P,) of the destination sets (stacked (Nd, 7) rows)."""
-    cnt = np.zeros(n_sets)
-    s = np.zeros((n_sets, 7))
-    for j in range(dst_pair.shape[0]):
-        k = dst_pair[j]
-        if k < 0:
-            continue
-        cnt[k] += 1.0
-        for a in range(7):
-            s[k, a] += stacked[j, a]
+    cnt, s = _set_sums(dst_pair, stacked, n_sets)
     center = np.empty((n_sets, 3))
     normal = np.empty((n_sets, 3))
     size = np.empty(n_sets)
@@ -265,16 +249,7 @@ def _dense_cells(pts, lo, h, nx, ny, nz):
             f = np.floor((pts[i, a] - lo[a]) / h)
             cells[i, a] = 0 if f < 0 else (dims[a] - 1 if f > dims[a] - 1 else np.int64(f))
         key[i] = cells[i, 0] + nx * (cells[i, 1] + ny * cells[i, 2])
-    start = np.zeros(nx * ny * nz + 1, dtype=np.int64)
-    for i in range(n):
-        start[key[i] + 1] += 1
-    for c in range(nx * ny * nz):
-        start[c + 1] += start[c]
-    fill = start[:-1].copy()
-    perm = np.empty(n, dtype=np.int64)
-    for i in range(n):
-        perm[fill[key[i]]] = i
-        fill[key[i]] += 1
+    perm, start = _counting_sort(key, nx * ny * nz)
     return cells, perm, start
 
 

@@ -29,12 +29,11 @@ from scipy.spatial import cKDTree
 from ..errors import ValidationError
 from ..system import ParticleSystem
 from .correspond import Correspondence, components, full_neighbors, nearest_correspond
+from .params import MorphParams
 
 #: Laplacian smoothing steps of a spherical image (bunny and MNI brain at 2 mm, 8-9k
 #: particles: their folds are gone by 100; see the README's "Real shapes").
 ROUNDS = 100
-#: The least share of the sphere a spherical image must cover (MorphParams.spherical_coverage).
-MIN_COVERAGE = 0.75
 #: The least share of a system's particles its largest piece (1.5 r(1,1) links) must hold:
 #: a piece apart from the sheet smooths into a point of its own, whose spot on the
 #: sphere lands on the sheet's image (anatomical.nii's slab, 30 pieces, the largest 95.5 %
@@ -133,7 +132,7 @@ def folded_share(positions: np.ndarray, normals: np.ndarray) -> float:
 
 def spherical_correspond(source: ParticleSystem, destination: ParticleSystem,
                          source_positions: np.ndarray | None = None, rounds: int = ROUNDS,
-                         min_coverage: float = MIN_COVERAGE) -> Correspondence | None:
+                         min_coverage: float = MorphParams.spherical_coverage) -> Correspondence | None:
     """The nearest-particle map between the spherical images of two sheets.
 
     Every destination particle joins the set of the source particle whose direction on
@@ -171,8 +170,7 @@ def spherical_correspond(source: ParticleSystem, destination: ParticleSystem,
     s_img.positions, s_img.normals = us, us * fs[:, None]
     d_img = destination.copy()
     d_img.positions, d_img.normals = ud, ud * fd[:, None]
-    c = nearest_correspond(s_img, d_img)
-    return c
+    return nearest_correspond(s_img, d_img)
 
 
 def particle_map(source: ParticleSystem, destination: ParticleSystem, params,
