@@ -291,7 +291,10 @@ class MorphEvents:
             freed = mark[self.dst_pair]
             spare = s.n - (1.0 + p.stray_budget) * self._dst.n
             n_spare = int(np.sum(dead & spare_orphans))
+            # (the sheet's own: a newborn that did not land is no tear)
+            settled = int(np.sum(dead & (self.iteration - self._born_at >= p.tear_window)))
             n = self._remove_particles(dead)
+            self._torn[self.iteration % self._torn.size] += settled
             # only what goes below the count a system may have to spare is owed: a
             # shrinking morph's surplus is no debt (else it pauses once it nears the count),
             # nor is a set's spare orphan

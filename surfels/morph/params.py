@@ -74,6 +74,17 @@ class MorphParams:
     without), 31 pieces (22; the source's own 30), converged at 2,800 (2,300). No other
     row of the README's tables tears that far: their trajectories are unchanged. 0 turns
     it off."""
+    tear_window: int = 10
+    """Beyond the thesis: in a morph on the spherical map (two folded sheets,
+    ``spherical.py``) the torn-sheet test of tear_slowdown also counts the particles of
+    the sheet (born tear_window or more iterations ago) removed as strays over the last
+    tear_window iterations. Stray removal takes torn particles every iteration, so the
+    loose share alone stays low while such a sheet tears: anatomical.nii, closed ->
+    bunny (11,646 -> 8,433) lost 4,263 particles as strays in its first 100 iterations
+    at 0.3 % loose, then its worst frame was 1.7 % loose and 8 pieces (with the strays
+    counted 0.8 % and 5; README "Real shapes"). Elsewhere strays are how a neck's or a
+    shrinking sheet's surplus leaves: counted in the primitive morphs they slowed every
+    one by 40-55 % of its iterations with no figure gained. 0 counts only the loose."""
     wedges: int = 6
     """Wedges of a partition (§4.2.1, figure 3: "we used 6")."""
     neighbor_r: float = 1.4
@@ -386,11 +397,13 @@ class MorphParams:
         if int(self.wedges) != self.wedges or self.wedges < 2:
             raise ValidationError(f"wedges must be an integer >= 2, got {self.wedges}")
         for name in ("macro_frames", "event_every", "stall_window", "max_iterations",
-                     "death_count", "min_iterations", "schedule_after", "fill_after", "fill_front_after", "stray_component", "stray_neighbors", "birth_min_links", "stray_grace", "cover_hold"):
+                     "death_count", "min_iterations", "schedule_after", "fill_after", "fill_front_after", "stray_component", "stray_neighbors", "birth_min_links", "stray_grace", "cover_hold", "tear_window"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ValidationError(f"MorphParams.{name} must be an integer")
         if self.event_every < 1 or self.stall_window < 1:
             raise ValidationError("event_every and stall_window must be >= 1")
+        if self.tear_window < 0:
+            raise ValidationError(f"MorphParams.tear_window must be >= 0, got {self.tear_window}")
         if self.neighbor_r <= 1.0:
             raise ValidationError(f"neighbor_r must exceed 1 (the natural spacing), got {self.neighbor_r}")
         if self.cover_hold_deg > 90:

@@ -131,3 +131,48 @@ def test_auto_takes_the_spherical_map_for_a_folded_source_and_the_nearest_one_ot
     for bad in ({"spherical_coverage": 1.5}, {"spherical_folded": 2.0}, {"correspondence": "round"}):
         with pytest.raises(ValidationError):
             Morph(sphere, big, **bad)
+
+
+def test_two_folded_sheets_slow_down_on_the_strays_they_shed():
+    # stray removal takes torn particles every iteration, so the loose share alone can
+    # stay under the torn-sheet bound while a folded sheet tears; on the spherical map the
+    # sheet's own particles removed as strays over the last tear_window iterations count
+    pytest.importorskip("pymeshlab")
+    from surfels.morph.specs import real_shape
+
+    brain, bunny = real_shape("brain", 0.3), real_shape("bunny", 0.3)
+
+    def torn_off(**kw):
+        m = Morph(brain, bunny, stray_max_fraction=0.5, **kw)
+        s = m.system
+        far = np.argsort(s.positions[:, 0])[:40]               # forty torn off, far out
+        s.positions[far] += 60.0 * s.normals[far]
+        return m, far.size
+
+    def settle(m):                                             # until none is loose any more
+        removed = [m._strays() for _ in range(5)]
+        assert removed[-1] == 0
+        return sum(removed)
+
+    m, k = torn_off()
+    assert m.correspondence_mode == "spherical" and m.eps == m.params.epsilon
+    assert settle(m) >= k and m._loose_now < 0.01
+    assert int(m._torn.sum()) >= k
+    m._pace(m.system.n)
+    assert m.eps == m.params.growing_epsilon
+    for kw in ({"tear_window": 0}, {"correspondence": "nearest"}):
+        q, k = torn_off(**kw)
+        assert settle(q) >= k
+        q._pace(q.system.n)
+        assert q.eps == q.params.epsilon                         # only the loose count
+    young, k = torn_off()
+    young._born_at[:] = young.iteration                          # newborns that did not land
+    assert settle(young) > 0 and int(young._torn.sum()) == 0
+    # the window forgets: tear_window iterations later the burst is no longer counted
+    m._torn[:] = 0
+    m._torn[m.iteration % m._torn.size] = 10 ** 6
+    m.step(m.params.tear_window)
+    assert int(m._torn.sum()) < 10 ** 6
+    for bad in (-1, 2.5):
+        with pytest.raises(ValidationError, match="tear_window"):
+            Morph(brain, bunny, tear_window=bad)
