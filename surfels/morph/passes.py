@@ -213,6 +213,8 @@ def _slots(pos, reach_c, reach_k, pts, preach_c, preach_k, order, h, max_crowd):
                             np.int64(np.floor(z / h)), 1, cells, start, table, mask, use, buf)
         for t in range(m):
             _slot_test(pos, buf[t], c, x, y, z, reach_c, preach_c, reach_k, preach_k, blocked, crowd)
+            if blocked[c]:
+                break   # a blocked candidate's crowd is never read
     kb = 16
     while kb < 2 * max(k, 1):
         kb *= 2
@@ -275,6 +277,12 @@ def _dense_slots(pos, reach_c, reach_k, pts, preach_c, preach_k, order, h, max_c
                 for t in range(pstart[row + xlo], pstart[row + xhi + 1]):
                     _slot_test(pos, pperm[t], c, x, y, z, reach_c, preach_c, reach_k, preach_k,
                                blocked, crowd)
+                    if blocked[c]:
+                        break   # a blocked candidate's crowd is never read
+                if blocked[c]:
+                    break
+            if blocked[c]:
+                break
     ok = np.zeros(k, dtype=np.bool_)
     for q in range(order.shape[0]):
         c = order[q]

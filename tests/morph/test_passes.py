@@ -2,6 +2,7 @@
 
 import numpy as np
 
+import surfels
 from surfels.morph.graph import set_means
 from surfels.morph.passes import destination_sets, largest_move, source_sets, sweeps
 
@@ -181,6 +182,7 @@ def test_nearest_is_the_kd_trees_query_bits():
 def test_open_slots_dense_grid_is_the_hashed_tables_answer():
     """The dense-grid form of the slot tests (points beyond the particles' box included)
     accepts exactly what the hashed cell tables accept."""
+    from surfels.growth.slots import crowding, free_slots
     from surfels.morph.graph import _reach
     from surfels.morph.passes import _slots, open_slots
     from surfels.shapes import torus
@@ -203,3 +205,7 @@ def test_open_slots_dense_grid_is_the_hashed_tables_answer():
                      _reach(psz, 1.5), order, h, crowd)
         got = open_slots(pos, sz, pts, psz, 0.78, order, 1.5, crowd)
         assert np.array_equal(got, ref) and 0 < got.sum() < k
+        # and both are growth's free-slot then crowding tests (numpy, neighbour lists)
+        sys_ = surfels.ParticleSystem(pos, s.normals, sz)
+        free = free_slots(sys_, pts, psz, 0.78, order=order)
+        assert np.array_equal(got, free & (crowding(sys_, pts, psz, 1.5) <= crowd))
