@@ -544,8 +544,12 @@ class MorphEvents:
             return 0
         dpos = self._dst.positions
         tree = cKDTree(s.positions)
-        d, nearest = tree.query(dpos)
-        unc = d > p.fill_r * R11 * self._dst.sizes
+        # covered or not needs only a bounded query (a far place's exact nearest is a
+        # search through the whole tree: 90 % of a 1 mm morph's fill); the places
+        # due below get their exact nearest
+        reach = p.fill_r * R11 * self._dst.sizes
+        d = tree.query(dpos, distance_upper_bound=1.01 * float(reach.max()))[0]
+        unc = d > reach
         never = np.iinfo(np.int64).max
         self._covered_from[unc] = never
         self._covered_from[~unc & (self._covered_from == never)] = it
@@ -560,16 +564,20 @@ class MorphEvents:
             beside = np.zeros(self._dst.n, dtype=bool)
             beside[np.repeat(np.arange(self._dst.n), np.diff(off))[held[nbr]]] = True
             due = np.flatnonzero(unc & beside & (it - self._covered_at >= p.fill_front_after))
-            if due.size:   # a front birth joins the sheet: it has a sheet's neighbors at once
-                near = tree.query_ball_point(dpos[due], p.stray_r * R11 * self._dst.sizes[due],
-                                             return_length=True)
-                due = due[near >= p.stray_neighbors]
-                if self._hetero and due.size:
-                    # and it lies on the sheet: within half a spacing of the tangent plane
-                    # of the source particle nearest to it
-                    k = nearest[due]
-                    h = np.einsum("ij,ij->i", dpos[due] - s.positions[k], s.normals[k])
-                    due = due[np.abs(h) <= 0.5 * R11 * float(self._dst.sizes.min())]
+        nearest = np.full(self._dst.n, -1, dtype=np.int64)
+        if due.size:
+            d[due], nearest[due] = tree.query(dpos[due])
+        if not (late or stalled) and due.size:
+            # a front birth joins the sheet: it has a sheet's neighbors at once
+            near = tree.query_ball_point(dpos[due], p.stray_r * R11 * self._dst.sizes[due],
+                                         return_length=True)
+            due = due[near >= p.stray_neighbors]
+            if self._hetero and due.size:
+                # and it lies on the sheet: within half a spacing of the tangent plane
+                # of the source particle nearest to it
+                k = nearest[due]
+                h = np.einsum("ij,ij->i", dpos[due] - s.positions[k], s.normals[k])
+                due = due[np.abs(h) <= 0.5 * R11 * float(self._dst.sizes.min())]
         cap = max(1, int(p.fill_front_max_fraction * s.n))
         if not late and due.size > cap:   # still far from arrived: a few per event, nearest first
             due = due[np.argsort(d[due], kind="stable")[:cap]]
