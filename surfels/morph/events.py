@@ -267,7 +267,8 @@ class MorphEvents:
         if dead.any() and self._late() and self.macro_fraction >= 1.0:
             # once the morph has nearly arrived, a particle on its own destination place is
             # where the destination has a particle, however few neighbors both have there
-            dead &= ~self._on_own_place()
+            idx = np.flatnonzero(dead)
+            dead[idx[self._on_own_place(idx)]] = False
         if self._speck_tree is not None and dead.any():
             # a particle on one of the destination's own specks or lone particles stays
             idx = np.flatnonzero(dead)
@@ -326,16 +327,18 @@ class MorphEvents:
         out[idx[rank_in_set(k) < extra[k]]] = True
         return out
 
-    def _on_own_place(self) -> np.ndarray:
-        """(N,) bool: a particle within one spacing r(1,1) s of a destination particle: it
-        stands on the destination's surface (a newborn on a sparse place is pushed up to
-        0.66 r off it by the one neighbour it has there, and fill_r = 0.6 let it be removed
-        and grown again for ever)."""
+    def _on_own_place(self, idx: np.ndarray) -> np.ndarray:
+        """(K,) bool: which particles ``idx`` lie within one spacing r(1,1) s of a
+        destination particle: they stand on the destination's surface (a newborn on a
+        sparse place is pushed up to 0.66 r off it by the one neighbour it has there, and
+        fill_r = 0.6 let it be removed and grown again for ever)."""
         s = self.system
-        if s.n == 0:
+        if idx.size == 0:
             return np.zeros(0, dtype=bool)
-        d = self._dst.tree.query(s.positions)[0]
-        return d < R11 * s.sizes
+        reach = R11 * s.sizes[idx]
+        # (a bounded query: the exact distance of a far particle is a search of the tree)
+        d = self._dst.tree.query(s.positions[idx], distance_upper_bound=1.01 * float(reach.max()))[0]
+        return d < reach
 
     def _small_piece_limit(self) -> float:
         """Pieces of fewer particles than this are specks to the small-piece stray rule."""
