@@ -13,7 +13,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import get_num_threads, njit
 
 from ..errors import ValidationError
 from ..growth.defaults import STRETCH_CROWD_REACH, STRETCH_MAX_CROWD, STRETCH_MAX_TILT
@@ -418,7 +418,7 @@ class MorphEvents:
             # alignment holds inside out (or one left in no pair, which no morph force
             # turns); it leaves, and balance or fill grows the place back with the
             # destination's normal
-            j = self._dst.tree.query(s.positions)[1]
+            j = self._dst.tree.query(s.positions, workers=get_num_threads())[1]
             inv = np.einsum("ij,ij->i", s.normals, self._dst.normals[j]) < 0.0
             if inv.any() and not inv.all():
                 died += self._remove_particles(inv)
@@ -551,7 +551,8 @@ class MorphEvents:
         # search through the whole tree: 90 % of a 1 mm morph's fill); the places
         # due below get their exact nearest
         reach = p.fill_r * R11 * self._dst.sizes
-        d = tree.query(dpos, distance_upper_bound=1.01 * float(reach.max()))[0]
+        d = tree.query(dpos, distance_upper_bound=1.01 * float(reach.max()),
+                       workers=get_num_threads())[0]
         unc = d > reach
         never = np.iinfo(np.int64).max
         self._covered_from[unc] = never
@@ -569,7 +570,7 @@ class MorphEvents:
             due = np.flatnonzero(unc & beside & (it - self._covered_at >= p.fill_front_after))
         nearest = np.full(self._dst.n, -1, dtype=np.int64)
         if due.size:
-            d[due], nearest[due] = tree.query(dpos[due])
+            d[due], nearest[due] = tree.query(dpos[due], workers=get_num_threads())
         if not (late or stalled) and due.size:
             # a front birth joins the sheet: it has a sheet's neighbors at once
             near = tree.query_ball_point(dpos[due], p.stray_r * R11 * self._dst.sizes[due],
