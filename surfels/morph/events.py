@@ -107,6 +107,16 @@ def _stretch_sites(system, lower: float, upper: float, max_angle: float, clearan
     return pairs[ok], mid[ok], nmean[ok], sz[ok], gap[ok], lack[ok], target[ok]
 
 
+def _bounded_distance(tree, points: np.ndarray, reach: np.ndarray) -> np.ndarray:
+    """(K,) each point's distance to the nearest particle of a ``cKDTree`` where it is
+    within (a little more than) the largest of ``reach`` (K,), else inf: all a "within
+    reach" test needs. The exact distance of a point far from every particle is a search
+    through much of the tree (the unbounded queries of every place and particle were 40 s
+    of a 1 mm morph's 192)."""
+    return tree.query(points, distance_upper_bound=1.01 * float(reach.max()),
+                      workers=get_num_threads())[0]
+
+
 def facing_walls(positions: np.ndarray, sizes: np.ndarray, normals: np.ndarray,
                  radius_r: float) -> np.ndarray:
     """(N,) bool: particles with a neighbour within radius_r x r(s_a, s_b) whose normal
@@ -292,10 +302,10 @@ class MorphEvents:
             freed = mark[self.dst_pair]
             spare = s.n - (1.0 + p.stray_budget) * self._dst.n
             n_spare = int(np.sum(dead & spare_orphans))
-            # (the sheet's own: a newborn that did not land is no tear)
-            settled = int(np.sum(dead & (self.iteration - self._born_at >= p.tear_window)))
+            if self._count_torn:   # the sheet's own: a newborn that did not land is no tear
+                self._torn[self.iteration % self._torn.size] += int(np.sum(
+                    dead & (self.iteration - self._born_at >= p.tear_window)))
             n = self._remove_particles(dead)
-            self._torn[self.iteration % self._torn.size] += settled
             # only what goes below the count a system may have to spare is owed: a
             # shrinking morph's surplus is no debt (else it pauses once it nears the count),
             # nor is a set's spare orphan
@@ -336,9 +346,7 @@ class MorphEvents:
         if idx.size == 0:
             return np.zeros(0, dtype=bool)
         reach = R11 * s.sizes[idx]
-        # (a bounded query: the exact distance of a far particle is a search of the tree)
-        d = self._dst.tree.query(s.positions[idx], distance_upper_bound=1.01 * float(reach.max()))[0]
-        return d < reach
+        return _bounded_distance(self._dst.tree, s.positions[idx], reach) < reach
 
     def _small_piece_limit(self) -> float:
         """Pieces of fewer particles than this are specks to the small-piece stray rule."""
@@ -547,12 +555,10 @@ class MorphEvents:
             return 0
         dpos = self._dst.positions
         tree = cKDTree(s.positions)
-        # covered or not needs only a bounded query (a far place's exact nearest is a
-        # search through the whole tree: 90 % of a 1 mm morph's fill); the places
-        # due below get their exact nearest
+        # (covered or not needs only the bounded distance; the places due below get
+        # their exact nearest)
         reach = p.fill_r * R11 * self._dst.sizes
-        d = tree.query(dpos, distance_upper_bound=1.01 * float(reach.max()),
-                       workers=get_num_threads())[0]
+        d = _bounded_distance(tree, dpos, reach)
         unc = d > reach
         never = np.iinfo(np.int64).max
         self._covered_from[unc] = never

@@ -218,6 +218,7 @@ class Morph(MorphEvents):
         self._stray_debt = 0
         self._loose_now = 0.0   # share of particles with < stray_neighbors within stray_r
         self._torn = np.zeros(max(1, p.tear_window), dtype=np.int64)   # settled strays per iteration
+        self._count_torn = p.tear_window > 0 and self.correspondence_mode == "spherical"
         self._ev: EventPairs | None = None   # the neighbour view from _after_step to the next event pass
         self._ev_at = -1                     # the iteration it was opened at
         self._wide = None                    # births' wide pairs and the mutation count then
@@ -505,8 +506,7 @@ class Morph(MorphEvents):
             self._shrinking = False   # shed its surplus: full pace
             self.eps = max(self.eps, float(p.epsilon))
         # torn: loose now, or (two folded sheets) the sheet's own strays of the last iterations
-        torn = (self._loose_now - self._dst_loose) * n + (
-            self._torn.sum() if p.tear_window and self.correspondence_mode == "spherical" else 0)
+        torn = (self._loose_now - self._dst_loose) * n + (self._torn.sum() if self._count_torn else 0)
         if (p.tear_slowdown > 0 and not self._hetero and self.macro_fraction < 1.0
                 and self.eps > p.growing_epsilon and torn > max(p.tear_slowdown * n, 10.0)):
             self.eps = float(p.growing_epsilon)   # torn: slow down while the sheet heals
