@@ -184,6 +184,7 @@ def _slot_test(pos, e, c, x, y, z, reach_c, preach_c, reach_k, preach_k, blocked
     if d2 < lim * lim:
         crowd[c] += 1
 
+
 @njit(cache=True)
 def _slots(pos, reach_c, reach_k, pts, preach_c, preach_k, order, h, max_crowd):
     """``growth.free_slots`` then ``growth.crowding`` <= max_crowd, by queries of the
@@ -256,6 +257,29 @@ def _dense_cells(pts, lo, h, nx, ny, nz):
 
 
 @njit(cache=True)
+def _dense_scan(c, qcell, nx, ny, nz, perm, start, particles, pos, pts, reach_c, preach_c,
+                reach_k, preach_k, blocked, crowd):
+    """Candidate c against the points of its 27 dense cells (``perm`` / ``start`` of the
+    particles' or the candidates' grid): with ``particles``, ``_slot_test`` up to the first
+    particle that blocks c (a blocked candidate's crowd is never read); else
+    ``_clearance_test``, blocking the candidates within the clearance of c."""
+    x, y, z = pts[c, 0], pts[c, 1], pts[c, 2]
+    cx, cy, cz = qcell[c, 0], qcell[c, 1], qcell[c, 2]
+    xlo, xhi = max(cx - 1, 0), min(cx + 1, nx - 1)
+    for iz in range(max(cz - 1, 0), min(cz + 1, nz - 1) + 1):
+        for iy in range(max(cy - 1, 0), min(cy + 1, ny - 1) + 1):
+            row = nx * (iy + ny * iz)
+            for t in range(start[row + xlo], start[row + xhi + 1]):
+                if particles:
+                    _slot_test(pos, perm[t], c, x, y, z, reach_c, preach_c, reach_k, preach_k,
+                               blocked, crowd)
+                    if blocked[c]:
+                        return
+                else:
+                    _clearance_test(pts, perm[t], c, x, y, z, preach_c, blocked)
+
+
+@njit(cache=True)
 def _dense_slots(pos, reach_c, reach_k, pts, preach_c, preach_k, order, h, max_crowd, lo,
                  nx, ny, nz):
     """``_slots`` on one dense grid of edge h over particles and candidates (each query a
@@ -268,21 +292,8 @@ def _dense_slots(pos, reach_c, reach_k, pts, preach_c, preach_k, order, h, max_c
     blocked = np.zeros(k, dtype=np.bool_)
     crowd = np.zeros(k, dtype=np.int64)
     for c in range(k):
-        x, y, z = pts[c, 0], pts[c, 1], pts[c, 2]
-        cx, cy, cz = qcell[c, 0], qcell[c, 1], qcell[c, 2]
-        xlo, xhi = max(cx - 1, 0), min(cx + 1, nx - 1)
-        for iz in range(max(cz - 1, 0), min(cz + 1, nz - 1) + 1):
-            for iy in range(max(cy - 1, 0), min(cy + 1, ny - 1) + 1):
-                row = nx * (iy + ny * iz)
-                for t in range(pstart[row + xlo], pstart[row + xhi + 1]):
-                    _slot_test(pos, pperm[t], c, x, y, z, reach_c, preach_c, reach_k, preach_k,
-                               blocked, crowd)
-                    if blocked[c]:
-                        break   # a blocked candidate's crowd is never read
-                if blocked[c]:
-                    break
-            if blocked[c]:
-                break
+        _dense_scan(c, qcell, nx, ny, nz, pperm, pstart, True, pos, pts, reach_c, preach_c,
+                    reach_k, preach_k, blocked, crowd)
     ok = np.zeros(k, dtype=np.bool_)
     for q in range(order.shape[0]):
         c = order[q]
@@ -290,14 +301,8 @@ def _dense_slots(pos, reach_c, reach_k, pts, preach_c, preach_k, order, h, max_c
             continue
         ok[c] = crowd[c] <= max_crowd
         # accepted (free): the candidates within the clearance of it are not
-        x, y, z = pts[c, 0], pts[c, 1], pts[c, 2]
-        cx, cy, cz = qcell[c, 0], qcell[c, 1], qcell[c, 2]
-        xlo, xhi = max(cx - 1, 0), min(cx + 1, nx - 1)
-        for iz in range(max(cz - 1, 0), min(cz + 1, nz - 1) + 1):
-            for iy in range(max(cy - 1, 0), min(cy + 1, ny - 1) + 1):
-                row = nx * (iy + ny * iz)
-                for t in range(qstart[row + xlo], qstart[row + xhi + 1]):
-                    _clearance_test(pts, qperm[t], c, x, y, z, preach_c, blocked)
+        _dense_scan(c, qcell, nx, ny, nz, qperm, qstart, False, pos, pts, reach_c, preach_c,
+                    reach_k, preach_k, blocked, crowd)
     return ok
 
 
