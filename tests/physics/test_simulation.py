@@ -6,6 +6,8 @@ import pytest
 import surfels as sf
 from surfels.params import Params
 
+from mixed_sphere import jittered_mixed_sphere
+
 
 def settle(system, steps, params=None):
     sim = sf.Simulation(system, params)
@@ -143,16 +145,6 @@ def test_bad_arguments():
         sf.Simulation("not a system")
 
 
-def _jittered_mixed_sphere(scale=1.0):
-    rng = np.random.default_rng(11)
-    s = sf.sphere(6.0)
-    s.positions += rng.normal(0, 0.2, s.positions.shape)
-    s.sizes[::5] = 1.5
-    s.oriented[::7] = False
-    s.active[::11] = False
-    s.positions *= scale
-    s.sizes *= scale
-    return s, rng.normal(0, 0.1, (s.n, 3)), rng.normal(0, 0.1, (s.n, 3))
 
 
 @pytest.mark.parametrize("scale", [1.0, 0.5])
@@ -160,7 +152,7 @@ def test_steps_on_the_sorted_copy_equal_steps_on_the_system_bit_for_bit(scale):
     # step(n) without hooks runs on a cell-sorted copy of the state; a hook forces the
     # per-step path on the system itself; both must give the very same floats,
     # neighbor-list rebuilds, inactive, unoriented and larger particles included
-    s, f, g = _jittered_mixed_sphere(scale)
+    s, f, g = jittered_mixed_sphere(scale)
     fast, slow = sf.Simulation(s.copy()), sf.Simulation(s.copy())
     slow.hooks.append(lambda sim: None)
     for sim in (fast, slow):
@@ -176,7 +168,7 @@ def test_steps_on_the_sorted_copy_equal_steps_on_the_system_bit_for_bit(scale):
 def test_interrupted_steps_leave_the_system_at_the_last_finished_step(monkeypatch):
     from surfels.physics import simulation as simulation_module
 
-    s, _, _ = _jittered_mixed_sphere()
+    s, _, _ = jittered_mixed_sphere()
     ref = sf.Simulation(s.copy())
     ref.hooks.append(lambda sim: None)
     ref.step(37)
@@ -204,7 +196,7 @@ def test_interrupted_steps_leave_the_system_at_the_last_finished_step(monkeypatc
 
 
 def test_callback_sees_the_system_up_to_date_and_may_edit_it():
-    s, _, _ = _jittered_mixed_sphere()
+    s, _, _ = jittered_mixed_sphere()
     ref = sf.Simulation(s.copy())
     ref.hooks.append(lambda sim: None)
     seen = []

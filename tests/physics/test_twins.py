@@ -10,6 +10,8 @@ from surfels.params import Params
 from surfels.physics.neighbors import sorted_half_list
 from surfels.render import raster
 
+from mixed_sphere import jittered_mixed_sphere
+
 
 @pytest.fixture
 def build(monkeypatch):
@@ -49,18 +51,8 @@ def test_the_serial_build_has_cache_files_of_its_own():
     assert t.serial.py_func.__code__ is t.parallel.py_func.__code__
 
 
-def _mixed_sphere():
-    rng = np.random.default_rng(3)
-    s = sf.sphere(6.0)
-    s.positions += rng.normal(0, 0.2, s.positions.shape)
-    s.sizes[::5] = 1.5
-    s.oriented[::7] = False
-    s.active[::11] = False
-    return s, rng.normal(0, 0.1, (s.n, 3)), rng.normal(0, 0.1, (s.n, 3))
-
-
 def _run(precision, hooked):
-    s, f, g = _mixed_sphere()
+    s, f, g = jittered_mixed_sphere(seed=3)
     sim = sf.Simulation(s, Params(precision=precision))
     if hooked:  # a hook: the per-step path on the system itself (integrate_buffers)
         sim.hooks.append(lambda sim: None)
@@ -97,7 +89,7 @@ def test_both_builds_list_the_same_neighbors(build, case):
 
 
 def test_both_builds_draw_and_mesh_the_same(build):
-    s, _, _ = _mixed_sphere()
+    s, _, _ = jittered_mixed_sphere(seed=3)
     sf.Simulation(s).step(100)
     out = []
     for which in ("serial", "parallel"):
