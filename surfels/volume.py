@@ -104,10 +104,24 @@ def spacing_filter(points: np.ndarray, spacing: float) -> np.ndarray:
 
 # ------------------------------------------------------------ marching cubes
 def auto_iso(data: np.ndarray) -> float:
-    """Otsu's threshold of the voxel values (skimage.filters.threshold_otsu)."""
+    """Otsu's threshold of the voxel values (skimage.filters.threshold_otsu), or, where the
+    values jump across it by more than two of Otsu's 256 histogram bins, the midpoint of
+    the jump.
+
+    Otsu's method splits the values into those at or below its threshold and those above;
+    on a 0/1 mask it returns 0.002 (its first bin), which puts the surface almost one
+    voxel outside the object, where 0.5 puts it halfway between the voxels inside and
+    outside. Values that are dense around the threshold (an MR scan) keep Otsu's level.
+    """
     from skimage.filters import threshold_otsu
 
-    return float(threshold_otsu(data))
+    t = float(threshold_otsu(data))
+    lo, hi = data.min(), data.max()
+    below = float(np.max(data, where=data <= t, initial=lo))
+    above = float(np.min(data, where=data > t, initial=hi))
+    if below <= t < above and above - below > 2.0 * (float(hi) - float(lo)) / 256.0:
+        return 0.5 * (below + above)
+    return t
 
 
 def _inside_is_high(data: np.ndarray, iso: float) -> bool:

@@ -170,6 +170,23 @@ def test_auto_iso_and_heterogeneous_volume():
     assert np.abs(r - 20).max() < 1.0
 
 
+@pytest.mark.parametrize("dtype, scale", [(np.uint8, 1), (np.float64, 1), (bool, 1), (np.int16, 1000)])
+def test_a_mask_is_sampled_halfway_between_its_voxels_not_at_otsus_first_bin(dtype, scale):
+    mask = (sphere_sdf(20.0) < 0).astype(dtype) * scale   # 0/1 (or 0/1000) voxels
+    assert surfels.volume.auto_iso(mask) == pytest.approx(0.5 * scale)
+    s = surfels.sample_volume(mask, size=1.0, iterations=0)
+    r = np.linalg.norm(s.positions * s.scale - C, axis=1)
+    # the voxel centres inside reach 20 - 0.5 on average; the 0.5 level lies half a voxel
+    # out (Otsu's 0.002 put it a whole voxel out: mean radius 20.4)
+    assert abs(r.mean() - 20.0) < 0.15
+    labels = mask.astype(np.float64) / scale
+    labels[(sphere_sdf(8.0) < 0)] = 2.0                  # a label volume 0 / 1 / 2
+    assert surfels.volume.auto_iso(labels) in (0.5, 1.5)
+    mr = -sphere_sdf(20.0) + np.random.default_rng(0).normal(0, 0.5, mask.shape)
+    from skimage.filters import threshold_otsu             # dense values keep Otsu's level
+    assert surfels.volume.auto_iso(mr) == threshold_otsu(mr)
+
+
 def test_bad_volumes_get_clear_errors(tmp_path):
     with pytest.raises(ValidationError, match="constant"):
         surfels.sample_volume(np.zeros((8, 8, 8)))
