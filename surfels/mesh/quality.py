@@ -207,10 +207,11 @@ def mesh_quality(mesh: Mesh) -> MeshQuality:
         bverts, binv = np.unique(np.concatenate([ba, bb]), return_inverse=True)
         nl, blabel = _components(bverts.size, binv[:be.size], binv[be.size:])
         n_loops = int(nl)
-        loop_piece = np.zeros(nl, dtype=np.int64)
-        loop_piece[blabel[binv[:be.size]]] = flabel[edge_face[boundary]]
-        np.add.at(loops_of, loop_piece, 1)
-    genus = np.where(loops_of == 0, (2 - chi) / 2.0, np.nan)
+        # (a loop through a vertex two pieces share counts for each piece it bounds)
+        loop_piece = np.unique(np.column_stack([blabel[binv[:be.size]],
+                                                flabel[edge_face[boundary]]]), axis=0)
+        np.add.at(loops_of, loop_piece[:, 1], 1)
+    genus = np.where(bc == 0, (2 - chi) / 2.0, np.nan)   # closed pieces only
     # signed volume per component (divergence theorem)
     if nf:
         vol_f = np.einsum("ij,ij->i", v[f[:, 0]], np.cross(v[f[:, 1]], v[f[:, 2]])) / 6.0

@@ -95,3 +95,19 @@ def test_pinched_vertices_keep_an_integer_genus():
     q = mesh_quality(Mesh(ico.vertices, faces))
     assert q.non_manifold_vertices == 1 and q.components == 1 and q.watertight
     assert q.euler_per_component == (2,) and q.genus_per_component == (0.0,)
+
+
+def test_open_pieces_touching_at_a_vertex_have_no_genus_and_a_loop_each():
+    # two triangles sharing only vertex 0 (a bowtie): two pieces, one boundary loop
+    # through the shared vertex that bounds both (face000's scan printed genus 0.5 here)
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [-1, 0, 0], [-1, -1, 0]], dtype=float)
+    q = mesh_quality(Mesh(v, np.array([[0, 1, 2], [0, 3, 4]])))
+    assert q.components == 2 and q.boundary_edges_per_component == (3, 3)
+    assert q.boundary_loops == 1 and q.boundary_loops_per_component == (1, 1)
+    assert all(np.isnan(g) for g in q.genus_per_component)
+    # beside a closed tetrahedron, only the tetrahedron has a genus
+    far = v + 10.0
+    q = mesh_quality(Mesh(np.vstack([TET_V, far]),
+                          np.vstack([TET_F, np.array([[0, 1, 2], [0, 3, 4]]) + len(TET_V)])))
+    got = dict(zip(q.boundary_edges_per_component, q.genus_per_component))
+    assert q.components == 3 and got[0] == 0.0 and np.isnan(got[3])
