@@ -108,7 +108,8 @@ def load(path) -> ParticleSystem:
         written by :func:`save` gives back the system saved (to float32 precision).
 
     Raises:
-        FileFormatError: missing, unreadable or malformed file.
+        FileFormatError: missing, unreadable or malformed file, or a triangle mesh (a PLY
+            with faces: sample it first).
     """
     from plyfile import PlyData
 
@@ -120,6 +121,11 @@ def load(path) -> ParticleSystem:
         raise FileFormatError(f"{path}: not a readable PLY file ({exc})") from exc
     if "vertex" not in data:
         raise FileFormatError(f"{path}: PLY file has no 'vertex' element")
+    if "face" in data and data["face"].count > 0:
+        raise FileFormatError(
+            f"{path}: a triangle mesh (a PLY with {data['face'].count:,} faces), not a particle "
+            f"file; sample it into particles first: surfels sample {path} OUT.ply "
+            "(Python: surfels.sample_mesh)")
     _check_body(path, data)
     v = data["vertex"].data
     names = v.dtype.names or ()

@@ -166,6 +166,14 @@ def parse_shape(text: str):
         if not Path(text).exists():
             raise ValidationError(f"{text!r} is neither a shape spec (e.g. sphere:radius=10) "
                                   "nor an existing PLY file")
+        from ..io.formats import BY_SUFFIX, suffix_of
+
+        fmt = BY_SUFFIX.get(suffix_of(text))
+        kind = {"mesh": "a mesh", "points": "a point set", "volume": "a volume"}
+        if fmt is not None and fmt.suffix != ".ply" and fmt.reads and fmt.reads[0] in kind:
+            raise ValidationError(f"{text}: {kind[fmt.reads[0]]} ({fmt.description}), not a "
+                                  f"particle file; sample it into particles first: surfels "
+                                  f"sample {text} OUT.ply")
         return load(text), None
     specs = [_parse_one(t) for t in text.split("+")]
     _check_count(specs, text)

@@ -185,3 +185,27 @@ def test_sample_largest_closes_a_cut_volume_and_is_refused_for_a_mesh(tmp_path, 
     r = runner.invoke(app, ["sample", "ball.obj", "b.ply", "--largest", "-q"])
     assert r.exit_code == EXIT_USAGE and "--largest" in r.output, r.output
     assert not (tmp_path / "b.ply").exists()
+
+
+def test_mesh_and_morph_refuse_a_mesh_or_a_volume_in_one_line_naming_sample(tmp_path, monkeypatch):
+    # a triangle-mesh PLY was read as 85k size-1 particles: `surfels mesh` of a range scan
+    # ran for 6 minutes, `morph` failed on the pair-list limit
+    box = trimesh.creation.box(extents=(20.0, 20.0, 20.0))
+    box.export(tmp_path / "box.ply")
+    box.export(tmp_path / "box.obj")
+    np.savetxt(tmp_path / "pts.xyz", box.vertices)
+    np.save(tmp_path / "v.npy", np.zeros((4, 4, 4)))
+    monkeypatch.chdir(tmp_path)
+    for args, name in ((["mesh", "box.ply", "out.obj"], "box.ply"),
+                       (["morph", "sphere:radius=5", "box.ply", "--out", "f", "-q"], "box.ply"),
+                       (["morph", "box.obj", "sphere:radius=5", "--out", "f", "-q"], "box.obj"),
+                       (["morph", "sphere:radius=5", "pts.xyz", "--out", "f", "-q"], "pts.xyz"),
+                       (["morph", "v.npy", "sphere:radius=5", "--out", "f", "-q"], "v.npy")):
+        r = runner.invoke(app, args)
+        assert r.exit_code == 1, (args, r.output)
+        err = [ln for ln in r.stderr.splitlines() if ln.strip()]
+        assert len(err) == 1 and "not a particle file" in err[0], (args, err)
+        assert f"surfels sample {name} OUT.ply" in err[0], (args, err)
+    assert not (tmp_path / "out.obj").exists() and not (tmp_path / "f").exists()
+    with pytest.raises(surfels.errors.FileFormatError, match="a triangle mesh"):
+        surfels.load(tmp_path / "box.ply")

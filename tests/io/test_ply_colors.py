@@ -53,8 +53,8 @@ def test_trimesh_written_colored_ply_loads_with_its_colors(tmp_path):
     cloud = sf.load(tmp_path / "cloud.ply")
     np.testing.assert_array_equal(np.rint(cloud.colors * 255), rgba[:, :3])
     assert cloud.attributes == {}  # alpha is not an attribute
-    m = sf.load(tmp_path / "mesh.ply")
-    np.testing.assert_array_equal(np.rint(m.colors * 255), np.tile([10, 200, 30], (m.n, 1)))
+    with pytest.raises(sf.errors.FileFormatError, match="a triangle mesh .* sample it"):
+        sf.load(tmp_path / "mesh.ply")   # a mesh's vertices are no particles: sample it
 
 
 def test_float_colors_of_open3d_layout_and_bad_colors(tmp_path):
