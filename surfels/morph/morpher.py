@@ -70,6 +70,9 @@ class MorphResult:
         record: per-iteration history.
         frame_components: component count of every written / sampled frame.
         seconds: wall time of the run.
+        settled: converged by the settle test (``Morph.settled``), its residual above the
+            tolerance.
+        tolerance_r: the tolerance, x r(1,1).
     """
 
     final: ParticleSystem
@@ -79,14 +82,25 @@ class MorphResult:
     record: MorphRecord
     frame_components: list
     seconds: float
+    settled: bool = False
+    tolerance_r: float = float("nan")
 
     def summary(self) -> str:
         r = self.record
-        return (f"{'converged' if self.converged else 'stopped'} after {self.iterations} iterations "
+        how = "converged" if self.converged else "stopped"
+        if self.settled:
+            how = (f"settled (the residual stopped falling above the tolerance "
+                   f"{self.tolerance_r:g} r(1,1): the sheet follows the destination no closer "
+                   f"at this particle size)")
+        return (f"{how} after {self.iterations} iterations "
                 f"in {self.seconds:.1f} s: {self.final.n} particles, "
                 f"{int(np.sum(r.births))} born, {int(np.sum(r.deaths))} removed, "
                 f"residual {r.residual_mean[-1] / R11 if r.residual_mean else float('nan'):.3f} r(1,1), "
                 f"eps {r.eps[-1] if r.eps else float('nan'):.3g}")
+
+
+SIZE_SAME = 1e-6
+"""Sizes within this share of the largest are one size (float32 files round them at 6e-8)."""
 
 
 class _Destination:
@@ -281,12 +295,15 @@ class Morph(MorphEvents):
         # once sizes differ the morph stays heterogeneous (sizes that have converged to one
         # value must not end the cover hold half way)
         # (the ptp of both size arrays together, from each one's own bounds: the same value)
+        # (relative to the largest: a file stores float32 world sizes, so a particle file's
+        # size-1 particles read back as 1 + 3e-8 at scale 0.028, and a morph from a spec
+        # sphere onto it ran as a heterogeneous one, without the torn-sheet slowdown)
         if not self._hetero:
             sz = self.system.sizes
             lo, hi = self._dst.size_bounds
             if sz.size:
                 lo, hi = min(lo, float(sz.min())), max(hi, float(sz.max()))
-            self._hetero = hi - lo > 1e-9
+            self._hetero = hi - lo > SIZE_SAME * hi
 
     def _area(self, sizes: np.ndarray) -> float:
         """Sum of (size / the smallest size of source and destination)^2: area in particles."""
@@ -514,9 +531,10 @@ class Morph(MorphEvents):
 
     def _converged_now(self) -> bool:
         """The convergence test, and for a held heterogeneous morph its hold done."""
-        if not self._meets_tolerance():
+        if not (self._meets_tolerance() or self._settled_now()):
             return False
-        return not self._holding() or self.iteration - self._hold_from >= self.params.cover_hold
+        return not self._holding() or (self._hold_from is not None and
+                                       self.iteration - self._hold_from >= self.params.cover_hold)
 
     def _holding(self) -> bool:
         """Whether this morph ends under the cover hold (heterogeneous, hold on)."""
@@ -545,9 +563,31 @@ class Morph(MorphEvents):
             return False
         return True
 
+    def _settled_now(self) -> bool:
+        """The sheet came no closer for settle_window iterations at the largest eps
+        (MorphParams.settle_window), close to the destination and at its count."""
+        p = self.params
+        r = self.record
+        w = p.settle_window
+        if w <= 0 or not p.micro or len(r.eps) <= w or self.macro_fraction < 1.0:
+            return False
+        cap = max(p.eps_final, p.eps_max)
+        now, before = r.residual_mean[-1], r.residual_mean[-1 - w]
+        return (r.eps[-1 - w] >= cap and r.eps[-1] >= cap and now < p.settle_r * R11
+                and now >= (1.0 - p.settle_drop) * before
+                and r.residual_q[-1] < p.tolerance_max_r * R11
+                and abs(self.system.n - self._dst.n) <= p.settle_count * self._dst.n
+                and self.iteration >= p.min_iterations)
+
+    @property
+    def settled(self) -> bool:
+        """Stopped by the settle test (MorphParams.settle_window) above the tolerance."""
+        return not self._meets_tolerance() and self._settled_now()
+
     @property
     def converged(self) -> bool:
-        """Mean and max pair residual under tolerance, macro done, no recent births/deaths."""
+        """Mean and max pair residual under tolerance (or settled: ``settled``), macro
+        done, no recent births/deaths."""
         return self._converged_now()
 
     # ------------------------------------------------------------------ running
@@ -585,7 +625,7 @@ class Morph(MorphEvents):
         p = self.params
         s = self.system
         if self._hold_from is None:
-            if not self._meets_tolerance():
+            if not (self._meets_tolerance() or self._settled_now()):
                 return
             self._hold_from = self.iteration
         j_of = one_to_one(self.pair_of, self.dst_pair, self.n_pairs)
@@ -688,7 +728,8 @@ class Morph(MorphEvents):
         if not (out is not None or every > 0):
             comps.append(int(components(final.positions, final.sizes).max() + 1))
         return MorphResult(final, self.iteration - start, converged, frames, self.record, comps,
-                           time.perf_counter() - t0)
+                           time.perf_counter() - t0, converged and self.settled,
+                           self.params.tolerance_r)
 
 
 def morph(source: ParticleSystem, destination: ParticleSystem, max_iterations: int | None = None,

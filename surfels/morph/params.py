@@ -347,6 +347,21 @@ class MorphParams:
     """... and its 98th percentile < tolerance_max_r x r(1,1) (a few particles may sit one
     spacing off, swapped with a neighbor), with every destination particle matched (and
     covered, see fill_r) and no birth or death in the last 4 checks."""
+    settle_window: int = 500
+    """Beyond §4.3: a morph *settles* (stops as converged, ``Morph.settled``) when eps has
+    stood at its cap (max(eps_final, eps_max)) for settle_window iterations while its mean
+    residual fell by less than settle_drop of itself, under settle_r x r(1,1) with its
+    98th percentile under tolerance_max_r and the count within settle_count of the
+    destination's: the sheet follows the destination no closer at this particle size (a
+    sampled cube's edges and corners, an airplane's thin wings: sphere -> cube stood at
+    0.104 r(1,1) from iteration 1,700 to 8,000 against the tolerance of 0.08, trading 20
+    births and 20 deaths per 100 iterations at its edges). 0 turns it off."""
+    settle_drop: float = 0.01
+    """See settle_window."""
+    settle_r: float = 0.25
+    """See settle_window."""
+    settle_count: float = 0.01
+    """See settle_window."""
     min_iterations: int = 0
     """Do not stop before this many iterations (nor before the macro is done)."""
     max_iterations: int = 5000
@@ -387,7 +402,7 @@ class MorphParams:
             raise ValidationError(f"growing_epsilon must be in (0, 1], got {self.growing_epsilon}")
         if not 0 < self.fuse_max_fraction <= 1:
             raise ValidationError(f"fuse_max_fraction must be in (0, 1], got {self.fuse_max_fraction}")
-        for name in ("spherical_coverage", "spherical_folded"):
+        for name in ("spherical_coverage", "spherical_folded", "settle_drop", "settle_count"):
             if getattr(self, name) > 1:
                 raise ValidationError(f"MorphParams.{name} is a share, in [0, 1]; got {getattr(self, name)}")
         if self.eps_max < self.epsilon:
@@ -397,7 +412,7 @@ class MorphParams:
         if int(self.wedges) != self.wedges or self.wedges < 2:
             raise ValidationError(f"wedges must be an integer >= 2, got {self.wedges}")
         for name in ("macro_frames", "event_every", "stall_window", "max_iterations",
-                     "death_count", "min_iterations", "schedule_after", "fill_after", "fill_front_after", "stray_component", "stray_neighbors", "birth_min_links", "stray_grace", "cover_hold", "tear_window"):
+                     "death_count", "min_iterations", "schedule_after", "fill_after", "fill_front_after", "stray_component", "stray_neighbors", "birth_min_links", "stray_grace", "cover_hold", "tear_window", "settle_window"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ValidationError(f"MorphParams.{name} must be an integer")
         if self.event_every < 1 or self.stall_window < 1:

@@ -5,7 +5,7 @@ import pytest
 
 import surfels
 from surfels.morph import Morph, principal_axes
-from surfels.morph.metrics import (CylinderSurface, SphereSurface, TorusSurface, UnionSurface, component_count,
+from surfels.morph.metrics import (CylinderSurface, particle_surface_report, SphereSurface, TorusSurface, UnionSurface, component_count,
                                    sparse_fraction, surface_report)
 from surfels.morph.specs import cylinder, parse_shape, primitive_cases
 from surfels.system import R11, rotation_matrix
@@ -197,3 +197,43 @@ def test_union_surface_distance():
     u = UnionSurface((SphereSurface(1.0, (-3, 0, 0)), TorusSurface(2.0, 0.5, (3, 0, 0))))
     d = u.distance(np.array([[-3.0, 0, 2.0], [5.5, 0, 0]]))
     assert np.allclose(d, [1.0, 0.0])
+
+
+def test_a_morph_that_comes_no_closer_settles_instead_of_churning_to_the_limit(tmp_path):
+    # a tolerance no sheet meets stands for a destination the sheet cannot follow closer
+    # (a sampled cube's edges: sphere -> cube stood at 0.104 r(1,1) for 6,000 iterations)
+    src, dst = surfels.sphere(6.0), surfels.sphere(7.0)
+    kw = dict(tolerance_r=1e-4, eps_final=0.3, settle_window=100)
+    m = Morph(src, dst, **kw)
+    res = m.run(max_iterations=3000)
+    r = m.record
+    assert res.converged and res.settled and m.settled and res.iterations < 3000
+    assert r.residual_mean[-1] > 1e-4 * R11 and r.eps[-1] == pytest.approx(0.3)
+    assert r.residual_mean[-1] >= 0.99 * r.residual_mean[-101]    # it had stopped falling
+    assert "settled" in res.summary()
+    rep = particle_surface_report(res.final, dst)
+    assert rep["mean"] < 0.1 and rep["hole"] < 1.0 and abs(rep["count_error"]) < 0.03
+    # off, the same morph runs to its limit; a reachable tolerance converges unsettled
+    off = Morph(src, dst, **{**kw, "settle_window": 0}).run(max_iterations=res.iterations + 200)
+    assert not off.converged and not off.settled
+    ok = Morph(src, dst, eps_final=0.3, settle_window=100).run(max_iterations=3000)
+    assert ok.converged and not ok.settled
+    with pytest.raises(surfels.errors.ValidationError):
+        Morph(src, dst, settle_window=-1)
+
+
+def test_a_particle_file_of_one_size_morphs_as_one_size_after_its_float32_round_trip(tmp_path):
+    # world sizes are stored as float32: at scale 0.028 size 1 reads back as 1 + 3e-8, and a
+    # morph from a spec sphere onto the file ran as heterogeneous (cover hold, no tear
+    # slowdown): `surfels morph sphere:radius=14 cube.ply` held its discs onto the cube
+    dst = surfels.sphere(7.0)
+    dst.scale = 0.028
+    surfels.save(dst, tmp_path / "d.ply")
+    back = surfels.load(tmp_path / "d.ply")
+    assert back.sizes.min() != 1.0 and abs(back.sizes.max() - 1.0) < 1e-7   # the round trip
+    for a, b in ((surfels.sphere(6.0), back), (back, surfels.sphere(6.0)), (back, back)):
+        m = Morph(a, b)
+        assert not m._hetero and not m._holding()
+    big = surfels.sphere(6.0)
+    big.sizes[:3] = 1.0 + 1e-4                                            # a real difference
+    assert Morph(big, back)._hetero
