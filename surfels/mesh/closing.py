@@ -639,6 +639,53 @@ def close_holes(faces: np.ndarray, positions: np.ndarray, normals: np.ndarray,
     return faces
 
 
+def mend_fins(faces: np.ndarray, positions: np.ndarray, normals: np.ndarray,
+              max_edges: int = 16, rounds: int = 3) -> np.ndarray:
+    """Take off the fins of the holes left open and close them again.
+
+    A fin is a face with two boundary edges whose tip (the corner between them) has
+    faces of its own besides it (a non-manifold vertex): a triangle standing out of a
+    hole's rim, so that neither diagonal of the hole is free to fill it (a sampled cube's
+    edge: a 4-edge hole both of whose diagonals were edges already). A face whose tip is
+    its own (a corner of an open sheet's rim) is no fin. Each round drops the fins and
+    closes the holes (``close_holes``); a round is kept only when it leaves fewer
+    boundary edges.
+
+    Args:
+        faces: (F, 3) int64 manifold, consistently oriented faces.
+        positions, normals: (N, 3) particles.
+        max_edges: the largest loop filled.
+        rounds: the most rounds.
+
+    Returns:
+        (F', 3) faces.
+    """
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    n = positions.shape[0]
+    for _ in range(max(1, int(rounds))):
+        he, hf = boundary_half_edges(faces, n, return_faces=True)
+        two = np.flatnonzero(np.bincount(hf, minlength=faces.shape[0]) == 2)
+        if two.size == 0:
+            break
+        # the tip: the corner both boundary half-edges of the face touch
+        mine = np.isin(hf, two)
+        touch = np.zeros((faces.shape[0], 3), dtype=np.int64)
+        for end in (0, 1):
+            hit = faces[hf[mine]] == he[mine, end][:, None]
+            np.add.at(touch, hf[mine], hit.astype(np.int64))
+        tip = faces[two, np.argmax(touch[two], axis=1)]
+        degree = np.bincount(faces.ravel(), minlength=n)
+        fin = np.zeros(faces.shape[0], dtype=bool)
+        fin[two[degree[tip] > 1]] = True
+        if not fin.any():
+            break
+        trial = close_holes(faces[~fin], positions, normals, max_edges)
+        if boundary_half_edges(trial, n).shape[0] >= he.shape[0]:
+            break
+        faces = trial
+    return faces
+
+
 @njit(cache=True)
 def full_adjacency(n, offsets, nbr):
     """Symmetric CSR adjacency (each row sorted) from a half list.

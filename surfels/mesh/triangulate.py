@@ -38,7 +38,7 @@ from .._jit import twin
 from ..errors import SurfelsError, ValidationError
 from ..physics.neighbors import half_list
 from ..system import R11, ParticleSystem
-from .closing import (boundary_half_edges, close_holes, dist2, drop_islands, fill_three_cycles,
+from .closing import (boundary_half_edges, close_holes, dist2, drop_islands, fill_three_cycles, mend_fins,
                       full_adjacency, select_manifold)
 from .holes import close_loops
 from .types import Mesh
@@ -374,6 +374,10 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
             n4 = faces.shape[0]
             faces = close_loops(faces, pos, nrm, system.sizes[perm], max_edges=int(max_loop_edges))
             info["loop_fills"] = int(faces.shape[0] - n4)
+        if boundary_half_edges(faces, pos.shape[0]).size:
+            n5 = faces.shape[0]
+            faces = mend_fins(faces, pos, nrm, int(max_hole_edges))
+            info["fin_mends"] = int(faces.shape[0] - n5)
     else:
         faces = fill_three_cycles(tri, pos, nrm, manifold=False)
         info["three_cycle_fills"] = int(faces.shape[0] - tri.shape[0])

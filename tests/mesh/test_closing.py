@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from surfels.mesh import Mesh, mesh_quality
-from surfels.mesh.closing import (boundary_half_edges, close_holes, fill_three_cycles,
+from surfels.mesh.closing import (boundary_half_edges, close_holes, fill_three_cycles, mend_fins,
                                   select_manifold)
 
 UP = np.array([0.0, 0.0, 1.0])
@@ -94,3 +94,25 @@ def test_drop_islands_removes_slivers_only_beside_a_big_component():
     assert len(drop_islands(lone, 16)) == 1        # alone it is the surface
     tet = np.array([[13, 15, 14], [13, 14, 16], [13, 16, 15], [14, 15, 16]])
     assert len(drop_islands(np.vstack([big, tet]), 17)) == len(big) + 4  # closed: kept
+
+
+def test_mend_fins_closes_a_pinched_hole_on_a_cube_edge_and_keeps_a_rims_corners():
+    import trimesh
+
+    import surfels
+    from surfels.mesh import triangulate
+
+    # at this size the sampled box's edge left a 4-edge hole both of whose diagonals were
+    # edges already, next to a fin whose tip was a non-manifold vertex (pymeshlab's cube
+    # at 0.028 the same)
+    box = surfels.sample_mesh(trimesh.creation.box(extents=(1.07, 1.07, 1.07)), size=0.024,
+                              iterations=10)
+    q = triangulate(box).quality()
+    assert q.watertight and q.components == 1 and q.genus_per_component == (0.0,)
+    # an open sheet's rim corners are their own tips: nothing is taken off
+    ring_pos, ring_nrm, _, ann, _ = disc()
+    assert np.array_equal(mend_fins(ann, ring_pos, ring_nrm), ann)
+    # a closed fan's faces each have one boundary edge: none is a fin
+    pos, nrm = hexagon()
+    fan = np.array([[6, i, (i + 1) % 6] for i in range(6)])
+    assert np.array_equal(mend_fins(fan, pos, nrm), fan)
