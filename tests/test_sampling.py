@@ -61,6 +61,20 @@ def test_point_sets():
         sample_points(np.zeros((0, 3)))
 
 
+@pytest.mark.parametrize("name, before, bound", [("bunny", 0.028, 0.005), ("cow", 0.055, 0.04)])
+def test_estimated_normals_of_a_scan_step_along_the_sheet_not_across_it(name, before, bound):
+    # Hoppe's tree weighted by normal agreement alone crosses a thin part (an ear) to the
+    # sheet behind, whose normal is parallel: 2.9 % of 4,000 bunny points came out flipped
+    pytest.importorskip("pymeshlab")
+    from surfels import datasets
+    from surfels.io import estimate_normals
+
+    mesh = trimesh.load(datasets.scanned_mesh(name), force="mesh")
+    pts, face = trimesh.sample.sample_surface_even(mesh, 4000, seed=1)
+    flipped = np.mean(np.einsum("ij,ij->i", estimate_normals(pts, k=12), mesh.face_normals[face]) < 0)
+    assert flipped < bound < before
+
+
 def test_input_kind_and_dispatch(tmp_path):
     np.save(tmp_path / "v.npy", np.zeros((4, 4, 4)))
     trimesh.creation.box().export(tmp_path / "b.ply")
