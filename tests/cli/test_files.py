@@ -209,3 +209,9 @@ def test_mesh_and_morph_refuse_a_mesh_or_a_volume_in_one_line_naming_sample(tmp_
     assert not (tmp_path / "out.obj").exists() and not (tmp_path / "f").exists()
     with pytest.raises(surfels.errors.FileFormatError, match="a triangle mesh"):
         surfels.load(tmp_path / "box.ply")
+    # a script's LOAD samples a PLY with faces as it samples an OBJ
+    from surfels.session import run_script
+
+    (tmp_path / "load.sf").write_text('LOAD "box.ply"\n')
+    ses = run_script(tmp_path / "load.sf")
+    assert ses.systems[ses.focus].n > 100

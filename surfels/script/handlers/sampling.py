@@ -81,3 +81,12 @@ def register_script_commands() -> None:
                           "a mesh, point set or volume into the focused system")
     for suffix in suffixes(reads="mesh", but=(".ply",)) + suffixes(reads="points", but=(".ply",)):
         register_loader(suffix, load_mesh_file)
+    register_loader(".ply", _load_ply)
+
+
+def _load_ply(path):
+    """LOAD of a PLY: a particle file as it is, a PLY with faces sampled like an OBJ."""
+    from ...io import load
+    from ...io.meshes import ply_has_faces
+
+    return load_mesh_file(path) if ply_has_faces(path) else load(path)
