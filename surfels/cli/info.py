@@ -79,6 +79,40 @@ def point_lines(path: Path) -> list[str]:
     return [f"{path}: {len(pos)} points (point set)", *_bounds(pos)]
 
 
+def volume_lines(path: Path) -> list[str]:
+    """The report of a volume: grid, voxel spacing, world bounds, values, and the level
+    and side ``surfels sample`` would take (``volume.auto_iso``, its inside rule)."""
+    from ..io.volumes import read_volume
+    from ..volume import _inside_is_high, auto_iso
+
+    vol = read_volume(path)
+    d = vol.data
+    i, j, k = vol.shape
+    sp = vol.spacing
+    corners = vol.to_world(np.array([[a, b, c] for a in (0, i - 1) for b in (0, j - 1)
+                                     for c in (0, k - 1)], dtype=np.float64))
+    lines = [f"{path}: a volume, {i} x {j} x {k} voxels",
+             f"voxel spacing: {sp[0]:.6g} {sp[1]:.6g} {sp[2]:.6g} (world units)",
+             f"values: {d.min():.6g} .. {d.max():.6g} (mean {d.mean():.6g})"]
+    if d.min() == d.max():
+        return lines + ["level: - (a constant volume has no surface)"]
+    iso = auto_iso(d)
+    high = _inside_is_high(d, iso)
+    lines.append(f"level surfels sample takes: {iso:.6g} (--iso); object: the "
+                 f"{'high' if high else 'low'} side ({100 * np.mean(d > iso):.1f} % of the voxels "
+                 f"above the level, {100 * _border_above(d, iso):.1f} % of the border; "
+                 f"--inside {'low' if high else 'high'} takes the other)")
+    box = _bounds(corners)
+    return lines + ["world box of the voxel centres:"] + box[:3] + [
+        box[3].replace("centroid:", "box centre:")]
+
+
+def _border_above(data: np.ndarray, iso: float) -> float:
+    border = np.concatenate([data[[0, -1]].ravel(), data[:, [0, -1]].ravel(),
+                             data[:, :, [0, -1]].ravel()])
+    return float(np.mean(border > iso))
+
+
 def report(path) -> list[str]:
     """The lines ``surfels info`` prints for ``path``.
 
@@ -86,7 +120,7 @@ def report(path) -> list[str]:
         FileFormatError: a missing or unreadable file, or one info does not read.
     """
     from ..errors import FileFormatError
-    from ..io.formats import suffixes
+    from ..io.formats import suffix_of, suffixes
     from ..io.meshes import MESH_SUFFIXES, POINT_SUFFIXES, ply_has_faces
     from ..io.paths import regular_file
 
@@ -98,11 +132,15 @@ def report(path) -> list[str]:
         return mesh_lines(path)
     if suffix in POINT_SUFFIXES:
         return point_lines(path)
+    if suffix_of(path) in suffixes(reads="volume", but=(".raw", ".bin")):
+        return volume_lines(path)
     meshes = " ".join(suffixes(reads="mesh", but=(".ply",)))
     points = " ".join(suffixes(reads="points", but=(".ply",)))
+    volumes = " ".join(suffixes(reads="volume", but=(".raw", ".bin")))
     raise FileFormatError(f"{path}: info reads particle files (.ply), meshes ({meshes}, .ply "
-                          f"with faces) and point sets ({points}), not "
-                          f"{suffix or 'a file without suffix'!r}")
+                          f"with faces), point sets ({points}) and volumes ({volumes}; raw "
+                          f"voxels need their shape: surfels sample --shape), not "
+                          f"{suffix_of(path) or 'a file without suffix'!r}")
 
 
 @app.command(short_help="What a particle file or mesh holds: counts, sizes, bounds, topology.")

@@ -163,13 +163,30 @@ def test_info_on_a_particle_file_prints_world_units_for_both_layouts(tmp_path, m
             assert got == pytest.approx([a, b], abs=1e-4)
 
 
-def test_info_refuses_a_volume_in_one_line(tmp_path, monkeypatch):
-    np.save(tmp_path / "v.npy", np.zeros((4, 4, 4)))
-    monkeypatch.chdir(tmp_path)
-    r = runner.invoke(app, ["info", "v.npy"])
+def test_info_on_a_volume_says_which_level_and_side_sample_takes(tmp_path, monkeypatch):
+    g = np.mgrid[:20, :24, :28].astype(np.float64)
+    mask = (np.sqrt(((g - 10.0) ** 2).sum(0)) < 6).astype(np.uint8)   # a 0/1 ball
+    np.save(tmp_path / "ball.npy", mask)
+    np.save(tmp_path / "flat.npy", np.zeros((4, 4, 4)))
+    (tmp_path / "v.raw").write_bytes(bytes(64))
+    out = _ok(["info", "ball.npy"], tmp_path, monkeypatch)
+    assert out.splitlines()[0] == "ball.npy: a volume, 20 x 24 x 28 voxels"
+    assert _field(out, "values").startswith("0 .. 1")
+    level = _field(out, "level surfels sample takes")
+    assert level.startswith("0.5 (--iso); object: the high side") and "--inside low" in level
+    assert [float(t) for t in _field(out, "z").split(" .. ")] == [0.0, 27.0]
+    assert "no surface" in _field(_ok(["info", "flat.npy"], tmp_path, monkeypatch), "level")
+    r = runner.invoke(app, ["info", "v.raw"])
     assert r.exit_code == 1
     err = [ln for ln in r.stderr.splitlines() if ln.strip()]
-    assert len(err) == 1 and "info reads particle files (.ply), meshes" in err[0]
+    assert len(err) == 1 and "raw voxels need their shape" in err[0]
+    # --inside turns the object inside out: every normal the other way
+    _ok(["sample", "ball.npy", "a.ply", "-q", "-k", "0"], tmp_path, monkeypatch)
+    _ok(["sample", "ball.npy", "b.ply", "-q", "-k", "0", "--inside", "low"], tmp_path, monkeypatch)
+    a, b = surfels.load(tmp_path / "a.ply"), surfels.load(tmp_path / "b.ply")
+    out_a = np.einsum("ij,ij->i", a.normals, a.positions - a.positions.mean(0))
+    out_b = np.einsum("ij,ij->i", b.normals, b.positions - b.positions.mean(0))
+    assert np.all(out_a > 0) and np.all(out_b < 0)
 
 
 def test_sample_largest_closes_a_cut_volume_and_is_refused_for_a_mesh(tmp_path, monkeypatch):
