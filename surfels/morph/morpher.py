@@ -29,7 +29,7 @@ from ..system import R11, ParticleSystem
 from ..physics.neighbors import neighbor_pairs
 from .correspond import (Correspondence, auto_seeds, components, correspond, full_neighbors,
                          nearest_correspond)
-from .spherical import particle_map
+from .spherical import particle_map, unfolded_map
 from .graph import EventPairs
 from .macro import MacroTransform, eigen_align, rigid_align
 from .looks import MorphLooks
@@ -195,6 +195,8 @@ class Morph(MorphEvents):
             if seeds is None and p.correspondence == "auto" and unmatched > p.auto_unmatched:
                 self.correspondence = nearest_correspond(sys_, self.destination)
                 self.correspondence_mode = "nearest"
+            self.correspondence, self.correspondence_mode = unfolded_map(
+                sys_, self.destination, self.correspondence, self.correspondence_mode, p, seeds)
         self._nearest = self.correspondence_mode != "wedge"
         c = self.correspondence
         self.pair_of = c.src_pair.copy()

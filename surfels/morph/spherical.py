@@ -173,6 +173,37 @@ def spherical_correspond(source: ParticleSystem, destination: ParticleSystem,
     return nearest_correspond(s_img, d_img)
 
 
+def unfolded_map(source: ParticleSystem, destination: ParticleSystem, corr: Correspondence,
+                 mode: str, params, seeds=None) -> tuple[Correspondence, str]:
+    """The spherical map for a folded source whose §4.2 map pulls its sheet apart.
+
+    With ``params.correspondence`` 'auto' and no seeds: when the source is folded
+    (:func:`folded_share` over ``params.spherical_folded``) and the map ``corr`` the wedge
+    growth or the nearest map gave would pull more than ``params.tear_slowdown`` of its
+    neighbour pairs apart in its first step (``pace.first_step_tearing``), the spherical
+    map takes its place if both sheets have one (:func:`spherical_correspond`). The
+    scanned bunny onto a sphere (2.8 % of its pairs; README "Real shapes"): the sheet
+    opened along the map's seams into holes (18.9 % of a frame's pixels seen from behind
+    at worst), 8.5 % through the spherical map; the MNI brain onto a sphere (0.7 %) keeps
+    its map.
+
+    Returns:
+        (the map, its mode): ``corr`` and ``mode`` unchanged, or the spherical map.
+    """
+    from .pace import first_step_tearing
+    from .passes import destination_sets
+
+    if (seeds is not None or params.correspondence != "auto" or mode == "spherical"
+            or folded_share(source.positions, source.normals) <= params.spherical_folded):
+        return corr, mode
+    stacked = np.column_stack([destination.positions, destination.normals, destination.sizes])
+    _, center, _, _ = destination_sets(corr.dst_pair, stacked, corr.n_pairs)
+    if first_step_tearing(source, corr.src_pair, center, params) <= params.tear_slowdown:
+        return corr, mode
+    c = spherical_correspond(source, destination, min_coverage=params.spherical_coverage)
+    return (corr, mode) if c is None else (c, "spherical")
+
+
 def particle_map(source: ParticleSystem, destination: ParticleSystem, params,
                  seeds=None) -> tuple[Correspondence | None, str]:
     """The morph's map where it is not grown from seed pairs by wedges (§4.2.2).

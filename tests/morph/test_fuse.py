@@ -15,15 +15,17 @@ def _worst(m: Morph, iterations: int) -> tuple[float, float]:
 
 
 def test_a_shrinking_brains_closing_folds_fuse_and_show_less_from_behind():
-    # MNI brain (894 particles) -> sphere (149): the sulci close as it shrinks, their
-    # walls meet face to face (0.44 of the neighbour pairs opposite, 22 % of the picture
-    # from behind at worst, first 400 iterations); fusing them: 0.37 and 16 %
+    # MNI brain (894 particles) -> sphere (149) through the wedge map: the sulci close as
+    # it shrinks, their walls meet face to face (0.27 of the neighbour pairs opposite,
+    # 11.7 % of the picture from behind at worst, first 400 iterations); fusing them: 0.06
+    # and 4.7 %
+    # ('auto' takes the spherical map here: test_spherical.py)
     from surfels.morph.specs import real_shape, sphere_for
 
     brain = real_shape("brain", 0.1)
     ball = sphere_for(brain)
-    opp0, bf0 = _worst(Morph(brain, ball, fuse_r=0), 400)
-    opp1, bf1 = _worst(Morph(brain, ball), 400)
+    opp0, bf0 = _worst(Morph(brain, ball, fuse_r=0, correspondence="wedge"), 400)
+    opp1, bf1 = _worst(Morph(brain, ball, correspondence="wedge"), 400)
     assert opp1 < opp0 - 0.03 and bf1 < 0.85 * bf0, (opp0, opp1, bf0, bf1)
 
 

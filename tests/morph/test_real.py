@@ -393,10 +393,13 @@ def test_a_shrinking_morph_that_tears_at_its_first_step_starts_slow_until_it_has
         assert m._fusing and not m._shrinking and m.eps == m.params.epsilon
     src = real_shape("bunny", 0.35)                               # ears and paws onto a ball:
     dst = sphere_for(src)                                         # neighbours pulled apart
-    m = Morph(src, dst)
+    m = Morph(src, dst, correspondence="wedge")                   # (by the wedge map)
     assert m._fusing and m._shrinking and m.eps == m.params.shrinking_epsilon < m.params.epsilon
-    assert not Morph(src, dst, tear_slowdown=0.5)._shrinking       # 3.7 % of its pairs tear
-    assert not Morph(src, dst, shrinking_epsilon=1.0)._shrinking
+    assert not Morph(src, dst, correspondence="wedge", tear_slowdown=0.5)._shrinking  # 3.7 %
+    assert not Morph(src, dst, correspondence="wedge", shrinking_epsilon=1.0)._shrinking
+    # 'auto' takes the spherical map there, which pulls no sheet apart: the thesis' pace
+    auto = Morph(src, dst)
+    assert auto.correspondence_mode == "spherical" and not auto._shrinking
     m.step(5)
     assert m._shrinking and m.eps == m.params.shrinking_epsilon
     # the full pace once the area is within shrinking_until of the destination's

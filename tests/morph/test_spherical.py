@@ -122,7 +122,12 @@ def test_auto_takes_the_spherical_map_for_a_folded_source_and_the_nearest_one_ot
     sphere = surfels.sphere(6.0)                            # star-shaped: the maps of §4.2 keep it
     assert folded_share(sphere.positions, sphere.normals) == 0.0
     assert Morph(sphere, big).correspondence_mode == "nearest"
-    assert Morph(big, sphere).correspondence_mode == "wedge"
+    # a folded source onto a star-shaped sheet: the spherical map where the wedge map
+    # would pull the sheet apart, the wedge map where it would not
+    assert Morph(big, sphere).correspondence_mode == "spherical"
+    assert Morph(big, sphere, correspondence="wedge").correspondence_mode == "wedge"
+    assert Morph(big, sphere, tear_slowdown=0.5).correspondence_mode == "wedge"
+    assert Morph(surfels.torus(14.0, 5.0), sphere).correspondence_mode == "wedge"  # no image
     assert Morph(sphere, big, correspondence="spherical").correspondence_mode == "spherical"
     torus = surfels.torus(14.0, 5.0)
     assert Morph(folded, torus).correspondence_mode in ("wedge", "nearest")
@@ -131,6 +136,28 @@ def test_auto_takes_the_spherical_map_for_a_folded_source_and_the_nearest_one_ot
     for bad in ({"spherical_coverage": 1.5}, {"spherical_folded": 2.0}, {"correspondence": "round"}):
         with pytest.raises(ValidationError):
             Morph(sphere, big, **bad)
+
+
+def test_a_folded_source_shrinking_onto_a_sphere_opens_no_seams_through_the_spherical_map():
+    # MNI brain (894 particles) -> sphere (149), first 400 iterations: through the wedge
+    # map's seams 4.7 % of the picture is seen from behind at worst and 6.4 % of the
+    # neighbour pairs face opposite ways, through the spherical map 3.5 % and 3.2 % (at
+    # full size, scanned bunny -> sphere: 18.9 % -> 8.5 %, README "Real shapes")
+    from surfels.morph.metrics import backface_fraction, opposite_pairs
+    from surfels.morph.specs import real_shape, sphere_for
+
+    brain = real_shape("brain", 0.1)
+    worst = {}
+    for mode in ("auto", "wedge"):
+        m = Morph(brain, sphere_for(brain), correspondence=mode)
+        bf = opp = 0.0
+        while m.iteration < 400:
+            m.step(50)
+            f = m.frame()
+            bf, opp = max(bf, backface_fraction(f)), max(opp, opposite_pairs(f))
+        worst[m.correspondence_mode] = (bf, opp)
+    assert worst["spherical"][0] < 0.85 * worst["wedge"][0], worst
+    assert worst["spherical"][1] < 0.7 * worst["wedge"][1], worst
 
 
 def test_two_folded_sheets_slow_down_on_the_strays_they_shed():
