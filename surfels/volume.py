@@ -124,11 +124,16 @@ def auto_iso(data: np.ndarray) -> float:
     return t
 
 
-def _inside_is_high(data: np.ndarray, iso: float) -> bool:
-    """The object is the side of the iso level that the volume's border mostly is not."""
+def border_above(data: np.ndarray, iso: float) -> float:
+    """Share of the volume's border voxels (its six faces) above the iso level."""
     border = np.concatenate([data[[0, -1]].ravel(), data[:, [0, -1]].ravel(),
                              data[:, :, [0, -1]].ravel()])
-    return bool(np.mean(border > iso) <= 0.5)
+    return float(np.mean(border > iso))
+
+
+def _inside_is_high(data: np.ndarray, iso: float) -> bool:
+    """The object is the side of the iso level that the volume's border mostly is not."""
+    return border_above(data, iso) <= 0.5
 
 
 def _level_and_side(volume: Volume, iso: float | None, inside: str, what: str) -> tuple[float, bool]:

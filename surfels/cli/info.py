@@ -83,7 +83,7 @@ def volume_lines(path: Path) -> list[str]:
     """The report of a volume: grid, voxel spacing, world bounds, values, and the level
     and side ``surfels sample`` would take (``volume.auto_iso``, its inside rule)."""
     from ..io.volumes import read_volume
-    from ..volume import _inside_is_high, auto_iso
+    from ..volume import _inside_is_high, auto_iso, border_above
 
     vol = read_volume(path)
     d = vol.data
@@ -100,17 +100,11 @@ def volume_lines(path: Path) -> list[str]:
     high = _inside_is_high(d, iso)
     lines.append(f"level surfels sample takes: {iso:.6g} (--iso); object: the "
                  f"{'high' if high else 'low'} side ({100 * np.mean(d > iso):.1f} % of the voxels "
-                 f"above the level, {100 * _border_above(d, iso):.1f} % of the border; "
+                 f"above the level, {100 * border_above(d, iso):.1f} % of the border; "
                  f"--inside {'low' if high else 'high'} takes the other)")
     box = _bounds(corners)
     return lines + ["world box of the voxel centres:"] + box[:3] + [
         box[3].replace("centroid:", "box centre:")]
-
-
-def _border_above(data: np.ndarray, iso: float) -> float:
-    border = np.concatenate([data[[0, -1]].ravel(), data[:, [0, -1]].ravel(),
-                             data[:, :, [0, -1]].ravel()])
-    return float(np.mean(border > iso))
 
 
 def report(path) -> list[str]:
