@@ -567,7 +567,8 @@ class Morph(MorphEvents):
 
     def _settled_now(self) -> bool:
         """The sheet came no closer for settle_window iterations at the largest eps
-        (MorphParams.settle_window), close to the destination and at its count."""
+        (MorphParams.settle_window), close to the destination, at its count and with at
+        most settle_count of its places unmatched or uncovered."""
         p = self.params
         r = self.record
         w = p.settle_window
@@ -579,6 +580,7 @@ class Morph(MorphEvents):
                 and now >= (1.0 - p.settle_drop) * before
                 and r.residual_q[-1] < p.tolerance_max_r * R11
                 and abs(self.system.n - self._dst.n) <= p.settle_count * self._dst.n
+                and max(int(np.sum(self.dst_pair < 0)), self._uncovered) <= p.settle_count * self._dst.n
                 and self.iteration >= p.min_iterations)
 
     @property

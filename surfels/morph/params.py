@@ -351,8 +351,8 @@ class MorphParams:
     """Beyond §4.3: a morph *settles* (stops as converged, ``Morph.settled``) when eps has
     stood at its cap (max(eps_final, eps_max)) for settle_window iterations while its mean
     residual fell by less than settle_drop of itself, under settle_r x r(1,1) with its
-    98th percentile under tolerance_max_r and the count within settle_count of the
-    destination's: the sheet follows the destination no closer at this particle size (a
+    98th percentile under tolerance_max_r, the count within settle_count of the
+    destination's and at most that share of its places unmatched or uncovered: the sheet follows the destination no closer at this particle size (a
     sampled cube's edges and corners, an airplane's thin wings: sphere -> cube stood at
     0.104 r(1,1) from iteration 1,700 to 8,000 against the tolerance of 0.08, trading 20
     births and 20 deaths per 100 iterations at its edges). 0 turns it off."""
