@@ -217,7 +217,7 @@ def test_readme_block_runs(block, tmp_path, monkeypatch):
     _prepare(block, tmp_path)
     monkeypatch.chdir(tmp_path)
     if block.kind == "python":
-        scope: dict = {"__name__": "__readme__"}
+        scope: dict = {"__name__": "__main__"}   # as `python block.py` runs it
         exec(compile(block.text, f"README.md:{block.line}", "exec"), scope)
         for heading, check in CHECKS.items():
             if block.section.startswith(heading):

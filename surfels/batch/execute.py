@@ -31,8 +31,10 @@ WORK_TAG = ".batch-"
 """What names a job's working folder: ``.NAME`` + WORK_TAG + ``HOST-PID-XXXXXX``."""
 DONE = ("done", "not converged")
 """Statuses of jobs whose outputs were committed (a re-run skips them)."""
-_FIGURE = re.compile(r"(?<![\w.])(\d[\d,]*(?:\.\d+)?) (particles|frames|vertices|faces|"
+_FIGURE = re.compile(r"(?<![\w.(])(?<!< )(\d[\d,]*(?:\.\d+)?) (particles|frames|vertices|faces|"
                      r"iterations|born|removed|triangles|pairs)\b")
+"""A count and its word; not one in parentheses or after "< " (the mesh report's line
+"of < 50 faces  0 (0 faces)" had overwritten the mesh's own face count)."""
 _RESIDUAL = re.compile(r"residual (\d+(?:\.\d+)?(?:e[-+]?\d+)?) r")
 
 
@@ -67,8 +69,9 @@ def headline(stdout: str) -> dict:
     res = _RESIDUAL.findall(stdout)
     if res:
         figures["residual_r"] = float(res[-1])
-    if re.search(r"\b(converged|stopped) after \d+ iterations", stdout):
-        figures["converged"] = bool(re.search(r"(?<!not )\bconverged after", stdout))
+    if re.search(r"\b(converged|stopped|settled \(.*?\)) after \d+ iterations", stdout):
+        figures["converged"] = bool(re.search(r"(?<!not )\bconverged after|\bsettled \(",
+                                              stdout))
     return figures
 
 

@@ -91,6 +91,12 @@ def test_headline_figures_from_the_commands_lines():
                     "residual_r": 0.07, "converged": True}
     assert headline("not converged: stopped after 9 iterations in 1 s: 3 particles")[
         "converged"] is False
+    assert headline("settled (the residual stopped falling above the tolerance 0.08 r(1,1): "
+                    "...) after 2185 iterations in 13.7 s: 2996 particles")["converged"] is True
+    # the mesh report's "(0 faces)" is no face count of the mesh
+    figs = headline("wrote m.obj: 170 vertices, 336 faces from 171 particles\n"
+                    "faces                          336\n  of < 50 faces                0 (0 faces)\n")
+    assert figs["faces"] == 336 and figs["vertices"] == 170
 
 
 def test_one_job_in_process_commits_its_folder_and_a_rerun_is_skipped(tmp_path):
