@@ -37,7 +37,8 @@ def natural_key(path) -> list:
 
 
 def expand_inputs(inputs) -> list[Path]:
-    """Files named by ``inputs`` (paths or glob patterns), patterns in natural order.
+    """Files named by ``inputs`` (paths, glob patterns or folders), patterns in natural
+    order; a folder stands for its ``.ply`` files in natural order, ``final.ply`` last.
 
     Raises:
         FileFormatError: a file does not exist or a pattern matches nothing.
@@ -54,6 +55,14 @@ def expand_inputs(inputs) -> list[Path]:
             out.extend(Path(h) for h in hits)
         else:
             p = Path(s)
+            if p.is_dir():   # a folder of frames (surfels morph --out): its PLY files in order
+                hits = sorted((h for h in p.glob("*.ply") if h.name != "final.ply"),
+                              key=lambda h: natural_key(h.name))
+                hits += [p / "final.ply"] if (p / "final.ply").is_file() else []
+                if not hits:
+                    raise FileFormatError(f"{p}: a folder with no .ply files")
+                out.extend(hits)
+                continue
             if not p.is_file():
                 raise FileFormatError(f"{p}: no such file")
             out.append(p)

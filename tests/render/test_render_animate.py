@@ -114,6 +114,21 @@ def test_frame_patterns_sort_naturally_and_visualize(tmp_path):
         visualize(tmp_path / "nothing")
 
 
+def test_a_folder_of_frames_is_its_ply_files_in_order_final_last(tmp_path):
+    d = tmp_path / "frames"
+    d.mkdir()
+    spheres = moving_spheres(11)
+    for k in (0, 2, 10):
+        surfels.save(spheres[k], d / f"frame_{k:d}.ply")
+    surfels.save(spheres[10], d / "final.ply")
+    (d / "notes.txt").write_text("not a frame")
+    files = expand_inputs(d)
+    assert [f.name for f in files] == ["frame_0.ply", "frame_2.ply", "frame_10.ply", "final.ply"]
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(surfels.FileFormatError, match="no .ply files"):
+        expand_inputs(tmp_path / "empty")
+
+
 def test_meshes_as_frames_and_a_mesh_per_frame(tmp_path):
     import trimesh
 
