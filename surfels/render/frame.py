@@ -70,7 +70,7 @@ def as_mesh(mesh, smooth: bool = True) -> MeshArrays:
         from ..mesh.types import Mesh as ParticleMesh
 
         if isinstance(mesh, ParticleMesh):  # model units x scale = world units
-            v = np.asarray(v, dtype=np.float64) * float(mesh.scale)
+            v = _world_vertices(mesh)
         if smooth:
             normals = getattr(mesh, "vertex_normals", None)
             if normals is None:
@@ -126,10 +126,18 @@ def as_meshes(mesh, smooth: bool = True) -> list[MeshArrays]:
     return [as_mesh(mesh, smooth)]
 
 
+def _world_vertices(mesh) -> np.ndarray:
+    """A mesh's vertices in world units: a surfels Mesh's model units x its scale."""
+    from ..mesh.types import Mesh as ParticleMesh
+
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    return v * float(mesh.scale) if isinstance(mesh, ParticleMesh) else v
+
+
 def scene_points(systems, meshes, disc_scale: float = 1.0):
     """Every point that must stay in view (N, 3) and its radius (N,): particle centers
     with their disc radii (world units: x each system's scale), mesh vertices with none."""
-    pts = [s.positions * s.scale for s in systems] + [m.vertices for m in meshes]
+    pts = [s.positions * s.scale for s in systems] + [_world_vertices(m) for m in meshes]
     rad = [particle_radius(s.sizes) * (s.scale * disc_scale) for s in systems]
     rad += [np.zeros(m.vertices.shape[0]) for m in meshes]
     if not pts:

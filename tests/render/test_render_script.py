@@ -19,6 +19,21 @@ def test_render_writes_the_sessions_systems(tmp_path):
     assert s.camera._fitted is None
 
 
+def test_render_mesh_of_a_loaded_file_fills_the_picture_as_its_particles_do(tmp_path):
+    # a file's scale is not 1: the camera was fitted to the mesh's model units while the
+    # mesh was drawn in world units (pymeshlab's airplane at scale 0.018: a 2 x 2 speck)
+    ball = surfels.sphere(8.0)
+    ball.scale = 0.02
+    surfels.save(ball, tmp_path / "ball.ply")
+    s = Session()
+    s.execute(f'LOAD "{tmp_path / "ball.ply"}"')
+    cover = {}
+    for name, extra in (("discs", ""), ("mesh", " mesh=on")):
+        s.execute(f'RENDER "{tmp_path / name}.png" size="80x60"{extra}')
+        cover[name] = np.any(iio.imread(tmp_path / f"{name}.png") < 250, axis=2).mean()
+    assert cover["discs"] > 0.2 and cover["mesh"] > 0.8 * cover["discs"], cover
+
+
 def test_render_follows_the_camera_and_camera_reset(tmp_path):
     s = Session()
     s.execute("MAKE_SPHERE s=1 RADIUS_EQUAL 4")

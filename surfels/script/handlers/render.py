@@ -101,12 +101,7 @@ def render_command(session, command) -> None:
             if projection is not None:
                 cam.projection = projection
                 cam.__post_init__()
-            pts, rad = scene_points(as_systems(systems), [], kw.get("disc_scale", 1.0))
-            if meshes:
-                import numpy as np
-
-                pts = np.concatenate([pts] + [m.vertices for m in meshes])
-                rad = np.concatenate([rad, np.zeros(len(pts) - len(rad))])
+            pts, rad = scene_points(as_systems(systems), meshes or [], kw.get("disc_scale", 1.0))
             cam.fit(pts, rad, aspect=size[0] / size[1])
         res = render_buffers(systems, cam, size, mesh=meshes, **kw)
         write_png(res.image, out)
