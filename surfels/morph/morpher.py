@@ -252,7 +252,10 @@ class Morph(MorphEvents):
             dpairs = neighbor_pairs(self._dst.positions, self._dst.sizes, cutoff=self.params.stray_r)
             dcount = np.bincount(dpairs.ravel(), minlength=self._dst.n)
             self._dst_sparse = dcount < self.params.stray_neighbors
-            self._dst_closed = bool(np.mean(self._dst_sparse) <= self.params.stray_dst_loose)
+            lo, hi = self._dst.size_bounds
+            allowed = (self.params.stray_dst_loose if hi - lo <= SIZE_SAME * hi
+                       else self.params.stray_dst_loose_merged)
+            self._dst_closed = bool(np.mean(self._dst_sparse) <= allowed)
             # the destination's own specks (pieces the small-piece rule would remove) and
             # lone particles: a source particle standing on one is where it should be
             speck = (pieces[lab] < self._small_piece_limit()) | (dcount == 0)

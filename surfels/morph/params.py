@@ -173,10 +173,20 @@ class MorphParams:
     and are grown back at the edge of the surface. 0 turns it off."""
     stray_neighbors: int = 3
     """See stray_r."""
-    stray_dst_loose: float = 0.02
+    stray_dst_loose: float = 0.1
     """The sparse-particle test of stray_r applies when at most this share of the
     destination's own particles has fewer than stray_neighbors neighbors (a real
-    surface has a few such particles and some specks; an open sheet's rim many)."""
+    surface has a few such particles and some specks; an open sheet's rim many), and a
+    particle headed for one of those keeps its own exemption. 10 %: scans and masks the
+    project had not tuned on are 3-5 % loose (pymeshlab's face range scan 4.8 %, its
+    chameleon point set 4.0 %, a voxelized airplane 3.2 %); at 2 % their morphs from a
+    sphere kept every torn particle, 11.0 / 7.4 / 7.8 % of a frame loose at worst, and
+    now 4.4 / 4.8 / 3.7 %, each within its destination's own + 1 %, converged 550, 1,250
+    and 300 iterations sooner. See stray_dst_loose_merged."""
+    stray_dst_loose_merged: float = 0.02
+    """stray_dst_loose for a destination of several sizes (a §7.1 merge, whose large discs
+    stand apart by design): a merged oblique anatomical.nii (4.6 % loose) lost coverage
+    at 10 % (not converged in 3,000, hole 1.34 r(1,1)); at 2 % it converges at 2,700."""
     stray_component: int = 4
     """See stray_r."""
     stray_piece: float = 0.05

@@ -237,3 +237,26 @@ def test_a_particle_file_of_one_size_morphs_as_one_size_after_its_float32_round_
     big = surfels.sphere(6.0)
     big.sizes[:3] = 1.0 + 1e-4                                            # a real difference
     assert Morph(big, back)._hetero
+
+
+def test_a_destination_a_few_percent_loose_keeps_the_sparse_stray_test():
+    # a scan's noise: 4 % of a sphere's particles lifted 3 r(1,1) off it (pymeshlab's face
+    # scan is 4.8 % loose, its chameleon 4.0 %): torn particles still leave as strays,
+    # those headed for the loose places stay; a merged destination keeps the 2 % rule
+    dst = surfels.sphere(10.0)
+    k = np.random.default_rng(0).choice(dst.n, int(0.04 * dst.n), replace=False)
+    dst.positions[k] *= 1.0 + 3.0 * R11 / 10.0
+    own = sparse_fraction(dst)
+    assert 0.03 < own < 0.05
+    m = Morph(surfels.sphere(7.0), dst)
+    assert m._dst_closed and not Morph(surfels.sphere(7.0), dst, stray_dst_loose=0.02)._dst_closed
+    worst = 0.0
+    while m.iteration < 1500 and not m.converged:
+        m.step(50)
+        worst = max(worst, sparse_fraction(m.frame()))
+    assert m.converged and worst <= own + 0.01
+    rep = particle_surface_report(m.frame(drift=1.0), dst)
+    assert rep["hole"] < 1.0 and abs(rep["count_error"]) < 0.03
+    merged = dst.copy()
+    merged.sizes[:5] = 2.0
+    assert not Morph(surfels.sphere(7.0), merged)._dst_closed
