@@ -84,6 +84,22 @@ def test_script_morph_n_steps_and_errors(tmp_path):
         s2.run_string("MAKE_SPHERE 0 0 0 s=1 RADIUS_EQUAL 3\nMORPH 10")
 
 
+def test_script_morph_frames_are_in_the_destinations_units_as_the_clis(tmp_path):
+    # system 1 at scale 2, system 2 (a sphere of radius 8 model units) at scale 0.05: the
+    # morphed system 1 had kept scale 2 and spanned 16 world units instead of 0.4
+    a, b = surfels.sphere(5.0), surfels.sphere(8.0)
+    a.scale, b.scale = 2.0, 0.05
+    surfels.save(a, tmp_path / "a.ply")
+    surfels.save(b, tmp_path / "b.ply")
+    s = surfels.Session()
+    s.base_dir = tmp_path
+    s.run_string('LOAD "a.ply"\nFOCUS 2\nLOAD "b.ply"\nFOCUS 1\nMORPH "f/m" 3000')
+    out = s.systems[1]
+    assert out.scale == pytest.approx(0.05)
+    radius = np.linalg.norm(out.positions - out.centroid, axis=1).mean() * out.scale
+    assert radius == pytest.approx(8.0 * 0.05, rel=0.1)
+
+
 def test_script_morph_n_prints_a_summary_and_morph_base_creates_its_folder(tmp_path):
     s = surfels.Session()
     out = []

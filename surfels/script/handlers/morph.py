@@ -92,11 +92,12 @@ def _current(session) -> Morph:
 
 
 def _put(target: ParticleSystem, frame: ParticleSystem) -> None:
-    """``target`` (the same object) takes the frame's particles, colors and attributes; it
-    keeps its own scale."""
-    scale = target.scale
+    """``target`` (the same object) takes the frame's particles, colors, attributes and
+    scale: a morph's frames are in the destination's units, as ``surfels morph`` writes
+    them (a source of scale 1.6 morphed into a cube of scale 0.028 had kept 1.6 and
+    spanned +-30.8 world units where the cube spans +-0.54)."""
     target.assign(frame)
-    target.scale = scale
+    target.scale = frame.scale
 
 
 def _show(session, m: Morph, src: int, final: bool = False) -> None:
