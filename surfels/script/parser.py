@@ -151,9 +151,24 @@ def parse(text: str, file: str = "<string>", base_dir: Path | str | None = None)
         accepts.discard("COMMENT")
         cmd = word.upper() if word else ""
         ctx = f"{cmd}: " if cmd in builtin_command_words() else ""
+        bare = _unquoted_file(line_text)
+        if bare is not None:   # RENDER x.png: lark's list of 60 tokens said nothing useful
+            raise ScriptError(f'{ctx}unexpected {what}; a file name is a double-quoted '
+                              f'string: {word} "{bare}"', file, ln, col) from None
         raise ScriptError(f"{ctx}unexpected {what}; expected {_expected(accepts)}",
                           file, ln, col) from None
     return [_Builder(text, file, base_dir).command(st) for st in tree.children]
+
+
+def _unquoted_file(line: str) -> str | None:
+    """A file name written without its double quotes on ``line`` (a word ending in one of
+    the endings surfels reads or writes), or None."""
+    from ..io.formats import FORMATS
+
+    outside = re.sub(r'"[^"]*"', " ", line.split("#", 1)[0])
+    endings = "|".join(re.escape(f.suffix) for f in sorted(FORMATS, key=lambda f: -len(f.suffix)))
+    m = re.search(rf"(?<![\w\"])([\w./~-]*\w(?:{endings}))(?![\w.])", outside, re.IGNORECASE)
+    return m.group(1) if m else None
 
 
 # ---------------------------------------------------------- the line cache

@@ -169,7 +169,9 @@ def test_register_command_keeps_or_drops_the_check(monkeypatch):
     ("GROW_PARTICLES 2 sz=2", "sz"),
     ("GROW_PARTICLES 0", "GROW_PARTICLES"),
     ("STRETCH_PARTICLES 2 FAST", "STRETCH_PARTICLES"),
-    ("GROW_SIZE s=-1", "GROW_SIZE"),
+    ("GROW_SIZE s=-1", "GROW_SIZE: s must be > 0, got -1"),
+    ("GROW_SIZE s=0", "GROW_SIZE: s must be > 0, got 0"),
+    ("GROW_PARTICLES 2 s=-1", "GROW_PARTICLES: s (the growth size) must be > 0, got -1"),
 ])
 def test_the_growth_commands_stop_before_line_1_too(tmp_path, line, word):
     s = Session()
@@ -177,4 +179,5 @@ def test_the_growth_commands_stop_before_line_1_too(tmp_path, line, word):
     with pytest.raises(ScriptError) as info:
         s.run_string(PRELUDE + line + "\n", "t.surf")
     assert info.value.line == 3, info.value
+    assert word in str(info.value) and "grow: " not in str(info.value), info.value
     assert not (tmp_path / "before.ply").exists()

@@ -77,6 +77,8 @@ LOC = re.compile(r"^t\.surf:(\d+):(\d+): ")
     ("MAKE_SPHERE s=1 RADIUS 4", 1, 17, ["'RADIUS'", "RADIUS_EQUAL"]),
     ("ANIMATE 10.5.3", 1, 9, ["'10.5.3'", "a number"]),
     ("LOAD 'x.ply'", 1, 6, ["'x.ply'", "double-quoted"]),
+    ("RENDER x.png", 1, 9, ["'.png'", 'a file name is a double-quoted string: RENDER "x.png"']),
+    ("SAVE out/m.obj", 1, 6, ['SAVE "out/m.obj"']),
     ("FOCUS 1 2", 1, 9, ["'2'", "end of line"]),
     ("\n\n  MAKE_SPHER s=1 RADIUS_EQUAL 4", 3, 3, ["unknown command 'MAKE_SPHER'", "MAKE_SPHERE"]),
     ("FROB (", 1, 1, ["unknown command 'FROB'", "ANIMATE"]),

@@ -261,7 +261,11 @@ def _grow_args(command):
                           "name": command.name, "error": command.error,
                           "error_at": getattr(command, "error_at", None)})
     _, found = _parse_args(fake, 0, {})
-    return n, found.get("S", [None])[0]
+    size = found.get("S", [None])[0]
+    if size is not None and not (isinstance(size, (int, float)) and math.isfinite(size) and size > 0):
+        raise command.error(f"GROW_PARTICLES: s (the growth size) must be > 0, got {size!r}; "
+                            f"usage: {_TOOL_HELP['GROW_PARTICLES']}")
+    return n, size
 
 
 def _grow_command(session, command):
@@ -295,9 +299,10 @@ def _grow_size_args(command):
     if [str(p).upper() for p in pos] == ["PARENT"] and not opts:
         return None
     v = opts.get("S", opts.get("SIZE"))
-    if pos or v is None or isinstance(v, bool) or not isinstance(v, (int, float)) \
-            or not (math.isfinite(v) and v > 0):
+    if pos or v is None or isinstance(v, bool) or not isinstance(v, (int, float)):
         raise command.error(f"GROW_SIZE: usage: {_TOOL_HELP['GROW_SIZE']}")
+    if not (math.isfinite(v) and v > 0):
+        raise command.error(f"GROW_SIZE: s must be > 0, got {v!r}; usage: {_TOOL_HELP['GROW_SIZE']}")
     return float(v)
 
 
