@@ -181,3 +181,18 @@ def test_the_growth_commands_stop_before_line_1_too(tmp_path, line, word):
     assert info.value.line == 3, info.value
     assert word in str(info.value) and "grow: " not in str(info.value), info.value
     assert not (tmp_path / "before.ply").exists()
+
+
+@pytest.mark.parametrize("line, col, text", [
+    ("PUSH_SPHERE 0 0 5 RADIUS -5 TO 0 0 0 STEPS 10", 19, "RADIUS must be > 0"),
+    ("CUT 0 0 0 TO 0 0 1 DEPTH -1", 20, "DEPTH must be > 0"),
+    ("CUT 0 0 0 TO 0 0 1 GAP -1", 20, "GAP must be >= 0"),
+    ("GROW_SPHERE 0 0 5 RADIUS 2 TO 0 0 0 STEPS 3 s=-1", 45, "s must be > 0"),
+    ('RENDER "x.png" color=rainbow', 16, "unknown color attribute 'rainbow'"),
+])
+def test_a_bad_value_is_located_at_its_keyword(tmp_path, line, col, text):
+    s = Session()
+    s.base_dir = tmp_path
+    with pytest.raises(ScriptError) as info:
+        s.run_string("MAKE_SPHERE s=1 RADIUS_EQUAL 4\n" + line + "\n", "t.surf")
+    assert (info.value.line, info.value.column) == (2, col) and text in str(info.value), info.value

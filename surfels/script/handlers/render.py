@@ -106,6 +106,8 @@ def render_command(session, command) -> None:
         res = render_buffers(systems, cam, size, mesh=meshes, **kw)
         write_png(res.image, out)
     except ValidationError as exc:
+        if "color" in kw and "color" in str(exc):   # (an attribute only the session knows)
+            raise command.error_at("color", f"RENDER: {exc}") from exc
         raise command.error(f"RENDER: {exc}") from exc
     session.echo(f"render: wrote {out} ({size[0]}x{size[1]})")
 

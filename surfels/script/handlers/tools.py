@@ -137,6 +137,12 @@ def _tool_args(command):
             raise command.error(f"{name}: {what} is required; usage: {_TOOL_HELP[name]}")
     if "STEPS" in found:
         _steps(command, found)
+    for key, least in (("RADIUS", 0.0), ("DEPTH", 0.0), ("S", 0.0), ("GAP", None)):
+        v = found[key][0] if key in found else None   # located at the keyword, not at col 1
+        if v is not None and not (math.isfinite(v) and (v > least if least is not None else v >= 0)):
+            word = "s" if key == "S" else key
+            raise _error(command, key, f"{name}: {word} must be {'>' if least is not None else '>='}"
+                                       f" 0, got {v:g}; usage: {_TOOL_HELP[name]}")
     if name == "SELECT" and len(found) != 1:
         raise command.error(f"SELECT: say ALL or NONE; usage: {_TOOL_HELP['SELECT']}")
     return first, found
