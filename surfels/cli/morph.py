@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 import time
 from enum import Enum
 from pathlib import Path
@@ -122,6 +123,11 @@ def morph(
     m = Morph(src, dst, epsilon=epsilon, eps_max=max(0.3, epsilon), macro=macro.value,
               correspondence=correspondence.value, birth=grow, max_iterations=max_iterations)
     tolerance = m.params.tolerance_r * R11
+    if m.eps < epsilon and not quiet:   # the slow start of a growing or shrinking morph
+        why = "growing" if m._growing else "shrinking"
+        print(f"note: a {why} morph starts at eps {m.eps:g} and goes on at --epsilon {epsilon:g} "
+              f"once it has {'grown' if m._growing else 'shed'} most of the way (README "
+              f"'Morphing': MorphParams.{why}_epsilon)", file=sys.stderr)
     with Progress(TextColumn("morph"), BarColumn(), TextColumn("{task.completed}/~{task.total}"),
                   TextColumn("{task.fields[info]}"), TimeElapsedColumn(),
                   console=Console(stderr=True), disable=quiet, transient=True) as bar:

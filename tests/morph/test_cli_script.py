@@ -41,6 +41,16 @@ def test_cli_morph_writes_frames_and_final(tmp_path):
     assert (tmp_path / "b" / "final.ply").exists()
 
 
+def test_cli_morph_says_when_a_slow_start_holds_its_epsilon_back(tmp_path):
+    r = CliRunner().invoke(app, ["morph", "sphere:radius=4", "sphere:radius=9", "--out",
+                                 str(tmp_path / "f"), "--max-iterations", "5", "-e", "0.05"])
+    assert r.exit_code == 3, r.output
+    assert "note: a growing morph starts at eps 0.01 and goes on at --epsilon 0.05" in r.stderr
+    r = CliRunner().invoke(app, ["morph", "sphere:radius=4", "sphere:radius=5", "--out",
+                                 str(tmp_path / "g"), "--max-iterations", "5", "-e", "0.05"])
+    assert "note:" not in r.stderr
+
+
 def test_cli_morph_bad_spec_fails_cleanly(tmp_path):
     r = CliRunner().invoke(app, ["morph", "sphere:radius=4", "cube:x=1", "--out", str(tmp_path)])
     assert r.exit_code == 1
