@@ -115,7 +115,7 @@ def auto_iso(data: np.ndarray) -> float:
     """
     from skimage.filters import threshold_otsu
 
-    t = float(threshold_otsu(data))
+    t = float(threshold_otsu(np.ravel(data)))   # (flat: a last axis of 3 is no RGB here)
     lo, hi = data.min(), data.max()
     below = float(np.max(data, where=data <= t, initial=lo))
     above = float(np.min(data, where=data > t, initial=hi))

@@ -102,6 +102,8 @@ def _head(folder: Path) -> None:
     from surfels import datasets
 
     nibabel.save(nibabel.load(datasets.anatomical()), folder / "head.nii.gz")
+    fmri = Path(datasets.anatomical()).with_name("functional.nii")   # nibabel's 4-D series
+    nibabel.save(nibabel.load(fmri), folder / "fmri.nii.gz")
 
 
 def _scan(folder: Path) -> None:

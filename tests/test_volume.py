@@ -187,6 +187,29 @@ def test_a_mask_is_sampled_halfway_between_its_voxels_not_at_otsus_first_bin(dty
     assert surfels.volume.auto_iso(mr) == threshold_otsu(mr)
 
 
+def test_one_volume_of_a_4d_series_is_read_by_its_frame(tmp_path):
+    import nibabel
+
+    series = np.stack([-sphere_sdf(r) for r in (10.0, 14.0, 18.0)], axis=-1)   # (64, 64, 64, 3)
+    nibabel.save(nibabel.Nifti1Image(series.astype(np.float32), np.diag([2.0, 2.0, 2.0, 1.0])),
+                 tmp_path / "series.nii.gz")
+    np.save(tmp_path / "series.npy", series)
+    for name in ("series.nii.gz", "series.npy"):
+        vol = surfels.read_volume(tmp_path / name, frame=1)
+        assert vol.shape == (64, 64, 64)
+        np.testing.assert_allclose(vol.data, series[..., 1], atol=1e-4)
+        with pytest.raises(ValidationError, match="a series of 3 3-D volumes: pick one with frame=N"):
+            surfels.read_volume(tmp_path / name)
+        with pytest.raises(ValidationError, match="frame 3 is out of range"):
+            surfels.read_volume(tmp_path / name, frame=3)
+    s = surfels.sample_volume(tmp_path / "series.nii.gz", size=1.0, iterations=0, iso=0.0, frame=2)
+    r = np.linalg.norm(s.positions * s.scale - 2.0 * C, axis=1)
+    assert abs(np.median(r) - 2.0 * 18.0) < 1.0                          # frame 2's sphere
+    np.save(tmp_path / "one.npy", series[..., 0])
+    with pytest.raises(ValidationError, match="picks a volume out of a 4-D series"):
+        surfels.read_volume(tmp_path / "one.npy", frame=0)
+
+
 def test_bad_volumes_get_clear_errors(tmp_path):
     with pytest.raises(ValidationError, match="constant"):
         surfels.sample_volume(np.zeros((8, 8, 8)))

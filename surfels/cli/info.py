@@ -10,6 +10,7 @@ Nothing is sampled.
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -85,13 +86,23 @@ def volume_lines(path: Path) -> list[str]:
     from ..io.volumes import read_volume
     from ..volume import _inside_is_high, auto_iso, border_above
 
-    vol = read_volume(path)
+    from ..errors import ValidationError
+
+    try:
+        vol, head = read_volume(path), ""
+    except ValidationError as exc:   # a 4-D series: its first volume
+        if "a series of" not in str(exc):
+            raise
+        vol = read_volume(path, frame=0)
+        count = re.search(r"a series of (\d+)", str(exc)).group(1)
+        head = (f"; a series of {count} volumes, the figures below of frame 0 (surfels sample "
+                "--frame N)")
     d = vol.data
     i, j, k = vol.shape
     sp = vol.spacing
     corners = vol.to_world(np.array([[a, b, c] for a in (0, i - 1) for b in (0, j - 1)
                                      for c in (0, k - 1)], dtype=np.float64))
-    lines = [f"{path}: a volume, {i} x {j} x {k} voxels",
+    lines = [f"{path}: a volume, {i} x {j} x {k} voxels{head}",
              f"voxel spacing: {sp[0]:.6g} {sp[1]:.6g} {sp[2]:.6g} (world units)",
              f"values: {d.min():.6g} .. {d.max():.6g} (mean {d.mean():.6g})"]
     if d.min() == d.max():

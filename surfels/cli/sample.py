@@ -61,6 +61,8 @@ def sample(
     largest: bool = typer.Option(False, "--largest", help="volumes: sample only the largest "
                                  "object, its inner pockets filled and its cut at the volume's "
                                  "border closed (one closed surface, no specks)"),
+    frame: Optional[int] = typer.Option(None, "--frame", min=0, help="volumes: the 3-D volume "
+                                        "to sample out of a 4-D series (fMRI, diffusion)"),
     inside: str = typer.Option("auto", "--inside", help="volumes: which side of the level "
                                "is the object: high, low, or auto (the side the volume's "
                                "border mostly is not; 'surfels info' says which it takes)"),
@@ -92,13 +94,16 @@ def sample(
         kw = {k: v for k, v in kw.items() if v is not None}
         if largest:
             kw["largest"] = True
+        if frame is not None:
+            kw["frame"] = frame
         if inside not in ("auto", "high", "low"):
             raise typer.BadParameter(f"--inside must be auto, high or low, got {inside!r}")
         if inside != "auto":
             kw["inside"] = inside
-    elif shape or dtype or spacing or fill_nan is not None or largest or inside != "auto":
-        raise typer.BadParameter("--shape, --dtype, --spacing, --fill-nan, --largest and "
-                                 "--inside apply to volumes only")
+    elif (shape or dtype or spacing or fill_nan is not None or largest or inside != "auto"
+          or frame is not None):
+        raise typer.BadParameter("--shape, --dtype, --spacing, --fill-nan, --largest, --inside "
+                                 "and --frame apply to volumes only")
     if kind != "volume" and (colormap or color_volume or labels):
         raise typer.BadParameter("--colormap, --color-volume and --labels apply to volumes only "
                                  "(a mesh brings its own colors)")

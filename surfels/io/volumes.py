@@ -112,9 +112,11 @@ def check_volume_array(data, source: str = "<array>", fill_nan: float | None = N
     while arr.ndim > 3 and arr.shape[-1] == 1:
         arr = arr[..., 0]
     if arr.ndim != 3:
+        hint = {2: " (a single image? stack slices into a 3-D array)",
+                4: f" (a series of {arr.shape[3]} 3-D volumes: pick one with frame=N, CLI "
+                   f"--frame N, 0 <= N < {arr.shape[3]})"}.get(arr.ndim, "")
         raise ValidationError(f"{source}: a volume must be 3-D, got a {arr.ndim}-D array of "
-                              f"shape {arr.shape}" + (" (a single image? stack slices into a "
-                                                      "3-D array)" if arr.ndim == 2 else ""))
+                              f"shape {arr.shape}{hint}")
     if min(arr.shape) < 2:
         raise ValidationError(f"{source}: every axis needs at least 2 voxels, got shape "
                               f"{arr.shape}")
@@ -134,7 +136,8 @@ def check_volume_array(data, source: str = "<array>", fill_nan: float | None = N
 
 
 def read_volume(path, *, shape=None, dtype=None, spacing=None, key: str | None = None,
-                byte_order: str = "<", offset: int = 0, fill_nan: float | None = None) -> Volume:
+                byte_order: str = "<", offset: int = 0, fill_nan: float | None = None,
+                frame: int | None = None) -> Volume:
     """Read a scalar volume.
 
     Args:
@@ -150,6 +153,8 @@ def read_volume(path, *, shape=None, dtype=None, spacing=None, key: str | None =
         byte_order: ``"<"`` little or ``">"`` big endian, raw files only.
         offset: bytes to skip at the start of a raw file (a header).
         fill_nan: replace NaN voxels by this value instead of raising.
+        frame: the one 3-D volume to read out of a 4-D series (an fMRI or diffusion scan:
+            ``data[..., frame]``).
 
     Returns:
         The Volume.
@@ -164,7 +169,8 @@ def read_volume(path, *, shape=None, dtype=None, spacing=None, key: str | None =
         raise FileFormatError(f"{src}: no such file")
     if path.is_dir():
         data = _read_tiff_folder(path)
-        return Volume(check_volume_array(data, src, fill_nan), spacing_affine(spacing), src)
+        return Volume(check_volume_array(_frame_of(data, frame, src), src, fill_nan),
+                      spacing_affine(spacing), src)
     regular_file(path, "volume file")
     suf = suffix_of(path)
     if suf in (".nii", ".nii.gz"):
@@ -173,7 +179,7 @@ def read_volume(path, *, shape=None, dtype=None, spacing=None, key: str | None =
             sp = np.diag(spacing_affine(spacing))[:3]
             affine = affine.copy()
             affine[:3, :3] = affine[:3, :3] / np.linalg.norm(affine[:3, :3], axis=0) * sp
-        return Volume(check_volume_array(data, src, fill_nan), affine, src)
+        return Volume(check_volume_array(_frame_of(data, frame, src), src, fill_nan), affine, src)
     if suf == ".npy":
         _check_npy_size(path)
         data = _guard(src, "NumPy .npy", lambda: np.load(path, allow_pickle=False))
@@ -187,7 +193,24 @@ def read_volume(path, *, shape=None, dtype=None, spacing=None, key: str | None =
         raise FileFormatError(f"{src}: unknown volume format '{suf or path.name}'; "
                               f"expected one of {', '.join(VOLUME_SUFFIXES)} or a folder of "
                               f"TIFF slices")
-    return Volume(check_volume_array(data, src, fill_nan), spacing_affine(spacing), src)
+    return Volume(check_volume_array(_frame_of(data, frame, src), src, fill_nan),
+                  spacing_affine(spacing), src)
+
+
+def _frame_of(data, frame: int | None, src: str):
+    """``data[..., frame]`` of a 4-D series (``frame`` None: ``data`` as it is)."""
+    if frame is None:
+        return data
+    arr = np.asarray(data)
+    if isinstance(frame, bool) or int(frame) != frame:
+        raise ValidationError(f"frame must be a whole number, got {frame!r}")
+    if arr.ndim != 4:
+        raise ValidationError(f"{src}: frame={frame} picks a volume out of a 4-D series; this "
+                              f"file holds a {arr.ndim}-D array of shape {arr.shape}")
+    if not 0 <= frame < arr.shape[3]:
+        raise ValidationError(f"{src}: frame {frame} is out of range: the series holds "
+                              f"{arr.shape[3]} volumes (0 .. {arr.shape[3] - 1})")
+    return arr[..., int(frame)]
 
 
 def _guard(src: str, what: str, fn):

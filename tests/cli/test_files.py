@@ -232,3 +232,19 @@ def test_mesh_and_morph_refuse_a_mesh_or_a_volume_in_one_line_naming_sample(tmp_
     (tmp_path / "load.sf").write_text('LOAD "box.ply"\n')
     ses = run_script(tmp_path / "load.sf")
     assert ses.systems[ses.focus].n > 100
+
+
+def test_a_4d_series_is_sampled_by_its_frame_and_info_says_it_is_one(tmp_path, monkeypatch):
+    g = np.mgrid[:16, :16, :16].astype(np.float64) - 7.5
+    r = np.sqrt((g ** 2).sum(0))
+    np.save(tmp_path / "series.npy", np.stack([(r < k).astype(np.uint8) for k in (4, 6)], -1))
+    out = _ok(["info", "series.npy"], tmp_path, monkeypatch)
+    assert "a series of 2 volumes, the figures below of frame 0" in out.splitlines()[0]
+    _ok(["sample", "series.npy", "one.ply", "-q", "-k", "0", "--frame", "1"], tmp_path, monkeypatch)
+    s = surfels.load(tmp_path / "one.ply")
+    assert abs(np.median(np.linalg.norm(s.positions * s.scale - 7.5, axis=1)) - 6.0) < 0.5
+    r1 = runner.invoke(app, ["sample", "series.npy", "two.ply", "-q"])
+    err = [ln for ln in r1.stderr.splitlines() if ln.strip()]
+    assert r1.exit_code == 1 and len(err) == 1 and "--frame N" in err[0]
+    trimesh.creation.box().export(tmp_path / "box.obj")
+    assert runner.invoke(app, ["sample", "box.obj", "b.ply", "--frame", "1"]).exit_code == EXIT_USAGE
