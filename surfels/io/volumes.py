@@ -112,9 +112,12 @@ def check_volume_array(data, source: str = "<array>", fill_nan: float | None = N
     while arr.ndim > 3 and arr.shape[-1] == 1:
         arr = arr[..., 0]
     if arr.ndim != 3:
-        hint = {2: " (a single image? stack slices into a 3-D array)",
-                4: f" (a series of {arr.shape[3]} 3-D volumes: pick one with frame=N, CLI "
-                   f"--frame N, 0 <= N < {arr.shape[3]})"}.get(arr.ndim, "")
+        hint = ""
+        if arr.ndim == 2:
+            hint = " (a single image? stack slices into a 3-D array)"
+        elif arr.ndim == 4:
+            hint = (f" (a series of {arr.shape[3]} 3-D volumes: pick one with frame=N, CLI "
+                    f"--frame N, 0 <= N < {arr.shape[3]})")
         raise ValidationError(f"{source}: a volume must be 3-D, got a {arr.ndim}-D array of "
                               f"shape {arr.shape}{hint}")
     if min(arr.shape) < 2:
