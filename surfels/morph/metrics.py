@@ -175,11 +175,15 @@ def backface_fraction(system: ParticleSystem, size: int = 160, views=None,
         return 0.0
     views = _VIEWS if views is None else np.asarray(views, dtype=np.float64)
     back = shown = 0
-    c = system.positions.mean(axis=0)
+    # the renderer draws world units (model x scale): the camera frames those (framed in
+    # model units, a file at scale 0.009 covered 12 pixels and one at 4.4 overflowed)
+    world, radii = system.positions * system.scale, system.radii * system.scale
+    c = world.mean(axis=0)
     for v in views:
         up = (0.0, 0.0, 1.0) if abs(v[2]) < 0.9 else (0.0, 1.0, 0.0)
-        cam = Camera(eye=c + 10.0 * v, target=c, up=up, projection="orthographic")
-        cam.fit(system.positions, system.radii)
+        cam = Camera(eye=c + 10.0 * np.max(radii) * v, target=c, up=up,
+                     projection="orthographic")
+        cam.fit(world, radii)
         res = render_buffers(system, cam, size=(size, size), disc_scale=disc_scale)
         idx = res.index[res.kind == 1]
         shown += idx.size

@@ -89,6 +89,12 @@ def test_measures_see_an_inside_out_region():
     s.normals[top] *= -1.0
     assert backface_fraction(s) > 0.05 and opposite_pairs(s) > 0.01
     assert np.isclose(flipped_fraction(s, surfels.sphere(10.0)), top.mean())
+    # in world units whatever the file's scale (framed in model units, a bone sampled at
+    # scale 0.009 covered 12 pixels and read 0 %)
+    for scale in (0.009, 4.4):
+        t = s.copy()
+        t.scale = scale
+        assert np.isclose(backface_fraction(t), backface_fraction(s), rtol=0.02)
 
 
 def test_particles_on_the_destinations_own_specks_are_not_strays():
