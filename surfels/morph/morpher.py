@@ -27,9 +27,8 @@ from ..params import Params
 from ..physics.simulation import Simulation
 from ..system import R11, ParticleSystem
 from ..physics.neighbors import neighbor_pairs
-from .correspond import (Correspondence, auto_seeds, components, correspond, full_neighbors,
-                         nearest_correspond)
-from .spherical import particle_map, unfolded_map
+from .correspond import components, full_neighbors
+from .spherical import particle_map
 from .graph import EventPairs
 from .macro import MacroTransform, eigen_align, rigid_align
 from .looks import MorphLooks
@@ -187,16 +186,6 @@ class Morph(MorphEvents):
         self.system = sys_
         # ---- correspondence (§4.2.1-4.2.3; beyond it the particle maps, spherical.py)
         self.correspondence, self.correspondence_mode = particle_map(sys_, self.destination, p, seeds)
-        if self.correspondence is None:
-            self.correspondence = correspond(
-                sys_, self.destination, auto_seeds(sys_, self.destination) if seeds is None else seeds,
-                wedges=p.wedges, neighbor_r=p.neighbor_r)
-            unmatched = float(np.mean(self.correspondence.dst_pair < 0))
-            if seeds is None and p.correspondence == "auto" and unmatched > p.auto_unmatched:
-                self.correspondence = nearest_correspond(sys_, self.destination)
-                self.correspondence_mode = "nearest"
-            self.correspondence, self.correspondence_mode = unfolded_map(
-                sys_, self.destination, self.correspondence, self.correspondence_mode, p, seeds)
         self._nearest = self.correspondence_mode != "wedge"
         c = self.correspondence
         self.pair_of = c.src_pair.copy()

@@ -28,7 +28,8 @@ from scipy.spatial import cKDTree
 
 from ..errors import ValidationError
 from ..system import ParticleSystem
-from .correspond import Correspondence, components, full_neighbors, nearest_correspond
+from .correspond import (Correspondence, auto_seeds, components, correspond, full_neighbors,
+                         nearest_correspond)
 from .params import MorphParams
 
 #: Laplacian smoothing steps of a spherical image (bunny and MNI brain at 2 mm, 8-9k
@@ -173,48 +174,25 @@ def spherical_correspond(source: ParticleSystem, destination: ParticleSystem,
     return nearest_correspond(s_img, d_img)
 
 
-def unfolded_map(source: ParticleSystem, destination: ParticleSystem, corr: Correspondence,
-                 mode: str, params, seeds=None) -> tuple[Correspondence, str]:
-    """The spherical map for a folded source whose §4.2 map pulls its sheet apart.
-
-    With ``params.correspondence`` 'auto' and no seeds: when the source is folded
-    (:func:`folded_share` over ``params.spherical_folded``) and the map ``corr`` the wedge
-    growth or the nearest map gave would pull more than ``params.tear_slowdown`` of its
-    neighbour pairs apart in its first step (``pace.first_step_tearing``), the spherical
-    map takes its place if both sheets have one (:func:`spherical_correspond`). The
-    scanned bunny onto a sphere (2.8 % of its pairs; README "Real shapes"): the sheet
-    opened along the map's seams into holes (18.9 % of a frame's pixels seen from behind
-    at worst), 8.5 % through the spherical map; the MNI brain onto a sphere (0.7 %) keeps
-    its map.
-
-    Returns:
-        (the map, its mode): ``corr`` and ``mode`` unchanged, or the spherical map.
-    """
-    from .pace import first_step_tearing
-    from .passes import destination_sets
-
-    if (seeds is not None or params.correspondence != "auto" or mode == "spherical"
-            or folded_share(source.positions, source.normals) <= params.spherical_folded):
-        return corr, mode
-    stacked = np.column_stack([destination.positions, destination.normals, destination.sizes])
-    _, center, _, _ = destination_sets(corr.dst_pair, stacked, corr.n_pairs)
-    if first_step_tearing(source, corr.src_pair, center, params) <= params.tear_slowdown:
-        return corr, mode
-    c = spherical_correspond(source, destination, min_coverage=params.spherical_coverage)
-    return (corr, mode) if c is None else (c, "spherical")
-
-
 def particle_map(source: ParticleSystem, destination: ParticleSystem, params,
-                 seeds=None) -> tuple[Correspondence | None, str]:
-    """The morph's map where it is not grown from seed pairs by wedges (§4.2.2).
+                 seeds=None) -> tuple[Correspondence, str]:
+    """The morph's map (§4.2.1-4.2.3 and beyond): which one, and the map itself.
 
-    ``params.correspondence`` 'nearest' and 'spherical' ask for those maps; 'auto' takes
-    the spherical map between two folded sheets (:func:`folded_share` of both over
-    ``params.spherical_folded``), each one piece whose image covers
-    ``params.spherical_coverage`` of the sphere, and otherwise leaves the choice to the
-    wedge growth (which falls back on the nearest map when it leaves too much unmatched):
-    where one side is star-shaped the maps of §4.2 already keep the sheet (README "Real
-    shapes").
+    ``params.correspondence`` 'wedge', 'nearest' and 'spherical' ask for those maps (the
+    user's seed pairs: the wedge growth from them). 'auto' takes:
+
+    - the spherical map between two folded sheets (:func:`folded_share` of both over
+      ``params.spherical_folded``), each one piece whose image covers
+      ``params.spherical_coverage`` of the sphere;
+    - else the wedge growth from automatic seeds, or the nearest map where the growth
+      leaves more than ``params.auto_unmatched`` of the destination unmatched: where one
+      side is star-shaped the maps of §4.2 keep the sheet (README "Real shapes");
+    - but the spherical map for a folded source whose map above would pull more than
+      ``params.tear_slowdown`` of its neighbour pairs apart in its first step
+      (``pace.first_step_tearing``), if both sheets have one: the scanned bunny onto a
+      sphere (2.8 % of its pairs) opened along the wedge map's seams into holes (18.9 %
+      of a frame's pixels seen from behind at worst; 8.5 % through the spherical map);
+      the MNI brain onto a sphere (0.7 %) keeps its map.
 
     Args:
         source: the source in the macro-aligned frame.
@@ -223,19 +201,23 @@ def particle_map(source: ParticleSystem, destination: ParticleSystem, params,
         seeds: the user's seed pairs (given, the wedge growth runs from them).
 
     Returns:
-        (Correspondence, 'spherical' or 'nearest'), or (None, 'wedge') for the wedge growth.
+        (Correspondence, 'wedge', 'nearest' or 'spherical').
 
     Raises:
         ValidationError: 'spherical' asked for and the systems are not two such sheets.
     """
+    from .pace import first_step_tearing
+    from .passes import destination_sets
+
     mode = params.correspondence
-    if seeds is not None or mode == "wedge":
-        return None, "wedge"
-    if mode == "nearest":
+    if seeds is None and mode == "nearest":
         return nearest_correspond(source, destination), "nearest"
-    folded = min(folded_share(source.positions, source.normals),
-                 folded_share(destination.positions, destination.normals))
-    if mode == "spherical" or folded > params.spherical_folded:
+    auto = seeds is None and mode == "auto"
+    source_folded = folded_share(source.positions, source.normals) > params.spherical_folded
+    tried = False
+    if seeds is None and (mode == "spherical" or (
+            auto and source_folded
+            and folded_share(destination.positions, destination.normals) > params.spherical_folded)):
         c = spherical_correspond(source, destination, min_coverage=params.spherical_coverage)
         if c is not None:
             return c, "spherical"
@@ -245,4 +227,18 @@ def particle_map(source: ParticleSystem, destination: ParticleSystem, params,
                 f"piece {ONE_SHEET:.0%} of it) whose spherical image covers "
                 f"{params.spherical_coverage:.0%} of the sphere (genus 0); these are not: "
                 "use correspondence='nearest' or 'auto'")
-    return None, "wedge"
+        tried = True
+    c = correspond(source, destination, auto_seeds(source, destination) if seeds is None else seeds,
+                   wedges=params.wedges, neighbor_r=params.neighbor_r)
+    chosen = "wedge"
+    if auto and float(np.mean(c.dst_pair < 0)) > params.auto_unmatched:
+        c, chosen = nearest_correspond(source, destination), "nearest"
+    if auto and source_folded and not tried:
+        stacked = np.column_stack([destination.positions, destination.normals, destination.sizes])
+        _, center, _, _ = destination_sets(c.dst_pair, stacked, c.n_pairs)
+        if first_step_tearing(source, c.src_pair, center, params) > params.tear_slowdown:
+            unfolded = spherical_correspond(source, destination,
+                                            min_coverage=params.spherical_coverage)
+            if unfolded is not None:
+                return unfolded, "spherical"
+    return c, chosen
