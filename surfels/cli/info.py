@@ -10,7 +10,6 @@ Nothing is sampled.
 from __future__ import annotations
 
 import math
-import re
 from pathlib import Path
 
 import numpy as np
@@ -83,20 +82,18 @@ def point_lines(path: Path) -> list[str]:
 def volume_lines(path: Path) -> list[str]:
     """The report of a volume: grid, voxel spacing, world bounds, values, and the level
     and side ``surfels sample`` would take (``volume.auto_iso``, its inside rule)."""
-    from ..io.volumes import read_volume
-    from ..volume import _inside_is_high, auto_iso, border_above
-
     from ..errors import ValidationError
+    from ..io.volumes import read_volume
+    from ..volume import _level_and_side, border_above
 
     try:
         vol, head = read_volume(path), ""
     except ValidationError as exc:   # a 4-D series: its first volume
-        if "a series of" not in str(exc):
+        if getattr(exc, "series", None) is None:
             raise
         vol = read_volume(path, frame=0)
-        count = re.search(r"a series of (\d+)", str(exc)).group(1)
-        head = (f"; a series of {count} volumes, the figures below of frame 0 (surfels sample "
-                "--frame N)")
+        head = (f"; a series of {exc.series} volumes, the figures below of frame 0 (surfels "
+                "sample --frame N)")
     d = vol.data
     i, j, k = vol.shape
     sp = vol.spacing
@@ -107,8 +104,7 @@ def volume_lines(path: Path) -> list[str]:
              f"values: {d.min():.6g} .. {d.max():.6g} (mean {d.mean():.6g})"]
     if d.min() == d.max():
         return lines + ["level: - (a constant volume has no surface)"]
-    iso = auto_iso(d)
-    high = _inside_is_high(d, iso)
+    iso, high = _level_and_side(vol, None, "auto", "surface")
     lines.append(f"level surfels sample takes: {iso:.6g} (--iso); object: the "
                  f"{'high' if high else 'low'} side ({100 * np.mean(d > iso):.1f} % of the voxels "
                  f"above the level, {100 * border_above(d, iso):.1f} % of the border; "

@@ -114,18 +114,18 @@ def load(path) -> ParticleSystem:
     from plyfile import PlyData
 
     path = regular_file(path, "PLY file")
-    _check_header(path)
+    faces = _check_header(path).get("face", 0)
+    if faces > 0:   # (refused from its header: a mesh's body need not be read)
+        raise FileFormatError(
+            f"{path}: a triangle mesh (a PLY with {faces:,} faces), not a particle file; "
+            f"sample it into particles first: surfels sample {path} OUT.ply "
+            "(Python: surfels.sample_mesh)")
     try:
         data = PlyData.read(str(path))
     except Exception as exc:  # plyfile raises many types on bad input
         raise FileFormatError(f"{path}: not a readable PLY file ({exc})") from exc
     if "vertex" not in data:
         raise FileFormatError(f"{path}: PLY file has no 'vertex' element")
-    if "face" in data and data["face"].count > 0:
-        raise FileFormatError(
-            f"{path}: a triangle mesh (a PLY with {data['face'].count:,} faces), not a particle "
-            f"file; sample it into particles first: surfels sample {path} OUT.ply "
-            "(Python: surfels.sample_mesh)")
     _check_body(path, data)
     v = data["vertex"].data
     names = v.dtype.names or ()
@@ -264,15 +264,16 @@ def file_units(path) -> tuple[str, float]:
                   for ln in lines if ln.split()[:1] == [b"comment"]], path)
 
 
-def _check_header(path: Path) -> None:
+def _check_header(path: Path) -> dict[str, int]:
     """Refuse element declarations plyfile would pass on to numpy unchecked: a negative or
     non-integer count, or a non-empty element without properties (numpy's memmap then
-    dies of a floating-point exception, taking the process with it)."""
+    dies of a floating-point exception, taking the process with it). Returns each
+    element's declared count ({} where plyfile is left to refuse the header)."""
     with open(path, "rb") as fh:
         head = fh.read(1 << 16)
     end = head.find(b"end_header")
     if not head.startswith(b"ply") or end < 0:
-        return  # plyfile refuses it in its own words
+        return {}  # plyfile refuses it in its own words
     elements: list[list] = []  # [name, count, properties]
     for line in head[:end].split(b"\n"):
         parts = line.split()
@@ -292,6 +293,7 @@ def _check_header(path: Path) -> None:
         if count > 0 and props == 0:
             raise FileFormatError(f"{path}: element {name!r} declares {count} elements but "
                                   "no property")
+    return {name: count for name, count, _ in elements}
 
 
 def _check_body(path: Path, data) -> None:

@@ -118,8 +118,10 @@ def check_volume_array(data, source: str = "<array>", fill_nan: float | None = N
         elif arr.ndim == 4:
             hint = (f" (a series of {arr.shape[3]} 3-D volumes: pick one with frame=N, CLI "
                     f"--frame N, 0 <= N < {arr.shape[3]})")
-        raise ValidationError(f"{source}: a volume must be 3-D, got a {arr.ndim}-D array of "
+        err = ValidationError(f"{source}: a volume must be 3-D, got a {arr.ndim}-D array of "
                               f"shape {arr.shape}{hint}")
+        err.series = int(arr.shape[3]) if arr.ndim == 4 else None   # (for surfels info)
+        raise err
     if min(arr.shape) < 2:
         raise ValidationError(f"{source}: every axis needs at least 2 voxels, got shape "
                               f"{arr.shape}")

@@ -38,8 +38,8 @@ from .._jit import twin
 from ..errors import SurfelsError, ValidationError
 from ..physics.neighbors import half_list
 from ..system import R11, ParticleSystem
-from .closing import (boundary_half_edges, close_holes, dist2, drop_islands, fill_three_cycles, mend_fins,
-                      full_adjacency, select_manifold)
+from .closing import (boundary_half_edges, close_holes, dist2, drop_islands, fill_three_cycles,
+                      full_adjacency, mend_fins, select_manifold)
 from .holes import close_loops
 from .types import Mesh
 

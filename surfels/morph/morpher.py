@@ -102,6 +102,11 @@ SIZE_SAME = 1e-6
 """Sizes within this share of the largest are one size (float32 files round them at 6e-8)."""
 
 
+def _one_size(lo: float, hi: float) -> bool:
+    """Whether sizes from ``lo`` to ``hi`` are one size (``SIZE_SAME``)."""
+    return hi - lo <= SIZE_SAME * hi
+
+
 class _Destination:
     def __init__(self, system: ParticleSystem, neighbor_r: float):
         self.positions = np.ascontiguousarray(system.positions)
@@ -242,7 +247,7 @@ class Morph(MorphEvents):
             dcount = np.bincount(dpairs.ravel(), minlength=self._dst.n)
             self._dst_sparse = dcount < self.params.stray_neighbors
             lo, hi = self._dst.size_bounds
-            allowed = (self.params.stray_dst_loose if hi - lo <= SIZE_SAME * hi
+            allowed = (self.params.stray_dst_loose if _one_size(lo, hi)
                        else self.params.stray_dst_loose_merged)
             self._dst_closed = bool(np.mean(self._dst_sparse) <= allowed)
             # the destination's own specks (pieces the small-piece rule would remove) and
@@ -297,7 +302,7 @@ class Morph(MorphEvents):
             lo, hi = self._dst.size_bounds
             if sz.size:
                 lo, hi = min(lo, float(sz.min())), max(hi, float(sz.max()))
-            self._hetero = hi - lo > SIZE_SAME * hi
+            self._hetero = not _one_size(lo, hi)
 
     def _area(self, sizes: np.ndarray) -> float:
         """Sum of (size / the smallest size of source and destination)^2: area in particles."""

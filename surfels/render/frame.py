@@ -66,11 +66,7 @@ def as_mesh(mesh, smooth: bool = True) -> MeshArrays:
         v, f = mesh[0], mesh[1]
         normals = mesh[2] if len(mesh) == 3 else None
     elif hasattr(mesh, "vertices") and hasattr(mesh, "faces"):
-        v, f = mesh.vertices, mesh.faces
-        from ..mesh.types import Mesh as ParticleMesh
-
-        if isinstance(mesh, ParticleMesh):  # model units x scale = world units
-            v = _world_vertices(mesh)
+        v, f = _world_vertices(mesh), mesh.faces   # (a surfels Mesh: model units x scale)
         if smooth:
             normals = getattr(mesh, "vertex_normals", None)
             if normals is None:

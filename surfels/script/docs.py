@@ -67,8 +67,8 @@ APPENDIX_A: tuple[CommandDoc, ...] = (
          "turn the grow / stretch gap-filling heuristics on / off", "INTERPOLATION GROW MOPS_ON"),
     _doc('LOAD "<file>"',
          "add the particles of a file: a PLY particle file, or a mesh (.obj .stl .off .glb "
-         ".gltf, a PLY with faces) or point set (.xyz .pts .txt) sampled at size 1 with 10 settling steps "
-         "(`surfels.io.formats`; volumes: `VOLUME`)", 'LOAD "sphere.ply"'),
+         ".gltf, a PLY with faces) or point set (.xyz .pts .txt) sampled at size 1 with 10 "
+         "settling steps (`surfels.io.formats`; volumes: `VOLUME`)", 'LOAD "sphere.ply"'),
     _doc("MAKE_TORUS <major> <minor> [<x> <y> <z>] SIZE = <size>",
          "add a torus about the z axis, centred at the origin or at x y z",
          "MAKE_TORUS 4 1 SIZE = 0.5"),
