@@ -14,19 +14,22 @@ def _worst(m: Morph, iterations: int) -> tuple[float, float]:
     return opp, bf
 
 
-def test_a_shrinking_brains_closing_folds_fuse_and_show_less_from_behind():
-    # MNI brain (894 particles) -> sphere (149) through the wedge map: the sulci close as
-    # it shrinks, their walls meet face to face (0.27 of the neighbour pairs opposite,
-    # 11.7 % of the picture from behind at worst, first 400 iterations); fusing them: 0.06
-    # and 4.7 %
+def test_a_shrinking_brains_closing_folds_fuse():
+    # MNI brain (894 and 1,074 particles) -> sphere through the wedge map: the sulci close
+    # as it shrinks, their walls meet face to face (0.27 and 0.23 of the neighbour pairs
+    # opposite at worst, first 400 iterations); fusing them: 0.06 and 0.07. (The share of
+    # the picture seen from behind is no steady figure at this size: 11.7 -> 4.7 % but
+    # 9.3 -> 9.8 %, and 8.1 -> 9.1 % at 1,342 particles; README "Real shapes" measures it
+    # at full size.)
     # ('auto' takes the spherical map here: test_spherical.py)
     from surfels.morph.specs import real_shape, sphere_for
 
-    brain = real_shape("brain", 0.1)
-    ball = sphere_for(brain)
-    opp0, bf0 = _worst(Morph(brain, ball, fuse_r=0, correspondence="wedge"), 400)
-    opp1, bf1 = _worst(Morph(brain, ball, correspondence="wedge"), 400)
-    assert opp1 < opp0 - 0.03 and bf1 < 0.85 * bf0, (opp0, opp1, bf0, bf1)
+    for scale in (0.1, 0.12):
+        brain = real_shape("brain", scale)
+        ball = sphere_for(brain)
+        opp0 = _worst(Morph(brain, ball, fuse_r=0, correspondence="wedge"), 400)[0]
+        opp1 = _worst(Morph(brain, ball, correspondence="wedge"), 400)[0]
+        assert opp1 < opp0 - 0.1, (scale, opp0, opp1)
 
 
 def test_only_a_shrinking_morph_fuses_and_the_parameters_are_validated():

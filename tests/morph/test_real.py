@@ -75,7 +75,8 @@ def test_a_sphere_travels_onto_a_scanned_bone_and_lands_on_it():
     dst = real_shape("bone", 0.25)
     src = sphere_for(dst)
     src.translate(dst.positions.mean(0) + [40.0, 0.0, 0.0])     # it has to travel
-    r = measure_morph(Morph(src, dst), every=50, max_iterations=2000, backface=False)
+    r = measure_morph(Morph(src, dst), every=50, max_iterations=3000, backface=False)
+    assert r["converged"], r
     assert r["jump"] <= 0.10 and r["path"] <= 1.5, r            # carried, not jumped
     assert r["worst_pieces"] <= r["dst_pieces"] + 3, r
     assert r["flipped"] <= 0.002 and r["count_error"] <= 0.03, r
@@ -224,7 +225,8 @@ def test_a_sphere_shrinking_into_one_a_fifth_its_area_sheds_no_cloud():
     # most of the source must go; while the system has particles to spare the sparse-stray
     # removal never pauses (it paused at once before: 9.3 % loose at worst, now 1.7 %)
     src, dst = surfels.sphere(14.0), surfels.sphere(6.0)
-    r = measure_morph(Morph(src, dst), every=50, max_iterations=2000, backface=False)
+    r = measure_morph(Morph(src, dst), every=50, max_iterations=3000, backface=False)
+    assert r["converged"], r
     assert r["converged"] and r["worst_pieces"] <= 2, r
     assert r["worst_loose"] <= r["dst_loose"] + 0.02, r
     assert r["count_error"] <= 0.03 and r["hole"] <= 1.0 and r["max"] <= 0.75, r

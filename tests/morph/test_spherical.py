@@ -124,7 +124,9 @@ def test_auto_takes_the_spherical_map_for_a_folded_source_and_the_nearest_one_ot
     assert Morph(sphere, big).correspondence_mode == "nearest"
     # a folded source onto a star-shaped sheet: the spherical map where the wedge map
     # would pull the sheet apart, the wedge map where it would not
-    assert Morph(big, sphere).correspondence_mode == "spherical"
+    # (its wedge map pulls 0.2-1.1 % of the pairs apart, about tear_slowdown's 1 %, as
+    # the settle of the sampled brain goes: the test sets the threshold on either side)
+    assert Morph(big, sphere, tear_slowdown=0.001).correspondence_mode == "spherical"
     assert Morph(big, sphere, correspondence="wedge").correspondence_mode == "wedge"
     assert Morph(big, sphere, tear_slowdown=0.5).correspondence_mode == "wedge"
     assert Morph(surfels.torus(14.0, 5.0), sphere).correspondence_mode == "wedge"  # no image
