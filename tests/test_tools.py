@@ -12,6 +12,7 @@ from surfels.edit import delete_selection
 from surfels.errors import ValidationError
 from surfels.growth import interpolation_of
 from surfels.system import R11, ParticleSystem
+from surfels.tools.knife import cut_sides
 from surfels.tools import (Clamp, Cut, Drag, Knife, PushSphere, SelectSphere, cut, drag,
                            fill_sphere_gaps, grow_sphere, install, knife_of, push_sphere, select_sphere, sweep)
 
@@ -185,6 +186,52 @@ def test_knife_only_cuts_along_its_stroke():
     assert gap > 1.05  # its lips only touch (repel), they never bond again
     _, healed = run(False)
     assert healed < 1.0
+
+
+def _mesh_pieces(mesh):
+    import trimesh
+
+    return len(trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).split(only_watertight=False))
+
+
+def test_a_mesh_keeps_the_knifes_rip_open():
+    # 30 steps after the cut the two sides stand only about 2 r(1,1) apart, inside the
+    # triangulation's reach: without the labels the mesh bridges the rip
+    s = surfels.plane(14, 10)
+    sim = surfels.Simulation(s)
+    cut(sim, [0.3, -20, 0], [0.3, 20, 0])
+    sim.step(30)
+    sides = cut_sides(s)
+    assert sides.shape == (s.n, 1) and np.array_equal(sides, knife_of(sim).labels)
+    assert _mesh_pieces(surfels.triangulate(s)) == 1
+    mesh = surfels.triangulate(s, apart=sides)
+    assert _mesh_pieces(mesh) == 2
+    side = sides[mesh.particle_index, 0]
+    face_sides = side[mesh.faces]
+    assert not np.any((face_sides.max(axis=1) > 0) & (face_sides.min(axis=1) < 0))
+    # a half cut is a slit in one piece, and an uncut system has no labels
+    t = surfels.plane(14, 10)
+    sim2 = surfels.Simulation(t)
+    y = t.positions[:, 1]
+    cut(sim2, [0.3, y.min() - 2, 0], [0.3, 0.0, 0])
+    sim2.step(30)
+    m2 = surfels.triangulate(t, apart=cut_sides(t))
+    assert _mesh_pieces(m2) == 1
+    assert cut_sides(surfels.plane(4, 4)) is None
+    with pytest.raises(ValidationError, match="apart"):
+        surfels.triangulate(s, apart=np.zeros((3, 1)))
+
+
+def test_triangulate_and_save_keep_a_scripts_cut_open(tmp_path, capsys):
+    import trimesh
+
+    ses = surfels.Session()
+    ses.run_string(f'DEFAULT s=1\nANIMATE 10\nCUT 0.3 -20 0 TO 0.3 20 0\nANIMATE 30\n'
+                   f'TRIANGULATE\nSAVE "{tmp_path / "cut.obj"}"\n')
+    out = capsys.readouterr().out
+    assert "2 component(s)" in out, out
+    saved = trimesh.load(tmp_path / "cut.obj", force="mesh", process=False)
+    assert len(saved.split(only_watertight=False)) == 2
 
 
 def test_knife_labels_follow_added_and_removed_particles():

@@ -292,7 +292,8 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
                 min_angle: float = MIN_ANGLE, max_angle: float = MAX_ANGLE,
                 max_normal_angle: float = 60.0, close: bool = True,
                 max_hole_edges: int = 16, fill_side_factor: float = 4.0,
-                max_loop_edges: int = 600, keep_unused: bool = False) -> Mesh:
+                max_loop_edges: int = 600, keep_unused: bool = False,
+                apart: np.ndarray | None = None) -> Mesh:
     """Triangulate an oriented particle system into a mesh (thesis §8.1 + closing).
 
     The vertices are the particle centres (model units; ``mesh.scale`` is the system's
@@ -320,6 +321,10 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
             :func:`surfels.mesh.holes.close_loops` (minimum-weight patches across
             creases and folds); 0 turns this off.
         keep_unused: keep particles no face uses as (isolated) vertices.
+        apart: (N, K) side labels, +1 / -1 on the two sides of K cuts (0 away from them):
+            no face joins two particles on opposite sides of a cut, so a knife's rip
+            stays open in the mesh (``surfels.tools.knife.cut_sides``; a session's
+            TRIANGULATE, SAVE and RENDER pass their knife's). None: no cuts.
 
     Returns:
         A :class:`Mesh`; ``mesh.particle_index`` maps its vertices to the particles.
@@ -339,6 +344,13 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
     if int(max_hole_edges) != max_hole_edges or max_hole_edges < 3:
         raise ValidationError(f"triangulate: max_hole_edges must be an integer >= 3, "
                               f"got {max_hole_edges}")
+    if apart is not None:
+        apart = np.asarray(apart)
+        if apart.ndim != 2 or apart.shape[0] != system.n or not np.issubdtype(apart.dtype, np.number):
+            raise ValidationError(f"triangulate: apart must be ({system.n}, K) side labels, "
+                                  f"got shape {apart.shape}")
+        if apart.shape[1] == 0:
+            apart = None
     if system.n < 3:
         return Mesh.from_particles(system.positions, np.zeros((0, 3), dtype=np.int64),
                                    system.normals, keep_unused=keep_unused,
@@ -348,8 +360,9 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
     perm = spatial_order(system.positions, 2.0 * R11 * float(system.sizes.min()))
     pos = np.ascontiguousarray(system.positions[perm])
     nrm = np.ascontiguousarray(system.normals[perm])
-    tri, score = candidate_triangles(pos, nrm, system.sizes[perm], side_factor, min_angle,
-                                     max_angle, max_normal_angle)
+    side = None if apart is None else np.sign(apart[perm]).astype(np.int8)
+    tri, score = _not_across(side, *candidate_triangles(pos, nrm, system.sizes[perm], side_factor,
+                                                        min_angle, max_angle, max_normal_angle))
     info = {"candidates": int(tri.shape[0])}
     if close:
         faces = select_manifold(tri, score, pos, nrm)
@@ -363,8 +376,9 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
         info["hole_fills"] = int(faces.shape[0] - n2)
         if fill_side_factor > side_factor and boundary_half_edges(faces, pos.shape[0]).size:
             # under-filled patches: sides up to fill_side_factor, around the faces so far
-            tri2, score2 = candidate_triangles(pos, nrm, system.sizes[perm], fill_side_factor,
-                                               min_angle, max_angle, max_normal_angle)
+            tri2, score2 = _not_across(side, *candidate_triangles(
+                pos, nrm, system.sizes[perm], fill_side_factor, min_angle, max_angle,
+                max_normal_angle))
             n3 = faces.shape[0]
             faces = select_manifold(tri2, score2, pos, nrm, keep=faces)
             faces = drop_islands(fill_three_cycles(faces, pos, nrm), pos.shape[0])
@@ -381,9 +395,25 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
     else:
         faces = fill_three_cycles(tri, pos, nrm, manifold=False)
         info["three_cycle_fills"] = int(faces.shape[0] - tri.shape[0])
+    if side is not None:   # what the closing passes laid across a cut (a rip's slit)
+        n6 = faces.shape[0]
+        faces = _not_across(side, faces)[0]
+        info["across_cuts"] = int(n6 - faces.shape[0])
     return Mesh.from_particles(system.positions, perm[faces].reshape(-1, 3), system.normals,
                                keep_unused=keep_unused, info=info, scale=system.scale,
                                colors=system.colors)
+
+
+def _not_across(side: np.ndarray | None, tri: np.ndarray, score: np.ndarray | None = None):
+    """The triangles (M, 3) (and their scores) none of whose edges joins two particles on
+    opposite sides of a cut (``side``: (N, K) int8 signs; None keeps them all)."""
+    if side is None or tri.shape[0] == 0:
+        return tri, score
+    across = np.zeros(tri.shape[0], dtype=bool)
+    for a, b in ((0, 1), (1, 2), (2, 0)):
+        across |= np.any(side[tri[:, a]].astype(np.int16) * side[tri[:, b]] < 0, axis=1)
+    keep = ~across
+    return tri[keep], (None if score is None else score[keep])
 
 
 def mesh_to_write(system, what: str, output, **kw):

@@ -45,7 +45,7 @@ from ..growth import (Interpolation, free_slots, grow, growth_region,  # noqa: F
 from .base import install, touch  # noqa: F401
 from .clamp import Clamp  # noqa: F401
 from .dragging import Drag, drag  # noqa: F401
-from .knife import Cut, Knife, cut, knife_of  # noqa: F401
+from .knife import Cut, Knife, cut, cut_sides, knife_of  # noqa: F401
 from .push import (MAX_GROW_SHELL, MAX_SUBSTEPS, PushSphere, fill_sphere_gaps,  # noqa: F401
                    grow_sphere, push_sphere)
 from .select import SelectSphere, inside_sphere, select_sphere  # noqa: F401

@@ -99,6 +99,9 @@ def _pair_forces_isolated(positions, normals, sizes, oriented, pairs, params):
     return f, g
 
 
+_KEY_PREFIX = "knife-"   # the system column of each Knife's labels: knife-<id>
+
+
 @dataclass(eq=False)
 class Knife(SimulationHook):
     """Persistent knife cuts: a Simulation hook (``Stage.FORCE``) so the rip never heals.
@@ -133,7 +136,7 @@ class Knife(SimulationHook):
     # ------------------------------------------------------------ labels
     @property
     def _key(self) -> str:
-        return f"knife-{id(self):x}"
+        return f"{_KEY_PREFIX}{id(self):x}"
 
     def _get_labels(self) -> np.ndarray:
         col = None if self._system is None else self._system.column(self._key)
@@ -274,6 +277,17 @@ class Knife(SimulationHook):
 
 Knife.labels = property(Knife._get_labels, Knife._set_labels,
                         doc="(N, len(cuts)) int8: each particle's side of each cut.")
+
+
+def cut_sides(system: ParticleSystem) -> np.ndarray | None:
+    """(N, K) int8: each particle's side of every knife cut made on ``system`` (+1 / -1
+    near a cut, 0 away from it; the knives' columns side by side), or None when no knife
+    has cut it. ``surfels.triangulate(system, apart=cut_sides(system))`` keeps the rips
+    open in the mesh."""
+    cols = [v for k, v in system.columns_state().items() if k.startswith(_KEY_PREFIX)]
+    cols = [np.asarray(v[0]) for v in cols if np.asarray(v[0]).shape[:1] == (system.n,)]
+    cols = [c.reshape(system.n, -1) for c in cols if c.size]
+    return np.concatenate(cols, axis=1).astype(np.int8) if cols else None
 
 
 def knife_of(sim, create: bool = True) -> Knife | None:

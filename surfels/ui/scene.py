@@ -118,6 +118,7 @@ class SceneView:
         if not want:
             return
         from ..mesh import triangulate
+        from ..tools.knife import cut_sides
 
         now = time.perf_counter()
         for k, s in systems.items():
@@ -128,7 +129,7 @@ class SceneView:
             if old is not None and (old[1] == key or (live and now - old[2] < 0.5)):
                 continue
             try:
-                mesh = triangulate(s)
+                mesh = triangulate(s, apart=cut_sides(s))
             except SurfelsError as exc:
                 self.console.log(f"surface of system {k}: {exc}")
                 continue

@@ -1,7 +1,8 @@
 """Script commands of the triangulation (thesis §6.1.1 "Show surface", §8.1).
 
 - ``TRIANGULATE`` triangulates the focused system, keeps the mesh on the session
-  (``session.meshes[k]``) and prints the quality report's figures.
+  (``session.meshes[k]``) and prints the quality report's figures; a knife's rips stay
+  open (no face across a ``CUT``: ``tools.knife.cut_sides``).
 - ``SAVE "x.obj"`` (also .stl, .off) writes the focused system's mesh, triangulating it
   first; ``SAVE "x.ply"`` stays the particle file (README "File formats").
 """
@@ -15,6 +16,7 @@ from ...io.formats import suffixes
 from ...mesh.quality import SMALL_COMPONENT_FACES, mesh_quality
 from ...mesh.triangulate import mesh_to_write, triangulate
 from ...mesh.types import save_mesh
+from ...tools.knife import cut_sides
 
 MESH_SUFFIXES = suffixes(writes="mesh", but=(".ply",))
 """The mesh files SAVE writes (a triangulation of the focused system)."""
@@ -26,7 +28,7 @@ def triangulate_command(session, command) -> None:
     if system.n < 3:
         raise command.error(f"TRIANGULATE needs at least 3 particles in system {session.focus}, "
                             f"it has {system.n}")
-    mesh = triangulate(system)
+    mesh = triangulate(system, apart=cut_sides(system))
     session.meshes[session.focus] = mesh
     q = mesh_quality(mesh)
     genus = ",".join("-" if math.isnan(g) else f"{g:g}" for g in q.genus_per_component)
@@ -38,7 +40,8 @@ def triangulate_command(session, command) -> None:
 
 
 def _save_mesh_of(system, path: Path) -> None:
-    save_mesh(mesh_to_write(system, Path(path).name, Path(path).name), path)
+    save_mesh(mesh_to_write(system, Path(path).name, Path(path).name,
+                            apart=cut_sides(system)), path)
 
 
 def no_args(command) -> None:

@@ -91,8 +91,9 @@ def render_command(session, command) -> None:
         meshes = None
         if mesh_on:
             from ...mesh import triangulate
+            from ...tools.knife import cut_sides
 
-            meshes = [triangulate(s) for s in systems if s.n >= 3]
+            meshes = [triangulate(s, apart=cut_sides(s)) for s in systems if s.n >= 3]
             kw["particles"] = False
         cam = session.camera
         projection = opts.get("projection")

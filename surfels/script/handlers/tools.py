@@ -25,7 +25,7 @@ _TOOL_HELP = {
              "particles inside and move them rigidly; they stay held until RELEASE",
     "RELEASE": "RELEASE: let go of every clamp",
     "CUT": "CUT x y z TO x y z [UP nx ny nz] [DEPTH d] [GAP g]: knife cut along the stroke; "
-           "the rip never heals",
+           "the rip never heals, and TRIANGULATE, SAVE \"x.obj\" and RENDER mesh=on leave it open",
     "DRAG": "DRAG fx fy fz STEPS n: push the selected particles with a force for n steps",
     "HEAT": "HEAT [SPREAD k]: heat the selection and neighbors within k natural spacings",
     "COOL": "COOL [ALL]: freeze the selection (ALL: every particle)",
