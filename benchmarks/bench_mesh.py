@@ -128,7 +128,7 @@ def run_real(threads: int) -> None:
     print(f"real data, {threads} thread(s); boundary edges: all / on pieces of >= "
           f"{SMALL_COMPONENT_FACES} faces / of the largest piece")
     print(f"{'data':<24} {'particles':>9} {'vertices':>8} {'faces':>7} {'pieces':>6} "
-          f"{'small':>5} {'boundary':>16} {'genus (closed)':>14} {'s':>6}")
+          f"{'small':>5} {'boundary':>16} {'pinches':>7} {'genus (closed)':>14} {'s':>6}")
     for name, s in real_data().items():
         t0 = time.perf_counter()
         mesh = surfels.triangulate(s)
@@ -140,7 +140,8 @@ def run_real(threads: int) -> None:
                          if not math.isnan(g) and f >= SMALL_COMPONENT_FACES) or "-"
         b = f"{q.boundary_edges} / {big} / {q.boundary_edges_per_component[0]}"
         print(f"{name:<24} {s.n:>9} {q.vertices:>8} {q.faces:>7} {q.components:>6} "
-              f"{q.small_components:>5} {b:>16} {genus:>14} {dt:>6.2f}")
+              f"{q.small_components:>5} {b:>16} {q.non_manifold_vertices:>7} {genus:>14} "
+              f"{dt:>6.2f}")
 
 
 def main(argv=None) -> None:

@@ -687,6 +687,131 @@ def mend_fins(faces: np.ndarray, positions: np.ndarray, normals: np.ndarray,
 
 
 @njit(cache=True)
+def pinched_vertices(faces, n):
+    """(n,) bool: vertices whose faces form more than one fan (faces around a vertex are
+    one fan when linked through faces that share a second vertex with each other): the
+    pinches of ``quality.vertex_fans``, found in one compiled pass (a few ms at 60k faces).
+
+    Args:
+        faces: (F, 3) int64 vertex indices < n, no edge in more than two faces.
+        n: number of vertices.
+    """
+    nf = faces.shape[0]
+    off = np.zeros(n + 1, dtype=np.int64)
+    for f in range(nf):
+        for k in range(3):
+            off[faces[f, k] + 1] += 1
+    for v in range(n):
+        off[v + 1] += off[v]
+    at = np.empty(3 * nf, dtype=np.int64)
+    fill = off[:-1].copy()
+    for f in range(nf):
+        for k in range(3):
+            v = faces[f, k]
+            at[fill[v]] = f
+            fill[v] += 1
+    out = np.zeros(n, dtype=np.bool_)
+    parent = np.empty(64, dtype=np.int64)
+    for v in range(n):
+        d = off[v + 1] - off[v]
+        if d < 2:
+            continue
+        if d > parent.shape[0]:
+            parent = np.empty(2 * d, dtype=np.int64)
+        for i in range(d):
+            parent[i] = i
+        for i in range(d):
+            fi = at[off[v] + i]
+            for j in range(i + 1, d):
+                fj = at[off[v] + j]
+                share = False
+                for a in range(3):
+                    x = faces[fi, a]
+                    if x != v and (x == faces[fj, 0] or x == faces[fj, 1] or x == faces[fj, 2]):
+                        share = True
+                if share:
+                    ri = i
+                    while parent[ri] != ri:
+                        ri = parent[ri]
+                    rj = j
+                    while parent[rj] != rj:
+                        rj = parent[rj]
+                    if ri != rj:
+                        parent[max(ri, rj)] = min(ri, rj)
+        roots = 0
+        for i in range(d):
+            if parent[i] == i:
+                roots += 1
+        out[v] = roots > 1
+    return out
+
+
+def mend_pinches(faces: np.ndarray, positions: np.ndarray, normals: np.ndarray,
+                 sizes: np.ndarray, max_edges: int = 16, max_loop_edges: int = 600) -> np.ndarray:
+    """Take the smaller fans off the pinched vertices and close their holes.
+
+    A pinch is a vertex whose faces form more than one fan (two parts of the sheet that
+    touch at one particle: a sampled cube's corner). Each keeps its largest fan; the
+    faces of the others go, and their holes are closed without it (``close_holes``, then
+    ``holes.close_loops``). Kept only where it leaves fewer pinches and no more boundary
+    edges.
+
+    Args:
+        faces: (F, 3) int64 manifold-edged, consistently oriented faces.
+        positions, normals: (N, 3) particles.
+        sizes: (N,) particle sizes.
+        max_edges: the largest loop ear clipping fills.
+        max_loop_edges: the largest loop the minimum-weight patches fill.
+
+    Returns:
+        (F', 3) faces.
+    """
+    from .quality import vertex_fans
+
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    n = positions.shape[0]
+    if not pinched_vertices(faces, n).any():
+        return faces
+
+    def pinches(fc):
+        label = vertex_fans(fc, n)
+        if label.size == 0:
+            return label, np.zeros(0, dtype=np.int64), 0
+        corner_vertex = fc.ravel()
+        fans, first, size = np.unique(label, return_index=True, return_counts=True)
+        per_vertex = np.bincount(corner_vertex[first], minlength=n)
+        return label, per_vertex, int(np.sum(per_vertex > 1))
+
+    label, per_vertex, before = pinches(faces)
+    if before == 0:
+        return faces
+    corner_vertex = faces.ravel()
+    fans, first, size = np.unique(label, return_index=True, return_counts=True)
+    vertex_of_fan = corner_vertex[first]
+    pinched = per_vertex[vertex_of_fan] > 1
+    # each pinched vertex's largest fan stays (the lowest label among equals)
+    order = np.lexsort((fans, -size, vertex_of_fan))
+    vo = vertex_of_fan[order]
+    largest = np.zeros(fans.size, dtype=bool)
+    largest[order[np.r_[True, vo[1:] != vo[:-1]]]] = True
+    drop_fan = np.zeros(int(label.max()) + 1, dtype=bool)
+    drop_fan[fans[pinched & ~largest]] = True
+    drop = np.zeros(faces.shape[0], dtype=bool)
+    np.logical_or.at(drop, np.arange(label.size) // 3, drop_fan[label])
+    boundary = boundary_half_edges(faces, n).shape[0]
+    trial = close_holes(faces[~drop], positions, normals, max_edges)
+    if boundary_half_edges(trial, n).shape[0] > boundary and max_loop_edges > 0:
+        # a fan's hole is often a 4-edge loop both of whose diagonals are edges already,
+        # which ear clipping cannot fill: the minimum-weight patches can
+        from .holes import close_loops
+
+        trial = close_loops(trial, positions, normals, sizes, max_edges=max_loop_edges)
+    if pinches(trial)[2] < before and boundary_half_edges(trial, n).shape[0] <= boundary:
+        return trial
+    return faces
+
+
+@njit(cache=True)
 def full_adjacency(n, offsets, nbr):
     """Symmetric CSR adjacency (each row sorted) from a half list.
 

@@ -246,6 +246,18 @@ def mesh_quality(mesh: Mesh) -> MeshQuality:
         small_component_faces=int(fc[fc < SMALL_COMPONENT_FACES].sum()))
 
 
+def vertex_fans(faces: np.ndarray, nv: int) -> np.ndarray:
+    """(3F,) fan label of each corner (face, slot) = 3 * face + slot: the corners at a
+    vertex linked through the two-face edges they share there are one fan, and a vertex
+    with corners in more than one fan is a pinch (a non-manifold vertex)."""
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    n = np.int64(max(nv, 1))
+    a, b = f.ravel(), np.roll(f, -1, axis=1).ravel()
+    _, inv, counts = np.unique(np.minimum(a, b) * n + np.maximum(a, b), return_inverse=True,
+                               return_counts=True)
+    return _fans(f, inv, counts[inv], np.repeat(np.arange(f.shape[0]), 3), nv)[1]
+
+
 def _fans(f, inv, per_half, fid, nv) -> tuple[int, np.ndarray]:
     """The fans of faces around each vertex (corners at a vertex linked through the
     two-face edges they share there).

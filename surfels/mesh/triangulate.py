@@ -39,7 +39,7 @@ from ..errors import SurfelsError, ValidationError
 from ..physics.neighbors import half_list
 from ..system import R11, ParticleSystem
 from .closing import (boundary_half_edges, close_holes, dist2, drop_islands, fill_three_cycles,
-                      full_adjacency, mend_fins, select_manifold)
+                      full_adjacency, mend_fins, mend_pinches, select_manifold)
 from .holes import close_loops
 from .types import Mesh
 
@@ -392,6 +392,10 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
             n5 = faces.shape[0]
             faces = mend_fins(faces, pos, nrm, int(max_hole_edges))
             info["fin_mends"] = int(faces.shape[0] - n5)
+        n7 = faces.shape[0]
+        faces = mend_pinches(faces, pos, nrm, system.sizes[perm], int(max_hole_edges),
+                             int(max_loop_edges))
+        info["pinch_mends"] = int(faces.shape[0] - n7)
     else:
         faces = fill_three_cycles(tri, pos, nrm, manifold=False)
         info["three_cycle_fills"] = int(faces.shape[0] - tri.shape[0])

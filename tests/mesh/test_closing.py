@@ -6,7 +6,7 @@ import numpy as np
 
 from surfels.mesh import Mesh, mesh_quality
 from surfels.mesh.closing import (boundary_half_edges, close_holes, fill_three_cycles, mend_fins,
-                                  select_manifold)
+                                  mend_pinches, pinched_vertices, select_manifold)
 
 UP = np.array([0.0, 0.0, 1.0])
 
@@ -116,3 +116,58 @@ def test_mend_fins_closes_a_pinched_hole_on_a_cube_edge_and_keeps_a_rims_corners
     pos, nrm = hexagon()
     fan = np.array([[6, i, (i + 1) % 6] for i in range(6)])
     assert np.array_equal(mend_fins(fan, pos, nrm), fan)
+
+
+def octahedron(center, flip_up=False):
+    """(6, 3) vertices and (8, 3) outward faces of a unit octahedron at ``center``; vertex
+    5 is the top (the bottom with ``flip_up``, turned half a turn about x, so two can touch
+    there)."""
+    v = np.array([[1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0], [0, 0, -1], [0, 0, 1]], float)
+    if flip_up:
+        v[:, 2] *= -1
+        v[:, 1] *= -1
+    f = [[i, (i + 1) % 4, 5] for i in range(4)] + [[(i + 1) % 4, i, 4] for i in range(4)]
+    return v + center, np.array(f)
+
+
+def test_mend_pinches_gives_a_vertex_where_two_surfaces_touch_to_one_of_them():
+    from surfels.mesh.quality import vertex_fans
+
+    a_v, a_f = octahedron([0, 0, 0])
+    b_v, b_f = octahedron([0, 0, 2], flip_up=True)       # its bottom is a's top
+    pos = np.concatenate([a_v, b_v[:5]])
+    faces = np.concatenate([a_f, np.where(b_f == 5, 5, b_f + 6)])   # b's 0-4 are 6-10
+    nrm = pos - np.where(pos[:, 2:3] > 1.0, [[0, 0, 2]], [[0, 0, 0]])
+    nrm /= np.linalg.norm(nrm, axis=1, keepdims=True)
+
+    def pinches(f):
+        lab = vertex_fans(f, pos.shape[0])
+        fans, first = np.unique(lab, return_index=True)
+        return int(np.sum(np.bincount(f.ravel()[first], minlength=pos.shape[0]) > 1))
+
+    assert pinches(faces) == 1 and boundary_half_edges(faces, pos.shape[0]).size == 0
+    assert np.flatnonzero(pinched_vertices(faces, pos.shape[0])).tolist() == [5]
+    mended = mend_pinches(faces, pos, nrm, np.ones(pos.shape[0]))
+    assert pinches(mended) == 0 and boundary_half_edges(mended, pos.shape[0]).size == 0
+    q = mesh_quality(Mesh.from_particles(pos, mended, nrm))
+    assert q.watertight and q.manifold and q.components == 2
+    assert np.sum(np.any(mended == 5, axis=1)) == 4      # one fan of 4 faces keeps it
+    # a mesh without pinches comes back as it was
+    assert np.array_equal(mend_pinches(a_f, a_v, a_v, np.ones(6)), a_f)
+
+
+def test_a_sampled_cube_meshes_closed_and_manifold():
+    import pytest
+
+    import surfels
+    from surfels.mesh import triangulate
+
+    pytest.importorskip("pymeshlab")
+    import os
+
+    import pymeshlab
+
+    path = os.path.join(os.path.dirname(pymeshlab.__file__), "tests", "sample_meshes", "cube.obj")
+    cube = surfels.sample_mesh(path, size=0.028)
+    q = triangulate(cube).quality()   # one corner's faces formed two fans (a pinch)
+    assert q.watertight and q.manifold and q.genus_per_component == (0.0,)

@@ -20,13 +20,14 @@ from surfels.mesh.quality import SMALL_COMPONENT_FACES
 
 def assert_big_pieces_closed(mesh, min_pieces: int = 1):
     """Every component of >= SMALL_COMPONENT_FACES faces has no boundary edge; the mesh
-    is manifold along its edges and consistently oriented."""
+    is manifold (along its edges and at its vertices) and consistently oriented."""
     q = mesh.quality()
     big = [b for f, b in zip(q.faces_per_component, q.boundary_edges_per_component)
            if f >= SMALL_COMPONENT_FACES]
     assert len(big) >= min_pieces, q
     assert big == [0] * len(big), q
     assert q.non_manifold_edges == 0 and q.inconsistent_edges == 0, q
+    assert q.non_manifold_vertices == 0, q     # no two parts touch at one particle
     assert q.faces_per_component[0] >= 0.9 * q.faces, q       # one main piece
     return q
 
@@ -69,6 +70,7 @@ def test_anatomical_slab_is_open_only_where_the_slab_cuts_it():
     mesh = surfels.triangulate(s)
     q = mesh.quality()
     assert q.non_manifold_edges == 0 and q.inconsistent_edges == 0
+    assert q.non_manifold_vertices == 0
     he = boundary_half_edges(mesh.faces, mesh.n_vertices)
     assert he.shape[0] > 0                                  # the cut is open
     n = mesh.n_vertices
