@@ -770,45 +770,65 @@ def mend_pinches(faces: np.ndarray, positions: np.ndarray, normals: np.ndarray,
 
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     n = positions.shape[0]
-    if not pinched_vertices(faces, n).any():
-        return faces
-
-    def pinches(fc):
-        label = vertex_fans(fc, n)
-        if label.size == 0:
-            return label, np.zeros(0, dtype=np.int64), 0
-        corner_vertex = fc.ravel()
-        fans, first, size = np.unique(label, return_index=True, return_counts=True)
-        per_vertex = np.bincount(corner_vertex[first], minlength=n)
-        return label, per_vertex, int(np.sum(per_vertex > 1))
-
-    label, per_vertex, before = pinches(faces)
+    before = int(pinched_vertices(faces, n).sum())
     if before == 0:
         return faces
-    corner_vertex = faces.ravel()
+    label = vertex_fans(faces, n)
     fans, first, size = np.unique(label, return_index=True, return_counts=True)
-    vertex_of_fan = corner_vertex[first]
-    pinched = per_vertex[vertex_of_fan] > 1
+    vertex_of_fan = faces.ravel()[first]
+    pinched = np.bincount(vertex_of_fan, minlength=n)[vertex_of_fan] > 1
     # each pinched vertex's largest fan stays (the lowest label among equals)
     order = np.lexsort((fans, -size, vertex_of_fan))
     vo = vertex_of_fan[order]
     largest = np.zeros(fans.size, dtype=bool)
     largest[order[np.r_[True, vo[1:] != vo[:-1]]]] = True
-    drop_fan = np.zeros(int(label.max()) + 1, dtype=bool)
-    drop_fan[fans[pinched & ~largest]] = True
-    drop = np.zeros(faces.shape[0], dtype=bool)
-    np.logical_or.at(drop, np.arange(label.size) // 3, drop_fan[label])
-    boundary = boundary_half_edges(faces, n).shape[0]
-    trial = close_holes(faces[~drop], positions, normals, max_edges)
-    if boundary_half_edges(trial, n).shape[0] > boundary and max_loop_edges > 0:
-        # a fan's hole is often a 4-edge loop both of whose diagonals are edges already,
-        # which ear clipping cannot fill: the minimum-weight patches can
-        from .holes import close_loops
+    small = pinched & ~largest
+    face_of = np.arange(label.size) // 3
+    rim = []   # the sheet's rim particles, found once if a patch is needed
 
-        trial = close_loops(trial, positions, normals, sizes, max_edges=max_loop_edges)
-    if pinches(trial)[2] < before and boundary_half_edges(trial, n).shape[0] <= boundary:
-        return trial
-    return faces
+    def mended(fc, gone, bound, count):
+        """fc (with ``bound`` boundary half-edges and ``count`` pinches) less the faces
+        ``gone``, their holes closed: (faces, bound, count), or None where that leaves
+        more boundary edges or no fewer pinches."""
+        trial = close_holes(fc[~gone], positions, normals, max_edges)
+        b = boundary_half_edges(trial, n).shape[0]
+        if b > bound and max_loop_edges > 0:
+            # a fan's hole is often a 4-edge loop both of whose diagonals are edges
+            # already, which ear clipping cannot fill: the minimum-weight patches can
+            from .holes import close_loops, sheet_rim
+
+            if not rim:
+                rim.append(sheet_rim(positions, normals, sizes))
+            trial = close_loops(trial, positions, normals, sizes, max_edges=max_loop_edges,
+                                rim=rim[0])
+            b = boundary_half_edges(trial, n).shape[0]
+        if b > bound:
+            return None
+        c = int(pinched_vertices(trial, n).sum())
+        return (trial, b, c) if c < count else None
+
+    def fan_faces(fan_ids):
+        drop_fan = np.zeros(int(label.max()) + 1, dtype=bool)
+        drop_fan[fan_ids] = True
+        gone = np.zeros(faces.shape[0], dtype=bool)
+        np.logical_or.at(gone, face_of, drop_fan[label])
+        return gone
+
+    state = (faces, boundary_half_edges(faces, n).shape[0], before)
+    every = mended(*state[:1], fan_faces(fans[small]), *state[1:])
+    if every is not None:
+        return every[0]
+    # one pinch at a time where all at once left a hole open (the faces of the others
+    # are found again in the mended mesh by their rows)
+    for v in np.unique(vertex_of_fan[small])[:256]:
+        rows = faces[fan_faces(fans[small & (vertex_of_fan == v)])]
+        if rows.shape[0] == 0:
+            continue
+        key = np.sort(rows, axis=1)
+        gone = (np.sort(state[0], axis=1)[:, None, :] == key[None, :, :]).all(axis=2).any(axis=1)
+        if gone.any():
+            state = mended(state[0], gone, *state[1:]) or state
+    return state[0]
 
 
 @njit(cache=True)

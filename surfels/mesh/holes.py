@@ -351,7 +351,8 @@ TIERS = ((6.0, 100.0, 120.0), (6.0, 150.0, 180.0), (16.0, 170.0, 180.0))
 
 def close_loops(faces: np.ndarray, positions: np.ndarray, normals: np.ndarray,
                 sizes: np.ndarray, max_edges: int = 600, max_rim: float = MAX_RIM,
-                fin_faces: int = SMALL_COMPONENT_FACES - 1, tiers=TIERS) -> np.ndarray:
+                fin_faces: int = SMALL_COMPONENT_FACES - 1, tiers=TIERS,
+                rim: np.ndarray | None = None) -> np.ndarray:
     """Close every hole of a closed particle sheet that the §8.1 passes left open.
 
     Open pieces of up to ``fin_faces`` faces beside a piece ten times bigger go first
@@ -366,6 +367,7 @@ def close_loops(faces: np.ndarray, positions: np.ndarray, normals: np.ndarray,
         max_rim: loops with a larger share of rim particles stay open.
         fin_faces: largest open piece removed.
         tiers: (max_side, max_dihedral, max_corner_angle) per pass.
+        rim: (N,) bool, :func:`sheet_rim` of the particles when already known.
 
     Returns:
         (F', 3) faces.
@@ -376,7 +378,8 @@ def close_loops(faces: np.ndarray, positions: np.ndarray, normals: np.ndarray,
     n = positions.shape[0]
     if boundary_half_edges(faces, n).shape[0] == 0:
         return faces
-    rim = sheet_rim(positions, normals, sizes)
+    if rim is None:
+        rim = sheet_rim(positions, normals, sizes)
     faces = drop_islands(faces, n, max_faces=fin_faces)
     for side, dihedral, corner in tiers:
         if boundary_half_edges(faces, n).shape[0] == 0:
