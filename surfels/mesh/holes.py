@@ -35,9 +35,9 @@ from numba import njit, types
 from numba.typed import Dict
 
 from ..system import R11
-from .closing import (_csr, _key, _trace_loops, boundary_half_edges, dist2, full_adjacency,
-                      plane_frame, sort_range, tangent_frames)
-from .quality import SMALL_COMPONENT_FACES
+from .closing import (_csr, _key, _trace_loops, boundary_half_edges, close_holes, dist2,
+                      full_adjacency, pinched_vertices, plane_frame, sort_range, tangent_frames)
+from .quality import SMALL_COMPONENT_FACES, vertex_fans
 
 #: A particle whose neighbors leave a wider angular gap (degrees) is on the sheet's rim.
 RIM_GAP = 135.0
@@ -388,3 +388,84 @@ def close_loops(faces: np.ndarray, positions: np.ndarray, normals: np.ndarray,
                            max_side=side, max_dihedral=dihedral, max_corner_angle=corner,
                            max_rim=max_rim)
     return faces
+
+
+def mend_pinches(faces: np.ndarray, positions: np.ndarray, normals: np.ndarray,
+                 sizes: np.ndarray, max_edges: int = 16, max_loop_edges: int = 600) -> np.ndarray:
+    """Take the smaller fans off the pinched vertices and close their holes.
+
+    A pinch is a vertex whose faces form more than one fan (two parts of the sheet that
+    touch at one particle: a sampled cube's corner). Each keeps its largest fan; the
+    faces of the others go, and their holes are closed without it (``closing.close_holes``,
+    then :func:`close_loops`). Kept only where it leaves fewer pinches and no more boundary
+    edges.
+
+    Args:
+        faces: (F, 3) int64 manifold-edged, consistently oriented faces.
+        positions, normals: (N, 3) particles.
+        sizes: (N,) particle sizes.
+        max_edges: the largest loop ear clipping fills.
+        max_loop_edges: the largest loop the minimum-weight patches fill.
+
+    Returns:
+        (F', 3) faces.
+    """
+    faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    n = positions.shape[0]
+    before = int(pinched_vertices(faces, n).sum())
+    if before == 0:
+        return faces
+    label = vertex_fans(faces, n)
+    fans, first, size = np.unique(label, return_index=True, return_counts=True)
+    vertex_of_fan = faces.ravel()[first]
+    pinched = np.bincount(vertex_of_fan, minlength=n)[vertex_of_fan] > 1
+    # each pinched vertex's largest fan stays (the lowest label among equals)
+    order = np.lexsort((fans, -size, vertex_of_fan))
+    vo = vertex_of_fan[order]
+    largest = np.zeros(fans.size, dtype=bool)
+    largest[order[np.r_[True, vo[1:] != vo[:-1]]]] = True
+    small = pinched & ~largest
+    face_of = np.arange(label.size) // 3
+    rim = []   # the sheet's rim particles, found once if a patch is needed
+
+    def mended(fc, gone, bound, count):
+        """fc (with ``bound`` boundary half-edges and ``count`` pinches) less the faces
+        ``gone``, their holes closed: (faces, bound, count), or None where that leaves
+        more boundary edges or no fewer pinches."""
+        trial = close_holes(fc[~gone], positions, normals, max_edges)
+        b = boundary_half_edges(trial, n).shape[0]
+        if b > bound and max_loop_edges > 0:
+            # a fan's hole is often a 4-edge loop both of whose diagonals are edges
+            # already, which ear clipping cannot fill: the minimum-weight patches can
+            if not rim:
+                rim.append(sheet_rim(positions, normals, sizes))
+            trial = close_loops(trial, positions, normals, sizes, max_edges=max_loop_edges,
+                                rim=rim[0])
+            b = boundary_half_edges(trial, n).shape[0]
+        if b > bound:
+            return None
+        c = int(pinched_vertices(trial, n).sum())
+        return (trial, b, c) if c < count else None
+
+    def fan_faces(fan_ids):
+        drop_fan = np.zeros(int(label.max()) + 1, dtype=bool)
+        drop_fan[fan_ids] = True
+        gone = np.zeros(faces.shape[0], dtype=bool)
+        np.logical_or.at(gone, face_of, drop_fan[label])
+        return gone
+
+    state = (faces, boundary_half_edges(faces, n).shape[0], before)
+    every = mended(*state[:1], fan_faces(fans[small]), *state[1:])
+    if every is not None:
+        return every[0]
+    # one pinch at a time where all at once left a hole open (the faces of the others
+    # are found again in the mended mesh by their rows)
+    for v in np.unique(vertex_of_fan[small])[:256]:
+        rows = faces[fan_faces(fans[small & (vertex_of_fan == v)])]
+        if rows.shape[0] == 0:
+            continue
+        key = np.sort(rows, axis=1)
+        gone = (np.sort(state[0], axis=1)[:, None, :] == key[None, :, :]).all(axis=2).any(axis=1)
+        if gone.any():
+            state = mended(state[0], gone, *state[1:]) or state
+    return state[0]

@@ -39,8 +39,8 @@ from ..errors import SurfelsError, ValidationError
 from ..physics.neighbors import half_list
 from ..system import R11, ParticleSystem
 from .closing import (boundary_half_edges, close_holes, dist2, drop_islands, fill_three_cycles,
-                      full_adjacency, mend_fins, mend_pinches, select_manifold)
-from .holes import close_loops
+                      full_adjacency, mend_fins, select_manifold)
+from .holes import close_loops, mend_pinches
 from .types import Mesh
 
 #: Thesis §8.1: no side longer than 3.0 x rad.

@@ -6,7 +6,8 @@ import numpy as np
 
 from surfels.mesh import Mesh, mesh_quality
 from surfels.mesh.closing import (boundary_half_edges, close_holes, fill_three_cycles, mend_fins,
-                                  mend_pinches, pinched_vertices, select_manifold)
+                                  pinched_vertices, select_manifold)
+from surfels.mesh.holes import mend_pinches
 
 UP = np.array([0.0, 0.0, 1.0])
 
