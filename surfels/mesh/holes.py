@@ -44,7 +44,7 @@ RIM_GAP = 135.0
 #: Neighbors within this many natural spacings r(s_a, s_b) count for the rim test.
 RIM_REACH = 2.0
 #: A boundary loop with a larger share of rim particles is where the sheet ends.
-MAX_RIM = 0.8
+MAX_RIM = 0.85
 
 
 @njit(cache=True)

@@ -102,3 +102,20 @@ def test_scanned_bone_closes():
     s = surfels.sample_mesh(scan, size=float(np.linalg.norm(scan.extents)) / 100, iterations=10)
     q = assert_big_pieces_closed(surfels.triangulate(s))
     assert q.components == 1 and q.genus_per_component == (0.0,)
+
+
+def test_a_voxel_mask_of_a_closed_mesh_meshes_closed():
+    """A volume built from a mesh (pymeshlab's airplane voxelized at 0.02, filled): its
+    thin wings and tail left one slit loop of 41 edges open, whose particles the rim
+    test took for 80-83 % rim (a sheet's end): holes.MAX_RIM is 0.85."""
+    import os
+
+    import trimesh
+
+    pymeshlab = pytest.importorskip("pymeshlab")
+    mesh = trimesh.load(os.path.join(os.path.dirname(pymeshlab.__file__), "tests",
+                                     "sample_meshes", "airplane.obj"), force="mesh")
+    mask = mesh.voxelized(0.02).fill().matrix.astype(np.uint8)
+    s = surfels.sample_volume(mask, size=0.8)
+    q = assert_big_pieces_closed(surfels.triangulate(s))
+    assert q.components == 1 and q.genus_per_component == (0.0,), q
