@@ -459,13 +459,15 @@ def mend_pinches(faces: np.ndarray, positions: np.ndarray, normals: np.ndarray,
     if every is not None:
         return every[0]
     # one pinch at a time where all at once left a hole open (the faces of the others
-    # are found again in the mended mesh by their rows)
+    # are found again in the mended mesh by their rows), its largest fan taken off
+    # instead where its smaller ones' holes do not close
     for v in np.unique(vertex_of_fan[small])[:256]:
-        rows = faces[fan_faces(fans[small & (vertex_of_fan == v)])]
-        if rows.shape[0] == 0:
-            continue
-        key = np.sort(rows, axis=1)
-        gone = (np.sort(state[0], axis=1)[:, None, :] == key[None, :, :]).all(axis=2).any(axis=1)
-        if gone.any():
-            state = mended(state[0], gone, *state[1:]) or state
+        at_v = vertex_of_fan == v
+        for which in (small & at_v, largest & at_v):
+            key = np.sort(faces[fan_faces(fans[which])], axis=1)
+            gone = (np.sort(state[0], axis=1)[:, None, :] == key[None, :, :]).all(axis=2).any(axis=1)
+            trial = mended(state[0], gone, *state[1:]) if gone.any() else None
+            if trial is not None:
+                state = trial
+                break
     return state[0]
