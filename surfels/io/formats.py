@@ -26,12 +26,15 @@ class FileFormat:
         description: what it is, for messages and the README.
         reads: the kinds surfels reads from it (``KINDS``).
         writes: the kinds surfels writes into it.
+        reader: the library that reads it, where another one does (``"nibabel"``: the MR
+            volumes, whose headers carry the affine).
     """
 
     suffix: str
     description: str
     reads: tuple[str, ...] = ()
     writes: tuple[str, ...] = ()
+    reader: str = ""
 
 
 FORMATS: tuple[FileFormat, ...] = (
@@ -45,8 +48,11 @@ FORMATS: tuple[FileFormat, ...] = (
     FileFormat(".xyz", "text points: x y z [nx ny nz] a row", ("points",)),
     FileFormat(".pts", "text points: x y z [nx ny nz] a row", ("points",)),
     FileFormat(".txt", "text points: x y z [nx ny nz] a row", ("points",)),
-    FileFormat(".nii", "NIfTI volume", ("volume",)),
-    FileFormat(".nii.gz", "gzipped NIfTI volume", ("volume",)),
+    FileFormat(".nii", "NIfTI volume", ("volume",), reader="nibabel"),
+    FileFormat(".nii.gz", "gzipped NIfTI volume", ("volume",), reader="nibabel"),
+    FileFormat(".mgh", "FreeSurfer MGH volume", ("volume",), reader="nibabel"),
+    FileFormat(".mgz", "gzipped FreeSurfer MGH volume", ("volume",), reader="nibabel"),
+    FileFormat(".mnc", "MINC volume", ("volume",), reader="nibabel"),
     FileFormat(".npy", "NumPy 3D array", ("volume",)),
     FileFormat(".npz", "NumPy archive holding a 3D array", ("volume",)),
     FileFormat(".tif", "TIFF stack", ("volume",)),

@@ -1,11 +1,12 @@
-"""Volume readers: NIfTI, .npy/.npz, TIFF stacks and raw files (DESIGN §6, thesis §7.0).
+"""Volume readers: NIfTI, FreeSurfer MGH/MGZ, MINC, .npy/.npz, TIFF stacks and raw files
+(thesis §7.0).
 
 Every reader returns a :class:`Volume`: a 3-D float64 array indexed (i, j, k) and the
-4x4 affine that maps voxel indices to world coordinates (millimetres for NIfTI, the
-given voxel spacing otherwise). Sampling works in world coordinates, so voxel spacing
-and orientation are honoured.
+4x4 affine that maps voxel indices to world coordinates (millimetres for the MR formats,
+which nibabel reads, the given voxel spacing otherwise). Sampling works in world
+coordinates, so voxel spacing and orientation are honoured.
 
-Axis order: NIfTI and NumPy arrays are used as stored. A TIFF stack is stored as
+Axis order: the MR formats and NumPy arrays are used as stored. A TIFF stack is stored as
 (pages, rows, columns) = (z, y, x); it is transposed so that i = column (x), j = row
 (y), k = page (z).
 """
@@ -19,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import FileFormatError, ValidationError
-from .formats import suffix_of, suffixes
+from .formats import FORMATS, suffix_of, suffixes
 from .paths import regular_file
 
 VOLUME_SUFFIXES = suffixes(reads="volume")
@@ -146,14 +147,16 @@ def read_volume(path, *, shape=None, dtype=None, spacing=None, key: str | None =
     """Read a scalar volume.
 
     Args:
-        path: a ``.nii``/``.nii.gz`` (NIfTI, its affine is used), ``.npy``, ``.npz`` (the
+        path: a ``.nii``/``.nii.gz`` (NIfTI), ``.mgh``/``.mgz`` (FreeSurfer) or ``.mnc``
+            (MINC 1; MINC 2 with the h5py package) volume, whose affine is used, ``.npy``,
+            ``.npz`` (the
             array named ``key``, else the only one, else ``volume``/``data``), ``.tif``/
             ``.tiff`` (a multi-page stack), a folder of TIFF slices (sorted by name), or a
             ``.raw``/``.bin`` file (needs ``shape`` and ``dtype``).
         shape: (I, J, K) of a raw file (C order).
         dtype: NumPy dtype of a raw file (e.g. ``"uint8"``, ``"int16"``).
-        spacing: voxel spacing (scalar or 3 numbers) for formats without one; for NIfTI it
-            replaces the header's zooms while keeping the orientation.
+        spacing: voxel spacing (scalar or 3 numbers) for formats without one; for the MR
+            formats it replaces the header's zooms while keeping the orientation.
         key: array name inside an ``.npz``.
         byte_order: ``"<"`` little or ``">"`` big endian, raw files only.
         offset: bytes to skip at the start of a raw file (a header).
@@ -178,8 +181,8 @@ def read_volume(path, *, shape=None, dtype=None, spacing=None, key: str | None =
                       spacing_affine(spacing), src)
     regular_file(path, "volume file")
     suf = suffix_of(path)
-    if suf in (".nii", ".nii.gz"):
-        data, affine = _read_nifti(path)
+    if suf in MR_SUFFIXES:
+        data, affine = _read_mr(path, suf)
         if spacing is not None:
             sp = np.diag(spacing_affine(spacing))[:3]
             affine = affine.copy()
@@ -258,15 +261,29 @@ def _check_npy_size(path: Path) -> None:
                               f"shape {tuple(shape)} of {dtype}, {need:,} bytes; {have:,} follow)")
 
 
-def _read_nifti(path: Path):
+MR_SUFFIXES = {f.suffix: f.description for f in FORMATS if f.reader == "nibabel"}
+"""The volume formats nibabel reads, with their affines: ending -> description."""
+
+
+def _read_mr(path: Path, suf: str):
     import nibabel
 
+    what = MR_SUFFIXES[suf]
+
     def load():
-        img = nibabel.load(str(path))
+        try:
+            img = nibabel.load(str(path))
+        except ModuleNotFoundError as exc:   # MINC 2 is HDF5
+            raise FileFormatError(f"{path}: reading this {what} needs the {exc.name} "
+                                  f"package (pip install {exc.name})") from exc
         _check_voxels(path, img.shape)
+        if suf == ".mnc" and len(img.shape) > 3:
+            raise FileFormatError(f"{path}: a {len(img.shape)}-D MINC series of shape "
+                                  f"{tuple(img.shape)}; surfels reads 3-D MINC volumes (save "
+                                  "the frame you want as NIfTI, whose series frame=N reads)")
         return np.asanyarray(img.dataobj), np.asarray(img.affine, dtype=np.float64)
 
-    return _guard(str(path), "NIfTI", load)
+    return _guard(str(path), what, load)
 
 
 def _read_npz(path: Path, key):

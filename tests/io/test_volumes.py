@@ -61,6 +61,34 @@ def test_bundled_anatomical_reads():
     np.testing.assert_allclose(v.spacing, [2, 2, 2])
 
 
+def test_freesurfer_and_minc_volumes_read_with_their_affines(tmp_path, vol):
+    import os
+
+    import nibabel
+
+    aff = np.array([[0, 0, 1.5, -3], [-2.0, 0, 0, 10], [0, 3, 0, -5], [0, 0, 0, 1]])
+    for name in ("v.mgz", "v.mgh"):
+        nibabel.save(nibabel.MGHImage(vol, aff), tmp_path / name)
+        v = read_volume(tmp_path / name)
+        np.testing.assert_allclose(v.data, vol)
+        np.testing.assert_allclose(v.affine, aff, atol=1e-5)
+        np.testing.assert_allclose(v.spacing, [2, 3, 1.5], rtol=1e-6)
+    data = os.path.join(os.path.dirname(nibabel.__file__), "tests", "data")
+    m = read_volume(os.path.join(data, "minc1_1_scale.mnc"))      # MINC 1 (netCDF)
+    ref = nibabel.load(os.path.join(data, "minc1_1_scale.mnc"))
+    assert m.shape == ref.shape == (10, 20, 20)
+    np.testing.assert_allclose(m.affine, ref.affine)
+    with pytest.raises(FileFormatError, match="4-D MINC series"):
+        read_volume(os.path.join(data, "minc1_4d.mnc"))
+    # a 4-D MGH series: one frame at a time, as a NIfTI series
+    series = np.stack([vol, 2 * vol], axis=3)
+    nibabel.save(nibabel.MGHImage(series, aff), tmp_path / "s.mgz")
+    np.testing.assert_allclose(read_volume(tmp_path / "s.mgz", frame=1).data, 2 * vol)
+    (tmp_path / "bad.mgz").write_bytes(b"not a volume")
+    with pytest.raises(FileFormatError, match="not a readable gzipped FreeSurfer MGH"):
+        read_volume(tmp_path / "bad.mgz")
+
+
 def test_tiff_stack_and_folder(tmp_path, vol):
     import tifffile
 
