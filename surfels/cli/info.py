@@ -133,13 +133,14 @@ def report(path) -> list[str]:
         return mesh_lines(path)
     if suffix in POINT_SUFFIXES:
         return point_lines(path)
-    if suffix_of(path) in suffixes(reads="volume", but=(".raw", ".bin")):
+    volumes = suffixes(reads="volume", but=(".raw", ".bin"))   # (raw voxels need a shape)
+    if suffix_of(path) in volumes:
         return volume_lines(path)
     meshes = " ".join(suffixes(reads="mesh", but=(".ply",)))
     points = " ".join(suffixes(reads="points", but=(".ply",)))
-    volumes = " ".join(suffixes(reads="volume", but=(".raw", ".bin")))
     raise FileFormatError(f"{path}: info reads particle files (.ply), meshes ({meshes}, .ply "
-                          f"with faces), point sets ({points}) and volumes ({volumes}; raw "
+                          f"with faces), point sets ({points}) and volumes "
+                          f"({' '.join(volumes)}; raw "
                           f"voxels need their shape: surfels sample --shape), not "
                           f"{suffix_of(path) or 'a file without suffix'!r}")
 

@@ -25,6 +25,8 @@ from .paths import regular_file
 
 VOLUME_SUFFIXES = suffixes(reads="volume")
 """File name endings read_volume understands (a folder of TIFF slices also works)."""
+MR_SUFFIXES = {f.suffix: f.description for f in FORMATS if f.reader == "nibabel"}
+"""The volume formats nibabel reads, with their affines: ending -> description."""
 
 
 @dataclass
@@ -149,10 +151,10 @@ def read_volume(path, *, shape=None, dtype=None, spacing=None, key: str | None =
     Args:
         path: a ``.nii``/``.nii.gz`` (NIfTI), ``.mgh``/``.mgz`` (FreeSurfer) or ``.mnc``
             (MINC 1; MINC 2 with the h5py package) volume, whose affine is used, ``.npy``,
-            ``.npz`` (the
-            array named ``key``, else the only one, else ``volume``/``data``), ``.tif``/
-            ``.tiff`` (a multi-page stack), a folder of TIFF slices (sorted by name), or a
-            ``.raw``/``.bin`` file (needs ``shape`` and ``dtype``).
+            ``.npz`` (the array named ``key``, else the only one, else
+            ``volume``/``data``), ``.tif``/``.tiff`` (a multi-page stack), a folder of
+            TIFF slices (sorted by name), or a ``.raw``/``.bin`` file (needs ``shape`` and
+            ``dtype``).
         shape: (I, J, K) of a raw file (C order).
         dtype: NumPy dtype of a raw file (e.g. ``"uint8"``, ``"int16"``).
         spacing: voxel spacing (scalar or 3 numbers) for formats without one; for the MR
@@ -259,10 +261,6 @@ def _check_npy_size(path: Path) -> None:
     if dtype.hasobject or have < need:
         raise FileFormatError(f"{path}: not a readable NumPy .npy file (its header declares "
                               f"shape {tuple(shape)} of {dtype}, {need:,} bytes; {have:,} follow)")
-
-
-MR_SUFFIXES = {f.suffix: f.description for f in FORMATS if f.reader == "nibabel"}
-"""The volume formats nibabel reads, with their affines: ending -> description."""
 
 
 def _read_mr(path: Path, suf: str):

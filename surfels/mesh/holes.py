@@ -412,35 +412,36 @@ def mend_pinches(faces: np.ndarray, positions: np.ndarray, normals: np.ndarray,
     """
     faces = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
     n = positions.shape[0]
-    before = int(pinched_vertices(faces, n).sum())
+    at_pinch = pinched_vertices(faces, n)
+    before = int(at_pinch.sum())
     if before == 0:
         return faces
     label = vertex_fans(faces, n)
     fans, first, size = np.unique(label, return_index=True, return_counts=True)
     vertex_of_fan = faces.ravel()[first]
-    pinched = np.bincount(vertex_of_fan, minlength=n)[vertex_of_fan] > 1
+    pinched = at_pinch[vertex_of_fan]
     # each pinched vertex's largest fan stays (the lowest label among equals)
     order = np.lexsort((fans, -size, vertex_of_fan))
     vo = vertex_of_fan[order]
     largest = np.zeros(fans.size, dtype=bool)
     largest[order[np.r_[True, vo[1:] != vo[:-1]]]] = True
     small = pinched & ~largest
-    face_of = np.arange(label.size) // 3
-    rim = []   # the sheet's rim particles, found once if a patch is needed
+    rim = None   # the sheet's rim particles, found once if a patch is needed
 
     def mended(fc, gone, bound, count):
         """fc (with ``bound`` boundary half-edges and ``count`` pinches) less the faces
         ``gone``, their holes closed: (faces, bound, count), or None where that leaves
         more boundary edges or no fewer pinches."""
+        nonlocal rim
         trial = close_holes(fc[~gone], positions, normals, max_edges)
         b = boundary_half_edges(trial, n).shape[0]
         if b > bound and max_loop_edges > 0:
             # a fan's hole is often a 4-edge loop both of whose diagonals are edges
             # already, which ear clipping cannot fill: the minimum-weight patches can
-            if not rim:
-                rim.append(sheet_rim(positions, normals, sizes))
+            if rim is None:
+                rim = sheet_rim(positions, normals, sizes)
             trial = close_loops(trial, positions, normals, sizes, max_edges=max_loop_edges,
-                                rim=rim[0])
+                                rim=rim)
             b = boundary_half_edges(trial, n).shape[0]
         if b > bound:
             return None
@@ -448,14 +449,13 @@ def mend_pinches(faces: np.ndarray, positions: np.ndarray, normals: np.ndarray,
         return (trial, b, c) if c < count else None
 
     def fan_faces(fan_ids):
+        """(F,) bool: the faces with a corner in one of the fans ``fan_ids``."""
         drop_fan = np.zeros(int(label.max()) + 1, dtype=bool)
         drop_fan[fan_ids] = True
-        gone = np.zeros(faces.shape[0], dtype=bool)
-        np.logical_or.at(gone, face_of, drop_fan[label])
-        return gone
+        return drop_fan[label].reshape(-1, 3).any(axis=1)
 
     state = (faces, boundary_half_edges(faces, n).shape[0], before)
-    every = mended(*state[:1], fan_faces(fans[small]), *state[1:])
+    every = mended(faces, fan_faces(fans[small]), state[1], before)
     if every is not None:
         return every[0]
     # one pinch at a time where all at once left a hole open (the faces of the others
@@ -463,9 +463,10 @@ def mend_pinches(faces: np.ndarray, positions: np.ndarray, normals: np.ndarray,
     # instead where its smaller ones' holes do not close
     for v in np.unique(vertex_of_fan[small])[:256]:
         at_v = vertex_of_fan == v
+        rows = np.sort(state[0], axis=1)
         for which in (small & at_v, largest & at_v):
             key = np.sort(faces[fan_faces(fans[which])], axis=1)
-            gone = (np.sort(state[0], axis=1)[:, None, :] == key[None, :, :]).all(axis=2).any(axis=1)
+            gone = (rows[:, None, :] == key[None, :, :]).all(axis=2).any(axis=1)
             trial = mended(state[0], gone, *state[1:]) if gone.any() else None
             if trial is not None:
                 state = trial

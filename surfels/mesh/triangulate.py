@@ -346,7 +346,8 @@ def triangulate(system: ParticleSystem, *, side_factor: float = SIDE_FACTOR,
                               f"got {max_hole_edges}")
     if apart is not None:
         apart = np.asarray(apart)
-        if apart.ndim != 2 or apart.shape[0] != system.n or not np.issubdtype(apart.dtype, np.number):
+        if (apart.ndim != 2 or apart.shape[0] != system.n
+                or not np.issubdtype(apart.dtype, np.number)):
             raise ValidationError(f"triangulate: apart must be ({system.n}, K) side labels, "
                                   f"got shape {apart.shape}")
         if apart.shape[1] == 0:

@@ -284,9 +284,8 @@ def cut_sides(system: ParticleSystem) -> np.ndarray | None:
     near a cut, 0 away from it; the knives' columns side by side), or None when no knife
     has cut it. ``surfels.triangulate(system, apart=cut_sides(system))`` keeps the rips
     open in the mesh."""
-    cols = [v for k, v in system.columns_state().items() if k.startswith(_KEY_PREFIX)]
-    cols = [np.asarray(v[0]) for v in cols if np.asarray(v[0]).shape[:1] == (system.n,)]
-    cols = [c.reshape(system.n, -1) for c in cols if c.size]
+    cols = [values for key, (values, _) in system.columns_state().items()
+            if key.startswith(_KEY_PREFIX) and values.shape[1]]
     return np.concatenate(cols, axis=1).astype(np.int8) if cols else None
 
 
