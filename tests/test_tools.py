@@ -222,6 +222,20 @@ def test_a_mesh_keeps_the_knifes_rip_open():
         surfels.triangulate(s, apart=np.zeros((3, 1)))
 
 
+def test_a_cut_through_a_scanned_bunny_stays_open_in_its_mesh():
+    pytest.importorskip("pymeshlab")
+    from surfels.morph.specs import real_shape
+
+    s = real_shape("bunny", 0.3)                       # 2,530 particles
+    sim = surfels.Simulation(s)
+    c, ext = s.positions.mean(axis=0), np.ptp(s.positions, axis=0)
+    cut(sim, c - [0, ext[1], 0], c + [0, ext[1], 0], up=[0, 0, 1], depth=ext[2])
+    sim.step(30)
+    assert _mesh_pieces(surfels.triangulate(s)) == 1    # bridged without the labels
+    q = surfels.triangulate(s, apart=cut_sides(s)).quality()
+    assert q.components == 2 and q.boundary_edges > 0 and q.non_manifold_edges == 0
+
+
 def test_triangulate_and_save_keep_a_scripts_cut_open(tmp_path, capsys):
     import trimesh
 
