@@ -6,6 +6,8 @@ analytic destination surface (issue 6 acceptance). Prints a Markdown table.
     NUMBA_NUM_THREADS=2 python benchmarks/bench_morph.py --perturb 1e-12  # robustness
     python benchmarks/bench_morph.py --real                          # real shapes (>= 8k)
     python benchmarks/bench_morph.py --real --real-scale 0.3 --only 1
+    python benchmarks/bench_morph.py --untuned --real-scale 0.5      # pairs not tuned on
+    python benchmarks/bench_morph.py --untuned --set stall_ratio=0.95  # a MorphParams variant
 
 Columns: destination particles, iterations, wall seconds, final mean / max distance to
 the analytic surface and the largest hole (all in r(1,1)), count error, components
@@ -158,6 +160,30 @@ def table(results: list[tuple[str, dict]]) -> str:
     return head + "\n" + "\n".join(rows)
 
 
+def parse_overrides(items: list[str]) -> dict:
+    """``["stall_ratio=0.95", "correspondence=nearest"]`` -> MorphParams overrides, each
+    value typed as the field's default is (checked by ``MorphParams`` itself)."""
+    from dataclasses import fields
+
+    from surfels.morph.params import MorphParams
+
+    kinds = {f.name: type(getattr(MorphParams(), f.name)) for f in fields(MorphParams)}
+    out = {}
+    for item in items:
+        key, sep, value = item.partition("=")
+        if not sep or key not in kinds:
+            raise SystemExit(f"--set {item!r}: give FIELD=VALUE with a MorphParams field "
+                             f"({', '.join(sorted(kinds))})")
+        kind = kinds[key]
+        if kind is bool:
+            out[key] = value.lower() in ("1", "true", "yes", "on")
+        elif kind in (int, float):
+            out[key] = kind(value)
+        else:
+            out[key] = value
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scale", type=float, default=1.0, help="scale of every shape (1: README)")
@@ -171,18 +197,24 @@ def main() -> None:
     ap.add_argument("--every", type=int, default=50, help="frame spacing of the real morphs")
     ap.add_argument("--clock", choices=("cpu", "wall"), default="cpu",
                     help="clock of the ms / iteration and physics-step columns (primitive rows)")
+    ap.add_argument("--untuned", action="store_true",
+                    help="the real-shape morphs no default was tuned on (specs.untuned_cases)")
+    ap.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE",
+                    help="a MorphParams field for every morph (repeatable), e.g. stall_ratio=0.95")
     a = ap.parse_args()
     global CLOCK
     CLOCK = time.process_time if a.clock == "cpu" else time.perf_counter
-    if a.real:
-        from surfels.morph.specs import real_cases
+    overrides = parse_overrides(a.set)
+    if a.real or a.untuned:
+        from surfels.morph.specs import real_cases, untuned_cases
 
-        chosen = [int(x) for x in a.only.split(",") if x] or list(range(1, len(real_cases()) + 1))
+        rows = untuned_cases() if a.untuned else real_cases()
+        chosen = [int(x) for x in a.only.split(",") if x] or list(range(1, len(rows) + 1))
         results = []
-        for k, (name, s, d) in enumerate(real_cases(), 1):
+        for k, (name, s, d) in enumerate(rows, 1):
             if k not in chosen:
                 continue
-            r = run_real(s, d, a.real_scale, a.every, min(a.max_iterations, 3000))
+            r = run_real(s, d, a.real_scale, a.every, min(a.max_iterations, 3000), **overrides)
             results.append((name, r))
             print(name, {key: (round(v, 4) if isinstance(v, float) else v) for key, v in r.items()},
                   flush=True)
@@ -194,7 +226,7 @@ def main() -> None:
     for k, (name, s, d) in enumerate(cases(a.scale), 1):
         if k not in chosen:
             continue
-        r = run_case(s, d, max_iterations=a.max_iterations, perturb=a.perturb)
+        r = run_case(s, d, max_iterations=a.max_iterations, perturb=a.perturb, **overrides)
         results.append((name, r))
         print(f"{name}: {r['iterations']} it, {r['seconds']:.1f} s, mean {r['mean']:.3f} max {r['max']:.2f} "
               f"hole {r['hole']:.2f} count {r['count']}/{r['dst_n']} comps {r['components']} "

@@ -449,6 +449,64 @@ def tangent_sweeps(normals: np.ndarray) -> np.ndarray:
     return np.where(ln > 1e-12, t / np.maximum(ln, 1e-12), ref)
 
 
+#: Spreads (second-moment eigenvalues) below this share of the largest count as this
+#: share in :func:`moment_matched`: a flat sheet's thickness is noise, not a spread to
+#: stretch.
+MOMENT_FLOOR = 1e-3
+#: The morph's nearest map is taken from moment-matched positions when the matching
+#: stretch is this anisotropic (largest over smallest singular value): sphere -> the
+#: scanned bone 6.1, -> pymeshlab's cow 3.1, -> the scanned bunny 1.8, small sphere ->
+#: bigger torus 2.6; sphere -> MNI brain 1.2 and anatomical.nii -> bunny 1.1 keep
+#: their own positions (README "Real shapes").
+MOMENT_ANISOTROPY = 1.5
+
+
+def moment_matched(points: np.ndarray, reference: np.ndarray,
+                   min_anisotropy: float = 1.0) -> np.ndarray:
+    """``points`` moved by the affine map that takes their centroid and second moments
+    onto those of ``reference``: x -> c_r + C_r^(1/2) C_p^(-1/2) (x - c_p), with the
+    symmetric square roots of the covariances (a stretch along the principal axes when
+    the two are aligned, as the eigen macro leaves them).
+
+    The nearest map is taken from these positions (``Morph``, README "Real shapes"): a
+    sphere facing a bone, whose spreads differ 5:1, sends its equator to the shaft's
+    near side and leaves the ends bare (24 % of the bone unmatched, 22 % of its pairs
+    pulled apart in the first step); matched, its poles go to the ends and neighbours keep
+    neighbouring places.
+
+    Args:
+        points: (N, 3), N >= 2.
+        reference: (M, 3), M >= 2.
+        min_anisotropy: move the points only when the stretch's largest singular value
+            is at least this times its smallest (1: always).
+
+    Returns:
+        (N, 3) positions (``points`` unchanged when either set has no spread or the
+        stretch is more nearly uniform than ``min_anisotropy``).
+    """
+    def root(c: np.ndarray, power: float) -> np.ndarray | None:
+        lam, vec = np.linalg.eigh(c)
+        if not lam[-1] > 0.0:
+            return None
+        lam = np.maximum(lam, MOMENT_FLOOR * lam[-1])
+        return (vec * lam ** power) @ vec.T
+
+    points = np.asarray(points, dtype=np.float64)
+    reference = np.asarray(reference, dtype=np.float64)
+    if points.shape[0] < 2 or reference.shape[0] < 2:
+        return points
+    cp, cr = points.mean(axis=0), reference.mean(axis=0)
+    inv = root(np.cov((points - cp).T), -0.5)
+    fwd = root(np.cov((reference - cr).T), 0.5)
+    if inv is None or fwd is None:
+        return points
+    stretch = fwd @ inv
+    sv = np.linalg.svd(stretch, compute_uv=False)
+    if sv[0] < min_anisotropy * sv[-1]:
+        return points
+    return cr + (points - cp) @ stretch.T
+
+
 def nearest_correspond(source: ParticleSystem, destination: ParticleSystem,
                        source_positions: np.ndarray | None = None) -> Correspondence:
     """Correspondence by nearest particles (beyond the thesis; for real, folded shapes).

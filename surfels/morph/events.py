@@ -468,6 +468,10 @@ class MorphEvents:
         # one-to-one pairs by the nearest assignment, since EQ 3 only moves a set's center
         if p.refine and arrived.any():
             self._refine(arrived)
+        # repair (beyond the thesis): late, pairs held off their places trade places
+        if (p.repair_r > 0 and self.eps >= p.eps_max and self.macro_fraction >= 1.0
+                and sim.iteration % p.repair_every == 0):
+            self._repair()
         # birth (§4.2.5)
         if p.birth and (self.dst_pair < 0).any():
             # balance and refine above may have added pairs: they have not arrived (inf)
@@ -523,6 +527,62 @@ class MorphEvents:
         born += self._stretch_births()
         self._refresh_destination_sets()
         return born, died
+
+    def _repair(self) -> int:
+        """Trade destination particles among one-to-one pairs held off their places
+        (``MorphParams.repair_r``); returns how many source particles changed pair.
+
+        The particles of one-to-one pairs more than arrive_r from their destination
+        particle, and every one-to-one particle within repair_r x r(1,1) s of them, are
+        assigned their places anew (the places they hold between them) by the least sum
+        of squared distances: a sparse bipartite matching over the places within reach of
+        each particle, its own always among them, so a full assignment exists.
+        """
+        from scipy.sparse import csr_matrix
+        from scipy.sparse.csgraph import min_weight_full_bipartite_matching
+        from scipy.spatial import cKDTree
+
+        p = self.params
+        s = self.system
+        if self._resid.shape[0] != self.n_pairs or s.n == 0:
+            return 0
+        self._refresh_destination_sets()
+        ok = self.pair_of >= 0
+        cnt_s = np.bincount(self.pair_of[ok], minlength=self.n_pairs)
+        lab = np.where(ok, self.pair_of, 0)
+        single = ok & (cnt_s[lab] == 1) & (self.dst_count[lab] == 1)
+        off = single & (np.nan_to_num(self._resid, nan=0.0)[lab] > p.arrive_r * R11)
+        if not off.any():
+            return 0
+        cand = np.flatnonzero(single)
+        reach = p.repair_r * R11 * s.sizes
+        tree = cKDTree(s.positions[cand])
+        near = tree.query_ball_point(s.positions[off], reach[off], return_sorted=True)
+        rows = cand[np.unique(np.concatenate([np.asarray(x, dtype=np.int64) for x in near]))]
+        sets = self.pair_of[rows]
+        place = np.full(self.n_pairs, -1, dtype=np.int64)
+        held = self.dst_pair >= 0
+        place[self.dst_pair[held]] = np.flatnonzero(held)
+        places = self._dst.positions[place[sets]]
+        pos = s.positions[rows]
+        lists = cKDTree(places).query_ball_point(pos, reach[rows], return_sorted=True)
+        count = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
+        col = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists]) if count.sum() else np.zeros(0, np.int64)
+        row = np.repeat(np.arange(rows.size), count)
+        # (each particle's own place, within reach or not; +1 keeps every weight an edge)
+        row = np.concatenate([row, np.arange(rows.size)])
+        col = np.concatenate([col, np.arange(rows.size)])
+        key = np.unique(row * rows.size + col)
+        row, col = key // rows.size, key % rows.size
+        w = 1.0 + np.sum((pos[row] - places[col]) ** 2, axis=1) / (R11 * R11)
+        graph = csr_matrix((w, (row, col)), shape=(rows.size, rows.size))
+        r, c = min_weight_full_bipartite_matching(graph)
+        new = sets.copy()
+        new[r] = sets[c]
+        moved = int(np.sum(new != sets))
+        if moved:
+            self.pair_of[rows] = new
+        return moved
 
     def _fill(self, late: bool, stalled: bool = False) -> int:
         """Grow a particle at destination places the sheet leaves uncovered.

@@ -237,6 +237,18 @@ class MorphParams:
     set's center, reaches the destination."""
     arrive_r: float = 0.5
     """A pair has arrived when its residual |dc| < arrive_r x r(1,1)."""
+    repair_r: float = 3.0
+    """Beyond the thesis (§4.3's force deadlock, among pairs): once eps stands at eps_max
+    and the macro is done, every repair_every iterations the source particles of
+    one-to-one pairs still more than arrive_r from their destination particle, with the
+    one-to-one particles within repair_r x r(1,1) s of them, trade destination particles
+    so that the sum of squared distances is least (a sparse optimal assignment, each
+    keeping its own place as a choice). Such a particle sits on the surface beside its
+    place while a neighbour holds it, and neither moves: sphere -> pymeshlab's bone (3,364
+    particles) stood at mean residual 0.167 r(1,1), 97 pairs 1-3 r off (its 98th
+    percentile 1.07, over tolerance_max_r) for 1,000 iterations. 0 turns it off."""
+    repair_every: int = 50
+    """See repair_r."""
     adopt_after: int = 100
     """Beyond the thesis: a destination particle unmatched for this many iterations (so
     §4.2.5 births had their chance), next to an arrived pair, joins that pair's
@@ -422,11 +434,11 @@ class MorphParams:
         if int(self.wedges) != self.wedges or self.wedges < 2:
             raise ValidationError(f"wedges must be an integer >= 2, got {self.wedges}")
         for name in ("macro_frames", "event_every", "stall_window", "max_iterations",
-                     "death_count", "min_iterations", "schedule_after", "fill_after", "fill_front_after", "stray_component", "stray_neighbors", "birth_min_links", "stray_grace", "cover_hold", "tear_window", "settle_window"):
+                     "death_count", "min_iterations", "schedule_after", "fill_after", "fill_front_after", "stray_component", "stray_neighbors", "birth_min_links", "stray_grace", "cover_hold", "tear_window", "settle_window", "repair_every"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ValidationError(f"MorphParams.{name} must be an integer")
-        if self.event_every < 1 or self.stall_window < 1:
-            raise ValidationError("event_every and stall_window must be >= 1")
+        if self.event_every < 1 or self.stall_window < 1 or self.repair_every < 1:
+            raise ValidationError("event_every, stall_window and repair_every must be >= 1")
         if self.tear_window < 0:
             raise ValidationError(f"MorphParams.tear_window must be >= 0, got {self.tear_window}")
         if self.neighbor_r <= 1.0:

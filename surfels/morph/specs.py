@@ -277,8 +277,25 @@ def real_cases() -> list[tuple[str, str, str]]:
     ]
 
 
+def untuned_cases() -> list[tuple[str, str, str]]:
+    """(name, source, destination) of real-shape morphs no default was tuned on (README
+    "Real pairs not tuned on"): the check that a change to the morph holds beyond the
+    :func:`real_cases` rows, on pymeshlab's scanned bone and cow as well."""
+    return [
+        ("sphere -> cow", "sphere", "cow"),
+        ("cow -> sphere", "cow", "sphere"),
+        ("sphere -> bone", "sphere", "bone"),
+        ("bone -> bunny", "bone", "bunny"),
+        ("bunny -> bone", "bunny", "bone"),
+        ("cow -> bunny", "cow", "bunny"),
+        ("MNI brain -> cow", "brain", "cow"),
+        ("anatomical.nii, closed -> cow", "anatomical-closed", "cow"),
+    ]
+
+
 def case_shapes(source: str, destination: str, scale: float = 1.0) -> dict:
-    """The systems of a :func:`real_cases` row by name, each real shape sampled once.
+    """The systems of a :func:`real_cases` (or :func:`untuned_cases`) row by name, each
+    real shape sampled once.
 
     ``"sphere"`` is :func:`sphere_for` the row's real shape, its homogeneous sampling for
     a merged one (so sphere -> bunny and sphere -> bunny-merged start from one sphere).

@@ -28,8 +28,8 @@ from scipy.spatial import cKDTree
 
 from ..errors import ValidationError
 from ..system import ParticleSystem
-from .correspond import (Correspondence, auto_seeds, components, correspond, full_neighbors,
-                         nearest_correspond)
+from .correspond import (MOMENT_ANISOTROPY, Correspondence, auto_seeds, components, correspond,
+                         full_neighbors, moment_matched, nearest_correspond)
 from .params import MorphParams
 
 #: Laplacian smoothing steps of a spherical image (bunny and MNI brain at 2 mm, 8-9k
@@ -174,6 +174,14 @@ def spherical_correspond(source: ParticleSystem, destination: ParticleSystem,
     return nearest_correspond(s_img, d_img)
 
 
+def _nearest(source: ParticleSystem, destination: ParticleSystem) -> Correspondence:
+    """The nearest map of a morph: from the source's positions moment-matched to the
+    destination's where the matching stretch is anisotropic
+    (``correspond.moment_matched``, ``MOMENT_ANISOTROPY``)."""
+    return nearest_correspond(source, destination, moment_matched(
+        source.positions, destination.positions, min_anisotropy=MOMENT_ANISOTROPY))
+
+
 def particle_map(source: ParticleSystem, destination: ParticleSystem, params,
                  seeds=None) -> tuple[Correspondence, str]:
     """The morph's map (§4.2.1-4.2.3 and beyond): which one, and the map itself.
@@ -211,7 +219,7 @@ def particle_map(source: ParticleSystem, destination: ParticleSystem, params,
 
     mode = params.correspondence
     if seeds is None and mode == "nearest":
-        return nearest_correspond(source, destination), "nearest"
+        return _nearest(source, destination), "nearest"
     auto = seeds is None and mode == "auto"
     source_folded = folded_share(source.positions, source.normals) > params.spherical_folded
     tried = False
@@ -232,7 +240,7 @@ def particle_map(source: ParticleSystem, destination: ParticleSystem, params,
                    wedges=params.wedges, neighbor_r=params.neighbor_r)
     chosen = "wedge"
     if auto and float(np.mean(c.dst_pair < 0)) > params.auto_unmatched:
-        c, chosen = nearest_correspond(source, destination), "nearest"
+        c, chosen = _nearest(source, destination), "nearest"
     if auto and source_folded and not tried:
         stacked = np.column_stack([destination.positions, destination.normals, destination.sizes])
         _, center, _, _ = destination_sets(c.dst_pair, stacked, c.n_pairs)

@@ -260,3 +260,27 @@ def test_a_destination_a_few_percent_loose_keeps_the_sparse_stray_test():
     merged = dst.copy()
     merged.sizes[:5] = 2.0
     assert not Morph(surfels.sphere(7.0), merged)._dst_closed
+
+
+def test_pairs_held_off_their_places_trade_them_back():
+    """The late repair (MorphParams.repair_r): particles of one-to-one pairs each sitting
+    on another's place are assigned their own places back by the least-squares matching,
+    and those already home keep theirs."""
+    s = surfels.sphere(8.0)
+    m = surfels.Morph(s.copy(), s, macro="none", correspondence="nearest")
+    m.step(2)
+    ok = m.pair_of >= 0
+    cnt = np.bincount(m.pair_of[ok], minlength=m.n_pairs)
+    assert np.all(cnt[m.pair_of] == 1)                          # one-to-one to start
+    home = m.pair_of.copy()
+    # five neighbours of particle 0 pass their places round a ring
+    d = np.linalg.norm(m.system.positions - m.system.positions[0], axis=1)
+    ring = np.argsort(d)[:5]
+    m.pair_of[ring] = home[np.roll(ring, 1)]
+    m.step(1)                                                   # their residuals: ~1 r(1,1)
+    assert np.all(m._resid[m.pair_of[ring]] > m.params.arrive_r * surfels.R11)
+    assert m._repair() == 5
+    assert np.array_equal(m.pair_of, home)
+    assert m._repair() == 0                                     # nothing left off its place
+    with pytest.raises(surfels.ValidationError, match="repair_every"):
+        surfels.MorphParams(repair_every=0)

@@ -67,8 +67,11 @@ def test_a_sphere_growing_into_one_four_times_larger_stays_one_sheet():
 
 
 def test_a_sphere_travels_onto_a_scanned_bone_and_lands_on_it():
-    """Figures that hold on a real scan (README "Real shapes"; the loose share of its
-    in-between frames, 3.5 % at worst, and their back faces are the open gaps)."""
+    """Every figure of the real-shape morph on a real scan, the in-between frames' loose
+    share among them (README "Real shapes"): the bone is five times as long as it is
+    wide, and from the sphere's own positions the nearest map left its ends bare (25 %
+    of it unmatched, 26 % of the pairs pulled apart in the first step; 2.1 % of a frame
+    loose at worst); moment-matched, 2.6 % and 5.4 %, 0.2 % loose."""
     pytest.importorskip("pymeshlab")
     from surfels.morph.specs import real_shape, sphere_for
 
@@ -79,6 +82,7 @@ def test_a_sphere_travels_onto_a_scanned_bone_and_lands_on_it():
     assert r["converged"], r
     assert r["jump"] <= 0.10 and r["path"] <= 1.5, r            # carried, not jumped
     assert r["worst_pieces"] <= r["dst_pieces"] + 3, r
+    assert r["worst_loose"] <= r["dst_loose"] + 0.01, r
     assert r["flipped"] <= 0.002 and r["count_error"] <= 0.03, r
     assert r["mean"] <= 0.1 and r["max"] <= 0.75 and r["hole"] <= 1.0, r
 
