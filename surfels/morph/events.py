@@ -469,8 +469,12 @@ class MorphEvents:
         if p.refine and arrived.any():
             self._refine(arrived)
         # repair (beyond the thesis): late, pairs held off their places trade places
+        # (once the sheet holds the destination's count and every place has a pair: before
+        # that the fill is still growing it, and a trade sends particles across its gaps)
         if (p.repair_r > 0 and self.eps >= p.eps_max and self.macro_fraction >= 1.0
-                and sim.iteration % p.repair_every == 0):
+                and sim.iteration % p.repair_every == 0
+                and abs(s.n - self._dst.n) <= p.settle_count * self._dst.n
+                and not (self.dst_pair < 0).any()):
             self._repair()
         # birth (§4.2.5)
         if p.birth and (self.dst_pair < 0).any():

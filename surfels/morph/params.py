@@ -238,15 +238,18 @@ class MorphParams:
     arrive_r: float = 0.5
     """A pair has arrived when its residual |dc| < arrive_r x r(1,1)."""
     repair_r: float = 3.0
-    """Beyond the thesis (§4.3's force deadlock, among pairs): once eps stands at eps_max
-    and the macro is done, every repair_every iterations the source particles of
+    """Beyond the thesis (§4.3's force deadlock, among pairs): once eps stands at eps_max,
+    the macro is done, the count is within settle_count of the destination's and every
+    destination particle has a pair, every repair_every iterations the source particles of
     one-to-one pairs still more than arrive_r from their destination particle, with the
     one-to-one particles within repair_r x r(1,1) s of them, trade destination particles
     so that the sum of squared distances is least (a sparse optimal assignment, each
     keeping its own place as a choice). Such a particle sits on the surface beside its
     place while a neighbour holds it, and neither moves: sphere -> pymeshlab's bone (3,364
     particles) stood at mean residual 0.167 r(1,1), 97 pairs 1-3 r off (its 98th
-    percentile 1.07, over tolerance_max_r) for 1,000 iterations. 0 turns it off."""
+    percentile 1.07, over tolerance_max_r) for 1,000 iterations. (Run while the fill still
+    grew the sheet, it sent particles across its gaps: sphere -> MNI brain on two threads
+    42 pieces at worst against 37.) 0 turns it off."""
     repair_every: int = 50
     """See repair_r."""
     adopt_after: int = 100
