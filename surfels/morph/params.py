@@ -93,7 +93,9 @@ class MorphParams:
     correspondence: str = "auto"
     """How pairs are formed: 'wedge' grows seed pairs by wedge partitions (§4.2.1-4.2.3),
     'nearest' gives every destination particle to its nearest source particle
-    (``correspond.nearest_correspond``), 'spherical' does so between the two sheets'
+    (``correspond.nearest_correspond``; from the source's moment-matched positions where
+    the two systems' proportions differ, ``correspond.moment_matched`` and
+    ``MOMENT_ANISOTROPY``), 'spherical' does so between the two sheets'
     spherical images (``spherical.spherical_correspond``: each sheet smoothed until its
     folds are gone and projected on the unit sphere, so neighbours keep neighbouring
     targets however differently the two shapes fold). 'auto' takes the spherical map
