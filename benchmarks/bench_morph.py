@@ -167,7 +167,8 @@ def parse_overrides(items: list[str]) -> dict:
 
     from surfels.morph.params import MorphParams
 
-    kinds = {f.name: type(getattr(MorphParams(), f.name)) for f in fields(MorphParams)}
+    defaults = MorphParams()
+    kinds = {f.name: type(getattr(defaults, f.name)) for f in fields(MorphParams)}
     out = {}
     for item in items:
         key, sep, value = item.partition("=")

@@ -560,22 +560,19 @@ class MorphEvents:
             return 0
         cand = np.flatnonzero(single)
         reach = p.repair_r * R11 * s.sizes
-        tree = cKDTree(s.positions[cand])
-        near = tree.query_ball_point(s.positions[off], reach[off], return_sorted=True)
-        rows = cand[np.unique(np.concatenate([np.asarray(x, dtype=np.int64) for x in near]))]
+        far = float(reach.max())
+        # the one-to-one particles within reach of an off one, and the places within
+        # reach of each of those (a one-particle set's center is its destination particle)
+        d = cKDTree(s.positions[off]).sparse_distance_matrix(
+            cKDTree(s.positions[cand]), far, output_type="coo_matrix")
+        rows = np.union1d(np.flatnonzero(off), cand[d.col[d.data <= reach[off][d.row]]])
         sets = self.pair_of[rows]
-        place = np.full(self.n_pairs, -1, dtype=np.int64)
-        held = self.dst_pair >= 0
-        place[self.dst_pair[held]] = np.flatnonzero(held)
-        places = self._dst.positions[place[sets]]
-        pos = s.positions[rows]
-        lists = cKDTree(places).query_ball_point(pos, reach[rows], return_sorted=True)
-        count = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
-        col = np.concatenate([np.asarray(x, dtype=np.int64) for x in lists]) if count.sum() else np.zeros(0, np.int64)
-        row = np.repeat(np.arange(rows.size), count)
+        pos, places = s.positions[rows], self.dst_center[sets]
+        d = cKDTree(pos).sparse_distance_matrix(cKDTree(places), far, output_type="coo_matrix")
+        near = d.data <= reach[rows][d.row]
         # (each particle's own place, within reach or not; +1 keeps every weight an edge)
-        row = np.concatenate([row, np.arange(rows.size)])
-        col = np.concatenate([col, np.arange(rows.size)])
+        row = np.concatenate([d.row[near], np.arange(rows.size)])
+        col = np.concatenate([d.col[near], np.arange(rows.size)])
         key = np.unique(row * rows.size + col)
         row, col = key // rows.size, key % rows.size
         w = 1.0 + np.sum((pos[row] - places[col]) ** 2, axis=1) / (R11 * R11)
