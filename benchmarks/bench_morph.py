@@ -179,7 +179,10 @@ def parse_overrides(items: list[str]) -> dict:
         if kind is bool:
             out[key] = value.lower() in ("1", "true", "yes", "on")
         elif kind in (int, float):
-            out[key] = kind(value)
+            try:
+                out[key] = kind(value)
+            except ValueError:
+                raise SystemExit(f"--set {item!r}: {key} takes a number ({kind.__name__})") from None
         else:
             out[key] = value
     return out
