@@ -23,11 +23,16 @@ from typing import Callable
 import numba
 from numba import njit
 
-__all__ = ["PARALLEL_MIN", "Twin", "twin"]
+__all__ = ["PARALLEL_MIN", "QUERY_PARALLEL_MIN", "Twin", "query_workers", "twin"]
 
 PARALLEL_MIN = 4096
 """Default ``min_parallel``: items (particles, faces) from which a twin runs its
 parallel build. Below it a call's work is too short for two threads to gain."""
+QUERY_PARALLEL_MIN = 8192
+"""Query points from which a ``cKDTree.query`` runs on every numba thread
+(:func:`query_workers`): scipy starts its threads afresh on each call, about 0.3 ms on
+this 2-core host, which a query of a few thousand points does not win back (2,000
+points on a 2,200-particle tree: 0.76 ms on one thread, 1.0 ms on two)."""
 
 
 def _renamed(fn, suffix: str):
@@ -81,6 +86,12 @@ class Twin:
 
     def __repr__(self) -> str:
         return f"<Twin {self.__module__}.{self.__qualname__} (parallel from {self.min_parallel})>"
+
+
+def query_workers(points: int) -> int:
+    """``workers`` for a ``cKDTree.query`` of ``points`` query points: numba's thread count
+    from :data:`QUERY_PARALLEL_MIN` points on, else 1 (the answers are the same)."""
+    return numba.get_num_threads() if points >= QUERY_PARALLEL_MIN else 1
 
 
 def twin(size: Callable[..., int], min_parallel: int = PARALLEL_MIN, **options):

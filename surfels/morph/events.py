@@ -13,8 +13,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import get_num_threads, njit
+from numba import njit
 
+from .._jit import query_workers
 from ..errors import ValidationError
 from ..growth.defaults import STRETCH_CROWD_REACH, STRETCH_MAX_CROWD, STRETCH_MAX_TILT
 from ..growth.stretching import openings, stretch_keep
@@ -114,7 +115,7 @@ def _bounded_distance(tree, points: np.ndarray, reach: np.ndarray) -> np.ndarray
     through much of the tree (the unbounded queries of every place and particle were 40 s
     of a 1 mm morph's 192)."""
     return tree.query(points, distance_upper_bound=1.01 * float(reach.max()),
-                      workers=get_num_threads())[0]
+                      workers=query_workers(points.shape[0]))[0]
 
 
 def facing_walls(positions: np.ndarray, sizes: np.ndarray, normals: np.ndarray,
@@ -426,7 +427,7 @@ class MorphEvents:
             # alignment holds inside out (or one left in no pair, which no morph force
             # turns); it leaves, and balance or fill grows the place back with the
             # destination's normal
-            j = self._dst.tree.query(s.positions, workers=get_num_threads())[1]
+            j = self._dst.tree.query(s.positions, workers=query_workers(s.n))[1]
             inv = np.einsum("ij,ij->i", s.normals, self._dst.normals[j]) < 0.0
             if inv.any() and not inv.all():
                 died += self._remove_particles(inv)
@@ -637,7 +638,7 @@ class MorphEvents:
             due = np.flatnonzero(unc & beside & (it - self._covered_at >= p.fill_front_after))
         nearest = np.full(self._dst.n, -1, dtype=np.int64)
         if due.size:
-            d[due], nearest[due] = tree.query(dpos[due], workers=get_num_threads())
+            d[due], nearest[due] = tree.query(dpos[due], workers=query_workers(due.size))
         if not (late or stalled) and due.size:
             # a front birth joins the sheet: it has a sheet's neighbors at once
             near = tree.query_ball_point(dpos[due], p.stray_r * R11 * self._dst.sizes[due],

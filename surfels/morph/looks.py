@@ -33,12 +33,16 @@ carried as it is (births take their nearest particle's value, ``ParticleSystem.a
 one only the destination has is not carried. A morph of two systems without looks
 builds no state and costs nothing (``MorphLooks.start`` returns None).
 
-All functions are vectorized over particles and sets (numpy, no per-particle loops).
+All functions are vectorized over particles and sets (numpy, no per-particle loops),
+or compiled (numba: the per-iteration remaining distances).
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 from ..errors import ValidationError
 from ..render.colors import PALETTE
@@ -51,6 +55,45 @@ color the default renderer (``color="system"``) gives a lone system."""
 
 
 # ---------------------------------------------------------------- pure functions
+@njit(cache=True)
+def remaining_distances(pair_of, positions, dst_center, m, pivot, c):
+    """(N,) distance from the shown centre of each particle's source set to its
+    destination set's centre, nan for a particle in no pair.
+
+    Args:
+        pair_of: (N,) int64 pair of each particle (-1: none).
+        positions: (N, 3) positions in the aligned frame.
+        dst_center: (P, 3) destination set centres.
+        m, pivot, c: the macro's display map (``MacroTransform.display_map``): a set
+            centre x is shown at (x - pivot) m^T + c.
+    """
+    n, p = pair_of.shape[0], dst_center.shape[0]
+    cnt = np.zeros(p)
+    sums = np.zeros((p, 3))
+    for i in range(n):
+        k = pair_of[i]
+        if k >= 0:
+            cnt[k] += 1.0
+            for a in range(3):
+                sums[k, a] += positions[i, a]
+    r = np.empty(p)
+    for q in range(p):
+        w = 1.0 / max(cnt[q], 1.0)
+        x0 = sums[q, 0] * w - pivot[0]
+        x1 = sums[q, 1] * w - pivot[1]
+        x2 = sums[q, 2] * w - pivot[2]
+        d2 = 0.0
+        for a in range(3):
+            d = x0 * m[a, 0] + x1 * m[a, 1] + x2 * m[a, 2] + c[a] - dst_center[q, a]
+            d2 += d * d
+        r[q] = math.sqrt(d2)
+    out = np.full(n, np.nan)
+    for i in range(n):
+        if pair_of[i] >= 0:
+            out[i] = r[pair_of[i]]
+    return out
+
+
 def look_matrix(system: ParticleSystem, colored: bool, names: list[str]) -> np.ndarray:
     """A system's looks as one (N, C) float64 matrix.
 
@@ -197,14 +240,11 @@ class MorphLooks:
         dst_c = morph.dst_center
         if dst_c.shape[0] != n_pairs:
             dst_c = set_means(morph.dst_pair, morph._dst.positions, n_pairs)[1]
-        _, src_c = set_means(pair, s.positions, n_pairs)
-        shown = morph.macro.display(src_c, morph.macro_fraction, center=s.positions.mean(axis=0),
-                                    drift=morph.arrival)
-        r = np.linalg.norm(shown - dst_c, axis=1)
-        out = np.full(s.n, np.nan)
-        ok = pair >= 0
-        out[ok] = r[pair[ok]]
-        return out
+        m, pivot, c = morph.macro.display_map(morph.macro_fraction,
+                                              center=s.positions.mean(axis=0), drift=morph.arrival)
+        return remaining_distances(np.ascontiguousarray(pair, dtype=np.int64),
+                                   np.ascontiguousarray(s.positions, dtype=np.float64),
+                                   np.ascontiguousarray(dst_c, dtype=np.float64), m, pivot, c)
 
     def _start_trips(self, r: np.ndarray, tol: np.ndarray) -> None:
         """Set the trips still unknown (the start's, or newborns') of the paired particles

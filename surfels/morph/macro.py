@@ -115,9 +115,17 @@ class MacroTransform:
         from scipy.spatial.transform import Rotation
 
         f = float(np.clip(fraction, 0.0, 1.0))
-        rv = Rotation.from_matrix(self.rotation).as_rotvec()
-        rf = Rotation.from_rotvec(f * rv).as_matrix()
-        return rf, self.src_centroid + f * (self.dst_centroid - self.src_centroid)
+        # (the morph asks for the same fraction several times an iteration, and for 1
+        # from the macro's end on; scipy's Rotation costs about 0.1 ms a call)
+        key = (f,) + tuple(np.asarray(a, dtype=np.float64).tobytes()
+                           for a in (self.rotation, self.src_centroid, self.dst_centroid))
+        memo = self.__dict__.get("_partial_memo")
+        if memo is None or memo[0] != key:
+            rv = Rotation.from_matrix(self.rotation).as_rotvec()
+            rf = Rotation.from_rotvec(f * rv).as_matrix()
+            memo = (key, rf, self.src_centroid + f * (self.dst_centroid - self.src_centroid))
+            self.__dict__["_partial_memo"] = memo
+        return memo[1].copy(), memo[2].copy()
 
     def display(self, points: np.ndarray, fraction: float, center=None,
                 drift: float = 1.0) -> np.ndarray:
@@ -138,12 +146,19 @@ class MacroTransform:
             drift: 0..1, how much of that offset shows (0: the centroid is held on the
                 line; ``Morph.frame`` raises it to 1 as the shape arrives).
         """
+        m, pivot, cf = self.display_map(fraction, center, drift)
+        return (np.asarray(points) - pivot) @ m.T + cf
+
+    def display_map(self, fraction: float, center=None,
+                    drift: float = 1.0) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The affine map of :meth:`display`: (M (3, 3), pivot (3,), c (3,)) with shown
+        points (x - pivot) M^T + c (arguments as :meth:`display`)."""
         rf, cf = self.partial(fraction)
         pivot = self.dst_centroid
         if center is not None:
             a = float(np.clip(fraction, 0.0, 1.0)) * float(np.clip(drift, 0.0, 1.0))
             pivot = self.dst_centroid + (1.0 - a) * (np.asarray(center, dtype=np.float64) - self.dst_centroid)
-        return (np.asarray(points) - pivot) @ (rf @ self.rotation.T).T + cf
+        return rf @ self.rotation.T, np.asarray(pivot, dtype=np.float64), cf
 
     def display_vectors(self, vectors: np.ndarray, fraction: float) -> np.ndarray:
         """Directions (normals) of the aligned frame shown at ``fraction``."""

@@ -15,8 +15,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import get_num_threads, njit
+from numba import njit
 
+from .._jit import query_workers
 from ..errors import ValidationError
 from ..physics.neighbors import build_cell_table, cell_candidates, max_displacement2
 from ..system import R11
@@ -541,4 +542,4 @@ def nearest(positions: np.ndarray, points: np.ndarray):
     # (the queries are independent: the same answers on every thread count; the
     # adoption's thousands of places far from a spreading sheet made this 18 % of a
     # 1 mm morph's time on one thread)
-    return cKDTree(pos).query(pts, workers=get_num_threads())
+    return cKDTree(pos).query(pts, workers=query_workers(pts.shape[0]))

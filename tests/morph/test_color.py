@@ -146,3 +146,27 @@ def test_parent_looks_take_the_parent_sets_mean_else_the_nearest():
                                 np.array([[0.5, 0, 0], [5, 1, 0], [8.5, 0, 0]]), vals, w)
     assert np.allclose(got_v, [[0.5, 1.0], [0.5, 0.0], [0.2, 0.2]])   # set 2 empty: nearest
     assert np.allclose(got_w, [0.3, 0.9, 0.0])
+
+
+def test_remaining_distances_are_the_shown_set_centres_distances():
+    # the compiled pass against its definition: set means of the paired particles, shown
+    # through the macro's display at a fraction, to the destination set centres
+    from scipy.spatial.transform import Rotation
+
+    from surfels.morph.looks import remaining_distances
+    from surfels.morph.macro import MacroTransform
+    from surfels.morph.micro import set_means
+
+    rng = np.random.default_rng(3)
+    pos = rng.normal(size=(500, 3)) * 5
+    pair = rng.integers(-1, 60, size=500)
+    pair[pair == 7] = -1   # an empty set
+    dst_c = rng.normal(size=(60, 3)) * 5
+    mac = MacroTransform(Rotation.from_rotvec([0.4, -0.2, 0.9]).as_matrix(),
+                         np.array([1.0, 2.0, 3.0]), np.array([-2.0, 0.5, 1.0]))
+    center = pos.mean(axis=0)
+    got = remaining_distances(pair, pos, dst_c, *mac.display_map(0.37, center, 0.6))
+    shown = mac.display(set_means(pair, pos, 60)[1], 0.37, center=center, drift=0.6)
+    want = np.linalg.norm(shown - dst_c, axis=1)[np.maximum(pair, 0)]
+    assert np.isnan(got[pair < 0]).all()
+    np.testing.assert_allclose(got[pair >= 0], want[pair >= 0], rtol=1e-12, atol=1e-12)

@@ -129,3 +129,24 @@ def test_display_carries_the_centroid_on_the_straight_line():
         off = np.linalg.norm(shown.mean(0) - line)     # the drift, turned, shows only by f
         assert np.isclose(off, f * np.linalg.norm(drift.mean(0) - dst.mean(0)), atol=1e-9)
     assert np.allclose(m.display(drift, 1.0, center=drift.mean(0)), drift, atol=1e-9)
+
+
+def test_partial_follows_a_changed_transform_and_returns_fresh_arrays():
+    # partial keeps its last answer (the morph asks for one fraction many times): it must
+    # not outlive a change to the transform, nor hand out arrays a caller could spoil
+    from scipy.spatial.transform import Rotation
+
+    from surfels.morph.macro import MacroTransform
+
+    m = MacroTransform(Rotation.from_rotvec([0.0, 0.0, 1.0]).as_matrix(), np.zeros(3), np.ones(3))
+    r1, c1 = m.partial(0.5)
+    r1[:] = 0.0
+    c1[:] = 0.0
+    r2, c2 = m.partial(0.5)
+    np.testing.assert_allclose(r2, Rotation.from_rotvec([0.0, 0.0, 0.5]).as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(c2, 0.5)
+    m.rotation = Rotation.from_rotvec([1.0, 0.0, 0.0]).as_matrix()
+    m.dst_centroid = np.full(3, 3.0)
+    r3, c3 = m.partial(0.5)
+    np.testing.assert_allclose(r3, Rotation.from_rotvec([0.5, 0.0, 0.0]).as_matrix(), atol=1e-12)
+    np.testing.assert_allclose(c3, 1.5)
