@@ -555,13 +555,15 @@ class ParticleSystem(Columns):
         """Delete the particles picked by a bool mask or index array, in place."""
         keep = np.ones(self.n, dtype=bool)
         keep[self._index(index)] = False
+        # (take of the kept rows: a bool mask indexes (N, 3) rows 4x slower)
+        rows = np.flatnonzero(keep)
         for k in self._ARRAYS:
-            setattr(self, k, getattr(self, k)[keep])
+            setattr(self, k, getattr(self, k).take(rows, axis=0))
         if self.colors is not None:
-            self.colors = self.colors[keep]
-        self.attributes = {a: v[keep] for a, v in self.attributes.items()}
+            self.colors = self.colors.take(rows, axis=0)
+        self.attributes = {a: v.take(rows, axis=0) for a, v in self.attributes.items()}
         for entry in self.__dict__.get("_cols", {}).values():
-            entry[0] = entry[0][keep]
+            entry[0] = entry[0].take(rows, axis=0)
         self.version += 1
 
     @staticmethod

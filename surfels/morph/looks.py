@@ -295,10 +295,11 @@ class MorphLooks:
 
     def keep(self, keep: np.ndarray) -> None:
         """Drop the rows of removed particles (``keep``: (N,) bool)."""
-        self.origin = self.origin[keep]
-        self.target = self.target[keep]
-        self.w = self.w[keep]
-        self.trip = self.trip[keep]
+        rows = np.flatnonzero(keep)
+        self.origin = self.origin.take(rows, axis=0)
+        self.target = self.target.take(rows, axis=0)
+        self.w = self.w[rows]
+        self.trip = self.trip[rows]
 
     def paint(self, system: ParticleSystem, done: bool = False, rows=slice(None)) -> None:
         """Write the blended looks into ``system`` (colors clipped to [0, 1]).
