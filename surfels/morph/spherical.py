@@ -37,9 +37,10 @@ from .params import MorphParams
 ROUNDS = 100
 #: The least share of a system's particles its largest piece (1.5 r(1,1) links) must hold:
 #: a piece apart from the sheet smooths into a point of its own, whose spot on the
-#: sphere lands on the sheet's image (anatomical.nii's slab, 30 pieces, the largest 95.5 %
-#: of it: 50 pieces in its worst frame onto the bunny, 31 with the nearest map; the MNI
-#: brain's specks leave it 99.5 %).
+#: sphere lands on the sheet's image (the MNI brain's specks leave it 99.5 %).
+#: anatomical.nii's slab (30 pieces, the largest 95.5 % of it) onto the bunny: through
+#: the nearest map 31 pieces and 1.8 % loose particles in its worst frames; through this
+#: map, were it allowed at 0.9, 8 pieces but 2.1 % loose (README "Real shapes").
 ONE_SHEET = 0.99
 
 
@@ -61,8 +62,11 @@ def spherical_image(positions: np.ndarray, normals: np.ndarray, sizes: np.ndarra
         (directions (N, 3), facing (N,)): unit vectors from the smoothed centroid (a
         particle that smoothed onto the centroid keeps its own direction from the
         input's centroid), and +1 where the particle's piece of sheet (connected over
-        the neighbour graph) faces away from its own center, -1 where it faces in (the
-        wall of a cavity): the sign of the sum of n . (x - piece center) over the piece.
+        the neighbour graph) faces the way the largest piece does, -1 where it faces the
+        other way (the wall of a cavity); a piece's way is the sign of the sum of
+        n . (x - piece center) over it. (The largest piece's own way is no test: an open
+        sheet, such as anatomical.nii's slab cut off by its volume's edges, may face its
+        centre, -1.19 on average, and still be the surface itself.)
     """
     n = positions.shape[0]
     off, nbr = full_neighbors(positions, sizes, neighbor_r, normals)
@@ -74,7 +78,8 @@ def spherical_image(positions: np.ndarray, normals: np.ndarray, sizes: np.ndarra
     count = np.bincount(label)
     center = np.column_stack([np.bincount(label, positions[:, k]) for k in range(3)]) / count[:, None]
     out = np.bincount(label, np.einsum("ij,ij->i", normals, positions - center[label]))
-    facing = np.where(out[label] < 0.0, -1.0, 1.0)
+    way = np.where(out < 0.0, -1.0, 1.0)
+    facing = way[label] * way[np.argmax(count)]
     x0 = positions - positions.mean(axis=0)
     rms = float(np.sqrt(np.mean(np.sum(x0 * x0, axis=1))))
     x = x0.copy()

@@ -81,6 +81,24 @@ def test_a_cavity_wall_facing_in_faces_in_on_its_image():
     assert spherical_correspond(surfels.sphere(8.0), dst) is None
 
 
+def test_a_sheet_facing_its_centre_is_one_sheet_not_a_cavity():
+    # an open or inside-out sheet (anatomical.nii's slab, cut by its volume's edges, faces
+    # its centre) is the surface itself: its way is the largest piece's, and its image
+    # matches a destination facing out (the absolute test left 96 % of the bunny unmatched)
+    src, dst = _folded(depth=0.2), _folded(depth=0.2, folds=3)
+    src.normals = -src.normals
+    _, facing = spherical_image(src.positions, src.normals, src.sizes)
+    assert np.all(facing == 1.0)
+    c = spherical_correspond(src, dst)
+    assert c is not None and np.mean(c.dst_pair >= 0) > 0.99
+    # a cavity inside an inside-out sheet is still the other way
+    outer, inner = surfels.sphere(10.0), surfels.sphere(5.0)
+    outer.normals = -outer.normals
+    _, facing = spherical_image(*(np.concatenate([a, b]) for a, b in zip(
+        (outer.positions, outer.normals, outer.sizes), (inner.positions, inner.normals, inner.sizes))))
+    assert np.all(facing[: outer.n] == 1.0) and np.all(facing[outer.n:] == -1.0)
+
+
 def test_the_spherical_map_is_continuous_where_the_nearest_map_jumps():
     """Folds turned against each other (the folded sheet and its copy turned by half a
     fold): the nearest map sends neighbouring destination particles on a fold's walls to
