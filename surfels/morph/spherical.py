@@ -179,6 +179,16 @@ def spherical_correspond(source: ParticleSystem, destination: ParticleSystem,
     return nearest_correspond(s_img, d_img)
 
 
+#: Sizes vary within a system where its largest is more than this times its smallest
+#: (:func:`uneven_sizes`): a heterogeneous merge (§7.1) spans 1-3.2.
+UNEVEN_SIZES = 1.1
+
+
+def uneven_sizes(system: ParticleSystem) -> bool:
+    """Whether the system's sizes vary (largest > :data:`UNEVEN_SIZES` x smallest)."""
+    return system.n > 0 and float(system.sizes.max()) > UNEVEN_SIZES * float(system.sizes.min())
+
+
 def _nearest(source: ParticleSystem, destination: ParticleSystem) -> Correspondence:
     """The nearest map of a morph: from the source's positions moment-matched to the
     destination's where the matching stretch is anisotropic
@@ -199,7 +209,9 @@ def particle_map(source: ParticleSystem, destination: ParticleSystem, params,
       ``params.spherical_coverage`` of the sphere;
     - else the wedge growth from automatic seeds, or the nearest map where the growth
       leaves more than ``params.auto_unmatched`` of the destination unmatched: where one
-      side is star-shaped the maps of §4.2 keep the sheet (README "Real shapes");
+      side is star-shaped the maps of §4.2 keep the sheet (README "Real shapes"); the
+      nearest map at once where either side's sizes vary (:func:`uneven_sizes`: the
+      growth matches counts, not areas);
     - but the spherical map for a folded source whose map above would pull more than
       ``params.tear_slowdown`` of its neighbour pairs apart in its first step
       (``pace.first_step_tearing``), if both sheets have one: the scanned bunny onto a
@@ -241,11 +253,17 @@ def particle_map(source: ParticleSystem, destination: ParticleSystem, params,
                 f"{params.spherical_coverage:.0%} of the sphere (genus 0); these are not: "
                 "use correspondence='nearest' or 'auto'")
         tried = True
-    c = correspond(source, destination, auto_seeds(source, destination) if seeds is None else seeds,
-                   wedges=params.wedges, neighbor_r=params.neighbor_r)
-    chosen = "wedge"
-    if auto and float(np.mean(c.dst_pair < 0)) > params.auto_unmatched:
+    if auto and (uneven_sizes(source) or uneven_sizes(destination)):
+        # the wedge growth matches particle for particle, so where one side's sizes vary
+        # it matches counts, not areas (sphere -> the merged bone by it: 13.5 % loose at
+        # worst, the sheet down to a fifth of its count; by the nearest map 0.2 %)
         c, chosen = _nearest(source, destination), "nearest"
+    else:
+        c = correspond(source, destination, auto_seeds(source, destination) if seeds is None else seeds,
+                       wedges=params.wedges, neighbor_r=params.neighbor_r)
+        chosen = "wedge"
+        if auto and float(np.mean(c.dst_pair < 0)) > params.auto_unmatched:
+            c, chosen = _nearest(source, destination), "nearest"
     if auto and source_folded and not tried:
         stacked = np.column_stack([destination.positions, destination.normals, destination.sizes])
         _, center, _, _ = destination_sets(c.dst_pair, stacked, c.n_pairs)

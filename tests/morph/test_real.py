@@ -278,6 +278,27 @@ def test_a_sphere_morphs_onto_a_heterogeneous_scan_and_takes_its_sizes():
     assert coverage(hom, fin).fraction >= 0.99               # 100 % (before the hold 97.5)
 
 
+def test_a_sphere_onto_a_merged_bone_keeps_its_sheet_through_the_nearest_map():
+    # the wedge growth matches particle for particle, so onto discs of sizes 1-3.5 it
+    # matches counts, not areas: the sheet fell to a fifth of its count with 14 % of its
+    # particles loose at worst (this case forced onto it: 0.140); auto takes the nearest
+    # map wherever a side's sizes vary (0.005)
+    pytest.importorskip("pymeshlab")
+    from surfels.hetero import heterogeneous_stage
+    from surfels.morph.spherical import uneven_sizes
+    from surfels.morph.specs import real_shape, sphere_for
+
+    hom = real_shape("bone", 0.5)
+    dst = heterogeneous_stage(hom, 0.25, 10)
+    src = sphere_for(hom)
+    assert uneven_sizes(dst) and not uneven_sizes(src) and not uneven_sizes(hom)
+    m = Morph(src, dst)
+    assert m.correspondence_mode == "nearest"
+    r = measure_morph(m, every=50, max_iterations=3000, backface=False)
+    assert r["converged"] and r["count_error"] <= 0.03, r
+    assert r["worst_loose"] <= r["dst_loose"] + 0.01 and r["worst_pieces"] <= r["dst_pieces"] + 3, r
+
+
 def _merged_sphere():
     from surfels.hetero import heterogeneous_stage
 
