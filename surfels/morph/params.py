@@ -102,7 +102,9 @@ class MorphParams:
     between two folded sheets (spherical_folded), each one piece whose image covers
     spherical_coverage of the sphere, else the wedge correspondence unless it leaves more
     than auto_unmatched of the destination unmatched (a sparser or very differently
-    shaped source: a real shape), then the nearest one."""
+    shaped source: a real shape), then the nearest one; the nearest one at once where
+    either system's sizes vary (``spherical.uneven_sizes``: the wedge growth matches
+    counts, not areas)."""
     auto_unmatched: float = 0.25
     """See correspondence."""
     spherical_coverage: float = 0.75
