@@ -449,6 +449,16 @@ def tangent_sweeps(normals: np.ndarray) -> np.ndarray:
     return np.where(ln > 1e-12, t / np.maximum(ln, 1e-12), ref)
 
 
+SIZE_SAME = 1e-6
+"""Sizes within this share of the largest are one size (float32 files round them at 6e-8)."""
+
+
+def one_size(lo: float, hi: float) -> bool:
+    """Whether sizes from ``lo`` to ``hi`` are one size (``SIZE_SAME``): the morph's test
+    for a heterogeneous morph and ``spherical.uneven_sizes``'."""
+    return hi - lo <= SIZE_SAME * hi
+
+
 #: Spreads (second-moment eigenvalues) below this share of the largest count as this
 #: share in :func:`moment_matched`: a flat sheet's thickness is noise, not a spread to
 #: stretch.

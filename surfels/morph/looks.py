@@ -47,6 +47,7 @@ from numba import njit
 from ..errors import ValidationError
 from ..render.colors import PALETTE
 from ..system import R11, ParticleSystem
+from .graph import _set_sums
 from .micro import set_means
 
 UNCOLORED = tuple(float(c) for c in PALETTE[0])
@@ -68,20 +69,13 @@ def remaining_distances(pair_of, positions, dst_center, m, pivot, c):
             centre x is shown at (x - pivot) m^T + c.
     """
     n, p = pair_of.shape[0], dst_center.shape[0]
-    cnt = np.zeros(p)
-    sums = np.zeros((p, 3))
-    for i in range(n):
-        k = pair_of[i]
-        if k >= 0:
-            cnt[k] += 1.0
-            for a in range(3):
-                sums[k, a] += positions[i, a]
+    cnt, sums = _set_sums(pair_of, positions, p)   # (set_means' sums, in its order)
     r = np.empty(p)
     for q in range(p):
-        w = 1.0 / max(cnt[q], 1.0)
-        x0 = sums[q, 0] * w - pivot[0]
-        x1 = sums[q, 1] * w - pivot[1]
-        x2 = sums[q, 2] * w - pivot[2]
+        k = max(cnt[q], 1.0)
+        x0 = sums[q, 0] / k - pivot[0]
+        x1 = sums[q, 1] / k - pivot[1]
+        x2 = sums[q, 2] / k - pivot[2]
         d2 = 0.0
         for a in range(3):
             d = x0 * m[a, 0] + x1 * m[a, 1] + x2 * m[a, 2] + c[a] - dst_center[q, a]

@@ -27,7 +27,7 @@ from ..params import Params
 from ..physics.simulation import Simulation
 from ..system import R11, ParticleSystem
 from ..physics.neighbors import neighbor_pairs
-from .correspond import components, full_neighbors
+from .correspond import components, full_neighbors, one_size
 from .spherical import particle_map
 from .graph import EventPairs
 from .macro import MacroTransform, eigen_align, rigid_align
@@ -96,15 +96,6 @@ class MorphResult:
                 f"{int(np.sum(r.births))} born, {int(np.sum(r.deaths))} removed, "
                 f"residual {r.residual_mean[-1] / R11 if r.residual_mean else float('nan'):.3f} r(1,1), "
                 f"eps {r.eps[-1] if r.eps else float('nan'):.3g}")
-
-
-SIZE_SAME = 1e-6
-"""Sizes within this share of the largest are one size (float32 files round them at 6e-8)."""
-
-
-def _one_size(lo: float, hi: float) -> bool:
-    """Whether sizes from ``lo`` to ``hi`` are one size (``SIZE_SAME``)."""
-    return hi - lo <= SIZE_SAME * hi
 
 
 class _Destination:
@@ -247,7 +238,7 @@ class Morph(MorphEvents):
             dcount = np.bincount(dpairs.ravel(), minlength=self._dst.n)
             self._dst_sparse = dcount < self.params.stray_neighbors
             lo, hi = self._dst.size_bounds
-            allowed = (self.params.stray_dst_loose if _one_size(lo, hi)
+            allowed = (self.params.stray_dst_loose if one_size(lo, hi)
                        else self.params.stray_dst_loose_merged)
             self._dst_closed = bool(np.mean(self._dst_sparse) <= allowed)
             # the destination's own specks (pieces the small-piece rule would remove) and
@@ -302,7 +293,7 @@ class Morph(MorphEvents):
             lo, hi = self._dst.size_bounds
             if sz.size:
                 lo, hi = min(lo, float(sz.min())), max(hi, float(sz.max()))
-            self._hetero = not _one_size(lo, hi)
+            self._hetero = not one_size(lo, hi)
 
     def _area(self, sizes: np.ndarray) -> float:
         """Sum of (size / the smallest size of source and destination)^2: area in particles."""

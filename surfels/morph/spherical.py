@@ -29,7 +29,7 @@ from scipy.spatial import cKDTree
 from ..errors import ValidationError
 from ..system import ParticleSystem
 from .correspond import (MOMENT_ANISOTROPY, Correspondence, auto_seeds, components, correspond,
-                         full_neighbors, moment_matched, nearest_correspond)
+                         full_neighbors, moment_matched, nearest_correspond, one_size)
 from .params import MorphParams
 
 #: Laplacian smoothing steps of a spherical image (bunny and MNI brain at 2 mm, 8-9k
@@ -179,14 +179,10 @@ def spherical_correspond(source: ParticleSystem, destination: ParticleSystem,
     return nearest_correspond(s_img, d_img)
 
 
-#: Sizes vary within a system where its largest is more than this times its smallest
-#: (:func:`uneven_sizes`): a heterogeneous merge (§7.1) spans 1-3.2.
-UNEVEN_SIZES = 1.1
-
-
 def uneven_sizes(system: ParticleSystem) -> bool:
-    """Whether the system's sizes vary (largest > :data:`UNEVEN_SIZES` x smallest)."""
-    return system.n > 0 and float(system.sizes.max()) > UNEVEN_SIZES * float(system.sizes.min())
+    """Whether the system's sizes vary (not ``correspond.one_size``: a heterogeneous
+    merge, §7.1, spans 1-3.2)."""
+    return system.n > 0 and not one_size(*system.size_range())
 
 
 def _nearest(source: ParticleSystem, destination: ParticleSystem) -> Correspondence:
