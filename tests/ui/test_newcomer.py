@@ -138,7 +138,9 @@ def _counter(ui) -> int:
 
 def test_stop_freezes_the_morph_at_once_and_the_camera_still_acts(ui, tmp_path):
     _load_two_systems(ui, tmp_path)
-    ui.app.submit("MORPH 3000")
+    # far more iterations than a fast host runs while the test clicks (one CI host ran
+    # 2,257 before the STOP landed and the last 743 within the second after GO)
+    ui.app.submit("MORPH 100000")
     end = time.monotonic() + 60
     while time.monotonic() < end:
         run = getattr(ui.app.session, "morph_run", None)
@@ -146,7 +148,7 @@ def test_stop_freezes_the_morph_at_once_and_the_camera_still_acts(ui, tmp_path):
             break
         time.sleep(0.05)
     m = ui.app.session.morph_run.morph
-    assert 30 <= m.iteration < 3000
+    assert 30 <= m.iteration < 100000
     ui.page.get_by_text("Morph", exact=True).first.scroll_into_view_if_needed()
     # headless chromium draws in software and lags behind 60 updates/s: force the click
     # out at once instead of waiting for the button to look idle
