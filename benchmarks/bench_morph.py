@@ -127,7 +127,7 @@ def run_real(src_name: str, dst_name: str, scale: float = 1.0, every: int = 50,
 
 def real_table(results: list[tuple[str, dict]]) -> str:
     head = ("| morph | src → dst particles | iterations | converged | wall s | mean | max | hole | "
-            "count err | flipped | worst loose (dst) | worst pieces (dst) | worst back faces (dst) "
+            "count err | flipped | worst loose (src / dst) | worst pieces (src / dst) | worst back faces (dst) "
             "| largest jump | path | ms / iteration | iteration / physics step |\n"
             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
@@ -136,8 +136,9 @@ def real_table(results: list[tuple[str, dict]]) -> str:
             f"| {name} | {r['src_n']} → {r['dst_n']} | {r['iterations']} | "
             f"{'yes' if r['converged'] else 'no'} | {r['seconds']:.0f} | {r['mean']:.3f} | "
             f"{r['max']:.2f} | {r['hole']:.2f} | {100 * r['count_error']:.1f} % | "
-            f"{100 * r['flipped']:.2f} % | {100 * r['worst_loose']:.1f} % ({100 * r['dst_loose']:.1f} %) | "
-            f"{r['worst_pieces']} ({r['dst_pieces']}) | {100 * r['worst_backface']:.1f} % "
+            f"{100 * r['flipped']:.2f} % | {100 * r['worst_loose']:.1f} % ({100 * r['src_loose']:.1f} / "
+            f"{100 * r['dst_loose']:.1f} %) | {r['worst_pieces']} ({r['src_pieces']} / {r['dst_pieces']}) | "
+            f"{100 * r['worst_backface']:.1f} % "
             f"({100 * r['dst_backface']:.1f} %) | {100 * r['jump']:.1f} % | {r['path']:.2f} | "
             f"{1000 * r['morph_seconds'] / max(r['iterations'], 1):.1f} | {r['ratio']:.1f} |")
     return head + "\n" + "\n".join(rows)

@@ -346,8 +346,8 @@ def measure_morph(morph, every: int = 50, max_iterations: int = 3000, backface: 
     - every frame: the worst *loose* share (fewer than 3 neighbors within 1.5 r), the most
       *pieces* (1.5 r links), the worst *backface* share of the picture and *opposite*
       neighbor pairs, the lowest *closure* (``sheet_closure``, as ``worst_closure``),
-      each beside the destination's own (and the closure beside the source's,
-      ``src_closure``);
+      each beside the destination's own and the source's (``dst_*``, ``src_*``: a frame
+      is judged against both ends, since the first frame is the source itself);
     - the centroid path (``path_figures``): largest frame-to-frame *jump* and *path*
       length, relative to the source-to-destination distance.
 
@@ -368,7 +368,7 @@ def measure_morph(morph, every: int = 50, max_iterations: int = 3000, backface: 
     src_n = morph.system.n
     src_centroid = morph.frame().positions.mean(axis=0)
     own = frame_figures(dst, backface=backface)
-    src_closure = sheet_closure(morph.frame())
+    start = frame_figures(morph.frame(), backface=backface)
     t0 = time.perf_counter()
     worst = {"loose": 0.0, "pieces": 0, "backface": 0.0, "opposite": 0.0}
     closure = 1.0
@@ -394,7 +394,9 @@ def measure_morph(morph, every: int = 50, max_iterations: int = 3000, backface: 
     rep.update({f"worst_{k}": v for k, v in worst.items()})
     rep.update({f"dst_{k}": own[k] for k in ("loose", "pieces", "backface", "opposite",
                                              "closure")})
-    rep.update(worst_closure=closure, src_closure=src_closure)
+    rep.update({f"src_{k}": start[k] for k in ("loose", "pieces", "backface", "opposite",
+                                               "closure")})
+    rep.update(worst_closure=closure)
     rep.update(iterations=morph.iteration, seconds=seconds, morph_seconds=stepping,
                converged=bool(morph.converged),
                src_n=src_n,

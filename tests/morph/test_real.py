@@ -525,3 +525,16 @@ def test_a_real_volume_morphs_onto_a_real_scan_as_one_sheet():
     assert r["worst_loose"] <= r["dst_loose"] + 0.01, r
     assert r["worst_pieces"] <= r["dst_pieces"] + 3, r
     assert r["jump"] <= 0.1 and r["path"] <= 1.5, r
+
+
+def test_measure_morph_reports_both_ends_figures():
+    from surfels.morph.metrics import component_count, sparse_fraction
+
+    two = surfels.ParticleSystem.concatenate([surfels.sphere(4.0, center=(-6.0, 0.0, 0.0)),
+                                              surfels.sphere(4.0, center=(6.0, 0.0, 0.0))])
+    two.remove(np.arange(two.n) % 7 == 0)                     # a sparser source than its end
+    one = surfels.sphere(7.0)
+    rep = measure_morph(Morph(two, one), every=50, max_iterations=100, backface=False)
+    assert (rep["src_pieces"], rep["dst_pieces"]) == (2, 1)
+    assert rep["src_loose"] == sparse_fraction(two) and rep["dst_loose"] == sparse_fraction(one)
+    assert rep["src_pieces"] == component_count(two) and rep["worst_pieces"] >= 1
