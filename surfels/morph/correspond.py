@@ -526,8 +526,9 @@ def nearest_correspond(source: ParticleSystem, destination: ParticleSystem,
     surface closest to it (a Voronoi cell) and neighbouring source particles get
     neighbouring patches: the targets form a continuous field over the sheet, however
     much larger or more folded the destination is. A source particle nearest to no
-    destination particle joins the set of its nearest destination particle as an
-    orphan (§4.2.3), for death and balance to thin. The wedge growth of §4.2.2 matches
+    destination particle is an orphan (§4.2.3): it joins the set of the nearest source
+    particle that has destination particles, so it moves with its own neighbourhood,
+    and death and balance thin it. The wedge growth of §4.2.2 matches
     one particle per wedge step on both sides, so from a sparser source it reaches only
     as many destination particles as the source has and leaves the rest unmatched,
     and its patches jump where two wave fronts meet; this map has neither problem.
@@ -552,9 +553,11 @@ def nearest_correspond(source: ParticleSystem, destination: ParticleSystem,
     src_pair = pair_id.copy()
     orphan = ~has
     if orphan.any():
-        matched = np.flatnonzero(dst_pair >= 0)
-        near_dst = matched[cKDTree(dp[matched]).query(sp[orphan])[1]]
-        src_pair[orphan] = dst_pair[near_dst]
+        # (§4.2.3: an orphan joins its parent's set, a source neighbour's; the set of its
+        # nearest destination particle moved a region of orphans with sets scattered over
+        # the destination, and the region tore)
+        owners = np.flatnonzero(has)
+        src_pair[orphan] = pair_id[owners[cKDTree(sp[owners]).query(sp[orphan])[1]]]
     n_pairs = int(has.sum())
     _, nrm = set_means(dst_pair, destination.normals, n_pairs)
     ln = np.linalg.norm(nrm, axis=1, keepdims=True)

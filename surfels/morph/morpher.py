@@ -554,12 +554,12 @@ class Morph(MorphEvents):
         return True
 
     def _settled_now(self) -> bool:
-        """The sheet came no closer for settle_window iterations at the largest eps
+        """The sheet came no closer for settle_window (held_settle_window) iterations at the largest eps
         (MorphParams.settle_window), close to the destination, at its count and with at
         most settle_count of its places unmatched or uncovered."""
         p = self.params
         r = self.record
-        w = p.settle_window
+        w = p.held_settle_window if self._holding() else p.settle_window
         if w <= 0 or not p.micro or len(r.eps) <= w or self.macro_fraction < 1.0:
             return False
         cap = max(p.eps_final, p.eps_max)

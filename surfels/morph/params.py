@@ -385,6 +385,13 @@ class MorphParams:
     sampled cube's edges and corners, an airplane's thin wings: sphere -> cube stood at
     0.104 r(1,1) from iteration 1,700 to 8,000 against the tolerance of 0.08, trading 20
     births and 20 deaths per 100 iterations at its edges). 0 turns it off."""
+    held_settle_window: int = 100
+    """settle_window of a morph that ends under the cover hold (``cover_hold``): its
+    mixed-size physics holds the discs about 0.1 r(1,1) off the destination's covering
+    arrangement (the median one-to-one residual of sphere -> the merged, closed
+    anatomical.nii at 0.3, 0.095 at ε's cap against the tolerance of 0.09), so it never
+    meets the tolerance and only the hold puts the discs on their places; waiting 500
+    iterations for the settle test before the hold only delayed it. 0 turns it off."""
     settle_drop: float = 0.01
     """See settle_window."""
     settle_r: float = 0.25
@@ -441,7 +448,7 @@ class MorphParams:
         if int(self.wedges) != self.wedges or self.wedges < 2:
             raise ValidationError(f"wedges must be an integer >= 2, got {self.wedges}")
         for name in ("macro_frames", "event_every", "stall_window", "max_iterations",
-                     "death_count", "min_iterations", "schedule_after", "fill_after", "fill_front_after", "stray_component", "stray_neighbors", "birth_min_links", "stray_grace", "cover_hold", "tear_window", "settle_window", "repair_every"):
+                     "death_count", "min_iterations", "schedule_after", "fill_after", "fill_front_after", "stray_component", "stray_neighbors", "birth_min_links", "stray_grace", "cover_hold", "tear_window", "settle_window", "held_settle_window", "repair_every"):
             if int(getattr(self, name)) != getattr(self, name):
                 raise ValidationError(f"MorphParams.{name} must be an integer")
         if self.event_every < 1 or self.stall_window < 1 or self.repair_every < 1:

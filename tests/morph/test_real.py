@@ -49,6 +49,26 @@ def test_nearest_correspondence_leaves_a_facing_away_sheet_unmatched():
     assert np.all(c.dst_pair[outer.n:] < 0)
 
 
+def test_a_nearest_map_orphan_moves_with_its_own_neighbourhood():
+    # a small sphere beside a big one: only the big sphere's cap facing it is nearest to a
+    # destination particle; the rest are orphans (§4.2.3), and each joins the set of the
+    # nearest source particle holding places, not the set of its own nearest destination
+    # particle (whose holder is across the cap: the region would move with far-off sets)
+    from scipy.spatial import cKDTree
+
+    src = surfels.sphere(10.0)
+    dst = surfels.sphere(3.0, center=(14.0, 0.0, 0.0))
+    c = nearest_correspond(src, dst)
+    owners = np.flatnonzero(~c.orphan)
+    assert 0.5 < c.orphan.mean() < 0.99
+    holder = np.full(c.src_pair.max() + 1, -1)
+    holder[c.src_pair[owners]] = owners                     # one holder per set
+    o = np.flatnonzero(c.orphan)
+    d_set = np.linalg.norm(src.positions[o] - src.positions[holder[c.src_pair[o]]], axis=1)
+    d_near = cKDTree(src.positions[owners]).query(src.positions[o])[0]
+    np.testing.assert_allclose(d_set, d_near, atol=1e-9)
+
+
 def test_a_normal_facing_away_from_its_target_turns():
     pos = np.zeros((1, 3))
     nrm = np.array([[0.0, 0.0, 1.0]])
@@ -334,6 +354,22 @@ def test_a_heterogeneous_morph_ends_held_on_its_destination_discs():
     assert coverage(hom, rf.final).fraction < 0.999
 
 
+def test_a_held_morph_that_cannot_meet_the_tolerance_starts_its_hold_soon():
+    # its physics holds the discs off the covering arrangement (the tolerance made
+    # unreachable here): it settles after held_settle_window iterations at eps' cap, not
+    # the homogeneous settle_window, and the hold brings the discs on
+    _, dst = _merged_sphere()
+    m = Morph(surfels.sphere(9.0), dst, tolerance_r=1e-4)
+    r = m.run(max_iterations=3000)
+    assert r.converged and m.settled and m._hold_from is not None, r.summary()
+    eps = np.asarray(m.record.eps)
+    cap = max(m.params.eps_final, m.params.eps_max)
+    at_cap = int(np.argmax(eps >= cap)) + 1                     # the first iteration there
+    assert eps[-1] >= cap
+    waited = m._hold_from - at_cap
+    assert m.params.held_settle_window <= waited < m.params.settle_window, waited
+
+
 def test_a_homogeneous_morph_is_not_held():
     m = Morph(surfels.sphere(6.0), surfels.sphere(7.0))
     r = m.run(max_iterations=1500)
@@ -348,7 +384,8 @@ def test_sizes_that_follow_the_room_keep_a_heterogeneous_morphs_frames_closed():
                         max_iterations=3000, backface=False)
     assert on["converged"] and off["converged"]
     assert on["worst_closure"] >= off["worst_closure"] + 0.1, (on, off)
-    assert on["worst_loose"] <= 0.05 < off["worst_loose"], (on, off)
+    # (before a nearest map's orphans moved with their own neighbourhood, off was 21 % loose)
+    assert on["worst_loose"] <= 0.05 and on["worst_loose"] < off["worst_loose"], (on, off)
 
 
 def test_sheet_closure_sees_gaps_between_discs():
@@ -378,7 +415,7 @@ def test_the_cover_hold_and_size_room_parameters_are_checked():
 
     for bad in ({"cover_hold": 1.5}, {"cover_hold": -1}, {"cover_hold_rad": -0.1},
                 {"cover_hold_deg": 91.0}, {"cover_hold_deg": float("nan")},
-                {"size_room": "yes"}):
+                {"size_room": "yes"}, {"held_settle_window": 1.5}):
         with pytest.raises(surfels.ValidationError):
             MorphParams(**bad)
     assert MorphParams(cover_hold=0, size_room=False).cover_hold == 0
