@@ -545,6 +545,10 @@ def nearest_correspond(source: ParticleSystem, destination: ParticleSystem,
     # sheet (a cavity's wall, the far side of a fold): it stays unmatched for births
     # and fill to reach, rather than pulling a set's center between two sheets
     facing = np.einsum("ij,ij->i", destination.normals, source.normals[near_src]) > 0.0
+    if not facing.any():
+        # every destination particle faces away: not a cavity but the whole surface the
+        # other way round (an inside-out mesh); matched regardless, the morph turns normals
+        facing[:] = True
     has = np.zeros(source.n, dtype=bool)
     has[near_src[facing]] = True
     pair_id = -np.ones(source.n, dtype=np.int64)

@@ -69,6 +69,23 @@ def test_a_nearest_map_orphan_moves_with_its_own_neighbourhood():
     np.testing.assert_allclose(d_set, d_near, atol=1e-9)
 
 
+def test_an_inside_out_destination_is_matched_and_its_normals_turned():
+    # every destination particle faces away from its nearest source particle: no cavity
+    # wall but the whole surface the other way round (a mesh of the wrong winding); it used
+    # to end the default morph in an IndexError inside the nearest map
+    from surfels.morph.metrics import particle_surface_report
+
+    src, dst = surfels.sphere(6.0), surfels.sphere(9.0)
+    dst.normals = -dst.normals
+    c = nearest_correspond(src, dst)
+    assert np.all(c.dst_pair >= 0) and not c.orphan.all()
+    m = Morph(src, dst)
+    r = m.run(max_iterations=3000)
+    rep = particle_surface_report(m.frame(drift=1.0), dst)
+    assert r.converged and rep["flipped"] <= 0.002 and rep["count_error"] <= 0.03, rep
+    assert rep["mean"] <= 0.1 and rep["hole"] <= 1.0, rep
+
+
 def test_a_normal_facing_away_from_its_target_turns():
     pos = np.zeros((1, 3))
     nrm = np.array([[0.0, 0.0, 1.0]])
