@@ -551,8 +551,9 @@ def nearest_correspond(source: ParticleSystem, destination: ParticleSystem,
         facing[:] = True
     has = np.zeros(source.n, dtype=bool)
     has[near_src[facing]] = True
+    n_pairs = int(has.sum())
     pair_id = -np.ones(source.n, dtype=np.int64)
-    pair_id[has] = np.arange(int(has.sum()))
+    pair_id[has] = np.arange(n_pairs)          # set k is the k-th source particle holding places
     dst_pair = np.where(facing, pair_id[near_src], -1)
     src_pair = pair_id.copy()
     orphan = ~has
@@ -560,9 +561,7 @@ def nearest_correspond(source: ParticleSystem, destination: ParticleSystem,
         # (§4.2.3: an orphan joins its parent's set, a source neighbour's; the set of its
         # nearest destination particle moved a region of orphans with sets scattered over
         # the destination, and the region tore)
-        owners = np.flatnonzero(has)
-        src_pair[orphan] = pair_id[owners[cKDTree(sp[owners]).query(sp[orphan])[1]]]
-    n_pairs = int(has.sum())
+        src_pair[orphan] = cKDTree(sp[has]).query(sp[orphan])[1]
     _, nrm = set_means(dst_pair, destination.normals, n_pairs)
     ln = np.linalg.norm(nrm, axis=1, keepdims=True)
     nrm = np.where(ln > 1e-12, nrm / np.maximum(ln, 1e-12), source.normals[has])

@@ -366,9 +366,9 @@ def measure_morph(morph, every: int = 50, max_iterations: int = 3000, backface: 
 
     dst = morph.destination
     src_n = morph.system.n
-    src_centroid = morph.frame().positions.mean(axis=0)
     own = frame_figures(dst, backface=backface)
     start = frame_figures(morph.frame(), backface=backface)
+    src_centroid = start["centroid"]
     t0 = time.perf_counter()
     worst = {"loose": 0.0, "pieces": 0, "backface": 0.0, "opposite": 0.0}
     closure = 1.0

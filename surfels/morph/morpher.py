@@ -554,9 +554,10 @@ class Morph(MorphEvents):
         return True
 
     def _settled_now(self) -> bool:
-        """The sheet came no closer for settle_window (held_settle_window) iterations at the largest eps
-        (MorphParams.settle_window), close to the destination, at its count and with at
-        most settle_count of its places unmatched or uncovered."""
+        """The sheet came no closer for settle_window iterations (held_settle_window under
+        the cover hold) at the largest eps (MorphParams.settle_window), close to the
+        destination, at its count and with at most settle_count of its places unmatched or
+        uncovered."""
         p = self.params
         r = self.record
         w = p.held_settle_window if self._holding() else p.settle_window
