@@ -6,6 +6,7 @@ analytic destination surface (issue 6 acceptance). Prints a Markdown table.
     NUMBA_NUM_THREADS=2 python benchmarks/bench_morph.py --perturb 1e-12  # robustness
     python benchmarks/bench_morph.py --real                          # real shapes (>= 8k)
     python benchmarks/bench_morph.py --real --real-scale 0.3 --only 1
+    python benchmarks/bench_morph.py --real --only 4 --perturb 1e-12 --seed 2  # one run of a row's spread
     python benchmarks/bench_morph.py --untuned --real-scale 0.5      # pairs not tuned on
     python benchmarks/bench_morph.py --untuned --set stall_ratio=0.95  # a MorphParams variant
 
@@ -60,18 +61,25 @@ def reference_step(source, morph) -> float:
     return 0.5 * (physics_step_seconds(source, prm) + physics_step_seconds(morph.system, prm))
 
 
+def perturbed(system, perturb: float, seed: int = 12345):
+    """``system`` with every position moved by a seeded uniform offset of up to
+    ``perturb`` per coordinate (round-off-level changes, like another thread count, must
+    not change whether the figures hold); itself when ``perturb`` is 0."""
+    if perturb <= 0:
+        return system
+    out = system.copy()
+    out.positions = out.positions + perturb * np.random.default_rng(seed).uniform(
+        -1.0, 1.0, out.positions.shape)
+    return out
+
+
 def run_case(src_spec: str, dst_spec: str, every: int = 10, max_iterations: int = 4000,
-             perturb: float = 0.0, **overrides) -> dict:
+             perturb: float = 0.0, seed: int = 12345, **overrides) -> dict:
     """Run one morph; sample every ``every`` iterations; return the figures.
 
-    ``perturb`` > 0 moves every source position by a seeded uniform offset of that size
-    per coordinate (round-off-level changes, like another thread count, must not change
-    whether the figures hold).
+    ``perturb`` > 0 moves the source (:func:`perturbed`, ``seed``).
     """
-    src, _ = parse_shape(src_spec)
-    if perturb > 0:
-        rng = np.random.default_rng(12345)
-        src.positions = src.positions + perturb * rng.uniform(-1.0, 1.0, src.positions.shape)
+    src = perturbed(parse_shape(src_spec)[0], perturb, seed)
     dst, surface = parse_shape(dst_spec)
     t0 = time.perf_counter()
     m = Morph(src, dst, **overrides)
@@ -112,13 +120,15 @@ def run_case(src_spec: str, dst_spec: str, every: int = 10, max_iterations: int 
 
 
 def run_real(src_name: str, dst_name: str, scale: float = 1.0, every: int = 50,
-             max_iterations: int = 3000, **overrides) -> dict:
-    """One real-shape morph (``specs.real_cases``), measured frame by frame."""
+             max_iterations: int = 3000, perturb: float = 0.0, seed: int = 12345,
+             **overrides) -> dict:
+    """One real-shape morph (``specs.real_cases``), measured frame by frame; ``perturb`` > 0
+    moves the source (:func:`perturbed`, ``seed``)."""
     from surfels.morph.metrics import measure_morph
     from surfels.morph.specs import case_shapes
 
     shapes = case_shapes(src_name, dst_name, scale)
-    m = Morph(shapes[src_name], shapes[dst_name], **overrides)
+    m = Morph(perturbed(shapes[src_name], perturb, seed), shapes[dst_name], **overrides)
     rep = measure_morph(m, every=every, max_iterations=max_iterations)
     step = reference_step(shapes[src_name], m)
     rep.update(physics_step=step, ratio=rep["morph_seconds"] / max(rep["iterations"], 1) / step)
@@ -196,6 +206,8 @@ def main() -> None:
     ap.add_argument("--max-iterations", type=int, default=4000)
     ap.add_argument("--perturb", type=float, default=0.0,
                     help="move every source coordinate by up to this much (seeded), e.g. 1e-12")
+    ap.add_argument("--seed", type=int, default=12345,
+                    help="seed of --perturb (one run per seed gives a row's run-to-run spread)")
     ap.add_argument("--real", action="store_true", help="the real-shape morphs instead")
     ap.add_argument("--real-scale", type=float, default=1.0,
                     help="particle count of the real shapes relative to the README's (~8-9k)")
@@ -219,7 +231,8 @@ def main() -> None:
         for k, (name, s, d) in enumerate(rows, 1):
             if k not in chosen:
                 continue
-            r = run_real(s, d, a.real_scale, a.every, min(a.max_iterations, 3000), **overrides)
+            r = run_real(s, d, a.real_scale, a.every, min(a.max_iterations, 3000),
+                         perturb=a.perturb, seed=a.seed, **overrides)
             results.append((name, r))
             print(name, {key: (round(v, 4) if isinstance(v, float) else v) for key, v in r.items()},
                   flush=True)
@@ -231,7 +244,8 @@ def main() -> None:
     for k, (name, s, d) in enumerate(cases(a.scale), 1):
         if k not in chosen:
             continue
-        r = run_case(s, d, max_iterations=a.max_iterations, perturb=a.perturb, **overrides)
+        r = run_case(s, d, max_iterations=a.max_iterations, perturb=a.perturb, seed=a.seed,
+                     **overrides)
         results.append((name, r))
         print(f"{name}: {r['iterations']} it, {r['seconds']:.1f} s, mean {r['mean']:.3f} max {r['max']:.2f} "
               f"hole {r['hole']:.2f} count {r['count']}/{r['dst_n']} comps {r['components']} "
