@@ -479,7 +479,11 @@ class Morph(MorphEvents):
             now = r.residual_mean[-1]
             before = r.residual_mean[-1 - w]
             if now > p.stall_ratio * before and not self._meets_tolerance():
-                cap = max(p.eps_final, p.eps_max) if now < p.final_r * R11 else p.eps_max
+                # arrived: under final_r, or stalled at eps_max within twice final_r (the
+                # sheet's own force holds it there, and only a larger eps moves it on)
+                arrived = now < p.final_r * R11 or (self.eps >= p.eps_max
+                                                    and now < 2.0 * p.final_r * R11)
+                cap = max(p.eps_final, p.eps_max) if arrived else p.eps_max
                 self.eps = max(self.eps, min(cap, self.eps * p.eps_growth))
 
     def _grow_sizes(self, resid: np.ndarray) -> None:

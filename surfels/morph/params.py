@@ -354,8 +354,11 @@ class MorphParams:
     eps_max: float = 0.3
     """Largest eps the schedule reaches while the shape is still on its way."""
     eps_final: float = 2.0
-    """Largest eps once the shape has arrived (mean residual under final_r): what then
-    holds particles off their places is the uneasy equilibrium of §4.3 between the morph
+    """Largest eps once the shape has arrived (mean residual under final_r, or stalled at
+    eps_max under twice final_r: sphere -> the closed anatomical.nii at 0.3 scale, 4,060
+    particles folded tighter than the sheet bends, stood at 0.303 r(1,1) at eps_max and
+    never converged; going on it settles at 2,900 iterations): what then holds particles
+    off their places is the uneasy equilibrium of §4.3 between the morph
     forces and the sheet's own, typically a destination whose particles are not at rest
     spacing (a volume or mesh sample settled a few steps); the thesis breaks it by raising
     eps. The residual left is the sheet's force over eps times the gain: on a sphere ->

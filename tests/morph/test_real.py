@@ -171,6 +171,21 @@ def test_eps_rises_past_eps_max_only_once_the_shape_has_arrived():
     assert 0.1 < near.eps <= near.params.eps_final   # arrived and stalled: eps went on
 
 
+def test_a_sheet_held_off_its_places_at_eps_max_goes_on_past_it():
+    # a destination packed at 0.8 of the rest spacing (a sample settled a few steps):
+    # at eps_max the sheet's own repulsion holds the residual at 0.40 r(1,1), between
+    # final_r and twice it, and it stayed there; stalled at eps_max that close, eps goes
+    # on towards eps_final and the residual falls under final_r
+    src, dst = surfels.sphere(6.0), surfels.sphere(6.0)
+    dst.positions = dst.positions * 0.8
+    m = Morph(src, dst)
+    m.run(max_iterations=2500)
+    r, p = m.record, m.params
+    assert max(r.eps) > p.eps_max
+    assert r.residual_mean[-1] < p.final_r * surfels.R11
+    # far from its places (a growing sphere) the cap stays eps_max (test above)
+
+
 def _holed(front_after):
     # the morph force holds the sheet on its places, the residual never counts as nearly
     # arrived (tiny tolerance) and eps stays under eps_max: the late fill never runs, and
