@@ -61,7 +61,11 @@ def reference_step(source, morph) -> float:
     return 0.5 * (physics_step_seconds(source, prm) + physics_step_seconds(morph.system, prm))
 
 
-def perturbed(system, perturb: float, seed: int = 12345):
+#: The seed of ``--perturb`` unless ``--seed`` names another.
+PERTURB_SEED = 12345
+
+
+def perturbed(system, perturb: float, seed: int = PERTURB_SEED):
     """``system`` with every position moved by a seeded uniform offset of up to
     ``perturb`` per coordinate (round-off-level changes, like another thread count, must
     not change whether the figures hold); itself when ``perturb`` is 0."""
@@ -74,7 +78,7 @@ def perturbed(system, perturb: float, seed: int = 12345):
 
 
 def run_case(src_spec: str, dst_spec: str, every: int = 10, max_iterations: int = 4000,
-             perturb: float = 0.0, seed: int = 12345, **overrides) -> dict:
+             perturb: float = 0.0, seed: int = PERTURB_SEED, **overrides) -> dict:
     """Run one morph; sample every ``every`` iterations; return the figures.
 
     ``perturb`` > 0 moves the source (:func:`perturbed`, ``seed``).
@@ -120,7 +124,7 @@ def run_case(src_spec: str, dst_spec: str, every: int = 10, max_iterations: int 
 
 
 def run_real(src_name: str, dst_name: str, scale: float = 1.0, every: int = 50,
-             max_iterations: int = 3000, perturb: float = 0.0, seed: int = 12345,
+             max_iterations: int = 3000, perturb: float = 0.0, seed: int = PERTURB_SEED,
              **overrides) -> dict:
     """One real-shape morph (``specs.real_cases``), measured frame by frame; ``perturb`` > 0
     moves the source (:func:`perturbed`, ``seed``)."""
@@ -206,7 +210,7 @@ def main() -> None:
     ap.add_argument("--max-iterations", type=int, default=4000)
     ap.add_argument("--perturb", type=float, default=0.0,
                     help="move every source coordinate by up to this much (seeded), e.g. 1e-12")
-    ap.add_argument("--seed", type=int, default=12345,
+    ap.add_argument("--seed", type=int, default=PERTURB_SEED,
                     help="seed of --perturb (one run per seed gives a row's run-to-run spread)")
     ap.add_argument("--real", action="store_true", help="the real-shape morphs instead")
     ap.add_argument("--real-scale", type=float, default=1.0,
