@@ -29,10 +29,12 @@ def mesh(
     written only when the triangulation has faces.
     """
     from ..io import load
+    from ..io.paths import not_the_input
     from ..mesh import mesh_format, save_mesh
     from ..mesh.triangulate import mesh_to_write
 
     mesh_format(output)
+    not_the_input(output, input)
     system = load(input)
     m = mesh_to_write(system, str(input), output, close=not no_close,
                       max_hole_edges=max_hole_edges)

@@ -80,12 +80,14 @@ def sample(
     """
     from ..errors import SurfelsError
     from ..io import save
+    from ..io.paths import not_the_input
     from ..sampling import input_kind, sample_file
 
     if output.suffix.lower() != ".ply":
         raise typer.BadParameter(f"OUTPUT must be a .ply particle file, got {output.name!r} "
                                  "(to make a mesh: surfels sample IN OUT.ply, then surfels mesh "
                                  "OUT.ply MESH.obj)")
+    not_the_input(output, input)
     kind = input_kind(input)
     kw = {}
     if kind == "volume":

@@ -12,7 +12,7 @@ import os
 import stat
 from pathlib import Path
 
-from ..errors import FileFormatError
+from ..errors import FileFormatError, ValidationError
 
 
 def describe(mode: int) -> str:
@@ -59,3 +59,22 @@ def regular_file(path, what: str = "file", max_bytes: int | None = None) -> Path
         raise FileFormatError(f"{p}: {st.st_size:,} bytes, more than the {max_bytes:,} a {what} "
                               "may have")
     return p
+
+
+def not_the_input(output, input) -> None:
+    """Refuse to write ``output`` over ``input`` (the same file, by any name or link).
+
+    Writing there would replace the input with what was made from it (a mesh over its
+    particle file), and the input would be lost.
+
+    Raises:
+        ValidationError: ``OUTPUT is INPUT``, with what to do instead.
+    """
+    out, inp = Path(output), Path(input)
+    try:
+        same = os.path.samefile(out, inp)       # (hard links too)
+    except OSError:                            # (one of them does not exist)
+        same = out.resolve() == inp.resolve()
+    if same:
+        raise ValidationError(f"{out}: is the input {inp}; writing there would replace it: "
+                              "name another OUTPUT")

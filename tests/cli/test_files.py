@@ -248,3 +248,20 @@ def test_a_4d_series_is_sampled_by_its_frame_and_info_says_it_is_one(tmp_path, m
     assert r1.exit_code == 1 and len(err) == 1 and "--frame N" in err[0]
     trimesh.creation.box().export(tmp_path / "box.obj")
     assert runner.invoke(app, ["sample", "box.obj", "b.ply", "--frame", "1"]).exit_code == EXIT_USAGE
+
+
+def test_mesh_and_sample_refuse_to_write_over_their_input(tmp_path, monkeypatch):
+    """surfels mesh a.ply a.ply wrote a mesh over its particle file (the fuzz run found it):
+    OUTPUT naming INPUT, by another spelling or a link, is refused and the file is kept."""
+    monkeypatch.chdir(tmp_path)
+    surfels.save(surfels.sphere(5.0), "a.ply")
+    (tmp_path / "link.ply").symlink_to(tmp_path / "a.ply")
+    before = (tmp_path / "a.ply").read_bytes()
+    for args in (["mesh", "a.ply", "a.ply"], ["mesh", "a.ply", "./a.ply"],
+                 ["sample", "a.ply", "link.ply", "-q"], ["sample", "a.ply", "a.ply", "-q"]):
+        r = runner.invoke(app, args)
+        assert r.exit_code == 1, (args, r.exit_code, r.output)
+        assert "is the input" in r.stderr and "name another OUTPUT" in r.stderr, r.stderr
+        assert (tmp_path / "a.ply").read_bytes() == before, args
+    _ok(["mesh", "a.ply", "a.obj"], tmp_path, monkeypatch)     # another file is written
+    assert surfels.load(tmp_path / "a.ply").n == surfels.sphere(5.0).n
